@@ -1,0 +1,334 @@
+"""The rotating slender Timoshenko blade of Sec. II and VI: Table I, scaling, Riemann form,
+and its mapping onto the general form (gsz)–(gxd).
+
+Chain (equation labels of the paper; corrections from ``docs/errata.md``, model-audit):
+
+1. Table I in SI units (:class:`BladeParameters`) and the Sec. VI scenario constants
+   (:class:`BladeScenario`: kappa', q, Q1, Q2, k1, k2, omega_d, A_d, c).
+2. Non-dimensionalisation with the time scale omega0* (:class:`OpenChoices`, O1–O5):
+   rho = rho* L^6 omega0^2/(E I) (E1), J = J* omega0^2 L/(E I) (E3), c as chosen (E2, O3),
+   I0 from a rectangular section matching A*, I* (O2, E4, E8).
+3. eps = rho/(k'G), b^2 = k'GA, Riemann variables (trm0)–(trm3) with
+   phi1 = exp(a_s x), phi2 = exp(-a_r x), a_r = (k1 + s k2)/(2s), a_s = (k1 - s k2)/(2s), s = sqrt(eps).
+4. The rescaling eta_g = eta/r0, r0 = (s + Q2)/(s - Q2), which makes eta(0) = xi(0) + C X exact
+   (E14), U_g = U/J (E15), and the corrected 1/phi1 in the last term of (eta) (E12).
+
+Everything derived is inspectable through :meth:`Blade.derived`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from .errors import ParameterError
+from .system import MixedSystem
+
+#: First root of the Euler–Bernoulli cantilever frequency equation cos(b) cosh(b) = -1.
+EB_CANTILEVER_ROOT = 1.8751040687119611
+
+
+@dataclass(frozen=True)
+class BladeParameters:
+    """Table I of the paper, SI units."""
+
+    E: float = 200e9  # Young's modulus E* [Pa]
+    G: float = 77.5e9  # modulus of rigidity G* [Pa]
+    rho: float = 7833.0  # density rho* [kg/m^3]
+    A: float = 0.005  # cross-sectional area A* [m^2]
+    I: float = 0.00013876  # area moment of inertia I* [m^4]
+    k_shear: float = 0.53066  # shear coefficient k' [-]
+    L: float = 1.0  # blade length L* [m]
+    R: float = 0.5  # disk radius R* [m]
+    J: float = 23.4375  # inertia moment of the disk J* [kg m^2]
+    alpha0: float = 1.18e-5  # thermal expansion alpha_0 [1/K]
+    S0: float = 7400.0  # average heat flux level S0 [W/m^2]
+    beta: float = 0.0897  # heat parameter beta* [m]
+
+    UNITS = {
+        "E": "Pa", "G": "Pa", "rho": "kg/m^3", "A": "m^2", "I": "m^4", "k_shear": "-",
+        "L": "m", "R": "m", "J": "kg m^2", "alpha0": "1/K", "S0": "W/m^2", "beta": "m",
+    }
+
+    def __post_init__(self) -> None:
+        for name, value in asdict(self).items():
+            if not (np.isfinite(value) and value > 0):
+                raise ParameterError(f"blade.{name}", "must be finite and > 0", value)
+
+
+@dataclass(frozen=True)
+class BladeScenario:
+    """Sec. VI constants (dimensionless as printed)."""
+
+    kappa: float = 1.0  # acute kappa, thermal diffusivity (dimensionless, E10)
+    q: tuple = (1.0, 1.0)  # heat-flux output row
+    Q1: float = 1.0  # tip anti-stiffness
+    Q2: float = 1.0  # tip anti-damping
+    k1: float = 1.0  # piston-theory anti-damping
+    k2: float = 1.0  # piston-theory anti-stiffness
+    omega_d: float = 0.0  # reference angular velocity (enters only the torque offset)
+    Ad: tuple = ((0.0, np.pi), (-np.pi, 0.0))  # heat-flux exosystem
+    c: float = 5.0  # disk damping ("c* = 5"), read according to OpenChoices.c_reading
+
+
+@dataclass(frozen=True)
+class OpenChoices:
+    """Choices the paper leaves open (model-audit O1–O9), with the recommended defaults.
+
+    * ``omega0``: 'euler-bernoulli' (first cantilever frequency 1.8751^2 sqrt(EI/(rho A L^4)),
+      2959.71 rad/s for Table I) or a number in rad/s.
+    * ``c_reading``: 'dimensionless' (c = 5 is the dimensionless c, so c0 = 2c/J = 1.35) or 'si'
+      (c* = 5 N m s/rad, scaled as c = c* omega0 L/(E I), E2).
+    * ``I0_convention``: 'paper' (I0 = I0* L/I*) or 'hamilton' (I0* L/(2 I*), E4).
+    * ``tip_heat_sign``: 'paper' keeps the printed Phi_x(0) = +I0 Delta T(0) (D_i, G_i != 0);
+      'hamilton' uses the Hamilton-consistent minus sign, for which D_i = G_i = 0 (E5).
+    * ``thermal_coupling``: False sets I0 = 0 (heat decoupled from the beam), for studies.
+    """
+
+    omega0: Any = "euler-bernoulli"
+    c_reading: str = "dimensionless"
+    I0_convention: str = "paper"
+    tip_heat_sign: str = "paper"
+    thermal_coupling: bool = True
+
+    def __post_init__(self) -> None:
+        if isinstance(self.omega0, str):
+            if self.omega0 != "euler-bernoulli":
+                raise ParameterError("omega0", "must be 'euler-bernoulli' or a number in rad/s",
+                                     self.omega0)
+        elif not (np.isfinite(float(self.omega0)) and float(self.omega0) > 0):
+            raise ParameterError("omega0", "must be > 0 [rad/s]", self.omega0)
+        for name, allowed in (("c_reading", ("dimensionless", "si")),
+                              ("I0_convention", ("paper", "hamilton")),
+                              ("tip_heat_sign", ("paper", "hamilton"))):
+            if getattr(self, name) not in allowed:
+                raise ParameterError(name, f"must be one of {allowed}", getattr(self, name))
+
+
+@dataclass(frozen=True)
+class Blade:
+    """The blade model: Table I + Sec. VI constants + open choices, with all derived numbers."""
+
+    params: BladeParameters = field(default_factory=BladeParameters)
+    scenario: BladeScenario = field(default_factory=BladeScenario)
+    choices: OpenChoices = field(default_factory=OpenChoices)
+
+    def __post_init__(self) -> None:
+        s, Q2 = self.s, self.scenario.Q2
+        # (etab), (Xt) divide by s - Q2; the rescaling eta_g = eta/r0 also needs s + Q2 != 0.
+        for sign, label in ((1.0, "+sqrt(eps)"), (-1.0, "-sqrt(eps)")):
+            if abs(Q2 - sign * s) <= 1e-6 * s:
+                raise ParameterError(
+                    "Q2", f"must differ from {label} = {sign * s:.6g} (Assumption 1 of bib23; the "
+                    "Riemann form divides by sqrt(eps) - Q2 and the eta rescaling by sqrt(eps) + Q2)",
+                    Q2)
+        arg = self.scenario.k1 / s
+        if not np.isfinite(arg) or abs(arg) > 700:
+            raise ParameterError("k1", "exp(k1/sqrt(eps)) overflows: check omega0 and k1", arg)
+
+    # --- non-dimensionalisation ----------------------------------------------------------
+    @property
+    def EI(self) -> float:
+        return self.params.E * self.params.I
+
+    @property
+    def omega0(self) -> float:
+        """Time scale omega0* [rad/s] (O1)."""
+        if isinstance(self.choices.omega0, str):
+            p = self.params
+            return EB_CANTILEVER_ROOT**2 * np.sqrt(self.EI / (p.rho * p.A * p.L**4))
+        return float(self.choices.omega0)
+
+    @property
+    def rho_nd(self) -> float:
+        """rho = rho* L^6 omega0^2 / (E I) (corrected E1)."""
+        p = self.params
+        return p.rho * p.L**6 * self.omega0**2 / self.EI
+
+    @property
+    def A_nd(self) -> float:
+        return self.params.A / self.params.L**2
+
+    @property
+    def I_nd(self) -> float:
+        return self.params.I / self.params.L**4
+
+    @property
+    def G_nd(self) -> float:
+        return self.params.G * self.params.L**4 / self.EI
+
+    @property
+    def eps(self) -> float:
+        """epsilon = rho / (k'G) (up2om)."""
+        return self.rho_nd / (self.params.k_shear * self.G_nd)
+
+    @property
+    def s(self) -> float:
+        return float(np.sqrt(self.eps))
+
+    @property
+    def a(self) -> float:
+        """a = rho A (up2om)."""
+        return self.rho_nd * self.A_nd
+
+    @property
+    def b(self) -> float:
+        """b = sqrt(a/eps) = sqrt(k'GA)."""
+        return float(np.sqrt(self.a / self.eps))
+
+    @property
+    def mu_phys(self) -> float:
+        """mu = rho I (set to 0 in the model; used for the optional rotary energy)."""
+        return self.rho_nd * self.I_nd
+
+    @property
+    def J_nd(self) -> float:
+        """J = J* omega0^2 L / (E I) (E3, O4)."""
+        return self.params.J * self.omega0**2 * self.params.L / self.EI
+
+    @property
+    def c_nd(self) -> float:
+        """Dimensionless disk damping c (O3)."""
+        if self.choices.c_reading == "dimensionless":
+            return self.scenario.c
+        return self.scenario.c * self.omega0 * self.params.L / self.EI
+
+    @property
+    def section_depth(self) -> float:
+        """Bending depth of the rectangle matching A*, I*: h = sqrt(12 I*/A*) [m] (O2)."""
+        return float(np.sqrt(12.0 * self.params.I / self.params.A))
+
+    @property
+    def I0_star(self) -> float:
+        """I0* = iint alpha0 y dA = alpha0 A* h / 2 [m^3/K], y measured from a face (E8)."""
+        return self.params.alpha0 * self.params.A * self.section_depth / 2.0
+
+    @property
+    def I0(self) -> float:
+        """Dimensionless thermal-moment coefficient (per K)."""
+        if not self.choices.thermal_coupling:
+            return 0.0
+        factor = 0.5 if self.choices.I0_convention == "hamilton" else 1.0
+        return factor * self.I0_star * self.params.L / self.params.I
+
+    @property
+    def Gamma(self) -> float:
+        """Gamma = S0/beta*, a pure number (E9, O5)."""
+        return self.params.S0 / self.params.beta
+
+    # --- Riemann form ----------------------------------------------------------------------
+    @property
+    def a_r(self) -> float:
+        return (self.scenario.k1 + self.s * self.scenario.k2) / (2.0 * self.s)
+
+    @property
+    def a_s(self) -> float:
+        return (self.scenario.k1 - self.s * self.scenario.k2) / (2.0 * self.s)
+
+    def phi1(self, x):
+        """phi1(x) = exp(a_s x) (trm1)."""
+        return np.exp(self.a_s * np.asarray(x, dtype=float))
+
+    def phi2(self, x):
+        """phi2(x) = exp(-a_r x) (trm0)."""
+        return np.exp(-self.a_r * np.asarray(x, dtype=float))
+
+    @property
+    def r0(self) -> float:
+        """Coefficient of xi(0) in (etab): r0 = (s + Q2)/(s - Q2)."""
+        return (self.s + self.scenario.Q2) / (self.s - self.scenario.Q2)
+
+    # --- the general form -------------------------------------------------------------------
+    def mixed_system(self) -> MixedSystem:
+        """The blade as an instance of (gsz)–(gxd), scaling (b): eta_g = eta/r0, U_g = U/J.
+
+        Coefficients: model-audit table 1.5 (every entry re-derived in tests/test_blade.py
+        against eq. (shearb) on a manufactured field).
+        """
+        s, b, r0, I0, Gam = self.s, self.b, self.r0, self.I0, self.Gamma
+        sc = self.scenario
+        ar, as_ = self.a_r, self.a_s
+        q = np.asarray(sc.q, dtype=float).reshape(1, -1)
+        src = 0.0 if self.choices.tip_heat_sign == "hamilton" else 1.0
+        phi1, phi2 = self.phi1, self.phi2
+        b2h = 0.5 * b * b
+        return MixedSystem(
+            name="blade (scaling b)",
+            eps1=s, eps2=s, kappa0=sc.kappa,
+            c0=2.0 * self.c_nd / self.J_nd, cz=0.0,
+            q1=r0 * np.exp(sc.k1 / s), q0=2.0 * s * self.params.R / self.params.L * np.exp(ar),
+            A=[[sc.Q1 / (s - sc.Q2)]], B=[[1.0 / (s - sc.Q2)]], C=[[2.0 * s * sc.Q1 / (s + sc.Q2)]],
+            p2=[[-Gam]], q=q, Ad=np.asarray(sc.Ad, dtype=float),
+            c1=lambda x: ar * phi2(x) / (r0 * phi1(x)),
+            c2=lambda x: r0 * as_ * phi1(x) / phi2(x),
+            mu1=lambda x: I0 / (r0 * phi1(x)),
+            mu2=lambda x: I0 / phi2(x),
+            D1=lambda x: (src * 2 * I0 * Gam * np.cosh(b * x) / (r0 * phi1(x)))[..., None],
+            D2=lambda x: (src * 2 * I0 * Gam * np.cosh(b * x) / phi2(x))[..., None],
+            G1=lambda x: (-src * 2 * I0 * np.cosh(b * x) / (r0 * phi1(x)))[..., None] * q[0],
+            G2=lambda x: (-src * 2 * I0 * np.cosh(b * x) / phi2(x))[..., None] * q[0],
+            f11=lambda x, y: -b2h * np.cosh(b * (x - y)) * phi1(y) / phi1(x),
+            f12=lambda x, y: b2h * np.cosh(b * (x - y)) * phi2(y) / (r0 * phi1(x)),
+            f13=lambda x, y: b * I0 * np.sinh(b * (x - y)) / (r0 * phi1(x)),
+            f21=lambda x, y: -r0 * b2h * np.cosh(b * (x - y)) * phi1(y) / phi2(x),
+            f22=lambda x, y: b2h * np.cosh(b * (x - y)) * phi2(y) / phi2(x),
+            f23=lambda x, y: b * I0 * np.sinh(b * (x - y)) / phi2(x),
+            meta={"eta_scale": r0, "U_scale": 1.0 / self.J_nd},
+        )
+
+    def with_(self, **overrides: Any) -> "Blade":
+        """A copy with fields of params / scenario / choices replaced by name."""
+        groups = {"params": {}, "scenario": {}, "choices": {}}
+        for key, value in overrides.items():
+            for g in groups:
+                if key in getattr(self, g).__dataclass_fields__:
+                    groups[g][key] = value
+                    break
+            else:
+                raise ParameterError(key, "is not a blade parameter, scenario constant or open choice")
+        return Blade(replace(self.params, **groups["params"]),
+                     replace(self.scenario, **groups["scenario"]),
+                     replace(self.choices, **groups["choices"]))
+
+    def derived(self) -> list[tuple[str, float, str, str]]:
+        """Every derived number: (name, value, unit, how it is obtained)."""
+        ms = self.mixed_system()
+        rows = [
+            ("omega0", self.omega0, "rad/s", f"time scale ({self.choices.omega0})"),
+            ("time_unit", 1.0 / self.omega0, "s", "1/omega0"),
+            ("EI", self.EI, "N m^2", "E* I*"),
+            ("rho", self.rho_nd, "-", "rho* L^6 omega0^2/(E I)"),
+            ("G", self.G_nd, "-", "G* L^4/(E I)"),
+            ("eps", self.eps, "-", "rho/(k'G)"),
+            ("sqrt_eps", self.s, "-", "sqrt(eps) = eps1 = eps2"),
+            ("a", self.a, "-", "rho A"),
+            ("b", self.b, "-", "sqrt(k'GA)"),
+            ("mu_phys", self.mu_phys, "-", "rho I (set to 0 in the model)"),
+            ("J", self.J_nd, "-", "J* omega0^2 L/(E I)"),
+            ("c", self.c_nd, "-", f"disk damping ({self.choices.c_reading} reading)"),
+            ("section_depth", self.section_depth, "m", "sqrt(12 I*/A*)"),
+            ("I0_star", self.I0_star, "m^3/K", "alpha0 A* h/2"),
+            ("I0", self.I0, "1/K", f"I0* L/I* ({self.choices.I0_convention})"),
+            ("Gamma", self.Gamma, "-", "S0/beta* (pure number)"),
+            ("I0_Gamma", self.I0 * self.Gamma, "-", "I0 Gamma"),
+            ("a_r", self.a_r, "-", "(k1 + s k2)/(2 s)"),
+            ("a_s", self.a_s, "-", "(k1 - s k2)/(2 s)"),
+            ("phi1(1)", float(self.phi1(1.0)), "-", "exp(a_s)"),
+            ("phi2(1)", float(self.phi2(1.0)), "-", "exp(-a_r)"),
+            ("r0", self.r0, "-", "(s + Q2)/(s - Q2), eta_g = eta/r0"),
+            ("eps1", ms.eps1, "-", "general form"),
+            ("eps2", ms.eps2, "-", "general form"),
+            ("c0", ms.c0, "-", "2c/J"),
+            ("cz", ms.cz, "-", "xi(1) does not enter the disk ODE"),
+            ("q0", ms.q0, "-", "2 s R e^{a_r}"),
+            ("q1", ms.q1, "-", "r0 e^{k1/s}"),
+            ("A", float(ms.A[0, 0]), "-", "Q1/(s - Q2)"),
+            ("B", float(ms.B[0, 0]), "-", "1/(s - Q2)"),
+            ("C", float(ms.C[0, 0]), "-", "2 s Q1/(s + Q2)"),
+            ("p2", float(ms.p2[0, 0]), "-", "-Gamma"),
+            ("kappa0", ms.kappa0, "-", "acute kappa"),
+            ("U_g/U", 1.0 / self.J_nd, "-", "1/J"),
+        ]
+        return rows

@@ -1,0 +1,160 @@
+"""Command line: ``thermobeam params | simulate | spectrum``.
+
+Errors of the user's making (bad parameters, unknown keys, a blow-up) are printed as one line
+naming the parameter and the condition, with exit status 2; on a blow-up the part of the run
+that was computed is saved first.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .errors import SimulationBlowUp, ThermobeamError
+from .scenario import Scenario, load_config, load_preset
+
+
+def _scenario(args) -> Scenario:
+    scenario = load_config(args.config) if args.config else load_preset(args.preset)
+    overrides = {}
+    for name in ("nx", "discretisation", "t_final", "dt_out", "method"):
+        value = getattr(args, name.replace("-", "_"), None)
+        if value is not None:
+            overrides[name] = value
+    if overrides:
+        scenario = scenario.with_overrides({"simulation": overrides})
+    return scenario
+
+
+def _add_scenario_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preset", default="paper", help="preset scenario (default: paper)")
+    p.add_argument("--config", help="TOML file: preset + overrides (see docs/usage.md)")
+
+
+def _add_sim_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--nx", type=int, help="number of grid intervals (nodes = nx + 1)")
+    p.add_argument("--discretisation", choices=["chebyshev", "upwind"])
+
+
+def cmd_params(args) -> int:
+    scenario = _scenario(args)
+    if scenario.blade is None:
+        print(json.dumps(scenario.system.summary(), indent=2))
+        return 0
+    blade = scenario.blade
+    print(f"# scenario '{scenario.name}'")
+    print("## Table I (SI)")
+    for name, value in vars(blade.params).items():
+        print(f"  {name:14s} {value:<14.6g} {blade.params.UNITS[name]}")
+    print("## Sec. VI constants (dimensionless)")
+    for name, value in vars(blade.scenario).items():
+        print(f"  {name:14s} {value}")
+    print("## open choices")
+    for name, value in vars(blade.choices).items():
+        print(f"  {name:16s} {value}")
+    print("## derived (dimensionless unless a unit is given)")
+    for name, value, unit, how in blade.derived():
+        print(f"  {name:14s} {value:<14.6g} {unit:8s} {how}")
+    print("## design parameters")
+    for name, value in vars(scenario.design).items():
+        print(f"  {name:14s} {value}")
+    return 0
+
+
+def cmd_simulate(args) -> int:
+    from tqdm import tqdm
+
+    from .runs import simulate_scenario
+
+    scenario = _scenario(args)
+    out = Path(args.out)
+    sim = scenario.simulation
+    n_steps = int(round(sim.t_final / sim.dt_out))
+    with tqdm(total=n_steps, desc=f"simulate {args.loop}", unit="step",
+              disable=args.quiet or n_steps < 200, file=sys.stderr) as bar:
+        def progress(k: int, K: int) -> None:
+            bar.update(k - bar.n)
+
+        try:
+            results = simulate_scenario(scenario, loop=args.loop, progress=progress)
+        except SimulationBlowUp as exc:
+            partial = getattr(exc, "results", None)
+            if partial is not None:
+                partial.extra_summary["error"] = str(exc)
+                files = partial.save(out, figures=not args.no_figures)
+                print(f"partial results up to t = {partial.t[-1]:.6g} saved: "
+                      + ", ".join(str(f) for f in files), file=sys.stderr)
+            raise
+    files = results.save(out, figures=not args.no_figures)
+    summary = results.summary
+    print(json.dumps({k: summary[k] for k in ("loop", "t_final", "nx", "discretisation",
+                                              "X_initial", "X_final", "max_abs_U",
+                                              "energy_initial", "energy_final",
+                                              "rightmost_eigenvalue")}, indent=2))
+    print("wrote " + ", ".join(str(f) for f in files))
+    return 0
+
+
+def cmd_spectrum(args) -> int:
+    from .runs import build_plant
+
+    scenario = _scenario(args)
+    if args.loop != "open":
+        print(f"thermobeam: loop '{args.loop}' is not available in this version", file=sys.stderr)
+        return 2
+    nxs = args.nx_list or [scenario.simulation.nx]
+    print(f"# rightmost eigenvalues of the semi-discrete {args.loop}-loop operator (d switched off)")
+    print(f"# scenario '{scenario.name}', discretisation {args.discretisation or scenario.simulation.discretisation}")
+    for nx in nxs:
+        plant = build_plant(scenario, nx=nx, discretisation=args.discretisation)
+        lam = np.linalg.eigvals(plant.without_d())
+        lam = lam[np.argsort(-lam.real)][: args.count]
+        print(f"nx = {nx:4d}: " + "  ".join(f"{v.real:+.6f}{v.imag:+.6f}i" for v in lam))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="thermobeam", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("params", help="print Table I, open choices and every derived number")
+    _add_scenario_args(p)
+    p.set_defaults(func=cmd_params)
+
+    p = sub.add_parser("simulate", help="simulate a scenario and write results.nc, summary.json, PNGs")
+    _add_scenario_args(p)
+    _add_sim_args(p)
+    p.add_argument("--loop", default="open", choices=["open"], help="which loop to close")
+    p.add_argument("--t-final", dest="t_final", type=float, help="final (dimensionless) time")
+    p.add_argument("--dt-out", dest="dt_out", type=float, help="output cadence")
+    p.add_argument("--method", choices=["expm", "rk4", "ivp"], help="time integrator")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("spectrum", help="rightmost eigenvalues of the semi-discrete operator")
+    _add_scenario_args(p)
+    p.add_argument("--loop", default="open", choices=["open"])
+    p.add_argument("--nx", dest="nx_list", type=int, nargs="+", help="one or more grid sizes")
+    p.add_argument("--discretisation", choices=["chebyshev", "upwind"])
+    p.add_argument("--count", type=int, default=6, help="how many eigenvalues to print")
+    p.set_defaults(func=cmd_spectrum)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ThermobeamError as exc:
+        print(f"thermobeam: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

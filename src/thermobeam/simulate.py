@@ -1,0 +1,237 @@
+"""Time integration of a semi-discrete linear model ``dS/dt = A S + B U(t) [+ f(t)]``.
+
+Methods (``method=``):
+
+``expm`` (default)
+    Exact for the LTI semi-discrete system: the propagator ``expm(A h)`` is built once for the
+    output step ``h`` and applied at the output cadence.  With a time-varying input U(t) the
+    input is held first-order (linear between internal steps) and the step is exact for such
+    input (Van Loan augmented exponential), so there is no stability limit on the step.
+``rk4``
+    Classical explicit Runge–Kutta 4 with internal step ``dt``.  Its stability limit
+    ``dt * max|lambda(A)| <= 2.78`` is checked before the run (:class:`TimeStepError`);
+    accepts state feedback ``U = feedback(t, S)`` of any form.
+``ivp``
+    scipy's ``solve_ivp`` on the same operator (method of lines, default ``Radau`` with the exact
+    Jacobian ``A``); used as a baseline and for forced (manufactured-solution) runs.
+
+Only the output times are stored.  After every output step the state is checked: a non-finite
+entry or one exceeding ``blowup_threshold`` raises :class:`SimulationBlowUp`, naming the time
+and the state component, with the trajectory recorded so far attached (``exc.partial``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import scipy.integrate
+import scipy.linalg
+
+from .errors import ParameterError, SimulationBlowUp, TimeStepError
+
+RK4_STABILITY_LIMIT = 2.78  # |lambda h| on the negative real axis; 2.83 on the imaginary axis
+
+
+@dataclass
+class Trajectory:
+    """States at the output times: ``t`` (K,), ``S`` (K, size), ``U`` (K,)."""
+
+    t: np.ndarray
+    S: np.ndarray
+    U: np.ndarray
+    method: str
+    dt: float
+    info: dict = field(default_factory=dict)
+
+
+def output_times(t_final: float, dt_out: float) -> np.ndarray:
+    """Output grid 0, dt_out, ..., t_final (t_final must be a multiple of dt_out)."""
+    if not (np.isfinite(t_final) and t_final > 0):
+        raise ParameterError("t_final", "must be finite and > 0", t_final)
+    if not (np.isfinite(dt_out) and dt_out > 0):
+        raise ParameterError("dt_out", "must be finite and > 0", dt_out)
+    K = int(round(t_final / dt_out))
+    if K < 1 or abs(K * dt_out - t_final) > 1e-9 * max(1.0, t_final):
+        raise ParameterError("dt_out", f"must divide t_final = {t_final} into whole steps", dt_out)
+    if K > 10_000_000:
+        raise ParameterError("dt_out", "gives more than 1e7 output times", dt_out)
+    return np.linspace(0.0, t_final, K + 1)
+
+
+def spectral_radius(A: np.ndarray) -> float:
+    return float(np.abs(np.linalg.eigvals(A)).max())
+
+
+def rk4_step_limit(A: np.ndarray) -> float:
+    """Largest RK4 step with all ``lambda h`` inside the stability region (real-axis bound)."""
+    return RK4_STABILITY_LIMIT / spectral_radius(A)
+
+
+def propagate(
+    A: np.ndarray,
+    B: np.ndarray,
+    S0: np.ndarray,
+    t_final: float,
+    dt_out: float,
+    *,
+    U: Callable[[float], float] | None = None,
+    feedback: Callable[[float, np.ndarray], float] | None = None,
+    forcing: Callable[[float], np.ndarray] | None = None,
+    method: str = "expm",
+    dt: float | None = None,
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
+    ivp_method: str = "Radau",
+    blowup_threshold: float = 1e200,
+    name_of: Callable[[int], str] | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Trajectory:
+    """Integrate ``dS/dt = A S + B U + forcing(t)`` from ``S0`` and record at ``dt_out``.
+
+    ``U(t)`` is an open-loop input signal, ``feedback(t, S)`` a state feedback (rk4, ivp);
+    a linear state feedback ``U = F S`` is best folded into ``A`` (exact with expm).
+    """
+    t = output_times(t_final, dt_out)
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float).reshape(-1, 1)
+    S0 = np.asarray(S0, dtype=float)
+    if A.shape != (S0.size, S0.size) or B.shape[0] != S0.size:
+        raise ParameterError("S0", f"size {S0.size} does not match the operator {A.shape}")
+    if U is not None and feedback is not None:
+        raise ParameterError("U", "give either an input signal U(t) or a feedback, not both")
+    if method not in ("expm", "rk4", "ivp"):
+        raise ParameterError("method", "must be 'expm', 'rk4' or 'ivp'", method)
+    if method == "expm" and (feedback is not None or forcing is not None):
+        raise ParameterError("method", "'expm' takes no feedback/forcing callables: fold a linear "
+                             "feedback into A, or use 'rk4' / 'ivp'", method)
+    name_of = name_of or (lambda i: f"state[{i}]")
+    K = t.size - 1
+    S = np.empty((K + 1, S0.size))
+    Uout = np.zeros(K + 1)
+    S[0] = S0
+
+    def input_at(tk: float, Sk: np.ndarray) -> float:
+        if U is not None:
+            return float(U(tk))
+        if feedback is not None:
+            return float(feedback(tk, Sk))
+        return 0.0
+
+    Uout[0] = input_at(0.0, S0)
+    _check(S0, 0.0, blowup_threshold, name_of, None)
+
+    if method == "expm":
+        stepper, h = _expm_stepper(A, B, dt_out, dt, U)
+    elif method == "rk4":
+        stepper, h = _rk4_stepper(A, B, dt_out, dt, input_at, forcing)
+    else:
+        stepper, h = _ivp_stepper(A, B, input_at, forcing, rtol, atol, ivp_method), dt_out
+
+    for k in range(K):
+        S[k + 1] = stepper(t[k], t[k + 1], S[k])
+        Uout[k + 1] = input_at(t[k + 1], S[k + 1])
+        try:
+            _check(S[k + 1], t[k + 1], blowup_threshold, name_of, Uout[k + 1])
+        except SimulationBlowUp as exc:
+            exc.partial = Trajectory(t[: k + 1], S[: k + 1], Uout[: k + 1], method, h)
+            raise
+        if progress is not None:
+            progress(k + 1, K)
+    return Trajectory(t, S, Uout, method, h)
+
+
+def _check(Sk, tk, threshold, name_of, Uk) -> None:
+    bad = ~np.isfinite(Sk) | (np.abs(Sk) > threshold)
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise SimulationBlowUp(float(tk), name_of(i), float(Sk[i]), threshold)
+    if Uk is not None and not (np.isfinite(Uk) and abs(Uk) <= threshold):
+        raise SimulationBlowUp(float(tk), "U", float(Uk), threshold)
+
+
+def _substeps(dt_out: float, dt: float | None) -> int:
+    if dt is None:
+        return 1
+    if not (np.isfinite(dt) and dt > 0):
+        raise ParameterError("dt", "must be finite and > 0", dt)
+    return max(1, int(np.ceil(dt_out / dt - 1e-9)))
+
+
+def _expm_stepper(A, B, dt_out, dt, U):
+    if U is None:
+        P = scipy.linalg.expm(A * dt_out)
+        return (lambda tk, tb, Sk: P @ Sk), dt_out
+    m = _substeps(dt_out, dt)
+    h = dt_out / m
+    # Van Loan: expm([[A, B, 0], [0, 0, 1], [0, 0, 0]] h) gives the first-order-hold response.
+    S = A.shape[0]
+    M = np.zeros((S + 2, S + 2))
+    M[:S, :S] = A * h
+    M[:S, S] = B[:, 0] * h
+    M[S, S + 1] = 1.0
+    E = scipy.linalg.expm(M)
+    P, G0, G1 = E[:S, :S], E[:S, S], E[:S, S + 1]  # G1: response to a unit ramp over the step
+
+    def step(tk, tb, Sk):
+        x = Sk
+        for j in range(m):
+            ta = tk + j * h
+            ua, ub = float(U(ta)), float(U(ta + h))
+            x = P @ x + G0 * ua + G1 * (ub - ua)
+        return x
+
+    return step, h
+
+
+def _rk4_stepper(A, B, dt_out, dt, input_at, forcing):
+    m = _substeps(dt_out, dt)
+    h = dt_out / m
+    limit = rk4_step_limit(A)
+    if h > limit:
+        raise TimeStepError(
+            f"parameter 'dt': RK4 step {h:.3e} exceeds the stability limit {limit:.3e} "
+            f"(= {RK4_STABILITY_LIMIT} / max|eig(A)|, max|eig(A)| = {RK4_STABILITY_LIMIT / limit:.3e}); "
+            "use method='expm' or a smaller dt"
+        )
+    b = B[:, 0]
+
+    def f(t, x):
+        r = A @ x + b * input_at(t, x)
+        if forcing is not None:
+            r = r + forcing(t)
+        return r
+
+    def step(tk, tb, Sk):
+        x = Sk
+        for j in range(m):
+            ta = tk + j * h
+            k1 = f(ta, x)
+            k2 = f(ta + h / 2, x + h / 2 * k1)
+            k3 = f(ta + h / 2, x + h / 2 * k2)
+            k4 = f(ta + h, x + h * k3)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return x
+
+    return step, h
+
+
+def _ivp_stepper(A, B, input_at, forcing, rtol, atol, ivp_method):
+    b = B[:, 0]
+    jac = A if ivp_method in ("Radau", "BDF", "LSODA") else None
+
+    def f(t, x):
+        r = A @ x + b * input_at(t, x)
+        if forcing is not None:
+            r = r + forcing(t)
+        return r
+
+    def step(ta, tb, Sk):
+        sol = scipy.integrate.solve_ivp(f, (ta, tb), Sk, method=ivp_method, rtol=rtol, atol=atol,
+                                        jac=jac)
+        if not sol.success:
+            raise SimulationBlowUp(float(sol.t[-1]), f"solve_ivp ({sol.message})", np.nan, np.inf)
+        return sol.y[:, -1]
+
+    return step

@@ -1,0 +1,74 @@
+"""Grid operators against closed-form derivatives and integrals of analytic functions."""
+
+import numpy as np
+import pytest
+
+from thermobeam import ParameterError, make_grid
+
+
+def f(x):
+    return np.exp(np.sin(3 * x))
+
+
+def df(x):
+    return 3 * np.cos(3 * x) * f(x)
+
+
+def d2f(x):
+    return (9 * np.cos(3 * x) ** 2 - 9 * np.sin(3 * x)) * f(x)
+
+
+def F_exact(x):
+    # int_0^x e^{sin 3y} dy by 60-point Gauss-Legendre per node (independent of the grid).
+    g, w = np.polynomial.legendre.leggauss(60)
+    x = np.atleast_1d(x)
+    y = 0.5 * x[:, None] * (g[None, :] + 1)
+    return 0.5 * x * (f(y) @ w)
+
+
+def test_chebyshev_operators_converge_spectrally():
+    # Truth: closed-form derivatives and Gauss-Legendre integrals of e^{sin 3x}.
+    errs = []
+    for N in (8, 16, 32):
+        g = make_grid("chebyshev", N)
+        v = f(g.x)
+        errs.append(max(abs(g.D @ v - df(g.x)).max() / 10, abs(g.Q @ v - F_exact(g.x)).max(),
+                        abs(g.w @ v - F_exact(np.array([1.0]))[0])))
+    assert errs[0] > 1e-4 and errs[1] < 1e-5 and errs[2] < 1e-12
+    g = make_grid("chebyshev", 32)
+    assert abs(g.D2 @ f(g.x) - d2f(g.x)).max() < 1e-8
+    xq = np.array([0.013, 0.37, 0.999])
+    assert abs(g.interpolate(f(g.x), xq) - f(xq)).max() < 1e-13
+
+
+def test_upwind_operators_are_first_order_and_trapezoid_second_order():
+    # Truth: the same closed forms; observed orders from two grids.
+    e = {}
+    for N in (100, 200):
+        g = make_grid("upwind", N)
+        v = f(g.x)
+        inner = slice(1, N)
+        e[N] = (abs(g.D_left[inner] @ v - df(g.x[inner])).max(),
+                abs(g.D_right[inner] @ v - df(g.x[inner])).max(),
+                abs(g.Q @ v - F_exact(g.x)).max(),
+                abs(g.D2[inner] @ v - d2f(g.x[inner])).max())
+    orders = np.log2(np.array(e[100]) / np.array(e[200]))
+    assert orders[0] == pytest.approx(1.0, abs=0.1)
+    assert orders[1] == pytest.approx(1.0, abs=0.1)
+    assert orders[2] == pytest.approx(2.0, abs=0.1)
+    assert orders[3] == pytest.approx(2.0, abs=0.1)
+
+
+def test_volterra_matrix_applies_kernel():
+    # Truth: int_0^x cos(x - y) y dy = 1 - cos x (closed form).
+    g = make_grid("chebyshev", 24)
+    V = g.volterra(lambda x, y: np.cos(x - y))
+    assert abs(V @ g.x - (1 - np.cos(g.x))).max() < 1e-13
+
+
+@pytest.mark.parametrize("kind, nx", [("chebyshev", 3), ("chebyshev", 401), ("upwind", 2),
+                                      ("chebyshev", 10.5), ("spectral", 16)])
+def test_bad_grid_arguments(kind, nx):
+    with pytest.raises(ParameterError) as info:
+        make_grid(kind, nx)
+    assert info.value.parameter in ("nx", "discretisation")

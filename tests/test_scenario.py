@@ -1,0 +1,78 @@
+"""Presets, overrides and TOML configuration: round trips and clear errors."""
+
+import numpy as np
+import pytest
+
+from thermobeam import ConfigError, ParameterError, load_config, load_preset
+from thermobeam.blade import Blade
+
+
+def test_paper_preset_contents():
+    sc = load_preset("paper")
+    assert sc.blade.params.E == 200e9 and sc.blade.scenario.Ad[0][1] == pytest.approx(np.pi)
+    assert sc.design.c1bar == 10.0
+    assert sc.system.n == 1 and sc.system.m == 2
+    ini = sc.initial_values()
+    x = np.linspace(0, 1, 7)
+    # eta is given in beam variables; the general form stores eta_g = eta/r0.
+    assert ini["eta0"](x) == pytest.approx(2 * np.sin(2 * np.pi * x) / sc.blade.r0)
+    assert ini["d0"] == pytest.approx([7400, 7400])
+    # Compatible heat profile: u(0) = q d(0) + p2 X(0), u(1) = 0 (model-audit O9: -150194.4).
+    assert ini["u0"](np.array([0.0, 1.0])) == pytest.approx([14800 - 82497.2 * 2, 0], rel=1e-6)
+
+
+def test_overrides_and_unknown_names():
+    sc = load_preset("paper", scenario={"k1": 0.5}, simulation={"nx": 32})
+    assert sc.blade.scenario.k1 == 0.5 and sc.simulation.nx == 32
+    with pytest.raises(ConfigError, match="unknown preset 'papr'.*did you mean 'paper'"):
+        load_preset("papr")
+    with pytest.raises(ConfigError, match="unknown key 'nxx'.*did you mean 'nx'"):
+        load_preset("paper", simulation={"nxx": 3})
+    with pytest.raises(ConfigError, match=r"unknown section \[simulaton\]"):
+        load_preset("paper", simulaton={"nx": 3})
+
+
+def test_toml_config(tmp_path):
+    good = tmp_path / "run.toml"
+    good.write_text('preset = "paper"\nname = "softer"\n[scenario]\nk1 = 0.5\nq = [1.0, 2.0]\n'
+                    '[initial]\nxi0 = "sin(pi*x)"\n[simulation]\nnx = 24\n')
+    sc = load_config(good)
+    assert sc.name == "softer" and sc.blade.scenario.q == (1.0, 2.0) and sc.simulation.nx == 24
+    assert sc.initial_values()["xi0"](np.array([0.5])) == pytest.approx([1.0])
+    typo = tmp_path / "typo.toml"
+    typo.write_text('[scenario]\nkl = 0.5\n')
+    with pytest.raises(ConfigError, match=r"unknown key 'kl' in \[scenario\].*did you mean .*'k1'"):
+        load_config(typo)
+    top = tmp_path / "top.toml"
+    top.write_text('presett = "paper"\n')
+    with pytest.raises(ConfigError, match="unknown top-level key 'presett'"):
+        load_config(top)
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[scenario\n')
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_config(bad)
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_config(tmp_path / "missing.toml")
+
+
+@pytest.mark.parametrize("Q2", [1.2916847, -1.2916847])
+def test_Q2_equal_to_plus_minus_sqrt_eps_is_rejected(Q2):
+    s = Blade().s
+    with pytest.raises(ParameterError) as info:
+        Blade().with_(Q2=np.sign(Q2) * s)
+    assert info.value.parameter == "Q2" and "sqrt(eps)" in str(info.value)
+
+
+def test_bad_blade_values_and_expressions():
+    with pytest.raises(ParameterError, match="blade.E"):
+        Blade().with_(E=-1.0)
+    with pytest.raises(ParameterError, match="omega0"):
+        Blade().with_(omega0="timoshenko")
+    with pytest.raises(ParameterError, match="is not a blade parameter"):
+        Blade().with_(Young=1.0)
+    with pytest.raises(ParameterError, match="initial.xi0.*unknown names"):
+        load_preset("paper", initial={"xi0": "__import__('os')"}).initial_values()
+    with pytest.raises(ParameterError, match="initial.X0"):
+        load_preset("paper", initial={"X0": [1.0, 2.0]}).initial_values()
+    with pytest.raises(ParameterError, match="discretisation"):
+        load_preset("paper", simulation={"discretisation": "fem"})

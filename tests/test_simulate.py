@@ -1,0 +1,88 @@
+"""Time integrators against closed forms and against scipy's independent integrators."""
+
+import numpy as np
+import pytest
+import scipy.integrate
+
+from thermobeam import ParameterError, SimulationBlowUp, TimeStepError, propagate
+from thermobeam.blade import Blade
+from thermobeam.grid import make_grid
+from thermobeam.semidiscrete import SemiDiscretePlant
+
+A2 = np.array([[-0.3, 2.0], [-2.0, -0.1]])
+B2 = np.array([[0.0], [1.0]])
+
+
+def test_expm_matches_scipy_radau_on_the_blade():
+    # Truth: scipy Radau (independent implicit integrator) at tight tolerance, same operator.
+    p = SemiDiscretePlant(Blade().mixed_system(), make_grid("chebyshev", 16))
+    x = p.grid.x
+    S0 = p.initial_state(np.sin(np.pi * x), np.cos(np.pi * x), 0.0, 0.2, [0.1], [1.0, 0.0])
+    a = propagate(p.A, p.B, S0, 0.2, 0.05)
+    sol = scipy.integrate.solve_ivp(lambda t, s: p.A @ s, (0, 0.2), S0, method="Radau",
+                                    jac=p.A, rtol=1e-12, atol=1e-12, t_eval=a.t)
+    assert np.abs(a.S - sol.y.T).max() / np.abs(a.S).max() < 1e-8
+
+
+def test_first_order_hold_is_exact_for_ramp_inputs():
+    # Truth: variation of constants in closed form for U(t) = 1 + 2 t.
+    S0 = np.array([1.0, -0.5])
+    tr = propagate(A2, B2, S0, 1.0, 0.25, U=lambda t: 1.0 + 2.0 * t)
+    Ainv = np.linalg.inv(A2)
+    import scipy.linalg
+    for tk, Sk in zip(tr.t, tr.S):
+        E = scipy.linalg.expm(A2 * tk)
+        # int_0^t e^{A(t-s)} B (1 + 2 s) ds
+        I0 = Ainv @ (E - np.eye(2)) @ B2[:, 0]
+        I1 = Ainv @ (Ainv @ (E - np.eye(2)) - tk * np.eye(2)) @ B2[:, 0]
+        exact = E @ S0 + I0 + 2 * I1
+        assert Sk == pytest.approx(exact, abs=1e-12)
+    assert tr.U[-1] == pytest.approx(3.0)
+
+
+def test_rk4_is_fourth_order_and_ivp_agrees():
+    # Truth: the matrix exponential (closed form of the LTI solution).
+    S0 = np.array([1.0, 0.0])
+    ref = propagate(A2, B2, S0, 2.0, 2.0).S[-1]
+    errs = [np.abs(propagate(A2, B2, S0, 2.0, 2.0, method="rk4", dt=h).S[-1] - ref).max()
+            for h in (0.1, 0.05)]
+    assert np.log2(errs[0] / errs[1]) == pytest.approx(4.0, abs=0.2)
+    ivp = propagate(A2, B2, S0, 2.0, 1.0, method="ivp", rtol=1e-12, atol=1e-14).S[-1]
+    assert ivp == pytest.approx(ref, abs=1e-10)
+
+
+def test_rk4_step_past_the_stability_limit_is_refused():
+    p = SemiDiscretePlant(Blade().mixed_system(), make_grid("chebyshev", 16))
+    S0 = np.zeros(p.layout.size)
+    with pytest.raises(TimeStepError, match=r"parameter 'dt'.*exceeds the stability limit"):
+        propagate(p.A, p.B, S0, 0.01, 0.01, method="rk4", dt=1e-3)
+
+
+def test_blow_up_names_time_and_state_and_keeps_the_partial_run():
+    p = SemiDiscretePlant(Blade().mixed_system(), make_grid("chebyshev", 16))
+    x = p.grid.x
+    S0 = p.initial_state(0.0, 0.0, 0.0, 0.0, [1.0], [0.0, 0.0])
+    with pytest.raises(SimulationBlowUp) as info:
+        propagate(p.A, p.B, S0, 5.0, 0.1, blowup_threshold=1e6,
+                  name_of=lambda i: p.layout.name_of(i, x))
+    exc = info.value
+    assert 0 < exc.time <= 5.0 and abs(exc.value) > 1e6
+    assert any(s in exc.state for s in ("xi(", "eta(", "u(", "X[", "z"))
+    assert exc.partial.t[-1] < exc.time and np.all(np.abs(exc.partial.S) <= 1e6)
+
+
+@pytest.mark.parametrize("kw, parameter", [
+    (dict(t_final=-1.0), "t_final"), (dict(dt_out=0.3), "dt_out"), (dict(dt_out=0.0), "dt_out"),
+    (dict(method="euler"), "method"),
+])
+def test_bad_arguments(kw, parameter):
+    args = dict(t_final=1.0, dt_out=0.25)
+    args.update(kw)
+    with pytest.raises(ParameterError) as info:
+        propagate(A2, B2, np.ones(2), **args)
+    assert info.value.parameter == parameter
+
+
+def test_state_size_mismatch():
+    with pytest.raises(ParameterError, match="S0"):
+        propagate(A2, B2, np.ones(3), 1.0, 0.5)

@@ -56,7 +56,7 @@ Multiply (armw) ``eps varpi_tt = varpi_xx - Phi_x + k1 varpi_t + k2 varpi_x`` by
 The first terms of lines one and two combine to ``b^2 [varpi_t gamma]_0^1``; the remaining
 ``int Phi_t (b^2 (Phi - varpi_x) - Phi_xx) = I0 int Delta T_x Phi_t``.  With (st3),
 ``d/dt 1/2 J Delta omega^2 = Delta omega (2 c Delta omega + U_beam)``.  The boundary terms reduce by
-the boundary conditions below (shearb): at x = 1, ``varpi_t(1) = R Delta omega`` and
+the boundary conditions of (shearb), (shearbon) and (eq:Phi1): at x = 1, ``varpi_t(1) = R Delta omega`` and
 ``Phi_x(1) = u1``; at x = 0, ``gamma(0) = varpi_x(0) - Phi(0) = -Q1 X - Q2 Xdot`` (tip BC) and
 ``Phi_t(0) = 0`` (Phi(0) = 0 for all t).  Hence::
 
@@ -70,7 +70,10 @@ the boundary conditions below (shearb): at x = 1, ``varpi_t(1) = R Delta omega``
 This agrees with model-audit §4.3 term by term (no correction needed).  Q2 > 0 and k1 > 0
 inject energy; ``b^2 Q1 X Xdot = d/dt (b^2 Q1 X^2 / 2)`` is a negative spring.  The disk power
 is computed as ``J Delta omega d(Delta omega)/dt`` from dS/dt, which equals the expression above
-by (st3) (``U_beam = J U_g``).  On the semi-discrete plant the identity holds up to the spatial
+by (st3) (``U_beam = J U_g``).  Because (beam2) drops the disk's reaction to the beam (erratum
+E6), the root works are not balanced by the disk: even with every destabilising term off,
+E_model changes by the root-shear and root-moment works (the latter is done by the always-on
+inner control u1).  On the semi-discrete plant the identity holds up to the spatial
 discretisation error (tests/test_physics.py measures it against nx).
 
 Physical units (model-audit §4.1, §4.2): ``x* = L x``, ``t* = t/omega0``, displacements ``* L``
@@ -129,9 +132,15 @@ class Reconstruction:
         if ms.n != 1 or ms.meta.get("eta_scale") is None:
             raise ParameterError("plant", "must be built from Blade.mixed_system() (n = 1, "
                                  "meta['eta_scale'] = r0)")
-        if not np.isclose(ms.meta["eta_scale"], blade.r0, rtol=1e-12, atol=0.0):
-            raise ParameterError("plant", "was built from a different blade (eta_scale != r0)",
-                                 ms.meta["eta_scale"])
+        ref = blade.mixed_system()
+
+        def key(m):
+            return np.r_[m.meta["eta_scale"], m.eps1, m.q0, m.q1, m.c0, m.A.ravel(), m.B.ravel(),
+                         m.C.ravel(), m.p2.ravel(), m.mu2(np.array([0.0, 1.0]))]
+
+        if not np.allclose(key(ms), key(ref), rtol=1e-12, atol=0.0):
+            raise ParameterError("plant", "was built from a different blade than the one given "
+                                 "(r0, eps1, q0, q1, c0, A, B, C, p2 or I0 differ)")
         self.blade = blade
         self.plant = plant
         self.grid = g = plant.grid

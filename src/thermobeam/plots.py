@@ -2,7 +2,8 @@
 
 3-D surfaces of xi, eta, u over (x, t) and line plots of X, z, U and the energy.  Series that
 span many orders of magnitude (the open loop grows like e^{7t}) are drawn on a log axis of
-their absolute value, and surfaces are drawn as they are with the scale printed in the title.
+their absolute value, and such surfaces as asinh(value) (labelled so on the axis), with the
+peak printed in the title.
 """
 
 from __future__ import annotations
@@ -35,9 +36,18 @@ def surface(path: Path, t: np.ndarray, x: np.ndarray, Z: np.ndarray, title: str,
     plt = _plt()
     idx = _subsample(t)
     T, Xg = np.meshgrid(t[idx], x, indexing="ij")
+    Zs = Z[idx]
+    peak = np.abs(Zs).max()
+    early = np.abs(Zs[: max(2, len(idx) // 10)]).max()
+    # A field growing by many decades (the open loop) would show only its last instants:
+    # draw asinh(Z), linear near 0 and logarithmic for large |Z|, and say so on the axis.
+    squash = peak > 1e4 * max(early, 1e-300)
+    if squash:
+        Zs = np.arcsinh(Zs)
+        zlabel = f"asinh({zlabel})"
     fig = plt.figure(figsize=(7, 5))
     ax = fig.add_subplot(projection="3d")
-    ax.plot_surface(Xg, T, Z[idx], cmap="viridis", linewidth=0, antialiased=True)
+    ax.plot_surface(Xg, T, Zs, cmap="viridis", linewidth=0, antialiased=True)
     ax.set_xlabel("x")
     ax.set_ylabel("t")
     ax.set_zlabel(zlabel)

@@ -115,25 +115,8 @@ class SemiDiscretePlant:
         E_u[1:N] = eye[L.u]
         E_u[0] = system.q[0] @ E_d + system.p2[0] @ E_X
 
+        rhs_xi, rhs_eta = pde_right_hand_sides(system, grid, E_xi, E_eta, E_u, E_X, E_d)
         sy = system
-        rhs_xi = (grid.D_left @ E_xi
-                  + sy.c2(x)[:, None] * E_eta
-                  + sy.D2(x) @ E_X
-                  + grid.volterra(sy.f22) @ E_xi
-                  + np.outer(sy.g2(x), E_xi[0])
-                  + grid.volterra(sy.f21) @ E_eta
-                  + sy.mu2(x)[:, None] * E_u
-                  + grid.volterra(sy.f23) @ E_u
-                  + sy.G2(x) @ E_d) / sy.eps2
-        rhs_eta = (-grid.D_right @ E_eta
-                   + sy.c1(x)[:, None] * E_xi
-                   + sy.D1(x) @ E_X
-                   + grid.volterra(sy.f12) @ E_xi
-                   + np.outer(sy.g1(x), E_xi[0])
-                   + grid.volterra(sy.f11) @ E_eta
-                   + sy.mu1(x)[:, None] * E_u
-                   + grid.volterra(sy.f13) @ E_u
-                   + sy.G1(x) @ E_d) / sy.eps1
         A = np.zeros((S, S))
         A[L.xi] = rhs_xi[:N]
         A[L.eta] = rhs_eta[1:]
@@ -177,6 +160,36 @@ class SemiDiscretePlant:
         every state but d."""
         keep = np.r_[0 : self.layout.d.start]
         return self.A[np.ix_(keep, keep)]
+
+
+def pde_right_hand_sides(system: MixedSystem, grid: Grid, E_xi: np.ndarray, E_eta: np.ndarray,
+                         E_u: np.ndarray, E_X: np.ndarray, E_d: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """xi_t and eta_t at every node, (gsxi)/eps2 and (gseta)/eps1, as maps of a state vector.
+
+    The ``E_*`` are the full nodal fields (or ODE states) as linear maps of whatever state vector
+    the caller uses (the plant's, or plant + observer), so the observer reuses this assembly.
+    """
+    sy, x = system, grid.x
+    rhs_xi = (grid.D_left @ E_xi
+              + sy.c2(x)[:, None] * E_eta
+              + sy.D2(x) @ E_X
+              + grid.volterra(sy.f22) @ E_xi
+              + np.outer(sy.g2(x), E_xi[0])
+              + grid.volterra(sy.f21) @ E_eta
+              + sy.mu2(x)[:, None] * E_u
+              + grid.volterra(sy.f23) @ E_u
+              + sy.G2(x) @ E_d) / sy.eps2
+    rhs_eta = (-grid.D_right @ E_eta
+               + sy.c1(x)[:, None] * E_xi
+               + sy.D1(x) @ E_X
+               + grid.volterra(sy.f12) @ E_xi
+               + np.outer(sy.g1(x), E_xi[0])
+               + grid.volterra(sy.f11) @ E_eta
+               + sy.mu1(x)[:, None] * E_u
+               + grid.volterra(sy.f13) @ E_u
+               + sy.G1(x) @ E_d) / sy.eps1
+    return rhs_xi, rhs_eta
 
 
 def _finite(name: str, v) -> float:

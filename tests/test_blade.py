@@ -294,3 +294,10 @@ def test_numbers_match_model_audit():
     assert ms.p2[0, 0] == pytest.approx(-82497.2, rel=5e-6)
     assert blade.r0 == pytest.approx(7.85690, rel=5e-6)
     assert ms.cz == 0.0
+
+
+def test_si_reading_of_disk_damping_uses_omega0():
+    # Independent truth: model-audit O3, c* = 5 N m s/rad scaled as c* omega0 L/(E I) (E2).
+    blade = Blade().with_(c_reading="si")
+    assert blade.c_nd == pytest.approx(5.33242e-4, rel=1e-5)
+    assert blade.mixed_system().c0 == pytest.approx(1.44158e-4, rel=1e-5)

@@ -84,7 +84,7 @@ def propagate(
     rtol: float = 1e-10,
     atol: float = 1e-12,
     ivp_method: str = "Radau",
-    blowup_threshold: float = 1e200,
+    blowup_threshold: float = 1e150,
     name_of: Callable[[int], str] | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> Trajectory:

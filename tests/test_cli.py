@@ -1,0 +1,75 @@
+"""End-to-end command line: files, contents, errors (each checked against what it must contain)."""
+
+import json
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from thermobeam.cli import main
+
+REQUIRED_SUMMARY = ("loop", "t_final", "nx", "discretisation", "X_initial", "X_final",
+                    "max_abs_U", "energy_initial", "energy_final", "rightmost_eigenvalue")
+
+
+def test_simulate_writes_results_summary_and_figures(tmp_path, capsys):
+    out = tmp_path / "run"
+    rc = main(["simulate", "--preset", "paper", "--loop", "open", "--t-final", "1", "--nx", "16",
+               "--dt-out", "0.05", "--out", str(out), "--quiet"])
+    assert rc == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert all(k in summary for k in REQUIRED_SUMMARY)
+    assert summary["nx"] == 16 and summary["loop"] == "open" and summary["X_initial"] == 2.0
+    # The open loop's rightmost eigenvalue (~7.2263, docs/convergence.md) and growth.
+    assert summary["rightmost_eigenvalue"] == pytest.approx(7.2263, abs=1e-3)
+    ds = xr.open_dataset(out / "results.nc")
+    for name, dims in (("xi", ("t", "x")), ("eta", ("t", "x")), ("u", ("t", "x")), ("X", ("t",)),
+                       ("z", ("t",)), ("d", ("t", "m")), ("U", ("t",)), ("energy", ("t",))):
+        assert ds[name].dims == dims, name
+        assert "units" in ds[name].attrs
+    assert ds.sizes["t"] == 21 and ds.sizes["x"] == 17
+    assert ds.attrs["nx"] == 16 and json.loads(ds.attrs["open_choices_json"])["omega0"] == "euler-bernoulli"
+    # eta in the file is the beam's eta = r0 eta_g: at t = 0 it is the printed 2 sin(2 pi x).
+    x = ds["x"].values
+    assert ds["eta"].values[0, 1:] == pytest.approx(2 * np.sin(2 * np.pi * x[1:]), abs=1e-12)
+    assert ds["X"].values[-1] == pytest.approx(summary["X_final"])
+    for png in ("xi_surface", "eta_surface", "u_surface", "X", "z", "U", "energy"):
+        assert (out / f"{png}.png").stat().st_size > 10_000
+    ds.close()
+
+
+def test_params_and_spectrum(capsys):
+    assert main(["params", "--preset", "paper"]) == 0
+    text = capsys.readouterr().out
+    assert "q1" in text and "17.0403" in text and "2959.71" in text and "rad/s" in text
+    assert main(["spectrum", "--preset", "paper", "--nx", "16", "24", "--count", "2"]) == 0
+    text = capsys.readouterr().out
+    assert text.count("+7.226288") == 2
+
+
+def test_bad_input_is_one_clear_line(tmp_path, capsys):
+    cfg = tmp_path / "typo.toml"
+    cfg.write_text("[simulation]\nnx_points = 20\n")
+    assert main(["simulate", "--config", str(cfg), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "unknown key 'nx_points' in [simulation]" in err and "Traceback" not in err
+    assert main(["simulate", "--preset", "paper", "--nx", "2", "--out", str(tmp_path / "o")]) == 2
+    assert "parameter 'nx'" in capsys.readouterr().err
+    assert main(["simulate", "--preset", "papr", "--out", str(tmp_path / "o")]) == 2
+    assert "did you mean 'paper'" in capsys.readouterr().err
+
+
+def test_blow_up_saves_the_partial_run(tmp_path, capsys):
+    # e^{7.23 t} passes the blow-up threshold 1e150 near t = ln(1e150)/7.23 = 48 (minus the
+    # log of the state's size): the run must stop with a clear error naming the time and the
+    # state, and keep what it had computed.
+    out = tmp_path / "blow"
+    rc = main(["simulate", "--preset", "paper", "--t-final", "120", "--dt-out", "1", "--nx", "12",
+               "--out", str(out), "--quiet", "--no-figures"])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "blew up at t =" in err and "partial results" in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["completed"] is False and "blew up" in summary["error"]
+    assert 40 < summary["t_final"] < 48
+    assert xr.open_dataset(out / "results.nc").sizes["t"] == int(summary["t_final"]) + 1

@@ -76,6 +76,44 @@ class Grid:
         F = np.broadcast_to(np.asarray(f(X, Y), dtype=float), X.shape)
         return self.Q * F
 
+    def volterra_lower(self, f, nq: int | None = None) -> np.ndarray:
+        """Matrix of ``v -> int_0^{x_i} f(x_i, y) v(y) dy`` using f only on 0 <= y <= x.
+
+        For kernels that live on the triangle (the backstepping kernels k, l): upwind uses the
+        lower-triangular trapezoid rows; Chebyshev maps ``nq`` (default N + 1) Gauss–Legendre
+        points onto each [0, x_i] and interpolates v there with the collocation polynomial.
+        """
+        if self.kind is GridKind.UPWIND:
+            X, Y = np.meshgrid(self.x, self.x, indexing="ij")
+            F = np.where(Y <= X, np.asarray(f(X, np.minimum(Y, X)), dtype=float), 0.0)
+            return self.Q * F
+        return self._mapped_rule(f, 0.0, nq)
+
+    def split_integral(self, f, nq: int | None = None) -> np.ndarray:
+        """Matrix of ``v -> int_0^1 f(x_i, y) v(y) dy`` for f with a kink on y = x.
+
+        The integral is split at y = x_i so that each part sees a smooth integrand (the heat
+        kernel p has a jump of p_y across the diagonal); upwind uses the trapezoid rule, whose
+        nodes fall on the kink.
+        """
+        if self.kind is GridKind.UPWIND:
+            X, Y = np.meshgrid(self.x, self.x, indexing="ij")
+            return np.asarray(f(X, Y), dtype=float) * self.w[None, :]
+        return self._mapped_rule(f, 0.0, nq) + self._mapped_rule(f, 1.0, nq)
+
+    def _mapped_rule(self, f, end: float, nq: int | None) -> np.ndarray:
+        """Rows i: Gauss–Legendre on [0, x_i] (end = 0) or [x_i, 1] (end = 1), interpolated."""
+        nq = nq or self.N + 1
+        g, wg = np.polynomial.legendre.leggauss(nq)
+        a = np.where(end == 0.0, 0.0, self.x)[:, None]
+        b = np.where(end == 0.0, self.x, 1.0)[:, None]
+        Y = a + (b - a) * (g[None, :] + 1.0) / 2.0  # (N+1, nq)
+        W = (b - a) / 2.0 * wg[None, :]
+        X = np.broadcast_to(self.x[:, None], Y.shape)
+        F = np.asarray(f(X, Y), dtype=float) * W  # (N+1, nq)
+        P = _barycentric_matrix(self.x, Y.ravel()).reshape(self.n_nodes, nq, self.n_nodes)
+        return np.einsum("iq,iqj->ij", F, P)
+
     def integral(self, v: np.ndarray) -> np.ndarray:
         """``int_0^1 v dx`` along the last axis."""
         return v @ self.w

@@ -1,0 +1,142 @@
+"""State feedback of Sec. III on the semi-discrete plant: gain K, the transformation (cxi2bt) on
+the grid, and the control law U(t) from the dynamic boundary beta_t(1,t) = -c1bar beta(1,t).
+
+Sign conventions (the paper's): U enters (gsz) with +; ``gamma(0) = -K`` (kerLGmab); the target
+ODE is ``Xdot = (A + B K) X + B beta(0)`` (gstx), so K must make A + B K Hurwitz.
+
+The direct law (control-audit §3.1, §3.5 route 1): ``beta(1, t)`` is a linear functional of the
+semi-discrete state, ``beta(1) = F_beta S`` (the transformation's row at x = 1, with the grid's
+quadrature), and the plant is ``dS/dt = A S + B U``.  Requiring the discrete identity
+``F_beta dS/dt = -c1bar F_beta S`` gives
+
+    U = F S,   F = -F_beta (A + c1bar I) / (F_beta B),
+
+i.e. (U-dir) evaluated with the simulator's own right-hand sides: eta_x(1) is the plant's
+discrete derivative, the u_yy term is the plant's discrete Laplacian, and xi_t(1) is the rate
+the boundary condition (gsxib) imposes.  ``F_beta B = q0 (1 - w_N k(1, 1))`` (up to the Volterra
+weights) must not vanish; it is checked.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .errors import ParameterError
+from .semidiscrete import SemiDiscretePlant
+from .system import MixedSystem
+
+
+def place_K(system: MixedSystem, poles) -> np.ndarray:
+    """K (1, n) with eig(A + B K) = ``poles`` (pole placement; requires (A, B) controllable)."""
+    import control
+
+    system.require_controllable()
+    poles = np.atleast_1d(np.asarray(poles, dtype=complex))
+    if poles.size != system.n:
+        raise ParameterError("K_poles", f"must give n = {system.n} poles", poles.tolist())
+    if np.any(poles.real >= 0):
+        raise ParameterError("K_poles", "must lie in the open left half-plane", poles.tolist())
+    # python-control places eig(A - B Kp); the paper's K enters as A + B K, so K = -Kp.
+    Kp = np.asarray(control.place(system.A, system.B, poles), dtype=float)
+    return check_K(system, -Kp)
+
+
+def check_K(system: MixedSystem, K: Any) -> np.ndarray:
+    """Validate a user K: shape (1, n), finite, A + B K Hurwitz."""
+    K = np.asarray(K, dtype=float)
+    if K.size != system.n:
+        raise ParameterError("K", f"must have shape (1, {system.n})", K.tolist())
+    K = K.reshape(1, system.n)
+    if not np.all(np.isfinite(K)):
+        raise ParameterError("K", "must be finite")
+    lam = np.linalg.eigvals(system.A + system.B @ K)
+    if np.any(lam.real >= 0):
+        raise ParameterError("K", f"A + B K must be Hurwitz; eig(A + B K) = {np.round(lam, 6).tolist()}")
+    return K
+
+
+def design_K(system: MixedSystem, K: Any = None, poles=None) -> np.ndarray:
+    """The gain from a given K or from desired poles (exactly one of them)."""
+    if K is not None:
+        return check_K(system, K)
+    if poles is None:
+        raise ParameterError("K", "give K or the desired poles of A + B K")
+    return place_K(system, poles)
+
+
+def c1bar_sufficient_bound(system: MixedSystem, K: np.ndarray, Q1=None) -> float:
+    """The paper's sufficient condition (eq:conditionbarc1), infimum over admissible h.
+
+    With P1 (A + B K) + (A + B K)^T P1 = -Q1 (default Q1 = I):
+    h > 4 |P1 B|^2 / lambda_min(Q1) + lambda_min(Q1) and c1bar > h e/2 + lambda_min(Q1)/2 (the
+    printed "++" is a typo).  Only sufficient: any c1bar > 0 gives exponential decay of the
+    target system (control-audit §6); reported, not enforced.
+    """
+    import control
+
+    Acl = system.A + system.B @ np.asarray(K, dtype=float).reshape(1, -1)
+    Q1 = np.eye(system.n) if Q1 is None else np.asarray(Q1, dtype=float)
+    P1 = np.asarray(control.lyap(Acl.T, Q1), dtype=float)
+    lmin = float(np.linalg.eigvalsh(0.5 * (Q1 + Q1.T)).min())
+    h = 4.0 * float(np.linalg.norm(P1 @ system.B)) ** 2 / lmin + lmin
+    return h * np.e / 2.0 + lmin / 2.0
+
+
+def transformation_rows(plant: SemiDiscretePlant, kernels) -> np.ndarray:
+    """beta at every node as a linear map of the plant state: ``beta = T @ S`` (cxi2bt).
+
+    beta(x) = xi + gamma X - int_0^x k xi - int_0^x l eta - int_0^1 p u + Upsilon d, with the
+    triangle kernels integrated by ``grid.volterra_lower`` (k, l used only on 0 <= y <= x) and
+    the heat kernel by ``grid.split_integral`` (split at its kink y = x).
+    """
+    g = plant.grid
+    x = g.x
+    Vk = g.volterra_lower(kernels.k)
+    Vl = g.volterra_lower(kernels.l)
+    Vp = g.split_integral(kernels.p)
+    gam = np.asarray(kernels.gamma(x)).reshape(x.size, -1)
+    ups = np.asarray(kernels.Upsilon(x)).reshape(x.size, -1)
+    return (plant.E_xi + gam @ plant.E_X - Vk @ plant.E_xi - Vl @ plant.E_eta - Vp @ plant.E_u
+            + ups @ plant.E_d)
+
+
+@dataclass
+class StateFeedback:
+    """U = F S on ``plant``; ``T`` maps S to beta at the nodes (``T[-1]`` = beta(1))."""
+
+    plant: SemiDiscretePlant
+    kernels: Any
+    K: np.ndarray
+    c1bar: float
+    T: np.ndarray
+    F: np.ndarray
+
+    @property
+    def A_cl(self) -> np.ndarray:
+        """Closed-loop semi-discrete operator A + B F."""
+        return self.plant.A + self.plant.B @ self.F
+
+    @property
+    def design_rate(self) -> float:
+        """The slower of eig(A + B K) and -c1bar (the target system's rate)."""
+        sy = self.plant.system
+        return float(max(np.linalg.eigvals(sy.A + sy.B @ self.K).real.max(), -self.c1bar))
+
+
+def direct_state_feedback(plant: SemiDiscretePlant, kernels, K: np.ndarray,
+                          c1bar: float) -> StateFeedback:
+    """The law from beta_t(1) = -c1bar beta(1) on the semi-discrete plant (module docstring)."""
+    if not (np.isfinite(c1bar) and c1bar > 0):
+        raise ParameterError("c1bar", "must be finite and > 0", c1bar)
+    T = transformation_rows(plant, kernels)
+    Fb = T[-1]
+    gain = float(Fb @ plant.B[:, 0])
+    if abs(gain) < 1e-12 * max(1.0, np.abs(Fb).max()):
+        raise ParameterError("q0", "U does not reach beta(1): F_beta B = 0 (q0 = 0 or k(1,1) "
+                             "quadrature cancels it)")
+    F = -(Fb @ plant.A + c1bar * Fb)[None, :] / gain
+    return StateFeedback(plant, kernels, np.asarray(K, dtype=float).reshape(1, -1), float(c1bar),
+                         T, F)

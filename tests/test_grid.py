@@ -72,3 +72,16 @@ def test_bad_grid_arguments(kind, nx):
     with pytest.raises(ParameterError) as info:
         make_grid(kind, nx)
     assert info.value.parameter in ("nx", "discretisation")
+
+
+@pytest.mark.parametrize("kind, N, tol", [("chebyshev", 24, 1e-13), ("upwind", 400, 2e-6)])
+def test_triangle_and_kinked_rules(kind, N, tol):
+    # Truth: int_0^x cos(x - y) y dy = 1 - cos x, with the kernel poisoned (NaN) above the
+    # diagonal so any use of y > x shows; int_0^1 G0(x, y) dy = x (1 - x)/2 for the kinked
+    # Green's function G0 = y (1 - x) (y <= x), x (1 - y) (y > x).
+    g = make_grid(kind, N)
+    V = g.volterra_lower(lambda x, y: np.where(y <= x, np.cos(x - y), np.nan))
+    assert np.all(np.isfinite(V))
+    assert abs(V @ g.x - (1 - np.cos(g.x))).max() < tol
+    S = g.split_integral(lambda x, y: np.where(y <= x, y * (1 - x), x * (1 - y)))
+    assert abs(S @ np.ones(N + 1) - g.x * (1 - g.x) / 2).max() < tol

@@ -113,6 +113,19 @@ def gauss_volterra(kernel, phi: Fn, x: np.ndarray, order: int = 40) -> np.ndarra
     return 0.5 * x * (vals @ w)
 
 
+class _ExpmOrbit:
+    """t -> expm(Ad t) d0, remembering the last evaluation (the forcing asks for it often)."""
+
+    def __init__(self, Ad: np.ndarray, d0: np.ndarray):
+        self.Ad, self.d0 = Ad, d0
+        self._t, self._v = None, None
+
+    def __call__(self, t: float) -> np.ndarray:
+        if t != self._t:
+            self._t, self._v = t, scipy.linalg.expm(self.Ad * t) @ self.d0
+        return self._v.copy()
+
+
 # --- the manufactured solution ----------------------------------------------------------------
 class ManufacturedSolution:
     """A smooth exact solution of the forced general form on a given plant's coefficients.
@@ -121,9 +134,9 @@ class ManufacturedSolution:
     n = m = 2 and the same keys works).  Fields:
 
     * ``X*(t) = [0.5 + sin 1.3t, cos 0.7t - 0.2t]``,  ``d*(t) = expm(Ad t) [1, -0.5]``,
-    * ``xi*  = cos(2x + 0.5)(1 + 0.5 sin t) + e^{0.6x} 0.4 cos 1.5t``,
-    * ``eta* = (xi*(0,t) + C X*(t)) + sin(1.7x)(0.8 + 0.3 cos 2t) + x^2 0.5 sin 1.1t``,
-    * ``u*   = (q d* + p2 X*)(1 - x) + sin(pi x)(0.6 + 0.2 sin 2t) + sin(2 pi x) 0.3 cos t``,
+    * ``xi*  = cos(5x + 0.5)(1 + 0.5 sin t) + e^{1.5x} 0.4 cos 1.5t``,
+    * ``eta* = (xi*(0,t) + C X*(t)) + sin(4.5x)(0.8 + 0.3 cos 2t) + x^2 0.5 sin 1.1t``,
+    * ``u*   = (q d* + p2 X*)(1 - x) + sin(pi x)(0.6 + 0.2 sin 2t) + sin(3 pi x) 0.3 cos t``,
     * ``z*   = (xi*(1,t) + q1 eta*(1,t)) / q0``,
     * input ``U(t) = 0.2 + 0.7 sin 1.9t`` (used when the U channel is tested).
     """
@@ -136,17 +149,17 @@ class ManufacturedSolution:
         self.Xfn = TimeFn(lambda t: np.array([0.5 + np.sin(1.3 * t), np.cos(0.7 * t) - 0.2 * t]),
                           lambda t: np.array([1.3 * np.cos(1.3 * t), -0.7 * np.sin(0.7 * t) - 0.2]))
         Ad = np.asarray(c["Ad"], dtype=float)
-        self.dfn = TimeFn(lambda t: scipy.linalg.expm(Ad * t) @ self.d0,
-                          lambda t: Ad @ scipy.linalg.expm(Ad * t) @ self.d0)
+        orbit = _ExpmOrbit(Ad, self.d0)
+        self.dfn = TimeFn(orbit, lambda t: Ad @ orbit(t))
         self.Ufn = TimeFn(lambda t: 0.2 + 0.7 * np.sin(1.9 * t), lambda t: 1.33 * np.cos(1.9 * t))
         C, p2, q = (np.asarray(c[k], dtype=float)[0] for k in ("C", "p2", "q"))
 
         self.xi_terms = [
-            (SpaceFn(lambda x: np.cos(2 * x + 0.5), lambda x: -2 * np.sin(2 * x + 0.5),
-                     lambda x: -4 * np.cos(2 * x + 0.5)),
+            (SpaceFn(lambda x: np.cos(5 * x + 0.5), lambda x: -5 * np.sin(5 * x + 0.5),
+                     lambda x: -25 * np.cos(5 * x + 0.5)),
              TimeFn(lambda t: 1 + 0.5 * np.sin(t), lambda t: 0.5 * np.cos(t))),
-            (SpaceFn(lambda x: np.exp(0.6 * x), lambda x: 0.6 * np.exp(0.6 * x),
-                     lambda x: 0.36 * np.exp(0.6 * x)),
+            (SpaceFn(lambda x: np.exp(1.5 * x), lambda x: 1.5 * np.exp(1.5 * x),
+                     lambda x: 2.25 * np.exp(1.5 * x)),
              TimeFn(lambda t: 0.4 * np.cos(1.5 * t), lambda t: -0.6 * np.sin(1.5 * t))),
         ]
         # (gsetab): the x-independent term carries xi*(0, t) + C X*(t); the others vanish at 0.
@@ -154,8 +167,8 @@ class ManufacturedSolution:
                             lambda t: self._at(self.xi_terms, 0.0, t, dt=True) + C @ self.Xfn.df(t))
         self.eta_terms = [
             (ONE, eta_inflow),
-            (SpaceFn(lambda x: np.sin(1.7 * x), lambda x: 1.7 * np.cos(1.7 * x),
-                     lambda x: -2.89 * np.sin(1.7 * x)),
+            (SpaceFn(lambda x: np.sin(4.5 * x), lambda x: 4.5 * np.cos(4.5 * x),
+                     lambda x: -20.25 * np.sin(4.5 * x)),
              TimeFn(lambda t: 0.8 + 0.3 * np.cos(2 * t), lambda t: -0.6 * np.sin(2 * t))),
             (SpaceFn(lambda x: x**2, lambda x: 2 * x, _const(2.0)),
              TimeFn(lambda t: 0.5 * np.sin(1.1 * t), lambda t: 0.55 * np.cos(1.1 * t))),
@@ -169,8 +182,8 @@ class ManufacturedSolution:
             (SpaceFn(lambda x: np.sin(pi * x), lambda x: pi * np.cos(pi * x),
                      lambda x: -pi**2 * np.sin(pi * x)),
              TimeFn(lambda t: 0.6 + 0.2 * np.sin(2 * t), lambda t: 0.4 * np.cos(2 * t))),
-            (SpaceFn(lambda x: np.sin(2 * pi * x), lambda x: 2 * pi * np.cos(2 * pi * x),
-                     lambda x: -4 * pi**2 * np.sin(2 * pi * x)),
+            (SpaceFn(lambda x: np.sin(3 * pi * x), lambda x: 3 * pi * np.cos(3 * pi * x),
+                     lambda x: -9 * pi**2 * np.sin(3 * pi * x)),
              TimeFn(lambda t: 0.3 * np.cos(t), lambda t: -0.3 * np.sin(t))),
         ]
         # (gsxib) defines z*.
@@ -252,17 +265,20 @@ class ManufacturedSolution:
             raise ValueError("x must be the grid's N + 1 nodes")
         e1, e2, k0 = c["eps1"], c["eps2"], c["kappa0"]
 
-        def precompute(terms, kernels):
-            """Per term: phi, phi', phi'' at the nodes and the Volterra integrals of phi."""
-            rows = []
-            for phi, a in terms:
-                vol = {k: gauss_volterra(c[k], phi.f, x, go) for k in kernels}
-                rows.append((phi.f(x), phi.df(x), phi.d2f(x), vol, a))
-            return rows
+        def stack(terms, kernels):
+            """Per field: phi, phi', phi'' at the nodes and Volterra integrals, one row per term."""
+            P = {"0": np.array([phi.f(x) for phi, _ in terms]),
+                 "x": np.array([phi.df(x) for phi, _ in terms]),
+                 "xx": np.array([phi.d2f(x) for phi, _ in terms])}
+            for k in kernels:
+                P[k] = np.array([gauss_volterra(c[k], phi.f, x, go) for phi, _ in terms])
+            return P
 
-        xi_pre = precompute(self.xi_terms, ("f12", "f22"))
-        eta_pre = precompute(self.eta_terms, ("f11", "f21"))
-        u_pre = precompute(self.u_terms, ("f13", "f23"))
+        Pxi = stack(self.xi_terms, ("f12", "f22"))
+        Peta = stack(self.eta_terms, ("f11", "f21"))
+        Pu = stack(self.u_terms, ("f13", "f23"))
+        xi0_row = np.array([phi.f(np.array(0.0)) for phi, _ in self.xi_terms])
+        xi1_row = np.array([phi.f(np.array(1.0)) for phi, _ in self.xi_terms])
         c1, c2, g1, g2 = c["c1"](x), c["c2"](x), c["g1"](x), c["g2"](x)
         mu1, mu2 = c["mu1"](x), c["mu2"](x)
         D1, D2, G1, G2 = c["D1"](x), c["D2"](x), c["G1"](x), c["G2"](x)
@@ -270,39 +286,34 @@ class ManufacturedSolution:
         c0, cz = c["c0"], c["cz"]
         L = layout
 
-        def combine(pre, t, what):
-            out = np.zeros(x.shape)
-            for f0, f1, f2, vol, a in pre:
-                if what == "t":
-                    out = out + f0 * a.df(t)
-                else:
-                    v = {"0": f0, "x": f1, "xx": f2}.get(what)
-                    out = out + (v if v is not None else vol[what]) * a.f(t)
-            return out
+        def coeffs_at(terms, t):
+            return (np.array([float(a.f(t)) for _, a in terms]),
+                    np.array([float(a.df(t)) for _, a in terms]))
 
         def F(t: float) -> np.ndarray:
             Xs, ds = self.X(t), self.d(t)
-            xi, eta, u = (combine(p, t, "0") for p in (xi_pre, eta_pre, u_pre))
-            xi0 = float(self.xi(0.0, t))
+            a_xi, da_xi = coeffs_at(self.xi_terms, t)
+            a_eta, da_eta = coeffs_at(self.eta_terms, t)
+            a_u, da_u = coeffs_at(self.u_terms, t)
+            xi, eta, u = a_xi @ Pxi["0"], a_eta @ Peta["0"], a_u @ Pu["0"]
+            xi0, xi1 = float(a_xi @ xi0_row), float(a_xi @ xi1_row)
             # (gsxi): eps2 xi_t = xi_x + c2 eta + D2 X + V22 xi + g2 xi(0) + V21 eta + mu2 u
             #                     + V23 u + G2 d
-            rhs_xi = (combine(xi_pre, t, "x") + c2 * eta + D2 @ Xs + combine(xi_pre, t, "f22")
-                      + g2 * xi0 + combine(eta_pre, t, "f21") + mu2 * u
-                      + combine(u_pre, t, "f23") + G2 @ ds)
+            rhs_xi = (a_xi @ Pxi["x"] + c2 * eta + D2 @ Xs + a_xi @ Pxi["f22"] + g2 * xi0
+                      + a_eta @ Peta["f21"] + mu2 * u + a_u @ Pu["f23"] + G2 @ ds)
             # (gseta): eps1 eta_t = -eta_x + c1 xi + D1 X + V12 xi + g1 xi(0) + V11 eta + mu1 u
             #                       + V13 u + G1 d
-            rhs_eta = (-combine(eta_pre, t, "x") + c1 * xi + D1 @ Xs + combine(xi_pre, t, "f12")
-                       + g1 * xi0 + combine(eta_pre, t, "f11") + mu1 * u
-                       + combine(u_pre, t, "f13") + G1 @ ds)
-            r_xi = combine(xi_pre, t, "t") - rhs_xi / e2
-            r_eta = combine(eta_pre, t, "t") - rhs_eta / e1
-            r_u = combine(u_pre, t, "t") - k0 * combine(u_pre, t, "xx")  # (gxu)
+            rhs_eta = (-(a_eta @ Peta["x"]) + c1 * xi + D1 @ Xs + a_xi @ Pxi["f12"] + g1 * xi0
+                       + a_eta @ Peta["f11"] + mu1 * u + a_u @ Pu["f13"] + G1 @ ds)
+            r_xi = da_xi @ Pxi["0"] - rhs_xi / e2
+            r_eta = da_eta @ Peta["0"] - rhs_eta / e1
+            r_u = da_u @ Pu["0"] - k0 * (a_u @ Pu["xx"])  # (gxu)
             out = np.zeros(L.size)
             out[L.xi] = r_xi[:N]
             out[L.eta] = r_eta[1:]
             out[L.u] = r_u[1:-1]
             # (gsz): z' = c0 z + cz xi(1) + U
-            rz = float(self.zfn.df(t)) - c0 * self.z(t) - cz * float(self.xi(1.0, t))
+            rz = float(self.zfn.df(t)) - c0 * float(self.zfn.f(t)) - cz * xi1
             if with_U:
                 rz -= self.U(t)
             out[L.z] = rz
@@ -342,6 +353,61 @@ def mms_error(kind: str, nx: int, *, T: float = 1.0, with_U: bool = True, rtol: 
 
 
 def observed_orders(nxs, errors) -> list[float]:
-    """log(e_k / e_{k+1}) / log(nx_{k+1} / nx_k) for consecutive pairs."""
+    """log(e_k / e_{k+1}) / log(nx_{k+1} / nx_k) for consecutive pairs (nan where an error is 0)."""
     nxs, errors = np.asarray(nxs, float), np.asarray(errors, float)
-    return list(np.log(errors[:-1] / errors[1:]) / np.log(nxs[1:] / nxs[:-1]))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        p = np.log(errors[:-1] / errors[1:]) / np.log(nxs[1:] / nxs[:-1])
+    return [float(v) if np.isfinite(v) else float("nan") for v in p]
+
+
+# --- the blade's open loop (spectrum and growth) -------------------------------------------
+def blade_paper_initial_state(plant, blade) -> np.ndarray:
+    """The paper's Sec. VI initial data packed for ``plant`` (the blade in scaling (b)).
+
+    z(0) = 1, X(0) = 2, xi(x,0) = 2 sin(2 pi x), eta(x,0) = 2 sin(2 pi x) in beam variables, i.e.
+    eta_g(x,0) = eta/r0, d(0) = [S0, S0] (S0 = 7400), u(x,0) = (q d(0) + p2 X(0))(1 - x).  xi and
+    eta violate (gsxib), (gsetab) at t = 0 (the boundary nodes take the boundary-condition values).
+    """
+    sy = plant.system
+    S0 = 7400.0
+    d0 = np.array([S0, S0])
+    X0 = np.array([2.0])
+    u0 = float(sy.q[0] @ d0 + sy.p2[0] @ X0)
+    r0 = blade.r0
+    return plant.initial_state(lambda x: 2 * np.sin(2 * np.pi * x),
+                               lambda x: 2 * np.sin(2 * np.pi * x) / r0,
+                               lambda x: u0 * (1 - x), 1.0, X0, d0)
+
+
+def blade_rightmost(kind: str, nx: int, k: int = 3) -> np.ndarray:
+    """The k rightmost eigenvalues of the blade's open loop without d (upper half-plane members
+    of complex pairs only), sorted by decreasing real part."""
+    from thermobeam.blade import Blade
+    from thermobeam.grid import make_grid
+    from thermobeam.semidiscrete import SemiDiscretePlant
+
+    plant = SemiDiscretePlant(Blade().mixed_system(), make_grid(kind, nx))
+    ev = np.linalg.eigvals(plant.without_d())
+    ev = ev[ev.imag >= -1e-9 * np.abs(ev).max()]
+    return ev[np.argsort(-ev.real)][:k]
+
+
+def blade_open_loop_growth(kind: str, nx: int, T: float = 10.0, dt_out: float = 0.05) -> dict:
+    """Simulate the blade's open loop from the paper's data with the exact propagator and fit
+    log|X(t)| on [T/2, T]; compare with the rightmost eigenvalue of the full operator."""
+    from thermobeam.blade import Blade
+    from thermobeam.grid import make_grid
+    from thermobeam.semidiscrete import SemiDiscretePlant
+    from thermobeam.simulate import propagate
+
+    blade = Blade()
+    plant = SemiDiscretePlant(blade.mixed_system(), make_grid(kind, nx))
+    S0 = blade_paper_initial_state(plant, blade)
+    traj = propagate(plant.A, plant.B, S0, T, dt_out, method="expm")
+    X = traj.S[:, plant.layout.X][:, 0]
+    late = traj.t >= T / 2 - 1e-12
+    slope = float(np.polyfit(traj.t[late], np.log(np.abs(X[late])), 1)[0])
+    ev = np.linalg.eigvals(plant.A)
+    lam = float(ev[np.argmax(ev.real)].real)
+    return {"kind": kind, "nx": nx, "T": T, "rate": slope, "eigenvalue": lam,
+            "rel_diff": (slope - lam) / lam, "X_T": float(X[-1]), "X": X, "t": traj.t}

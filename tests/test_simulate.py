@@ -86,3 +86,12 @@ def test_bad_arguments(kw, parameter):
 def test_state_size_mismatch():
     with pytest.raises(ParameterError, match="S0"):
         propagate(A2, B2, np.ones(3), 1.0, 0.5)
+
+
+def test_ivp_blow_up_is_reported_with_the_partial_run():
+    # x' = 2 x from 1 reaches 1e6 at t = ln(1e6)/2 = 6.91 (closed form).
+    tr_args = dict(method="ivp", rtol=1e-10, atol=1e-12, blowup_threshold=1e6)
+    with pytest.raises(SimulationBlowUp) as info:
+        propagate(np.array([[2.0]]), np.zeros((1, 1)), np.ones(1), 10.0, 0.5, **tr_args)
+    assert info.value.time == pytest.approx(np.log(1e6) / 2, rel=1e-6)
+    assert info.value.partial.t[-1] == pytest.approx(6.5)

@@ -122,12 +122,13 @@ def propagate(
     Uout[0] = input_at(0.0, S0)
     _check(S0, 0.0, blowup_threshold, name_of, None)
 
+    if method == "ivp":
+        return _ivp_run(A, B, S0, t, input_at, forcing, rtol, atol, ivp_method,
+                        blowup_threshold, name_of, progress)
     if method == "expm":
         stepper, h = _expm_stepper(A, B, dt_out, dt, U)
-    elif method == "rk4":
-        stepper, h = _rk4_stepper(A, B, dt_out, dt, input_at, forcing)
     else:
-        stepper, h = _ivp_stepper(A, B, input_at, forcing, rtol, atol, ivp_method), dt_out
+        stepper, h = _rk4_stepper(A, B, dt_out, dt, input_at, forcing)
 
     for k in range(K):
         S[k + 1] = stepper(t[k], t[k + 1], S[k])
@@ -217,21 +218,40 @@ def _rk4_stepper(A, B, dt_out, dt, input_at, forcing):
     return step, h
 
 
-def _ivp_stepper(A, B, input_at, forcing, rtol, atol, ivp_method):
+def _ivp_run(A, B, S0, t, input_at, forcing, rtol, atol, ivp_method, threshold, name_of,
+             progress) -> Trajectory:
+    """One solve_ivp call over the whole horizon (step-size history kept), output at ``t``;
+    a terminal event stops it when the state passes the blow-up threshold."""
     b = B[:, 0]
     jac = A if ivp_method in ("Radau", "BDF", "LSODA") else None
 
-    def f(t, x):
-        r = A @ x + b * input_at(t, x)
+    def f(tt, x):
+        r = A @ x + b * input_at(tt, x)
         if forcing is not None:
-            r = r + forcing(t)
+            r = r + forcing(tt)
         return r
 
-    def step(ta, tb, Sk):
-        sol = scipy.integrate.solve_ivp(f, (ta, tb), Sk, method=ivp_method, rtol=rtol, atol=atol,
-                                        jac=jac)
-        if not sol.success:
-            raise SimulationBlowUp(float(sol.t[-1]), f"solve_ivp ({sol.message})", np.nan, np.inf)
-        return sol.y[:, -1]
+    def too_large(tt, x):
+        return threshold - np.abs(x).max()
 
-    return step
+    too_large.terminal = True
+    sol = scipy.integrate.solve_ivp(f, (t[0], t[-1]), S0, method=ivp_method, t_eval=t,
+                                    rtol=rtol, atol=atol, jac=jac, events=too_large)
+    S = sol.y.T
+    U = np.array([input_at(tk, Sk) for tk, Sk in zip(sol.t, S)])
+    traj = Trajectory(sol.t, S, U, "ivp", float("nan"), {"nfev": int(sol.nfev)})
+    if sol.status != 0 or sol.t.size < t.size:
+        t_bad = float(sol.t_events[0][0]) if sol.status == 1 else float(sol.t[-1] if sol.t.size else 0)
+        if sol.status == 1:
+            x_bad = sol.y_events[0][0]
+            i = int(np.argmax(np.abs(x_bad)))
+            exc = SimulationBlowUp(t_bad, name_of(i), float(x_bad[i]), threshold)
+        else:
+            exc = SimulationBlowUp(t_bad, f"solve_ivp ({sol.message})", float("nan"), threshold)
+        exc.partial = traj
+        raise exc
+    for k in range(1, t.size):
+        _check(S[k], t[k], threshold, name_of, U[k])
+    if progress is not None:
+        progress(t.size - 1, t.size - 1)
+    return traj

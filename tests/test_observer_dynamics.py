@@ -7,7 +7,7 @@ S_hat = S, so the error obeys an autonomous system)."""
 import numpy as np
 import pytest
 
-from plants import generic_plant as generic_test_plant
+from mms import generic_test_plant
 from thermobeam import ParameterError, SemiDiscretePlant, make_grid
 from thermobeam.observer import ObserverDynamics, ObserverGains, measurement_map
 from thermobeam.semidiscrete import pde_right_hand_sides

@@ -31,10 +31,11 @@ def plant_and_kernels(kind="chebyshev", N=32, poles=(-2.0,)):
     return SemiDiscretePlant(sy, make_grid(kind, N)), ker, K
 
 
-def test_closed_loop_spectrum_is_the_target_spectrum():
+@pytest.mark.parametrize("route", ["pde", "exact-boundary"])
+def test_closed_loop_spectrum_is_the_target_spectrum(route):
     plant, ker, K = plant_and_kernels(N=48)
     assert K[0, 0] == pytest.approx((-2.0 - A) / B)
-    sf = direct_state_feedback(plant, ker, K, c1bar=3.0)
+    sf = direct_state_feedback(plant, ker, K, c1bar=3.0, route=route)
     lam = np.linalg.eigvals(plant.without_d() + (plant.B @ sf.F)[:-2, :-2])
     lam = lam[np.argsort(-lam.real)]
     assert lam[0] == pytest.approx(-2.0, abs=1e-8)
@@ -48,7 +49,7 @@ def test_beta_at_one_decays_exactly_at_c1bar():
     from thermobeam import propagate
 
     plant, ker, K = plant_and_kernels(N=24)
-    sf = direct_state_feedback(plant, ker, K, c1bar=3.0)
+    sf = direct_state_feedback(plant, ker, K, c1bar=3.0, route="exact-boundary")
     x = plant.grid.x
     S0 = plant.initial_state(np.sin(np.pi * x), np.cos(2 * x), np.sin(np.pi * x), 0.3, [1.0],
                              [1.0, 0.0])

@@ -4,17 +4,27 @@ the grid, and the control law U(t) from the dynamic boundary beta_t(1,t) = -c1ba
 Sign conventions (the paper's): U enters (gsz) with +; ``gamma(0) = -K`` (kerLGmab); the target
 ODE is ``Xdot = (A + B K) X + B beta(0)`` (gstx), so K must make A + B K Hurwitz.
 
-The direct law (control-audit §3.1, §3.5 route 1): ``beta(1, t)`` is a linear functional of the
-semi-discrete state, ``beta(1) = F_beta S`` (the transformation's row at x = 1, with the grid's
-quadrature), and the plant is ``dS/dt = A S + B U``.  Requiring the discrete identity
-``F_beta dS/dt = -c1bar F_beta S`` gives
+The direct law (control-audit §3.1, §3.5 route 1) comes from requiring the dynamic boundary
+(eq:beta1), beta_t(1, t) = -c1bar beta(1, t):
 
-    U = F S,   F = -F_beta (A + c1bar I) / (F_beta B),
+    q0 U = -c1bar beta(1) + q1 eta_t(1) - (c0 + q0 cz) xi(1) - c0 q1 eta(1) - gamma(1)(A X + B xi(0))
+           + int_0^1 k(1,y) xi_t dy + int_0^1 l(1,y) eta_t dy + kappa0 int_0^1 p(1,y) u_yy dy
+           - Upsilon(1) A_d d                                                          (U-dir)
 
-i.e. (U-dir) evaluated with the simulator's own right-hand sides: eta_x(1) is the plant's
-discrete derivative, the u_yy term is the plant's discrete Laplacian, and xi_t(1) is the rate
-the boundary condition (gsxib) imposes.  ``F_beta B = q0 (1 - w_N k(1, 1))`` (up to the Volterra
-weights) must not vanish; it is checked.
+with beta(1) the transformation (cxi2bt) at x = 1.  Every term is a linear functional of the
+semi-discrete state, so U = F S.  Two discrete readings are offered (``route=``):
+
+``"pde"`` (default)
+    xi_t, eta_t are the plant's own right-hand sides (gsxi)/eps2, (gseta)/eps1 collocated at
+    every node (``plant.R_xi``, ``plant.R_eta``; xi_t(1) from the PDE at x = 1), u_yy the
+    plant's discrete Laplacian, eta_x(1) inside eta_t(1) the plant's derivative.  The identity
+    holds to discretisation error.
+``"exact-boundary"``
+    beta(1) = F_beta S and dS/dt = A S + B U give F = -F_beta (A + c1bar I)/(F_beta B): the
+    discrete beta(1) decays exactly like e^{-c1bar t}; xi_t(1) is then the rate the boundary
+    condition (gsxib) imposes.  On the paper's blade its zero dynamics carry spurious
+    high-frequency modes with Re > 0 at every nx tried (docs/control.md), which is why it is
+    not the default.
 """
 
 from __future__ import annotations
@@ -126,17 +136,40 @@ class StateFeedback:
         return float(max(np.linalg.eigvals(sy.A + sy.B @ self.K).real.max(), -self.c1bar))
 
 
-def direct_state_feedback(plant: SemiDiscretePlant, kernels, K: np.ndarray,
-                          c1bar: float) -> StateFeedback:
-    """The law from beta_t(1) = -c1bar beta(1) on the semi-discrete plant (module docstring)."""
+ROUTES = ("pde", "exact-boundary")
+
+
+def direct_state_feedback(plant: SemiDiscretePlant, kernels, K: np.ndarray, c1bar: float,
+                          route: str = "pde") -> StateFeedback:
+    """U = F S from (U-dir) on ``plant`` (module docstring; ``route`` 'pde' or
+    'exact-boundary')."""
     if not (np.isfinite(c1bar) and c1bar > 0):
         raise ParameterError("c1bar", "must be finite and > 0", c1bar)
+    if route not in ROUTES:
+        raise ParameterError("route", f"must be one of {ROUTES}", route)
     T = transformation_rows(plant, kernels)
     Fb = T[-1]
-    gain = float(Fb @ plant.B[:, 0])
-    if abs(gain) < 1e-12 * max(1.0, np.abs(Fb).max()):
-        raise ParameterError("q0", "U does not reach beta(1): F_beta B = 0 (q0 = 0 or k(1,1) "
-                             "quadrature cancels it)")
-    F = -(Fb @ plant.A + c1bar * Fb)[None, :] / gain
+    sy, g = plant.system, plant.grid
+    if route == "exact-boundary":
+        gain = float(Fb @ plant.B[:, 0])
+        if abs(gain) < 1e-12 * max(1.0, np.abs(Fb).max()):
+            raise ParameterError("q0", "U does not reach beta(1): F_beta B = 0")
+        F = -(Fb @ plant.A + c1bar * Fb) / gain
+    else:
+        if sy.q0 == 0:
+            raise ParameterError("q0", "must be non-zero: U reaches beta(1) only through q0 z")
+        wk = g.volterra_lower(kernels.k)[-1]
+        wl = g.volterra_lower(kernels.l)[-1]
+        wp = g.split_integral(kernels.p)[-1]
+        one = np.array([1.0])
+        gam1 = np.asarray(kernels.gamma(one)).reshape(-1)
+        ups1 = np.asarray(kernels.Upsilon(one)).reshape(-1)
+        q0U = (-c1bar * Fb + sy.q1 * plant.R_eta[-1]
+               - (sy.c0 + sy.q0 * sy.cz) * plant.E_xi[-1] - sy.c0 * sy.q1 * plant.E_eta[-1]
+               - gam1 @ (sy.A @ plant.E_X + sy.B @ plant.E_xi[[0]])
+               + wk @ plant.R_xi + wl @ plant.R_eta
+               + sy.kappa0 * (wp[1:-1] @ (g.D2 @ plant.E_u)[1:-1])
+               - ups1 @ sy.Ad @ plant.E_d)
+        F = q0U / sy.q0
     return StateFeedback(plant, kernels, np.asarray(K, dtype=float).reshape(1, -1), float(c1bar),
-                         T, F)
+                         T, F[None, :])

@@ -102,16 +102,25 @@ def cmd_simulate(args) -> int:
 def cmd_spectrum(args) -> int:
     from .runs import build_plant
 
+    from .control import design_state_feedback
+
     scenario = _scenario(args)
-    if args.loop != "open":
-        print(f"thermobeam: loop '{args.loop}' is not available in this version", file=sys.stderr)
-        return 2
     nxs = args.nx_list or [scenario.simulation.nx]
     print(f"# rightmost eigenvalues of the semi-discrete {args.loop}-loop operator (d switched off)")
     print(f"# scenario '{scenario.name}', discretisation {args.discretisation or scenario.simulation.discretisation}")
     for nx in nxs:
         plant = build_plant(scenario, nx=nx, discretisation=args.discretisation)
-        lam = np.linalg.eigvals(plant.without_d())
+        A = plant.A
+        if args.loop == "state-feedback":
+            d = scenario.design
+            law = design_state_feedback(plant, K=d.K, K_poles=d.K_poles, c1bar=d.c1bar,
+                                        kernel_nx=d.kernel_nx, kernel_method=d.kernel_method,
+                                        route=d.law_route)
+            A = law.A_cl
+            if nx == nxs[0]:
+                print(f"# design rate {law.design_rate:+.6f} (slower of eig(A+BK) and -c1bar)")
+        keep = np.r_[0 : plant.layout.d.start]
+        lam = np.linalg.eigvals(A[np.ix_(keep, keep)])
         lam = lam[np.argsort(-lam.real)][: args.count]
         print(f"nx = {nx:4d}: " + "  ".join(f"{v.real:+.6f}{v.imag:+.6f}i" for v in lam))
     return 0
@@ -128,7 +137,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="simulate a scenario and write results.nc, summary.json, PNGs")
     _add_scenario_args(p)
     _add_sim_args(p)
-    p.add_argument("--loop", default="open", choices=["open"], help="which loop to close")
+    p.add_argument("--loop", default="open", choices=["open", "state-feedback"],
+                   help="open loop (U = 0) or the backstepping state feedback of Sec. III")
     p.add_argument("--t-final", dest="t_final", type=float, help="final (dimensionless) time")
     p.add_argument("--dt-out", dest="dt_out", type=float, help="output cadence")
     p.add_argument("--method", choices=["expm", "rk4", "ivp"], help="time integrator")
@@ -139,7 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("spectrum", help="rightmost eigenvalues of the semi-discrete operator")
     _add_scenario_args(p)
-    p.add_argument("--loop", default="open", choices=["open"])
+    p.add_argument("--loop", default="open", choices=["open", "state-feedback"])
     p.add_argument("--nx", dest="nx_list", type=int, nargs="+", help="one or more grid sizes")
     p.add_argument("--discretisation", choices=["chebyshev", "upwind"])
     p.add_argument("--count", type=int, default=6, help="how many eigenvalues to print")

@@ -173,3 +173,16 @@ def direct_state_feedback(plant: SemiDiscretePlant, kernels, K: np.ndarray, c1ba
         F = q0U / sy.q0
     return StateFeedback(plant, kernels, np.asarray(K, dtype=float).reshape(1, -1), float(c1bar),
                          T, F[None, :])
+
+
+def design_state_feedback(plant: SemiDiscretePlant, *, K: Any = None, K_poles=None,
+                          c1bar: float = 10.0, kernel_nx: int = 200, kernel_method: str = "grid",
+                          route: str = "pde") -> StateFeedback:
+    """The whole state-feedback design on ``plant``: K (given, or by pole placement), the
+    controller kernels (kerK)–(kerPUpb) and the law (U-dir)."""
+    from .kernels import solve_controller_kernels
+
+    sy = plant.system
+    K = design_K(sy, K=K, poles=K_poles)
+    kernels = solve_controller_kernels(sy, K, nx=kernel_nx, method=kernel_method)
+    return direct_state_feedback(plant, kernels, K, c1bar, route=route)

@@ -62,6 +62,7 @@ class Results:
     wall_time_s: float
     rightmost_eigenvalue: float
     extra_summary: dict = field(default_factory=dict)
+    law: Any = None
 
     @property
     def t(self) -> np.ndarray:
@@ -109,6 +110,9 @@ class Results:
             data["X"] = (("t",), f["X"][:, 0], {"long_name": "X (tip ODE state)", "units": "1"})
         else:
             data["X"] = (("t", "n"), f["X"], {"long_name": "X (distal ODE state)", "units": "1"})
+        if self.law is not None:
+            data["beta"] = (("t", "x"), self.trajectory.S @ self.law.T.T,
+                            {"long_name": "beta (target variable of (cxi2bt))", "units": "1"})
         phys = self.physical
         if phys is not None:
             for name, (dims, values, attrs) in phys.items():

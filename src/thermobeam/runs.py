@@ -9,13 +9,14 @@ from typing import Callable
 import numpy as np
 
 from .errors import ParameterError, SimulationBlowUp
+from .control import c1bar_sufficient_bound, design_state_feedback
 from .grid import make_grid
 from .results import Results
 from .scenario import Scenario
 from .semidiscrete import SemiDiscretePlant
 from .simulate import propagate
 
-LOOPS = ("open",)
+LOOPS = ("open", "state-feedback")
 
 
 def build_plant(scenario: Scenario, nx: int | None = None,
@@ -43,12 +44,17 @@ def simulate_scenario(
     U: Callable[[float], float] | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> Results:
-    """Simulate ``scenario``; ``loop='open'`` applies U = 0 unless an input signal ``U(t)``
-    (general-form units, U_g) is given.  Unspecified settings come from ``scenario.simulation``."""
+    """Simulate ``scenario``.
+
+    ``loop='open'`` applies U = 0 unless an input signal ``U(t)`` (general-form units, U_g) is
+    given; ``loop='state-feedback'`` closes the loop with the backstepping law of Sec. III
+    designed from ``scenario.design``.  Unspecified settings come from ``scenario.simulation``.
+    """
     if loop not in LOOPS:
         raise ParameterError("loop", f"must be one of {LOOPS} in this version "
-                             "(state-feedback and output-feedback loops come with the controller "
-                             "and observer)", loop)
+                             "(the output-feedback loop comes with the observer)", loop)
+    if loop != "open" and U is not None:
+        raise ParameterError("U", "an input signal is only for the open loop")
     sim = replace(
         scenario.simulation,
         **{k: v for k, v in dict(t_final=t_final, dt_out=dt_out, nx=nx,
@@ -60,15 +66,31 @@ def simulate_scenario(
     plant = build_plant(scenario)
     ini = scenario.initial_values()
     S0 = plant.initial_state(ini["xi0"], ini["eta0"], ini["u0"], ini["z0"], ini["X0"], ini["d0"])
-    rightmost = rightmost_eigenvalue(plant.without_d())
+    operator, law, extra = plant.A, None, {}
+    if loop == "state-feedback":
+        d = scenario.design
+        law = design_state_feedback(plant, K=d.K, K_poles=d.K_poles, c1bar=d.c1bar,
+                                    kernel_nx=d.kernel_nx, kernel_method=d.kernel_method,
+                                    route=d.law_route)
+        operator = law.A_cl
+        extra = {"design_rate": law.design_rate, "K": law.K.tolist(), "c1bar": law.c1bar,
+                 "c1bar_sufficient_bound": c1bar_sufficient_bound(plant.system, law.K),
+                 "law_route": d.law_route, "kernel_nx": d.kernel_nx,
+                 "kernel_method": d.kernel_method,
+                 "kernel_iterations": int(law.kernels.iterations),
+                 "kernel_change": float(law.kernels.change)}
+    keep = np.r_[0 : plant.layout.d.start]
+    rightmost = rightmost_eigenvalue(operator[np.ix_(keep, keep)])
 
     def results(traj) -> Results:
+        if law is not None:
+            traj.U = traj.S @ law.F[0]
         return Results(scenario=scenario, plant=plant, trajectory=traj, loop=loop,
-                       operator=plant.A, wall_time_s=time.perf_counter() - start,
-                       rightmost_eigenvalue=rightmost)
+                       operator=operator, wall_time_s=time.perf_counter() - start,
+                       rightmost_eigenvalue=rightmost, extra_summary=dict(extra), law=law)
 
     try:
-        traj = propagate(plant.A, plant.B, S0, sim.t_final, sim.dt_out, U=U, method=sim.method,
+        traj = propagate(operator, plant.B, S0, sim.t_final, sim.dt_out, U=U, method=sim.method,
                          name_of=lambda i: plant.layout.name_of(i, plant.grid.x),
                          progress=progress)
     except SimulationBlowUp as exc:

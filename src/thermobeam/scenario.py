@@ -97,13 +97,20 @@ class DesignParameters:
     """Design parameters of Sec. III–IV.  Only ``c1bar = 10`` is printed in the paper.
 
     ``K_poles``: desired eig(A + B K) (pole placement; K may be given directly as ``K``);
+    ``kernel_nx``, ``kernel_method``: the controller-kernel solver; ``law_route``: 'pde' or
+    'exact-boundary' (thermobeam.control).  The blade's defaults (K at -1, c1bar = 10, kernel
+    nx = 200, Chebyshev nx = 160) are the design that meets the closed-loop requirement
+    (docs/control.md);
     ``L_x_poles``: eig(A - L_x C); ``L_d_poles``: eig(A_d - L_d q); ``L_z_margin``: L_z = c0 +
     margin (eq:Lz needs L_z > c0).  Conventions: U enters (gsz) with +, gamma(0) = -K.
     """
 
     c1bar: float = 10.0
     K: Any = None
-    K_poles: tuple = (-2.0,)
+    K_poles: tuple = (-1.0,)
+    kernel_nx: int = 200
+    kernel_method: str = "grid"
+    law_route: str = "pde"
     L_x_poles: tuple = (-5.0,)
     L_d_poles: tuple = (-2.0, -3.0)
     L_z_margin: float = 5.0
@@ -114,7 +121,7 @@ class SimulationSettings:
     """Discretisation and output cadence (the full internal history is not kept)."""
 
     discretisation: str = "chebyshev"
-    nx: int = 48
+    nx: int = 160
     t_final: float = 10.0
     dt_out: float = 0.01
     method: str = "expm"

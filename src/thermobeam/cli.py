@@ -21,7 +21,10 @@ from .scenario import Scenario, load_config, load_preset
 def _scenario(args) -> Scenario:
     scenario = load_config(args.config) if args.config else load_preset(args.preset)
     overrides = {}
-    for name in ("nx", "discretisation", "t_final", "dt_out", "method"):
+    names = ("nx", "discretisation", "t_final", "dt_out", "method")
+    if args.command == "kernels":
+        names = ()  # --nx / --method there are the kernel solver's
+    for name in names:
         value = getattr(args, name.replace("-", "_"), None)
         if value is not None:
             overrides[name] = value
@@ -126,6 +129,65 @@ def cmd_spectrum(args) -> int:
     return 0
 
 
+def cmd_kernels(args) -> int:
+    import time
+
+    import xarray as xr
+
+    from .control import design_K
+    from .kernels import solve_controller_kernels
+    from .kernels.checks import definition_residual
+    from .plots import kernel_surfaces
+
+    scenario = _scenario(args)
+    sy, d = scenario.system, scenario.design
+    K = design_K(sy, K=d.K, poles=d.K_poles)
+    nx = args.nx or d.kernel_nx
+    t0 = time.perf_counter()
+    ker = solve_controller_kernels(sy, K, nx=nx, method=args.method or d.kernel_method)
+    wall = time.perf_counter() - t0
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    x = np.linspace(0.0, 1.0, 101)
+    X, Y = np.meshgrid(x, x, indexing="ij")
+    lower = Y <= X
+    k = np.where(lower, ker.k(X, np.minimum(X, Y)), np.nan)
+    l = np.where(lower, ker.l(X, np.minimum(X, Y)), np.nan)
+    p = ker.p(X, Y)
+    ds = xr.Dataset(
+        {"k": (("x", "y"), k, {"long_name": "k(x,y) on 0<=y<=x<=1 (kerK), NaN above"}),
+         "l": (("x", "y"), l, {"long_name": "l(x,y) on 0<=y<=x<=1 (kerL), NaN above"}),
+         "p": (("x", "y"), p, {"long_name": "p(x,y) on [0,1]^2 (kerP)"}),
+         "gamma": (("x", "n"), ker.gamma(x), {"long_name": "gamma(x) (kerGma), gamma(0) = -K"}),
+         "Upsilon": (("x", "m"), ker.Upsilon(x), {"long_name": "Upsilon(x) (kerUp, corrected)"})},
+        coords={"x": x, "y": x})
+    ds.attrs.update({"scenario": scenario.name, "K": json.dumps(K.tolist()), "kernel_nx": nx,
+                     "method": ker.method, "iterations": int(ker.iterations),
+                     "change": float(ker.change), "solve_time_s": wall})
+    ds.to_netcdf(out / "kernels.nc", engine="netcdf4")
+    res = definition_residual(ker)
+    beta_scale = float(np.abs(res["beta"]).max())
+    report = {
+        "scenario": scenario.name, "K": K.tolist(), "kernel_nx": nx, "method": ker.method,
+        "iterations": int(ker.iterations), "final_change": float(ker.change),
+        "converged": bool(ker.converged), "solve_time_s": wall,
+        "gamma(1)": ker.gamma(np.array([1.0]))[0].tolist(),
+        "k(1,0)": float(ker.k(np.array(1.0), np.array(0.0))),
+        "l(1,0)": float(ker.l(np.array(1.0), np.array(0.0))),
+        "definition_residual_max": float(np.abs(res["residual"]).max()),
+        "definition_residual_relative": float(np.abs(res["residual"]).max() / beta_scale),
+        "beta0_defect": float(res["beta0_defect"]),
+        "residual_note": "eps2 beta_t - beta_x on x in [0.2, 0.98] for a smooth probe state, "
+                         "computed from the definition (cxi2bt) without the kernel equations",
+    }
+    (out / "kernels_report.json").write_text(json.dumps(report, indent=2) + "\n")
+    files = [out / "kernels.nc", out / "kernels_report.json"]
+    files += kernel_surfaces(out, x, {"k": k, "l": l, "p": p})
+    print(json.dumps(report, indent=2))
+    print("wrote " + ", ".join(str(f) for f in files))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="thermobeam", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -154,6 +216,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--discretisation", choices=["chebyshev", "upwind"])
     p.add_argument("--count", type=int, default=6, help="how many eigenvalues to print")
     p.set_defaults(func=cmd_spectrum)
+
+    p = sub.add_parser("kernels", help="solve the controller kernels; write kernels.nc, surfaces "
+                                       "of k, l, p and a residual report")
+    _add_scenario_args(p)
+    p.add_argument("--nx", type=int, help="kernel grid intervals (default: design.kernel_nx)")
+    p.add_argument("--method", choices=["grid", "power-series"])
+    p.add_argument("--out", required=True, help="output directory")
+    p.set_defaults(func=cmd_kernels)
     return parser
 
 

@@ -81,13 +81,15 @@ class Grid:
 
         For kernels that live on the triangle (the backstepping kernels k, l): upwind uses the
         lower-triangular trapezoid rows; Chebyshev maps ``nq`` (default N + 1) Gauss–Legendre
-        points onto each [0, x_i] and interpolates v there with the collocation polynomial.
+        points onto each [0, x_i] through y = x_i (1 - t^2), which clusters them at the diagonal
+        where the kernels behave like (x - y)^{3/2} (control-audit §1.5), and interpolates v
+        there with the collocation polynomial.
         """
         if self.kind is GridKind.UPWIND:
             X, Y = np.meshgrid(self.x, self.x, indexing="ij")
             F = np.where(Y <= X, np.asarray(f(X, np.minimum(Y, X)), dtype=float), 0.0)
             return self.Q * F
-        return self._mapped_rule(f, 0.0, nq)
+        return self._mapped_rule(f, 0.0, nq, graded=True)
 
     def split_integral(self, f, nq: int | None = None) -> np.ndarray:
         """Matrix of ``v -> int_0^1 f(x_i, y) v(y) dy`` for f with a kink on y = x.
@@ -101,14 +103,23 @@ class Grid:
             return np.asarray(f(X, Y), dtype=float) * self.w[None, :]
         return self._mapped_rule(f, 0.0, nq) + self._mapped_rule(f, 1.0, nq)
 
-    def _mapped_rule(self, f, end: float, nq: int | None) -> np.ndarray:
-        """Rows i: Gauss–Legendre on [0, x_i] (end = 0) or [x_i, 1] (end = 1), interpolated."""
+    def _mapped_rule(self, f, end: float, nq: int | None, graded: bool = False) -> np.ndarray:
+        """Rows i: Gauss–Legendre on [0, x_i] (end = 0) or [x_i, 1] (end = 1), interpolated.
+
+        ``graded`` (end = 0 only): y = x_i (1 - t^2), t in [0, 1], dy = 2 x_i t dt.
+        """
         nq = nq or self.N + 1
         g, wg = np.polynomial.legendre.leggauss(nq)
-        a = np.where(end == 0.0, 0.0, self.x)[:, None]
-        b = np.where(end == 0.0, self.x, 1.0)[:, None]
-        Y = a + (b - a) * (g[None, :] + 1.0) / 2.0  # (N+1, nq)
-        W = (b - a) / 2.0 * wg[None, :]
+        if graded:
+            t, wt = (g + 1.0) / 2.0, wg / 2.0
+            xb = self.x[:, None]
+            Y = xb * (1.0 - t[None, :] ** 2)
+            W = xb * 2.0 * t[None, :] * wt[None, :]
+        else:
+            a = np.where(end == 0.0, 0.0, self.x)[:, None]
+            b = np.where(end == 0.0, self.x, 1.0)[:, None]
+            Y = a + (b - a) * (g[None, :] + 1.0) / 2.0  # (N+1, nq)
+            W = (b - a) / 2.0 * wg[None, :]
         X = np.broadcast_to(self.x[:, None], Y.shape)
         F = np.asarray(f(X, Y), dtype=float) * W  # (N+1, nq)
         P = _barycentric_matrix(self.x, Y.ravel()).reshape(self.n_nodes, nq, self.n_nodes)

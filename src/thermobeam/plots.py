@@ -105,3 +105,25 @@ def plot_results(results, out_dir: str | Path) -> list[Path]:
                              f"energy of the physical model [{tag}]",
                              "energy (units of E* I*/L*)"))
     return written
+
+
+def kernel_surfaces(out_dir: str | Path, x: np.ndarray, kernels: dict[str, np.ndarray]) -> list[Path]:
+    """Surfaces of kernels on (x, y) (NaN where a kernel is not defined)."""
+    plt = _plt()
+    out = Path(out_dir)
+    written = []
+    X, Y = np.meshgrid(x, x, indexing="ij")
+    for name, Z in kernels.items():
+        fig = plt.figure(figsize=(6.5, 5))
+        ax = fig.add_subplot(projection="3d")
+        ax.plot_surface(X, Y, np.ma.masked_invalid(Z), cmap="viridis", linewidth=0)
+        ax.set_xlabel("x")
+        ax.set_ylabel("y")
+        ax.set_zlabel(name)
+        ax.set_title(f"{name}(x, y)  (max |.| = {np.nanmax(np.abs(Z)):.3g})")
+        fig.tight_layout()
+        path = out / f"kernel_{name}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+    return written

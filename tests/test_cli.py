@@ -73,3 +73,32 @@ def test_blow_up_saves_the_partial_run(tmp_path, capsys):
     assert summary["completed"] is False and "blew up" in summary["error"]
     assert 40 < summary["t_final"] < 48
     assert xr.open_dataset(out / "results.nc").sizes["t"] == int(summary["t_final"]) + 1
+
+
+def test_kernels_command_writes_kernels_and_residual_report(tmp_path, capsys):
+    out = tmp_path / "kern"
+    assert main(["kernels", "--preset", "paper", "--nx", "96", "--out", str(out)]) == 0
+    report = json.loads((out / "kernels_report.json").read_text())
+    assert report["converged"] and report["kernel_nx"] == 96
+    # The definition-based residual (no kernel equation used) is small relative to beta.
+    assert report["definition_residual_relative"] < 1e-5  # measured 1.7e-6 at nx = 96
+    ds = xr.open_dataset(out / "kernels.nc")
+    assert np.isnan(ds["k"].values[0, -1]) and np.isfinite(ds["k"].values[-1, 0])
+    assert ds["gamma"].values[0, 0] == pytest.approx(-report["K"][0][0])  # gamma(0) = -K
+    ds.close()
+    for name in ("k", "l", "p"):
+        assert (out / f"kernel_{name}.png").stat().st_size > 10_000
+
+
+def test_state_feedback_run_reports_design_rate(tmp_path):
+    out = tmp_path / "sf"
+    cfg = tmp_path / "sf.toml"
+    cfg.write_text("[design]\nkernel_nx = 48\n[simulation]\nnx = 96\n")
+    assert main(["simulate", "--config", str(cfg), "--loop", "state-feedback", "--t-final", "2",
+                 "--dt-out", "0.05", "--out", str(out), "--quiet", "--no-figures"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["loop"] == "state-feedback" and s["design_rate"] == pytest.approx(-1.0)
+    assert isinstance(s["rightmost_eigenvalue"], float) and s["rightmost_eigenvalue"] < 0
+    ds = xr.open_dataset(out / "results.nc")
+    assert "beta" in ds and abs(ds["U"].values).max() > 0
+    ds.close()

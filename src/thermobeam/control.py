@@ -176,7 +176,7 @@ def direct_state_feedback(plant: SemiDiscretePlant, kernels, K: np.ndarray, c1ba
 
 
 def design_state_feedback(plant: SemiDiscretePlant, *, K: Any = None, K_poles=None,
-                          c1bar: float = 10.0, kernel_nx: int = 200, kernel_method: str = "grid",
+                          c1bar: float = 10.0, kernel_nx: int = 96, kernel_method: str = "grid",
                           route: str = "pde") -> StateFeedback:
     """The whole state-feedback design on ``plant``: K (given, or by pole placement), the
     controller kernels (kerK)–(kerPUpb) and the law (U-dir)."""

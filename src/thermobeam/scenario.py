@@ -99,7 +99,7 @@ class DesignParameters:
     ``K_poles``: desired eig(A + B K) (pole placement; K may be given directly as ``K``);
     ``kernel_nx``, ``kernel_method``: the controller-kernel solver; ``law_route``: 'pde' or
     'exact-boundary' (thermobeam.control).  The blade's defaults (K at -1, c1bar = 10, kernel
-    nx = 200, Chebyshev nx = 160) are the design that meets the closed-loop requirement
+    nx = 96, Chebyshev nx = 160) are the design that meets the closed-loop requirement
     (docs/control.md);
     ``L_x_poles``: eig(A - L_x C); ``L_d_poles``: eig(A_d - L_d q); ``L_z_margin``: L_z = c0 +
     margin (eq:Lz needs L_z > c0).  Conventions: U enters (gsz) with +, gamma(0) = -K.
@@ -108,7 +108,7 @@ class DesignParameters:
     c1bar: float = 10.0
     K: Any = None
     K_poles: tuple = (-1.0,)
-    kernel_nx: int = 200
+    kernel_nx: int = 96
     kernel_method: str = "grid"
     law_route: str = "pde"
     L_x_poles: tuple = (-5.0,)

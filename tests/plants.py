@@ -1,0 +1,104 @@
+"""Test plants shared by the kernel tests (tiny factories, no numerics of their own).
+
+* :func:`generic_plant` — the generic test plant of control-audit.md §0: eps1 != eps2, n = 2,
+  m = 2, every coefficient non-zero (so that every eps1/eps2 placement and every term of the
+  kernel equations is exercised); :data:`GENERIC_K` its gain (eig(A + B K) = -1, -2).
+* :func:`constant_plant` — constant c1, c2 and nothing else (n = 1), the closed-form case of
+  control-audit §5b/§5e, with :data:`CONSTANT_K` and the audit's sympy reference values.
+* :func:`mu2_only_plant` — only mu2 != 0 and the X-path switched off (K = 0, A Hurwitz,
+  p2 = 0), so k = l = 0 and p is the response to the moving point source alone (§5d).
+* :func:`blade_plant` — the paper's blade (Blade().mixed_system()) with K placing A + B K at -2.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from thermobeam.blade import Blade
+from thermobeam.system import MixedSystem
+
+GENERIC_K = np.array([[-3.0, -2.5]])
+
+CONSTANT_K = np.array([[-2.0]])
+#: control-audit §5b: exact Picard polynomials in sympy (16 sweeps, 5.3e-13 last change).
+CONSTANT_REFERENCE = {"k(1,0)": -0.7572883046, "l(1,0)": 0.7260771314,
+                      "k(1,1)": -0.9756097561, "gamma(1)": 1.5134270579}
+
+
+def generic_plant() -> MixedSystem:
+    """The generic test plant of control-audit.md §0."""
+    return MixedSystem(
+        name="generic test plant (control-audit §0)",
+        eps1=0.8, eps2=1.25, kappa0=0.4, q0=1.1, q1=0.9, c0=0.6, cz=0.4,
+        A=[[0.0, 1.0], [1.0, -0.5]], B=[[0.0], [1.0]], C=[[1.0, 0.5]], p2=[[0.7, -0.3]],
+        Ad=[[0.0, np.pi], [-np.pi, 0.0]], q=[[1.0, 0.5]],
+        c1=lambda x: 0.8 + 0.4 * x,
+        c2=lambda x: -0.6 + 0.5 * np.sin(2 * x),
+        g1=lambda x: 0.3 * np.cos(x),
+        g2=lambda x: -0.2 + 0.3 * x,
+        mu1=lambda x: 0.5 + 0.2 * x,
+        mu2=lambda x: 0.7 - 0.3 * x**2,
+        D1=lambda x: np.stack([0.2 * x, np.full_like(x, -0.1)], axis=-1),
+        D2=lambda x: np.stack([np.full_like(x, 0.3), 0.2 * np.cos(x)], axis=-1),
+        G1=lambda x: np.stack([np.full_like(x, 0.1), 0.2 * x], axis=-1),
+        G2=lambda x: np.stack([0.25 - 0.1 * x, np.full_like(x, 0.15)], axis=-1),
+        f11=lambda x, y: 0.3 * np.sin(x + y),
+        f12=lambda x, y: 0.4 * (x - y) + 0.1,
+        f13=lambda x, y: 0.2 * np.cos(x * y),
+        f21=lambda x, y: -0.3 + 0.2 * x * y,
+        f22=lambda x, y: 0.25 * np.exp(-(x - y)),
+        f23=lambda x, y: 0.3 * np.sin(x - 2 * y),
+    )
+
+
+def constant_plant(c1: float = 1.5, c2: float = -1.0) -> MixedSystem:
+    """eps1 = 4/5, eps2 = 5/4, constant c1, c2, A = 0, B = 1, C = 1/2, nothing else."""
+    return MixedSystem(name="constant c1, c2", eps1=0.8, eps2=1.25, kappa0=1.0, q0=1.0, q1=1.0,
+                       A=[[0.0]], B=[[1.0]], C=[[0.5]], p2=[[0.0]], q=[[1.0]], Ad=[[0.0]],
+                       c1=c1, c2=c2)
+
+
+def mu2_only_plant(mu2: float = 0.7, Dh: float = 0.5) -> MixedSystem:
+    """Only mu2 != 0 (constant); eps2 kappa0 = Dh; X-path off (use K = 0)."""
+    return MixedSystem(name="mu2 only", eps1=0.8, eps2=1.25, kappa0=Dh / 1.25, q0=1.0, q1=1.0,
+                       A=[[-1.0]], B=[[1.0]], C=[[0.0]], p2=[[0.0]], q=[[1.0]], Ad=[[0.0]],
+                       mu2=mu2)
+
+
+def blade_plant() -> tuple[MixedSystem, np.ndarray]:
+    """The blade in general form and K with A + B K = -2 (n = 1): K = (-2 - A)/B."""
+    ms = Blade().mixed_system()
+    K = np.array([[(-2.0 - ms.A[0, 0]) / ms.B[0, 0]]])
+    return ms, K
+
+
+def mu2_only_K() -> np.ndarray:
+    """K = 0: with A = -1 Hurwitz and p2 = 0 the X-path is off (gamma = 0, k = l = 0)."""
+    return np.array([[0.0]])
+
+
+def f23_only_plant(f23: float = 0.3, Dh: float = 0.5) -> MixedSystem:
+    """Only f23 != 0 (constant) and the X-path off (K = 0): k = l = 0, H = -f23 on y < x."""
+    return MixedSystem(name="f23 only", eps1=0.8, eps2=1.25, kappa0=Dh / 1.25, q0=1.0, q1=1.0,
+                       A=[[-1.0]], B=[[1.0]], C=[[0.0]], p2=[[0.0]], q=[[1.0]], Ad=[[0.0]],
+                       f23=f23)
+
+
+_CACHE: dict = {}
+
+
+def solved(name: str, nx: int, **options):
+    """Kernels of a named test plant, solved once per session (tests share the expensive solves)."""
+    from thermobeam.kernels import solve_controller_kernels
+
+    key = (name, nx, tuple(sorted(options.items())))
+    if key not in _CACHE:
+        system, K = {
+            "generic": lambda: (generic_plant(), GENERIC_K),
+            "constant": lambda: (constant_plant(), CONSTANT_K),
+            "blade": blade_plant,
+            "mu2": lambda: (mu2_only_plant(), mu2_only_K()),
+            "f23": lambda: (f23_only_plant(), mu2_only_K()),
+        }[name]()
+        _CACHE[key] = solve_controller_kernels(system, K, nx=nx, **options)
+    return _CACHE[key]

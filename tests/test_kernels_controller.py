@@ -1,0 +1,167 @@
+"""Controller kernels of Sec. III (grid method): definition-based residual, closed forms, blade.
+
+Independent truths used (each test names its own):
+
+* Definition-based residual (control-audit §0, §1.6): beta and beta_t from the definition
+  (cxi2bt) with the plant right-hand sides, by Gauss quadrature of the kernel callables
+  (:mod:`thermobeam.kernels.checks`); no kernel equation is used.
+* Constant c1, c2: exact successive approximations in polynomial arithmetic
+  (:func:`thermobeam.kernels.references.constant_case_picard`, our own derivation) and the
+  audit's sympy values (control-audit §5b).
+* Point source alone / step source alone: closed-form sine modes with the quasi-static part
+  subtracted, 2e5 modes (:mod:`thermobeam.kernels.references`, control-audit §5d).
+* Blade: self-convergence between grids and the magnitudes of the audit's prototype.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from plants import CONSTANT_REFERENCE, GENERIC_K, blade_plant, generic_plant, solved
+from thermobeam.errors import ParameterError
+from thermobeam.kernels import KernelConvergenceError, solve_controller_kernels
+from thermobeam.kernels.checks import definition_residual
+from thermobeam.kernels.references import constant_case_picard, point_source_series, \
+    step_source_series
+
+
+# ------------------------------------------------------------------ definition-based residual
+def test_definition_residual_converges_on_generic_plant():
+    # truth: eps2 beta_t = beta_x for ANY valid kernels (transport of the target system); beta,
+    # beta_t from (cxi2bt) and the plant, nothing from the kernel equations
+    res = {nx: definition_residual(solved("generic", nx)) for nx in (48, 96)}
+    r48, r96 = (np.abs(res[n]["residual"]).max() for n in (48, 96))
+    scale = np.abs(res[96]["beta"]).max()  # |beta| ~ 7.7 (audit §1.6)
+    assert 5.0 < scale < 10.0
+    assert r96 < 1e-6 * scale  # audit's 2nd-order prototype: 1.7e-4 at N = 200
+    assert r48 > 3.0 * r96  # falls under refinement (measured 1.3e-6 -> 9e-8, docs/kernels.md)
+    for n in (48, 96):
+        assert abs(res[n]["beta0_defect"]) < 1e-12  # beta(0) = xi(0) - K X exactly
+
+
+@pytest.mark.parametrize("variant, floor", [("printed-kerGma", 0.3), ("printed-kerUp", 0.5)])
+def test_printed_equations_do_not_converge(variant, floor):
+    # truth: the same definition-based residual; the printed (kerGma) repeats three terms, the
+    # printed (kerUp) misses -int k G2 - r int l G1 (control-audit §1.4): O(1), not converging
+    r = [np.abs(definition_residual(solved("generic", nx, _variant=variant))["residual"]).max()
+         for nx in (48, 96)]
+    assert min(r) > floor
+    assert abs(r[0] - r[1]) < 1e-3 * r[0]  # no convergence (audit: 0.56 and 0.84)
+
+
+# ------------------------------------------------------------------ closed forms
+def test_constant_case_against_picard_and_audit_values():
+    # truths: (a) our exact Picard iteration in the characteristic variables s = x - y,
+    # w = r x + y (polynomial arithmetic, independent of the solver); (b) the audit's sympy
+    # reference values (10 digits)
+    kf, lf, gf, change = constant_case_picard(0.8, 1.25, 1.5, -1.0, 1.0, 0.5, -2.0)
+    assert change < 1e-15
+    ref = CONSTANT_REFERENCE
+    assert abs(kf(1.0, 0.0) - ref["k(1,0)"]) < 1e-10
+    assert abs(lf(1.0, 0.0) - ref["l(1,0)"]) < 1e-10
+    assert abs(kf(1.0, 1.0) - ref["k(1,1)"]) < 1e-10
+    assert abs(gf(1.0) - ref["gamma(1)"]) < 1e-10
+    xs = np.linspace(0.0, 1.0, 21)
+    X, Y = np.meshgrid(xs, xs, indexing="ij")
+    m = Y <= X
+    errs = {}
+    for nx in (48, 96):
+        ck = solved("constant", nx)
+        errs[nx] = max(np.abs(ck.k(X[m], Y[m]) - kf(X[m], Y[m])).max(),
+                       np.abs(ck.l(X[m], Y[m]) - lf(X[m], Y[m])).max(),
+                       np.abs(ck.gamma(xs)[:, 0] - gf(xs)).max())
+    assert errs[96] < 2e-10  # measured 7e-11 (docs/kernels.md)
+    assert errs[48] < 1e-7  # measured 2.4e-8
+    ck = solved("constant", 96)
+    for key, val in (("k(1,0)", ck.k(1.0, 0.0)), ("l(1,0)", ck.l(1.0, 0.0)),
+                     ("k(1,1)", ck.k(1.0, 1.0)), ("gamma(1)", ck.gamma(1.0)[0])):
+        assert abs(val - ref[key]) < 1e-9, key
+
+
+def test_point_source_kernel_against_fourier_series():
+    # truth: closed-form sine modes of the point source (control-audit §5d), 2e5 modes, with
+    # the quasi-static part -(mu2/Dh) G0 subtracted
+    mu2, Dh = 0.7, 0.5
+    ck = solved("mu2", 48)
+    assert np.abs(ck.k_grid).max() == 0.0 and np.abs(ck.l_grid).max() == 0.0
+    # at grid nodes (x = 1/24 lies in the corner layer, finer levels), then anywhere for x >= 0.2
+    xs = np.array([2, 6, 24, 47, 48]) / 48.0
+    ys = np.arange(49) / 48.0
+    p_ref, f_ref = point_source_series(mu2, Dh, xs, ys)
+    assert np.abs(ck.p(xs[:, None], ys[None, :]) - p_ref).max() < 1e-9
+    assert np.abs(ck.p_y0(xs) - f_ref).max() < 1e-8
+    xs = np.array([0.2, 0.37, 0.61, 0.93])
+    ys = np.linspace(0.0, 1.0, 23) + 0.013
+    ys[-1] = 1.0
+    p_ref, f_ref = point_source_series(mu2, Dh, xs, ys)
+    assert np.abs(ck.p(xs[:, None], ys[None, :]) - p_ref).max() < 5e-7  # interpolation, 1.4e-7
+    assert np.abs(ck.p_y0(xs) - f_ref).max() < 1e-7
+    # p_y(0+, 0) = -mu2/Dh (not p_y(0, 0) = 0) and the sqrt(x) law of control-audit §1.5
+    assert abs(ck.p_y0(0.0) + mu2 / Dh) < 1e-12
+    x = 1e-6
+    slope = (ck.p_y0(x) - ck.p_y0(0.0)) / np.sqrt(x)
+    assert abs(slope - 2 / np.sqrt(np.pi) * mu2 * Dh**-1.5) < 1e-2 * mu2 * Dh**-1.5
+    # jump of p_y across y = x equals mu2(x)/Dh
+    h = 1e-4
+    for xx in (0.3, 0.7):
+        jump = ck.p_y(xx, xx + h) - ck.p_y(xx, xx - h)
+        assert abs(jump - mu2 / Dh) < 1e-3 * mu2 / Dh
+
+
+def test_step_source_kernel_against_fourier_series():
+    # truth: closed-form sine modes for the source H = -f23 on y < x (k = l = 0)
+    ck = solved("f23", 48)
+    xs = np.array([0.1, 0.4, 1.0])
+    ys = np.linspace(0.0, 1.0, 17)
+    p_ref, f_ref = step_source_series(0.3, 0.5, xs, ys)
+    assert np.abs(ck.p(xs[:, None], ys[None, :]) - p_ref).max() < 1e-8  # measured 3.8e-9
+    assert np.abs(ck.p_y0(xs) - f_ref).max() < 1e-7
+
+
+# ------------------------------------------------------------------ boundary conditions, API
+def test_boundary_conditions_hold_on_generic_plant():
+    # truth: (kerLGmab), (kerPb), (kerPUpb) as stated in the paper
+    s = generic_plant()
+    ck = solved("generic", 48)
+    x = np.linspace(0.0, 1.0, 13)
+    assert np.abs(ck.gamma(0.0) + GENERIC_K[0]).max() < 1e-14
+    assert np.abs(ck.Upsilon(0.0)).max() < 1e-14
+    assert np.abs(ck.l(x, x) + s.eps1 * s.c2(x) / (s.eps1 + s.eps2)).max() < 1e-10
+    assert np.abs(ck.p(x, 0.0 * x)).max() < 1e-14 and np.abs(ck.p(x, 1.0 + 0.0 * x)).max() < 1e-14
+    assert np.abs(ck.p(0.0 * x, x)).max() < 1e-14
+    assert ck.gamma(np.zeros((3, 4))).shape == (3, 4, 2)
+    assert ck.Upsilon(np.zeros(5)).shape == (5, 2)
+    assert ck.k(np.ones((2, 3)), np.zeros((2, 3))).shape == (2, 3)
+    with pytest.raises(ParameterError):
+        ck.k(0.5, 0.6)  # outside D
+
+
+def test_bad_gain_and_non_convergence_raise():
+    s = generic_plant()
+    with pytest.raises(ParameterError):
+        solve_controller_kernels(s, [[1.0, 2.0, 3.0]], nx=48)
+    with pytest.raises(KernelConvergenceError) as info:
+        solve_controller_kernels(s, GENERIC_K, nx=48, max_iter=2, corner_levels=0)
+    msg = str(info.value)
+    assert "grid" in msg and "nx=48" in msg and "2 iterations" in msg
+
+
+# ------------------------------------------------------------------ blade
+@pytest.mark.slow
+def test_blade_kernels_magnitudes_and_convergence():
+    # truths: the audit prototype's magnitudes (|gamma(1)| ~ 2e4, |k(1,0)| ~ 7e4, |l(1,0)| ~ 2e4
+    # for A + B K = -2) and self-convergence; eps1 = eps2 for the blade, so the generic-plant
+    # tests above carry the eps1/eps2 checks
+    s, K = blade_plant()
+    assert abs(float(s.A[0, 0] + s.B[0, 0] * K[0, 0]) + 2.0) < 1e-12
+    vals = {}
+    for nx in (48, 96):
+        ck = solved("blade", nx)
+        vals[nx] = np.array([ck.gamma(1.0)[0], ck.k(1.0, 0.0), ck.l(1.0, 0.0)])
+    g1, k10, l10 = np.abs(vals[96])
+    assert 1.5e4 < g1 < 3e4 and 5e4 < k10 < 1e5 and 1.5e4 < l10 < 3e4
+    rel = np.abs(vals[48] - vals[96]) / np.abs(vals[96])
+    assert rel.max() < 3e-5  # measured 1.5e-5 (48 vs 96) and 2e-8 (96 vs 128), docs/kernels.md
+    r = definition_residual(solved("blade", 96))
+    assert np.abs(r["residual"]).max() < 1e-5 * np.abs(r["beta"]).max()

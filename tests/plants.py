@@ -26,29 +26,10 @@ CONSTANT_REFERENCE = {"k(1,0)": -0.7572883046, "l(1,0)": 0.7260771314,
 
 
 def generic_plant() -> MixedSystem:
-    """The generic test plant of control-audit.md §0."""
-    return MixedSystem(
-        name="generic test plant (control-audit §0)",
-        eps1=0.8, eps2=1.25, kappa0=0.4, q0=1.1, q1=0.9, c0=0.6, cz=0.4,
-        A=[[0.0, 1.0], [1.0, -0.5]], B=[[0.0], [1.0]], C=[[1.0, 0.5]], p2=[[0.7, -0.3]],
-        Ad=[[0.0, np.pi], [-np.pi, 0.0]], q=[[1.0, 0.5]],
-        c1=lambda x: 0.8 + 0.4 * x,
-        c2=lambda x: -0.6 + 0.5 * np.sin(2 * x),
-        g1=lambda x: 0.3 * np.cos(x),
-        g2=lambda x: -0.2 + 0.3 * x,
-        mu1=lambda x: 0.5 + 0.2 * x,
-        mu2=lambda x: 0.7 - 0.3 * x**2,
-        D1=lambda x: np.stack([0.2 * x, np.full_like(x, -0.1)], axis=-1),
-        D2=lambda x: np.stack([np.full_like(x, 0.3), 0.2 * np.cos(x)], axis=-1),
-        G1=lambda x: np.stack([np.full_like(x, 0.1), 0.2 * x], axis=-1),
-        G2=lambda x: np.stack([0.25 - 0.1 * x, np.full_like(x, 0.15)], axis=-1),
-        f11=lambda x, y: 0.3 * np.sin(x + y),
-        f12=lambda x, y: 0.4 * (x - y) + 0.1,
-        f13=lambda x, y: 0.2 * np.cos(x * y),
-        f21=lambda x, y: -0.3 + 0.2 * x * y,
-        f22=lambda x, y: 0.25 * np.exp(-(x - y)),
-        f23=lambda x, y: 0.3 * np.sin(x - 2 * y),
-    )
+    """The generic test plant of control-audit.md §0 (one definition: tests/mms.py)."""
+    from mms import generic_test_plant
+
+    return generic_test_plant()
 
 
 def constant_plant(c1: float = 1.5, c2: float = -1.0) -> MixedSystem:

@@ -119,3 +119,20 @@ def test_generic_plant_closed_loop_is_the_target_spectrum():
     lam = closed_loop_spectrum(law)
     assert lam[:4] == pytest.approx([-1.0, -2.0, -3.0, -sy.kappa0 * np.pi**2], abs=1e-3)
     assert law.design_rate == pytest.approx(-1.0)
+
+
+def test_blade_output_feedback_converges():
+    # Theorem 3: X -> 0 and everything bounded with d != 0; the observer error decays.  The
+    # composite's spectrum must lie in the open left half-plane and, in error coordinates
+    # (separation: eig(A + B F) and eig(A_o)), at the slower of the two design rates.
+    res = simulate_scenario(PAPER, loop="output-feedback", t_final=30.0, dt_out=0.05)
+    s = res.summary
+    assert s["rightmost_eigenvalue"] < 0
+    assert s["observer_design_rate"] == pytest.approx(-2.0)
+    assert s["rightmost_eigenvalue_error_coordinates"] == pytest.approx(
+        max(s["design_rate"], s["observer_design_rate"]), rel=0.05)
+    X = res.dataset["X"].values
+    assert abs(X[-1]) < 1e-7 * np.abs(X).max()
+    err = np.abs(res.dataset["xi_err"].values).max(axis=1)
+    assert err[-1] < 1e-6 * err.max()
+    assert np.abs(res.dataset["d_err"].values[-1]).max() < 1e-6 * 7400

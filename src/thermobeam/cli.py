@@ -199,8 +199,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="simulate a scenario and write results.nc, summary.json, PNGs")
     _add_scenario_args(p)
     _add_sim_args(p)
-    p.add_argument("--loop", default="open", choices=["open", "state-feedback"],
-                   help="open loop (U = 0) or the backstepping state feedback of Sec. III")
+    p.add_argument("--loop", default="open", choices=["open", "state-feedback", "output-feedback"],
+                   help="open loop (U = 0), the state feedback of Sec. III, or the "
+                        "observer-based output feedback of Sec. V")
     p.add_argument("--t-final", dest="t_final", type=float, help="final (dimensionless) time")
     p.add_argument("--dt-out", dest="dt_out", type=float, help="output cadence")
     p.add_argument("--method", choices=["expm", "rk4", "ivp"], help="time integrator")

@@ -63,6 +63,7 @@ class Results:
     rightmost_eigenvalue: float
     extra_summary: dict = field(default_factory=dict)
     law: Any = None
+    extra_data: dict = field(default_factory=dict)
 
     @property
     def t(self) -> np.ndarray:
@@ -113,6 +114,7 @@ class Results:
         if self.law is not None:
             data["beta"] = (("t", "x"), self.trajectory.S @ self.law.T.T,
                             {"long_name": "beta (target variable of (cxi2bt))", "units": "1"})
+        data.update(self.extra_data)
         phys = self.physical
         if phys is not None:
             for name, (dims, values, attrs) in phys.items():

@@ -16,7 +16,7 @@ from .scenario import Scenario
 from .semidiscrete import SemiDiscretePlant
 from .simulate import propagate
 
-LOOPS = ("open", "state-feedback")
+LOOPS = ("open", "state-feedback", "output-feedback")
 
 
 def build_plant(scenario: Scenario, nx: int | None = None,
@@ -51,8 +51,7 @@ def simulate_scenario(
     designed from ``scenario.design``.  Unspecified settings come from ``scenario.simulation``.
     """
     if loop not in LOOPS:
-        raise ParameterError("loop", f"must be one of {LOOPS} in this version "
-                             "(the output-feedback loop comes with the observer)", loop)
+        raise ParameterError("loop", f"must be one of {LOOPS}", loop)
     if loop != "open" and U is not None:
         raise ParameterError("U", "an input signal is only for the open loop")
     sim = replace(
@@ -66,8 +65,8 @@ def simulate_scenario(
     plant = build_plant(scenario)
     ini = scenario.initial_values()
     S0 = plant.initial_state(ini["xi0"], ini["eta0"], ini["u0"], ini["z0"], ini["X0"], ini["d0"])
-    operator, law, extra = plant.A, None, {}
-    if loop == "state-feedback":
+    operator, law, extra, obs = plant.A, None, {}, None
+    if loop in ("state-feedback", "output-feedback"):
         d = scenario.design
         law = design_state_feedback(plant, K=d.K, K_poles=d.K_poles, c1bar=d.c1bar,
                                     kernel_nx=d.kernel_nx, kernel_method=d.kernel_method,
@@ -79,22 +78,107 @@ def simulate_scenario(
                  "kernel_method": d.kernel_method,
                  "kernel_iterations": int(law.kernels.iterations),
                  "kernel_change": float(law.kernels.change)}
+    size = plant.layout.size
     keep = np.r_[0 : plant.layout.d.start]
+    B = plant.B
+    if loop == "output-feedback":
+        obs, obs_info = _observer(scenario, plant)
+        A_c, B = obs.composite()
+        # U_of: the state-feedback law on the observer's states (Uof(t)).
+        operator = A_c + B @ np.hstack([np.zeros((1, size)), law.F])
+        S0 = np.concatenate([S0, _observer_initial_state(scenario, plant, ini)])
+        block = rightmost_eigenvalue((plant.A + plant.B @ law.F)[np.ix_(keep, keep)])
+        extra.update(obs_info)
+        extra["rightmost_eigenvalue_state_feedback_block"] = block
+        extra["rightmost_eigenvalue_error_coordinates"] = max(
+            block, obs_info["rightmost_eigenvalue_observer_error"])
+        keep = np.r_[keep, size + np.arange(size)]  # d off in the plant; d_hat error stays
     rightmost = rightmost_eigenvalue(operator[np.ix_(keep, keep)])
 
     def results(traj) -> Results:
-        if law is not None:
+        extra_data = {}
+        if obs is not None:
+            Sh = traj.S[:, size:]
+            traj = replace(traj, S=traj.S[:, :size])
+            extra_data = _observer_fields(scenario, plant, traj.S, Sh)
+            traj.U = Sh @ law.F[0]
+        elif law is not None:
             traj.U = traj.S @ law.F[0]
         return Results(scenario=scenario, plant=plant, trajectory=traj, loop=loop,
                        operator=operator, wall_time_s=time.perf_counter() - start,
-                       rightmost_eigenvalue=rightmost, extra_summary=dict(extra), law=law)
+                       rightmost_eigenvalue=rightmost, extra_summary=dict(extra), law=law,
+                       extra_data=extra_data)
 
     try:
-        traj = propagate(operator, plant.B, S0, sim.t_final, sim.dt_out, U=U, method=sim.method,
-                         name_of=lambda i: plant.layout.name_of(i, plant.grid.x),
-                         progress=progress)
+        def name_of(i: int) -> str:
+            if i >= size:
+                return "observer " + plant.layout.name_of(i - size, plant.grid.x)
+            return plant.layout.name_of(i, plant.grid.x)
+
+        traj = propagate(operator, B, S0, sim.t_final, sim.dt_out, U=U, method=sim.method,
+                         name_of=name_of, progress=progress)
     except SimulationBlowUp as exc:
         # Keep what was computed: the caller (e.g. the CLI) saves it before reporting.
         exc.results = results(exc.partial) if exc.partial is not None else None
         raise
     return results(traj)
+
+
+def _observer(scenario: Scenario, plant: SemiDiscretePlant):
+    """Observer design (kernels, gains) and its dynamics on the plant's grid (Sec. IV)."""
+    from .kernels.observer import design_observer
+    from .observer import ObserverDynamics
+
+    sy, d = plant.system, scenario.design
+    _, gains = design_observer(sy, L_z=sy.c0 + d.L_z_margin, L_x_poles=d.L_x_poles,
+                               L_d_poles=d.L_d_poles, nx=d.observer_nx)
+    obs = ObserverDynamics(plant, gains)
+    info = {"L_z": sy.c0 + d.L_z_margin, "L_x": np.ravel(gains.L_x).tolist(),
+            "L_d": np.ravel(gains.L_d).tolist(), "Gamma_z": float(gains.Gamma_z),
+            "observer_design_rate": float(max(
+                sy.c0 - (sy.c0 + d.L_z_margin),
+                np.linalg.eigvals(sy.A - np.asarray(gains.L_x).reshape(-1, 1) @ sy.C).real.max(),
+                np.linalg.eigvals(sy.Ad - np.asarray(gains.L_d).reshape(-1, 1) @ sy.q).real.max())),
+            "rightmost_eigenvalue_observer_error": rightmost_eigenvalue(obs.A_o)}
+    return obs, info
+
+
+def _observer_initial_state(scenario: Scenario, plant: SemiDiscretePlant, ini: dict) -> np.ndarray:
+    """Observer initial data: the plant's plus the offsets of Sec. VI (InitialData)."""
+    from .scenario import _vector_or_S0, profile
+
+    i, sy = scenario.initial, plant.system
+    S0 = scenario.blade.params.S0 if scenario.blade is not None else 1.0
+    dxi = profile("initial.xi_hat_offset", i.xi_hat_offset)
+    deta = profile("initial.eta_hat_offset", i.eta_hat_offset)
+    du = profile("initial.u_hat_offset", i.u_hat_offset)
+    scale = scenario.eta_scale
+    return plant.initial_state(
+        lambda x: ini["xi0"](x) + dxi(x), lambda x: ini["eta0"](x) + deta(x) / scale,
+        lambda x: ini["u0"](x) + du(x), ini["z0"] + float(i.z_hat_offset),
+        ini["X0"] + np.asarray(i.X_hat_offset, dtype=float).ravel(),
+        ini["d0"] + _vector_or_S0("initial.d_hat_offset", i.d_hat_offset, sy.m, S0))
+
+
+def _observer_fields(scenario: Scenario, plant: SemiDiscretePlant, S: np.ndarray,
+                     Sh: np.ndarray) -> dict:
+    """Observer estimates and errors (hat minus true, (widSt)) for the results dataset.
+
+    The observer's eta_hat(0) is the measured xi(0) + C X; the plant field maps give the same
+    interior values, so its nodal fields are taken with the observer's own boundary rows."""
+    f, fh = plant.fields(S), plant.fields(Sh)
+    fh["eta"][:, 0] = f["xi"][:, 0] + f["X"] @ plant.system.C[0]
+    scale = scenario.eta_scale
+    out = {}
+    for name, dims, k in (("xi", ("t", "x"), 1.0), ("eta", ("t", "x"), scale),
+                          ("u", ("t", "x"), 1.0), ("z", ("t",), 1.0), ("d", ("t", "m"), 1.0)):
+        out[f"{name}_hat"] = (dims, k * fh[name], {"long_name": f"observer estimate of {name}",
+                                                    "units": "1"})
+        out[f"{name}_err"] = (dims, k * (fh[name] - f[name]),
+                              {"long_name": f"observer error {name}_hat - {name}", "units": "1"})
+    Xh = fh["X"][:, 0] if fh["X"].shape[1] == 1 else fh["X"]
+    Xe = (fh["X"] - f["X"])
+    out["X_hat"] = (("t",) if np.ndim(Xh) == 1 else ("t", "n"), Xh, {"units": "1"})
+    out["X_err"] = (("t",) if np.ndim(Xh) == 1 else ("t", "n"),
+                    Xe[:, 0] if fh["X"].shape[1] == 1 else Xe, {"units": "1"})
+    return out

@@ -114,6 +114,7 @@ class DesignParameters:
     L_x_poles: tuple = (-5.0,)
     L_d_poles: tuple = (-2.0, -3.0)
     L_z_margin: float = 5.0
+    observer_nx: int = 24
 
 
 @dataclass(frozen=True)

@@ -47,6 +47,8 @@ Default p = 5 (sixth order for smooth data).  Accuracy and timings: docs/kernels
 
 from __future__ import annotations
 
+import warnings
+
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -499,6 +501,13 @@ def _solve_grid(system: MixedSystem, K: np.ndarray, nx: int, *, order: int = 5,
         raise ParameterError("_variant", f"must be one of {VARIANTS}", _variant)
     if order not in (3, 5, 7):
         raise ParameterError("order", "polynomial degree must be 3, 5 or 7", order)
+    corner = float(np.abs(system.p2).max()) * abs(float(system.mu2(np.array([0.0]))[0]))
+    if corner_levels > 0 and corner > 0 and _istar_for(nx) is None:
+        # The heat loop's corner singularity (p2 mu2(0) != 0) needs the nested refinement.
+        warnings.warn(
+            f"controller kernels: nx = {nx} admits no corner refinement (needs nx >= 48 with a "
+            f"divisor in [24, nx/2], e.g. 48, 72, 96, 144, 192); with p2 mu2(0) != 0 the "
+            "accuracy is then limited (docs/kernels.md)", UserWarning, stacklevel=3)
     lev = _solve_level(system, K, nx, 1.0, p=order, tol=tol, max_iter=max_iter, n_modes=n_modes,
                        n_modes_delta=n_modes_delta, variant=_variant, levels=corner_levels,
                        anderson=anderson)

@@ -113,19 +113,19 @@ class AppendixGains:
                    - self.a * th1 + th1 @ sy.Ad)
 
     # --- Appendix A --------------------------------------------------------------------------
-    def F11(self, x, y):
-        sy, inv = self.sy, self.inverse
+    def _F1j(self, f1j, kernel, x, y):
+        """f1j(x, y) + int_y^x f12(x, z) kernel(z, y) dz + c1(x) kernel(x, y) (mF11, mF12)."""
+        sy = self.sy
         Z, W = _rule(y, x)
         Xb = np.broadcast_to(np.asarray(x, float)[..., None], Z.shape)
         Yb = np.broadcast_to(np.asarray(y, float)[..., None], Z.shape)
-        return sy.f11(x, y) + np.sum(W * sy.f12(Xb, Z) * inv.sigma(Z, Yb), -1) + sy.c1(x) * inv.sigma(x, y)
+        return f1j(x, y) + np.sum(W * sy.f12(Xb, Z) * kernel(Z, Yb), -1) + sy.c1(x) * kernel(x, y)
+
+    def F11(self, x, y):
+        return self._F1j(self.sy.f11, self.inverse.sigma, x, y)
 
     def F12(self, x, y):
-        sy, inv = self.sy, self.inverse
-        Z, W = _rule(y, x)
-        Xb = np.broadcast_to(np.asarray(x, float)[..., None], Z.shape)
-        Yb = np.broadcast_to(np.asarray(y, float)[..., None], Z.shape)
-        return sy.f12(x, y) + np.sum(W * sy.f12(Xb, Z) * inv.rho(Z, Yb), -1) + sy.c1(x) * inv.rho(x, y)
+        return self._F1j(self.sy.f12, self.inverse.rho, x, y)
 
     def F13(self, x, y):
         sy, inv = self.sy, self.inverse

@@ -61,6 +61,9 @@ class Grid:
     w: np.ndarray
     Q: np.ndarray
     order: float = field(default=np.inf)
+    # Quadrature points, weights and interpolation tensors of the mapped rules, which depend
+    # only on the grid (not on the kernel): built once per (end, nq, graded).
+    _rules: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
     def n_nodes(self) -> int:
@@ -109,6 +112,15 @@ class Grid:
         ``graded`` (end = 0 only): y = x_i (1 - t^2), t in [0, 1], dy = 2 x_i t dt.
         """
         nq = nq or self.N + 1
+        key = (end, nq, graded)
+        if key not in self._rules:
+            self._rules[key] = self._mapped_points(end, nq, graded)
+        Y, W, P = self._rules[key]
+        X = np.broadcast_to(self.x[:, None], Y.shape)
+        F = np.asarray(f(X, Y), dtype=float) * W  # (N+1, nq)
+        return np.einsum("iq,iqj->ij", F, P)
+
+    def _mapped_points(self, end: float, nq: int, graded: bool):
         g, wg = np.polynomial.legendre.leggauss(nq)
         if graded:
             t, wt = (g + 1.0) / 2.0, wg / 2.0
@@ -120,10 +132,8 @@ class Grid:
             b = np.where(end == 0.0, self.x, 1.0)[:, None]
             Y = a + (b - a) * (g[None, :] + 1.0) / 2.0  # (N+1, nq)
             W = (b - a) / 2.0 * wg[None, :]
-        X = np.broadcast_to(self.x[:, None], Y.shape)
-        F = np.asarray(f(X, Y), dtype=float) * W  # (N+1, nq)
         P = _barycentric_matrix(self.x, Y.ravel()).reshape(self.n_nodes, nq, self.n_nodes)
-        return np.einsum("iq,iqj->ij", F, P)
+        return Y, W, P
 
     def integral(self, v: np.ndarray) -> np.ndarray:
         """``int_0^1 v dx`` along the last axis."""

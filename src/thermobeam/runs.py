@@ -1,10 +1,16 @@
-"""Run a scenario: grid -> semi-discrete plant -> initial state -> propagation -> Results."""
+"""Run a scenario: grid -> semi-discrete plant -> loop design -> propagation -> Results.
+
+:func:`design_loop` does the design once (state-feedback law of Sec. III, observer of Sec. IV)
+and :func:`simulate_scenario` runs it from the scenario's initial data; a
+:class:`LoopDesign` can be reused for several initial data (the d = 0 scenario of
+``thermobeam reproduce``) since nothing in the design depends on them.
+"""
 
 from __future__ import annotations
 
 import time
-from dataclasses import replace
-from typing import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any, Callable
 
 import numpy as np
 
@@ -14,7 +20,7 @@ from .grid import make_grid
 from .results import Results
 from .scenario import Scenario
 from .semidiscrete import SemiDiscretePlant
-from .simulate import propagate
+from .simulate import expm_propagator, propagate, propagate_sampled
 
 LOOPS = ("open", "state-feedback", "output-feedback")
 
@@ -32,6 +38,85 @@ def rightmost_eigenvalue(A: np.ndarray) -> float:
     return float(np.linalg.eigvals(A).real.max())
 
 
+@dataclass
+class LoopDesign:
+    """A designed loop on one plant: the closed-loop operator and what the summary reports.
+
+    ``operator`` acts on the plant state (open, state feedback) or on ``[S; S_hat]`` (output
+    feedback); ``keep`` are the indices of the d-off spectrum (the plant's exosystem d, with
+    eigenvalues on the imaginary axis, left out); ``info`` the design figures.
+    """
+
+    loop: str
+    plant: SemiDiscretePlant
+    operator: np.ndarray
+    B: np.ndarray
+    keep: np.ndarray
+    info: dict
+    law: Any = None
+    observer: Any = None
+    design_time_s: float = 0.0
+    _propagators: dict = field(default_factory=dict, repr=False)
+    _rightmost: float | None = field(default=None, repr=False)
+
+    @property
+    def rightmost_eigenvalue(self) -> float:
+        """Rightmost eigenvalue of the d-off operator (computed once)."""
+        if self._rightmost is None:
+            self._rightmost = rightmost_eigenvalue(self.operator[np.ix_(self.keep, self.keep)])
+        return self._rightmost
+
+    def propagator(self, dt_out: float) -> np.ndarray:
+        """expm(operator dt_out), built once per cadence."""
+        if dt_out not in self._propagators:
+            self._propagators[dt_out] = expm_propagator(self.operator, dt_out)
+        return self._propagators[dt_out]
+
+    @property
+    def size(self) -> int:
+        return self.plant.layout.size
+
+
+def design_loop(scenario: Scenario, loop: str, plant: SemiDiscretePlant | None = None) -> LoopDesign:
+    """Design ``loop`` for ``scenario`` on ``plant`` (default: the scenario's grid)."""
+    if loop not in LOOPS:
+        raise ParameterError("loop", f"must be one of {LOOPS}", loop)
+    start = time.perf_counter()
+    plant = plant if plant is not None else build_plant(scenario)
+    size = plant.layout.size
+    keep = np.r_[0: plant.layout.d.start]
+    if loop == "open":
+        return LoopDesign(loop, plant, plant.A, plant.B, keep, {},
+                          design_time_s=time.perf_counter() - start)
+    d = scenario.design
+    law = design_state_feedback(plant, K=d.K, K_poles=d.K_poles, c1bar=d.c1bar,
+                                kernel_nx=d.kernel_nx, kernel_method=d.kernel_method,
+                                route=d.law_route)
+    info = {"design_rate": law.design_rate, "K": law.K.tolist(), "c1bar": law.c1bar,
+            "c1bar_sufficient_bound": c1bar_sufficient_bound(plant.system, law.K),
+            "law_route": d.law_route, "kernel_nx": d.kernel_nx,
+            "kernel_method": d.kernel_method,
+            "kernel_iterations": int(law.kernels.iterations),
+            "kernel_change": float(law.kernels.change)}
+    if loop == "state-feedback":
+        return LoopDesign(loop, plant, law.A_cl, plant.B, keep, info, law=law,
+                          design_time_s=time.perf_counter() - start)
+    obs, obs_info = _observer(scenario, plant)
+    A_c, B = obs.composite()
+    # U_of: the state-feedback law on the observer's states (Uof(t)).
+    operator = A_c + B @ np.hstack([np.zeros((1, size)), law.F])
+    block = rightmost_eigenvalue((plant.A + plant.B @ law.F)[np.ix_(keep, keep)])
+    info.update(obs_info)
+    info["rightmost_eigenvalue_state_feedback_block"] = block
+    # In error coordinates (S, S_hat - S) the composite is block triangular: its spectrum is
+    # eig(A + B F) with eig(A_o), computed here on the two (better conditioned) blocks.
+    info["rightmost_eigenvalue_error_coordinates"] = max(
+        block, obs_info["rightmost_eigenvalue_observer_error"])
+    keep = np.r_[keep, size + np.arange(size)]  # d off in the plant; the d_hat error stays
+    return LoopDesign(loop, plant, operator, B, keep, info, law=law, observer=obs,
+                      design_time_s=time.perf_counter() - start)
+
+
 def simulate_scenario(
     scenario: Scenario,
     loop: str = "open",
@@ -43,57 +128,53 @@ def simulate_scenario(
     method: str | None = None,
     U: Callable[[float], float] | None = None,
     progress: Callable[[int, int], None] | None = None,
+    design: LoopDesign | None = None,
+    measurement=None,
 ) -> Results:
     """Simulate ``scenario``.
 
     ``loop='open'`` applies U = 0 unless an input signal ``U(t)`` (general-form units, U_g) is
     given; ``loop='state-feedback'`` closes the loop with the backstepping law of Sec. III
-    designed from ``scenario.design``.  Unspecified settings come from ``scenario.simulation``.
+    designed from ``scenario.design``; ``loop='output-feedback'`` with that law on the states of
+    the observer of Sec. IV.  Unspecified settings come from ``scenario.simulation``.
+
+    ``design``: a :class:`LoopDesign` from :func:`design_loop` to reuse (its plant's grid is
+    used).  ``measurement``: a :class:`~thermobeam.observer.MeasurementModel` (sampling,
+    noise) that feeds the observer instead of the ideal continuous measurements
+    (output feedback only).
     """
     if loop not in LOOPS:
         raise ParameterError("loop", f"must be one of {LOOPS}", loop)
     if loop != "open" and U is not None:
         raise ParameterError("U", "an input signal is only for the open loop")
+    if measurement is not None and loop != "output-feedback":
+        raise ParameterError("measurement", "feeds the observer: only for loop='output-feedback'")
     sim = replace(
         scenario.simulation,
         **{k: v for k, v in dict(t_final=t_final, dt_out=dt_out, nx=nx,
                                  discretisation=discretisation, method=method).items()
            if v is not None},
     )
+    if design is not None:
+        if design.loop != loop:
+            raise ParameterError("design", f"is for loop '{design.loop}', not '{loop}'")
+        grid = design.plant.grid
+        if nx is not None and nx != grid.N or (discretisation is not None
+                                               and discretisation != grid.kind.value):
+            raise ParameterError("nx", "differs from the grid of the given design")
+        sim = replace(sim, nx=grid.N, discretisation=grid.kind.value)
     scenario = replace(scenario, simulation=sim)
     start = time.perf_counter()
-    plant = build_plant(scenario)
+    if design is None:
+        design = design_loop(scenario, loop)
+    plant, law, obs, size = design.plant, design.law, design.observer, design.size
     ini = scenario.initial_values()
     S0 = plant.initial_state(ini["xi0"], ini["eta0"], ini["u0"], ini["z0"], ini["X0"], ini["d0"])
-    operator, law, extra, obs = plant.A, None, {}, None
-    if loop in ("state-feedback", "output-feedback"):
-        d = scenario.design
-        law = design_state_feedback(plant, K=d.K, K_poles=d.K_poles, c1bar=d.c1bar,
-                                    kernel_nx=d.kernel_nx, kernel_method=d.kernel_method,
-                                    route=d.law_route)
-        operator = law.A_cl
-        extra = {"design_rate": law.design_rate, "K": law.K.tolist(), "c1bar": law.c1bar,
-                 "c1bar_sufficient_bound": c1bar_sufficient_bound(plant.system, law.K),
-                 "law_route": d.law_route, "kernel_nx": d.kernel_nx,
-                 "kernel_method": d.kernel_method,
-                 "kernel_iterations": int(law.kernels.iterations),
-                 "kernel_change": float(law.kernels.change)}
-    size = plant.layout.size
-    keep = np.r_[0 : plant.layout.d.start]
-    B = plant.B
-    if loop == "output-feedback":
-        obs, obs_info = _observer(scenario, plant)
-        A_c, B = obs.composite()
-        # U_of: the state-feedback law on the observer's states (Uof(t)).
-        operator = A_c + B @ np.hstack([np.zeros((1, size)), law.F])
+    if obs is not None:
         S0 = np.concatenate([S0, _observer_initial_state(scenario, plant, ini)])
-        block = rightmost_eigenvalue((plant.A + plant.B @ law.F)[np.ix_(keep, keep)])
-        extra.update(obs_info)
-        extra["rightmost_eigenvalue_state_feedback_block"] = block
-        extra["rightmost_eigenvalue_error_coordinates"] = max(
-            block, obs_info["rightmost_eigenvalue_observer_error"])
-        keep = np.r_[keep, size + np.arange(size)]  # d off in the plant; d_hat error stays
-    rightmost = rightmost_eigenvalue(operator[np.ix_(keep, keep)])
+    extra = dict(design.info)
+    extra["design_time_s"] = design.design_time_s
+    samples = None
 
     def results(traj) -> Results:
         extra_data = {}
@@ -104,24 +185,65 @@ def simulate_scenario(
             traj.U = Sh @ law.F[0]
         elif law is not None:
             traj.U = traj.S @ law.F[0]
+        summary = dict(extra)
+        summary["simulation_time_s"] = time.perf_counter() - sim_start
         return Results(scenario=scenario, plant=plant, trajectory=traj, loop=loop,
-                       operator=operator, wall_time_s=time.perf_counter() - start,
-                       rightmost_eigenvalue=rightmost, extra_summary=dict(extra), law=law,
-                       extra_data=extra_data)
+                       operator=design.operator, wall_time_s=time.perf_counter() - start,
+                       rightmost_eigenvalue=design.rightmost_eigenvalue,
+                       extra_summary=summary, law=law, extra_data=extra_data)
 
+    def name_of(i: int) -> str:
+        if i >= size:
+            return "observer " + plant.layout.name_of(i - size, plant.grid.x)
+        return plant.layout.name_of(i, plant.grid.x)
+
+    design.rightmost_eigenvalue  # noqa: B018 - part of the design cost, not the simulation
+    sim_start = time.perf_counter()
     try:
-        def name_of(i: int) -> str:
-            if i >= size:
-                return "observer " + plant.layout.name_of(i - size, plant.grid.x)
-            return plant.layout.name_of(i, plant.grid.x)
-
-        traj = propagate(operator, B, S0, sim.t_final, sim.dt_out, U=U, method=sim.method,
-                         name_of=name_of, progress=progress)
+        if measurement is not None:
+            traj = _propagate_measured(design, S0, sim, measurement, name_of, progress)
+            samples = traj.info
+            extra["measurement"] = {"model": type(measurement).__name__,
+                                    "period": float(measurement.period),
+                                    "noise_std": np.ravel(getattr(measurement, "noise_std",
+                                                                  0.0)).tolist()}
+        else:
+            P = design.propagator(sim.dt_out) if sim.method == "expm" and U is None else None
+            traj = propagate(design.operator, design.B, S0, sim.t_final, sim.dt_out, U=U,
+                             method=sim.method, name_of=name_of, progress=progress,
+                             propagator=P)
     except SimulationBlowUp as exc:
         # Keep what was computed: the caller (e.g. the CLI) saves it before reporting.
         exc.results = results(exc.partial) if exc.partial is not None else None
         raise
-    return results(traj)
+    out = results(traj)
+    if samples is not None:
+        out.trajectory.info.update(samples)
+    return out
+
+
+def _propagate_measured(design: LoopDesign, S0, sim, measurement, name_of, progress):
+    """Plant + observer with the observer fed by ``measurement`` (sampled, held)."""
+    from .observer import MeasurementModel, measurement_map
+
+    if not isinstance(measurement, MeasurementModel):
+        raise ParameterError("measurement", "must have a 'period' and be callable as "
+                             "measurement(t, y_ideal) -> y")
+    if sim.method != "expm":
+        raise ParameterError("method", "a sampled measurement is integrated exactly with "
+                             "'expm' (zero-order hold)", sim.method)
+    plant, obs, law, size = design.plant, design.observer, design.law, design.size
+    C_y = measurement_map(plant)
+    # The composite without its measurement channel; y enters through G = [0; B_y].
+    A = design.operator.copy()
+    A[size:, :size] -= obs.B_y @ C_y
+    G = np.vstack([np.zeros((size, C_y.shape[0])), obs.B_y])
+
+    def measure(t, x):
+        return measurement(t, C_y @ x[:size])
+
+    return propagate_sampled(A, G, measure, S0, sim.t_final, sim.dt_out,
+                             float(measurement.period), name_of=name_of, progress=progress)
 
 
 def _observer(scenario: Scenario, plant: SemiDiscretePlant):
@@ -135,6 +257,7 @@ def _observer(scenario: Scenario, plant: SemiDiscretePlant):
     obs = ObserverDynamics(plant, gains)
     info = {"L_z": sy.c0 + d.L_z_margin, "L_x": np.ravel(gains.L_x).tolist(),
             "L_d": np.ravel(gains.L_d).tolist(), "Gamma_z": float(gains.Gamma_z),
+            "observer_nx": d.observer_nx,
             "observer_design_rate": float(max(
                 sy.c0 - (sy.c0 + d.L_z_margin),
                 np.linalg.eigvals(sy.A - np.asarray(gains.L_x).reshape(-1, 1) @ sy.C).real.max(),

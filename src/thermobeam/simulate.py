@@ -87,11 +87,14 @@ def propagate(
     blowup_threshold: float = 1e150,
     name_of: Callable[[int], str] | None = None,
     progress: Callable[[int, int], None] | None = None,
+    propagator: np.ndarray | None = None,
 ) -> Trajectory:
     """Integrate ``dS/dt = A S + B U + forcing(t)`` from ``S0`` and record at ``dt_out``.
 
     ``U(t)`` is an open-loop input signal, ``feedback(t, S)`` a state feedback (rk4, ivp);
     a linear state feedback ``U = F S`` is best folded into ``A`` (exact with expm).
+    ``propagator``: a precomputed ``expm(A dt_out)`` (method expm, no input signal), so that
+    several runs of one operator build it once (:func:`expm_propagator`).
     """
     t = output_times(t_final, dt_out)
     A = np.asarray(A, dtype=float)
@@ -125,7 +128,12 @@ def propagate(
     if method == "ivp":
         return _ivp_run(A, B, S0, t, input_at, forcing, rtol, atol, ivp_method,
                         blowup_threshold, name_of, progress)
-    if method == "expm":
+    if method == "expm" and propagator is not None and U is None:
+        P = np.asarray(propagator, dtype=float)
+        if P.shape != A.shape:
+            raise ParameterError("propagator", f"must have the operator's shape {A.shape}")
+        stepper, h = (lambda tk, tb, Sk: P @ Sk), dt_out
+    elif method == "expm":
         stepper, h = _expm_stepper(A, B, dt_out, dt, U)
     else:
         stepper, h = _rk4_stepper(A, B, dt_out, dt, input_at, forcing)
@@ -141,6 +149,85 @@ def propagate(
         if progress is not None:
             progress(k + 1, K)
     return Trajectory(t, S, Uout, method, h)
+
+
+def expm_propagator(A: np.ndarray, dt_out: float) -> np.ndarray:
+    """``expm(A dt_out)``: the exact one-step propagator of ``dS/dt = A S``."""
+    return scipy.linalg.expm(np.asarray(A, dtype=float) * dt_out)
+
+
+def propagate_sampled(
+    A: np.ndarray,
+    G: np.ndarray,
+    measure: Callable[[float, np.ndarray], np.ndarray],
+    S0: np.ndarray,
+    t_final: float,
+    dt_out: float,
+    period: float,
+    *,
+    blowup_threshold: float = 1e150,
+    name_of: Callable[[int], str] | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Trajectory:
+    """Integrate ``dS/dt = A S + G y_k`` on ``[t_k, t_k + period)`` with the sample
+    ``y_k = measure(t_k, S(t_k))`` held constant (zero-order hold), exactly (Van Loan:
+    ``expm([[A, G], [0, 0]] h)``), and record at ``dt_out``.
+
+    One of ``period`` and ``dt_out`` must be a whole multiple of the other.  ``Trajectory.info``
+    keeps the samples (``y``) and their times (``t_y``).
+    """
+    t = output_times(t_final, dt_out)
+    A = np.asarray(A, dtype=float)
+    G = np.asarray(G, dtype=float)
+    S0 = np.asarray(S0, dtype=float)
+    if G.ndim != 2 or G.shape[0] != S0.size or A.shape != (S0.size, S0.size):
+        raise ParameterError("S0", f"size {S0.size} does not match the operator {A.shape} / "
+                             f"injection {G.shape}")
+    if not (np.isfinite(period) and period > 0):
+        raise ParameterError("period", "must be finite and > 0", period)
+    h = min(period, dt_out)
+    ratio = max(period, dt_out) / h
+    if abs(ratio - round(ratio)) > 1e-9 * ratio:
+        raise ParameterError("period", f"and dt_out = {dt_out} must be whole multiples of one "
+                             "another", period)
+    per_sample = int(round(period / h))
+    per_output = int(round(dt_out / h))
+    n, p = A.shape[0], G.shape[1]
+    M = np.zeros((n + p, n + p))
+    M[:n, :n] = A * h
+    M[:n, n:] = G * h
+    E = scipy.linalg.expm(M)
+    P, Gam = E[:n, :n], E[:n, n:]
+    name_of = name_of or (lambda i: f"state[{i}]")
+    K = t.size - 1
+    S = np.empty((K + 1, n))
+    S[0] = S0
+    _check(S0, 0.0, blowup_threshold, name_of, None)
+    x = S0.copy()
+    ys, tys = [], []
+    n_steps = K * per_output
+    y = None
+    for j in range(n_steps):
+        if j % per_sample == 0:
+            tj = j * h
+            y = np.asarray(measure(tj, x), dtype=float).reshape(p)
+            if not np.all(np.isfinite(y)):
+                raise ParameterError("measurement", f"returned a non-finite sample at t = {tj:.6g}")
+            ys.append(y)
+            tys.append(tj)
+        x = P @ x + Gam @ y
+        if (j + 1) % per_output == 0:
+            k = (j + 1) // per_output
+            S[k] = x
+            try:
+                _check(x, t[k], blowup_threshold, name_of, None)
+            except SimulationBlowUp as exc:
+                exc.partial = Trajectory(t[: k], S[: k], np.zeros(k), "expm-zoh", h)
+                raise
+            if progress is not None:
+                progress(k, K)
+    info = {"y": np.array(ys), "t_y": np.array(tys), "period": period}
+    return Trajectory(t, S, np.zeros(K + 1), "expm-zoh", h, info)
 
 
 def _check(Sk, tk, threshold, name_of, Uk) -> None:

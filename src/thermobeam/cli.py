@@ -1,4 +1,4 @@
-"""Command line: ``thermobeam params | simulate | spectrum``.
+"""Command line: ``thermobeam params | simulate | spectrum | kernels | reproduce``.
 
 Errors of the user's making (bad parameters, unknown keys, a blow-up) are printed as one line
 naming the parameter and the condition, with exit status 2; on a blow-up the part of the run
@@ -188,6 +188,38 @@ def cmd_kernels(args) -> int:
     return 0
 
 
+def cmd_reproduce(args) -> int:
+    import time
+
+    from .reproduce import ReproduceSettings, reproduce
+
+    scenario = _scenario(args)
+    kw = {k: getattr(args, k) for k in ("t_open", "t_closed", "dt_out", "nx")
+          if getattr(args, k) is not None}
+    if args.quick:
+        # A reduced run (coarse grids, short horizons, no study): checks the pipeline, not
+        # the paper's numbers.
+        scenario = scenario.with_overrides({"design": {"kernel_nx": 48, "observer_nx": 16}})
+        kw = {"t_open": 1.0, "t_closed": 6.0, "dt_out": 0.05, "nx": 64, **kw}
+    settings = ReproduceSettings(study=not (args.no_study or args.quick),
+                                 figures=not args.no_figures, **kw)
+    t0 = time.perf_counter()
+
+    def log(msg: str) -> None:
+        if not args.quiet:
+            print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr)
+
+    rep = reproduce(scenario, args.out, settings, log=log)
+    s = rep.summary
+    of = s["runs"]["output-feedback"]
+    key = {k: of.get(k) for k in ("X_peak", "X_final", "time_to_X_below_threshold", "U_peak",
+                                  "energy_ratio", "observer_error_ratio")}
+    print(json.dumps({"spectrum": s["spectrum"], "output_feedback": key,
+                      "timing": s["timing"]}, indent=2))
+    print(f"wrote {len(rep.files)} files to {args.out}; read {Path(args.out) / 'report.md'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="thermobeam", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -225,6 +257,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--method", choices=["grid", "power-series"])
     p.add_argument("--out", required=True, help="output directory")
     p.set_defaults(func=cmd_kernels)
+
+    p = sub.add_parser("reproduce", help="the application of Sec. VI end to end: open loop, output "
+                                         "feedback (d != 0 and d = 0), figures 3-9, summary.json, "
+                                         "report.md, design study")
+    _add_scenario_args(p)
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--nx", type=int, help="plant grid intervals (default: the scenario's)")
+    p.add_argument("--t-open", dest="t_open", type=float, help="open-loop horizon (default 3)")
+    p.add_argument("--t-closed", dest="t_closed", type=float,
+                   help="closed-loop horizon (default 40)")
+    p.add_argument("--dt-out", dest="dt_out", type=float, help="output cadence (default 0.02)")
+    p.add_argument("--no-study", action="store_true", help="skip the design study")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    p.add_argument("--quick", action="store_true",
+                   help="reduced run (nx 64, short horizons, no study) to check the pipeline")
+    p.add_argument("--quiet", action="store_true", help="no progress messages")
+    p.set_defaults(func=cmd_reproduce)
     return parser
 
 

@@ -127,3 +127,207 @@ def kernel_surfaces(out_dir: str | Path, x: np.ndarray, kernels: dict[str, np.nd
         plt.close(fig)
         written.append(path)
     return written
+
+
+# --- The figures of Sec. VI (thermobeam reproduce) -------------------------------------------
+
+def _squash(Z: np.ndarray, label: str) -> tuple[np.ndarray, str]:
+    """asinh(Z) for a field spanning many decades (labelled), else Z."""
+    peak = np.abs(Z).max()
+    early = np.abs(Z[: max(2, Z.shape[0] // 10)]).max()
+    if peak > 1e4 * max(early, 1e-300):
+        return np.arcsinh(Z), f"asinh({label})"
+    return Z, label
+
+
+def surfaces(path: Path, panels: list[tuple[np.ndarray, np.ndarray, np.ndarray, str, str]],
+             suptitle: str, max_t: int = 120, max_x: int = 60) -> Path:
+    """Side-by-side 3-D surfaces; each panel is ``(t, x, Z(t, x), title, zlabel)``.
+
+    The surfaces are drawn on at most ``max_t`` x ``max_x`` samples (the data file keeps all).
+    """
+    plt = _plt()
+    fig = plt.figure(figsize=(6.2 * len(panels), 4.8))
+    for i, (t, x, Z, title, zlabel) in enumerate(panels):
+        it = _subsample(t, max_t)
+        ix = _subsample(x, max_x)
+        T, Xg = np.meshgrid(t[it], x[ix], indexing="ij")
+        Zs, zl = _squash(Z[np.ix_(it, ix)], zlabel)
+        ax = fig.add_subplot(1, len(panels), i + 1, projection="3d")
+        ax.plot_surface(Xg, T, Zs, cmap="viridis", linewidth=0, antialiased=False,
+                        rcount=len(it), ccount=len(ix))
+        ax.set_xlabel("x")
+        ax.set_ylabel("t")
+        ax.set_zlabel(zl)
+        ax.set_title(f"{title}\nmax |.| = {np.abs(Z).max():.3g}", fontsize=10)
+    fig.suptitle(suptitle)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def panels(path: Path, rows: list[dict], suptitle: str, ncols: int | None = None) -> Path:
+    """Line-plot panels.  Each row: ``{'t': t, 'series': {label: y}, 'ylabel': str,
+    'title': str, 'log': bool}`` (log: semilog of |y|)."""
+    plt = _plt()
+    ncols = ncols or len(rows)
+    nrows = int(np.ceil(len(rows) / ncols))
+    fig, axes = plt.subplots(nrows, ncols, figsize=(5.6 * ncols, 3.8 * nrows), squeeze=False)
+    for ax, row in zip(axes.ravel(), rows):
+        for label, (t, y) in row["series"].items():
+            y = np.asarray(y, dtype=float)
+            if row.get("log"):
+                ax.semilogy(t, np.maximum(np.abs(y), 1e-300), label=label)
+            else:
+                ax.plot(t, y, label=label)
+        if row.get("log"):
+            lo = min(np.abs(np.asarray(y)).max() for _, y in row["series"].values())
+            ax.set_ylim(bottom=max(ax.get_ylim()[0], lo * 1e-16))
+        for level in row.get("hlines", ()):
+            ax.axhline(level, color="gray", lw=0.8, ls="--")
+        ax.set_xlabel(row.get("xlabel", "t (dimensionless)"))
+        ax.set_ylabel(row["ylabel"])
+        ax.set_title(row.get("title", ""), fontsize=10)
+        ax.grid(True, alpha=0.3)
+        if len(row["series"]) > 1:
+            ax.legend(fontsize=8)
+    for ax in axes.ravel()[len(rows):]:
+        ax.set_visible(False)
+    fig.suptitle(suptitle)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def reproduce_figures(runs: dict, out_dir: str | Path, study_rows: list | None = None
+                      ) -> dict[str, Path]:
+    """The figures of Sec. VI (Figs. 3–9 equivalents) and the extra ones of ``reproduce``."""
+    out = Path(out_dir)
+    ol, of, of0 = runs["open-loop"], runs["output-feedback"], runs["output-feedback-d0"]
+    sf = runs.get("state-feedback")
+    d_ol, d_of, d_of0 = ol.dataset, of.dataset, of0.dataset
+    x = d_of["x"].values
+    blade = "energy" in d_of
+    unit_s = d_of.attrs.get("time_unit_s")
+    tnote = f" (1 time unit = {1e3 * unit_s:.3g} ms)" if unit_s else ""
+    figs: dict[str, Path] = {}
+
+    def surf(name, a, b, suptitle):
+        figs[name] = surfaces(out / f"{name}.png", [a, b], suptitle)
+
+    t_ol, t_of = d_ol["t"].values, d_of["t"].values
+    surf("fig3_open_loop_xi_eta", (t_ol, x, d_ol["xi"].values, "xi(x,t)", "xi"),
+         (t_ol, x, d_ol["eta"].values, "eta(x,t)", "eta"), "Fig. 3: open loop (U = 0)")
+    surf("fig4_output_feedback_xi_eta", (t_of, x, d_of["xi"].values, "xi(x,t)", "xi"),
+         (t_of, x, d_of["eta"].values, "eta(x,t)", "eta"),
+         "Fig. 4: output feedback U = U_of, d(0) = [S0, S0]")
+    surf("fig5_observer_errors", (t_of, x, d_of["xi_err"].values, "xi_hat - xi", "error"),
+         (t_of, x, d_of["eta_err"].values, "eta_hat - eta", "error"),
+         "Fig. 5: observer errors under output feedback")
+    surf("fig6_u_open_vs_closed", (t_ol, x, d_ol["u"].values, "u(x,t), open loop", "u"),
+         (t_of, x, d_of["u"].values, "u(x,t), output feedback", "u"),
+         "Fig. 6: heat state u = Delta T (dimensionless)")
+
+    def series(ds, name, scale=1.0):
+        return ds["t"].values, scale * np.asarray(ds[name].values)
+
+    if blade:
+        rows = [{"series": {"disk torque": series(d_of, "disk_torque")}, "ylabel": "N m",
+                 "title": "U_of as the disk torque tau_m* (N m)"},
+                {"series": {"U_of": series(d_of, "U_beam")}, "ylabel": "U_of (dimensionless)",
+                 "title": "U_of = J U_g (input of (st3))"},
+                {"series": {"Delta omega": series(d_of, "delta_omega")}, "ylabel": "rad/s",
+                 "title": "disk angular-velocity error Delta omega*"}]
+    else:
+        rows = [{"series": {"U_of": series(d_of, "U")}, "ylabel": "U_of", "title": "U_of"},
+                {"series": {"z": series(d_of, "z")}, "ylabel": "z", "title": "z(t)"}]
+    figs["fig7_U_of_delta_omega"] = panels(out / "fig7_U_of_delta_omega.png", rows,
+                                           "Fig. 7: output-feedback input and disk error" + tnote)
+
+    X_key = "tip_displacement" if blade else "X"
+    X_unit = "m" if blade else "1"
+    log_series = {"output feedback": series(d_of, X_key), "output feedback, d = 0":
+                  series(d_of0, X_key)}
+    if sf is not None:
+        log_series["state feedback"] = series(sf.dataset, X_key)
+    rows = [{"series": {"output feedback": series(d_of, X_key)}, "ylabel": X_unit,
+             "title": "tip displacement X(t)"},
+            {"series": log_series, "ylabel": f"|X| ({X_unit})", "log": True,
+             "title": "|X(t)| (log scale)"}]
+    figs["fig8_tip_displacement"] = panels(out / "fig8_tip_displacement.png", rows,
+                                           "Fig. 8: tip vibration displacement" + tnote)
+
+    if blade:
+        unit = float(d_of["energy"].attrs["unit_J"])
+        E = {"open loop": series(d_ol, "energy", unit), "output feedback":
+             series(d_of, "energy", unit), "output feedback, d = 0": series(d_of0, "energy", unit)}
+        if sf is not None:
+            E["state feedback"] = series(sf.dataset, "energy", unit)
+        figs["fig9_energy"] = panels(out / "fig9_energy.png", [
+            {"series": E, "ylabel": "J", "log": True,
+             "title": "bending + shear + transverse kinetic + disk energy"}],
+            "Fig. 9: total energy of the physical model" + tnote)
+
+    from .metrics import state_norm
+
+    t0 = d_of0["t"].values
+    decay = {"plant state": (t0, state_norm(of0)), "observer error":
+             (t0, state_norm(of0, suffix="_err")), "|X|": series(d_of0, "X"),
+             "|U_of|": series(d_of0, "U")}
+    rows = [{"series": decay, "ylabel": "norm (dimensionless)", "log": True,
+             "title": "d = 0: every part of the state decays"}]
+    if blade:
+        rows.append({"series": {"d = 0": series(d_of0, "energy", unit),
+                                "d = [S0, S0]": series(d_of, "energy", unit)},
+                     "ylabel": "J", "log": True, "title": "energy with and without disturbance"})
+    figs["fig10_d0_decay"] = panels(out / "fig10_d0_decay.png", rows,
+                                    "No disturbance: exponential decay of the whole state")
+
+    if blade:
+        dT = d_of["delta_T"].values
+        rows = [{"series": {"root moment": series(d_of, "root_moment")}, "ylabel": "N m",
+                 "title": "root moment u1* = E I Phi_x(1) / L"},
+                {"series": {"disk torque": series(d_of, "disk_torque")}, "ylabel": "N m",
+                 "title": "disk torque tau_m*", "log": True},
+                {"series": {"tip": series(d_of, "tip_displacement")}, "ylabel": "m",
+                 "title": "tip displacement", "log": True},
+                {"series": {"max_x |Delta T|": (t_of, np.abs(dT).max(axis=1))}, "ylabel": "K",
+                 "title": "temperature change max_x |Delta T(x, t)|"}]
+        figs["fig11_physical_units"] = panels(out / "fig11_physical_units.png", rows,
+                                              "Output feedback in physical units" + tnote, ncols=2)
+    if study_rows:
+        figs["fig12_design_study"] = study_figure(out / "fig12_design_study.png", study_rows)
+    return figs
+
+
+def study_figure(path: Path, rows: list[dict]) -> Path:
+    """Horizontal bars per case: peak |X|, peak |U_of| and the time to |X| < threshold."""
+    plt = _plt()
+    labels = [f"{r['parameter']} = {r['value']}" + (" *" if r.get("default") else "")
+              for r in rows]
+    metrics = [("X_peak", "peak |X|", True), ("U_peak", "peak |U_of| (U_g)", True),
+               ("time_to_X_below_threshold", "time to |X| < 1e-3", False)]
+    fig, axes = plt.subplots(1, 3, figsize=(15, 0.32 * len(rows) + 1.8), sharey=True)
+    y = np.arange(len(rows))
+    for ax, (key, title, log) in zip(axes, metrics):
+        vals = np.array([np.nan if r.get(key) is None else r[key] for r in rows], dtype=float)
+        ok = np.array([r.get("status") == "ok" for r in rows])
+        ax.barh(y[ok], vals[ok], color="tab:blue")
+        ax.barh(y[~ok], np.nan_to_num(vals[~ok], nan=0.0), color="tab:red")
+        for yi, v, good in zip(y, vals, ok):
+            if not np.isfinite(v) or not good:
+                ax.text(0.02, yi, "not reached" if good else "unstable / failed",
+                        transform=ax.get_yaxis_transform(), va="center", fontsize=7, color="red")
+        if log:
+            ax.set_xscale("log")
+        ax.set_title(title, fontsize=10)
+        ax.grid(True, axis="x", alpha=0.3)
+    axes[0].set_yticks(y, labels, fontsize=8)
+    axes[0].invert_yaxis()
+    fig.suptitle("Design study (one parameter at a time; * = default design)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

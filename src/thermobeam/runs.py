@@ -61,10 +61,23 @@ class LoopDesign:
 
     @property
     def rightmost_eigenvalue(self) -> float:
-        """Rightmost eigenvalue of the d-off operator (computed once)."""
+        """Rightmost eigenvalue of the d-off operator (computed once; for output feedback from
+        the two diagonal blocks of the error-coordinate operator)."""
         if self._rightmost is None:
-            self._rightmost = rightmost_eigenvalue(self.operator[np.ix_(self.keep, self.keep)])
+            if "rightmost_eigenvalue_error_coordinates" in self.info:
+                self._rightmost = float(self.info["rightmost_eigenvalue_error_coordinates"])
+            else:
+                self._rightmost = rightmost_eigenvalue(self.operator[np.ix_(self.keep,
+                                                                            self.keep)])
         return self._rightmost
+
+    def composite_operator(self) -> np.ndarray:
+        """Output feedback: the same loop in the coordinates (S, S_hat) (for spectra and for
+        users who want the textbook form; not used to simulate)."""
+        if self.observer is None:
+            raise ParameterError("design", "has no observer")
+        A_c, B_c = self.observer.composite()
+        return A_c + B_c @ np.hstack([np.zeros((1, self.size)), self.law.F])
 
     def propagator(self, dt_out: float) -> np.ndarray:
         """expm(operator dt_out), built once per cadence."""
@@ -102,14 +115,23 @@ def design_loop(scenario: Scenario, loop: str, plant: SemiDiscretePlant | None =
         return LoopDesign(loop, plant, law.A_cl, plant.B, keep, info, law=law,
                           design_time_s=time.perf_counter() - start)
     obs, obs_info = _observer(scenario, plant)
-    A_c, B = obs.composite()
-    # U_of: the state-feedback law on the observer's states (Uof(t)).
-    operator = A_c + B @ np.hstack([np.zeros((1, size)), law.F])
-    block = rightmost_eigenvalue((plant.A + plant.B @ law.F)[np.ix_(keep, keep)])
+    # Simulated in error coordinates (S, e = S_hat - S): with the ideal measurement the
+    # observer copies the plant (A_o + B_y C_y = A, checked below), so
+    #   S' = (A + B F) S + B F e,   e' = A_o e.
+    # The same loop in (S, S_hat) subtracts two huge nearly equal states (the heat rows of A
+    # reach 7e12 on the blade) and loses every digit of e at late times (docs/observer.md).
+    BF = plant.B @ law.F
+    copy_defect = np.abs(obs.A_o + obs.B_y @ _measurement_map(plant) - plant.A).max()
+    if not copy_defect <= 1e-12 * np.abs(plant.A).max():
+        raise ParameterError("observer", f"is not a copy of the plant: max|A_o + B_y C_y - A| = "
+                             f"{copy_defect:.3g}")
+    operator = np.block([[plant.A + BF, BF], [np.zeros((size, size)), obs.A_o]])
+    B = np.vstack([plant.B, np.zeros_like(plant.B)])
+    block = rightmost_eigenvalue((plant.A + BF)[np.ix_(keep, keep)])
     info.update(obs_info)
+    info["observer_copy_defect"] = float(copy_defect)
     info["rightmost_eigenvalue_state_feedback_block"] = block
-    # In error coordinates (S, S_hat - S) the composite is block triangular: its spectrum is
-    # eig(A + B F) with eig(A_o), computed here on the two (better conditioned) blocks.
+    # Block triangular: the spectrum is eig(A + B F) with eig(A_o), computed on the blocks.
     info["rightmost_eigenvalue_error_coordinates"] = max(
         block, obs_info["rightmost_eigenvalue_observer_error"])
     keep = np.r_[keep, size + np.arange(size)]  # d off in the plant; the d_hat error stays
@@ -171,7 +193,7 @@ def simulate_scenario(
     ini = scenario.initial_values()
     S0 = plant.initial_state(ini["xi0"], ini["eta0"], ini["u0"], ini["z0"], ini["X0"], ini["d0"])
     if obs is not None:
-        S0 = np.concatenate([S0, _observer_initial_state(scenario, plant, ini)])
+        S0 = np.concatenate([S0, _observer_initial_state(scenario, plant, ini) - S0])
     extra = dict(design.info)
     extra["design_time_s"] = design.design_time_s
     samples = None
@@ -179,9 +201,10 @@ def simulate_scenario(
     def results(traj) -> Results:
         extra_data = {}
         if obs is not None:
-            Sh = traj.S[:, size:]
+            Se = traj.S[:, size:]
+            Sh = traj.S[:, :size] + Se
             traj = replace(traj, S=traj.S[:, :size])
-            extra_data = _observer_fields(scenario, plant, traj.S, Sh)
+            extra_data = _observer_fields(scenario, plant, traj.S, Se)
             traj.U = Sh @ law.F[0]
         elif law is not None:
             traj.U = traj.S @ law.F[0]
@@ -194,7 +217,7 @@ def simulate_scenario(
 
     def name_of(i: int) -> str:
         if i >= size:
-            return "observer " + plant.layout.name_of(i - size, plant.grid.x)
+            return "observer error " + plant.layout.name_of(i - size, plant.grid.x)
         return plant.layout.name_of(i, plant.grid.x)
 
     design.rightmost_eigenvalue  # noqa: B018 - part of the design cost, not the simulation
@@ -223,7 +246,10 @@ def simulate_scenario(
 
 
 def _propagate_measured(design: LoopDesign, S0, sim, measurement, name_of, progress):
-    """Plant + observer with the observer fed by ``measurement`` (sampled, held)."""
+    """Plant + observer with the observer fed by ``measurement`` (sampled, held).
+
+    In error coordinates: e' = A_o e + B_y (y_k - C_y S), so the operator gains -B_y C_y in
+    its lower-left block and y_k enters through G = [0; B_y]."""
     from .observer import MeasurementModel, measurement_map
 
     if not isinstance(measurement, MeasurementModel):
@@ -234,7 +260,6 @@ def _propagate_measured(design: LoopDesign, S0, sim, measurement, name_of, progr
                              "'expm' (zero-order hold)", sim.method)
     plant, obs, law, size = design.plant, design.observer, design.law, design.size
     C_y = measurement_map(plant)
-    # The composite without its measurement channel; y enters through G = [0; B_y].
     A = design.operator.copy()
     A[size:, :size] -= obs.B_y @ C_y
     G = np.vstack([np.zeros((size, C_y.shape[0])), obs.B_y])
@@ -244,6 +269,12 @@ def _propagate_measured(design: LoopDesign, S0, sim, measurement, name_of, progr
 
     return propagate_sampled(A, G, measure, S0, sim.t_final, sim.dt_out,
                              float(measurement.period), name_of=name_of, progress=progress)
+
+
+def _measurement_map(plant: SemiDiscretePlant) -> np.ndarray:
+    from .observer import measurement_map
+
+    return measurement_map(plant)
 
 
 def _observer(scenario: Scenario, plant: SemiDiscretePlant):
@@ -284,24 +315,25 @@ def _observer_initial_state(scenario: Scenario, plant: SemiDiscretePlant, ini: d
 
 
 def _observer_fields(scenario: Scenario, plant: SemiDiscretePlant, S: np.ndarray,
-                     Sh: np.ndarray) -> dict:
-    """Observer estimates and errors (hat minus true, (widSt)) for the results dataset.
+                     Se: np.ndarray) -> dict:
+    """Observer errors (hat minus true, (widSt)) and estimates for the results dataset.
 
-    The observer's eta_hat(0) is the measured xi(0) + C X; the plant field maps give the same
-    interior values, so its nodal fields are taken with the observer's own boundary rows."""
-    f, fh = plant.fields(S), plant.fields(Sh)
-    fh["eta"][:, 0] = f["xi"][:, 0] + f["X"] @ plant.system.C[0]
+    The errors are mapped from the error state ``Se = S_hat - S`` itself (not as the
+    difference of two large fields, which would lose them below eps |S|).  The observer's
+    eta_hat(0) is the measured xi(0) + C X, so the eta error vanishes at x = 0."""
+    f, fe = plant.fields(S), plant.fields(Se)
+    fe["eta"][:, 0] = 0.0
     scale = scenario.eta_scale
     out = {}
     for name, dims, k in (("xi", ("t", "x"), 1.0), ("eta", ("t", "x"), scale),
                           ("u", ("t", "x"), 1.0), ("z", ("t",), 1.0), ("d", ("t", "m"), 1.0)):
-        out[f"{name}_hat"] = (dims, k * fh[name], {"long_name": f"observer estimate of {name}",
-                                                    "units": "1"})
-        out[f"{name}_err"] = (dims, k * (fh[name] - f[name]),
+        out[f"{name}_hat"] = (dims, k * (f[name] + fe[name]),
+                              {"long_name": f"observer estimate of {name}", "units": "1"})
+        out[f"{name}_err"] = (dims, k * fe[name],
                               {"long_name": f"observer error {name}_hat - {name}", "units": "1"})
-    Xh = fh["X"][:, 0] if fh["X"].shape[1] == 1 else fh["X"]
-    Xe = (fh["X"] - f["X"])
-    out["X_hat"] = (("t",) if np.ndim(Xh) == 1 else ("t", "n"), Xh, {"units": "1"})
-    out["X_err"] = (("t",) if np.ndim(Xh) == 1 else ("t", "n"),
-                    Xe[:, 0] if fh["X"].shape[1] == 1 else Xe, {"units": "1"})
+    one = plant.system.n == 1
+    dims = ("t",) if one else ("t", "n")
+    Xh, Xe = f["X"] + fe["X"], fe["X"]
+    out["X_hat"] = (dims, Xh[:, 0] if one else Xh, {"units": "1"})
+    out["X_err"] = (dims, Xe[:, 0] if one else Xe, {"units": "1"})
     return out

@@ -1,0 +1,131 @@
+"""Design study: how the transient of the output-feedback loop depends on the design.
+
+One parameter at a time around the scenario's design (the others at their defaults): the
+controller pole K (``K_poles``), the target-system rate ``c1bar``, the disturbance-observer
+poles (``L_d_poles``), the heat-boundary observer gain (``L_z = c0 + L_z_margin``) and the size
+of the observer's initial errors (the Sec. VI offsets scaled by a factor; 0 starts the observer
+on the true state, which makes U_of the state-feedback law).  Each case reports peak |X|,
+peak |U_of|, the time after which |X| < threshold, and the rightmost semi-discrete eigenvalue;
+a design that is unstable on the grid or blows up is reported as such, not dropped.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from typing import Any, Callable
+
+import numpy as np
+
+from .errors import SimulationBlowUp, ThermobeamError
+from .metrics import run_metrics
+from .runs import LoopDesign, design_loop, simulate_scenario
+from .scenario import Scenario
+
+
+@dataclass(frozen=True)
+class StudyCase:
+    """One run of the study: ``parameter`` set to ``value`` (as a label) in ``scenario``."""
+
+    parameter: str
+    value: str
+    scenario: Scenario
+    default: bool = False
+
+
+def _scaled_offsets(sc: Scenario, s: float) -> Scenario:
+    """The Sec. VI observer offsets times ``s`` (xi, eta: s sin(2 pi x); X: s; d: s [S0, S0])."""
+    i = sc.initial
+    S0 = sc.blade.params.S0 if sc.blade is not None else 1.0
+    m = sc.system.m
+    d_off = np.full(m, S0) if isinstance(i.d_hat_offset, str) else np.asarray(i.d_hat_offset)
+    return replace(sc, initial=replace(
+        i, xi_hat_offset=_times(i.xi_hat_offset, s), eta_hat_offset=_times(i.eta_hat_offset, s),
+        u_hat_offset=_times(i.u_hat_offset, s), z_hat_offset=s * float(i.z_hat_offset),
+        X_hat_offset=tuple(s * np.asarray(i.X_hat_offset, dtype=float).ravel()),
+        d_hat_offset=tuple(s * d_off)))
+
+
+def _times(spec: Any, s: float) -> Any:
+    if isinstance(spec, str):
+        return f"({s!r})*({spec})"
+    if callable(spec):
+        return lambda x: s * spec(x)
+    return s * float(spec)
+
+
+def default_cases(scenario: Scenario) -> list[StudyCase]:
+    """The study grid around ``scenario``'s design (its values marked ``default``)."""
+    d = scenario.design
+
+    def with_design(**kw) -> Scenario:
+        return replace(scenario, design=replace(d, **kw))
+
+    cases = [StudyCase("K_poles", str(list(p)), with_design(K_poles=p, K=None),
+                       p == tuple(d.K_poles)) for p in ((-0.5,), (-1.0,), (-1.5,))]
+    cases += [StudyCase("c1bar", f"{c:g}", with_design(c1bar=c), c == d.c1bar)
+              for c in (5.0, 10.0, 20.0)]
+    cases += [StudyCase("L_d_poles", str(list(p)), with_design(L_d_poles=p),
+                        p == tuple(d.L_d_poles)) for p in ((-1.0, -1.5), (-2.0, -3.0), (-4.0, -6.0))]
+    cases += [StudyCase("L_z_margin", f"{mz:g}", with_design(L_z_margin=mz), mz == d.L_z_margin)
+              for mz in (2.0, 5.0, 10.0)]
+    cases += [StudyCase("observer_error_scale", f"{s:g}", _scaled_offsets(scenario, s), s == 1.0)
+              for s in (0.0, 0.5, 1.0, 2.0)]
+    return cases
+
+
+def _design_key(sc: Scenario) -> tuple:
+    d = sc.design
+    return (tuple(d.K_poles), None if d.K is None else str(d.K), d.c1bar, d.kernel_nx,
+            d.kernel_method, d.law_route, tuple(d.L_x_poles), tuple(d.L_d_poles), d.L_z_margin,
+            d.observer_nx)
+
+
+def run_study(
+    scenario: Scenario,
+    cases: list[StudyCase] | None = None,
+    *,
+    t_final: float = 40.0,
+    dt_out: float = 0.05,
+    X_threshold: float = 1e-3,
+    designs: dict | None = None,
+    progress: Callable[[int, int, StudyCase], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Run every case (output feedback) and return one row of figures per case.
+
+    Designs are shared between cases that differ only in initial data; ``designs`` may hold
+    already-built :class:`LoopDesign` objects keyed like the study's own cache.
+    """
+    cases = default_cases(scenario) if cases is None else cases
+    designs = {} if designs is None else designs
+    rows = []
+    for k, case in enumerate(cases):
+        if progress is not None:
+            progress(k, len(cases), case)
+        row: dict[str, Any] = {"parameter": case.parameter, "value": case.value,
+                               "default": case.default}
+        start = time.perf_counter()
+        try:
+            key = _design_key(case.scenario)
+            if key not in designs:
+                designs[key] = design_loop(case.scenario, "output-feedback")
+            design: LoopDesign = designs[key]
+            row["rightmost_eigenvalue"] = design.rightmost_eigenvalue
+            row["rightmost_eigenvalue_error_coordinates"] = design.info[
+                "rightmost_eigenvalue_error_coordinates"]
+            res = simulate_scenario(case.scenario, "output-feedback", t_final=t_final,
+                                    dt_out=dt_out, design=design)
+            m = run_metrics(res, X_threshold)
+            row.update({key_: m.get(key_) for key_ in (
+                "X_peak", "X_final", "time_to_X_below_threshold", "U_peak", "U_beam_peak",
+                "disk_torque_peak_Nm", "tip_displacement_peak_m", "energy_ratio",
+                "observer_error_ratio", "X_rate_fit")})
+            row["status"] = "ok" if row["rightmost_eigenvalue_error_coordinates"] < 0 else \
+                "unstable on the grid"
+        except SimulationBlowUp as exc:
+            row["status"] = f"blew up: {exc}"
+        except ThermobeamError as exc:
+            row["status"] = f"design failed: {exc}"
+        row["wall_time_s"] = time.perf_counter() - start
+        rows.append(row)
+    return rows

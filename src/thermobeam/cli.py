@@ -200,7 +200,7 @@ def cmd_reproduce(args) -> int:
         # A reduced run (coarse grids, short horizons, no study): checks the pipeline, not
         # the paper's numbers.
         scenario = scenario.with_overrides({"design": {"kernel_nx": 48, "observer_nx": 16}})
-        kw = {"t_open": 1.0, "t_closed": 6.0, "dt_out": 0.05, "nx": 64, **kw}
+        kw = {"t_open": 1.0, "t_closed": 6.0, "dt_out": 0.05, "nx": 128, **kw}
     settings = ReproduceSettings(study=not (args.no_study or args.quick),
                                  figures=not args.no_figures, **kw)
     t0 = time.perf_counter()
@@ -271,7 +271,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-study", action="store_true", help="skip the design study")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--quick", action="store_true",
-                   help="reduced run (nx 64, short horizons, no study) to check the pipeline")
+                   help="reduced run (nx 128, kernels on 48, short horizons, no study) to check the pipeline")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     p.set_defaults(func=cmd_reproduce)
     return parser

@@ -70,7 +70,9 @@ class MeasurementModel(Protocol):
 class SampledMeasurement:
     """Sampling with period ``period`` and additive white Gaussian noise of standard deviation
     ``noise_std`` (one value per measured signal, in the order of :data:`MEASUREMENTS`, or one
-    value for all), reproducible through ``seed``."""
+    value for all).  The noise sequence restarts from ``seed`` at the start of every run
+    (:meth:`reset`, called by the simulator), so a run is reproducible and reusing the object
+    repeats it."""
 
     period: float
     noise_std: float | tuple[float, ...] = 0.0
@@ -79,12 +81,18 @@ class SampledMeasurement:
     def __post_init__(self) -> None:
         if not (np.isfinite(self.period) and self.period > 0):
             raise ParameterError("measurement.period", "must be finite and > 0", self.period)
-        std = np.broadcast_to(np.asarray(self.noise_std, dtype=float), (len(MEASUREMENTS),))
-        if not np.all(np.isfinite(std) & (std >= 0)):
+        std = np.atleast_1d(np.asarray(self.noise_std, dtype=float)).ravel()
+        if std.size == 1:
+            std = np.full(len(MEASUREMENTS), std[0])
+        if std.size != len(MEASUREMENTS) or not np.all(np.isfinite(std) & (std >= 0)):
             raise ParameterError("measurement.noise_std",
-                                 f"must be {len(MEASUREMENTS)} finite values >= 0 (one per "
+                                 f"must be one or {len(MEASUREMENTS)} finite values >= 0 (one per "
                                  f"signal {MEASUREMENTS})", self.noise_std)
-        self._std = std.copy()
+        self._std = std
+        self.reset()
+
+    def reset(self) -> None:
+        """Restart the noise sequence from ``seed``."""
         self._rng = np.random.default_rng(self.seed)
 
     def __call__(self, t: float, y_ideal: np.ndarray) -> np.ndarray:

@@ -72,8 +72,9 @@ class LoopDesign:
         return self._rightmost
 
     def composite_operator(self) -> np.ndarray:
-        """Output feedback: the same loop in the coordinates (S, S_hat) (for spectra and for
-        users who want the textbook form; not used to simulate)."""
+        """Output feedback: the same loop in the coordinates (S, S_hat), the textbook form.
+        Not used to simulate, and not for spectra of stiff plants: on the blade its computed
+        eigenvalues are off by ~0.2 (-1.17 and spurious pairs against the blocks' -1.0008)."""
         if self.observer is None:
             raise ParameterError("design", "has no observer")
         A_c, B_c = self.observer.composite()
@@ -259,6 +260,8 @@ def _propagate_measured(design: LoopDesign, S0, sim, measurement, name_of, progr
         raise ParameterError("method", "a sampled measurement is integrated exactly with "
                              "'expm' (zero-order hold)", sim.method)
     plant, obs, law, size = design.plant, design.observer, design.law, design.size
+    if callable(getattr(measurement, "reset", None)):
+        measurement.reset()  # a reused model repeats its noise sequence
     C_y = measurement_map(plant)
     A = design.operator.copy()
     A[size:, :size] -= obs.B_y @ C_y

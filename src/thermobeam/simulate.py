@@ -15,6 +15,11 @@ Methods (``method=``):
     scipy's ``solve_ivp`` on the same operator (method of lines, default ``Radau`` with the exact
     Jacobian ``A``); used as a baseline and for forced (manufactured-solution) runs.
 
+Every matrix exponential is taken after a diagonal balancing similarity (:func:`expm_balanced`):
+the blade's semi-discrete operator has entries from 1 to 7e12 (the heat boundary u(0) = q d +
+p2 X eliminated into D2), and the plain scaling-and-squaring expm then loses 3 digits over a
+closed-loop transient; balanced, the loss is 10-300 times smaller (docs/numerics.md).
+
 Only the output times are stored.  After every output step the state is checked: a non-finite
 entry or one exceeding ``blowup_threshold`` raises :class:`SimulationBlowUp`, naming the time
 and the state component, with the trajectory recorded so far attached (``exc.partial``).
@@ -151,9 +156,18 @@ def propagate(
     return Trajectory(t, S, Uout, method, h)
 
 
+def expm_balanced(M: np.ndarray) -> np.ndarray:
+    """``expm(M)`` computed as ``T expm(T^-1 M T) T^-1`` with the diagonal (power-of-two, so
+    exact) balancing ``T`` of LAPACK's gebal: the same matrix in exact arithmetic, far less
+    round-off for badly scaled M."""
+    M = np.asarray(M, dtype=float)
+    Bm, (scale, _) = scipy.linalg.matrix_balance(M, permute=False, separate=True)
+    return (scale[:, None] * scipy.linalg.expm(Bm)) / scale[None, :]
+
+
 def expm_propagator(A: np.ndarray, dt_out: float) -> np.ndarray:
-    """``expm(A dt_out)``: the exact one-step propagator of ``dS/dt = A S``."""
-    return scipy.linalg.expm(np.asarray(A, dtype=float) * dt_out)
+    """``expm(A dt_out)``: the exact one-step propagator of ``dS/dt = A S`` (balanced)."""
+    return expm_balanced(np.asarray(A, dtype=float) * dt_out)
 
 
 def propagate_sampled(
@@ -196,7 +210,7 @@ def propagate_sampled(
     M = np.zeros((n + p, n + p))
     M[:n, :n] = A * h
     M[:n, n:] = G * h
-    E = scipy.linalg.expm(M)
+    E = expm_balanced(M)
     P, Gam = E[:n, :n], E[:n, n:]
     name_of = name_of or (lambda i: f"state[{i}]")
     K = t.size - 1
@@ -210,7 +224,11 @@ def propagate_sampled(
     for j in range(n_steps):
         if j % per_sample == 0:
             tj = j * h
-            y = np.asarray(measure(tj, x), dtype=float).reshape(p)
+            y = np.asarray(measure(tj, x), dtype=float)
+            if y.size != p:
+                raise ParameterError("measurement", f"returned {y.size} values at t = {tj:.6g}; "
+                                     f"the observer takes {p}")
+            y = y.reshape(p)
             if not np.all(np.isfinite(y)):
                 raise ParameterError("measurement", f"returned a non-finite sample at t = {tj:.6g}")
             ys.append(y)
@@ -249,7 +267,7 @@ def _substeps(dt_out: float, dt: float | None) -> int:
 
 def _expm_stepper(A, B, dt_out, dt, U):
     if U is None:
-        P = scipy.linalg.expm(A * dt_out)
+        P = expm_propagator(A, dt_out)
         return (lambda tk, tb, Sk: P @ Sk), dt_out
     m = _substeps(dt_out, dt)
     h = dt_out / m
@@ -259,7 +277,7 @@ def _expm_stepper(A, B, dt_out, dt, U):
     M[:S, :S] = A * h
     M[:S, S] = B[:, 0] * h
     M[S, S + 1] = 1.0
-    E = scipy.linalg.expm(M)
+    E = expm_balanced(M)
     P, G0, G1 = E[:S, :S], E[:S, S], E[:S, S + 1]  # G1: response to a unit ramp over the step
 
     def step(tk, tb, Sk):

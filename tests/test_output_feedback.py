@@ -1,0 +1,226 @@
+"""Output feedback without disturbance (d = 0): the WHOLE state (plant and observer error)
+decays exponentially, on the generic test plant and on the paper's blade; design reuse.
+
+Independent truths: the design targets (eig(A + B K) = K_poles, -c1bar, the heat eigenvalue
+-kappa0 pi^2, c0 - L_z, eig(A - L_x C) = L_x_poles, eig(A_d - L_d q) = L_d_poles), so the loop's
+spectral abscissa is max(K_poles) (state-feedback block) against max(L_d_poles, L_x_poles,
+c0 - L_z) (observer error); the paper's error ODEs (erx), (erd) solved by expm; the
+exosystem d' = A_d d (d(0) = 0 stays 0); the (S, S_hat) form of the loop (ObserverDynamics
+.composite) for the spectrum; energy quadratic in the state (rate 2 lambda); independent
+simulate_scenario calls for design reuse.
+
+On rates: a non-normal system decays like |S(t)| ~ c t^k e^{alpha t} only asymptotically
+(alpha = spectral abscissa), so the fit is taken over the second half and checked to approach
+alpha on a later window, not to equal it everywhere.
+"""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from mms import generic_test_plant
+from thermobeam import ParameterError, load_preset
+from thermobeam.results import fitted_rate
+from thermobeam.runs import design_loop, simulate_scenario
+from thermobeam.scenario import DesignParameters, InitialData, Scenario, SimulationSettings
+
+PLANT = ("xi", "eta", "u", "z", "X")
+ERRORS = ("xi_err", "eta_err", "u_err", "z_err", "X_err", "d_err")
+
+K_POLES, C1BAR = (-1.0, -2.0), 3.0
+L_X_POLES, L_D_POLES, L_Z_MARGIN = (-3.0, -4.0), (-2.0, -3.0), 3.0
+
+
+def generic_scenario(t_final=24.0, dt_out=0.05, **initial):
+    ini = dict(X0=(1.0, -0.5), d0=(0.0, 0.0), X_hat_offset=(0.5, 0.2),
+               d_hat_offset=(0.3, -0.2))
+    ini.update(initial)
+    return Scenario(
+        name="generic output feedback", general=generic_test_plant(),
+        initial=InitialData(**ini),
+        design=DesignParameters(c1bar=C1BAR, K_poles=K_POLES, kernel_nx=48,
+                                L_x_poles=L_X_POLES, L_d_poles=L_D_POLES,
+                                L_z_margin=L_Z_MARGIN),
+        simulation=SimulationSettings(nx=24, t_final=t_final, dt_out=dt_out))
+
+
+def sup_norm(ds, name):
+    """max over x (and components) of |field|, per output time."""
+    v = np.abs(ds[name].values)
+    return v.reshape(v.shape[0], -1).max(axis=1)
+
+
+def window_rate(t, y, a, b):
+    k = (t >= a) & (t <= b)
+    return float(np.polyfit(t[k], np.log(y[k]), 1)[0])
+
+
+@pytest.fixture(scope="module")
+def generic_run():
+    sc = generic_scenario()
+    design = design_loop(sc, "output-feedback")
+    return sc, design, simulate_scenario(sc, "output-feedback", design=design)
+
+
+def test_generic_plant_whole_state_decays(generic_run):
+    """Truths: d' = A_d d with d(0) = 0; the design targets (slowest mode max(K_poles) = -1,
+    observer error at max(L_d_poles, L_x_poles, c0 - L_z) = -2); decay approaching the
+    spectral abscissa asymptotically."""
+    sc, design, res = generic_run
+    ds, t, s = res.dataset, res.t, res.summary
+    sy = sc.general
+    assert sy.eps1 != sy.eps2 and sy.n == 2 and sy.m == 2
+    assert np.all(ds["d"].values == 0.0)  # the exosystem from d(0) = 0
+    total = np.zeros(t.size)
+    for name in PLANT + ERRORS:
+        m = sup_norm(ds, name)
+        assert m.max() > 0.1, name  # every component is excited
+        assert m[-1] < 1e-7 * m.max(), (name, m[-1], m.max())
+        total += m / m.max()
+    lam = s["rightmost_eigenvalue_error_coordinates"]
+    target = max(max(K_POLES), -C1BAR, -sy.kappa0 * np.pi**2)
+    assert target == -1.0
+    assert lam == pytest.approx(target, abs=1e-3)
+    # Second half within 10 % of the spectral abscissa, the last sixth within 2 %.
+    half = fitted_rate(t, total)
+    late = window_rate(t, total, 20.0, 24.0)
+    assert half == pytest.approx(lam, rel=0.10), half
+    assert late == pytest.approx(lam, rel=0.02), late
+    # The observer error decays at the observer's (faster) design rate -2.
+    err = sum(sup_norm(ds, n) / sup_norm(ds, n).max() for n in ERRORS)
+    obs_target = max(max(L_D_POLES), max(L_X_POLES), -L_Z_MARGIN)
+    assert obs_target == -2.0
+    assert s["observer_design_rate"] == pytest.approx(obs_target, abs=1e-9)
+    assert s["rightmost_eigenvalue_observer_error"] == pytest.approx(obs_target, abs=1e-3)
+    assert fitted_rate(t, err) == pytest.approx(obs_target, rel=0.05)
+    # ... while the plant state follows the slowest closed-loop mode.
+    assert fitted_rate(t, sup_norm(ds, "X")) == pytest.approx(lam, rel=0.05)
+
+
+def test_generic_plant_X_and_d_errors_follow_erx_erd(generic_run):
+    """Truth: the paper's error ODEs (erx) X~' = (A - L_x C) X~ and
+    (erd) d~' = (A_d - L_d q) d~ - L_d p2 X~ (u~(0) = q d~ + p2 X~), solved by expm, with the
+    gains' spectra checked against the requested poles."""
+    sc, design, res = generic_run
+    sy, s = sc.general, res.summary
+    Lx = np.array(s["L_x"]).reshape(-1, 1)
+    Ld = np.array(s["L_d"]).reshape(-1, 1)
+    Ax, Ad = sy.A - Lx @ sy.C, sy.Ad - Ld @ sy.q
+    assert np.sort(np.linalg.eigvals(Ax).real) == pytest.approx(sorted(L_X_POLES), abs=1e-9)
+    assert np.sort(np.linalg.eigvals(Ad).real) == pytest.approx(sorted(L_D_POLES), abs=1e-9)
+    M = np.block([[Ax, np.zeros((2, 2))], [-Ld @ sy.p2, Ad]])
+    ds = res.dataset
+    e0 = np.r_[sc.initial.X_hat_offset, sc.initial.d_hat_offset]
+    got = np.hstack([ds["X_err"].values, ds["d_err"].values])
+    P = scipy.linalg.expm(M * sc.simulation.dt_out)
+    want = [e0]
+    for _ in res.t[1:]:
+        want.append(P @ want[-1])
+    want = np.array(want)
+    assert np.abs(got - want).max() < 1e-10 * np.abs(want).max()
+    assert np.abs(want[-1]).max() < 1e-15  # and it does decay (e^{-2 t} at t = 24)
+
+
+def test_generic_plant_spectrum_of_the_composite(generic_run):
+    """Truth: the (S, S_hat) form of the loop (ObserverDynamics.composite with u = F S_hat),
+    well conditioned on this small plant, and the design targets -1 (state feedback) and -2
+    (observer); the composite's spectral abscissa is the larger of the two."""
+    sc, design, res = generic_run
+    s = res.summary
+    A_c, B_c = design.observer.composite()
+    size = design.size
+    op = A_c + B_c @ np.hstack([np.zeros((1, size)), design.law.F])
+    d = design.plant.layout.d
+    keep = np.r_[0:d.start, size + np.arange(size)]  # the plant's d (imaginary axis) off
+    lam = np.linalg.eigvals(op[np.ix_(keep, keep)]).real.max()
+    assert lam < 0
+    block, obs = s["rightmost_eigenvalue_state_feedback_block"], \
+        s["rightmost_eigenvalue_observer_error"]
+    assert block == pytest.approx(max(max(K_POLES), -C1BAR), abs=1e-3)
+    assert obs == pytest.approx(max(max(L_D_POLES), max(L_X_POLES), -L_Z_MARGIN), abs=1e-3)
+    assert lam == pytest.approx(max(block, obs), abs=1e-6)
+    assert s["rightmost_eigenvalue_error_coordinates"] == pytest.approx(max(block, obs), abs=1e-12)
+    assert s["rightmost_eigenvalue"] == pytest.approx(lam, abs=1e-6)
+
+
+@pytest.fixture(scope="module")
+def blade_run():
+    sc = load_preset("paper").with_overrides({"initial": {"d0": (0.0, 0.0)}})
+    return sc, simulate_scenario(sc, "output-feedback", t_final=40.0, dt_out=0.05)
+
+
+def test_blade_output_feedback_without_disturbance_decays(blade_run):
+    """Truths: d' = A_d d with d(0) = 0; the design targets (K at -1, c1bar = 10: rate -1;
+    observer at -2); energy quadratic in the state (its rate is twice the state's)."""
+    sc, res = blade_run
+    ds, t, s = res.dataset, res.t, res.summary
+    assert np.all(ds["d"].values == 0.0)
+    E = ds["energy"].values
+    assert E[-1] < 1e-8 * E[0] and E[-1] < 1e-12 * E.max()
+    U = np.abs(ds["U"].values)
+    assert U[-1] < 1e-8 * U.max()
+    total = np.zeros(t.size)
+    for name in PLANT:
+        m = sup_norm(ds, name)
+        assert m[-1] < 1e-8 * m.max(), (name, m[-1], m.max())
+        total += m / m.max()
+    err = np.zeros(t.size)
+    for name in ERRORS:
+        m = sup_norm(ds, name)
+        assert m[-1] < 1e-12 * m.max(), (name, m[-1], m.max())
+        err += m / m.max()
+    target = max(max(sc.design.K_poles), -sc.design.c1bar)
+    obs_target = max(max(sc.design.L_d_poles), max(sc.design.L_x_poles),
+                     -sc.design.L_z_margin)
+    assert (target, obs_target) == (-1.0, -2.0)
+    lam = s["rightmost_eigenvalue_error_coordinates"]
+    assert lam == pytest.approx(target, rel=0.01)
+    assert s["rightmost_eigenvalue"] == pytest.approx(lam, rel=1e-9)
+    assert s["rightmost_eigenvalue_observer_error"] == pytest.approx(obs_target, rel=0.01)
+    # Rates past the (large, non-normal) transient: peak |X| is ~1e5 times X(0).
+    assert fitted_rate(t, total) == pytest.approx(lam, rel=0.05)
+    assert window_rate(t, total, 30.0, 40.0) == pytest.approx(lam, rel=0.02)
+    assert s["X_growth_rate_fit"] == pytest.approx(lam, rel=0.05)
+    assert s["energy_growth_rate_fit"] == pytest.approx(2 * lam, rel=0.05)
+    assert fitted_rate(t, err) == pytest.approx(obs_target, rel=0.05)
+
+
+def test_design_reuse_matches_independent_runs():
+    """Truth: two independent simulate_scenario calls (each designing its own loop)."""
+    sc_a = generic_scenario(t_final=4.0, dt_out=0.05)
+    sc_b = generic_scenario(t_final=4.0, dt_out=0.05, X0=(-0.3, 0.8), z0=-0.5,
+                            xi0="cos(pi*x)", eta0="x*(1-x)", X_hat_offset=(-0.2, 0.1),
+                            d_hat_offset=(0.0, 0.4), xi_hat_offset="0.5*x")
+    design = design_loop(sc_a, "output-feedback")
+    reused = [simulate_scenario(sc, "output-feedback", design=design) for sc in (sc_a, sc_b)]
+    fresh = [simulate_scenario(sc, "output-feedback") for sc in (sc_a, sc_b)]
+    for r, f in zip(reused, fresh):
+        scale = np.abs(f.trajectory.S).max()
+        assert np.abs(r.trajectory.S - f.trajectory.S).max() < 1e-10 * scale
+        assert np.abs(r.trajectory.U - f.trajectory.U).max() < 1e-10 * np.abs(f.trajectory.U).max()
+        for name in ("xi_err", "X_err", "d_err", "u_hat"):
+            a, b = r.dataset[name].values, f.dataset[name].values
+            assert np.abs(a - b).max() < 1e-10 * np.abs(b).max(), name
+    # The two initial data give different runs (the comparison is not vacuous) ...
+    assert np.abs(reused[0].trajectory.S - reused[1].trajectory.S).max() > 0.1
+    # ... and using the design does not change it.
+    again = simulate_scenario(sc_a, "output-feedback", design=design)
+    assert np.array_equal(again.trajectory.S, reused[0].trajectory.S)
+
+
+def test_design_for_another_loop_is_rejected():
+    """Truth: the documented contract (a LoopDesign is for one loop and one grid)."""
+    sc = generic_scenario(t_final=1.0, dt_out=0.05)
+    sf = design_loop(sc, "state-feedback")
+    with pytest.raises(ParameterError, match="design"):
+        simulate_scenario(sc, "output-feedback", design=sf)
+    with pytest.raises(ParameterError, match="design"):
+        simulate_scenario(sc, "open", design=sf)
+    with pytest.raises(ParameterError, match="nx"):
+        simulate_scenario(sc, "state-feedback", design=sf, nx=32)
+    # the right loop is accepted
+    res = simulate_scenario(replace(sc, simulation=replace(sc.simulation, nx=32)),
+                            "state-feedback", design=sf)
+    assert res.plant.grid.N == 24

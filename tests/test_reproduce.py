@@ -1,0 +1,161 @@
+"""``thermobeam reproduce`` (reduced), its figures of merit, the report and the design study.
+
+Independent truths: the spectrum recomputed here from the written plant operator
+(np.linalg.eigvals on A and on A + B F), the data files themselves (every number of
+summary.json is recomputed from results.nc), hand-made series for the metrics, and the
+identity "observer started on the true state => output feedback = state feedback".
+"""
+
+import json
+import re
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from thermobeam.cli import main
+from thermobeam.errors import ParameterError
+from thermobeam.metrics import time_below
+from thermobeam.report import write_report
+from thermobeam.reproduce import RUN_NAMES, ReproduceSettings, d0_scenario, reproduce
+from thermobeam.runs import build_plant, design_loop, simulate_scenario
+from thermobeam.scenario import load_preset
+from thermobeam.study import StudyCase, _scaled_offsets, run_study
+
+PAPER = load_preset("paper")
+FIGURES = ("fig3_open_loop_xi_eta", "fig4_output_feedback_xi_eta", "fig5_observer_errors",
+           "fig6_u_open_vs_closed", "fig7_U_of_delta_omega", "fig8_tip_displacement",
+           "fig9_energy", "fig10_d0_decay", "fig11_physical_units")
+
+
+def reduced() -> object:
+    """The blade on a coarse but closed-loop-stable grid (nx 128, kernels on 48)."""
+    return PAPER.with_overrides({"design": {"kernel_nx": 48, "observer_nx": 16}})
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce")
+    rc = main(["reproduce", "--quick", "--out", str(out), "--quiet"])
+    assert rc == 0
+    return out
+
+
+def test_quick_reproduce_writes_every_figure_and_file(quick_run):
+    out = quick_run
+    for name in FIGURES:
+        png = out / f"{name}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000, name
+    for run in RUN_NAMES:
+        assert (out / run / "results.nc").exists() and (out / run / "summary.json").exists()
+    report = (out / "report.md").read_text()
+    linked = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
+    assert set(linked) == {f"{n}.png" for n in FIGURES}  # every figure embedded, none missing
+    assert all((out / f).exists() for f in linked)
+    assert "not reached" in report or "NOT" in report or "confirmed" in report
+
+
+def test_quick_reproduce_summary_matches_the_data_files(quick_run):
+    s = json.loads((quick_run / "summary.json").read_text())
+    assert s["grid"]["nx"] == 128 and s["grid"]["kernel_nx"] == 48
+    assert s["settings"]["t_closed"] == 6.0 and not s["settings"]["study"]
+    assert set(s["timing"]) >= {"design_s", "simulation_s", "output_s", "total_s"}
+    of = s["runs"]["output-feedback"]
+    ds = xr.open_dataset(quick_run / "output-feedback" / "results.nc")
+    X = ds["X"].values
+    assert of["X_peak"] == pytest.approx(np.abs(X).max(), rel=1e-12)
+    assert of["X_final"] == pytest.approx(abs(X[-1]), rel=1e-12)
+    assert of["U_peak"] == pytest.approx(np.abs(ds["U"].values).max(), rel=1e-12)
+    E = ds["energy"].values
+    assert of["energy_ratio"] == pytest.approx(E[-1] / E[0], rel=1e-12)
+    assert of["disk_torque_peak_Nm"] == pytest.approx(np.abs(ds["disk_torque"].values).max())
+    # The observer error starts at the printed offsets: X_hat(0) - X(0) = 1.
+    assert ds["X_err"].values[0] == pytest.approx(1.0)
+    assert ds["d_err"].values[0] == pytest.approx([7400.0, 7400.0])
+    ds.close()
+    d0 = xr.open_dataset(quick_run / "output-feedback-d0" / "results.nc")
+    assert np.all(d0["d"].values == 0.0)  # no disturbance in the plant
+    d0.close()
+
+
+def test_quick_reproduce_spectrum_is_the_operators(quick_run):
+    """The summary's eigenvalues against eigvals of freshly built operators."""
+    s = json.loads((quick_run / "summary.json").read_text())
+    sc = reduced()
+    plant = build_plant(sc, nx=128)
+    keep = np.r_[0: plant.layout.d.start]
+    assert s["spectrum"]["open_loop_rightmost"] == pytest.approx(
+        np.linalg.eigvals(plant.A[np.ix_(keep, keep)]).real.max(), abs=1e-8)
+    assert s["spectrum"]["open_loop_rightmost"] == pytest.approx(7.2263, abs=1e-3)
+    des = design_loop(sc, "state-feedback", plant=plant)
+    sf = np.linalg.eigvals(des.operator[np.ix_(keep, keep)]).real.max()
+    assert s["spectrum"]["state_feedback_rightmost"] == pytest.approx(sf, abs=1e-8)
+    assert s["spectrum"]["output_feedback_rightmost_error_coordinates"] == pytest.approx(
+        max(sf, s["spectrum"]["observer_error_rightmost"]), abs=1e-8)
+    assert s["spectrum"]["output_feedback_rightmost_error_coordinates"] < 0
+
+
+def test_time_below_and_bad_settings():
+    t = np.linspace(0.0, 4.0, 5)
+    assert time_below(t, np.array([5.0, 2.0, 0.5, 2.0, 0.1]), 1.0) == 4.0
+    assert time_below(t, np.array([5.0, 2.0, 0.5, 0.2, 0.1]), 1.0) == 2.0
+    assert time_below(t, np.array([5.0, 2.0, 0.5, 0.2, 3.0]), 1.0) is None
+    assert time_below(t, np.full(5, 0.1), 1.0) == 0.0
+    with pytest.raises(ParameterError, match="t_closed"):
+        ReproduceSettings(t_closed=-1.0)
+
+
+def test_cli_reproduce_reports_bad_input(tmp_path, capsys):
+    rc = main(["reproduce", "--out", str(tmp_path / "x"), "--t-closed", "0", "--quiet"])
+    assert rc == 2
+    assert "t_closed" in capsys.readouterr().err
+
+
+def test_report_says_when_a_claim_is_not_met(tmp_path, quick_run):
+    """A summary in which the open loop decays and X is not below the threshold must not be
+    reported as confirming the paper."""
+    s = json.loads((quick_run / "summary.json").read_text())
+    s["runs"]["open-loop"]["X_rate_fit"] = -1.0
+    s["runs"]["output-feedback"]["X_final"] = 1.0
+    text = write_report(tmp_path / "r.md", s, {}).read_text()
+    assert "NOT confirmed: the open loop decays" in text
+    assert "NOT reached within the horizon" in text
+
+
+def test_zero_observer_error_makes_output_feedback_the_state_feedback():
+    """Study case 'observer_error_scale = 0': the observer starts on the true state, its error
+    stays 0 (e' = A_o e), so U_of = F S_hat = F S and the run is the state-feedback run."""
+    sc = replace(reduced(), simulation=replace(PAPER.simulation, nx=128))
+    zero = _scaled_offsets(sc, 0.0)
+    of = simulate_scenario(zero, "output-feedback", t_final=4.0, dt_out=0.05)
+    sf = simulate_scenario(zero, "state-feedback", t_final=4.0, dt_out=0.05)
+    assert np.abs(of.dataset["xi_err"].values).max() == 0.0
+    # Equal in exact arithmetic; the two propagators (expm of the 2n and of the n operator)
+    # differ by round-off, amplified ~1e4 by the transient (docs/numerics.md: 1e-4 relative
+    # at t = 4 with the balanced expm, 1e-3 without).
+    X_of, X_sf = of.dataset["X"].values, sf.dataset["X"].values
+    assert np.abs(X_of - X_sf).max() < 1e-3 * np.abs(X_sf).max()
+
+
+def test_study_rows_and_shared_designs():
+    sc = replace(reduced(), simulation=replace(PAPER.simulation, nx=128))
+    cases = [StudyCase("observer_error_scale", "1", sc, True),
+             StudyCase("observer_error_scale", "2", _scaled_offsets(sc, 2.0)),
+             StudyCase("L_z_margin", "2", replace(sc, design=replace(sc.design, L_z_margin=2.0)))]
+    designs: dict = {}
+    rows = run_study(sc, cases, t_final=4.0, dt_out=0.05, designs=designs)
+    assert len(designs) == 2  # the two offset cases share one design
+    assert [r["status"] for r in rows] == ["ok"] * 3
+    assert rows[0]["default"] and not rows[1]["default"]
+    # Linear in the initial error: doubling the offsets doubles the observer error, so the
+    # error ratio is unchanged.
+    assert rows[1]["observer_error_ratio"] == pytest.approx(rows[0]["observer_error_ratio"],
+                                                            rel=1e-6)
+    assert rows[2]["rightmost_eigenvalue_error_coordinates"] < 0
+
+
+def test_d0_scenario_keeps_the_observer_offset():
+    sc = d0_scenario(PAPER)
+    ini = sc.initial_values()
+    assert np.all(ini["d0"] == 0.0) and sc.initial.d_hat_offset == "S0"

@@ -161,7 +161,8 @@ def surfaces(path: Path, panels: list[tuple[np.ndarray, np.ndarray, np.ndarray, 
         ax.set_zlabel(zl)
         ax.set_title(f"{title}\nmax |.| = {np.abs(Z).max():.3g}", fontsize=10)
     fig.suptitle(suptitle)
-    fig.tight_layout()
+    # Fixed margins: tight_layout on 3-D axes costs more than drawing them.
+    fig.subplots_adjust(left=0.02, right=0.95, bottom=0.05, top=0.85, wspace=0.1)
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
@@ -173,7 +174,8 @@ def panels(path: Path, rows: list[dict], suptitle: str, ncols: int | None = None
     plt = _plt()
     ncols = ncols or len(rows)
     nrows = int(np.ceil(len(rows) / ncols))
-    fig, axes = plt.subplots(nrows, ncols, figsize=(5.6 * ncols, 3.8 * nrows), squeeze=False)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(5.6 * ncols, 3.8 * nrows), squeeze=False,
+                             layout="constrained")
     for ax, row in zip(axes.ravel(), rows):
         for label, (t, y) in row["series"].items():
             y = np.asarray(y, dtype=float)
@@ -195,7 +197,6 @@ def panels(path: Path, rows: list[dict], suptitle: str, ncols: int | None = None
     for ax in axes.ravel()[len(rows):]:
         ax.set_visible(False)
     fig.suptitle(suptitle)
-    fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path

@@ -77,8 +77,10 @@ def _state_feedback_design(of: LoopDesign) -> LoopDesign:
     info = {k: v for k, v in of.info.items()
             if k in ("design_rate", "K", "c1bar", "c1bar_sufficient_bound", "law_route",
                      "kernel_nx", "kernel_method", "kernel_iterations", "kernel_change")}
-    return LoopDesign("state-feedback", p, of.law.A_cl, p.B, np.r_[0: p.layout.d.start], info,
-                      law=of.law)
+    sf = LoopDesign("state-feedback", p, of.law.A_cl, p.B, np.r_[0: p.layout.d.start], info,
+                    law=of.law)
+    sf._rightmost = of.info["rightmost_eigenvalue_state_feedback_block"]  # same matrix
+    return sf
 
 
 def d0_scenario(scenario: Scenario) -> Scenario:

@@ -15,8 +15,9 @@ from typing import Any, Callable
 import numpy as np
 
 from .errors import ParameterError, SimulationBlowUp
-from .control import c1bar_sufficient_bound, design_state_feedback
+from .control import c1bar_sufficient_bound, design_K, direct_state_feedback
 from .grid import make_grid
+from .kernels import solve_controller_kernels
 from .results import Results
 from .scenario import Scenario
 from .semidiscrete import SemiDiscretePlant
@@ -91,8 +92,14 @@ class LoopDesign:
         return self.plant.layout.size
 
 
-def design_loop(scenario: Scenario, loop: str, plant: SemiDiscretePlant | None = None) -> LoopDesign:
-    """Design ``loop`` for ``scenario`` on ``plant`` (default: the scenario's grid)."""
+def design_loop(scenario: Scenario, loop: str, plant: SemiDiscretePlant | None = None, *,
+                cache: dict | None = None) -> LoopDesign:
+    """Design ``loop`` for ``scenario`` on ``plant`` (default: the scenario's grid).
+
+    ``cache``: a dict shared between designs (the design study) in which the controller
+    kernels (keyed by K and the kernel grid) and the observer (keyed by its parameters and the
+    plant) are kept, so that a change of c1bar reuses the kernels and a change of an observer
+    gain reuses the controller."""
     if loop not in LOOPS:
         raise ParameterError("loop", f"must be one of {LOOPS}", loop)
     start = time.perf_counter()
@@ -103,9 +110,13 @@ def design_loop(scenario: Scenario, loop: str, plant: SemiDiscretePlant | None =
         return LoopDesign(loop, plant, plant.A, plant.B, keep, {},
                           design_time_s=time.perf_counter() - start)
     d = scenario.design
-    law = design_state_feedback(plant, K=d.K, K_poles=d.K_poles, c1bar=d.c1bar,
-                                kernel_nx=d.kernel_nx, kernel_method=d.kernel_method,
-                                route=d.law_route)
+    cache = {} if cache is None else cache
+    K = design_K(plant.system, K=d.K, poles=d.K_poles)
+    kkey = ("kernels", K.tobytes(), d.kernel_nx, d.kernel_method)
+    if kkey not in cache:
+        cache[kkey] = solve_controller_kernels(plant.system, K, nx=d.kernel_nx,
+                                               method=d.kernel_method)
+    law = direct_state_feedback(plant, cache[kkey], K, d.c1bar, route=d.law_route)
     info = {"design_rate": law.design_rate, "K": law.K.tolist(), "c1bar": law.c1bar,
             "c1bar_sufficient_bound": c1bar_sufficient_bound(plant.system, law.K),
             "law_route": d.law_route, "kernel_nx": d.kernel_nx,
@@ -115,7 +126,11 @@ def design_loop(scenario: Scenario, loop: str, plant: SemiDiscretePlant | None =
     if loop == "state-feedback":
         return LoopDesign(loop, plant, law.A_cl, plant.B, keep, info, law=law,
                           design_time_s=time.perf_counter() - start)
-    obs, obs_info = _observer(scenario, plant)
+    okey = ("observer", id(plant), d.L_z_margin, tuple(d.L_x_poles), tuple(d.L_d_poles),
+            d.observer_nx)
+    if okey not in cache:
+        cache[okey] = _observer(scenario, plant)
+    obs, obs_info = cache[okey]
     # Simulated in error coordinates (S, e = S_hat - S): with the ideal measurement the
     # observer copies the plant (A_o + B_y C_y = A, checked below), so
     #   S' = (A + B F) S + B F e,   e' = A_o e.

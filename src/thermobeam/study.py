@@ -19,7 +19,7 @@ import numpy as np
 
 from .errors import SimulationBlowUp, ThermobeamError
 from .metrics import run_metrics
-from .runs import LoopDesign, design_loop, simulate_scenario
+from .runs import LoopDesign, build_plant, design_loop, simulate_scenario
 from .scenario import Scenario
 
 
@@ -98,6 +98,8 @@ def run_study(
     """
     cases = default_cases(scenario) if cases is None else cases
     designs = {} if designs is None else designs
+    parts: dict = {}  # kernels and observers shared between designs (design_loop's cache)
+    plant = next(iter(designs.values())).plant if designs else build_plant(scenario)
     rows = []
     for k, case in enumerate(cases):
         if progress is not None:
@@ -108,7 +110,8 @@ def run_study(
         try:
             key = _design_key(case.scenario)
             if key not in designs:
-                designs[key] = design_loop(case.scenario, "output-feedback")
+                designs[key] = design_loop(case.scenario, "output-feedback", plant=plant,
+                                           cache=parts)
             design: LoopDesign = designs[key]
             row["rightmost_eigenvalue"] = design.rightmost_eigenvalue
             row["rightmost_eigenvalue_error_coordinates"] = design.info[

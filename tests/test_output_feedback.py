@@ -224,3 +224,28 @@ def test_design_for_another_loop_is_rejected():
     res = simulate_scenario(replace(sc, simulation=replace(sc.simulation, nx=32)),
                             "state-feedback", design=sf)
     assert res.plant.grid.N == 24
+
+
+def test_generic_plant_with_disturbance_X_to_zero_rest_bounded(generic_run):
+    """Theorem 3 with d != 0 on the generic plant (eps1 != eps2, n = m = 2). Truths: the
+    exosystem d(t) = e^{A_d t} d(0) (bounded, not decaying, since eig(A_d) = +-i pi) and the
+    design's spectral abscissa: X, the observer error and the transient part decay, the rest
+    stays bounded by the disturbance."""
+    sc, design, _ = generic_run
+    sc = replace(sc, initial=replace(sc.initial, d0=(1.0, -0.5)))
+    res = simulate_scenario(sc, "output-feedback", design=design)
+    ds, t = res.dataset, res.t
+    d_exact = np.array([scipy.linalg.expm(sc.general.Ad * tk) @ np.array([1.0, -0.5])
+                        for tk in t[::40]])
+    assert ds["d"].values[::40] == pytest.approx(d_exact, abs=1e-10)
+    X = sup_norm(ds, "X")
+    assert X.max() > 0.5
+    assert X[t >= 20].max() < 1e-6 * X.max()  # X -> 0 despite the persistent d
+    late = t >= 12
+    assert window_rate(t[late], X[late], 12, 24) < -0.8  # at about the design rate -1
+    for name in ("xi", "eta", "u", "z"):
+        m = sup_norm(ds, name)
+        assert m[late].max() > 1e-4  # forced by d: not decaying to zero...
+        assert m[late].max() < 10 * m.max()  # ...but bounded
+    err = sup_norm(ds, "xi_err")
+    assert err[-1] < 1e-7 * err.max()

@@ -69,6 +69,9 @@ def write_report(path: str | Path, summary: dict[str, Any], figures: dict[str, P
         add(f"* Time is dimensionless, t = omega0* t*: one unit is {1e3 * tu:.4g} ms, so the "
             f"closed-loop horizon t = {_g(of['t_final'])} is {1e3 * of['t_final'] * tu:.3g} ms. "
             f"Energies are in J (unit E* I*/L* = {s['units']['energy_unit_J']:.4g} J).")
+    add("* Resolution: thermobeam's docs/grid_independence.md measures how the paper "
+        "blade's results change on finer grids and a halved cadence "
+        "(`scripts/grid_independence.py`); rerun `reproduce --nx` to check another design.")
     add("* Runs: open loop to t = {0}; output feedback with d(0) = [S0, S0] and with d = 0, and "
         "state feedback, to t = {1}.\n".format(_g(ol["t_final"]), _g(of["t_final"])))
 
@@ -148,6 +151,10 @@ def write_report(path: str | Path, summary: dict[str, Any], figures: dict[str, P
     if sf is not None:
         add(f" Under state feedback (true state): peak {_g(sf['X_peak'])}, below threshold at "
             f"t = {ms(sf['time_to_X_below_threshold'])}, final {_g(sf['X_final'])}.")
+    if of0["X_final"] > 0 and of["X_final"] > 100 * of0["X_final"]:
+        add(f" With d != 0, X does not keep decaying: it settles at about {_g(of['X_final'])} "
+            "(oscillating with the disturbance), a floor of the semi-discrete loop that the "
+            "exact law would cancel (docs/output_feedback.md of thermobeam).")
     add(" X -> 0 with d != 0 (Theorem 3): "
         + ("confirmed.\n" if of["X_final"] < of["X_threshold"] else
            "NOT reached within the horizon.\n"))
@@ -187,11 +194,15 @@ def write_report(path: str | Path, summary: dict[str, Any], figures: dict[str, P
         add(f"Output feedback to t = {_g(st['t_final'])} (output every {_g(st['dt_out'])}), one "
             "parameter changed at a time from the default design (marked *). 'time to |X| < "
             f"{_g(st['X_threshold'])}' is the time after which |X| stays below it.\n")
-        add("| parameter | value | rightmost eig. | peak abs X | peak abs U_of | peak torque (N m) "
-            "| time to abs X < thr. | abs X(T) | status |")
-        add("|---|---|---|---|---|---|---|---|---|")
+        add("Design rate: the slower of the controller's max(eig(A + B K), -c1bar) and the "
+            "observer's; rightmost eigenvalue: of the semi-discrete loop (error coordinates). "
+            "Peak |U_of| is the general-form input U_g; the torque is in N m.\n")
+        add("| parameter | value | design rate | rightmost eig. | peak abs X | peak abs U_of | "
+            "peak torque (N m) | time to abs X < thr. | abs X(T) | status |")
+        add("|---|---|---|---|---|---|---|---|---|---|")
         for r in st["rows"]:
             add(f"| {r['parameter']} | {r['value']}{' *' if r.get('default') else ''} | "
+                f"{_g(r.get('design_rate'), '+.4g')} | "
                 f"{_g(r.get('rightmost_eigenvalue_error_coordinates'), '+.4g')} | "
                 f"{_g(r.get('X_peak'))} | {_g(r.get('U_peak'))} | "
                 f"{_g(r.get('disk_torque_peak_Nm'))} | "

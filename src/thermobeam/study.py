@@ -113,6 +113,8 @@ def run_study(
                 designs[key] = design_loop(case.scenario, "output-feedback", plant=plant,
                                            cache=parts)
             design: LoopDesign = designs[key]
+            row["design_rate"] = max(design.info["design_rate"],
+                                     design.info["observer_design_rate"])
             row["rightmost_eigenvalue"] = design.rightmost_eigenvalue
             row["rightmost_eigenvalue_error_coordinates"] = design.info[
                 "rightmost_eigenvalue_error_coordinates"]

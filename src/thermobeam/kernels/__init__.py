@@ -5,15 +5,25 @@
   and ``"power-series"`` (the paper's polynomials for k, l, gamma).
 * :func:`inverse_kernels` — rho, sigma, lambda, varrho, vartheta of (cbt2xi) by the Volterra
   resolvent (control-audit §2.1).
+* :func:`design_observer` — Sec. IV: the observer kernels phi, psi, M (:func:`solve_observer_kernels`,
+  eqs. phi–K0b corrected), the gains Gamma^z, Gamma^eta, Gamma^xi (:func:`observer_gains`) and
+  L_x, L_d by pole placement, with the observability and Assumption 1 checks.
 """
 
 from .controller import ControllerKernels, KernelConvergenceError, solve_controller_kernels
+from .observer import (ObserverKernelConvergenceError, ObserverKernels, design_observer,
+                       observer_gains, solve_observer_kernels)
 from .resolvent import InverseKernels, inverse_kernels
 
 __all__ = [
     "ControllerKernels",
     "InverseKernels",
     "KernelConvergenceError",
+    "ObserverKernelConvergenceError",
+    "ObserverKernels",
+    "design_observer",
+    "observer_gains",
+    "solve_observer_kernels",
     "inverse_kernels",
     "solve_controller_kernels",
 ]

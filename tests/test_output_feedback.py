@@ -159,6 +159,9 @@ def test_blade_output_feedback_without_disturbance_decays(blade_run):
     assert np.all(ds["d"].values == 0.0)
     E = ds["energy"].values
     assert E[-1] < 1e-8 * E[0] and E[-1] < 1e-12 * E.max()
+    # Errata C15: the energy does not "decay fast" from t = 0: with the printed data it first
+    # grows by ~1e9 (peak |X| ~ 1e5 X(0)) before it decays.
+    assert E.max() > 1e8 * E[0]
     U = np.abs(ds["U"].values)
     assert U[-1] < 1e-8 * U.max()
     total = np.zeros(t.size)

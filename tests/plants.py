@@ -83,3 +83,20 @@ def solved(name: str, nx: int, **options):
         }[name]()
         _CACHE[key] = solve_controller_kernels(system, K, nx=nx, **options)
     return _CACHE[key]
+
+
+def generic_output_feedback_scenario(t_final: float = 24.0, dt_out: float = 0.05, **initial):
+    """The generic plant as an output-feedback Scenario (nx = 24, kernels on 48): eig(A + B K)
+    = -1, -2, c1bar = 3; Y~ at c0 - L_z = -3; eig(A - L_x C) = -3, -4; eig(A_d - L_d q) = -2, -3.
+    ``initial`` overrides InitialData (default: d(0) = 0, observer offsets on X and d)."""
+    from thermobeam.scenario import DesignParameters, InitialData, Scenario, SimulationSettings
+
+    ini = dict(X0=(1.0, -0.5), d0=(0.0, 0.0), X_hat_offset=(0.5, 0.2),
+               d_hat_offset=(0.3, -0.2))
+    ini.update(initial)
+    return Scenario(
+        name="generic output feedback", general=generic_plant(),
+        initial=InitialData(**ini),
+        design=DesignParameters(c1bar=3.0, K_poles=(-1.0, -2.0), kernel_nx=48,
+                                L_x_poles=(-3.0, -4.0), L_d_poles=(-2.0, -3.0), L_z_margin=3.0),
+        simulation=SimulationSettings(nx=24, t_final=t_final, dt_out=dt_out))

@@ -14,11 +14,10 @@ import numpy as np
 import pytest
 import scipy.integrate
 
-from mms import generic_test_plant
+from plants import generic_output_feedback_scenario
 from thermobeam import ParameterError
 from thermobeam.observer import MeasurementModel, SampledMeasurement
 from thermobeam.runs import design_loop, simulate_scenario
-from thermobeam.scenario import DesignParameters, InitialData, Scenario, SimulationSettings
 from thermobeam.simulate import propagate_sampled
 
 # --- a tiny LTI system: x' = A x + G y_k, y_k = C x(t_k) + w(t_k) held on [t_k, t_k + p) ------
@@ -108,17 +107,7 @@ def test_sampled_measurement_rejects_noise_std_of_wrong_length():
 
 # --- the generic plant's output-feedback loop ---------------------------------------------------
 def generic_scenario(t_final=5.0, dt_out=0.02, **initial):
-    ini = dict(X0=(1.0, -0.5), d0=(0.0, 0.0), X_hat_offset=(0.5, 0.2),
-               d_hat_offset=(0.3, -0.2))
-    ini.update(initial)
-    return Scenario(
-        name="generic output feedback", general=generic_test_plant(),
-        initial=InitialData(**ini),
-        # eig(A + B K) = -1, -2; Y~ at c0 - L_z = -3; eig(A - L_x C) = -3, -4;
-        # eig(A_d - L_d q) = -2, -3.  kernel_nx = 48 admits the corner refinement (no warning).
-        design=DesignParameters(c1bar=3.0, K_poles=(-1.0, -2.0), kernel_nx=48,
-                                L_x_poles=(-3.0, -4.0), L_d_poles=(-2.0, -3.0), L_z_margin=3.0),
-        simulation=SimulationSettings(nx=24, t_final=t_final, dt_out=dt_out))
+    return generic_output_feedback_scenario(t_final, dt_out, **initial)
 
 
 @pytest.fixture(scope="module")

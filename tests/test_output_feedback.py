@@ -20,11 +20,10 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from mms import generic_test_plant
+from plants import generic_output_feedback_scenario
 from thermobeam import ParameterError, load_preset
 from thermobeam.results import fitted_rate
 from thermobeam.runs import design_loop, simulate_scenario
-from thermobeam.scenario import DesignParameters, InitialData, Scenario, SimulationSettings
 
 PLANT = ("xi", "eta", "u", "z", "X")
 ERRORS = ("xi_err", "eta_err", "u_err", "z_err", "X_err", "d_err")
@@ -34,16 +33,7 @@ L_X_POLES, L_D_POLES, L_Z_MARGIN = (-3.0, -4.0), (-2.0, -3.0), 3.0
 
 
 def generic_scenario(t_final=24.0, dt_out=0.05, **initial):
-    ini = dict(X0=(1.0, -0.5), d0=(0.0, 0.0), X_hat_offset=(0.5, 0.2),
-               d_hat_offset=(0.3, -0.2))
-    ini.update(initial)
-    return Scenario(
-        name="generic output feedback", general=generic_test_plant(),
-        initial=InitialData(**ini),
-        design=DesignParameters(c1bar=C1BAR, K_poles=K_POLES, kernel_nx=48,
-                                L_x_poles=L_X_POLES, L_d_poles=L_D_POLES,
-                                L_z_margin=L_Z_MARGIN),
-        simulation=SimulationSettings(nx=24, t_final=t_final, dt_out=dt_out))
+    return generic_output_feedback_scenario(t_final, dt_out, **initial)
 
 
 def sup_norm(ds, name):

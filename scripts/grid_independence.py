@@ -505,7 +505,8 @@ do not edit by hand.* Machine: {platform.machine()}, `nproc` = {nproc()}, Python
 machine (which may have been shared with other jobs).
 
 Preset `paper`, loop `output-feedback` (U_of = F S_hat: the state-feedback law of Sec. III on the
-observer's states), exact time propagation (`method='expm'`), t_final = {T_FINAL:g}. Two initial
+observer's states), time propagation with the scenario's default `method='radau'` (the
+L-stable Radau IIA rational propagator, internal step 0.005; docs/expm_accuracy.md), t_final = {T_FINAL:g}. Two initial
 data: the printed one with d(0) = [S0, S0], and the same with d(0) = 0
 (`with_overrides({{'initial': {{'d0': (0.0, 0.0)}}}})`; the observer still starts at d_hat(0) =
 d(0) + [S0, S0]). One `design_loop` per resolution serves both initial data (and, at the default
@@ -571,11 +572,11 @@ largest remainder. For comparison, the size of X over the same window with d(0) 
 **The output cadence does not matter,** as expected: halving dt_out changes X, U_of and E on
 the common instants by at most {rel_dt:.1e} of their peak values and {late_dt:.1e} of their
 late-time size. The semi-discrete closed loop (plant + observer, U_of = F S_hat) is linear and
-time-invariant, and `method='expm'` advances it with the exact propagator expm(A dt_out): there
-is no time-discretisation error at any cadence, only rounding in building expm and in the
-repeated matrix-vector products. Halving dt_out therefore only changes which instants are
-recorded (and how many products accumulate rounding), so the two runs agree to round-off
-relative to the signal sizes on the common instants. The peaks, though, are maxima over the
+time-invariant, and `method='radau'` advances it with the same internal step (0.005) at either
+cadence: R(A h)^4 per output of 0.02 or R(A h)^2 per output of 0.01, the same operator in exact
+arithmetic. Halving dt_out therefore only changes which instants are recorded (and how many
+products accumulate rounding), so the two runs agree to round-off relative to the signal sizes
+on the common instants. The peaks, though, are maxima over the
 recorded instants, so the finer cadence can find a larger value between the old samples: peak
 |X| differs by {peak_dev['X']:.1e} relative, peak |U_of| by {peak_dev['U']:.1e}{peak_note}.
 """

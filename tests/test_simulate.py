@@ -95,3 +95,44 @@ def test_ivp_blow_up_is_reported_with_the_partial_run():
         propagate(np.array([[2.0]]), np.zeros((1, 1)), np.ones(1), 10.0, 0.5, **tr_args)
     assert info.value.time == pytest.approx(np.log(1e6) / 2, rel=1e-6)
     assert info.value.partial.t[-1] == pytest.approx(6.5)
+
+
+def _radau_R(z):
+    """The Radau IIA (3-stage) stability function written out (Hairer & Wanner IV.5)."""
+    return (1 + 2 * z / 5 + z**2 / 20) / (1 - 3 * z / 5 + 3 * z**2 / 20 - z**3 / 60)
+
+
+def test_radau_propagator_is_the_radau_iia_stability_function():
+    """Truths: R(z) written as the Pade (2,3) quotient (not the partial fractions of the code),
+    similarity invariance (a non-diagonal matrix with known eigenvectors), L-stability
+    (R(z) -> 0 as z -> -inf) and order 5 (global error of e^{lambda t} falls by ~2^5 per
+    halving of the internal step)."""
+    from thermobeam.simulate import radau_propagator
+
+    lam = np.array([-0.3, -2.0, -50.0, -1e9])
+    V = np.array([[1.0, 0.2, 0.0, 0.1], [0.0, 1.0, 0.3, 0.0], [0.5, 0.0, 1.0, 0.2],
+                  [0.0, 0.1, 0.0, 1.0]])
+    A = V @ np.diag(lam) @ np.linalg.inv(V)
+    h = 0.02
+    P = radau_propagator(A, h, dt=h)  # one internal step
+    expect = V @ np.diag(_radau_R(lam * h)) @ np.linalg.inv(V)
+    assert np.abs(P - expect).max() < 1e-9  # round-off of solves with cond(A h) ~ 2e7
+    assert abs(_radau_R(-1e9 * h)) < 1e-9  # L-stable: the stiff mode is removed
+    errs = []
+    for dt in (0.1, 0.05, 0.025):
+        Pm = radau_propagator(np.array([[-2.0]]), 1.0, dt=dt)
+        errs.append(abs(Pm[0, 0] - np.exp(-2.0)))
+    orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all((orders > 4.6) & (orders < 5.4)), orders
+
+
+def test_radau_method_refuses_an_input_signal_and_bad_steps():
+    from thermobeam.simulate import radau_propagator
+
+    A = -np.eye(2)
+    with pytest.raises(ParameterError, match="method"):
+        propagate(A, np.ones((2, 1)), np.ones(2), 1.0, 0.1, U=lambda t: 1.0, method="radau")
+    with pytest.raises(ParameterError, match="dt"):
+        radau_propagator(A, 0.1, dt=0.0)
+    tr = propagate(A, np.zeros((2, 1)), np.ones(2), 1.0, 0.1, method="radau")
+    assert tr.S[-1] == pytest.approx(np.exp(-1.0) * np.ones(2), rel=1e-9)

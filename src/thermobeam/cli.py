@@ -236,7 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "observer-based output feedback of Sec. V")
     p.add_argument("--t-final", dest="t_final", type=float, help="final (dimensionless) time")
     p.add_argument("--dt-out", dest="dt_out", type=float, help="output cadence")
-    p.add_argument("--method", choices=["expm", "rk4", "ivp"], help="time integrator")
+    p.add_argument("--method", choices=["expm", "radau", "rk4", "ivp"], help="time integrator")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

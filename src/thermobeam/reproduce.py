@@ -183,8 +183,10 @@ def _summary(sc: Scenario, settings: ReproduceSettings, design: LoopDesign,
                  "kernel_nx": sc.design.kernel_nx, "kernel_method": sc.design.kernel_method,
                  "observer_nx": sc.design.observer_nx, "time_method": sc.simulation.method,
                  "dt_out": settings.dt_out,
-                 "time_step": ("exact propagator expm(A dt_out) of the semi-discrete LTI "
-                               "system: no integration error in time")},
+                 "time_step": (f"'{sc.simulation.method}' propagator of the semi-discrete LTI "
+                               "system (radau: L-stable Radau IIA rational propagator, order 5, "
+                               "internal step 0.005, converged in the step; expm: exact "
+                               "exponential up to round-off)")},
         "design": {k: info[k] for k in ("K", "c1bar", "c1bar_sufficient_bound", "law_route",
                                         "L_z", "L_x", "L_d", "Gamma_z") if k in info},
         "spectrum": {

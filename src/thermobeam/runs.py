@@ -21,7 +21,7 @@ from .kernels import solve_controller_kernels
 from .results import Results
 from .scenario import Scenario
 from .semidiscrete import SemiDiscretePlant
-from .simulate import expm_propagator, propagate, propagate_sampled
+from .simulate import expm_propagator, propagate, propagate_sampled, radau_propagator
 
 LOOPS = ("open", "state-feedback", "output-feedback")
 
@@ -81,11 +81,13 @@ class LoopDesign:
         A_c, B_c = self.observer.composite()
         return A_c + B_c @ np.hstack([np.zeros((1, self.size)), self.law.F])
 
-    def propagator(self, dt_out: float) -> np.ndarray:
-        """expm(operator dt_out), built once per cadence."""
-        if dt_out not in self._propagators:
-            self._propagators[dt_out] = expm_propagator(self.operator, dt_out)
-        return self._propagators[dt_out]
+    def propagator(self, dt_out: float, method: str = "expm") -> np.ndarray:
+        """The one-step propagator over dt_out (``expm`` or ``radau``), built once per cadence."""
+        key = (method, dt_out)
+        if key not in self._propagators:
+            self._propagators[key] = (radau_propagator(self.operator, dt_out) if method == "radau"
+                                      else expm_propagator(self.operator, dt_out))
+        return self._propagators[key]
 
     @property
     def size(self) -> int:
@@ -201,6 +203,10 @@ def simulate_scenario(
                                                and discretisation != grid.kind.value):
             raise ParameterError("nx", "differs from the grid of the given design")
         sim = replace(sim, nx=grid.N, discretisation=grid.kind.value)
+    if (U is not None or measurement is not None) and sim.method == "radau":
+        # An input signal or held samples need the exponential with first-order / zero-order
+        # hold (Van Loan); the rational propagator is for the autonomous loop.
+        sim = replace(sim, method="expm")
     scenario = replace(scenario, simulation=sim)
     start = time.perf_counter()
     if design is None:
@@ -247,7 +253,8 @@ def simulate_scenario(
                                     "noise_std": np.ravel(getattr(measurement, "noise_std",
                                                                   0.0)).tolist()}
         else:
-            P = design.propagator(sim.dt_out) if sim.method == "expm" and U is None else None
+            P = (design.propagator(sim.dt_out, sim.method)
+                 if sim.method in ("expm", "radau") and U is None else None)
             traj = propagate(design.operator, design.B, S0, sim.t_final, sim.dt_out, U=U,
                              method=sim.method, name_of=name_of, progress=progress,
                              propagator=P)

@@ -125,7 +125,7 @@ class SimulationSettings:
     nx: int = 160
     t_final: float = 10.0
     dt_out: float = 0.01
-    method: str = "expm"
+    method: str = "radau"
 
     def __post_init__(self) -> None:
         try:

@@ -7,6 +7,14 @@ Methods (``method=``):
     output step ``h`` and applied at the output cadence.  With a time-varying input U(t) the
     input is held first-order (linear between internal steps) and the step is exact for such
     input (Van Loan augmented exponential), so there is no stability limit on the step.
+``radau``
+    The L-stable rational propagator ``R(A h)^m`` with ``R`` the stability function of the
+    3-stage Radau IIA method (Pade (2,3), order 5), built once as a dense matrix from two
+    shifted LU solves in balanced coordinates (:func:`radau_propagator`), ``h = dt_out / m``
+    with ``m`` a power of two (internal step ``dt``, default 0.005).  For the blade's stiff,
+    very non-normal closed loops it is far more accurate than ``expm``, whose scaling and
+    squaring (~40 squarings for norms ~1e13) amplifies round-off into a visible error of
+    X(t) (3e-4 at nx = 160, 16 % at nx = 240; docs/expm_accuracy.md).  No input signal.
 ``rk4``
     Classical explicit Runge–Kutta 4 with internal step ``dt``.  Its stability limit
     ``dt * max|lambda(A)| <= 2.78`` is checked before the run (:class:`TimeStepError`);
@@ -36,6 +44,7 @@ import scipy.linalg
 
 from .errors import ParameterError, SimulationBlowUp, TimeStepError
 
+METHODS = ("expm", "radau", "rk4", "ivp")
 RK4_STABILITY_LIMIT = 2.78  # |lambda h| on the negative real axis; 2.83 on the imaginary axis
 
 
@@ -109,11 +118,13 @@ def propagate(
         raise ParameterError("S0", f"size {S0.size} does not match the operator {A.shape}")
     if U is not None and feedback is not None:
         raise ParameterError("U", "give either an input signal U(t) or a feedback, not both")
-    if method not in ("expm", "rk4", "ivp"):
-        raise ParameterError("method", "must be 'expm', 'rk4' or 'ivp'", method)
-    if method == "expm" and (feedback is not None or forcing is not None):
-        raise ParameterError("method", "'expm' takes no feedback/forcing callables: fold a linear "
-                             "feedback into A, or use 'rk4' / 'ivp'", method)
+    if method not in METHODS:
+        raise ParameterError("method", f"must be one of {METHODS}", method)
+    if method in ("expm", "radau") and (feedback is not None or forcing is not None):
+        raise ParameterError("method", f"'{method}' takes no feedback/forcing callables: fold a "
+                             "linear feedback into A, or use 'rk4' / 'ivp'", method)
+    if method == "radau" and U is not None:
+        raise ParameterError("method", "'radau' takes no input signal U(t): use 'expm'", method)
     name_of = name_of or (lambda i: f"state[{i}]")
     K = t.size - 1
     S = np.empty((K + 1, S0.size))
@@ -133,10 +144,13 @@ def propagate(
     if method == "ivp":
         return _ivp_run(A, B, S0, t, input_at, forcing, rtol, atol, ivp_method,
                         blowup_threshold, name_of, progress)
-    if method == "expm" and propagator is not None and U is None:
+    if method in ("expm", "radau") and propagator is not None and U is None:
         P = np.asarray(propagator, dtype=float)
         if P.shape != A.shape:
             raise ParameterError("propagator", f"must have the operator's shape {A.shape}")
+        stepper, h = (lambda tk, tb, Sk: P @ Sk), dt_out
+    elif method == "radau":
+        P = radau_propagator(A, dt_out, dt)
         stepper, h = (lambda tk, tb, Sk: P @ Sk), dt_out
     elif method == "expm":
         stepper, h = _expm_stepper(A, B, dt_out, dt, U)
@@ -168,6 +182,45 @@ def expm_balanced(M: np.ndarray) -> np.ndarray:
 def expm_propagator(A: np.ndarray, dt_out: float) -> np.ndarray:
     """``expm(A dt_out)``: the exact one-step propagator of ``dS/dt = A S`` (balanced)."""
     return expm_balanced(np.asarray(A, dtype=float) * dt_out)
+
+
+# Radau IIA (3 stages) stability function R(z) = P(z)/Q(z), Pade (2,3), in partial fractions
+# R(z) = sum_i r_i / (z - rho_i): one real pole and a complex pair (Hairer & Wanner, IV.5).
+_RADAU_Q = np.array([-1.0 / 60.0, 3.0 / 20.0, -3.0 / 5.0, 1.0])
+_RADAU_P = np.array([1.0 / 20.0, 2.0 / 5.0, 1.0])
+_RADAU_RHO = np.roots(_RADAU_Q)
+_RADAU_RES = np.polyval(_RADAU_P, _RADAU_RHO) / np.polyval(np.polyder(_RADAU_Q), _RADAU_RHO)
+RADAU_DEFAULT_DT = 0.005
+
+
+def radau_propagator(A: np.ndarray, dt_out: float, dt: float | None = None) -> np.ndarray:
+    """``R(A h)^m`` (see the module docstring), ``m`` the smallest power of two with
+    ``dt_out / m <= dt`` (default :data:`RADAU_DEFAULT_DT`).
+
+    Each resolvent ``(A h - rho I)^-1`` is a backward-stable LU solve, whose error acts like a
+    relative perturbation of A (harmless), unlike the repeated squaring inside expm.
+    """
+    A = np.asarray(A, dtype=float)
+    if not (np.isfinite(dt_out) and dt_out > 0):
+        raise ParameterError("dt_out", "must be finite and > 0", dt_out)
+    dt = RADAU_DEFAULT_DT if dt is None else dt
+    if not (np.isfinite(dt) and dt > 0):
+        raise ParameterError("dt", "must be finite and > 0", dt)
+    m = 1
+    while dt_out / m > dt * (1 + 1e-12):
+        m *= 2
+    Bm, (scale, _) = scipy.linalg.matrix_balance(A * (dt_out / m), permute=False, separate=True)
+    n = A.shape[0]
+    eye = np.eye(n)
+    ir = int(np.argmin(np.abs(_RADAU_RHO.imag)))
+    ic = next(i for i in range(3) if i != ir and _RADAU_RHO[i].imag > 0)
+    P = _RADAU_RES[ir].real * scipy.linalg.solve(Bm - _RADAU_RHO[ir].real * eye, eye)
+    P += 2.0 * (_RADAU_RES[ic] * scipy.linalg.solve(Bm - _RADAU_RHO[ic] * eye,
+                                                    eye.astype(complex))).real
+    while m > 1:
+        P = P @ P
+        m //= 2
+    return (scale[:, None] * P) / scale[None, :]
 
 
 def propagate_sampled(

@@ -86,10 +86,9 @@ def write_report(path: str | Path, summary: dict[str, Any], figures: dict[str, P
     add(f"| plant + observer, error coordinates | "
         f"{sp['output_feedback_rightmost_error_coordinates']:+.6g} | separation: the slower of "
         "the two above |")
-    add(f"| plant + observer, computed directly | {sp['output_feedback_rightmost_composite']:+.6g} "
-        "| same spectrum in exact arithmetic; the direct computation is perturbed by the "
-        "operator's non-normality |\n")
-
+    add("")
+    add("(On the paper's blade the same loop written in (S, S_hat) gives other numbers under `eigvals`, "
+        "-1.17 at nx = 160: that form is badly conditioned; docs/output_feedback.md.)\n")
     add("## Fig. 3 — open loop\n")
     add(f"*Paper:* {CLAIMS['fig3']}.\n")
     add(f"*Measured:* |X| grows at the fitted rate {ol['X_rate_fit']:+.4g} (rightmost eigenvalue "
@@ -153,8 +152,9 @@ def write_report(path: str | Path, summary: dict[str, Any], figures: dict[str, P
             f"t = {ms(sf['time_to_X_below_threshold'])}, final {_g(sf['X_final'])}.")
     if of0["X_final"] > 0 and of["X_final"] > 100 * of0["X_final"]:
         add(f" With d != 0, X does not keep decaying: it settles at about {_g(of['X_final'])} "
-            "(oscillating with the disturbance), a floor of the semi-discrete loop that the "
-            "exact law would cancel (docs/output_feedback.md of thermobeam).")
+            "(oscillating with the disturbance), a floor set by the controller kernels' "
+            "discretisation, which the exact law would cancel; it falls as the kernel grid is "
+            "refined (design.kernel_nx; docs/output_feedback.md of thermobeam).")
     add(" X -> 0 with d != 0 (Theorem 3): "
         + ("confirmed.\n" if of["X_final"] < of["X_threshold"] else
            "NOT reached within the horizon.\n"))

@@ -195,7 +195,6 @@ def _summary(sc: Scenario, settings: ReproduceSettings, design: LoopDesign,
             "controller_design_rate": info["design_rate"],
             "observer_error_rightmost": info["rightmost_eigenvalue_observer_error"],
             "observer_design_rate": info["observer_design_rate"],
-            "output_feedback_rightmost_composite": design.rightmost_eigenvalue,
             "output_feedback_rightmost_error_coordinates":
                 info["rightmost_eigenvalue_error_coordinates"],
         },

@@ -102,3 +102,34 @@ def test_state_feedback_run_reports_design_rate(tmp_path):
     ds = xr.open_dataset(out / "results.nc")
     assert "beta" in ds and abs(ds["U"].values).max() > 0
     ds.close()
+
+
+def test_simulate_with_sampled_noisy_measurement(tmp_path):
+    """The CLI's measurement options reach the observer: the summary records the model, and
+    the same seed repeats the run while another seed changes it."""
+    def run(seed, name):
+        out = tmp_path / name
+        rc = main(["simulate", "--preset", "paper", "--loop", "output-feedback", "--t-final",
+                   "0.2", "--nx", "24", "--dt-out", "0.02", "--sample-period", "0.01",
+                   "--noise-std", "1e-3", "0", "0", "--seed", str(seed), "--out", str(out),
+                   "--quiet", "--no-figures"])
+        assert rc == 0
+        return json.loads((out / "summary.json").read_text()), xr.open_dataset(out / "results.nc")
+
+    s1, d1 = run(1, "a")
+    s2, d2 = run(1, "b")
+    _, d3 = run(2, "c")
+    assert s1["measurement"] == {"model": "SampledMeasurement", "period": 0.01,
+                                 "noise_std": [1e-3, 0.0, 0.0]}
+    assert s1["time_method"] == "expm-zoh"  # held samples need the exponential with hold
+    assert np.array_equal(d1["X_hat"].values, d2["X_hat"].values)
+    assert not np.array_equal(d1["xi_hat"].values, d3["xi_hat"].values)
+    for d in (d1, d2, d3):
+        d.close()
+
+
+def test_measurement_options_need_output_feedback(tmp_path, capsys):
+    rc = main(["simulate", "--preset", "paper", "--loop", "open", "--t-final", "0.1", "--nx",
+               "16", "--noise-std", "0.1", "--out", str(tmp_path / "x"), "--quiet"])
+    assert rc == 2
+    assert "--sample-period/--noise-std" in capsys.readouterr().err

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import SimulationBlowUp, ThermobeamError
+from .errors import ParameterError, SimulationBlowUp, ThermobeamError
 from .scenario import Scenario, load_config, load_preset
 
 
@@ -82,8 +82,19 @@ def cmd_simulate(args) -> int:
         def progress(k: int, K: int) -> None:
             bar.update(k - bar.n)
 
+        measurement = None
+        if args.sample_period is not None or args.noise_std is not None:
+            from .observer import SampledMeasurement
+
+            if args.loop != "output-feedback":
+                raise ParameterError("--sample-period/--noise-std",
+                                     "feed the observer: only with --loop output-feedback")
+            measurement = SampledMeasurement(
+                period=args.sample_period if args.sample_period is not None else sim.dt_out,
+                noise_std=tuple(args.noise_std) if args.noise_std else 0.0, seed=args.seed)
         try:
-            results = simulate_scenario(scenario, loop=args.loop, progress=progress)
+            results = simulate_scenario(scenario, loop=args.loop, progress=progress,
+                                        measurement=measurement)
         except SimulationBlowUp as exc:
             partial = getattr(exc, "results", None)
             if partial is not None:
@@ -240,6 +251,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--sample-period", dest="sample_period", type=float,
+                   help="output feedback: sample the measurements xi(0), C X, u(0) with this "
+                        "period (zero-order hold) instead of measuring continuously")
+    p.add_argument("--noise-std", dest="noise_std", type=float, nargs="+",
+                   help="output feedback: Gaussian noise on the samples (one value, or three: "
+                        "xi(0), C X, u(0)); the period defaults to --dt-out")
+    p.add_argument("--seed", type=int, default=0, help="seed of the measurement noise")
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("spectrum", help="rightmost eigenvalues of the semi-discrete operator")

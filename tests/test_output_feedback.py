@@ -239,6 +239,7 @@ def test_generic_plant_with_disturbance_X_to_zero_rest_bounded(generic_run):
     for name in ("xi", "eta", "u", "z"):
         m = sup_norm(ds, name)
         assert m[late].max() > 1e-4  # forced by d: not decaying to zero...
-        assert m[late].max() < 10 * m.max()  # ...but bounded
+        # ...but bounded: not growing over the last half (forced, periodic with d).
+        assert m[t >= 18].max() < 1.5 * m[(t >= 12) & (t < 18)].max()
     err = sup_norm(ds, "xi_err")
     assert err[-1] < 1e-7 * err.max()

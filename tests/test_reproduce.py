@@ -53,7 +53,10 @@ def test_quick_reproduce_writes_every_figure_and_file(quick_run):
     linked = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
     assert set(linked) == {f"{n}.png" for n in FIGURES}  # every figure embedded, none missing
     assert all((out / f).exists() for f in linked)
-    assert "not reached" in report or "NOT" in report or "confirmed" in report
+    # The quick run's open loop grows (+7.2), so Fig. 3 is confirmed; its 6-unit closed loop
+    # does not get X below 1e-3, so Theorem 3 must be reported as not reached.
+    assert "Confirmed." in report.split("## Fig. 4")[0]
+    assert "NOT reached within the horizon" in report
 
 
 def test_quick_reproduce_summary_matches_the_data_files(quick_run):
@@ -159,3 +162,24 @@ def test_d0_scenario_keeps_the_observer_offset():
     sc = d0_scenario(PAPER)
     ini = sc.initial_values()
     assert np.all(ini["d0"] == 0.0) and sc.initial.d_hat_offset == "S0"
+
+
+def test_reproduce_keeps_a_blown_up_run(tmp_path):
+    """The open loop grows like e^{7.2 t}: over 60 time units it passes the blow-up threshold
+    (1e150) near t = 48. reproduce must save what was computed before reporting."""
+    from thermobeam.errors import SimulationBlowUp
+
+    with pytest.raises(SimulationBlowUp) as info:
+        reproduce(reduced(), tmp_path, ReproduceSettings(t_open=60.0, t_closed=1.0, dt_out=0.05,
+                                                         nx=128, study=False))
+    ds = xr.open_dataset(tmp_path / "open-loop" / "results.nc")
+    assert 40.0 < float(ds["t"].values[-1]) < 60.0
+    ds.close()
+    assert "error" in json.loads((tmp_path / "summary.json").read_text())
+    run_summary = json.loads((tmp_path / "open-loop" / "summary.json").read_text())
+    assert run_summary["error"] == str(info.value) and not run_summary["completed"]
+
+
+def test_settings_cadence_must_divide_the_horizons():
+    with pytest.raises(ParameterError, match="dt_out"):
+        ReproduceSettings(t_open=3.0, dt_out=0.07)

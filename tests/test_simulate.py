@@ -117,7 +117,9 @@ def test_radau_propagator_is_the_radau_iia_stability_function():
     P = radau_propagator(A, h, dt=h)  # one internal step
     expect = V @ np.diag(_radau_R(lam * h)) @ np.linalg.inv(V)
     assert np.abs(P - expect).max() < 1e-9  # round-off of solves with cond(A h) ~ 2e7
-    assert _radau_R(-1e9 * h) * (-1e9 * h) == pytest.approx(-3.0, rel=1e-6)  # L-stable: R ~ -3/z
+    # L-stable: the propagator's factor for a very stiff mode is ~ -3/z, not ~ +-1.
+    stiff = radau_propagator(np.array([[-1e9]]), h, dt=h)[0, 0]
+    assert stiff == pytest.approx(-3.0 / (-1e9 * h), rel=1e-6)
     errs = []
     for dt in (0.1, 0.05, 0.025):
         Pm = radau_propagator(np.array([[-2.0]]), 1.0, dt=dt)

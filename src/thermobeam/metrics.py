@@ -63,6 +63,8 @@ def run_metrics(results: Results, X_threshold: float = 1e-3) -> dict[str, Any]:
         "dt_out": float(results.scenario.simulation.dt_out),
         "nx": int(results.plant.grid.N),
         "rightmost_eigenvalue": float(results.rightmost_eigenvalue),
+        "X_initial": float(Xn[0]),
+        "d_initial_norm": float(np.linalg.norm(ds["d"].values[0])),
         "X_peak": float(Xn.max()),
         "X_final": float(Xn[-1]),
         "X_rate_fit": fitted_rate(t, Xn),
@@ -85,6 +87,11 @@ def run_metrics(results: Results, X_threshold: float = 1e-3) -> dict[str, Any]:
         "state_norm_without_d_rate_fit": fitted_rate(t, norm_nod),
     })
     if "xi_err" in ds:
+        xe_err = np.sqrt(_l2(results, ds["xi_err"].values) ** 2
+                         + _l2(results, ds["eta_err"].values) ** 2)
+        out.update({"xi_eta_error_initial": float(xe_err[0]),
+                    "xi_eta_error_peak": float(xe_err.max()),
+                    "xi_eta_error_final": float(xe_err[-1])})
         err = state_norm(results, suffix="_err")
         out.update({
             "observer_error_initial": float(err[0]),

@@ -81,7 +81,11 @@ class SampledMeasurement:
     def __post_init__(self) -> None:
         if not (np.isfinite(self.period) and self.period > 0):
             raise ParameterError("measurement.period", "must be finite and > 0", self.period)
-        std = np.atleast_1d(np.asarray(self.noise_std, dtype=float)).ravel()
+        try:
+            std = np.atleast_1d(np.asarray(self.noise_std, dtype=float)).ravel()
+        except (TypeError, ValueError):
+            raise ParameterError("measurement.noise_std", "must be numbers",
+                                 self.noise_std) from None
         if std.size == 1:
             std = np.full(len(MEASUREMENTS), std[0])
         if std.size != len(MEASUREMENTS) or not np.all(np.isfinite(std) & (std >= 0)):

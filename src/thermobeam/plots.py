@@ -223,7 +223,7 @@ def reproduce_figures(runs: dict, out_dir: str | Path, study_rows: list | None =
          (t_ol, x, d_ol["eta"].values, "eta(x,t)", "eta"), "Fig. 3: open loop (U = 0)")
     surf("fig4_output_feedback_xi_eta", (t_of, x, d_of["xi"].values, "xi(x,t)", "xi"),
          (t_of, x, d_of["eta"].values, "eta(x,t)", "eta"),
-         "Fig. 4: output feedback U = U_of, d(0) = [S0, S0]")
+         "Fig. 4: output feedback U = U_of (the scenario's d(0))")
     surf("fig5_observer_errors", (t_of, x, d_of["xi_err"].values, "xi_hat - xi", "error"),
          (t_of, x, d_of["eta_err"].values, "eta_hat - eta", "error"),
          "Fig. 5: observer errors under output feedback")
@@ -281,7 +281,7 @@ def reproduce_figures(runs: dict, out_dir: str | Path, study_rows: list | None =
              "title": "d = 0: every part of the state decays"}]
     if blade:
         rows.append({"series": {"d = 0": series(d_of0, "energy", unit),
-                                "d = [S0, S0]": series(d_of, "energy", unit)},
+                                "scenario d(0)": series(d_of, "energy", unit)},
                      "ylabel": "J", "log": True, "title": "energy with and without disturbance"})
     figs["fig10_d0_decay"] = panels(out / "fig10_d0_decay.png", rows,
                                     "No disturbance: exponential decay of the whole state")
@@ -309,7 +309,7 @@ def study_figure(path: Path, rows: list[dict]) -> Path:
     labels = [f"{r['parameter']} = {r['value']}" + (" *" if r.get("default") else "")
               for r in rows]
     metrics = [("X_peak", "peak |X|", True), ("U_peak", "peak |U_of| (U_g)", True),
-               ("time_to_X_below_threshold", "time to |X| < 1e-3", False)]
+               ("time_to_X_below_threshold", "time to |X| < threshold", False)]
     fig, axes = plt.subplots(1, 3, figsize=(15, 0.32 * len(rows) + 1.8), sharey=True)
     y = np.arange(len(rows))
     for ax, (key, title, log) in zip(axes, metrics):

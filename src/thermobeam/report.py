@@ -61,10 +61,11 @@ def write_report(path: str | Path, summary: dict[str, Any], figures: dict[str, P
     add(f"* Grid: {g['discretisation']} collocation, nx = {g['nx']} (plant and observer); "
         f"controller kernels on nx = {g['kernel_nx']} ({g['kernel_method']}), observer kernels on "
         f"nx = {g['observer_nx']}. Time: {g['time_step']}; output every dt = {g['dt_out']:g}.")
-    add(f"* Design: c1bar = {d.get('c1bar')} (printed), K = {d.get('K')}, L_z = {_g(d.get('L_z'))}, "
-        f"L_x = {d.get('L_x')}, L_d = {d.get('L_d')}, Gamma^z = {_g(d.get('Gamma_z'))} "
-        "(the paper prints only c1bar; the rest are thermobeam's documented defaults, "
-        "docs/choices.md).")
+    paper = s["scenario"] == "paper"
+    add(f"* Design: c1bar = {d.get('c1bar')}, K = {d.get('K')}, L_z = {_g(d.get('L_z'))}, "
+        f"L_x = {d.get('L_x')}, L_d = {d.get('L_d')}, Gamma^z = {_g(d.get('Gamma_z'))}"
+        + (" (the paper prints only c1bar = 10; the rest are thermobeam's documented defaults, "
+           "docs/choices.md)." if paper else "."))
     if tu:
         add(f"* Time is dimensionless, t = omega0* t*: one unit is {1e3 * tu:.4g} ms, so the "
             f"closed-loop horizon t = {_g(of['t_final'])} is {1e3 * of['t_final'] * tu:.3g} ms. "
@@ -72,7 +73,7 @@ def write_report(path: str | Path, summary: dict[str, Any], figures: dict[str, P
     add("* Resolution: thermobeam's docs/grid_independence.md measures how the paper "
         "blade's results change on finer grids and a halved cadence "
         "(`scripts/grid_independence.py`); rerun `reproduce --nx` to check another design.")
-    add("* Runs: open loop to t = {0}; output feedback with d(0) = [S0, S0] and with d = 0, and "
+    add("* Runs: open loop to t = {0}; output feedback with the scenario's d(0) and with d = 0, and "
         "state feedback, to t = {1}.\n".format(_g(ol["t_final"]), _g(of["t_final"])))
 
     add("## Spectrum of the semi-discrete loops (d switched off)\n")
@@ -87,14 +88,17 @@ def write_report(path: str | Path, summary: dict[str, Any], figures: dict[str, P
         f"{sp['output_feedback_rightmost_error_coordinates']:+.6g} | separation: the slower of "
         "the two above |")
     add("")
-    add("(On the paper's blade the same loop written in (S, S_hat) gives other numbers under `eigvals`, "
-        "-1.17 at nx = 160: that form is badly conditioned; docs/output_feedback.md.)\n")
+    if paper:
+        add("(The same loop written in (S, S_hat) gives other numbers under `eigvals`, -1.17 at "
+            "nx = 160: that form is badly conditioned; docs/output_feedback.md.)\n")
     add("## Fig. 3 — open loop\n")
     add(f"*Paper:* {CLAIMS['fig3']}.\n")
     add(f"*Measured:* |X| grows at the fitted rate {ol['X_rate_fit']:+.4g} (rightmost eigenvalue "
         f"{ol['rightmost_eigenvalue']:+.6g}); |X({_g(ol['t_final'])})| = {_g(ol['X_final'])}, "
         f"state norm {_g(ol['state_norm_initial'])} -> {_g(ol['state_norm_final'])}. "
-        + ("Confirmed.\n" if ol["X_rate_fit"] > 0 else "NOT confirmed: the open loop decays.\n"))
+        + ("Confirmed.\n" if ol["X_rate_fit"] > 0 else
+           "NOT confirmed: the open loop decays.\n" if ol["X_rate_fit"] <= 0 else
+           "No rate could be fitted.\n"))
     add(_fig(figures, "fig3_open_loop_xi_eta", "open-loop xi and eta"))
     add("## Fig. 4 — output feedback, xi and eta\n")
     add(f"*Paper:* {CLAIMS['fig4']}.\n")
@@ -112,8 +116,12 @@ def write_report(path: str | Path, summary: dict[str, Any], figures: dict[str, P
         f"{_g(of['observer_error_initial'])} to {_g(of['observer_error_final'])} (ratio "
         f"{_g(of['observer_error_ratio'])}), fitted rate {of['observer_error_rate_fit']:+.4g} "
         f"against the error operator's rightmost eigenvalue {sp['observer_error_rightmost']:+.4g}. "
-        + ("Confirmed.\n" if of["observer_error_ratio"] < 1e-3
-           else "NOT confirmed within the horizon.\n"))
+        + (f"The (xi, eta) part of the error goes from {_g(of['xi_eta_error_initial'])} "
+           f"(peak {_g(of['xi_eta_error_peak'])}) to {_g(of['xi_eta_error_final'])}: "
+           + ("not applicable (the observer starts without an xi, eta error).\n"
+              if of["xi_eta_error_initial"] == 0 else
+              "confirmed.\n" if of["xi_eta_error_final"] < 1e-3 * of["xi_eta_error_initial"]
+              else "NOT confirmed within the horizon.\n")))
     add(_fig(figures, "fig5_observer_errors", "observer errors"))
     add("## Fig. 6 — u, open loop versus output feedback\n")
     add(f"*Paper:* {CLAIMS['fig6']}.\n")
@@ -135,29 +143,35 @@ def write_report(path: str | Path, summary: dict[str, Any], figures: dict[str, P
             f"d = 0: torque {_g(of0['disk_torque_final_Nm'])} N m and Delta omega "
             f"{_g(of0['delta_omega_final_rad_s'])} rad/s at the end). Both decay from their peaks; "
             "the amplitudes are far beyond any physical actuator (the model is linear, so they "
-            "scale with the initial data: X(0) = 2 is a 2 m tip displacement on a 1 m blade).\n")
+            "scale with the initial data).\n")
     else:
         add(f"*Measured:* peak |U_of| = {_g(of['U_peak'])}, final {_g(of['U_final'])}.\n")
     add(_fig(figures, "fig7_U_of_delta_omega", "U_of and Delta omega"))
     add("## Fig. 8 — tip displacement X(t)\n")
     add(f"*Paper:* {CLAIMS['fig8']}.\n")
-    unit = " m" if blade else ""
-    add(f"*Measured:* X(0) = 2{unit}; |X| peaks at {_g(of['X_peak'])}{unit}, falls below "
-        f"{_g(of['X_threshold'])} at t = {ms(of['time_to_X_below_threshold'])} and is "
-        f"{_g(of['X_final'])}{unit} at t = {_g(of['t_final'])} (fitted rate "
+    if blade:
+        add(f"*Measured:* tip displacement {_g(of['X_initial'] * s['units']['length_unit_m'])} m "
+            f"at t = 0, peak {_g(of['tip_displacement_peak_m'])} m, "
+            f"{_g(of['tip_displacement_final_m'])} m at t = {_g(of['t_final'])}.")
+    add(f" The dimensionless |X| starts at {_g(of['X_initial'])}, peaks at {_g(of['X_peak'])}, "
+        f"falls below {_g(of['X_threshold'])} at t = {ms(of['time_to_X_below_threshold'])} and "
+        f"is {_g(of['X_final'])} at t = {_g(of['t_final'])} (fitted rate "
         f"{of['X_rate_fit']:+.4g}). With d = 0: peak {_g(of0['X_peak'])}, below threshold at "
         f"t = {ms(of0['time_to_X_below_threshold'])}, final {_g(of0['X_final'])}.")
     if sf is not None:
         add(f" Under state feedback (true state): peak {_g(sf['X_peak'])}, below threshold at "
             f"t = {ms(sf['time_to_X_below_threshold'])}, final {_g(sf['X_final'])}.")
-    if of0["X_final"] > 0 and of["X_final"] > 100 * of0["X_final"]:
+    floor = of["d_initial_norm"] > 0 and of["X_final"] > 100 * of0["X_final"]
+    if floor:
         add(f" With d != 0, X does not keep decaying: it settles at about {_g(of['X_final'])} "
-            "(oscillating with the disturbance), a floor set by the controller kernels' "
-            "discretisation, which the exact law would cancel; it falls as the kernel grid is "
-            "refined (design.kernel_nx; docs/output_feedback.md of thermobeam).")
-    add(" X -> 0 with d != 0 (Theorem 3): "
-        + ("confirmed.\n" if of["X_final"] < of["X_threshold"] else
-           "NOT reached within the horizon.\n"))
+            "(oscillating with the disturbance), a floor that the exact law would cancel; on "
+            "the paper's blade it is the controller kernels' discretisation error and falls as "
+            "design.kernel_nx grows (docs/output_feedback.md of thermobeam).")
+    add(" X -> 0 with the disturbance (Theorem 3): "
+        + ("not tested (d(0) = 0 in this scenario).\n" if of["d_initial_norm"] == 0 else
+           "NOT reached within the horizon.\n" if of["X_final"] >= of["X_threshold"] else
+           f"below {_g(of['X_threshold'])}, down to the floor above.\n" if floor else
+           "confirmed.\n"))
     add(_fig(figures, "fig8_tip_displacement", "tip displacement"))
     if blade:
         add("## Fig. 9 — total energy\n")
@@ -177,7 +191,7 @@ def write_report(path: str | Path, summary: dict[str, Any], figures: dict[str, P
         f"mode of the loop is {sp['output_feedback_rightmost_error_coordinates']:+.4g}.\n")
     add(_fig(figures, "fig10_d0_decay", "d = 0 decay"))
     if blade:
-        add("## Physical units (output feedback, d(0) = [S0, S0])\n")
+        add("## Physical units (output feedback, the scenario's d(0))\n")
         add("| quantity | peak | at the end |")
         add("|---|---|---|")
         for label, k in (("tip displacement (m)", "tip_displacement"),

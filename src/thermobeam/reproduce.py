@@ -25,7 +25,7 @@ from typing import Any, Callable
 import numpy as np
 
 from . import __version__
-from .errors import ParameterError
+from .errors import ParameterError, SimulationBlowUp
 from .metrics import run_metrics
 from .results import Results, _jsonable
 from .runs import LoopDesign, design_loop, simulate_scenario
@@ -56,6 +56,13 @@ class ReproduceSettings:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ParameterError(name, "must be finite and > 0", v)
+        for horizon, cadence in (("t_open", "dt_out"), ("t_closed", "dt_out"),
+                                 ("study_t_final", "study_dt_out")):
+            k = getattr(self, horizon) / getattr(self, cadence)
+            if abs(k - round(k)) > 1e-9 * max(1.0, k):
+                raise ParameterError(cadence, f"must divide {horizon} = "
+                                     f"{getattr(self, horizon):g} into whole steps",
+                                     getattr(self, cadence))
 
 
 RUN_NAMES = ("open-loop", "output-feedback", "output-feedback-d0", "state-feedback")
@@ -80,6 +87,7 @@ def _state_feedback_design(of: LoopDesign) -> LoopDesign:
     sf = LoopDesign("state-feedback", p, of.law.A_cl, p.B, np.r_[0: p.layout.d.start], info,
                     law=of.law)
     sf._rightmost = of.info["rightmost_eigenvalue_state_feedback_block"]  # same matrix
+    sf.design_time_s = of.design_time_s  # the same law
     return sf
 
 
@@ -110,7 +118,8 @@ def reproduce(
 
     t0 = time.perf_counter()
     log("design: controller kernels, law, observer kernels and gains")
-    of_design = design_loop(sc, "output-feedback")
+    parts: dict = {}  # kernels and observer, shared with the design study
+    of_design = design_loop(sc, "output-feedback", cache=parts)
     of_design.rightmost_eigenvalue  # noqa: B018 - the spectrum is part of the design step
     sf_design = _state_feedback_design(of_design)
     sf_design.rightmost_eigenvalue  # noqa: B018
@@ -120,15 +129,26 @@ def reproduce(
 
     t0 = time.perf_counter()
     runs: dict[str, Results] = {}
-    log(f"simulate: open loop to t = {settings.t_open:g}")
-    runs["open-loop"] = simulate_scenario(sc, "open", t_final=settings.t_open, design=open_design)
-    log(f"simulate: output feedback to t = {settings.t_closed:g} (d(0) as printed, then d = 0)")
-    runs["output-feedback"] = simulate_scenario(sc, "output-feedback", t_final=settings.t_closed,
-                                                design=of_design)
-    runs["output-feedback-d0"] = simulate_scenario(d0_scenario(sc), "output-feedback",
-                                                   t_final=settings.t_closed, design=of_design)
-    runs["state-feedback"] = simulate_scenario(sc, "state-feedback", t_final=settings.t_closed,
-                                               design=sf_design)
+    plan = (("open-loop", sc, "open", settings.t_open, open_design),
+            ("output-feedback", sc, "output-feedback", settings.t_closed, of_design),
+            ("output-feedback-d0", d0_scenario(sc), "output-feedback", settings.t_closed,
+             of_design),
+            ("state-feedback", sc, "state-feedback", settings.t_closed, sf_design))
+    for name, scen, loop, t_final, design in plan:
+        log(f"simulate: {name} to t = {t_final:g}")
+        try:
+            runs[name] = simulate_scenario(scen, loop, t_final=t_final, design=design)
+        except SimulationBlowUp as exc:
+            # Keep what was computed (the finished runs and the partial one), then report.
+            partial = getattr(exc, "results", None)
+            if partial is not None:
+                partial.extra_summary["error"] = str(exc)
+                runs[name] = partial
+            for done, r in runs.items():
+                r.save(out / done, figures=False)
+            (out / "summary.json").write_text(json.dumps(
+                {"error": f"run '{name}': {exc}", "saved_runs": list(runs)}, indent=2) + "\n")
+            raise
     metrics = {name: run_metrics(r, settings.X_threshold) for name, r in runs.items()}
     timing["simulation_s"] = time.perf_counter() - t0
 
@@ -140,7 +160,7 @@ def reproduce(
         log("design study (one parameter at a time)")
         study_rows = run_study(sc, t_final=settings.study_t_final, dt_out=settings.study_dt_out,
                                X_threshold=settings.X_threshold,
-                               designs={_design_key(sc): of_design},
+                               designs={_design_key(sc): of_design}, parts=parts,
                                progress=lambda k, n, c: log(f"  study {k + 1}/{n}: "
                                                             f"{c.parameter} = {c.value}"))
         timing["study_s"] = time.perf_counter() - t0

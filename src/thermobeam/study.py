@@ -89,6 +89,7 @@ def run_study(
     dt_out: float = 0.05,
     X_threshold: float = 1e-3,
     designs: dict | None = None,
+    parts: dict | None = None,
     progress: Callable[[int, int, StudyCase], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Run every case (output feedback) and return one row of figures per case.
@@ -98,7 +99,7 @@ def run_study(
     """
     cases = default_cases(scenario) if cases is None else cases
     designs = {} if designs is None else designs
-    parts: dict = {}  # kernels and observers shared between designs (design_loop's cache)
+    parts = {} if parts is None else parts  # kernels and observers (design_loop's cache)
     plant = next(iter(designs.values())).plant if designs else build_plant(scenario)
     rows = []
     for k, case in enumerate(cases):
@@ -112,6 +113,12 @@ def run_study(
             if key not in designs:
                 designs[key] = design_loop(case.scenario, "output-feedback", plant=plant,
                                            cache=parts)
+        except ThermobeamError as exc:
+            row["status"] = f"design failed: {exc}"
+            row["wall_time_s"] = time.perf_counter() - start
+            rows.append(row)
+            continue
+        try:
             design: LoopDesign = designs[key]
             row["design_rate"] = max(design.info["design_rate"],
                                      design.info["observer_design_rate"])
@@ -130,7 +137,7 @@ def run_study(
         except SimulationBlowUp as exc:
             row["status"] = f"blew up: {exc}"
         except ThermobeamError as exc:
-            row["status"] = f"design failed: {exc}"
+            row["status"] = f"simulation failed: {exc}"
         row["wall_time_s"] = time.perf_counter() - start
         rows.append(row)
     return rows

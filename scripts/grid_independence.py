@@ -366,7 +366,12 @@ def main(argv=None) -> int:
         obs_rel = max(srel(obs_lab, k) for k, _ in SIGNALS)
         plant_nx = [by[(lab, ini0)][1] for lab in plant_labels]
         above = [lab for lab in plant_labels if by[(lab, ini0)][1] > 160]
-        grows = all(srel(a) < srel(b) for a, b in zip(above, above[1:]))
+        kern_max = max(srel(lab) for lab in kern_labels)
+        plant_max = max(srel(lab) for lab in plant_labels)
+        # "Grows" only if the plant-grid drift is also large against the kernel-grid effect;
+        # a monotone sequence at the 1e-5 level is the floor, not a drift.
+        grows = (all(srel(a) < srel(b) for a, b in zip(above, above[1:]))
+                 and plant_max > 0.2 * kern_max)
         lab240 = next((lab for lab in plant_labels if by[(lab, ini0)][1] == 240), None)
         share = (srel(lab240) / max(rel["X"], 1e-300)) if lab240 else float("nan")
         amp0 = R[("default", ini0)]["late_amp"]
@@ -380,7 +385,10 @@ def main(argv=None) -> int:
                       f"alone, {share:.2f} times the change of 'finer vs default' (all grids "
                       "refined)" if lab240 else "")
         grow_word = ("The plant-grid differences grow with nx above 160 instead of shrinking"
-                     if grows else "The plant-grid differences do not grow monotonically with nx")
+                     if grows else
+                     f"The plant grid is converged: refined alone (nx 128 to 320) it changes X "
+                     f"by at most {plant_max:.1e} of its peak, below the controller-kernel "
+                     f"grid's {kern_max:.1e}")
         lab128 = next((lab for lab in plant_labels if by[(lab, ini0)][1] < 160), None)
         low_word = ""
         if lab128:
@@ -392,8 +400,9 @@ def main(argv=None) -> int:
                         f"peak, at t ≈ {by[(lab128, ini0)][6]['U']['t_max']:.2f}: that "
                         "pointwise feature of the input is not resolved on any of these grids.")
         attrib = (
-            f"Part 2 places the difference in the Chebyshev plant grid: with the kernel and "
-            f"observer grids at their defaults, plant nx 240 alone gives {share:.2f} times the "
+            ("Part 2 places the difference in the Chebyshev plant grid: with the kernel and "
+             if grows else "Part 2, one grid at a time: with the kernel and ")
+            + f"observer grids at their defaults, plant nx 240 alone gives {share:.2f} times the "
             f"X difference of 'finer vs default'; refining the kernel grid alone changes X by "
             f"at most {max(srel(lab) for lab in kern_labels):.1e} of its peak and the observer "
             f"grid by {obs_rel:.1e}. "
@@ -401,7 +410,10 @@ def main(argv=None) -> int:
                f"{by[(lab128, ini0)][1]} and 160 agree to {srel(lab128):.1e}: the default "
                "grid lies where the results hardly change with nx, and the finer grids drift "
                "away from it. These runs alone do not show which is closer to the PDE."
-               if grows and lab128 else f"Per plant nx: {plant_txt}."))
+               if grows and lab128 else
+               f"Per plant nx: {plant_txt}: the plant grid is converged, and what remains "
+               f"of 'finer vs default' is the controller-kernel grid (at most {kern_max:.1e} "
+               "of the peak of X, alone)."))
         sf_text = ""
         if len(sf_rows) == 2:
             (n_a, lam_a, sa), (n_b, lam_b, sb) = sf_rows

@@ -114,22 +114,18 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_spectrum(args) -> int:
-    from .runs import build_plant
-
-    from .control import design_state_feedback
+    from .runs import build_plant, design_loop
 
     scenario = _scenario(args)
     nxs = args.nx_list or [scenario.simulation.nx]
     print(f"# rightmost eigenvalues of the semi-discrete {args.loop}-loop operator (d switched off)")
     print(f"# scenario '{scenario.name}', discretisation {args.discretisation or scenario.simulation.discretisation}")
+    cache: dict = {}  # the controller kernels do not depend on the plant grid: solved once
     for nx in nxs:
         plant = build_plant(scenario, nx=nx, discretisation=args.discretisation)
         A = plant.A
         if args.loop == "state-feedback":
-            d = scenario.design
-            law = design_state_feedback(plant, K=d.K, K_poles=d.K_poles, c1bar=d.c1bar,
-                                        kernel_nx=d.kernel_nx, kernel_method=d.kernel_method,
-                                        route=d.law_route)
+            law = design_loop(scenario, "state-feedback", plant=plant, cache=cache).law
             A = law.A_cl
             if nx == nxs[0]:
                 print(f"# design rate {law.design_rate:+.6f} (slower of eig(A+BK) and -c1bar)")

@@ -18,6 +18,7 @@ from .errors import ParameterError, SimulationBlowUp
 from .control import c1bar_sufficient_bound, design_K, direct_state_feedback
 from .grid import make_grid
 from .kernels import solve_controller_kernels
+from .observer import ObserverDynamics, measurement_map
 from .results import Results
 from .scenario import Scenario
 from .semidiscrete import SemiDiscretePlant
@@ -139,7 +140,7 @@ def design_loop(scenario: Scenario, loop: str, plant: SemiDiscretePlant | None =
     # The same loop in (S, S_hat) subtracts two huge nearly equal states (the heat rows of A
     # reach 7e12 on the blade) and loses every digit of e at late times (docs/observer.md).
     BF = plant.B @ law.F
-    copy_defect = np.abs(obs.A_o + obs.B_y @ _measurement_map(plant) - plant.A).max()
+    copy_defect = np.abs(obs.A_o + obs.B_y @ measurement_map(plant) - plant.A).max()
     if not copy_defect <= 1e-12 * np.abs(plant.A).max():
         raise ParameterError("observer", f"is not a copy of the plant: max|A_o + B_y C_y - A| = "
                              f"{copy_defect:.3g}")
@@ -273,7 +274,7 @@ def _propagate_measured(design: LoopDesign, S0, sim, measurement, name_of, progr
 
     In error coordinates: e' = A_o e + B_y (y_k - C_y S), so the operator gains -B_y C_y in
     its lower-left block and y_k enters through G = [0; B_y]."""
-    from .observer import MeasurementModel, measurement_map
+    from .observer import MeasurementModel
 
     if not isinstance(measurement, MeasurementModel):
         raise ParameterError("measurement", "must have a 'period' and be callable as "
@@ -296,16 +297,9 @@ def _propagate_measured(design: LoopDesign, S0, sim, measurement, name_of, progr
                              float(measurement.period), name_of=name_of, progress=progress)
 
 
-def _measurement_map(plant: SemiDiscretePlant) -> np.ndarray:
-    from .observer import measurement_map
-
-    return measurement_map(plant)
-
-
 def _observer(scenario: Scenario, plant: SemiDiscretePlant):
     """Observer design (kernels, gains) and its dynamics on the plant's grid (Sec. IV)."""
     from .kernels.observer import design_observer
-    from .observer import ObserverDynamics
 
     sy, d = plant.system, scenario.design
     _, gains = design_observer(sy, L_z=sy.c0 + d.L_z_margin, L_x_poles=d.L_x_poles,

@@ -6,6 +6,22 @@ user never has to read a traceback from inside numpy to learn what went wrong.
 
 from __future__ import annotations
 
+#: Longest excerpt of a user's value echoed in an error message.
+EXCERPT_LIMIT = 60
+
+
+def excerpt(value: object, limit: int = EXCERPT_LIMIT) -> str:
+    """``repr(value)``, cut to at most ``limit`` characters (a long value is shown by its head
+    and its length, so an error message stays one readable line)."""
+    try:
+        text = repr(value)
+    except Exception:  # a user object whose repr fails must not hide the real error
+        text = f"<{type(value).__name__}>"
+    text = text.replace("\n", " ")
+    if len(text) <= limit:
+        return text
+    return f"{text[: limit - 20]}... ({len(text)} characters)"
+
 
 class ThermobeamError(Exception):
     """Base class of all thermobeam errors."""
@@ -23,12 +39,28 @@ class ParameterError(ThermobeamError, ValueError):
         self.value = value
         msg = f"parameter '{parameter}': {condition}"
         if value is not None:
-            msg += f" (got {value!r})"
+            msg += f" (got {excerpt(value)})"
         super().__init__(msg)
 
 
 class ConfigError(ThermobeamError, ValueError):
     """A configuration file or preset override is malformed (unknown key, wrong type)."""
+
+
+class ResourceError(ThermobeamError, MemoryError):
+    """A requested computation would need more memory than the machine has (estimated before
+    any large array is allocated)."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """The process received SIGINT or SIGTERM; ``signum`` says which.  A KeyboardInterrupt (not
+    a ThermobeamError), so that no ``except Exception`` swallows it."""
+
+    def __init__(self, signum: int):
+        import signal
+
+        self.signum = signum
+        super().__init__(f"interrupted by {signal.Signals(signum).name}")
 
 
 class TimeStepError(ThermobeamError, ValueError):

@@ -1,0 +1,148 @@
+"""Input validation: the one place for the checks every public entry point applies to what a
+user gives it.
+
+Each helper takes the *key the user wrote* (``"[blade] E"``, ``"[initial] X0"``, ``"--t-final"``,
+``"poles"``) and raises :class:`~thermobeam.errors.ParameterError` naming that key and the
+violated condition, with at most a short excerpt of the value.  Nothing here computes anything
+of the model: the helpers only refuse values of the wrong kind (a string for a number, a bool
+for an integer, a complex number, NaN or inf, a value out of range) before any work starts.
+"""
+
+from __future__ import annotations
+
+import numbers
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from .errors import ParameterError
+
+
+def real(key: str, value: Any, *, positive: bool = False, nonnegative: bool = False,
+         nonzero: bool = False, finite: bool = True) -> float:
+    """A real number (int or float, not bool, str or complex), finite unless told otherwise."""
+    if isinstance(value, (bool, np.bool_)) or isinstance(value, (str, bytes)):
+        raise ParameterError(key, "must be a real number", value)
+    if isinstance(value, numbers.Complex) and not isinstance(value, numbers.Real):
+        raise ParameterError(key, "must be real, not complex", value)
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]
+        if np.iscomplexobj(value):
+            raise ParameterError(key, "must be real, not complex", value)
+    if not isinstance(value, numbers.Real):
+        raise ParameterError(key, "must be a real number", value)
+    v = float(value)
+    if finite and not np.isfinite(v):
+        raise ParameterError(key, "must be finite", value)
+    if np.isnan(v):
+        raise ParameterError(key, "must be a number (not NaN)", value)
+    if positive and not v > 0:
+        raise ParameterError(key, "must be > 0", value)
+    if nonnegative and not v >= 0:
+        raise ParameterError(key, "must be >= 0", value)
+    if nonzero and v == 0:
+        raise ParameterError(key, "must be non-zero", value)
+    return v
+
+
+def integer(key: str, value: Any, *, minimum: int | None = None,
+            maximum: int | None = None) -> int:
+    """An integer (a float with an integral value is accepted; bool is not)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ParameterError(key, "must be an integer", value)
+    if isinstance(value, numbers.Integral):
+        v = int(value)
+    else:
+        f = float(value)
+        if not (np.isfinite(f) and f == int(f)):
+            raise ParameterError(key, "must be an integer", value)
+        v = int(f)
+    if minimum is not None and v < minimum:
+        raise ParameterError(key, f"must be >= {minimum}", value)
+    if maximum is not None and v > maximum:
+        raise ParameterError(key, f"must be <= {maximum}", value)
+    return v
+
+
+def one_of(key: str, value: Any, allowed: Iterable[Any]) -> Any:
+    """``value`` if it is one of ``allowed`` (compared by equality, type included)."""
+    allowed = tuple(allowed)
+    for a in allowed:
+        if type(value) is type(a) and value == a:
+            return value
+    raise ParameterError(key, f"must be one of {list(allowed)}", value)
+
+
+def boolean(key: str, value: Any) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise ParameterError(key, "must be true or false", value)
+    return bool(value)
+
+
+def real_array(key: str, value: Any, shape: Sequence[int] | None = None, *,
+               ndim: int | None = None) -> np.ndarray:
+    """A finite real array (nested lists or an ndarray), of ``shape`` if given.
+
+    A vector given for a (1, k) or (k, 1) shape is reshaped; anything else of the wrong shape,
+    any string, bool, complex or non-finite entry is refused.
+    """
+    if isinstance(value, (str, bytes)):
+        raise ParameterError(key, "must be a real array, not a string", value)
+    try:
+        a = np.array(value)
+    except (TypeError, ValueError):
+        raise ParameterError(key, "must be a real array (ragged or not numeric)", value) from None
+    if a.dtype == object:
+        raise ParameterError(key, "must be a real array (ragged or not numeric)", value)
+    if np.iscomplexobj(a):
+        raise ParameterError(key, "must be real, not complex", value)
+    if a.dtype.kind not in "iuf":
+        raise ParameterError(key, "must be a real array of numbers", value)
+    a = a.astype(float)
+    if not np.all(np.isfinite(a)):
+        raise ParameterError(key, "must be finite (contains NaN or inf)", value)
+    if shape is not None:
+        shape = tuple(shape)
+        if a.shape != shape and a.size == int(np.prod(shape)) and len(shape) == 2 \
+                and 1 in shape and a.ndim <= 1:
+            a = a.reshape(shape)
+        if a.shape != shape:
+            raise ParameterError(key, f"must have shape {shape}, has shape {a.shape}", value)
+    if ndim is not None and a.ndim != ndim:
+        raise ParameterError(key, f"must be {ndim}-dimensional, is {a.ndim}-dimensional", value)
+    return a
+
+
+def poles(key: str, value: Any, count: int) -> np.ndarray:
+    """``count`` desired closed-loop poles: finite, distinct, real or in complex-conjugate pairs.
+
+    Distinct because with a single input (the paper's B is one column) pole placement cannot
+    assign a repeated pole; pairs because the gain must be real.
+    """
+    if isinstance(value, (str, bytes)) or np.ndim(value) == 0 and not isinstance(
+            value, numbers.Number):
+        raise ParameterError(key, "must be a list of poles (numbers)", value)
+    try:
+        p = np.atleast_1d(np.array(value)).ravel()
+    except (TypeError, ValueError):
+        raise ParameterError(key, "must be a list of poles (numbers)", value) from None
+    if p.dtype.kind not in "iufc" or p.dtype.kind == "b":
+        raise ParameterError(key, "must be a list of poles (numbers)", value)
+    p = p.astype(complex)
+    if p.size != count:
+        raise ParameterError(key, f"must have {count} entries (one per state), has {p.size}",
+                             value)
+    if not np.all(np.isfinite(p)):
+        raise ParameterError(key, "must be finite (contains NaN or inf)", value)
+    scale = max(1.0, float(np.abs(p).max()))
+    for i in range(p.size):
+        for j in range(i + 1, p.size):
+            if abs(p[i] - p[j]) <= 1e-9 * scale:
+                raise ParameterError(key, "must be distinct (a single input cannot place a "
+                                     "repeated pole)", value)
+    cplx = p[np.abs(p.imag) > 1e-12 * scale]
+    for z in cplx:
+        if not np.any(np.abs(cplx - np.conj(z)) <= 1e-9 * scale):
+            raise ParameterError(key, f"complex pole {z} has no conjugate partner (the gain "
+                                 "must be real)", value)
+    return p if cplx.size else p.real.copy()

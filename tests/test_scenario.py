@@ -60,19 +60,20 @@ def test_Q2_equal_to_plus_minus_sqrt_eps_is_rejected(Q2):
     s = Blade().s
     with pytest.raises(ParameterError) as info:
         Blade().with_(Q2=np.sign(Q2) * s)
-    assert info.value.parameter == "Q2" and "sqrt(eps)" in str(info.value)
+    assert info.value.parameter == "[scenario] Q2" and "sqrt(eps)" in str(info.value)
 
 
 def test_bad_blade_values_and_expressions():
-    with pytest.raises(ParameterError, match="blade.E"):
+    with pytest.raises(ParameterError, match=r"\[blade\] E"):
         Blade().with_(E=-1.0)
     with pytest.raises(ParameterError, match="omega0"):
         Blade().with_(omega0="timoshenko")
     with pytest.raises(ParameterError, match="is not a blade parameter"):
         Blade().with_(Young=1.0)
-    with pytest.raises(ParameterError, match="initial.xi0.*unknown names"):
-        load_preset("paper", initial={"xi0": "__import__('os')"}).initial_values()
-    with pytest.raises(ParameterError, match="initial.X0"):
-        load_preset("paper", initial={"X0": [1.0, 2.0]}).initial_values()
+    # Refused when the scenario is built, before initial_values() or any other work.
+    with pytest.raises(ParameterError, match=r"\[initial\] xi0"):
+        load_preset("paper", initial={"xi0": "__import__('os')"})
+    with pytest.raises(ParameterError, match=r"\[initial\] X0.*1 entries"):
+        load_preset("paper", initial={"X0": [1.0, 2.0]})
     with pytest.raises(ParameterError, match="discretisation"):
         load_preset("paper", simulation={"discretisation": "fem"})

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from . import validation as check
 from .errors import ParameterError
 from .system import MixedSystem
 
@@ -54,8 +55,7 @@ class BladeParameters:
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
-            if not (np.isfinite(value) and value > 0):
-                raise ParameterError(f"blade.{name}", "must be finite and > 0", value)
+            check.real(f"[blade] {name}", value, positive=True)
 
 
 @dataclass(frozen=True)
@@ -71,6 +71,16 @@ class BladeScenario:
     omega_d: float = 0.0  # reference angular velocity (enters only the torque offset)
     Ad: tuple = ((0.0, np.pi), (-np.pi, 0.0))  # heat-flux exosystem
     c: float = 5.0  # disk damping ("c* = 5"), read according to OpenChoices.c_reading
+
+    def __post_init__(self) -> None:
+        check.real("[scenario] kappa", self.kappa, positive=True)  # (ht) must be parabolic
+        for name in ("Q1", "Q2", "k1", "k2", "omega_d", "c"):
+            check.real(f"[scenario] {name}", getattr(self, name))
+        Ad = check.real_array("[scenario] Ad", self.Ad, ndim=2)
+        if Ad.shape[0] != Ad.shape[1] or Ad.shape[0] < 1:
+            raise ParameterError("[scenario] Ad", f"must be a square (m, m) matrix, has shape "
+                                 f"{Ad.shape}", self.Ad)
+        check.real_array("[scenario] q", self.q, (Ad.shape[0],))
 
 
 @dataclass(frozen=True)
@@ -96,15 +106,15 @@ class OpenChoices:
     def __post_init__(self) -> None:
         if isinstance(self.omega0, str):
             if self.omega0 != "euler-bernoulli":
-                raise ParameterError("omega0", "must be 'euler-bernoulli' or a number in rad/s",
-                                     self.omega0)
-        elif not (np.isfinite(float(self.omega0)) and float(self.omega0) > 0):
-            raise ParameterError("omega0", "must be > 0 [rad/s]", self.omega0)
+                raise ParameterError("[choices] omega0",
+                                     "must be 'euler-bernoulli' or a number in rad/s", self.omega0)
+        else:
+            check.real("[choices] omega0", self.omega0, positive=True)
         for name, allowed in (("c_reading", ("dimensionless", "si")),
                               ("I0_convention", ("paper", "hamilton")),
                               ("tip_heat_sign", ("paper", "hamilton"))):
-            if getattr(self, name) not in allowed:
-                raise ParameterError(name, f"must be one of {allowed}", getattr(self, name))
+            check.one_of(f"[choices] {name}", getattr(self, name), allowed)
+        check.boolean("[choices] thermal_coupling", self.thermal_coupling)
 
 
 @dataclass(frozen=True)
@@ -116,17 +126,45 @@ class Blade:
     choices: OpenChoices = field(default_factory=OpenChoices)
 
     def __post_init__(self) -> None:
+        # The scaling of Sec. II divides by E I, k'G, s - Q2: extreme inputs can make a derived
+        # number zero, inf or NaN; say which, in terms of the inputs.
+        with np.errstate(all="ignore"):
+            for name in ("omega0", "rho_nd", "G_nd", "eps", "b", "J_nd"):
+                try:
+                    value = float(getattr(self, name))
+                except (ZeroDivisionError, OverflowError):
+                    value = float("nan")
+                if not (np.isfinite(value) and value > 0):
+                    raise ParameterError(
+                        "[blade]", f"these values give the derived {name} = {value:.4g}, which "
+                        "must be finite and > 0; check their magnitudes")
         s, Q2 = self.s, self.scenario.Q2
         # (etab), (Xt) divide by s - Q2; the rescaling eta_g = eta/r0 also needs s + Q2 != 0.
         for sign, label in ((1.0, "+sqrt(eps)"), (-1.0, "-sqrt(eps)")):
             if abs(Q2 - sign * s) <= 1e-6 * s:
                 raise ParameterError(
-                    "Q2", f"must differ from {label} = {sign * s:.6g} (Assumption 1 of bib23; the "
-                    "Riemann form divides by sqrt(eps) - Q2 and the eta rescaling by sqrt(eps) + Q2)",
-                    Q2)
-        arg = self.scenario.k1 / s
-        if not np.isfinite(arg) or abs(arg) > 700:
-            raise ParameterError("k1", "exp(k1/sqrt(eps)) overflows: check omega0 and k1", arg)
+                    "[scenario] Q2", f"must differ from {label} = {sign * s:.6g} (the Riemann "
+                    "form divides by sqrt(eps) - Q2 and the eta rescaling by sqrt(eps) + Q2)", Q2)
+        # The Riemann weights exp(k1/s), phi1 = exp(a_s x), phi2 = exp(-a_r x) and q0 ~ exp(a_r),
+        # a_r, a_s = k1/(2s) +- k2/2, must stay representable, with margin: their ratios enter
+        # the coefficients.
+        sc = self.scenario
+        for name, arg in (("k1", sc.k1 / s), ("k2", sc.k2)):
+            if not np.isfinite(arg) or abs(arg) > 300:
+                raise ParameterError(
+                    f"[scenario] {name}", f"gives an exponent {arg:.4g} of the Riemann form "
+                    "(k1/sqrt(eps) or k2, which enter exp(k1/sqrt(eps)), phi1, phi2) beyond "
+                    f"+-300 (sqrt(eps) = {s:.4g} from [blade] and omega0)", getattr(sc, name))
+        # Extreme but individually valid inputs can still give an unusable coefficient (an
+        # overflow in q0 or the kernels): say so in terms of the inputs, not the derived name.
+        try:
+            with np.errstate(all="ignore"):
+                self.mixed_system()
+        except ParameterError as exc:
+            raise ParameterError(
+                "[blade]/[scenario]", f"these values give the general-form coefficient "
+                f"'{exc.parameter}' that {exc.condition}; check the magnitudes of the [blade] "
+                "and [scenario] values") from None
 
     # --- non-dimensionalisation ----------------------------------------------------------
     @property

@@ -36,61 +36,77 @@ import numpy as np
 
 from .errors import ParameterError
 from .semidiscrete import SemiDiscretePlant
-from .system import MixedSystem
+from .system import MixedSystem, place_gain
+from .validation import integer, one_of, real, real_array
+
+ROUTES = ("pde", "exact-boundary")
+KERNEL_METHODS = ("grid", "power-series")
 
 
-def place_K(system: MixedSystem, poles) -> np.ndarray:
-    """K (1, n) with eig(A + B K) = ``poles`` (pole placement; requires (A, B) controllable)."""
-    import control
+def _system(system: Any) -> MixedSystem:
+    if not isinstance(system, MixedSystem):
+        raise ParameterError("system", "must be a MixedSystem", type(system).__name__)
+    return system
 
-    system.require_controllable()
-    poles = np.atleast_1d(np.asarray(poles, dtype=complex))
-    if poles.size != system.n:
-        raise ParameterError("K_poles", f"must give n = {system.n} poles", poles.tolist())
-    if np.any(poles.real >= 0):
-        raise ParameterError("K_poles", "must lie in the open left half-plane", poles.tolist())
+
+def _plant(plant: Any) -> SemiDiscretePlant:
+    if not isinstance(plant, SemiDiscretePlant):
+        raise ParameterError("plant", "must be a SemiDiscretePlant", type(plant).__name__)
+    return plant
+
+
+def place_K(system: MixedSystem, poles, *, key: str = "poles") -> np.ndarray:
+    """K (1, n) with eig(A + B K) = ``poles`` (pole placement).
+
+    Needs Assumption 2's (A, B) controllable and ``poles`` (named ``key`` in errors): n finite,
+    distinct numbers, complex ones in conjugate pairs, in the open left half-plane, so that
+    A + B K is Hurwitz as (gstx) requires.
+    """
+    _system(system).require_controllable()
     # python-control places eig(A - B Kp); the paper's K enters as A + B K, so K = -Kp.
-    Kp = np.asarray(control.place(system.A, system.B, poles), dtype=float)
-    return check_K(system, -Kp)
+    return check_K(system, -place_gain(key, system.A, system.B, poles), key=key)
 
 
-def check_K(system: MixedSystem, K: Any) -> np.ndarray:
-    """Validate a user K: shape (1, n), finite, A + B K Hurwitz."""
-    K = np.asarray(K, dtype=float)
-    if K.size != system.n:
-        raise ParameterError("K", f"must have shape (1, {system.n})", K.tolist())
-    K = K.reshape(1, system.n)
-    if not np.all(np.isfinite(K)):
-        raise ParameterError("K", "must be finite")
-    lam = np.linalg.eigvals(system.A + system.B @ K)
-    if np.any(lam.real >= 0):
-        raise ParameterError("K", f"A + B K must be Hurwitz; eig(A + B K) = {np.round(lam, 6).tolist()}")
-    return K
+def check_K(system: MixedSystem, K: Any, *, key: str = "K") -> np.ndarray:
+    """Validate a user K: a real, finite (1, n) row with A + B K Hurwitz (gstx)."""
+    return _system(system).check_gain(K, key)
 
 
-def design_K(system: MixedSystem, K: Any = None, poles=None) -> np.ndarray:
-    """The gain from a given K or from desired poles (exactly one of them)."""
+def design_K(system: MixedSystem, K: Any = None, poles=None, *,
+             poles_key: str = "poles") -> np.ndarray:
+    """The gain from a given K or, if K is None, from the desired poles of A + B K (gstx).
+
+    A given K takes precedence over ``poles``; errors about the poles name ``poles_key``.
+    """
     if K is not None:
         return check_K(system, K)
     if poles is None:
         raise ParameterError("K", "give K or the desired poles of A + B K")
-    return place_K(system, poles)
+    return place_K(system, poles, key=poles_key)
 
 
 def c1bar_sufficient_bound(system: MixedSystem, K: np.ndarray, Q1=None) -> float:
     """The paper's sufficient condition (eq:conditionbarc1), infimum over admissible h.
 
-    With P1 (A + B K) + (A + B K)^T P1 = -Q1 (default Q1 = I):
+    With P1 (A + B K) + (A + B K)^T P1 = -Q1 (default Q1 = I; Q1 symmetric positive definite,
+    and A + B K Hurwitz (gstx) so that P1 exists and is positive definite):
     h > 4 |P1 B|^2 / lambda_min(Q1) + lambda_min(Q1) and c1bar > h e/2 + lambda_min(Q1)/2 (the
     printed "++" is a typo).  Only sufficient: any c1bar > 0 gives exponential decay of the
     target system (control-audit §6); reported, not enforced.
     """
     import control
 
-    Acl = system.A + system.B @ np.asarray(K, dtype=float).reshape(1, -1)
-    Q1 = np.eye(system.n) if Q1 is None else np.asarray(Q1, dtype=float)
+    K = check_K(system, K)
+    n = system.n
+    Q1 = np.eye(n) if Q1 is None else real_array("Q1", Q1, (n, n))
+    if not np.allclose(Q1, Q1.T, rtol=1e-12, atol=0):
+        raise ParameterError("Q1", "must be symmetric (eq:conditionbarc1)")
+    lmin = float(np.linalg.eigvalsh(Q1).min())
+    if not lmin > 0:
+        raise ParameterError("Q1", f"must be positive definite (eq:conditionbarc1); "
+                             f"lambda_min(Q1) = {lmin:.6g}")
+    Acl = system.A + system.B @ K
     P1 = np.asarray(control.lyap(Acl.T, Q1), dtype=float)
-    lmin = float(np.linalg.eigvalsh(0.5 * (Q1 + Q1.T)).min())
     h = 4.0 * float(np.linalg.norm(P1 @ system.B)) ** 2 / lmin + lmin
     return h * np.e / 2.0 + lmin / 2.0
 
@@ -136,20 +152,43 @@ class StateFeedback:
         return float(max(np.linalg.eigvals(sy.A + sy.B @ self.K).real.max(), -self.c1bar))
 
 
-ROUTES = ("pde", "exact-boundary")
+def _check_kernels(plant: SemiDiscretePlant, kernels: Any, K: np.ndarray) -> None:
+    """The kernels belong to this plant's system and this K.
+
+    Kernels of :func:`~thermobeam.kernels.solve_controller_kernels` carry the fingerprint of
+    their system (``info["system_fingerprint"]``) and their K; any other object must provide
+    the callables k, l, p, gamma, Upsilon (closed-form kernels in the tests)."""
+    missing = [f for f in ("k", "l", "p", "gamma", "Upsilon") if not callable(getattr(kernels, f, None))]
+    if missing:
+        raise ParameterError("kernels", f"must provide the kernel callables {missing}",
+                             type(kernels).__name__)
+    fp = getattr(kernels, "info", {}).get("system_fingerprint")
+    if fp is not None and fp != plant.system.fingerprint():
+        raise ParameterError("kernels", "were solved for another system (its fingerprint "
+                             "differs from the plant's)")
+    Kk = getattr(kernels, "K", None)
+    if Kk is not None and not np.allclose(np.asarray(Kk, dtype=float).reshape(K.shape), K,
+                                          rtol=1e-10, atol=0):
+        raise ParameterError("K", f"differs from the K the kernels were solved for "
+                             f"({np.ravel(Kk).tolist()})", K.tolist())
 
 
 def direct_state_feedback(plant: SemiDiscretePlant, kernels, K: np.ndarray, c1bar: float,
                           route: str = "pde") -> StateFeedback:
     """U = F S from (U-dir) on ``plant`` (module docstring; ``route`` 'pde' or
-    'exact-boundary')."""
-    if not (np.isfinite(c1bar) and c1bar > 0):
-        raise ParameterError("c1bar", "must be finite and > 0", c1bar)
-    if route not in ROUTES:
-        raise ParameterError("route", f"must be one of {ROUTES}", route)
+    'exact-boundary').
+
+    Checks: K real (1, n) with A + B K Hurwitz (gstx); c1bar > 0 (eq:beta1); the kernels
+    solved for this plant's system and this K; q0 != 0 for route 'pde' (U reaches beta(1)
+    only through q0 z, (gsxib))."""
+    sy = _plant(plant).system
+    K = check_K(sy, K)
+    c1bar = real("c1bar", c1bar, positive=True)
+    one_of("route", route, ROUTES)
+    _check_kernels(plant, kernels, K)
     T = transformation_rows(plant, kernels)
     Fb = T[-1]
-    sy, g = plant.system, plant.grid
+    g = plant.grid
     if route == "exact-boundary":
         gain = float(Fb @ plant.B[:, 0])
         if abs(gain) < 1e-12 * max(1.0, np.abs(Fb).max()):
@@ -171,18 +210,22 @@ def direct_state_feedback(plant: SemiDiscretePlant, kernels, K: np.ndarray, c1ba
                + sy.kappa0 * (wp[1:-1] @ (g.D2 @ plant.E_u)[1:-1])
                - ups1 @ sy.Ad @ plant.E_d)
         F = q0U / sy.q0
-    return StateFeedback(plant, kernels, np.asarray(K, dtype=float).reshape(1, -1), float(c1bar),
-                         T, F[None, :])
+    return StateFeedback(plant, kernels, K, c1bar, T, F[None, :])
 
 
 def design_state_feedback(plant: SemiDiscretePlant, *, K: Any = None, K_poles=None,
                           c1bar: float = 10.0, kernel_nx: int = 96, kernel_method: str = "grid",
                           route: str = "pde") -> StateFeedback:
-    """The whole state-feedback design on ``plant``: K (given, or by pole placement), the
-    controller kernels (kerK)–(kerPUpb) and the law (U-dir)."""
+    """The whole state-feedback design on ``plant``: K (given, or by pole placement of
+    ``K_poles``; A + B K Hurwitz, (gstx)), the controller kernels (kerK)–(kerPUpb) and the law
+    (U-dir) with c1bar > 0 (eq:beta1).  Every parameter is checked before the kernel solve."""
     from .kernels import solve_controller_kernels
 
-    sy = plant.system
-    K = design_K(sy, K=K, poles=K_poles)
+    sy = _plant(plant).system
+    real("c1bar", c1bar, positive=True)
+    one_of("route", route, ROUTES)
+    one_of("kernel_method", kernel_method, KERNEL_METHODS)
+    integer("kernel_nx", kernel_nx)
+    K = design_K(sy, K=K, poles=K_poles, poles_key="K_poles")
     kernels = solve_controller_kernels(sy, K, nx=kernel_nx, method=kernel_method)
     return direct_state_feedback(plant, kernels, K, c1bar, route=route)

@@ -16,9 +16,14 @@ Sections: ``blade`` (Table I, SI), ``scenario``, ``choices``, ``initial``, ``des
 ``simulation``.  An unknown section or key is an error that names it (with the closest valid
 name), never silently ignored.
 
-Initial profiles may be given as expressions in ``x`` (numpy functions ``sin cos exp sqrt
-sinh cosh tanh pi``), e.g. ``xi0 = "2*sin(2*pi*x)"``, or as Python callables.  For the blade,
-``xi0`` and ``eta0`` are in the beam's Riemann variables (eta, not eta_g = eta/r0).
+Initial profiles may be given as expressions in ``x`` (the whitelist grammar of
+:mod:`thermobeam.expressions`: numbers, ``x``, arithmetic, comparisons, conditionals and a named
+set of numpy functions; nothing is executed), e.g. ``xi0 = "2*sin(2*pi*x)"``, or, from Python,
+as callables.  For the blade, ``xi0`` and ``eta0`` are in the beam's Riemann variables (eta,
+not eta_g = eta/r0).
+
+Every value is checked when the scenario is built, before any work, and an error names the key
+as the user wrote it: ``[initial] X0``, ``[design] observer_nx``, ``[blade] E``.
 """
 
 from __future__ import annotations
@@ -31,41 +36,79 @@ from typing import Any, Callable
 
 import numpy as np
 
+from . import validation as check
 from .blade import Blade, BladeParameters, BladeScenario, OpenChoices
 from .errors import ConfigError, ParameterError
+from .expressions import compile_expression
 from .grid import GridKind
+from .simulate import METHODS
 from .system import MixedSystem
 
-_EXPR_NAMESPACE = {
-    name: getattr(np, name) for name in ("sin", "cos", "exp", "sqrt", "sinh", "cosh", "tanh", "log")
-}
-_EXPR_NAMESPACE["pi"] = np.pi
+#: Points on which a profile is evaluated when the scenario is built, so that an expression
+#: that fails (log(x) at 0, a wrong shape) is reported before any work.
+_PROBE_X = np.linspace(0.0, 1.0, 65)
 
 
 def profile(name: str, spec: Any) -> Callable[[np.ndarray], np.ndarray]:
-    """A vectorised function of x from a number, an expression string or a callable."""
+    """A vectorised real function of x from a number, a whitelisted expression string
+    (:func:`thermobeam.expressions.compile_expression`) or a callable."""
     if callable(spec):
-        return spec
-    if isinstance(spec, (int, float)) and not isinstance(spec, bool):
-        value = float(spec)
-        return lambda x: np.full(np.shape(x), value)
+        return _CheckedProfile(name, spec)
     if isinstance(spec, str):
+        return compile_expression(spec, name)
+    value = check.real(name, spec)
+    return lambda x: np.full(np.shape(x), value)
+
+
+class _CheckedProfile:
+    """A user callable of x whose values are checked: real, finite, of the shape of x."""
+
+    def __init__(self, name: str, f: Callable):
+        self.name, self._f = name, f
+
+    def __call__(self, x) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
         try:
-            code = compile(spec, f"<{name}>", "eval")
-        except SyntaxError as exc:
-            raise ParameterError(name, f"is not a valid expression in x: {exc.msg}", spec) from None
-        unknown = set(code.co_names) - set(_EXPR_NAMESPACE) - {"x"}
-        if unknown:
-            raise ParameterError(name, f"uses unknown names {sorted(unknown)}; allowed: x, "
-                                 f"{', '.join(sorted(_EXPR_NAMESPACE))}", spec)
+            v = np.asarray(self._f(x))
+        except ParameterError:
+            raise
+        except Exception as exc:  # the user's function failed: say which one
+            raise ParameterError(self.name, f"the function raised {type(exc).__name__}: "
+                                 f"{exc}") from exc
+        if v.dtype.kind not in "iufb" or v.dtype.kind == "b":
+            raise ParameterError(self.name, f"must return real numbers, returned dtype {v.dtype}")
+        try:
+            v = np.broadcast_to(v, x.shape).astype(float)
+        except ValueError:
+            raise ParameterError(self.name, f"must return an array of the shape of x {x.shape}, "
+                                 f"returned {v.shape}") from None
+        if not np.all(np.isfinite(v)):
+            raise ParameterError(self.name, "must be finite on [0, 1]")
+        return v
 
-        def f(x, _code=code):
-            return np.broadcast_to(eval(_code, {"__builtins__": {}}, {**_EXPR_NAMESPACE, "x": x}),
-                                   np.shape(x)).astype(float)
 
-        f(np.linspace(0, 1, 5))
-        return f
-    raise ParameterError(name, "must be a number, an expression in x, or a callable", spec)
+def _check_profile(key: str, spec: Any, *, keywords: tuple[str, ...] = ()) -> None:
+    """A profile spec is a keyword of ``keywords``, a number, an expression or a callable that
+    evaluates to finite reals on [0, 1]."""
+    if isinstance(spec, str) and spec in keywords:
+        return
+    if not (callable(spec) or isinstance(spec, str)):
+        check.real(key, spec)
+        return
+    profile(key, spec)(_PROBE_X)
+
+
+def _check_vector(key: str, spec: Any, size: int | None, *, keywords: tuple[str, ...] = ()) -> None:
+    if isinstance(spec, str) and spec in keywords:
+        return
+    if isinstance(spec, str):
+        hint = f" or one of {list(keywords)}" if keywords else ""
+        raise ParameterError(key, f"must be a list of numbers{hint}", spec)
+    v = check.real_array(key, spec)
+    if v.ndim > 1:
+        raise ParameterError(key, "must be a list of numbers (a vector)", spec)
+    if size is not None and v.size != size:
+        raise ParameterError(key, f"must have {size} entries, has {v.size}", spec)
 
 
 @dataclass(frozen=True)
@@ -90,6 +133,17 @@ class InitialData:
     eta_hat_offset: Any = "sin(2*pi*x)"
     u_hat_offset: Any = 0.0
     d_hat_offset: Any = "S0"
+
+    def __post_init__(self) -> None:
+        for name in ("z0", "z_hat_offset"):
+            check.real(f"[initial] {name}", getattr(self, name))
+        for name in ("X0", "X_hat_offset"):
+            _check_vector(f"[initial] {name}", getattr(self, name), None)
+        for name in ("d0", "d_hat_offset"):
+            _check_vector(f"[initial] {name}", getattr(self, name), None, keywords=("S0",))
+        for name in ("xi0", "eta0", "xi_hat_offset", "eta_hat_offset", "u_hat_offset"):
+            _check_profile(f"[initial] {name}", getattr(self, name))
+        _check_profile("[initial] u0", self.u0, keywords=("compatible",))
 
 
 @dataclass(frozen=True)
@@ -116,6 +170,30 @@ class DesignParameters:
     L_z_margin: float = 5.0
     observer_nx: int = 24
 
+    def __post_init__(self) -> None:
+        check.real("[design] c1bar", self.c1bar, positive=True)
+        if self.K is not None:
+            check.real_array("[design] K", self.K)
+        for name in ("K_poles", "L_x_poles", "L_d_poles"):
+            value = getattr(self, name)
+            if isinstance(value, (str, bytes)) or not np.iterable(value):
+                raise ParameterError(f"[design] {name}", "must be a list of poles", value)
+            p = check.poles(f"[design] {name}", value, len(value))
+            # eig(A + B K) (target (eq:ODE)), eig(A - L_x C), eig(A_d - L_d q): the design's
+            # exponential stability needs each in the open left half plane.
+            if np.any(np.real(p) >= 0):
+                raise ParameterError(f"[design] {name}", "must have negative real parts (the "
+                                     "design places these eigenvalues of a loop that must "
+                                     "decay)", value)
+        # The kernel grid needs 4 p + 4 = 24 intervals (order-5 stencils); its cost grows like
+        # nx^3 (1 s at 96 on one core), so 1024 is already hours.
+        check.integer("[design] kernel_nx", self.kernel_nx, minimum=24, maximum=1024)
+        check.one_of("[design] kernel_method", self.kernel_method, ("grid", "power-series"))
+        check.one_of("[design] law_route", self.law_route, ("pde", "exact-boundary"))
+        check.real("[design] L_z_margin", self.L_z_margin, positive=True)  # (eq:Lz): L_z > c0
+        # The observer kernels are solved densely: (2 (nx+1)^2)^2 doubles, 190 MB at 48.
+        check.integer("[design] observer_nx", self.observer_nx, minimum=4, maximum=48)
+
 
 @dataclass(frozen=True)
 class SimulationSettings:
@@ -128,11 +206,21 @@ class SimulationSettings:
     method: str = "radau"
 
     def __post_init__(self) -> None:
-        try:
-            GridKind(self.discretisation)
-        except ValueError:
-            raise ParameterError("discretisation", f"must be one of {[k.value for k in GridKind]}",
-                                 self.discretisation) from None
+        check.one_of("[simulation] discretisation", self.discretisation,
+                     [k.value for k in GridKind])
+        # The grids' own ranges (thermobeam.grid.make_grid).
+        top = 400 if self.discretisation == GridKind.CHEBYSHEV.value else 20000
+        check.integer("[simulation] nx", self.nx, minimum=4, maximum=top)
+        t_final = check.real("[simulation] t_final", self.t_final, positive=True)
+        dt_out = check.real("[simulation] dt_out", self.dt_out, positive=True)
+        k = t_final / dt_out
+        if k > 10_000_000:
+            raise ParameterError("[simulation] dt_out", f"gives {k:.3g} output times for "
+                                 f"t_final = {t_final:g} (at most 1e7)", self.dt_out)
+        if k < 1 - 1e-9 or abs(k - round(k)) > 1e-9 * max(1.0, k):
+            raise ParameterError("[simulation] dt_out", f"must divide t_final = {t_final:g} "
+                                 "into whole steps", self.dt_out)
+        check.one_of("[simulation] method", self.method, METHODS)
 
 
 @dataclass(frozen=True)
@@ -145,6 +233,23 @@ class Scenario:
     initial: InitialData = field(default_factory=InitialData)
     design: DesignParameters = field(default_factory=DesignParameters)
     simulation: SimulationSettings = field(default_factory=SimulationSettings)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str):
+            raise ParameterError("name", "must be a string", self.name)
+        if (self.blade is None) == (self.general is None):
+            raise ParameterError("scenario", "needs exactly one of a blade and a general system")
+        sy = self.system
+        n, m = sy.n, sy.m
+        ini, d = self.initial, self.design
+        # Sizes that depend on the system: each names the key the user wrote.
+        for name, size, keywords in (("X0", n, ()), ("X_hat_offset", n, ()),
+                                     ("d0", m, ("S0",)), ("d_hat_offset", m, ("S0",))):
+            _check_vector(f"[initial] {name}", getattr(ini, name), size, keywords=keywords)
+        if d.K is not None:
+            check.real_array("[design] K", d.K, (1, n))
+        for name, size in (("K_poles", n), ("L_x_poles", n), ("L_d_poles", m)):
+            check.poles(f"[design] {name}", getattr(d, name), size)
 
     @property
     def system(self) -> MixedSystem:
@@ -165,18 +270,18 @@ class Scenario:
         sy = self.system
         ini = self.initial
         S0 = self.blade.params.S0 if self.blade is not None else 1.0
-        d0 = _vector_or_S0("initial.d0", ini.d0, sy.m, S0)
+        d0 = _vector_or_S0("[initial] d0", ini.d0, sy.m, S0)
         X0 = np.asarray(ini.X0, dtype=float).ravel()
         if X0.size != sy.n:
-            raise ParameterError("initial.X0", f"must have n = {sy.n} entries", ini.X0)
-        xi = profile("initial.xi0", ini.xi0)
-        eta = profile("initial.eta0", ini.eta0)
+            raise ParameterError("[initial] X0", f"must have n = {sy.n} entries", ini.X0)
+        xi = profile("[initial] xi0", ini.xi0)
+        eta = profile("[initial] eta0", ini.eta0)
         scale = self.eta_scale
         if isinstance(ini.u0, str) and ini.u0 == "compatible":
             u_left = float(sy.q[0] @ d0 + sy.p2[0] @ X0)
             u = lambda x: u_left * (1.0 - np.asarray(x, dtype=float))  # noqa: E731
         else:
-            u = profile("initial.u0", ini.u0)
+            u = profile("[initial] u0", ini.u0)
         return {"xi0": xi, "eta0": lambda x: eta(x) / scale, "u0": u,
                 "z0": float(ini.z0), "X0": X0, "d0": d0}
 
@@ -278,10 +383,23 @@ def load_config(path: str | Path) -> Scenario:
             data = tomllib.load(fh)
     except FileNotFoundError:
         raise ConfigError(f"config file '{path}' does not exist") from None
+    except IsADirectoryError:
+        raise ConfigError(f"config file '{path}' is a directory, not a TOML file") from None
+    except PermissionError:
+        raise ConfigError(f"config file '{path}' is not readable (permission denied)") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"config file '{path}' is not text (binary or not UTF-8)") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"config file '{path}' is not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise ConfigError(f"config file '{path}' cannot be read: {exc.strerror or exc}") from None
     preset = data.pop("preset", "paper")
     name = data.pop("name", None)
+    if not isinstance(preset, str):
+        raise ConfigError(f"{path}: 'preset' must be a string (the name of a preset), "
+                          f"got {type(preset).__name__}")
+    if name is not None and not isinstance(name, str):
+        raise ConfigError(f"{path}: 'name' must be a string, got {type(name).__name__}")
     for key, value in data.items():
         if not isinstance(value, dict):
             hint = difflib.get_close_matches(key, ["preset", "name", *_SECTIONS], n=1)

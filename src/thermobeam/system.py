@@ -25,12 +25,15 @@ checks the assumption it needs (:meth:`MixedSystem.require_controllable`, ...).
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
 
 from .errors import ParameterError
+from .validation import poles as valid_poles
+from .validation import real, real_array
 
 ScalarFn = Callable[[np.ndarray], np.ndarray]
 KernelFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
@@ -38,36 +41,48 @@ KernelFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 SCALAR_FUNCTIONS = ("c1", "c2", "g1", "g2", "mu1", "mu2")
 ROW_FUNCTIONS = {"D1": "n", "D2": "n", "G1": "m", "G2": "m"}
 KERNEL_FUNCTIONS = ("f11", "f12", "f13", "f21", "f22", "f23")
+CONSTANT_FIELDS = ("eps1", "eps2", "kappa0", "q0", "q1", "c0", "cz")
+MATRIX_FIELDS = ("A", "B", "C", "p2", "q", "Ad")
 
 _PROBE_X = np.linspace(0.0, 1.0, 17)
 
 
-def _finite_scalar(name: str, value: Any, *, positive: bool = False, nonzero: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(name, "must be a real number", value) from None
-    if not np.isfinite(v):
-        raise ParameterError(name, "must be finite", value)
-    if positive and not v > 0:
-        raise ParameterError(name, "must be > 0", value)
-    if nonzero and v == 0:
-        raise ParameterError(name, "must be non-zero", value)
-    return v
+def _lobatto(k: int) -> np.ndarray:
+    """k Chebyshev–Lobatto points on [0, 1] (both ends exact)."""
+    t = 0.5 * (1.0 - np.cos(np.pi * np.arange(k) / (k - 1)))
+    t[0], t[-1] = 0.0, 1.0
+    return t
 
 
-def _matrix(name: str, value: Any, shape: tuple[int, int]) -> np.ndarray:
+#: Probe set of :meth:`MixedSystem.fingerprint`: Chebyshev–Lobatto points, which contain both
+#: ends (where the boundary conditions act) and cluster there; the f_ij on the tensor set.
+FINGERPRINT_X = _lobatto(129)
+FINGERPRINT_XY = tuple(np.meshgrid(_lobatto(33), _lobatto(33), indexing="ij"))
+
+_KIND_NAMES = {"c": "complex values", "b": "booleans", "U": "strings", "S": "strings",
+               "O": "non-numeric objects"}
+
+
+def _real_values(name: str, out: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """A coefficient callable's result as a float array of ``shape``.
+
+    Complex, boolean, string or object results are refused rather than cast (a cast would drop
+    the imaginary part without a word); a result that does not broadcast to ``shape`` names the
+    shape it had.
+    """
     try:
-        a = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(name, f"must be a real array of shape {shape}", value) from None
-    if a.ndim <= 1 and a.size == shape[0] * shape[1] and (shape[0] == 1 or shape[1] == 1):
-        a = a.reshape(shape)
-    if a.shape != shape:
-        raise ParameterError(name, f"must have shape {shape}, has shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ParameterError(name, "must be finite (contains NaN or inf)")
-    return a
+        a = np.asarray(out)
+    except ValueError:  # ragged nested sequences
+        raise ParameterError(name, "callable must return real numbers, returned a ragged "
+                             "sequence") from None
+    if a.dtype.kind not in "iuf":
+        what = _KIND_NAMES.get(a.dtype.kind, f"values of dtype {a.dtype}")
+        raise ParameterError(name, f"callable must return real numbers, returned {what}")
+    try:
+        return np.array(np.broadcast_to(a, shape), dtype=float)
+    except ValueError:
+        raise ParameterError(name, f"callable must return shape {shape} (or one that "
+                             f"broadcasts to it), returned shape {a.shape}") from None
 
 
 class _Scalar:
@@ -75,14 +90,14 @@ class _Scalar:
 
     def __init__(self, name: str, f: Any):
         self.name = name
-        self.constant = None if callable(f) else _finite_scalar(name, f)
+        self.constant = None if callable(f) else real(name, f)
         self._f = f
 
     def __call__(self, x) -> np.ndarray:
         x = np.asarray(x, dtype=float)
         if self.constant is not None:
             return np.full(x.shape, self.constant)
-        return np.broadcast_to(np.asarray(self._f(x), dtype=float), x.shape).copy()
+        return _real_values(self.name, self._f(x), x.shape)
 
     def __repr__(self) -> str:
         return f"{self.name}={self.constant if self.constant is not None else self._f!r}"
@@ -94,25 +109,17 @@ class _Row:
     def __init__(self, name: str, f: Any, k: int):
         self.name = name
         self.k = k
-        self.constant = None if callable(f) else _matrix(name, f, (1, k))[0]
+        self.constant = None if callable(f) else real_array(name, f, (1, k))[0]
         self._f = f
 
     def __call__(self, x) -> np.ndarray:
         x = np.asarray(x, dtype=float)
         if self.constant is not None:
             return np.broadcast_to(self.constant, x.shape + (self.k,)).copy()
-        out = np.asarray(self._f(x), dtype=float)
-        target = x.shape + (self.k,)
-        if self.k == 1 and out.shape == x.shape:
-            out = out[..., None]
-        try:
-            out = np.broadcast_to(out, target)
-        except ValueError:
-            raise ParameterError(
-                self.name,
-                f"callable must return shape x.shape + ({self.k},) = {target}, returned {out.shape}",
-            ) from None
-        return np.array(out)
+        out = self._f(x)
+        if self.k == 1 and np.shape(out) == x.shape:
+            out = np.asarray(out)[..., None]
+        return _real_values(self.name, out, x.shape + (self.k,))
 
 
 class _Kernel:
@@ -120,14 +127,29 @@ class _Kernel:
 
     def __init__(self, name: str, f: Any):
         self.name = name
-        self.constant = None if callable(f) else _finite_scalar(name, f)
+        self.constant = None if callable(f) else real(name, f)
         self._f = f
 
     def __call__(self, x, y) -> np.ndarray:
         x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
         if self.constant is not None:
             return np.full(x.shape, self.constant)
-        return np.broadcast_to(np.asarray(self._f(x, y), dtype=float), x.shape).copy()
+        return _real_values(self.name, self._f(x, y), x.shape)
+
+
+def _square(name: str, value: Any) -> np.ndarray:
+    """A real square matrix (a scalar is (1, 1))."""
+    a = np.atleast_2d(real_array(name, value))
+    if a.ndim != 2 or a.shape[0] != a.shape[1] or a.shape[0] < 1:
+        raise ParameterError(name, "must be a square real matrix of size >= 1", value)
+    return a
+
+
+def format_eigenvalues(lam: np.ndarray) -> str:
+    """Eigenvalues as a short list for an error message (real ones without "+0j")."""
+    parts = [f"{z.real:.6g}" if z.imag == 0 else f"{z.real:.6g}{z.imag:+.6g}j"
+             for z in np.asarray(lam, dtype=complex)]
+    return "[" + ", ".join(parts) + "]"
 
 
 @dataclass
@@ -170,27 +192,22 @@ class MixedSystem:
     meta: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        self.eps1 = _finite_scalar("eps1", self.eps1, positive=True)
-        self.eps2 = _finite_scalar("eps2", self.eps2, positive=True)
-        self.kappa0 = _finite_scalar("kappa0", self.kappa0, positive=True)
-        self.q0 = _finite_scalar("q0", self.q0)
-        self.q1 = _finite_scalar("q1", self.q1, nonzero=True)
-        self.c0 = _finite_scalar("c0", self.c0)
-        self.cz = _finite_scalar("cz", self.cz)
-        A = np.atleast_2d(np.array(self.A, dtype=float)) if _is_numeric(self.A) else None
-        if A is None or A.ndim != 2 or A.shape[0] != A.shape[1] or A.shape[0] < 1:
-            raise ParameterError("A", "must be a square (n, n) real matrix with n >= 1", self.A)
-        n = A.shape[0]
-        self.A = _matrix("A", A, (n, n))
-        self.B = _matrix("B", self.B, (n, 1))
-        self.C = _matrix("C", self.C, (1, n))
-        self.p2 = _matrix("p2", self.p2, (1, n))
-        Ad = np.atleast_2d(np.array(self.Ad, dtype=float)) if _is_numeric(self.Ad) else None
-        if Ad is None or Ad.ndim != 2 or Ad.shape[0] != Ad.shape[1] or Ad.shape[0] < 1:
-            raise ParameterError("Ad", "must be a square (m, m) real matrix with m >= 1", self.Ad)
-        m = Ad.shape[0]
-        self.Ad = _matrix("Ad", Ad, (m, m))
-        self.q = _matrix("q", self.q, (1, m))
+        # (gsz)–(gxd): eps1, eps2, kappa0 > 0 and q1 != 0 (the paper's standing assumptions)
+        self.eps1 = real("eps1", self.eps1, positive=True)
+        self.eps2 = real("eps2", self.eps2, positive=True)
+        self.kappa0 = real("kappa0", self.kappa0, positive=True)
+        self.q0 = real("q0", self.q0)
+        self.q1 = real("q1", self.q1, nonzero=True)
+        self.c0 = real("c0", self.c0)
+        self.cz = real("cz", self.cz)
+        self.A = _square("A", self.A)
+        n = self.A.shape[0]
+        self.B = real_array("B", self.B, (n, 1))
+        self.C = real_array("C", self.C, (1, n))
+        self.p2 = real_array("p2", self.p2, (1, n))
+        self.Ad = _square("Ad", self.Ad)
+        m = self.Ad.shape[0]
+        self.q = real_array("q", self.q, (1, m))
         for name in SCALAR_FUNCTIONS:
             setattr(self, name, _Scalar(name, getattr(self, name)))
         dims = {"n": n, "m": m}
@@ -212,15 +229,56 @@ class MixedSystem:
         return self.Ad.shape[0]
 
     def _probe(self) -> None:
-        """Evaluate every coefficient function on a probe grid: shape and finiteness."""
+        """Evaluate every coefficient function on a probe grid: shape and finiteness.
+
+        Scalar and row functions are also called with a 2-D x, as the kernel solvers do."""
         x = _PROBE_X
-        for name in SCALAR_FUNCTIONS:
-            _check_values(name, getattr(self, name), (x,), x.shape)
-        for name, dim in ROW_FUNCTIONS.items():
-            _check_values(name, getattr(self, name), (x,), x.shape + ({"n": self.n, "m": self.m}[dim],))
         X, Y = np.meshgrid(x, x, indexing="ij")
+        dims = {"n": self.n, "m": self.m}
+        for name in SCALAR_FUNCTIONS:
+            for arg in (x, X):
+                _check_values(name, getattr(self, name), (arg,), arg.shape)
+        for name, dim in ROW_FUNCTIONS.items():
+            for arg in (x, X):
+                _check_values(name, getattr(self, name), (arg,), arg.shape + (dims[dim],))
         for name in KERNEL_FUNCTIONS:
             _check_values(name, getattr(self, name), (X, Y), X.shape)
+
+    def fingerprint(self) -> str:
+        """SHA-256 (hex) of the system's content: what every design step depends on.
+
+        Hashed, as float64 bytes in a fixed order: n, m, the constants eps1 ... cz, the matrices
+        A, B, C, p2, q, Ad, and every coefficient function sampled on a fixed probe set
+        (:data:`FINGERPRINT_X`, 129 Chebyshev–Lobatto points, for c_i, g_i, mu_i, D_i, G_i;
+        the 33 x 33 tensor set :data:`FINGERPRINT_XY` for the f_ij).  So two systems built
+        separately from equal data have equal fingerprints, and any change of a coefficient
+        (even one that leaves the gain K unchanged, such as f22 or mu1) changes it.  ``name``
+        and ``meta`` are labels and are left out.  Two coefficient functions that agree at
+        every probe point but differ between them are not told apart.  The fingerprint is a
+        cache key within one installation (numpy's elementary functions may differ in the last
+        bit between builds), not a persistent identifier.
+        """
+        h = hashlib.sha256(b"thermobeam.MixedSystem.fingerprint/1")
+
+        def put(name: str, values: Any) -> None:
+            # + 0.0 turns -0.0 into 0.0: equal numbers, equal bytes
+            a = np.asarray(values, dtype=float) + 0.0
+            h.update(f"\0{name}{a.shape}".encode())
+            h.update(a.astype("<f8").tobytes())
+
+        put("n,m", [self.n, self.m])
+        for name in CONSTANT_FIELDS + MATRIX_FIELDS:
+            put(name, getattr(self, name))
+        x = FINGERPRINT_X
+        dims = {"n": self.n, "m": self.m}
+        for name in SCALAR_FUNCTIONS:
+            put(name, _check_values(name, getattr(self, name), (x,), x.shape))
+        for name, dim in ROW_FUNCTIONS.items():
+            put(name, _check_values(name, getattr(self, name), (x,), x.shape + (dims[dim],)))
+        X, Y = FINGERPRINT_XY
+        for name in KERNEL_FUNCTIONS:
+            put(name, _check_values(name, getattr(self, name), (X, Y), X.shape))
+        return h.hexdigest()
 
     # --- assumptions needed by later design steps -------------------------------------------
     def require_controllable(self) -> None:
@@ -231,6 +289,19 @@ class MixedSystem:
         """Assumption 2, second part: (A, C) and (Ad, q) observable (needed by the observer)."""
         _require_rank("(A, C)", "observable", _ctrb(self.A.T, self.C.T), self.n)
         _require_rank("(Ad, q)", "observable", _ctrb(self.Ad.T, self.q.T), self.m)
+
+    def check_gain(self, K: Any, key: str = "K") -> np.ndarray:
+        """K as a real (1, n) row with A + B K Hurwitz, as the target ODE (gstx)
+        ``Xdot = (A + B K) X + B beta(0)`` needs (sign convention gamma(0) = -K, (kerLGmab)).
+
+        A vector of n entries is accepted for (1, n); complex, NaN, inf, strings and other
+        shapes are refused, naming ``key``."""
+        K = real_array(key, K, (1, self.n))
+        lam = np.linalg.eigvals(self.A + self.B @ K)
+        if not np.all(lam.real < 0):
+            raise ParameterError(key, "A + B K must be Hurwitz (gstx); eig(A + B K) = "
+                                 f"{format_eigenvalues(lam)}")
+        return K
 
     def require_assumption1(self, tol: float = 1e-9) -> None:
         """Assumption 1: Ad diagonalisable with all eigenvalues on the imaginary axis."""
@@ -254,15 +325,8 @@ class MixedSystem:
         }
 
 
-def _is_numeric(v: Any) -> bool:
-    try:
-        np.array(v, dtype=float)
-    except (TypeError, ValueError):
-        return False
-    return True
-
-
-def _check_values(name: str, fn, args, shape) -> None:
+def _check_values(name: str, fn, args, shape) -> np.ndarray:
+    """``fn(*args)`` with the shape ``shape`` and finite, or a ParameterError naming ``name``."""
     try:
         with np.errstate(all="ignore"):
             v = fn(*args)
@@ -275,6 +339,35 @@ def _check_values(name: str, fn, args, shape) -> None:
         raise ParameterError(name, f"must evaluate to shape {shape} on the probe grid, got {v.shape}")
     if not np.all(np.isfinite(v)):
         raise ParameterError(name, "must be finite on [0, 1] (NaN or inf on the probe grid)")
+    return v
+
+
+def place_gain(key: str, A: np.ndarray, B: np.ndarray, poles: Any) -> np.ndarray:
+    """G with eig(A - B G) = ``poles`` (python-control's ``place``), for a single-input B.
+
+    ``poles`` (named ``key`` in every error) must be n finite, distinct numbers, complex ones in
+    conjugate pairs (:func:`thermobeam.validation.poles`), in the open left half-plane (every
+    closed loop of the paper must be Hurwitz: A + B K (gstx), A - L_x C and A_d - L_d q (eq:Lz)).
+    An exception of python-control / scipy becomes a ParameterError naming ``key``, and so
+    does a placement whose eigenvalues miss the requested ones by more than 1e-6 (relative).
+    """
+    import control
+
+    p = valid_poles(key, poles, A.shape[0])
+    if np.any(p.real >= 0):
+        raise ParameterError(key, "must lie in the open left half-plane (the closed loop must be "
+                             "Hurwitz)", poles)
+    try:
+        G = np.asarray(control.place(A, B, p), dtype=float)
+    except Exception as exc:  # python-control / scipy: ValueError, LinAlgError, ...
+        raise ParameterError(key, f"pole placement failed: {exc}", poles) from exc
+    lam = np.linalg.eigvals(A - B @ G)
+    dist = np.abs(lam[:, None] - p[None, :])
+    miss = max(dist.min(axis=0).max(), dist.min(axis=1).max())
+    if not miss <= 1e-6 * max(1.0, float(np.abs(p).max())):
+        raise ParameterError(key, f"pole placement is inaccurate: placed {format_eigenvalues(lam)}",
+                             poles)
+    return G
 
 
 def _ctrb(A: np.ndarray, B: np.ndarray) -> np.ndarray:

@@ -11,7 +11,8 @@ for an integer, a complex number, NaN or inf, a value out of range) before any w
 from __future__ import annotations
 
 import numbers
-from typing import Any, Iterable, Sequence
+from collections.abc import Iterable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -116,8 +117,9 @@ def real_array(key: str, value: Any, shape: Sequence[int] | None = None, *,
 def poles(key: str, value: Any, count: int) -> np.ndarray:
     """``count`` desired closed-loop poles: finite, distinct, real or in complex-conjugate pairs.
 
-    Distinct because with a single input (the paper's B is one column) pole placement cannot
-    assign a repeated pole; pairs because the gain must be real.
+    Distinct because with a single input (the paper's B is one column), or by duality a single
+    output (C and q are one row), pole placement cannot assign a repeated pole; pairs because
+    the gain must be real.
     """
     if isinstance(value, (str, bytes)) or np.ndim(value) == 0 and not isinstance(
             value, numbers.Number):
@@ -138,8 +140,9 @@ def poles(key: str, value: Any, count: int) -> np.ndarray:
     for i in range(p.size):
         for j in range(i + 1, p.size):
             if abs(p[i] - p[j]) <= 1e-9 * scale:
-                raise ParameterError(key, "must be distinct (a single input cannot place a "
-                                     "repeated pole)", value)
+                raise ParameterError(key, "must be distinct (with a single input, or a single "
+                                     "output for an observer, a repeated pole cannot be "
+                                     "placed)", value)
     cplx = p[np.abs(p.imag) > 1e-12 * scale]
     for z in cplx:
         if not np.any(np.abs(cplx - np.conj(z)) <= 1e-9 * scale):

@@ -74,7 +74,7 @@ def test_design_errors():
 
 def test_paper_bound_for_c1bar_scalar_case():
     # Closed form for n = 1, Q1 = 1: P1 = 1/(2 a_X), bound = (e/2)(4 P1^2 B^2 + 1) + 1/2.
-    plant, ker, K = plant_and_kernels()
+    plant, _, K = plant_and_kernels()
     aX = 2.0
     P1 = 1 / (2 * aX)
     assert c1bar_sufficient_bound(plant.system, K) == pytest.approx(

@@ -40,7 +40,6 @@ from .system import MixedSystem, place_gain
 from .validation import integer, one_of, real, real_array
 
 ROUTES = ("pde", "exact-boundary")
-KERNEL_METHODS = ("grid", "power-series")
 
 
 def _system(system: Any) -> MixedSystem:
@@ -118,7 +117,7 @@ def transformation_rows(plant: SemiDiscretePlant, kernels) -> np.ndarray:
     triangle kernels integrated by ``grid.volterra_lower`` (k, l used only on 0 <= y <= x) and
     the heat kernel by ``grid.split_integral`` (split at its kink y = x).
     """
-    g = plant.grid
+    g = _plant(plant).grid
     x = g.x
     Vk = g.volterra_lower(kernels.k)
     Vl = g.volterra_lower(kernels.l)
@@ -220,12 +219,13 @@ def design_state_feedback(plant: SemiDiscretePlant, *, K: Any = None, K_poles=No
     ``K_poles``; A + B K Hurwitz, (gstx)), the controller kernels (kerK)–(kerPUpb) and the law
     (U-dir) with c1bar > 0 (eq:beta1).  Every parameter is checked before the kernel solve."""
     from .kernels import solve_controller_kernels
+    from .kernels.controller import DEFAULT_ORDER, METHODS, NX_MAX, nx_minimum
 
     sy = _plant(plant).system
     real("c1bar", c1bar, positive=True)
     one_of("route", route, ROUTES)
-    one_of("kernel_method", kernel_method, KERNEL_METHODS)
-    integer("kernel_nx", kernel_nx)
+    one_of("kernel_method", kernel_method, METHODS)
+    integer("kernel_nx", kernel_nx, minimum=nx_minimum(DEFAULT_ORDER), maximum=NX_MAX)
     K = design_K(sy, K=K, poles=K_poles, poles_key="K_poles")
     kernels = solve_controller_kernels(sy, K, nx=kernel_nx, method=kernel_method)
     return direct_state_feedback(plant, kernels, K, c1bar, route=route)

@@ -15,10 +15,14 @@ the simulator uses.  The scalar c_1 of (gsz) is ``cz`` (the paper's ``q0 c1 + c0
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
+
+from .errors import ParameterError
+from .kernels import ControllerKernels, InverseKernels
+from .validation import boolean, real
 
 _G = 40
 
@@ -72,8 +76,22 @@ def beta(kernels, s: State, x: np.ndarray) -> np.ndarray:
     return (s.xi(x) + kernels.gamma(x) @ s.X - ik - il - ip + kernels.Upsilon(x) @ s.d)
 
 
+def _check_kernels(kernels) -> None:
+    if not isinstance(kernels, ControllerKernels):
+        raise ParameterError("kernels", "must be the ControllerKernels of "
+                             "solve_controller_kernels", type(kernels).__name__)
+
+
+def _check_state(s) -> None:
+    if not isinstance(s, State):
+        raise ParameterError("s", "must be a thermobeam.gains.State", type(s).__name__)
+
+
 def u_direct(kernels, s: State, c1bar: float) -> float:
-    """(U-dir), control-audit §3.1, on continuous fields."""
+    """(U-dir), control-audit §3.1, on continuous fields; c1bar > 0 (eq:beta1)."""
+    _check_kernels(kernels)
+    _check_state(s)
+    c1bar = real("c1bar", c1bar, positive=True)
     sy = kernels.system
     one = np.array([1.0])
     b1 = beta(kernels, s, one)[0]
@@ -89,17 +107,31 @@ def u_direct(kernels, s: State, c1bar: float) -> float:
 
 
 class AppendixGains:
-    """h1..h6, H7..H10 (Appendix B) and n1..n6, N7..N10 (Appendix C) for given kernels."""
+    """h1..h6, H7..H10 (Appendix B) and n1..n6, N7..N10 (Appendix C) for given kernels.
+
+    Checked: ``kernels`` from ``solve_controller_kernels`` and ``inverse`` =
+    ``inverse_kernels(kernels)``; ``K`` the gain the kernels were solved for (gamma(0) = -K,
+    (kerLGmab); A + B K Hurwitz, (gstx)); ``c1bar`` > 0 (eq:beta1); ``printed`` a bool."""
 
     def __init__(self, kernels, inverse, K, c1bar: float, printed: bool = False):
-        self.kernels, self.inverse, self.c1bar, self.printed = kernels, inverse, c1bar, printed
+        _check_kernels(kernels)
+        if not isinstance(inverse, InverseKernels) or inverse.forward is not kernels:
+            raise ParameterError("inverse", "must be inverse_kernels(kernels) of these kernels",
+                                 type(inverse).__name__)
+        K = kernels.system.check_gain(K)
+        if not np.allclose(K, kernels.K, rtol=1e-10, atol=0):
+            raise ParameterError("K", f"differs from the K the kernels were solved for "
+                                 f"({kernels.K.ravel().tolist()})", K.tolist())
+        self.kernels, self.inverse = kernels, inverse
+        self.c1bar = real("c1bar", c1bar, positive=True)
+        self.printed = boolean("printed", printed)
         sy = self.sy = kernels.system
-        self.K = np.asarray(K, dtype=float).reshape(1, -1)
+        self.K = K
         e1, e2 = sy.eps1, sy.eps2
         inv = inverse
         one = np.array([1.0])
         self.a = sy.q0 * sy.cz + sy.c0
-        sig1 = lambda y: inv.sigma(np.ones_like(y), y)  # noqa: E731
+        sig1 = lambda y: inv.sigma(np.ones_like(y), y)
         self.h1 = sy.c0 + sy.q0 * sy.cz - float(inv.rho(1.0, 1.0)) / e2
         self.h2 = (float(inv.rho(1.0, 0.0)) / e2 + inv.lambda_(one)[0] @ sy.B[:, 0]
                    - _int01(lambda y: sig1(y) * sy.g1(y)) / e1)
@@ -192,10 +224,11 @@ class AppendixGains:
     # --- the two laws ----------------------------------------------------------------------------
     def u_h_route(self, s: State) -> float:
         """(Utag): U from (bet) with the h's, target states beta and eta."""
+        _check_state(s)
         sy, c1bar = self.sy, self.c1bar
         one = np.array([1.0])
-        b = lambda y: beta(self.kernels, s, y)  # noqa: E731
-        u_y = lambda y: (s.u(y + 1e-5) - s.u(y - 1e-5)) / 2e-5  # noqa: E731
+        b = lambda y: beta(self.kernels, s, y)
+        u_y = lambda y: (s.u(y + 1e-5) - s.u(y - 1e-5)) / 2e-5
         q0U = (-(c1bar + self.h1) * b(one)[0] + sy.q1 * float(s.eta_t(one)[0])
                - self.h2 * b(np.array([0.0]))[0] - self.h3 * float(s.eta(one)[0])
                - self.h4 * float(s.eta(np.array(0.0))) - self.h5 @ s.X - self.h6 @ s.d
@@ -207,13 +240,14 @@ class AppendixGains:
 
     def u_n_route(self, s: State) -> float:
         """(U(t)): the law in original states with the n's of Appendix C."""
+        _check_state(s)
         sy, ker, c1bar, e1 = self.sy, self.kernels, self.c1bar, self.sy.eps1
         one, zero = np.array([1.0]), np.array([0.0])
         q0, q1 = sy.q0, sy.q1
         H7 = self.H7
         cH = c1bar + self.h1
-        gam = lambda y: ker.gamma(y)  # noqa: E731
-        ups = lambda y: ker.Upsilon(y)  # noqa: E731
+        gam = lambda y: ker.gamma(y)
+        ups = lambda y: ker.Upsilon(y)
         iH7g = np.array([_int01(lambda y, i=i: H7(y) * gam(y)[..., i]) for i in range(sy.n)])
         iH7u = np.array([_int01(lambda y, i=i: H7(y) * ups(y)[..., i]) for i in range(sy.m)])
         n1 = (-cH + (q1 / e1) * sy.c1(one)[0]) / q0
@@ -238,18 +272,18 @@ class AppendixGains:
                 total = total + np.sum(W * kern(Z, Yb) * H7(Z), -1)
             return total
 
-        N7 = lambda y: (cH * ker.k(np.ones_like(y), y) + (q1 / e1) * sy.f12(1.0, y) - H7(y)  # noqa: E731
+        N7 = lambda y: (cH * ker.k(np.ones_like(y), y) + (q1 / e1) * sy.f12(1.0, y) - H7(y)
                         + tail(ker.k, y)) / q0
-        N8 = lambda y: (cH * ker.l(np.ones_like(y), y) + (q1 / e1) * sy.f11(1.0, y)  # noqa: E731
+        N8 = lambda y: (cH * ker.l(np.ones_like(y), y) + (q1 / e1) * sy.f11(1.0, y)
                         - self.H8(y) + tail(ker.l, y)) / q0
-        N9 = lambda y: (cH * ker.p(np.ones_like(y), y) + (q1 / e1) * sy.f13(1.0, y)  # noqa: E731
+        N9 = lambda y: (cH * ker.p(np.ones_like(y), y) + (q1 / e1) * sy.f13(1.0, y)
                         + tail(ker.p, y, lo_zero=True) - self.H9(y)) / q0
         sign = 1.0 if self.printed else -1.0
-        N10 = lambda y: sign * self.H10(y) / q0  # noqa: E731
+        N10 = lambda y: sign * self.H10(y) / q0
         h = 1e-4
         eta_x1 = float((25 * s.eta(one) - 48 * s.eta(one - h) + 36 * s.eta(one - 2 * h)
                         - 16 * s.eta(one - 3 * h) + 3 * s.eta(one - 4 * h))[0] / (12 * h))
-        u_y = lambda y: (s.u(y + 1e-5) - s.u(y - 1e-5)) / 2e-5  # noqa: E731
+        u_y = lambda y: (s.u(y + 1e-5) - s.u(y - 1e-5)) / 2e-5
         return float(n1 * s.xi(one)[0] + n2 * s.eta(one)[0] + n3 @ s.X + n4 @ s.d
                      + n5 * float(s.xi(np.array(0.0))) + n6 * eta_x1
                      + _int01(lambda y: N7(y) * s.xi(y)) + _int01(lambda y: N8(y) * s.eta(y))

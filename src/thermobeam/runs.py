@@ -15,6 +15,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .errors import ParameterError, SimulationBlowUp
+from .fingerprint import design_key
 from .control import c1bar_sufficient_bound, design_K, direct_state_feedback
 from .grid import make_grid
 from .kernels import solve_controller_kernels
@@ -114,8 +115,9 @@ def design_loop(scenario: Scenario, loop: str, plant: SemiDiscretePlant | None =
                           design_time_s=time.perf_counter() - start)
     d = scenario.design
     cache = {} if cache is None else cache
-    K = design_K(plant.system, K=d.K, poles=d.K_poles)
-    kkey = ("kernels", K.tobytes(), d.kernel_nx, d.kernel_method)
+    K = design_K(plant.system, K=d.K, poles=d.K_poles, poles_key="K_poles")
+    # Keyed on content: the system's coefficients and every parameter the object depends on.
+    kkey = ("kernels", design_key(plant.system, K=K, nx=d.kernel_nx, method=d.kernel_method))
     if kkey not in cache:
         cache[kkey] = solve_controller_kernels(plant.system, K, nx=d.kernel_nx,
                                                method=d.kernel_method)
@@ -129,8 +131,10 @@ def design_loop(scenario: Scenario, loop: str, plant: SemiDiscretePlant | None =
     if loop == "state-feedback":
         return LoopDesign(loop, plant, law.A_cl, plant.B, keep, info, law=law,
                           design_time_s=time.perf_counter() - start)
-    okey = ("observer", id(plant), d.L_z_margin, tuple(d.L_x_poles), tuple(d.L_d_poles),
-            d.observer_nx)
+    okey = ("observer", design_key(plant.system, L_z=plant.system.c0 + d.L_z_margin,
+                                   L_x_poles=d.L_x_poles, L_d_poles=d.L_d_poles,
+                                   nx=d.observer_nx, grid_kind=plant.grid.kind.value,
+                                   grid_N=plant.grid.N))
     if okey not in cache:
         cache[okey] = _observer(scenario, plant)
     obs, obs_info = cache[okey]

@@ -12,12 +12,14 @@ a design that is unstable on the grid or blows up is reported as such, not dropp
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
-from typing import Any, Callable
+from collections.abc import Callable
+from dataclasses import dataclass, fields, replace
+from typing import Any
 
 import numpy as np
 
 from .errors import SimulationBlowUp, ThermobeamError
+from .fingerprint import design_key
 from .metrics import run_metrics
 from .runs import LoopDesign, build_plant, design_loop, simulate_scenario
 from .scenario import Scenario
@@ -74,11 +76,13 @@ def default_cases(scenario: Scenario) -> list[StudyCase]:
     return cases
 
 
-def _design_key(sc: Scenario) -> tuple:
-    d = sc.design
-    return (tuple(d.K_poles), None if d.K is None else str(d.K), d.c1bar, d.kernel_nx,
-            d.kernel_method, d.law_route, tuple(d.L_x_poles), tuple(d.L_d_poles), d.L_z_margin,
-            d.observer_nx)
+def _design_key(sc: Scenario) -> str:
+    """Key of the study's design cache: the system's content, every design parameter and the
+    plant grid (a :class:`LoopDesign` depends on all three; keying on the design parameters
+    alone would hand one system's design to another)."""
+    d, sim = sc.design, sc.simulation
+    return design_key(sc.system, loop="output-feedback", grid_kind=sim.discretisation,
+                      grid_N=sim.nx, **{f.name: getattr(d, f.name) for f in fields(d)})
 
 
 def run_study(

@@ -19,15 +19,21 @@ Shapes (the paper's row/column conventions): X in R^n, d in R^m; ``A`` (n, n), `
 ``C`` and ``p2`` (1, n), each ``D_i(x)`` (1, n), ``Ad`` (m, m), ``q`` and each ``G_i(x)`` (1, m).
 
 Coefficient functions may be given as callables (vectorised in x, or in (x, y) for the f_ij) or
-as constants; one left out is zero.  The constructor checks structure only; each design step
-checks the assumption it needs (:meth:`MixedSystem.require_controllable`, ...).
+as constants; one left out is zero.  The constructor checks structure only: every constant and
+matrix real (complex values, strings and bools are refused, never truncated or cast), of the
+paper's shape, finite; every coefficient function finite and of the right shape on a probe
+grid; and each later call of a coefficient callable must return real numbers of the right
+shape.  Each design step checks the assumption it needs (:meth:`MixedSystem.check_gain`,
+:meth:`MixedSystem.require_controllable`, ...).  :meth:`MixedSystem.fingerprint` hashes the
+content, the key of every design cache (:func:`thermobeam.fingerprint.design_key`).
 """
 
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -304,13 +310,14 @@ class MixedSystem:
         return K
 
     def require_assumption1(self, tol: float = 1e-9) -> None:
-        """Assumption 1: Ad diagonalisable with all eigenvalues on the imaginary axis."""
+        """Assumption 1 (asm ``d(t)``): Ad diagonalisable with all eigenvalues on the imaginary
+        axis (needed by the observer of d, (obd))."""
         lam, V = np.linalg.eig(self.Ad)
         off = np.abs(lam.real) > tol * max(1.0, np.abs(lam).max())
         if np.any(off):
             raise ParameterError(
                 "Ad", "Assumption 1 needs all eigenvalues on the imaginary axis; "
-                f"eigenvalues {np.round(lam, 6).tolist()}")
+                f"eigenvalues {format_eigenvalues(lam)}")
         if np.linalg.cond(V) > 1e10:
             raise ParameterError("Ad", "Assumption 1 needs Ad diagonalisable (eigenvectors are "
                                  "numerically dependent)")

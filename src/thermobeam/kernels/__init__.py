@@ -10,9 +10,18 @@
   L_x, L_d by pole placement, with the observability and Assumption 1 checks.
 """
 
-from .controller import ControllerKernels, KernelConvergenceError, solve_controller_kernels
-from .observer import (ObserverKernelConvergenceError, ObserverKernels, design_observer,
-                       observer_gains, solve_observer_kernels)
+from .controller import (
+    ControllerKernels,
+    KernelConvergenceError,
+    solve_controller_kernels,
+)
+from .observer import (
+    ObserverKernelConvergenceError,
+    ObserverKernels,
+    design_observer,
+    observer_gains,
+    solve_observer_kernels,
+)
 from .resolvent import InverseKernels, inverse_kernels
 
 __all__ = [
@@ -22,8 +31,8 @@ __all__ = [
     "ObserverKernelConvergenceError",
     "ObserverKernels",
     "design_observer",
-    "observer_gains",
-    "solve_observer_kernels",
     "inverse_kernels",
+    "observer_gains",
     "solve_controller_kernels",
+    "solve_observer_kernels",
 ]

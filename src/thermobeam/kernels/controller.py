@@ -48,7 +48,6 @@ Default p = 5 (sixth order for smooth data).  Accuracy and timings: docs/kernels
 from __future__ import annotations
 
 import warnings
-
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -57,8 +56,13 @@ import scipy.linalg
 
 from ..errors import ParameterError, ThermobeamError
 from ..system import MixedSystem
-from .characteristics import integrate_diagonals, integrate_diagonals_from, \
-    l_characteristic_operator, l_restart_operator
+from ..validation import integer, one_of, real
+from .characteristics import (
+    integrate_diagonals,
+    integrate_diagonals_from,
+    l_characteristic_operator,
+    l_restart_operator,
+)
 from .heat import HeatKernelSolver
 from .interpolate import LineInterpolant, SplitSquareInterpolant, TriangleInterpolant
 from .quadrature import VolterraOperator, singular_line_weights
@@ -153,17 +157,37 @@ class ControllerKernels:
 
 
 # --------------------------------------------------------------------------------------------
-def _check_gain(system: MixedSystem, K: Any) -> np.ndarray:
-    try:
-        Kr = np.array(K, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError("K", f"must be a real (1, {system.n}) row", K) from None
-    if Kr.size != system.n:
-        raise ParameterError("K", f"must have shape (1, {system.n}), has {Kr.size} entries")
-    Kr = Kr.reshape(1, system.n)
-    if not np.all(np.isfinite(Kr)):
-        raise ParameterError("K", "must be finite")
-    return Kr
+#: Methods of :func:`solve_controller_kernels`.
+METHODS = ("grid", "power-series")
+#: Polynomial degrees p of the grid method's stencils, and the default.
+ORDERS = (3, 5, 7)
+DEFAULT_ORDER = 5
+#: Largest kernel grid: the cost grows like nx^3 (about 1 s at 96 on one core), so 1024 is
+#: already hours.
+NX_MAX = 1024
+#: Options of each method (anything else is refused by name).
+OPTIONS = {"grid": ("order", "tol", "max_iter", "n_modes", "n_modes_delta", "corner_levels",
+                    "anderson", "_variant"),
+           "power-series": ("degree", "bc_weight", "order")}
+
+
+def nx_minimum(order: int) -> int:
+    """Fewest grid intervals the solvers accept with degree-``order`` stencils: 4 p + 4."""
+    return 4 * order + 4
+
+
+def check_design(system: Any, K: Any, nx: Any, order: Any = DEFAULT_ORDER
+                 ) -> tuple[np.ndarray, int, int]:
+    """The checks shared by both methods: ``system`` a MixedSystem; ``K`` a real (1, n) row with
+    A + B K Hurwitz, the target ODE (gstx); ``order`` in :data:`ORDERS`; ``nx`` an integer in
+    [4 order + 4, :data:`NX_MAX`].  Returns (K, nx, order)."""
+    if not isinstance(system, MixedSystem):
+        raise ParameterError("system", "must be a MixedSystem", type(system).__name__)
+    order = integer("order", order)
+    if order not in ORDERS:
+        raise ParameterError("order", f"polynomial degree must be one of {list(ORDERS)}", order)
+    nx = integer("nx", nx, minimum=nx_minimum(order), maximum=NX_MAX)
+    return system.check_gain(K), nx, order
 
 
 @dataclass
@@ -209,9 +233,7 @@ def _lag_exponentials(Mat: np.ndarray, N: int, p: int, h: float) -> np.ndarray:
 def build_setup(system: MixedSystem, N: int, p: int = 5, X: float = 1.0,
                 n_modes: int | None = None, n_modes_delta: int | None = None) -> _Setup:
     """Precompute grids, coefficient samples and operators of the grid method on [0, X]."""
-    if not isinstance(N, (int, np.integer)) or isinstance(N, bool) or N < 4 * p + 4:
-        raise ParameterError("nx", f"must be an integer >= {4 * p + 4}", N)
-    N = int(N)
+    N = integer("nx", N, minimum=nx_minimum(p))
     s = system
     h = X / N
     x = np.linspace(0.0, X, N + 1)
@@ -493,14 +515,26 @@ def _heat_outputs(level: _Level, ys: np.ndarray | None = None,
     return field, flux
 
 
-def _solve_grid(system: MixedSystem, K: np.ndarray, nx: int, *, order: int = 5,
-                tol: float = 1e-12, max_iter: int = 400, n_modes: int | None = None,
-                n_modes_delta: int | None = None, corner_levels: int = 3, anderson: int = 0,
-                _variant: str = "corrected") -> ControllerKernels:
-    if _variant not in VARIANTS:
-        raise ParameterError("_variant", f"must be one of {VARIANTS}", _variant)
-    if order not in (3, 5, 7):
-        raise ParameterError("order", "polynomial degree must be 3, 5 or 7", order)
+def _grid_options(nx: int, order: int, tol: Any = 1e-12, max_iter: Any = 400,
+                  n_modes: Any = None, n_modes_delta: Any = None, corner_levels: Any = 3,
+                  anderson: Any = 0, _variant: str = "corrected") -> dict:
+    """The grid method's options, checked (defaults in :func:`solve_controller_kernels`)."""
+    return {
+        "order": order, "tol": real("tol", tol, positive=True),
+        "max_iter": integer("max_iter", max_iter, minimum=1),
+        # the Filon moments of the heat solver are exact up to 15 nx modes
+        "n_modes": None if n_modes is None else integer("n_modes", n_modes, minimum=1,
+                                                        maximum=15 * nx),
+        "n_modes_delta": None if n_modes_delta is None else integer(
+            "n_modes_delta", n_modes_delta, minimum=1),
+        "corner_levels": integer("corner_levels", corner_levels, minimum=0),
+        "anderson": integer("anderson", anderson, minimum=0),
+        "_variant": one_of("_variant", _variant, VARIANTS)}
+
+
+def _solve_grid(system: MixedSystem, K: np.ndarray, nx: int, *, order: int, tol: float,
+                max_iter: int, n_modes: int | None, n_modes_delta: int | None,
+                corner_levels: int, anderson: int, _variant: str) -> ControllerKernels:
     corner = float(np.abs(system.p2).max()) * abs(float(system.mu2(np.array([0.0]))[0]))
     if corner_levels > 0 and corner > 0 and _istar_for(nx) is None:
         # The heat loop's corner singularity (p2 mu2(0) != 0) needs the nested refinement.
@@ -522,7 +556,8 @@ def _solve_grid(system: MixedSystem, K: np.ndarray, nx: int, *, order: int = 5,
         M_grid=lev.loop["M"], iterations=lev.iterations, change=lev.change, converged=True,
         variant=_variant,
         info={"H": lev.loop["H"], "Q": lev.loop["Q"], "n_modes": S.heat.Nm,
-              "n_modes_delta": S.heat.Nmd, "corner_levels": depth})
+              "n_modes_delta": S.heat.Nmd, "corner_levels": depth,
+              "system_fingerprint": system.fingerprint()})
 
 
 def solve_controller_kernels(system: MixedSystem, K, nx: int = 96, method: str = "grid",
@@ -535,10 +570,12 @@ def solve_controller_kernels(system: MixedSystem, K, nx: int = 96, method: str =
         The plant (gsz)–(gxd).
     K : array (1, n)
         Gain with the paper's convention gamma(0) = -K (kerLGmab), i.e. beta(0) = xi(0) - K X;
-        A + B K should be Hurwitz.
+        A + B K must be Hurwitz, as the target ODE (gstx) requires (checked: a K that is not
+        is refused, with the eigenvalues of A + B K in the message).
     nx : int
-        Grid intervals of the uniform kernel grid (nx + 1 nodes per direction); >= 4 p + 4.
-        For the corner refinement nx needs a divisor in [24, nx/2] (e.g. 48, 72, 96, 100, 128).
+        Grid intervals of the uniform kernel grid (nx + 1 nodes per direction), an integer in
+        [4 p + 4, 1024].  For the corner refinement nx needs a divisor in [24, nx/2] (e.g. 48,
+        72, 96, 100, 128).
     method : {"grid", "power-series"}
         ``"grid"``: characteristics + sine-mode heat solver + fixed point (module docstring).
         ``"power-series"``: the paper's total-degree-N polynomials for k, l, gamma by
@@ -547,23 +584,30 @@ def solve_controller_kernels(system: MixedSystem, K, nx: int = 96, method: str =
     **options
         grid: ``order`` (polynomial degree p: 3, 5 or 7; default 5), ``tol`` (1e-12, relative
         sup-change of (k, l, gamma) between sweeps), ``max_iter`` (400), ``n_modes`` (sine
-        modes of the H source, 2 nx), ``n_modes_delta`` (modes of the point source, 8 nx),
-        ``corner_levels`` (3), ``anderson`` (0: depth of Anderson mixing of the sweeps).
-        power-series: ``degree`` (10), ``bc_weight`` (30); see
-        :func:`thermobeam.kernels.power_series.solve_power_series`.
+        modes of the H source, 2 nx, at most 15 nx), ``n_modes_delta`` (modes of the point
+        source, 8 nx), ``corner_levels`` (3), ``anderson`` (0: depth of Anderson mixing of the
+        sweeps).  power-series: ``degree`` (10), ``bc_weight`` (30), ``order``; see
+        :func:`thermobeam.kernels.power_series.solve_power_series`.  Any other option is
+        refused by name.
+
+    The result's ``info["system_fingerprint"]`` is ``system.fingerprint()`` at solve time, so
+    that a law built on another system can refuse these kernels.
 
     Raises
     ------
+    ParameterError
+        naming the parameter or option that is invalid (all checked before any work).
     KernelConvergenceError
         if the fixed point does not converge (names method, nx, iterations, last change).
     """
-    if not isinstance(system, MixedSystem):
-        raise ParameterError("system", "must be a MixedSystem", type(system).__name__)
-    K = _check_gain(system, K)
-    if method == "grid":
-        return _solve_grid(system, K, nx, **options)
+    method = one_of("method", method, METHODS)
+    for name in options:
+        if name not in OPTIONS[method]:
+            raise ParameterError(name, f"is not an option of method {method!r} (options: "
+                                 f"{', '.join(OPTIONS[method])})")
     if method == "power-series":
         from .power_series import solve_power_series
 
         return solve_power_series(system, K, nx, **options)
-    raise ParameterError("method", "must be 'grid' or 'power-series'", method)
+    K, nx, order = check_design(system, K, nx, options.pop("order", DEFAULT_ORDER))
+    return _solve_grid(system, K, nx, **_grid_options(nx, order, **options))

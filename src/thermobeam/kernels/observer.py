@@ -60,19 +60,23 @@ the same discrete solution, which converges exponentially in ``nx`` for analytic
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 import scipy.linalg
 from numpy.polynomial import chebyshev as npcheb
 
 from ..errors import ParameterError, ThermobeamError
-from ..system import MixedSystem
+from ..system import MixedSystem, format_eigenvalues, place_gain
+from ..validation import integer, one_of, real, real_array
 
 #: Diagonal value of (O2): the corrected one and the printed one (phib), kept as a private option
 #: so that a test can show the printed one fails.
 DIAGONALS = ("corrected", "printed")
+#: Solvers of the collocated fixed point (module docstring).
+METHODS = ("direct", "picard")
 
 _TOL_DOMAIN = 1e-12
 
@@ -224,22 +228,17 @@ class ObserverKernels:
 
 # --- the solver -----------------------------------------------------------------------------------
 def _check_L_z(system: MixedSystem, L_z: Any) -> float:
-    try:
-        L = float(L_z)
-    except (TypeError, ValueError):
-        raise ParameterError("L_z", "must be a real number", L_z) from None
-    if not np.isfinite(L):
-        raise ParameterError("L_z", "must be finite", L_z)
+    L = real("L_z", L_z)
     if not L > system.c0:
         raise ParameterError("L_z", f"(eq:Lz) needs L_z > c0 = {system.c0:.6g} (the target "
-                             "Y~-equation decays at rate L_z - c0)", L)
+                             "Y~-equation decays at rate L_z - c0)", L_z)
     return L
 
 
-def _check_int(name: str, v: Any, lo: int, hi: int) -> int:
-    if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or not lo <= int(v) <= hi:
-        raise ParameterError(name, f"must be an integer in [{lo}, {hi}]", v)
-    return int(v)
+def _check_system(system: Any) -> MixedSystem:
+    if not isinstance(system, MixedSystem):
+        raise ParameterError("system", "must be a MixedSystem", type(system).__name__)
+    return system
 
 
 def _fixed_point_map(system: MixedSystem, L_z: float, grid: _TriangleGrid, diagonal: str
@@ -322,20 +321,20 @@ def solve_observer_kernels(system: MixedSystem, L_z: float, nx: int = 24, *, met
     >>> round(float(k.M(0.0) / sy.eps2), 4)
     11.6077
     """
-    L_z = _check_L_z(system, L_z)
-    nx = _check_int("nx", nx, 4, 48)  # dense G: (2 (nx+1)^2)^2 doubles, 190 MB at nx = 48
-    n_quad = nx + 8 if n_quad is None else _check_int("n_quad", n_quad, 4, 400)
-    if method not in ("direct", "picard"):
-        raise ParameterError("method", "must be 'direct' or 'picard'", method)
-    if _diagonal not in DIAGONALS:
-        raise ParameterError("_diagonal", f"must be one of {DIAGONALS}", _diagonal)
-    if not (np.isfinite(tol) and tol > 0):
-        raise ParameterError("tol", "must be finite and > 0", tol)
+    L_z = _check_L_z(_check_system(system), L_z)
+    nx = integer("nx", nx, minimum=4, maximum=48)  # dense G: (2 (nx+1)^2)^2 doubles, 190 MB at nx = 48
+    n_quad = nx + 8 if n_quad is None else integer("n_quad", n_quad, minimum=4, maximum=400)
+    one_of("method", method, METHODS)
+    one_of("_diagonal", _diagonal, DIAGONALS)
+    tol = real("tol", tol, positive=True)
+    if max_iter is not None:
+        max_iter = integer("max_iter", max_iter, minimum=1,
+                           maximum=1000 if method == "direct" else 10**6)
     grid = _TriangleGrid(nx, n_quad)
     G, b = _fixed_point_map(system, L_z, grid, _diagonal)
     n = b.size
     if method == "direct":
-        max_iter = 8 if max_iter is None else _check_int("max_iter", max_iter, 1, 1000)
+        max_iter = 8 if max_iter is None else max_iter
         lu = scipy.linalg.lu_factor(np.eye(n) - G, check_finite=True)
         U = scipy.linalg.lu_solve(lu, b)
         it, change = 0, np.inf
@@ -347,7 +346,7 @@ def solve_observer_kernels(system: MixedSystem, L_z: float, nx: int = 24, *, met
             if not np.isfinite(change) or change <= tol:
                 break
     else:
-        max_iter = 2000 if max_iter is None else _check_int("max_iter", max_iter, 1, 10**6)
+        max_iter = 2000 if max_iter is None else max_iter
         U = b.copy()
         it, change = 0, np.inf
         while it < max_iter:
@@ -370,39 +369,24 @@ def solve_observer_kernels(system: MixedSystem, L_z: float, nx: int = 24, *, met
         nodes=grid.line.t.copy(), phi_nodes=U[:P].reshape(N + 1, N + 1).copy(),
         psi_nodes=U[P:2 * P].reshape(N + 1, N + 1).copy(), M_nodes=U[2 * P:].copy(),
         iterations=it, change=change, converged=converged, diagonal=_diagonal,
-        info={"unknowns": n, "q0": system.q0, "q1": system.q1, "c0": system.c0, "cz": system.cz})
+        info={"unknowns": n, "system_fingerprint": system.fingerprint()})
 
 
 # --- gains ------------------------------------------------------------------------------------------
-def _column(name: str, v: Any, k: int) -> np.ndarray:
-    try:
-        a = np.asarray(v, dtype=float).reshape(-1, 1)
-    except (TypeError, ValueError):
-        raise ParameterError(name, f"must be a real ({k}, 1) column", v) from None
-    if a.shape != (k, 1) or not np.all(np.isfinite(a)):
-        raise ParameterError(name, f"must be a finite ({k}, 1) column")
-    return a
-
-
 def _require_hurwitz(name: str, M: np.ndarray, what: str) -> None:
     lam = np.linalg.eigvals(M)
     if not np.all(lam.real < 0):
         raise ParameterError(name, f"{what} must be Hurwitz; its eigenvalues are "
-                             f"{np.round(lam, 6).tolist()} (rightmost real part {lam.real.max():.4g})")
+                             f"{format_eigenvalues(lam)} (rightmost real part {lam.real.max():.4g})")
 
 
 def _check_kernels(system: MixedSystem, kernels: ObserverKernels) -> None:
     if not isinstance(kernels, ObserverKernels):
         raise ParameterError("kernels", "must be the ObserverKernels of solve_observer_kernels",
                              type(kernels).__name__)
-    same = [np.isclose(kernels.eps1, system.eps1, rtol=1e-14, atol=0),
-            np.isclose(kernels.eps2, system.eps2, rtol=1e-14, atol=0),
-            np.isclose(kernels.info["q0"], system.q0, rtol=1e-14, atol=0),
-            np.isclose(kernels.info["q1"], system.q1, rtol=1e-14, atol=0),
-            np.isclose(kernels.info["c0"], system.c0, rtol=1e-14, atol=0)]
-    if not all(same):
-        raise ParameterError("kernels", "were solved for another system (eps1, eps2, q0, q1 or c0 "
-                             "differ)")
+    if kernels.info.get("system_fingerprint") != system.fingerprint():
+        raise ParameterError("kernels", "were solved for another system (its fingerprint "
+                             "differs)")
 
 
 def observer_gains(system: MixedSystem, kernels: ObserverKernels, L_x: Any, L_d: Any):
@@ -418,9 +402,9 @@ def observer_gains(system: MixedSystem, kernels: ObserverKernels, L_x: Any, L_d:
     """
     from ..observer import ObserverGains
 
-    _check_kernels(system, kernels)
-    Lx = _column("L_x", L_x, system.n)
-    Ld = _column("L_d", L_d, system.m)
+    _check_kernels(_check_system(system), kernels)
+    Lx = real_array("L_x", L_x, (system.n, 1))
+    Ld = real_array("L_d", L_d, (system.m, 1))
     _require_hurwitz("L_x", system.A - Lx @ system.C, "A - L_x C")
     _require_hurwitz("L_d", system.Ad - Ld @ system.q, "A_d - L_d q")
     rp = system.eps1 / system.eps2
@@ -438,54 +422,28 @@ def observer_gains(system: MixedSystem, kernels: ObserverKernels, L_x: Any, L_d:
     return ObserverGains(Gamma_z=Gz, Gamma_eta=Gamma_eta, Gamma_xi=Gamma_xi, L_x=Lx, L_d=Ld)
 
 
-def _poles(name: str, poles: Any, k: int) -> np.ndarray:
-    try:
-        p = np.atleast_1d(np.asarray(poles, dtype=complex)).ravel()
-    except (TypeError, ValueError):
-        raise ParameterError(name, f"must be {k} numbers", poles) from None
-    if p.size != k:
-        raise ParameterError(name, f"must have {k} entries (one per state), has {p.size}", poles)
-    if not np.all(np.isfinite(p)) or not np.all(p.real < 0):
-        raise ParameterError(name, "must be finite with negative real parts (Hurwitz)", poles)
-    if not np.allclose(np.sort_complex(p), np.sort_complex(p.conj()), rtol=1e-12, atol=1e-12):
-        raise ParameterError(name, "complex poles must come in conjugate pairs", poles)
-    return p
-
-
-def _place(name: str, A: np.ndarray, C: np.ndarray, poles: np.ndarray) -> np.ndarray:
-    import control
-
-    try:
-        L = np.asarray(control.place(A.T, C.T, poles), dtype=float).T
-    except Exception as exc:  # python-control / scipy refuse e.g. repeated poles with one output
-        raise ParameterError(name, f"pole placement failed: {exc}", poles.tolist()) from exc
-    lam = np.linalg.eigvals(A - L @ C)
-    if not np.allclose(np.sort_complex(lam), np.sort_complex(poles), rtol=1e-6, atol=1e-8):
-        raise ParameterError(name, f"pole placement is inaccurate: placed {np.round(lam, 8).tolist()}",
-                             poles.tolist())
-    return L
-
-
 def place_L_x(system: MixedSystem, poles: Sequence[complex]) -> np.ndarray:
-    """L_x (n, 1) with eig(A - L_x C) = ``poles`` (obx): ``control.place(A.T, C.T, poles).T``.
+    """L_x (n, 1) with eig(A - L_x C) = ``poles`` (obx), by duality: ``place(A.T, C.T).T``.
 
-    Checks Assumption 2's observability (``system.require_observable()``: (A, C) and (A_d, q)).
-    With one output, the poles must be distinct.
+    Checks Assumption 2's observability (``system.require_observable()``: (A, C) and (A_d, q))
+    and the poles (:func:`thermobeam.system.place_gain`: n finite, distinct, conjugate pairs,
+    open left half-plane, so that A - L_x C is Hurwitz as Sec. IV requires).
     """
-    system.require_observable()
-    return _place("L_x_poles", system.A, system.C, _poles("L_x_poles", poles, system.n))
+    _check_system(system).require_observable()
+    return place_gain("L_x_poles", system.A.T, system.C.T, poles).T
 
 
 def place_L_d(system: MixedSystem, poles: Sequence[complex]) -> np.ndarray:
     """L_d (m, 1) with eig(A_d - L_d q) = ``poles`` (obd), after checking Assumption 1
-    (``system.require_assumption1()``) and observability (``system.require_observable()``).
+    (``system.require_assumption1()``) and observability (``system.require_observable()``);
+    the poles as for :func:`place_L_x` (A_d - L_d q Hurwitz, Sec. IV).
 
     Example: the paper's ``q = [1 1]``, ``A_d = [[0, pi], [-pi, 0]]`` and poles {-2, -3} give
     ``L_d = [3.1159, 1.8841]^T`` (control-audit §6).
     """
-    system.require_assumption1()
+    _check_system(system).require_assumption1()
     system.require_observable()
-    return _place("L_d_poles", system.Ad, system.q, _poles("L_d_poles", poles, system.m))
+    return place_gain("L_d_poles", system.Ad.T, system.q.T, poles).T
 
 
 #: Defaults of :func:`design_observer` (control-audit §6: the paper gives none of them).
@@ -502,6 +460,10 @@ def default_L_d_poles(m: int) -> np.ndarray:
     return -2.0 - np.arange(m, dtype=float)
 
 
+#: Options of :func:`design_observer` passed on to :func:`solve_observer_kernels`.
+KERNEL_OPTIONS = ("method", "n_quad", "tol", "max_iter", "_diagonal")
+
+
 def design_observer(system: MixedSystem, L_z: float | None = None,
                     L_x_poles: Sequence[complex] | None = None,
                     L_d_poles: Sequence[complex] | None = None, nx: int = 24, **options):
@@ -509,12 +471,23 @@ def design_observer(system: MixedSystem, L_z: float | None = None,
 
     Defaults (documented design choices, control-audit §6): ``L_z = c0 + 5`` (the target Y~
     decays at rate 5), ``L_x_poles`` = :func:`default_L_x_poles` (-3, -4, ...),
-    ``L_d_poles`` = :func:`default_L_d_poles` (-2, -3, ...).  ``options`` go to
-    :func:`solve_observer_kernels`.  Assumptions 1 and 2 are checked first.
+    ``L_d_poles`` = :func:`default_L_d_poles` (-2, -3, ...).  ``options`` (:data:`KERNEL_OPTIONS`)
+    go to :func:`solve_observer_kernels`.
+
+    Checked first, before any kernel is solved, each error naming its parameter: Assumption 1
+    (A_d diagonalisable, spectrum on the imaginary axis: ``Ad``), Assumption 2's
+    observability of (A, C) and (A_d, q), ``L_z > c0`` (eq:Lz), the poles of A - L_x C and
+    A_d - L_d q (n resp. m finite, distinct, conjugate pairs, open left half-plane:
+    ``L_x_poles``, ``L_d_poles``), ``nx`` an integer in 4..48 and the option names.
     """
-    system.require_assumption1()
+    _check_system(system).require_assumption1()
     system.require_observable()
-    L_z = system.c0 + DEFAULT_L_Z_MARGIN if L_z is None else L_z
+    L_z = _check_L_z(system, system.c0 + DEFAULT_L_Z_MARGIN if L_z is None else L_z)
+    nx = integer("nx", nx, minimum=4, maximum=48)
+    for name in options:
+        if name not in KERNEL_OPTIONS:
+            raise ParameterError(name, f"is not an option of the observer kernels (options: "
+                                 f"{', '.join(KERNEL_OPTIONS)})")
     Lx = place_L_x(system, default_L_x_poles(system.n) if L_x_poles is None else L_x_poles)
     Ld = place_L_d(system, default_L_d_poles(system.m) if L_d_poles is None else L_d_poles)
     kernels = solve_observer_kernels(system, L_z, nx, **options)
@@ -594,7 +567,7 @@ def observer_target(system: MixedSystem, kernels: ObserverKernels) -> ObserverTa
         N1 = D1 - r' int_0^x phi N2,           N3 = G1 - r' int_0^x phi N4,
         G1(x) = -(M c2)(x)/eps2 - (1/eps2) int_x^1 S21(y,x) M(y) dy,  G3 likewise with mu2, S23.
     """
-    _check_kernels(system, kernels)
+    _check_kernels(_check_system(system), kernels)
     sy, g = system, kernels._grid
     N, rp, e2 = g.N, sy.eps1 / sy.eps2, sy.eps2
     X, Y = g.X, g.Y

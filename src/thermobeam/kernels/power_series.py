@@ -17,9 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import ParameterError
 from ..system import MixedSystem
-from .controller import ControllerKernels, _upsilon, build_setup
+from ..validation import integer, real
+from .controller import ControllerKernels, _upsilon, build_setup, check_design
 from .interpolate import LineInterpolant
 
 _GU, _GW = np.polynomial.legendre.leggauss(24)
@@ -81,11 +81,16 @@ class PowerSeriesKernels(ControllerKernels):
 def solve_power_series(system: MixedSystem, K: np.ndarray, nx: int = 96, *, degree: int = 10,
                        bc_weight: float = 30.0, order: int = 5) -> ControllerKernels:
     """Power-series kernels of total degree ``degree`` (paper: 10); p on the uniform grid of
-    ``nx`` intervals (see the module docstring).  ``bc_weight`` weights the boundary rows."""
-    if not (isinstance(degree, (int, np.integer)) and 1 <= degree <= 16):
-        raise ParameterError("degree", "must be an integer in 1..16", degree)
+    ``nx`` intervals (see the module docstring).  ``bc_weight`` weights the boundary rows.
+
+    Checked first: K real (1, n) with A + B K Hurwitz (gstx); ``nx`` and ``order`` as for the
+    grid method (:func:`~thermobeam.kernels.controller.check_design`); ``degree`` an integer in
+    1..16; ``bc_weight`` > 0."""
+    K, nx, order = check_design(system, K, nx, order)
+    degree = integer("degree", degree, minimum=1, maximum=16)
+    bc_weight = real("bc_weight", bc_weight, positive=True)
     s = system
-    n, m = s.n, s.m
+    n = s.n
     r = s.eps2 / s.eps1
     Dh = s.eps2 * s.kappa0
     a, b = _exponents(degree)
@@ -172,7 +177,7 @@ def solve_power_series(system: MixedSystem, K: np.ndarray, nx: int = 96, *, degr
     c = Sg.coef
 
     def flux_at_xl(H):
-        M_, Q_, hc_ = heat.moment(H)
+        _, _, hc_ = heat.moment(H)
         return LineInterpolant(heat.flux(H, hc_), order, sqrt_start=True)(xl)
 
     phi = np.where(low[None], Sg.X2[None] ** a[:, None, None] * Sg.Y2[None] ** b[:, None, None], 0.0)
@@ -245,7 +250,8 @@ def solve_power_series(system: MixedSystem, K: np.ndarray, nx: int = 96, *, degr
            "condition": cond}
     info = {"H": H, "Q": Q, "power_series": {"a": a, "b": b, "k": kc, "l": lc, "gamma": gc,
                                              "degree": degree},
-            "residual": res, "n_modes": heat.Nm, "n_modes_delta": heat.Nmd}
+            "residual": res, "n_modes": heat.Nm, "n_modes_delta": heat.Nmd,
+            "system_fingerprint": system.fingerprint()}
     return PowerSeriesKernels(
         system=system, K=K, nx=nx, method="power-series", order=order, x=Sg.x, k_grid=kg,
         l_grid=lg, gamma_grid=gam_grid, p_grid=field, Upsilon_grid=Ups, p_y0_grid=flux,

@@ -25,10 +25,11 @@ there.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache, lru_cache
 
 import numpy as np
 
+from ..errors import ParameterError
 from .controller import ControllerKernels
 from .interpolate import LineInterpolant, SplitSquareInterpolant, TriangleInterpolant
 from .quadrature import singular_row_weights
@@ -42,7 +43,6 @@ def _interval_rules(N: int, p: int) -> dict:
     integer power expansion at both ends; keyed by L = i - j."""
     a = end_correction()
     rules = {}
-    nexp = len(EXPONENTS)
     for L in range(1, N + 1):
         if L + 1 >= 2 * K_END + p + 3:
             w = np.array(composite_weights(L + 1, p))
@@ -61,7 +61,7 @@ def _interval_rules(N: int, p: int) -> dict:
     return rules
 
 
-@lru_cache(maxsize=None)
+@cache
 def _two_sided_rule(L: int, basis: tuple) -> np.ndarray:
     """Weights on nodes 0..L exact for t^e ("lo") and (L - t)^e ("hi") over [0, L] (decimal)."""
     from decimal import Decimal, getcontext
@@ -140,8 +140,13 @@ def _volterra_both(A: np.ndarray, B: np.ndarray, rules: dict, h: float) -> np.nd
 def inverse_kernels(kernels: ControllerKernels) -> InverseKernels:
     """Inverse kernels rho, sigma, lambda, varrho, vartheta of (cbt2xi) (control-audit §2.1).
 
-    Works on the forward kernels' grid (``kernels.nx``) with their polynomial degree.
+    Works on the forward kernels' grid (``kernels.nx``) with their polynomial degree, so
+    ``kernels`` must be the :class:`ControllerKernels` of ``solve_controller_kernels`` (their
+    grid values, not only callables).
     """
+    if not isinstance(kernels, ControllerKernels):
+        raise ParameterError("kernels", "must be the ControllerKernels of "
+                             "solve_controller_kernels", type(kernels).__name__)
     k, l, p_ = kernels.k_grid, kernels.l_grid, kernels.p_grid
     N, order = kernels.nx, kernels.order
     h = 1.0 / N

@@ -54,9 +54,28 @@ def test_bad_input_is_one_clear_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "unknown key 'nx_points' in [simulation]" in err and "Traceback" not in err
     assert main(["simulate", "--preset", "paper", "--nx", "2", "--out", str(tmp_path / "o")]) == 2
-    assert "parameter 'nx'" in capsys.readouterr().err
+    assert "parameter '--nx'" in capsys.readouterr().err  # the flag the user wrote
     assert main(["simulate", "--preset", "papr", "--out", str(tmp_path / "o")]) == 2
     assert "did you mean 'paper'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, flag", [
+    (["simulate", "--t-final", "nan"], "--t-final"),
+    (["simulate", "--t-final", "inf"], "--t-final"),
+    (["simulate", "--dt-out", "0"], "--dt-out"),
+    (["simulate", "--nx", "0"], "--nx"),
+    (["simulate", "--sample-period", "-1"], "--sample-period"),
+    (["simulate", "--noise-std", "nan"], "--noise-std"),
+    (["simulate", "--seed", "-1"], "--seed"),
+    (["spectrum", "--count", "0"], "--count"),
+    (["reproduce", "--t-open", "inf"], "--t-open"),
+])
+def test_every_number_is_checked_before_any_work(tmp_path, capsys, argv, flag):
+    out = [] if argv[0] == "spectrum" else ["--out", str(tmp_path / "o")]
+    assert main([*argv, *out]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"thermobeam: error: argument {flag}:")
+    assert "Traceback" not in err and not (tmp_path / "o").exists()
 
 
 def test_blow_up_saves_the_partial_run(tmp_path, capsys):
@@ -71,6 +90,8 @@ def test_blow_up_saves_the_partial_run(tmp_path, capsys):
     assert "blew up at t =" in err and "partial results" in err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["completed"] is False and "blew up" in summary["error"]
+    status = json.loads((out / "status.json").read_text())  # published marked incomplete
+    assert status["complete"] is False and "blew up" in status["reason"]
     assert 40 < summary["t_final"] < 48
     assert xr.open_dataset(out / "results.nc").sizes["t"] == int(summary["t_final"]) + 1
 

@@ -112,7 +112,7 @@ def test_time_below_and_bad_settings():
 def test_cli_reproduce_reports_bad_input(tmp_path, capsys):
     rc = main(["reproduce", "--out", str(tmp_path / "x"), "--t-closed", "0", "--quiet"])
     assert rc == 2
-    assert "t_closed" in capsys.readouterr().err
+    assert "--t-closed" in capsys.readouterr().err
 
 
 def test_report_says_when_a_claim_is_not_met(tmp_path, quick_run):

@@ -1,36 +1,91 @@
 """Command line: ``thermobeam params | simulate | spectrum | kernels | reproduce``.
 
-Errors of the user's making (bad parameters, unknown keys, a blow-up) are printed as one line
-naming the parameter and the condition, with exit status 2; on a blow-up the part of the run
-that was computed is saved first.
+Every value is checked before any work: a bad flag, file or parameter is one line on stderr
+naming it, exit status 2, never a traceback.  Output directories are checked first and written
+as a whole (:mod:`thermobeam.output`): an existing non-empty ``--out`` needs ``--overwrite``.
+SIGINT or SIGTERM end the process within 2 s with one line saying what was kept, exit status
+130 or 143.  A blow-up saves the part of the run that was computed, marked incomplete.  Any other
+failure is an internal error: one line, exit status 1, the traceback in a file it names.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
+import tempfile
+import traceback
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING, NoReturn
 
 import numpy as np
 
 from .errors import ParameterError, SimulationBlowUp, ThermobeamError
-from .scenario import Scenario, load_config, load_preset
+from .output import RunDirectory, interrupt_handling, pause_point, prepare_output
+from .validation import integer, real
+
+if TYPE_CHECKING:
+    from .scenario import Scenario
+
+# The scenario's key for each value a flag overrides (``[simulation] nx`` for ``--nx``).
+SIMULATION_FLAGS = {"nx": "--nx", "discretisation": "--discretisation", "t_final": "--t-final",
+                    "dt_out": "--dt-out", "method": "--method"}
 
 
-def _scenario(args) -> Scenario:
+@contextmanager
+def _as_flags(names: dict[str, str]) -> Iterator[None]:
+    """Name the flag in an error about a value the user gave as that flag (the library names
+    its own key, e.g. ``[simulation] nx`` for ``--nx``)."""
+    try:
+        yield
+    except ParameterError as exc:
+        if exc.parameter not in names:
+            raise
+        raise ParameterError(names[exc.parameter], exc.condition, exc.value) from None
+
+
+def _scenario(args, names: tuple[str, ...] = ()) -> Scenario:
+    """The scenario of ``--preset``/``--config`` with the simulation flags ``names`` applied."""
+    from .scenario import load_config, load_preset
+
     scenario = load_config(args.config) if args.config else load_preset(args.preset)
-    overrides = {}
-    names = ("nx", "discretisation", "t_final", "dt_out", "method")
-    if args.command == "kernels":
-        names = ()  # --nx / --method there are the kernel solver's
-    for name in names:
-        value = getattr(args, name.replace("-", "_"), None)
-        if value is not None:
-            overrides[name] = value
+    overrides = {n: getattr(args, n) for n in names if getattr(args, n, None) is not None}
     if overrides:
-        scenario = scenario.with_overrides({"simulation": overrides})
+        with _as_flags({f"[simulation] {n}": SIMULATION_FLAGS[n] for n in overrides}):
+            scenario = scenario.with_overrides({"simulation": overrides})
     return scenario
+
+
+def _number(*, positive: bool = False, nonnegative: bool = False) -> Callable[[str], float]:
+    """An argparse type: a finite real number (> 0 or >= 0 if asked)."""
+    def parse(text: str) -> float:
+        try:
+            return real("value", float(text), positive=positive, nonnegative=nonnegative)
+        except ValueError as exc:  # float() or the check (ParameterError is a ValueError)
+            condition = getattr(exc, "condition", "must be a number")
+            raise argparse.ArgumentTypeError(f"{condition} (got {text!r})") from None
+    return parse
+
+
+def _count(minimum: int) -> Callable[[str], int]:
+    """An argparse type: an integer >= ``minimum``."""
+    def parse(text: str) -> int:
+        try:
+            return integer("value", int(text), minimum=minimum)
+        except ValueError as exc:
+            condition = getattr(exc, "condition", "must be an integer")
+            raise argparse.ArgumentTypeError(f"{condition} (got {text!r})") from None
+    return parse
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line, like every other error of the command line."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"thermobeam: error: {message} (see '{self.prog} --help')\n")
 
 
 def _add_scenario_args(p: argparse.ArgumentParser) -> None:
@@ -39,8 +94,14 @@ def _add_scenario_args(p: argparse.ArgumentParser) -> None:
 
 
 def _add_sim_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--nx", type=int, help="number of grid intervals (nodes = nx + 1)")
+    p.add_argument("--nx", type=_count(1), help="number of grid intervals (nodes = nx + 1)")
     p.add_argument("--discretisation", choices=["chebyshev", "upwind"])
+
+
+def _add_out_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", required=True, help="output directory (absent or empty)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an earlier run in --out as a whole")
 
 
 def cmd_params(args) -> int:
@@ -68,42 +129,50 @@ def cmd_params(args) -> int:
     return 0
 
 
+def _measurement(args, dt_out: float):
+    """The sampled, noisy measurement of the flags (the period defaults to the output cadence
+    ``dt_out``), or None."""
+    if args.sample_period is None and args.noise_std is None:
+        return None
+    if args.loop != "output-feedback":
+        raise ParameterError("--sample-period/--noise-std",
+                             "feed the observer: only with --loop output-feedback")
+    from .observer import SampledMeasurement
+
+    with _as_flags({"measurement.period": "--sample-period",
+                    "measurement.noise_std": "--noise-std"}):
+        return SampledMeasurement(
+            period=args.sample_period if args.sample_period is not None else dt_out,
+            noise_std=tuple(args.noise_std) if args.noise_std else 0.0, seed=args.seed)
+
+
 def cmd_simulate(args) -> int:
+    prepare_output(args.out, args.overwrite)
+    scenario = _scenario(args, tuple(SIMULATION_FLAGS))
+    measurement = _measurement(args, scenario.simulation.dt_out)
     from tqdm import tqdm
 
     from .runs import simulate_scenario
 
-    scenario = _scenario(args)
-    out = Path(args.out)
     sim = scenario.simulation
-    n_steps = int(round(sim.t_final / sim.dt_out))
+    n_steps = round(sim.t_final / sim.dt_out)
     with tqdm(total=n_steps, desc=f"simulate {args.loop}", unit="step",
               disable=args.quiet or n_steps < 200, file=sys.stderr) as bar:
         def progress(k: int, K: int) -> None:
+            pause_point("simulate")
             bar.update(k - bar.n)
 
-        measurement = None
-        if args.sample_period is not None or args.noise_std is not None:
-            from .observer import SampledMeasurement
-
-            if args.loop != "output-feedback":
-                raise ParameterError("--sample-period/--noise-std",
-                                     "feed the observer: only with --loop output-feedback")
-            measurement = SampledMeasurement(
-                period=args.sample_period if args.sample_period is not None else sim.dt_out,
-                noise_std=tuple(args.noise_std) if args.noise_std else 0.0, seed=args.seed)
+        pause_point("design")
         try:
             results = simulate_scenario(scenario, loop=args.loop, progress=progress,
                                         measurement=measurement)
         except SimulationBlowUp as exc:
             partial = getattr(exc, "results", None)
-            if partial is not None:
+            if partial is not None:  # saved marked incomplete; main() says where
                 partial.extra_summary["error"] = str(exc)
-                files = partial.save(out, figures=not args.no_figures)
-                print(f"partial results up to t = {partial.t[-1]:.6g} saved: "
-                      + ", ".join(str(f) for f in files), file=sys.stderr)
+                partial.save(args.out, figures=not args.no_figures, overwrite=args.overwrite)
             raise
-    files = results.save(out, figures=not args.no_figures)
+    files = results.save(args.out, figures=not args.no_figures, overwrite=args.overwrite)
     summary = results.summary
     print(json.dumps({k: summary[k] for k in ("loop", "t_final", "nx", "discretisation",
                                               "X_initial", "X_final", "max_abs_U",
@@ -116,8 +185,11 @@ def cmd_simulate(args) -> int:
 def cmd_spectrum(args) -> int:
     from .runs import build_plant, design_loop
 
-    scenario = _scenario(args)
+    scenario = _scenario(args, ("discretisation",))
     nxs = args.nx_list or [scenario.simulation.nx]
+    with _as_flags({"[simulation] nx": "--nx"}):
+        for nx in nxs:  # every grid checked before the first is computed
+            scenario.with_overrides({"simulation": {"nx": nx}})
     print(f"# rightmost eigenvalues of the semi-discrete {args.loop}-loop operator (d switched off)")
     print(f"# scenario '{scenario.name}', discretisation {args.discretisation or scenario.simulation.discretisation}")
     cache: dict = {}  # the controller kernels do not depend on the plant grid: solved once
@@ -144,17 +216,22 @@ def cmd_kernels(args) -> int:
     from .control import design_K
     from .kernels import solve_controller_kernels
     from .kernels.checks import definition_residual
+    from .output import atomic_write_netcdf, atomic_write_text
     from .plots import kernel_surfaces
 
+    prepare_output(args.out, args.overwrite)
     scenario = _scenario(args)
+    given = {k: v for k, v in (("kernel_nx", args.nx), ("kernel_method", args.method))
+             if v is not None}
+    if given:  # --nx and --method here are the kernel solver's: [design] kernel_nx, ...
+        with _as_flags({"[design] kernel_nx": "--nx", "[design] kernel_method": "--method"}):
+            scenario = scenario.with_overrides({"design": given})
     sy, d = scenario.system, scenario.design
     K = design_K(sy, K=d.K, poles=d.K_poles)
-    nx = args.nx or d.kernel_nx
+    nx = d.kernel_nx
     t0 = time.perf_counter()
-    ker = solve_controller_kernels(sy, K, nx=nx, method=args.method or d.kernel_method)
+    ker = solve_controller_kernels(sy, K, nx=nx, method=d.kernel_method)
     wall = time.perf_counter() - t0
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     x = np.linspace(0.0, 1.0, 101)
     X, Y = np.meshgrid(x, x, indexing="ij")
     lower = Y <= X
@@ -171,7 +248,6 @@ def cmd_kernels(args) -> int:
     ds.attrs.update({"scenario": scenario.name, "K": json.dumps(K.tolist()), "kernel_nx": nx,
                      "method": ker.method, "iterations": int(ker.iterations),
                      "change": float(ker.change), "solve_time_s": wall})
-    ds.to_netcdf(out / "kernels.nc", engine="netcdf4")
     res = definition_residual(ker)
     beta_scale = float(np.abs(res["beta"]).max())
     report = {
@@ -187,11 +263,13 @@ def cmd_kernels(args) -> int:
         "residual_note": "eps2 beta_t - beta_x on x in [0.2, 0.98] for a smooth probe state, "
                          "computed from the definition (cxi2bt) without the kernel equations",
     }
-    (out / "kernels_report.json").write_text(json.dumps(report, indent=2) + "\n")
-    files = [out / "kernels.nc", out / "kernels_report.json"]
-    files += kernel_surfaces(out, x, {"k": k, "l": l, "p": p})
+    with RunDirectory(args.out, overwrite=args.overwrite, key="--out") as run:
+        files = [atomic_write_netcdf(ds, run.path / "kernels.nc"),
+                 atomic_write_text(run.path / "kernels_report.json",
+                                   json.dumps(report, indent=2) + "\n")]
+        files += kernel_surfaces(run.path, x, {"k": k, "l": l, "p": p})
     print(json.dumps(report, indent=2))
-    print("wrote " + ", ".join(str(f) for f in files))
+    print("wrote " + ", ".join(str(run.final(f)) for f in files))
     return 0
 
 
@@ -200,23 +278,26 @@ def cmd_reproduce(args) -> int:
 
     from .reproduce import ReproduceSettings, reproduce
 
-    scenario = _scenario(args)
-    kw = {k: getattr(args, k) for k in ("t_open", "t_closed", "dt_out", "nx")
-          if getattr(args, k) is not None}
+    prepare_output(args.out, args.overwrite)
+    scenario = _scenario(args, ("nx",))
+    flags = {"t_open": "--t-open", "t_closed": "--t-closed", "dt_out": "--dt-out", "nx": "--nx"}
+    kw = {k: getattr(args, k) for k in flags if getattr(args, k) is not None}
+    given = {k: flags[k] for k in kw}
     if args.quick:
         # A reduced run (coarse grids, short horizons, no study): checks the pipeline, not
         # the paper's numbers.
         scenario = scenario.with_overrides({"design": {"kernel_nx": 48, "observer_nx": 16}})
         kw = {"t_open": 1.0, "t_closed": 6.0, "dt_out": 0.05, "nx": 128, **kw}
-    settings = ReproduceSettings(study=not (args.no_study or args.quick),
-                                 figures=not args.no_figures, **kw)
+    with _as_flags(given):
+        settings = ReproduceSettings(study=not (args.no_study or args.quick),
+                                     figures=not args.no_figures, **kw)
     t0 = time.perf_counter()
 
     def log(msg: str) -> None:
         if not args.quiet:
             print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr)
 
-    rep = reproduce(scenario, args.out, settings, log=log)
+    rep = reproduce(scenario, args.out, settings, log=log, overwrite=args.overwrite)
     s = rep.summary
     of = s["runs"]["output-feedback"]
     key = {k: of.get(k) for k in ("X_peak", "X_final", "time_to_X_below_threshold", "U_peak",
@@ -228,7 +309,7 @@ def cmd_reproduce(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="thermobeam", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="thermobeam", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("params", help="print Table I, open choices and every derived number")
@@ -241,47 +322,52 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--loop", default="open", choices=["open", "state-feedback", "output-feedback"],
                    help="open loop (U = 0), the state feedback of Sec. III, or the "
                         "observer-based output feedback of Sec. V")
-    p.add_argument("--t-final", dest="t_final", type=float, help="final (dimensionless) time")
-    p.add_argument("--dt-out", dest="dt_out", type=float, help="output cadence")
+    p.add_argument("--t-final", dest="t_final", type=_number(positive=True),
+                   help="final (dimensionless) time")
+    p.add_argument("--dt-out", dest="dt_out", type=_number(positive=True), help="output cadence")
     p.add_argument("--method", choices=["expm", "radau", "rk4", "ivp"], help="time integrator")
-    p.add_argument("--out", required=True, help="output directory")
+    _add_out_args(p)
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--sample-period", dest="sample_period", type=float,
+    p.add_argument("--sample-period", dest="sample_period", type=_number(positive=True),
                    help="output feedback: sample the measurements xi(0), C X, u(0) with this "
                         "period (zero-order hold) instead of measuring continuously")
-    p.add_argument("--noise-std", dest="noise_std", type=float, nargs="+",
+    p.add_argument("--noise-std", dest="noise_std", type=_number(nonnegative=True), nargs="+",
                    help="output feedback: Gaussian noise on the samples (one value, or three: "
                         "xi(0), C X, u(0)); the period defaults to --dt-out")
-    p.add_argument("--seed", type=int, default=0, help="seed of the measurement noise")
+    p.add_argument("--seed", type=_count(0), default=0, help="seed of the measurement noise")
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("spectrum", help="rightmost eigenvalues of the semi-discrete operator")
     _add_scenario_args(p)
     p.add_argument("--loop", default="open", choices=["open", "state-feedback"])
-    p.add_argument("--nx", dest="nx_list", type=int, nargs="+", help="one or more grid sizes")
+    p.add_argument("--nx", dest="nx_list", type=_count(1), nargs="+",
+                   help="one or more grid sizes")
     p.add_argument("--discretisation", choices=["chebyshev", "upwind"])
-    p.add_argument("--count", type=int, default=6, help="how many eigenvalues to print")
+    p.add_argument("--count", type=_count(1), default=6, help="how many eigenvalues to print")
     p.set_defaults(func=cmd_spectrum)
 
     p = sub.add_parser("kernels", help="solve the controller kernels; write kernels.nc, surfaces "
                                        "of k, l, p and a residual report")
     _add_scenario_args(p)
-    p.add_argument("--nx", type=int, help="kernel grid intervals (default: design.kernel_nx)")
+    p.add_argument("--nx", type=_count(1),
+                   help="kernel grid intervals (default: design.kernel_nx)")
     p.add_argument("--method", choices=["grid", "power-series"])
-    p.add_argument("--out", required=True, help="output directory")
+    _add_out_args(p)
     p.set_defaults(func=cmd_kernels)
 
     p = sub.add_parser("reproduce", help="the application of Sec. VI end to end: open loop, output "
                                          "feedback (d != 0 and d = 0), figures 3-9, summary.json, "
                                          "report.md, design study")
     _add_scenario_args(p)
-    p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--nx", type=int, help="plant grid intervals (default: the scenario's)")
-    p.add_argument("--t-open", dest="t_open", type=float, help="open-loop horizon (default 3)")
-    p.add_argument("--t-closed", dest="t_closed", type=float,
+    _add_out_args(p)
+    p.add_argument("--nx", type=_count(1), help="plant grid intervals (default: the scenario's)")
+    p.add_argument("--t-open", dest="t_open", type=_number(positive=True),
+                   help="open-loop horizon (default 3)")
+    p.add_argument("--t-closed", dest="t_closed", type=_number(positive=True),
                    help="closed-loop horizon (default 40)")
-    p.add_argument("--dt-out", dest="dt_out", type=float, help="output cadence (default 0.02)")
+    p.add_argument("--dt-out", dest="dt_out", type=_number(positive=True),
+                   help="output cadence (default 0.02)")
     p.add_argument("--no-study", action="store_true", help="skip the design study")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--quick", action="store_true",
@@ -291,13 +377,38 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _traceback_file(exc: BaseException) -> Path:
+    """Write the traceback of an internal error to a file of its own; its path."""
+    with tempfile.NamedTemporaryFile("w", prefix="thermobeam-traceback-", suffix=".txt",
+                                     delete=False) as fh:
+        fh.write("".join(traceback.format_exception(exc)))
+    return Path(fh.name)
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except ThermobeamError as exc:
-        print(f"thermobeam: error: {exc}", file=sys.stderr)
-        return 2
+    """Run the command line; the exit status (0 ok, 1 internal error, 2 bad input or a failed
+    run, 128 + signal number after SIGINT or SIGTERM)."""
+    with interrupt_handling() as journal:
+        def fail(message: str, status: int) -> int:
+            print("; ".join([f"thermobeam: {message}", *journal]), file=sys.stderr)
+            return status
+
+        try:
+            args = build_parser().parse_args(argv)
+        except SystemExit as exc:  # a usage error (one line already printed) or --help
+            return int(exc.code or 0)
+        try:
+            return args.func(args)
+        except ThermobeamError as exc:
+            return fail(f"error: {exc}", 2)
+        except KeyboardInterrupt as exc:  # Interrupted (SIGINT, SIGTERM) or a plain Ctrl-C
+            signum = getattr(exc, "signum", signal.SIGINT)
+            return fail(f"interrupted ({signal.Signals(signum).name})"
+                        + ("" if journal else "; nothing written"), 128 + signum)
+        except Exception as exc:  # noqa: BLE001 - the one place that reports every failure
+            path = _traceback_file(exc)
+            return fail(f"internal error: {type(exc).__name__}: {exc}; traceback written to "
+                        f"{path}", 1)
 
 
 if __name__ == "__main__":

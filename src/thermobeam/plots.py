@@ -3,7 +3,7 @@
 3-D surfaces of xi, eta, u over (x, t) and line plots of X, z, U and the energy.  Series that
 span many orders of magnitude (the open loop grows like e^{7t}) are drawn on a log axis of
 their absolute value, and such surfaces as asinh(value) (labelled so on the axis), with the
-peak printed in the title.
+peak printed in the title.  Every figure is written atomically (a complete PNG or none).
 """
 
 from __future__ import annotations
@@ -11,6 +11,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+
+from .output import atomic_savefig
 
 
 def _plt():
@@ -53,7 +55,7 @@ def surface(path: Path, t: np.ndarray, x: np.ndarray, Z: np.ndarray, title: str,
     ax.set_zlabel(zlabel)
     ax.set_title(f"{title}  (max |.| = {np.abs(Z).max():.3g})")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    atomic_savefig(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -77,7 +79,7 @@ def lines(path: Path, t: np.ndarray, series: dict[str, np.ndarray], title: str, 
     ax.grid(True, alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    atomic_savefig(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -123,7 +125,7 @@ def kernel_surfaces(out_dir: str | Path, x: np.ndarray, kernels: dict[str, np.nd
         ax.set_title(f"{name}(x, y)  (max |.| = {np.nanmax(np.abs(Z)):.3g})")
         fig.tight_layout()
         path = out / f"kernel_{name}.png"
-        fig.savefig(path, dpi=110)
+        atomic_savefig(fig, path, dpi=110)
         plt.close(fig)
         written.append(path)
     return written
@@ -163,7 +165,7 @@ def surfaces(path: Path, panels: list[tuple[np.ndarray, np.ndarray, np.ndarray, 
     fig.suptitle(suptitle)
     # Fixed margins: tight_layout on 3-D axes costs more than drawing them.
     fig.subplots_adjust(left=0.02, right=0.95, bottom=0.05, top=0.85, wspace=0.1)
-    fig.savefig(path, dpi=100)
+    atomic_savefig(fig, path, dpi=100)
     plt.close(fig)
     return path
 
@@ -197,7 +199,7 @@ def panels(path: Path, rows: list[dict], suptitle: str, ncols: int | None = None
     for ax in axes.ravel()[len(rows):]:
         ax.set_visible(False)
     fig.suptitle(suptitle)
-    fig.savefig(path, dpi=100)
+    atomic_savefig(fig, path, dpi=100)
     plt.close(fig)
     return path
 
@@ -329,6 +331,6 @@ def study_figure(path: Path, rows: list[dict]) -> Path:
     axes[0].invert_yaxis()
     fig.suptitle("Design study (one parameter at a time; * = default design)")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    atomic_savefig(fig, path, dpi=100)
     plt.close(fig)
     return path

@@ -10,7 +10,8 @@ then four runs from the printed initial data:
 
 Written to ``DIR``: one sub-directory per run (``results.nc``, ``summary.json``), the figures
 ``fig3_…png`` to ``fig9_…png`` and the extra figures, ``summary.json`` (the figures of merit of
-every run, the spectrum, the design, the grid and step, the timings) and ``report.md``.
+every run, the spectrum, the design, the grid and step, the timings) and ``report.md``, published
+as a whole (``thermobeam.output``).
 """
 
 from __future__ import annotations
@@ -18,15 +19,17 @@ from __future__ import annotations
 import json
 import platform
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from . import __version__
 from .errors import ParameterError, SimulationBlowUp
 from .metrics import run_metrics
+from .output import RunDirectory, atomic_path, atomic_write_text, pause_point
 from .results import Results, _jsonable
 from .runs import LoopDesign, design_loop, simulate_scenario
 from .scenario import Scenario
@@ -105,89 +108,108 @@ def reproduce(
     settings: ReproduceSettings = ReproduceSettings(),
     *,
     log: Callable[[str], None] | None = None,
+    overwrite: bool = False,
 ) -> Reproduction:
-    """Design, simulate and write the Sec. VI application of ``scenario`` to ``out_dir``."""
+    """Design, simulate and write the Sec. VI application of ``scenario`` to ``out_dir``.
+
+    ``out_dir`` must be absent or empty unless ``overwrite``.  Every run's files are written
+    as soon as it is finished, the figures, report and ``summary.json`` last, into a staging
+    directory published as a whole at the end (:class:`~thermobeam.output.RunDirectory`): an
+    interrupted or failed reproduce leaves an earlier run in ``out_dir`` intact, or else the
+    finished runs marked incomplete (``status.json``).
+    """
     log = log or (lambda msg: None)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     timing: dict[str, float] = {}
     sc = scenario
     if settings.nx is not None:
         sc = replace(sc, simulation=replace(sc.simulation, nx=settings.nx))
     sc = replace(sc, simulation=replace(sc.simulation, dt_out=settings.dt_out))
 
-    t0 = time.perf_counter()
-    log("design: controller kernels, law, observer kernels and gains")
-    parts: dict = {}  # kernels and observer, shared with the design study
-    of_design = design_loop(sc, "output-feedback", cache=parts)
-    of_design.rightmost_eigenvalue  # noqa: B018 - the spectrum is part of the design step
-    sf_design = _state_feedback_design(of_design)
-    sf_design.rightmost_eigenvalue  # noqa: B018
-    open_design = design_loop(sc, "open", plant=of_design.plant)
-    open_design.rightmost_eigenvalue  # noqa: B018
-    timing["design_s"] = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    runs: dict[str, Results] = {}
-    plan = (("open-loop", sc, "open", settings.t_open, open_design),
-            ("output-feedback", sc, "output-feedback", settings.t_closed, of_design),
-            ("output-feedback-d0", d0_scenario(sc), "output-feedback", settings.t_closed,
-             of_design),
-            ("state-feedback", sc, "state-feedback", settings.t_closed, sf_design))
-    for name, scen, loop, t_final, design in plan:
-        log(f"simulate: {name} to t = {t_final:g}")
-        try:
-            runs[name] = simulate_scenario(scen, loop, t_final=t_final, design=design)
-        except SimulationBlowUp as exc:
-            # Keep what was computed (the finished runs and the partial one), then report.
-            partial = getattr(exc, "results", None)
-            if partial is not None:
-                partial.extra_summary["error"] = str(exc)
-                runs[name] = partial
-            for done, r in runs.items():
-                r.save(out / done, figures=False)
-            (out / "summary.json").write_text(json.dumps(
-                {"error": f"run '{name}': {exc}", "saved_runs": list(runs)}, indent=2) + "\n")
-            raise
-    metrics = {name: run_metrics(r, settings.X_threshold) for name, r in runs.items()}
-    timing["simulation_s"] = time.perf_counter() - t0
-
-    study_rows = None
-    if settings.study:
+    with RunDirectory(out_dir, overwrite=overwrite) as run:
+        stage = run.path
         t0 = time.perf_counter()
-        from .study import _design_key, run_study
+        pause_point("design")
+        log("design: controller kernels, law, observer kernels and gains")
+        parts: dict = {}  # kernels and observer, shared with the design study
+        of_design = design_loop(sc, "output-feedback", cache=parts)
+        of_design.rightmost_eigenvalue  # noqa: B018 - the spectrum is part of the design step
+        sf_design = _state_feedback_design(of_design)
+        sf_design.rightmost_eigenvalue  # noqa: B018
+        open_design = design_loop(sc, "open", plant=of_design.plant)
+        open_design.rightmost_eigenvalue  # noqa: B018
+        timing["design_s"] = time.perf_counter() - t0
 
-        log("design study (one parameter at a time)")
-        study_rows = run_study(sc, t_final=settings.study_t_final, dt_out=settings.study_dt_out,
-                               X_threshold=settings.X_threshold,
-                               designs={_design_key(sc): of_design}, parts=parts,
-                               progress=lambda k, n, c: log(f"  study {k + 1}/{n}: "
-                                                            f"{c.parameter} = {c.value}"))
-        timing["study_s"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        write_s = 0.0  # the runs' files, written as each run finishes: output time
+        files: list[Path] = []
+        runs: dict[str, Results] = {}
+        plan = (("open-loop", sc, "open", settings.t_open, open_design),
+                ("output-feedback", sc, "output-feedback", settings.t_closed, of_design),
+                ("output-feedback-d0", d0_scenario(sc), "output-feedback", settings.t_closed,
+                 of_design),
+                ("state-feedback", sc, "state-feedback", settings.t_closed, sf_design))
+        for name, scen, loop, t_final, design in plan:
+            pause_point("simulate")
+            log(f"simulate: {name} to t = {t_final:g}")
+            try:
+                runs[name] = simulate_scenario(scen, loop, t_final=t_final, design=design)
+            except SimulationBlowUp as exc:
+                # Publish what was computed (the finished runs and the partial one), marked
+                # incomplete, then report.
+                partial = getattr(exc, "results", None)
+                if partial is not None:
+                    partial.extra_summary["error"] = str(exc)
+                    runs[name] = partial
+                    partial.save(stage / name, figures=False)
+                error = f"run '{name}': {exc}"
+                atomic_write_text(stage / "summary.json", json.dumps(
+                    {"complete": False, "error": error, "saved_runs": list(runs)},
+                    indent=2) + "\n")
+                run.publish(incomplete=error)
+                raise
+            w0 = time.perf_counter()
+            files += runs[name].save(stage / name, figures=False)
+            write_s += time.perf_counter() - w0
+        metrics = {name: run_metrics(r, settings.X_threshold) for name, r in runs.items()}
+        timing["simulation_s"] = time.perf_counter() - t0 - write_s
 
-    t0 = time.perf_counter()
-    log(f"write results, figures and report to {out}")
-    files: list[Path] = []
-    for name, r in runs.items():
-        files += r.save(out / name, figures=False)
-    figures: dict[str, Path] = {}
-    if settings.figures:
-        from .plots import reproduce_figures
+        study_rows = None
+        if settings.study:
+            t0 = time.perf_counter()
+            from .study import _design_key, run_study
 
-        figures = reproduce_figures(runs, out, study_rows)
-        files += list(figures.values())
-    summary = _summary(sc, settings, of_design, metrics, study_rows, timing)
-    summary["timing"] = dict(timing)  # the report's copy: without the output step itself
-    from .report import write_report
+            log("design study (one parameter at a time)")
+            study_rows = run_study(sc, t_final=settings.study_t_final,
+                                   dt_out=settings.study_dt_out,
+                                   X_threshold=settings.X_threshold,
+                                   designs={_design_key(sc): of_design}, parts=parts,
+                                   progress=lambda k, n, c: log(f"  study {k + 1}/{n}: "
+                                                                f"{c.parameter} = {c.value}"))
+            timing["study_s"] = time.perf_counter() - t0
 
-    files.append(write_report(out / "report.md", summary, figures))
-    timing["output_s"] = time.perf_counter() - t0
-    timing["total_s"] = sum(timing[k] for k in ("design_s", "simulation_s", "output_s",
-                                                "study_s") if k in timing)
-    summary["timing"] = timing
-    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2) + "\n")
-    files.append(out / "summary.json")
-    return Reproduction(runs, of_design, summary, files)
+        t0 = time.perf_counter() - write_s
+        pause_point("write")
+        log(f"write figures and report to {out_dir}")
+        figures: dict[str, Path] = {}
+        if settings.figures:
+            from .plots import reproduce_figures
+
+            figures = reproduce_figures(runs, stage, study_rows)
+            files += list(figures.values())
+        summary = _summary(sc, settings, of_design, metrics, study_rows, timing)
+        summary["timing"] = dict(timing)  # the report's copy: without the output step itself
+        from .report import write_report
+
+        with atomic_path(stage / "report.md") as tmp:
+            write_report(tmp, summary, figures)
+        files.append(stage / "report.md")
+        timing["output_s"] = time.perf_counter() - t0
+        timing["total_s"] = sum(timing[k] for k in ("design_s", "simulation_s", "output_s",
+                                                    "study_s") if k in timing)
+        summary["timing"] = timing
+        files.append(atomic_write_text(stage / "summary.json",
+                                       json.dumps(_jsonable(summary), indent=2) + "\n"))
+    return Reproduction(runs, of_design, summary, [run.final(f) for f in files])
 
 
 def _summary(sc: Scenario, settings: ReproduceSettings, design: LoopDesign,

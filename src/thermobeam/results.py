@@ -192,19 +192,24 @@ class Results:
         out.update(self.extra_summary)
         return out
 
-    def save(self, out_dir: str | Path, figures: bool = True) -> list[Path]:
-        """Write ``results.nc``, ``summary.json`` and (optionally) the PNG figures."""
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        written = []
-        nc = out / "results.nc"
-        self.dataset.to_netcdf(nc, engine="netcdf4")
-        written.append(nc)
-        js = out / "summary.json"
-        js.write_text(json.dumps(self.summary, indent=2) + "\n")
-        written.append(js)
-        if figures:
-            from .plots import plot_results
+    def save(self, out_dir: str | Path, figures: bool = True, *,
+             overwrite: bool = False) -> list[Path]:
+        """Write ``results.nc``, ``summary.json`` and (optionally) the PNG figures to
+        ``out_dir``, published as a whole (:class:`~thermobeam.output.RunDirectory`): ``out_dir``
+        must be absent or empty unless ``overwrite``, which replaces the earlier run entirely.
+        A run that stopped early (a blow-up) is published marked incomplete (``status.json``).
+        Returns the files written, under ``out_dir``."""
+        from .output import RunDirectory, atomic_write_netcdf, atomic_write_text
 
-            written += plot_results(self, out)
-        return written
+        with RunDirectory(out_dir, overwrite=overwrite) as run:
+            ds, summary = self.dataset, self.summary  # computed before the writes: interruptible
+            written = [atomic_write_netcdf(ds, run.path / "results.nc"),
+                       atomic_write_text(run.path / "summary.json",
+                                         json.dumps(summary, indent=2) + "\n")]
+            if figures:
+                from .plots import plot_results
+
+                written += plot_results(self, run.path)
+            if not summary["completed"]:
+                run.publish(incomplete=summary.get("error", "the run stopped before t_final"))
+        return [run.final(p) for p in written]

@@ -49,7 +49,7 @@ def main() -> int:
     for k in range(args.repeats):
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            rep = reproduce(sc, args.out or tmp, ReproduceSettings(study=False))
+            rep = reproduce(sc, args.out or tmp, ReproduceSettings(study=False), overwrite=True)
             wall = time.perf_counter() - t0
         tm = rep.summary["timing"]
         print(f"run {k + 1}: design {tm['design_s']:.2f} s, simulation {tm['simulation_s']:.2f} s, "
@@ -62,7 +62,7 @@ def main() -> int:
     if args.study:
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            rep = reproduce(sc, args.out or tmp, ReproduceSettings(study=True))
+            rep = reproduce(sc, args.out or tmp, ReproduceSettings(study=True), overwrite=True)
             total = time.perf_counter() - t0
         print(f"with the design study ({len(rep.summary['study']['rows'])} cases): {total:.2f} s, "
               f"of which the study {rep.summary['timing']['study_s']:.2f} s")

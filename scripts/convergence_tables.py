@@ -103,7 +103,7 @@ nodes.
 
 ## 1. Method of manufactured solutions (full general form)
 
-Plant: the generic test plant of control-audit.md §0 (eps1 = 0.8 ≠ eps2 = 1.25, n = m = 2, every
+Plant: the generic test plant of docs/theory/numerical_methods.md §5 (eps1 = 0.8 ≠ eps2 = 1.25, n = m = 2, every
 coefficient function and kernel non-zero), built in `tests/mms.py::generic_test_plant`.
 Manufactured solution (`tests/mms.py::ManufacturedSolution`), smooth and satisfying every boundary
 condition exactly:

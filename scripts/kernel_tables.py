@@ -71,7 +71,7 @@ def constant_case():
     for r, o in zip(rows, orders(ns, errs)):
         r.insert(3, o)
     return table(["nx", "corner levels", "max err k, l, gamma (21x21 pts of D)", "order",
-                  "k(1,0) vs audit", "gamma(1) vs audit", "time [s]"], rows)
+                  "k(1,0) vs exact", "gamma(1) vs exact", "time [s]"], rows)
 
 
 def point_source():
@@ -208,25 +208,25 @@ def generate() -> str:
     parts = [
         BEGIN,
         "",
-        "### Constant c1, c2 (exact Picard polynomials, control-audit §5b)",
+        "### Constant c1, c2 (exact successive approximations, docs/theory/controller_kernels.md §7)",
         "",
         "eps1 = 4/5, eps2 = 5/4, c1 = 3/2, c2 = -1, A = 0, B = 1, C = 1/2, K = -2. Reference: "
         "`references.constant_case_picard` (our derivation, polynomial arithmetic in s = x - y, "
-        "w = r x + y) and the audit's sympy values. The audit's second-order prototype had "
-        "2.8e-4, 7.0e-5, 1.8e-5, 4.4e-6 at N = 25, 50, 100, 200.",
+        "w = r x + y); \"exact\": the exact rational values of `scripts/constant_case_exact.py` "
+        "(tests/plants.py::CONSTANT_REFERENCE, rounded to 10 digits).",
         "",
         c,
         "",
-        "### Point source alone (mu2 = 0.7, Dh = 0.5; Fourier series with 2e5 modes, §5d)",
+        "### Point source alone (mu2 = 0.7, Dh = 0.5; Fourier series with 2e5 modes, docs/theory/controller_kernels.md §7)",
         "",
         ps_,
         "",
-        f"### Generic test plant (control-audit §0; max abs(beta) = {bscale})",
+        f"### Generic test plant (docs/theory/numerical_methods.md §5; max abs(beta) = {bscale})",
         "",
         g1,
         "",
         "Printed equations (private option `_variant`): the definition-based residual does not "
-        "converge (audit: 0.56 and 0.84).",
+        "converge.",
         "",
         g2,
         "",
@@ -242,7 +242,7 @@ def generate() -> str:
         "",
         pw,
         "",
-        "### Inverse kernels (resolvent, control-audit §2.1)",
+        "### Inverse kernels (resolvent, docs/theory/inverse_kernels.md)",
         "",
         i1,
         "",

@@ -186,7 +186,7 @@ numbers are in `tests/test_kernels_observer.py`.* Software: numpy {np.__version_
 ## Equations and method
 
 `thermobeam.kernels.observer.solve_observer_kernels` solves the **corrected** kernel system
-(O1)–(O5) of control-audit §4.3 on D = {{0 <= y <= x <= 1}} (the paper prints x <= y and
+(O1)–(O5) of docs/theory/observer.md §3 on D = {{0 <= y <= x <= 1}} (the paper prints x <= y and
 phi(x, x) = eps1 c1/(eps1 + eps2); the correct diagonal is **eps2** c1/(eps1 + eps2)). The gains are
 (Gamz)–(Gamxi): Gamma^z = M(0)/eps2, Gamma^eta = (eps1/eps2) phi(x, 0) + g1, Gamma^xi = psi(x, 0) + g2.
 
@@ -207,7 +207,7 @@ central differences (h = 2e-3, floor about 1e-11), Volterra integrals by 40-poin
 200 random points of D; divided by max(1, sup of the nodal kernel values). "factor per +2 nx" is the geometric
 decay rate of the worst residual (spectral convergence: constant factor, not a power of nx).
 
-Generic test plant (control-audit §0: eps1 = 0.8 ≠ eps2 = 1.25, cz = 0.4, every f_ij ≠ 0), L_z = 2:
+Generic test plant (docs/theory/numerical_methods.md §5: eps1 = 0.8 ≠ eps2 = 1.25, cz = 0.4, every f_ij ≠ 0), L_z = 2:
 
 {res_tp}
 
@@ -224,11 +224,13 @@ on bivariate polynomials for polynomial data with every coupling (agreement 1e-1
 
 {gains}
 
-The audit's independent values (control-audit §4.4) for the test plant are Gamma^z = 6.906,
-Gamma^eta(0) = 0.612, Gamma^xi(1) = 6.205 (corrected) and 7.039, 0.500, 6.432 (printed diagonal).
+An independent second-order solver (`python scripts/independent_observer.py`) gives for the test
+plant Gamma^z = 6.905808, Gamma^eta(0) = 0.612195, Gamma^xi(1) = 6.205463 (corrected) and 7.038614,
+0.499805, 6.431693 (printed diagonal); Gamma^eta(0) = eps1 c1(0)/(eps1 + eps2) + g1(0) in closed
+form (docs/theory/observer.md §5).
 L_x, L_d by `place_L_x`, `place_L_d` (python-control `place` on the dual pair); the blade's
 defaults give L_x = {gb.L_x.ravel().round(6).tolist()} (pole -3) and
-L_d = {gb.L_d.ravel().round(6).tolist()} (poles -2, -3; audit: [3.1159, 1.8841]).
+L_d = {gb.L_d.ravel().round(6).tolist()} (poles -2, -3; closed form [(5 + pi - 6/pi)/2, (5 - pi + 6/pi)/2], docs/theory/observer.md §5).
 
 ## 3. Target error system (tgY)–(tgalbtb) with Appendix G
 

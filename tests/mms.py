@@ -39,13 +39,13 @@ from thermobeam.system import MixedSystem
 Fn = Callable[[np.ndarray], np.ndarray]
 
 
-# --- the generic numerical test plant (control-audit.md §0) ---------------------------------
+# --- the generic numerical test plant (docs/theory/numerical_methods.md §5) -----------------
 def generic_test_plant_coefficients() -> dict:
-    """The test plant of control-audit.md §0 as plain numbers and callables.
+    """The generic test plant of docs/theory/numerical_methods.md §5 as numbers and callables.
 
     eps1 != eps2 and every coefficient function non-zero on purpose (n = 2, m = 2).  ``cz`` is
-    the scalar ``c_1`` of (gsz).  The gains ``K``, ``cbar1`` of the audit are design data and not
-    part of the plant.
+    the scalar ``c_1`` of (gsz).  The gains ``K = [-3, -2.5]``, ``c1bar = 3`` used with it are
+    design data and not part of the plant.
     """
     return dict(
         eps1=0.8, eps2=1.25, kappa0=0.4, q0=1.1, q1=0.9, c0=0.6, cz=0.4,
@@ -72,8 +72,8 @@ def generic_test_plant_coefficients() -> dict:
 
 
 def generic_test_plant() -> MixedSystem:
-    """The generic test plant (control-audit.md §0) as a :class:`MixedSystem`."""
-    return MixedSystem(name="generic test plant (control-audit §0)",
+    """The generic test plant (docs/theory/numerical_methods.md §5) as a :class:`MixedSystem`."""
+    return MixedSystem(name="generic test plant",
                        **generic_test_plant_coefficients())
 
 

@@ -1,12 +1,15 @@
 """Test plants shared by the kernel tests (tiny factories, no numerics of their own).
 
-* :func:`generic_plant` — the generic test plant of control-audit.md §0: eps1 != eps2, n = 2,
-  m = 2, every coefficient non-zero (so that every eps1/eps2 placement and every term of the
-  kernel equations is exercised); :data:`GENERIC_K` its gain (eig(A + B K) = -1, -2).
+* :func:`generic_plant` — the generic test plant (docs/theory/numerical_methods.md §5):
+  eps1 != eps2, n = 2, m = 2, every coefficient non-zero (so that every eps1/eps2 placement and
+  every term of the kernel equations is exercised); :data:`GENERIC_K` its gain
+  (eig(A + B K) = -1, -2).
 * :func:`constant_plant` — constant c1, c2 and nothing else (n = 1), the closed-form case of
-  control-audit §5b/§5e, with :data:`CONSTANT_K` and the audit's sympy reference values.
+  docs/theory/controller_kernels.md §7, with :data:`CONSTANT_K` and the exact reference values of
+  scripts/constant_case_exact.py.
 * :func:`mu2_only_plant` — only mu2 != 0 and the X-path switched off (K = 0, A Hurwitz,
-  p2 = 0), so k = l = 0 and p is the response to the moving point source alone (§5d).
+  p2 = 0), so k = l = 0 and p is the response to the moving point source alone
+  (docs/theory/controller_kernels.md §7).
 * :func:`blade_plant` — the paper's blade (Blade().mixed_system()) with K placing A + B K at -2.
 """
 
@@ -20,13 +23,15 @@ from thermobeam.system import MixedSystem
 GENERIC_K = np.array([[-3.0, -2.5]])
 
 CONSTANT_K = np.array([[-2.0]])
-#: control-audit §5b: exact Picard polynomials in sympy (16 sweeps, 5.3e-13 last change).
+#: Exact successive approximations in rational arithmetic, rounded to 10 decimals:
+#: ``python scripts/constant_case_exact.py`` (20 sweeps, last change 5e-21; k(1,1) = -40/41
+#: exactly, docs/theory/controller_kernels.md §7).
 CONSTANT_REFERENCE = {"k(1,0)": -0.7572883046, "l(1,0)": 0.7260771314,
                       "k(1,1)": -0.9756097561, "gamma(1)": 1.5134270579}
 
 
 def generic_plant() -> MixedSystem:
-    """The generic test plant of control-audit.md §0 (one definition: tests/mms.py)."""
+    """The generic test plant (docs/theory/numerical_methods.md §5; defined in tests/mms.py)."""
     from mms import generic_test_plant
 
     return generic_test_plant()

@@ -9,7 +9,7 @@ built in) is evaluated
     field is not a solution), and
 (b) in the general form (gseta), (gsxi) with the library's :class:`MixedSystem` coefficient
     functions (``Blade.mixed_system()``), after the Riemann transform (trm0)–(trm3) and the
-    scaling (b) of model-audit §1.5: xi = (s varpi_t + varpi_x)/phi2,
+    scaling (b) of docs/theory/blade_model.md §5: xi = (s varpi_t + varpi_x)/phi2,
     eta_g = (s varpi_t - varpi_x)/(r0 phi1).
 
 Because (trm0)–(trm1) are exact, the general-form residuals must be R/phi2 and R/(r0 phi1) to
@@ -272,23 +272,24 @@ def test_erratum_E22_remark_varpi_formula_gives_two_varpi_minus_tip():
         assert np.abs(printed - v).max() >= 0.1 * scale
 
 
-# Regression values independently computed in model-audit.md (§3.2, §3.4): recommended open
-# choices (omega0 = Euler–Bernoulli cantilever frequency, dimensionless c = 5, paper I0, J scaled
-# with omega0), scaling (b).  Printed there to 6 significant digits.
-AUDIT_NUMBERS = {
+# Independent values: ``python scripts/blade_numbers.py`` (pure Python, the closed forms of
+# docs/theory/blade_model.md §4-§6, no thermobeam code) with the default open choices (omega0 =
+# Euler–Bernoulli cantilever frequency, dimensionless c = 5, paper I0, J scaled with omega0),
+# scaling (b); 6 significant digits.
+INDEPENDENT_NUMBERS = {
     "eps": 1.66843, "q1": 17.0403, "q0": 3.13627, "A": 3.42845, "B": 3.42845, "C": 1.12728,
     "c0": 1.35172, "J": 7.39801, "I0": 1.22686e-4, "Gamma": 82497.2,
 }
 
 
-def test_numbers_match_model_audit():
+def test_numbers_match_independent_closed_forms():
     blade = Blade()
     ms = blade.mixed_system()
     got = {
         "eps": blade.eps, "q1": ms.q1, "q0": ms.q0, "A": ms.A[0, 0], "B": ms.B[0, 0],
         "C": ms.C[0, 0], "c0": ms.c0, "J": blade.J_nd, "I0": blade.I0, "Gamma": blade.Gamma,
     }
-    for key, want in AUDIT_NUMBERS.items():
+    for key, want in INDEPENDENT_NUMBERS.items():
         assert got[key] == pytest.approx(want, rel=5e-6), key
     assert ms.eps1 == ms.eps2 == pytest.approx(np.sqrt(1.66843), rel=5e-6)
     assert ms.p2[0, 0] == pytest.approx(-82497.2, rel=5e-6)
@@ -297,7 +298,8 @@ def test_numbers_match_model_audit():
 
 
 def test_si_reading_of_disk_damping_uses_omega0():
-    # Independent truth: model-audit O3, c* = 5 N m s/rad scaled as c* omega0 L/(E I) (E2).
+    # Independent truth: c* = 5 N m s/rad scaled as c* omega0 L/(E I) (E2;
+    # docs/theory/blade_model.md §1, §6; ``python scripts/blade_numbers.py``, "SI reading").
     blade = Blade().with_(c_reading="si")
     assert blade.c_nd == pytest.approx(5.33242e-4, rel=1e-5)
     assert blade.mixed_system().c0 == pytest.approx(1.44158e-4, rel=1e-5)

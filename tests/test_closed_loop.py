@@ -51,7 +51,8 @@ def test_blade_default_design_meets_the_design_rate(blade_design):
 
 def test_blade_low_order_variant_fails(blade_design):
     # The reason for the Chebyshev default: with the same kernels and law, the first-order
-    # upwind plant's closed loop is unstable (feasibility.md: second-order numerics fail too).
+    # upwind plant's closed loop is unstable (docs/theory/numerical_methods.md §1: gains of
+    # 1e4-1e5 turn O(1/nx) operator errors into O(1) eigenvalue shifts).
     sy, K, kernels = blade_design
     law = direct_state_feedback(SemiDiscretePlant(sy, make_grid("upwind", 200)), kernels, K,
                                 PAPER.design.c1bar)

@@ -3,8 +3,9 @@
 Independent truths used here (each test names its own):
 
 * MMS: a smooth manufactured solution of the full general form (gsz)–(gxd) on the generic test
-  plant of control-audit.md §0 (tests/mms.py); its forcing is built from hand-coded analytic
-  derivatives and Gauss–Legendre Volterra integrals, never from thermobeam's grid matrices.
+  plant of docs/theory/numerical_methods.md §5 (tests/mms.py); its forcing is built from
+  hand-coded analytic derivatives and Gauss–Legendre Volterra integrals, never from thermobeam's
+  grid matrices.
 * Spectrum: no closed form exists for the blade; the Chebyshev value is checked for
   self-consistency across resolutions and serves as the limit for the upwind scheme.
 * Growth: the slope of log|X(t)| of a simulated trajectory against the rightmost eigenvalue

@@ -1,10 +1,18 @@
 """Appendix route of the control law (Appendices A-C) against the direct law (U-dir).
 
-Independent truth: (U-dir) of control-audit §3.1 is derived from the definition of the
-dynamic boundary beta_t(1) = -c1bar beta(1) and uses no Appendix formula; on the audit's probe
-state of the generic test plant it is -24.90292 (control-audit §3.4, an independent
-implementation).  The corrected Appendix routes must converge to it with the kernel grid; the
-printed ones must not (h3 erratum: Delta U = -0.063; h3 + n4 + n5 + N10: Delta U = -0.30)."""
+Independent truths (docs/theory/control_law.md §1, §4, §5):
+
+* (U-dir) is derived from the definition of the dynamic boundary beta_t(1) = -c1bar beta(1) and
+  uses no Appendix formula; on the probe state of the generic test plant
+  (docs/theory/numerical_methods.md §5) it is -24.90290, the Richardson value of an independent
+  second-order solver (``python scripts/independent_controller.py``).
+* The printed errors in closed form: h3 gives Delta U = -c0 (1 - q1) eta(1)/q0 = -0.063476; the
+  printed n-route misses by -0.3007 (h3, n4, n5 in closed form, N10 from the script).
+* The identity h2 + h4 = -g2(1)/eps2 (= -0.08 here), from comparing the xi(0) coefficients of the
+  corrected Appendix C route and of (U-dir).
+
+The corrected Appendix routes must converge to (U-dir) with the kernel grid; the printed ones
+must not."""
 
 import numpy as np
 import pytest
@@ -30,8 +38,12 @@ def _check(route: str, nxs=(48, 96)):
         ker = solve_controller_kernels(sy, GENERIC_K, nx=nx)
         inv = inverse_kernels(ker)
         ud = u_direct(ker, s, 3.0)
-        assert ud == pytest.approx(-24.90292, abs=2e-5)  # control-audit §3.4
-        law = getattr(AppendixGains(ker, inv, GENERIC_K, 3.0), f"u_{route}_route")
+        assert ud == pytest.approx(-24.90290, abs=2e-5)  # scripts/independent_controller.py
+        gains = AppendixGains(ker, inv, GENERIC_K, 3.0)
+        # xi(0) coefficients of the corrected n-route and of (U-dir) agree (control_law.md §4)
+        assert gains.h2 + gains.h4 == pytest.approx(-float(sy.g2(np.array(1.0))) / sy.eps2,
+                                                    abs=1e-6)
+        law = getattr(gains, f"u_{route}_route")
         printed = getattr(AppendixGains(ker, inv, GENERIC_K, 3.0, printed=True), f"u_{route}_route")
         diffs.append(abs(law(s) - ud))
         assert printed(s) - ud == pytest.approx(-0.0635 if route == "h" else -0.301, abs=3e-3)

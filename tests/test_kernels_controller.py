@@ -2,15 +2,17 @@
 
 Independent truths used (each test names its own):
 
-* Definition-based residual (control-audit §0, §1.6): beta and beta_t from the definition
-  (cxi2bt) with the plant right-hand sides, by Gauss quadrature of the kernel callables
+* Definition-based residual (docs/theory/controller_kernels.md §7): beta and beta_t from the
+  definition (cxi2bt) with the plant right-hand sides, by Gauss quadrature of the kernel callables
   (:mod:`thermobeam.kernels.checks`); no kernel equation is used.
 * Constant c1, c2: exact successive approximations in polynomial arithmetic
-  (:func:`thermobeam.kernels.references.constant_case_picard`, our own derivation) and the
-  audit's sympy values (control-audit §5b).
+  (:func:`thermobeam.kernels.references.constant_case_picard`, our own derivation) and the exact
+  rational values of ``scripts/constant_case_exact.py`` (docs/theory/controller_kernels.md §7).
 * Point source alone / step source alone: closed-form sine modes with the quasi-static part
-  subtracted, 2e5 modes (:mod:`thermobeam.kernels.references`, control-audit §5d).
-* Blade: self-convergence between grids and the magnitudes of the audit's prototype.
+  subtracted, 2e5 modes (:mod:`thermobeam.kernels.references`, docs/theory/controller_kernels.md
+  §7).
+* Blade: self-convergence between grids and the magnitudes from an independent second-order
+  solver (``python scripts/independent_controller.py --blade``).
 """
 
 from __future__ import annotations
@@ -32,9 +34,9 @@ def test_definition_residual_converges_on_generic_plant():
     # beta_t from (cxi2bt) and the plant, nothing from the kernel equations
     res = {nx: definition_residual(solved("generic", nx)) for nx in (48, 96)}
     r48, r96 = (np.abs(res[n]["residual"]).max() for n in (48, 96))
-    scale = np.abs(res[96]["beta"]).max()  # |beta| ~ 7.7 (audit §1.6)
+    scale = np.abs(res[96]["beta"]).max()  # |beta| ~ 7.6 (docs/kernels.md)
     assert 5.0 < scale < 10.0
-    assert r96 < 1e-6 * scale  # audit's 2nd-order prototype: 1.7e-4 at N = 200
+    assert r96 < 1e-6 * scale  # far below second order (docs/theory/numerical_methods.md §2)
     assert r48 > 3.0 * r96  # falls under refinement (measured 1.3e-6 -> 9e-8, docs/kernels.md)
     for n in (48, 96):
         assert abs(res[n]["beta0_defect"]) < 1e-12  # beta(0) = xi(0) - K X exactly
@@ -43,18 +45,19 @@ def test_definition_residual_converges_on_generic_plant():
 @pytest.mark.parametrize("variant, floor", [("printed-kerGma", 0.3), ("printed-kerUp", 0.5)])
 def test_printed_equations_do_not_converge(variant, floor):
     # truth: the same definition-based residual; the printed (kerGma) repeats three terms, the
-    # printed (kerUp) misses -int k G2 - r int l G1 (control-audit §1.4): O(1), not converging
+    # printed (kerUp) misses -int k G2 - r int l G1 (docs/theory/controller_kernels.md §4): O(1),
+    # not converging
     r = [np.abs(definition_residual(solved("generic", nx, _variant=variant))["residual"]).max()
          for nx in (48, 96)]
     assert min(r) > floor
-    assert abs(r[0] - r[1]) < 1e-3 * r[0]  # no convergence (audit: 0.56 and 0.84)
+    assert abs(r[0] - r[1]) < 1e-3 * r[0]  # no convergence (measured 0.56 and 0.84)
 
 
 # ------------------------------------------------------------------ closed forms
-def test_constant_case_against_picard_and_audit_values():
+def test_constant_case_against_picard_and_exact_rationals():
     # truths: (a) our exact Picard iteration in the characteristic variables s = x - y,
-    # w = r x + y (polynomial arithmetic, independent of the solver); (b) the audit's sympy
-    # reference values (10 digits)
+    # w = r x + y (polynomial arithmetic, independent of the solver); (b) the exact rational
+    # values of scripts/constant_case_exact.py (10 digits; k(1,1) = -40/41)
     kf, lf, gf, change = constant_case_picard(0.8, 1.25, 1.5, -1.0, 1.0, 0.5, -2.0)
     assert change < 1e-15
     ref = CONSTANT_REFERENCE
@@ -80,7 +83,8 @@ def test_constant_case_against_picard_and_audit_values():
 
 
 def test_point_source_kernel_against_fourier_series():
-    # truth: closed-form sine modes of the point source (control-audit §5d), 2e5 modes, with
+    # truth: closed-form sine modes of the point source (docs/theory/controller_kernels.md §7),
+    # 2e5 modes, with
     # the quasi-static part -(mu2/Dh) G0 subtracted
     mu2, Dh = 0.7, 0.5
     ck = solved("mu2", 48)
@@ -97,7 +101,8 @@ def test_point_source_kernel_against_fourier_series():
     p_ref, f_ref = point_source_series(mu2, Dh, xs, ys)
     assert np.abs(ck.p(xs[:, None], ys[None, :]) - p_ref).max() < 5e-7  # interpolation, 1.4e-7
     assert np.abs(ck.p_y0(xs) - f_ref).max() < 1e-7
-    # p_y(0+, 0) = -mu2/Dh (not p_y(0, 0) = 0) and the sqrt(x) law of control-audit §1.5
+    # p_y(0+, 0) = -mu2/Dh (not p_y(0, 0) = 0) and the sqrt(x) law of
+    # docs/theory/controller_kernels.md §6
     assert abs(ck.p_y0(0.0) + mu2 / Dh) < 1e-12
     x = 1e-6
     slope = (ck.p_y0(x) - ck.p_y0(0.0)) / np.sqrt(x)
@@ -150,9 +155,10 @@ def test_bad_gain_and_non_convergence_raise():
 # ------------------------------------------------------------------ blade
 @pytest.mark.slow
 def test_blade_kernels_magnitudes_and_convergence():
-    # truths: the audit prototype's magnitudes (|gamma(1)| ~ 2e4, |k(1,0)| ~ 7e4, |l(1,0)| ~ 2e4
-    # for A + B K = -2) and self-convergence; eps1 = eps2 for the blade, so the generic-plant
-    # tests above carry the eps1/eps2 checks
+    # truths: the magnitudes from the independent second-order solver (gamma(1) = 2.0645e4,
+    # k(1,0) = -7.1513e4, l(1,0) = 1.9911e4 for A + B K = -2;
+    # python scripts/independent_controller.py --blade) and self-convergence; eps1 = eps2 for
+    # the blade, so the generic-plant tests above carry the eps1/eps2 checks
     s, K = blade_plant()
     assert abs(float(s.A[0, 0] + s.B[0, 0] * K[0, 0]) + 2.0) < 1e-12
     vals = {}

@@ -1,5 +1,5 @@
-"""Observer kernels (O1)–(O6) (control-audit §4.3), gains (Gamz)–(Gamxi) and the target error
-system (tgY)–(tgalbtb) with Appendix G.
+"""Observer kernels (O1)–(O6) (docs/theory/observer.md §3), gains (Gamz)–(Gamxi) and the target
+error system (tgY)–(tgalbtb) with Appendix G.
 
 Independent truths used here (none is the solver's own discretisation):
 
@@ -8,8 +8,10 @@ Independent truths used here (none is the solver's own discretisation):
 * a **hand closed form** (c1 = f11 = f12 = f22 = 0: phi = 0, psi = q0 M(1) e^{a(x-y)});
 * **exact Picard iteration in numpy polynomials** (Appendix D's successive approximations,
   polynomial data, no grid, no interpolation) for a case with every coupling term;
-* the audit's numbers (control-audit §4.4, §6): Gamma^z = 6.906, Gamma^eta(0) = 0.612,
-  Gamma^xi(1) = 6.205 (printed diagonal: 7.039, 0.500, 6.432), L_d = [3.1159, 1.8841];
+* an independent second-order solver (``python scripts/independent_observer.py``):
+  Gamma^z = 6.905808, Gamma^eta(0) = 0.612195, Gamma^xi(1) = 6.205463 (printed diagonal:
+  7.038614, 0.499805, 6.431693); Gamma^eta(0) and L_d = [(5 + pi - 6/pi)/2, (5 - pi + 6/pi)/2]
+  = [3.1159, 1.8841] also in closed form (docs/theory/observer.md §5);
 * the **error system of the library's observer** (ObserverDynamics.A_o, whose agreement with
   (erz)–(erd) is tests/test_observer_dynamics.py): transformed by phi, psi, M (the inverse by a
   triangular solve on the grid), it must satisfy the target equations;
@@ -36,7 +38,7 @@ from thermobeam.kernels.observer import (
 from thermobeam.observer import ObserverDynamics
 from thermobeam.system import MixedSystem
 
-L_Z_TEST = 2.0  # control-audit §4.4
+L_Z_TEST = 2.0  # the reference value of docs/theory/numerical_methods.md §5
 
 
 @pytest.fixture(scope="module")
@@ -120,29 +122,31 @@ def test_residual_converges_blade(blade_sys):
 
 def test_printed_diagonal_violates_corrected_O2(plant_sys):
     """The printed (phib) phi(x, x) = eps1 c1/(eps1 + eps2) misses the corrected (O2) by
-    |eps2 - eps1| c1/(eps1 + eps2) (0.22 c1 here); the gains move to the audit's printed values."""
+    |eps2 - eps1| c1/(eps1 + eps2) (0.22 c1 here); the gains move to the printed-diagonal values
+    of scripts/independent_observer.py."""
     k = solve_observer_kernels(plant_sys, L_Z_TEST, 12, _diagonal="printed")
     r = kernel_residual(plant_sys, k, L_Z_TEST)
     assert r["O2"] * max(1.0, *k.max_abs.values()) > 0.15
     g = observer_gains(plant_sys, k, *_place(plant_sys))
-    assert g.Gamma_z == pytest.approx(7.039, abs=1e-3)
-    assert float(g.Gamma_eta(0.0)) == pytest.approx(0.500, abs=1e-3)
-    assert float(g.Gamma_xi(1.0)) == pytest.approx(6.432, abs=1e-3)
+    assert g.Gamma_z == pytest.approx(7.0386, abs=1e-3)
+    assert float(g.Gamma_eta(0.0)) == pytest.approx(0.4998, abs=1e-3)
+    assert float(g.Gamma_xi(1.0)) == pytest.approx(6.4317, abs=1e-3)
 
 
 def _place(sy):
     return place_L_x(sy, -3.0 - np.arange(sy.n)), place_L_d(sy, -2.0 - np.arange(sy.m))
 
 
-def test_gains_test_plant_match_audit(plant_sys):
-    """control-audit §4.4: Gamma^z = 6.906, Gamma^eta(0) = 0.612, Gamma^xi(1) = 6.205 (L_z = 2);
+def test_gains_test_plant_match_independent_solver(plant_sys):
+    """scripts/independent_observer.py: Gamma^z = 6.9058, Gamma^eta(0) = 0.6122,
+    Gamma^xi(1) = 6.2055 (L_z = 2);
     Gamma^eta(0) = r' eps2 c1(0)/(eps1 + eps2) + g1(0) exactly (O2 at the corner)."""
     k = solve_observer_kernels(plant_sys, L_Z_TEST, 16)
     assert k.converged and k.iterations < 60 and k.change < 1e-13
     g = observer_gains(plant_sys, k, *_place(plant_sys))
-    assert g.Gamma_z == pytest.approx(6.906, abs=5e-4)
-    assert float(g.Gamma_eta(0.0)) == pytest.approx(0.612, abs=5e-4)
-    assert float(g.Gamma_xi(1.0)) == pytest.approx(6.205, abs=5e-4)
+    assert g.Gamma_z == pytest.approx(6.9058, abs=5e-4)
+    assert float(g.Gamma_eta(0.0)) == pytest.approx(0.6122, abs=5e-4)
+    assert float(g.Gamma_xi(1.0)) == pytest.approx(6.2055, abs=5e-4)
     e1, e2 = plant_sys.eps1, plant_sys.eps2
     assert float(g.Gamma_eta(0.0)) == pytest.approx(e1 / (e1 + e2) * 0.8 + 0.3, abs=1e-13)
     # direct solve = successive approximations (same discrete fixed point)
@@ -404,7 +408,7 @@ def test_target_system_instantaneous(plant_sys, test_plant_design):
 
 def test_target_system_printed_diagonal_fails(plant_sys):
     """With the printed (phib) diagonal value the alpha~ equation (tgal) is missed by O(0.5)
-    under refinement (control-audit §4.4: 'no convergence'); the beta~, Y~ equations still hold."""
+    under refinement (docs/theory/observer.md §3); the beta~, Y~ equations still hold."""
     kernels, gains = design_observer(plant_sys, L_z=L_Z_TEST, nx=16, _diagonal="printed")
     tg = observer_target(plant_sys, kernels)
     for N in (12, 20):
@@ -443,10 +447,12 @@ def test_error_trajectory_and_decay(plant_sys, test_plant_design):
 
 def test_blade_design_and_spectrum(blade_sys):
     """The blade with the documented defaults (L_z = c0 + 5, L_x pole -3, L_d poles {-2, -3}):
-    L_d is the audit's [3.1159, 1.8841] (q = [1 1], A_d = [[0, pi], [-pi, 0]]); the error
+    L_d = [3.1159, 1.8841] = [(5 + pi - 6/pi)/2, (5 - pi + 6/pi)/2] (q = [1 1],
+    A_d = [[0, pi], [-pi, 0]]; closed form in docs/theory/observer.md §5); the error
     operator's spectral abscissa is -2 = max eig(A_d - L_d q), and the target equations hold."""
     kernels, gains = design_observer(blade_sys, nx=20)
-    assert np.allclose(gains.L_d.ravel(), [3.1159, 1.8841], atol=5e-5)
+    L_d = [(5 + np.pi - 6 / np.pi) / 2, (5 - np.pi + 6 / np.pi) / 2]  # = [3.1159, 1.8841]
+    assert np.allclose(gains.L_d.ravel(), L_d, atol=5e-5)
     assert np.allclose(np.linalg.eigvals(blade_sys.A - gains.L_x @ blade_sys.C), -3.0)
     tg = observer_target(blade_sys, kernels)
     chk = TargetCheck(blade_sys, kernels, gains, tg, 24)

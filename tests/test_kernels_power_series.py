@@ -1,9 +1,10 @@
-"""The paper's power-series method (control-audit §5a) against the grid solver and closed forms.
+"""The paper's power-series method (docs/theory/numerical_methods.md §2) against the grid solver
+and closed forms.
 
 Independent truths: the exact Picard polynomials of the constant case (our derivation) and the
-audit's sympy values; elsewhere the grid solver (whose own checks are in
-test_kernels_controller.py) and the residuals of the fitted polynomials at points not used for
-collocation.
+exact rational values of scripts/constant_case_exact.py; elsewhere the grid solver (whose own
+checks are in test_kernels_controller.py) and the residuals of the fitted polynomials at points
+not used for collocation.
 """
 
 from __future__ import annotations
@@ -29,8 +30,9 @@ def _rel_diff(ps, grid):
 
 
 def test_constant_case_degree_10():
-    # truth: exact Picard polynomials (references.constant_case_picard) and the audit's values;
-    # analytic data, so the degree-10 fit is spectrally accurate (audit §5a: 1.1e-12)
+    # truth: exact Picard polynomials (references.constant_case_picard) and the exact rational
+    # values (scripts/constant_case_exact.py); analytic data, so the degree-10 fit is spectrally
+    # accurate (docs/kernels.md: 1e-11)
     ps = solve_controller_kernels(constant_plant(), CONSTANT_K, nx=48, method="power-series")
     kf, lf, gf, _ = constant_case_picard(0.8, 1.25, 1.5, -1.0, 1.0, 0.5, -2.0)
     assert np.abs(ps.k(_X[_M], _Y[_M]) - kf(_X[_M], _Y[_M])).max() < 1e-9
@@ -44,7 +46,7 @@ def test_constant_case_degree_10():
 
 def test_generic_plant_agrees_with_grid_to_the_heat_limited_accuracy():
     # truth: the grid solver; the heat coupling gives gamma a sqrt-type term (p_y(x, 0) jumps at
-    # x = 0) that polynomials cannot follow: algebraic convergence (audit §5a: ~5e-5 at N = 10)
+    # x = 0) that polynomials cannot follow: algebraic convergence (docs/kernels.md: 7e-6 at N = 10)
     grid = solved("generic", 96)
     diffs = {}
     for deg in (6, 10):
@@ -62,7 +64,8 @@ def test_generic_plant_agrees_with_grid_to_the_heat_limited_accuracy():
 @pytest.mark.slow
 def test_blade_degree_10_does_not_reproduce_the_kernels():
     # truth: the grid solver (converged to ~1e-8 there).  The paper's N = 10 power series cannot
-    # represent the blade's kernels (feasibility.md): record the disagreement and the residuals
+    # represent the blade's kernels (docs/kernels.md, "Power series"): record the disagreement and
+    # the residuals
     s, K = blade_plant()
     grid = solved("blade", 96)
     ps = solve_controller_kernels(s, K, nx=48, method="power-series", degree=10)

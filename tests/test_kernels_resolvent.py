@@ -1,4 +1,4 @@
-"""Inverse kernels of (cbt2xi) by the Volterra resolvent (control-audit §2.1).
+"""Inverse kernels of (cbt2xi) by the Volterra resolvent (docs/theory/inverse_kernels.md).
 
 Independent truths: the round trip xi -> beta -> xi (the identity; beta by quadrature of the
 forward kernels, xi back by quadrature of the inverse ones); the *second* resolvent identity
@@ -28,7 +28,6 @@ def test_round_trip_is_identity_to_discretisation_error(generic_inverse):
            for nx, inv in generic_inverse.items()}
     # measured 3.5e-5, 1.4e-6 (nx = 48, 96; 3.3e-7 at 144): order ~3-4, the largest errors next
     # to x = 0 where the resolvent, unlike the forward solver, has no corner refinement
-    # (audit prototype: 3.3e-5 at N = 200)
     assert err[96] < 5e-6
     assert err[48] < 1e-4
     assert err[48] > 5.0 * err[96]

@@ -17,7 +17,8 @@ def test_paper_preset_contents():
     # eta is given in beam variables; the general form stores eta_g = eta/r0.
     assert ini["eta0"](x) == pytest.approx(2 * np.sin(2 * np.pi * x) / sc.blade.r0)
     assert ini["d0"] == pytest.approx([7400, 7400])
-    # Compatible heat profile: u(0) = q d(0) + p2 X(0), u(1) = 0 (model-audit O9: -150194.4).
+    # Compatible heat profile: u(0) = q d(0) + p2 X(0) = 2 S0 - 2 Gamma = -150194.4, u(1) = 0
+    # (docs/theory/blade_model.md §6; python scripts/blade_numbers.py, u0(0)).
     assert ini["u0"](np.array([0.0, 1.0])) == pytest.approx([14800 - 82497.2 * 2, 0], rel=1e-6)
 
 

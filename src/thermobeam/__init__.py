@@ -10,31 +10,34 @@ plant's operator) -> ``simulate`` (time integration) -> ``physics`` (reconstruct
 
 __version__ = "0.1.0"
 
-from .blade import Blade, BladeParameters, BladeScenario, OpenChoices  # noqa: E402
-from .errors import (  # noqa: E402
-    ConfigError,
-    ParameterError,
-    SimulationBlowUp,
-    ThermobeamError,
-    TimeStepError,
-)
-from .grid import Grid, make_grid  # noqa: E402
-from .scenario import Scenario, load_config, load_preset  # noqa: E402
-from .semidiscrete import SemiDiscretePlant  # noqa: E402
-from .simulate import propagate  # noqa: E402
-from .system import MixedSystem  # noqa: E402
+import importlib
+
+# Public names and the module each lives in, imported on first use (PEP 562): ``import
+# thermobeam.cli`` stays light, so the command line installs its signal handlers before scipy
+# and xarray are loaded.
+_EXPORTS = {
+    "Blade": "blade", "BladeParameters": "blade", "BladeScenario": "blade",
+    "OpenChoices": "blade",
+    "ConfigError": "errors", "ParameterError": "errors", "ResourceError": "errors",
+    "SimulationBlowUp": "errors", "ThermobeamError": "errors", "TimeStepError": "errors",
+    "Grid": "grid", "make_grid": "grid",
+    "Scenario": "scenario", "load_config": "scenario", "load_preset": "scenario",
+    "SemiDiscretePlant": "semidiscrete",
+    "propagate": "simulate",
+    "MixedSystem": "system",
+    "simulate_scenario": "runs",
+}
+
+__all__ = sorted(_EXPORTS)
 
 
-def simulate_scenario(*args, **kwargs):
-    """See :func:`thermobeam.runs.simulate_scenario` (imported lazily: it pulls in xarray)."""
-    from .runs import simulate_scenario as _run
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'thermobeam' has no attribute {name!r}")
 
-    return _run(*args, **kwargs)
 
-
-__all__ = [
-    "Blade", "BladeParameters", "BladeScenario", "OpenChoices", "ConfigError", "ParameterError",
-    "SimulationBlowUp", "ThermobeamError", "TimeStepError", "Grid", "make_grid", "Scenario",
-    "load_config", "load_preset", "SemiDiscretePlant", "propagate", "MixedSystem",
-    "simulate_scenario",
-]
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))

@@ -1,7 +1,8 @@
 """The rotating slender Timoshenko blade of Sec. II and VI: Table I, scaling, Riemann form,
 and its mapping onto the general form (gsz)–(gxd).
 
-Chain (equation labels of the paper; corrections from ``docs/errata.md``, model-audit):
+Chain (equation labels of the paper; corrections from ``docs/errata.md``; derivation in
+``docs/theory/blade_model.md``):
 
 1. Table I in SI units (:class:`BladeParameters`) and the Sec. VI scenario constants
    (:class:`BladeScenario`: kappa', q, Q1, Q2, k1, k2, omega_d, A_d, c).
@@ -85,7 +86,7 @@ class BladeScenario:
 
 @dataclass(frozen=True)
 class OpenChoices:
-    """Choices the paper leaves open (model-audit O1–O9), with the recommended defaults.
+    """Choices the paper leaves open (docs/theory/blade_model.md §6), with the defaults.
 
     * ``omega0``: 'euler-bernoulli' (first cantilever frequency 1.8751^2 sqrt(EI/(rho A L^4)),
       2959.71 rad/s for Table I) or a number in rad/s.
@@ -282,8 +283,8 @@ class Blade:
     def mixed_system(self) -> MixedSystem:
         """The blade as an instance of (gsz)–(gxd), scaling (b): eta_g = eta/r0, U_g = U/J.
 
-        Coefficients: model-audit table 1.5 (every entry re-derived in tests/test_blade.py
-        against eq. (shearb) on a manufactured field).
+        Coefficients: the table of docs/theory/blade_model.md §5 (every entry re-derived in
+        tests/test_blade.py against eq. (shearb) on a manufactured field).
         """
         s, b, r0, I0, Gam = self.s, self.b, self.r0, self.I0, self.Gamma
         sc = self.scenario

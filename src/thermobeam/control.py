@@ -4,7 +4,7 @@ the grid, and the control law U(t) from the dynamic boundary beta_t(1,t) = -c1ba
 Sign conventions (the paper's): U enters (gsz) with +; ``gamma(0) = -K`` (kerLGmab); the target
 ODE is ``Xdot = (A + B K) X + B beta(0)`` (gstx), so K must make A + B K Hurwitz.
 
-The direct law (control-audit §3.1, §3.5 route 1) comes from requiring the dynamic boundary
+The direct law (docs/theory/control_law.md §1) comes from requiring the dynamic boundary
 (eq:beta1), beta_t(1, t) = -c1bar beta(1, t):
 
     q0 U = -c1bar beta(1) + q1 eta_t(1) - (c0 + q0 cz) xi(1) - c0 q1 eta(1) - gamma(1)(A X + B xi(0))
@@ -91,7 +91,7 @@ def c1bar_sufficient_bound(system: MixedSystem, K: np.ndarray, Q1=None) -> float
     and A + B K Hurwitz (gstx) so that P1 exists and is positive definite):
     h > 4 |P1 B|^2 / lambda_min(Q1) + lambda_min(Q1) and c1bar > h e/2 + lambda_min(Q1)/2 (the
     printed "++" is a typo).  Only sufficient: any c1bar > 0 gives exponential decay of the
-    target system (control-audit §6); reported, not enforced.
+    target system (docs/theory/control_law.md §1); reported, not enforced.
     """
     import control
 

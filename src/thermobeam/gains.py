@@ -1,5 +1,6 @@
 """The control law by the Appendix route: gains h1..H10 (Appendix B), n1..N10 (Appendix C) and
-the target coefficients F11, F12, F13, D1, D2 (Appendix A), corrected as in control-audit §3.3,
+the target coefficients F11, F12, F13, D1, D2 (Appendix A), corrected as derived in
+docs/theory/control_law.md §3-§4 (Appendix A: docs/theory/inverse_kernels.md §2),
 with the printed formulas available (``printed=True``) to demonstrate the errata.
 
 Corrections (docs/errata.md): h3 = sigma(1,1)/eps1 + c0 q1 (printed: + c0); H7's integral of
@@ -88,7 +89,7 @@ def _check_state(s) -> None:
 
 
 def u_direct(kernels, s: State, c1bar: float) -> float:
-    """(U-dir), control-audit §3.1, on continuous fields; c1bar > 0 (eq:beta1)."""
+    """(U-dir) (docs/theory/control_law.md §1) on continuous fields; c1bar > 0 (eq:beta1)."""
     _check_kernels(kernels)
     _check_state(s)
     c1bar = real("c1bar", c1bar, positive=True)
@@ -192,7 +193,7 @@ class AppendixGains:
         sy, inv = self.sy, self.inverse
         y = np.asarray(y, float)
         # Printed over [0, 1]: F12 lives on z >= y, so that reading equals this one once F12 is
-        # extended by zero (control-audit §3.3); only the corrected limits are coded.
+        # extended by zero (docs/theory/control_law.md §3); only the corrected limits are coded.
         Z, W = _rule(y, np.ones_like(y))
         Yb = np.broadcast_to(y[..., None], Z.shape)
         tail = np.sum(W * self.F12(Z, Yb) * inv.sigma(np.ones_like(Z), Z), -1)

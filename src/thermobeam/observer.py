@@ -12,7 +12,7 @@ operators) with output injections only where the paper puts them:
 * ``d_hat' = A_d d_hat - L_d (u_hat(0) - u(0))``                                       (obd)
 
 It is fed only by the measurements ``y = (xi(0,t), C X(t), u(0,t))`` (the Remark's u(1,t) is
-identically zero; control-audit §4.2) and the input U(t):
+identically zero; docs/theory/observer.md §1) and the input U(t):
 
     dS_hat/dt = A_o S_hat + B_y y + B_U U.
 

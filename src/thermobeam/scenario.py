@@ -116,9 +116,10 @@ class InitialData:
     """Initial data of plant and observer (Sec. VI).
 
     ``u0 = "compatible"`` is the linear profile (q d(0) + p2 X(0)) (1 - x), which satisfies both
-    heat boundary conditions (the paper gives no u(x, 0); model-audit O9).  ``d0 = "S0"`` means
-    [S0, S0].  The observer's initial data are the plant's plus the ``*_hat_offset`` values
-    (Sec. VI: d_hat(0) = d(0) + [S0, S0], X_hat(0) = X(0) + 1, xi_hat = xi + sin(2 pi x), ...).
+    heat boundary conditions (the paper gives no u(x, 0); docs/theory/blade_model.md §6).
+    ``d0 = "S0"`` means [S0, S0].  The observer's initial data are the plant's plus the
+    ``*_hat_offset`` values (Sec. VI: d_hat(0) = d(0) + [S0, S0], X_hat(0) = X(0) + 1,
+    xi_hat = xi + sin(2 pi x), ...).
     """
 
     z0: float = 1.0
@@ -179,7 +180,7 @@ class DesignParameters:
             if isinstance(value, (str, bytes)) or not np.iterable(value):
                 raise ParameterError(f"[design] {name}", "must be a list of poles", value)
             p = check.poles(f"[design] {name}", value, len(value))
-            # eig(A + B K) (target (eq:ODE)), eig(A - L_x C), eig(A_d - L_d q): the design's
+            # eig(A + B K) (target (gstx)), eig(A - L_x C), eig(A_d - L_d q): the design's
             # exponential stability needs each in the open left half plane.
             if np.any(np.real(p) >= 0):
                 raise ParameterError(f"[design] {name}", "must have negative real parts (the "

@@ -1,10 +1,10 @@
 """Backstepping kernels of the paper's Sec. III (controller) and their inverses.
 
 * :func:`solve_controller_kernels` — k, l, gamma, p, Upsilon of (cxi2bt) from the corrected
-  kernel system (kerK)–(kerPUpb) (control-audit §1.3); methods ``"grid"`` (default, high order)
-  and ``"power-series"`` (the paper's polynomials for k, l, gamma).
+  kernel system (kerK)–(kerPUpb) (docs/theory/controller_kernels.md §4); methods ``"grid"``
+  (default, high order) and ``"power-series"`` (the paper's polynomials for k, l, gamma).
 * :func:`inverse_kernels` — rho, sigma, lambda, varrho, vartheta of (cbt2xi) by the Volterra
-  resolvent (control-audit §2.1).
+  resolvent (docs/theory/inverse_kernels.md).
 * :func:`design_observer` — Sec. IV: the observer kernels phi, psi, M (:func:`solve_observer_kernels`,
   eqs. phi–K0b corrected), the gains Gamma^z, Gamma^eta, Gamma^xi (:func:`observer_gains`) and
   L_x, L_d by pole placement, with the observability and Assumption 1 checks.

@@ -6,7 +6,7 @@ With the right-hand sides R_k, R_l of (kerK), (kerL) (everything but the transpo
   ``k(x, y) = k(x - y, 0) + int_{x-y}^{x} R_k(s, s - x + y) ds``;
 * ``l`` along dy/dx = -eps2/eps1 =: -r from its data l(x, x) of (kerLGmab) on the diagonal:
   ``l(x, y) = l(x0, x0) + int_{x0}^{x} R_l(s, y + r (x - s)) ds``,
-  ``x0 = (r x + y)/(1 + r)`` (control-audit §5b).
+  ``x0 = (r x + y)/(1 + r)`` (docs/theory/controller_kernels.md §5).
 
 The diagonal integrals use the grid values directly (composite interval rule of degree p along
 each diagonal).  The l-characteristics are sampled where they cross the grid columns (values

@@ -1,11 +1,11 @@
 """Kernel checks that use no kernel equation: the definition-based residual and the round trip.
 
-*Definition-based residual* (control-audit §0, §1.6).  For a smooth state (xi, eta, u, X, d)
-that satisfies the plant boundary conditions, beta(x) and beta_t(x) are computed from the
-definition (cxi2bt) with the plant right-hand sides (gsxi), (gseta), (gxu), (gsx), (gxd), by
-Gauss–Legendre quadrature of the kernel callables, and beta_x by a sixth-order centred
-difference of beta.  The kernels are right iff ``eps2 beta_t - beta_x -> 0`` under refinement
-(and beta(0) = xi(0) - K X).  Nothing here uses (kerK)–(kerPUpb).
+*Definition-based residual* (docs/theory/controller_kernels.md §7).  For a smooth state
+(xi, eta, u, X, d) that satisfies the plant boundary conditions, beta(x) and beta_t(x) are
+computed from the definition (cxi2bt) with the plant right-hand sides (gsxi), (gseta), (gxu),
+(gsx), (gxd), by Gauss–Legendre quadrature of the kernel callables, and beta_x by a sixth-order
+centred difference of beta.  The kernels are right iff ``eps2 beta_t - beta_x -> 0`` under
+refinement (and beta(0) = xi(0) - K X).  Nothing here uses (kerK)–(kerPUpb).
 
 Quadrature: the kernel integrals over [0, x] use the substitution y = x (1 - t^2), which keeps the
 Gauss rule accurate for integrands with (x - y)^{3/2}, ... terms (the kernels' behaviour next to
@@ -31,9 +31,9 @@ _FD = np.array([-1 / 60, 3 / 20, -3 / 4, 0.0, 3 / 4, -3 / 20, 1 / 60])
 class ProbeState:
     """A smooth state satisfying (gsetab) and (gxub), with hand-coded derivatives.
 
-    Defaults are the state of control-audit §1.6: xi = 0.5 + 0.3 sin 3y + 0.2 y^2,
-    eta = xi(0) + C X + 0.4 sin 2y - 0.3 y^2 + 0.1 y^3, u = (1-y)(q d + p2 X) + y(1-y)(0.6 +
-    0.5 cos 4y), X = (0.7, -0.4, ...), d = (0.5, 0.8, ...).
+    Defaults: the probe state of docs/theory/numerical_methods.md §5,
+    xi = 0.5 + 0.3 sin 3y + 0.2 y^2, eta = xi(0) + C X + 0.4 sin 2y - 0.3 y^2 + 0.1 y^3,
+    u = (1-y)(q d + p2 X) + y(1-y)(0.6 + 0.5 cos 4y), X = (0.7, -0.4, ...), d = (0.5, 0.8, ...).
     """
 
     X: np.ndarray

@@ -5,8 +5,8 @@ Transformation (cxi2bt)::
     beta(x) = xi(x) + gamma(x) X - int_0^x k(x, y) xi(y) dy - int_0^x l(x, y) eta(y) dy
               - int_0^1 p(x, y) u(y) dy + Upsilon(x) d .
 
-The kernels solve the **corrected** system (K1)–(K7) of control-audit §1.3 (r = eps2/eps1,
-Dh = eps2 kappa0, D = {0 <= y <= x <= 1}):
+The kernels solve the **corrected** system (K1)–(K7) of docs/theory/controller_kernels.md §4
+(r = eps2/eps1, Dh = eps2 kappa0, D = {0 <= y <= x <= 1}):
 
 (K1) = (kerK)      k_x + k_y = -f22 + int_y^x f22(z,y) k(x,z) dz + r int_y^x f12(z,y) l(x,z) dz + r c1(y) l
 (K2) = (kerL)      l_x - r l_y = -f21 + int_y^x f21(z,y) k(x,z) dz + r int_y^x f11(z,y) l(x,z) dz + c2(y) k
@@ -20,8 +20,8 @@ Dh = eps2 kappa0, D = {0 <= y <= x <= 1}):
                    Upsilon(0) = 0
 
 (the printed (kerGma) repeats three terms and the printed (kerUp) misses ``-int k G2 - r int l G1``;
-see control-audit §1.4).  Sign convention: U enters (gsz) with +, ``gamma(0) = -K``, so ``K``
-is the gain of ``beta(0) = xi(0) - K X`` (A + B K Hurwitz).
+see docs/theory/controller_kernels.md §4).  Sign convention: U enters (gsz) with +,
+``gamma(0) = -K``, so ``K`` is the gain of ``beta(0) = xi(0) - K X`` (A + B K Hurwitz).
 
 Method ``"grid"`` (:func:`solve_controller_kernels`): uniform grid x_i = y_i = i/nx on [0, 1]^2,
 fixed point (successive approximations, Appendix D) of the whole loop (k, l, gamma, p):
@@ -39,8 +39,9 @@ fixed point (successive approximations, Appendix D) of the whole loop (k, l, gam
    >= :data:`ISTAR_MIN`) is solved first on its own grid of nx intervals (recursively,
    ``corner_levels`` times) and frozen; the problem is causal in x, so this level restarts the
    characteristics, the ODEs and the heat march at x*.  The corner is where the point source
-   of (kerP) meets the wall y = 0 (p_y(x, 0) = -mu2(0)/Dh + c sqrt(x) + ..., control-audit
-   §1.5); through p2 it dominates the error of every uniform-grid scheme.
+   of (kerP) meets the wall y = 0 (p_y(x, 0) = -mu2(0)/Dh + c sqrt(x) + ...,
+   docs/theory/controller_kernels.md §6); through p2 it dominates the error of every
+   uniform-grid scheme.
 
 Default p = 5 (sixth order for smooth data).  Accuracy and timings: docs/kernels.md.
 """
@@ -84,7 +85,7 @@ class KernelConvergenceError(ThermobeamError, RuntimeError):
 
 @dataclass
 class ControllerKernels:
-    """Solution of (kerK)–(kerPUpb) (corrected, control-audit §1.3) for one gain K.
+    """Solution of (kerK)–(kerPUpb) (corrected; docs/theory/controller_kernels.md §4), one K.
 
     Grid values (uniform x_i = i/nx): ``k_grid``, ``l_grid`` (on D, zero for j > i),
     ``gamma_grid`` (nx+1, n), ``p_grid`` (nx+1, nx+1) on [0, 1]^2, ``Upsilon_grid`` (nx+1, m),
@@ -140,7 +141,9 @@ class ControllerKernels:
         return self._p(x, y, dy=1)
 
     def p_y0(self, x) -> np.ndarray:
-        """p_y(x, 0); at x = 0 the right limit -mu2(0)/(eps2 kappa0) (control-audit §1.5)."""
+        """p_y(x, 0); at x = 0 the right limit -mu2(0)/(eps2 kappa0).
+
+        (docs/theory/controller_kernels.md §6.)"""
         return self._py0(x)
 
     def gamma(self, x) -> np.ndarray:
@@ -562,7 +565,8 @@ def _solve_grid(system: MixedSystem, K: np.ndarray, nx: int, *, order: int, tol:
 
 def solve_controller_kernels(system: MixedSystem, K, nx: int = 96, method: str = "grid",
                              **options: Any) -> ControllerKernels:
-    """Solve the controller kernels (kerK)–(kerPUpb), corrected as in control-audit §1.3.
+    """Solve the controller kernels (kerK)–(kerPUpb), corrected as in
+    docs/theory/controller_kernels.md §4.
 
     Parameters
     ----------

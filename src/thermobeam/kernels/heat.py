@@ -1,13 +1,13 @@
 """The heat-type kernel p of (kerP), (kerPb): a sine-mode solver, exact in y, high order in x.
 
-Problem (control-audit §1.3, K6; ``Dh = eps2 kappa0``)::
+Problem ((K6) of docs/theory/controller_kernels.md §4; ``Dh = eps2 kappa0``)::
 
     p_x = Dh p_yy + 1_{y<x} H(x, y) - mu2(x) delta(y - x),   0 <= x, y <= 1,
     p(x, 0) = p(x, 1) = 0,   p(0, y) = 0.
 
 x plays the role of time.  p is continuous with a jump of p_y across y = x (the moving point
-source) and p_y(x, 0) has a jump at x = 0 and a sqrt(x) layer (control-audit §1.5, §5d).  All of
-this lives in the *sum over modes*: each sine mode
+source) and p_y(x, 0) has a jump at x = 0 and a sqrt(x) layer
+(docs/theory/controller_kernels.md §6).  All of this lives in the *sum over modes*: each sine mode
 
     a_n' = -lambda_n a_n + b_n(x),  lambda_n = Dh (n pi)^2,
     b_n(x) = 2 int_0^x H(x, y) sin(n pi y) dy - 2 mu2(x) sin(n pi x)
@@ -368,10 +368,11 @@ class HeatKernelSolver:
             # weight of node i - e in row i is e^{i theta i} (W e^{-i theta e} + Cr[e])
             self.Cr = om[L - e] * np.exp(-1j * L * theta) \
                 - self.W * np.exp(-1j * np.multiply.outer(e, theta))
-        # H ~ (x - y)^{3/2}, ... at the end y = x of each row (control-audit §1.5): on the last
-        # END_INTERVALS intervals the piecewise polynomial is replaced by the least-squares fit
-        # in the mixed-power span on the last K_FIT nodes (exact for the end expansion); rows
-        # with fewer than K_FIT nodes use the mixed-power interpolant on all their nodes.
+        # H ~ (x - y)^{3/2}, ... at the end y = x of each row (docs/theory/controller_kernels.md
+        # §6): on the last END_INTERVALS intervals the piecewise polynomial is replaced by the
+        # least-squares fit in the mixed-power span on the last K_FIT nodes (exact for the end
+        # expansion); rows with fewer than K_FIT nodes use the mixed-power interpolant on all
+        # their nodes.
         Le = self.END_INTERVALS
         mu_end = _power_fourier_moments(theta, float(Le), EXPONENTS)  # (beta, n)
         mix = _muntz_pinv().T @ mu_end  # (K_FIT, n): weight of node i - k, times e^{i theta i}
@@ -454,7 +455,8 @@ class HeatKernelSolver:
             + 2.0 * dmu2 * Ts[3] / D**2
         self.M_delta = -(mu2 / Dh) * _g1(x) + rem @ (1.0 / om) + tail_M
         self.flux_delta = -(mu2 / Dh) * (1.0 - x) + rem @ om + tail_f
-        self.flux_delta[0] = -mu2[0] / Dh  # right limit at x = 0 (control-audit §1.5)
+        # right limit at x = 0 (docs/theory/controller_kernels.md §6)
+        self.flux_delta[0] = -mu2[0] / Dh
         self.M_delta[0] = 0.0
         self.rem_delta = rem
         # field tail: rem_n sin(n pi y) summed over n > Nmd, per residue of n mod P (times

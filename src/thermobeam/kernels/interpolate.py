@@ -5,7 +5,8 @@ so values at arbitrary points keep its accuracy:
 
 * :class:`LineInterpolant` — functions of x on [0, 1] (gamma, Upsilon, lambda, vartheta, ...):
   centred clipped (p+1)-point stencils; optionally in the variable ``t = sqrt(x)`` on the first
-  cells, for functions with a ``sqrt(x)`` expansion at x = 0 (p_y(x, 0), see control-audit §1.5).
+  cells, for functions with a ``sqrt(x)`` expansion at x = 0 (p_y(x, 0); see
+  docs/theory/controller_kernels.md §6).
 * :class:`TriangleInterpolant` — kernels on D = {0 <= y <= x <= 1} (k, l, rho, sigma): total
   degree ``p`` on a triangular principal lattice of grid nodes that lies inside D and contains
   the point, so no value outside D (where nothing is defined) is ever touched.
@@ -93,9 +94,10 @@ class TriangleInterpolant:
         return out.reshape(shape)
 
     def _near_diagonal(self, X: np.ndarray, Y: np.ndarray) -> np.ndarray:
-        """Kernels behave like (x - y)^{3/2}, ... next to the diagonal (control-audit §1.5): along
-        the diagonals d = 0..K_FIT-1 (smooth direction) interpolate to the abscissa X, then fit
-        across them in the mixed-power span (:func:`.singular.muntz_fit_weights`)."""
+        """Kernels behave like (x - y)^{3/2}, ... next to the diagonal
+        (docs/theory/controller_kernels.md §6): along the diagonals d = 0..K_FIT-1 (smooth
+        direction) interpolate to the abscissa X, then fit across them in the mixed-power span
+        (:func:`.singular.muntz_fit_weights`)."""
         N, p = self.N, self.p
         d = np.arange(K_FIT)
         m = X[:, None] - d[None, :]  # position along diagonal d (nodes (d + m, m), m <= N - d)

@@ -7,7 +7,7 @@ Transformation of the observer error (hat minus true, (widSt)) into the target e
     xi~(x)   = beta~(x) + int_0^x psi(x, y) beta~(y) dy                  (xitob)
     eta~(x)  = alpha~(x) + int_0^x phi(x, y) beta~(y) dy                 (ettoa)
 
-The kernels solve the **corrected** system (O1)–(O5) of control-audit §4.3 on
+The kernels solve the **corrected** system (O1)–(O5) of docs/theory/observer.md §3 on
 D = {0 <= y <= x <= 1} (the paper prints the domain x <= y; its ``-int_x^y`` is ``+int_y^x`` here),
 with r' = eps1/eps2:
 
@@ -25,7 +25,7 @@ with r' = eps1/eps2:
 
 which turn the error system (erz)–(erd) into (tgY)–(tgalbtb), a cascade that is exponentially
 stable for every ``L_z > c0`` (eq:Lz), ``A - L_x C`` and ``A_d - L_d q`` Hurwitz.  (tgY) with the
-corrected alpha~(1) coefficient ``L_z q1/q0`` (printed ``L_z/q0``, control-audit §4.3)::
+corrected alpha~(1) coefficient ``L_z q1/q0`` (printed ``L_z/q0``, docs/theory/observer.md §3)::
 
     Y~' = (c0 - L_z) Y~ + (L_z q1/q0) alpha~(1) + int_0^1 G1 alpha~ + int_0^1 G3 u~
           - (int_0^1 M N2/eps2) X~ - (int_0^1 M N4/eps2) d~
@@ -179,7 +179,7 @@ def _line_eval(line: _ChebLine, values: np.ndarray, x, name: str) -> np.ndarray:
 # --- result ---------------------------------------------------------------------------------------
 @dataclass
 class ObserverKernels:
-    """Solution phi, psi, M of the corrected (O1)–(O5) (control-audit §4.3) for one ``L_z``.
+    """Solution phi, psi, M of the corrected (O1)–(O5) for one ``L_z`` (docs/theory/observer.md §3).
 
     Nodal values on the collapsed Chebyshev grid: ``phi_nodes[i, j] = phi(x_i, x_i s_j)`` (same
     for ``psi_nodes``), ``M_nodes[j] = M(s_j)``, with ``nodes = x_i = s_i`` the Chebyshev–Lobatto
@@ -439,14 +439,15 @@ def place_L_d(system: MixedSystem, poles: Sequence[complex]) -> np.ndarray:
     the poles as for :func:`place_L_x` (A_d - L_d q Hurwitz, Sec. IV).
 
     Example: the paper's ``q = [1 1]``, ``A_d = [[0, pi], [-pi, 0]]`` and poles {-2, -3} give
-    ``L_d = [3.1159, 1.8841]^T`` (control-audit §6).
+    ``L_d = [3.1159, 1.8841]^T``, in closed form [(5 + pi - 6/pi)/2, (5 - pi + 6/pi)/2]^T
+    (docs/theory/observer.md §5).
     """
     _check_system(system).require_assumption1()
     system.require_observable()
     return place_gain("L_d_poles", system.Ad.T, system.q.T, poles).T
 
 
-#: Defaults of :func:`design_observer` (control-audit §6: the paper gives none of them).
+#: Defaults of :func:`design_observer` (docs/theory/observer.md §5: the paper gives none of them).
 DEFAULT_L_Z_MARGIN = 5.0
 
 
@@ -456,7 +457,7 @@ def default_L_x_poles(n: int) -> np.ndarray:
 
 
 def default_L_d_poles(m: int) -> np.ndarray:
-    """-2, -3, ..., -(m + 1): the audit's {-2, -3} for the paper's m = 2 disturbance model."""
+    """-2, -3, ..., -(m + 1): {-2, -3} for the paper's m = 2 disturbance model."""
     return -2.0 - np.arange(m, dtype=float)
 
 
@@ -469,8 +470,8 @@ def design_observer(system: MixedSystem, L_z: float | None = None,
                     L_d_poles: Sequence[complex] | None = None, nx: int = 24, **options):
     """Kernels and gains of the observer (obz)–(obd) in one call: returns ``(kernels, gains)``.
 
-    Defaults (documented design choices, control-audit §6): ``L_z = c0 + 5`` (the target Y~
-    decays at rate 5), ``L_x_poles`` = :func:`default_L_x_poles` (-3, -4, ...),
+    Defaults (documented design choices, docs/theory/observer.md §5): ``L_z = c0 + 5`` (the
+    target Y~ decays at rate 5), ``L_x_poles`` = :func:`default_L_x_poles` (-3, -4, ...),
     ``L_d_poles`` = :func:`default_L_d_poles` (-2, -3, ...).  ``options`` (:data:`KERNEL_OPTIONS`)
     go to :func:`solve_observer_kernels`.
 
@@ -497,7 +498,7 @@ def design_observer(system: MixedSystem, L_z: float | None = None,
 # --- target error system (Appendix G) ----------------------------------------------------------------
 @dataclass
 class ObserverTarget:
-    """Coefficients of the target error system (tgY)–(tgalbtb), Appendix G (control-audit §4.3)::
+    """Target error system (tgY)–(tgalbtb), Appendix G (docs/theory/observer.md §3)::
 
         eps1 alpha~_t = -alpha~_x + int_0^x S11 alpha~ + int_0^x S13 u~ + mu1 u~ + N1 X~ + N3 d~   (tgal)
         eps2 beta~_t  =  beta~_x + int_0^x S21 alpha~ + c2 alpha~ + int_0^x S23 u~ + mu2 u~
@@ -556,8 +557,9 @@ class ObserverTarget:
 
 
 def observer_target(system: MixedSystem, kernels: ObserverKernels) -> ObserverTarget:
-    """Appendix G: S11, S13, S21, S23, N1–N4, G1, G3 (as printed; control-audit §4.3 confirms
-    them) and the constants of (tgY), on the kernels' collapsed Chebyshev grid::
+    """Appendix G: S11, S13, S21, S23, N1–N4, G1, G3 (as printed; derived in
+    docs/theory/observer.md §3) and the constants of (tgY), on the kernels' collapsed Chebyshev
+    grid::
 
         S21(x,y) = f21 - c2(y) psi(x,y) - int_y^x S21(z,y) psi(x,z) dz        (Volterra, solved)
         S23(x,y) = f23 - mu2(y) psi(x,y) - int_y^x S23(z,y) psi(x,z) dz

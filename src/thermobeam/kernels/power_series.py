@@ -1,4 +1,6 @@
-"""The paper's power-series method for the controller kernels (Sec. VI, control-audit §5a).
+"""The paper's power-series method for the controller kernels (Sec. VI).
+
+Theory: docs/theory/numerical_methods.md §2.
 
     k(x, y) = sum_{i <= N} sum_{j <= i} k_ij x^(i-j) y^j,   l likewise,   gamma_c(x) = sum_i g_ci x^i
 
@@ -6,11 +8,11 @@
 least squares to the corrected equations (kerK), (kerL) on a Gauss grid of D mapped from the
 square ((x, y) = (X, X t)), (kerLGmab) on the diagonal, (kerKb) on y = 0, (kerGma) on [0, 1] and
 gamma(0) = -K; every integral by Gauss–Legendre.  The heat-type kernel p cannot be a polynomial
-(kink along y = x, control-audit §1.5): it comes from the grid solver (:mod:`.heat`) inside a
-fixed point ``(k, l) -> H -> p_y(x, 0) -> (kerGma)``; Upsilon from (kerUp) by the grid method's
-quadrature.  Polynomials cannot follow the sqrt(x) behaviour that p_y(x, 0) gives gamma, so on
-heat-coupled plants the method converges only algebraically; its residuals are reported in
-``info["residual"]``.
+(kink along y = x, docs/theory/controller_kernels.md §6): it comes from the grid solver
+(:mod:`.heat`) inside a fixed point ``(k, l) -> H -> p_y(x, 0) -> (kerGma)``; Upsilon from
+(kerUp) by the grid method's quadrature.  Polynomials cannot follow the sqrt(x) behaviour that
+p_y(x, 0) gives gamma, so on heat-coupled plants the method converges only algebraically; its
+residuals are reported in ``info["residual"]``.
 """
 
 from __future__ import annotations

@@ -11,9 +11,10 @@ centred stencils, order p + 1 for smooth integrands).  Arrays on D are stored as
   (:func:`.stencils.lower_cumulative_weights`) is the composite rule on [y_j, x_i]; stencils
   below y_j use nodes z < y_j, where F (defined on the whole square, C^1 by the paper's
   assumption) and g(x_i, .) (defined on [0, x_i]) both exist.
-* The singular end y = x_i of every row (k ~ (x - y)^{3/2}, ...: control-audit §1.5) is
-  integrated with the end corrections of :mod:`.singular`; rows and intervals too short for
-  them use the minimum-norm moment rules of the same span.
+* The singular end y = x_i of every row (k ~ (x - y)^{3/2}, ...;
+  docs/theory/controller_kernels.md §6) is integrated with the end corrections of
+  :mod:`.singular`; rows and intervals too short for them use the minimum-norm moment rules of
+  the same span.
 """
 
 from __future__ import annotations
@@ -100,8 +101,9 @@ def singular_row_weights(N: int, p: int) -> np.ndarray:
 @lru_cache(maxsize=8)
 def singular_line_weights(N: int, p: int) -> np.ndarray:
     """``W[i, m]``: weights of ``int_0^{x_i} f(s) ds`` for f known on all nodes with an expansion
-    in powers of s from :data:`.singular.EXPONENTS` at s = 0 (gamma, Upsilon: control-audit
-    §1.5).  Rows x_i < (K + p + 3) h use nodes beyond x_i.  Index units.
+    in powers of s from :data:`.singular.EXPONENTS` at s = 0 (gamma, Upsilon:
+    docs/theory/controller_kernels.md §6).  Rows x_i < (K + p + 3) h use nodes beyond x_i.
+    Index units.
     """
     W = np.zeros((N + 1, N + 1))
     R0 = _singular_rows_start(p)

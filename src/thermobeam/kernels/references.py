@@ -1,12 +1,13 @@
 """Closed-form references for the kernel solvers (independent of them: no grid, no shared code).
 
-* :func:`constant_case_picard` — constant c1, c2, nothing else, n = 1, A = 0 (control-audit §5b,
-  §5e).  In s = x - y, w = r x + y the kernel system becomes k_w = r c1/(1+r) l,
+* :func:`constant_case_picard` — constant c1, c2, nothing else, n = 1, A = 0
+  (docs/theory/controller_kernels.md §7; exact rational values: scripts/constant_case_exact.py).
+  In s = x - y, w = r x + y the kernel system becomes k_w = r c1/(1+r) l,
   l_s = c2/(1+r) k with l(0, w) = -c2/(1+r) (diagonal), k(s, r s) = r l(s, r s) - eps2 gamma(s) B
   (y = 0) and gamma(x) = -K - r C int_0^x l(t, r t) dt; successive approximations are exact
   polynomial arithmetic in (s, w) (numpy.polynomial, double precision).
 * :func:`point_source_series` — only mu2 != 0 (constant), X-path off: k = l = 0 and p is the
-  response to the moving point source (control-audit §5d): closed-form sine modes
+  response to the moving point source (docs/theory/controller_kernels.md §7): closed-form modes
   a_n(x) = -2 mu2 [lambda_n sin(n pi x) - n pi cos(n pi x) + n pi e^{-lambda_n x}]/(lambda_n^2
   + n^2 pi^2), summed with the quasi-static part subtracted.
 * :func:`step_source_series` — only f23 = const != 0, X-path off: k = l = 0, H = -f23 on y < x:
@@ -95,7 +96,8 @@ def _diff(a: np.ndarray, b: np.ndarray) -> float:
 
 def point_source_series(mu2: float, Dh: float, x: np.ndarray, y: np.ndarray,
                         n_modes: int = 200_000) -> tuple[np.ndarray, np.ndarray]:
-    """p(x, y) (outer grid x-by-y) and p_y(x, 0) for the point source alone (control-audit §5d).
+    """p(x, y) (outer grid x-by-y) and p_y(x, 0) for the point source alone
+    (docs/theory/controller_kernels.md §7).
 
     Quasi-static part -(mu2/Dh) G0(y, x) in closed form, the remainder a_n + 2 mu2 sin(n pi x)
     / lambda_n summed over ``n_modes`` modes.

@@ -1,4 +1,6 @@
-"""Inverse transformation (cbt2xi): kernels by the Volterra resolvent (control-audit §2.1).
+"""Inverse transformation (cbt2xi): kernels by the Volterra resolvent.
+
+Theory: docs/theory/inverse_kernels.md.
 
 The paper omits the inverse kernels ("similar to those of gamma, k, l, p, Upsilon").  Writing
 (cxi2bt) as ``(I - K) xi = beta - gamma X + L eta + P u - Upsilon d`` with the Volterra operator
@@ -14,12 +16,12 @@ vartheta d`` term by term:
     varrho(x, y)  = p(x, y) + int_0^x rho(x, s) p(s, y) ds                     y in [0, 1]
     vartheta(x)   = Upsilon(x) + int_0^x rho(x, s) Upsilon(s) ds
 
-(the "similar PDE" route is bilinear, §2.2).  Discretisation: the forward kernels' grid values;
-rho by forward substitution in x (one vectorised step per grid row, all columns at once); the
-integrals by the composite degree-p rule with the end corrections of :mod:`.singular` wherever an
-integrand has a half-integer power expansion (at s = x for rho(x, .), at s = y for rho(., y),
-l(., y), at s = 0 for gamma, Upsilon); p(., y) has a kink at s = y, so that integral is split
-there.
+(the "similar PDE" route is bilinear, docs/theory/inverse_kernels.md §1).  Discretisation: the
+forward kernels' grid values; rho by forward substitution in x (one vectorised step per grid
+row, all columns at once); the integrals by the composite degree-p rule with the end corrections
+of :mod:`.singular` wherever an integrand has a half-integer power expansion (at s = x for
+rho(x, .), at s = y for rho(., y), l(., y), at s = 0 for gamma, Upsilon); p(., y) has a kink at
+s = y, so that integral is split there.
 """
 
 from __future__ import annotations
@@ -138,7 +140,8 @@ def _volterra_both(A: np.ndarray, B: np.ndarray, rules: dict, h: float) -> np.nd
 
 
 def inverse_kernels(kernels: ControllerKernels) -> InverseKernels:
-    """Inverse kernels rho, sigma, lambda, varrho, vartheta of (cbt2xi) (control-audit §2.1).
+    """Inverse kernels rho, sigma, lambda, varrho, vartheta of (cbt2xi)
+    (docs/theory/inverse_kernels.md).
 
     Works on the forward kernels' grid (``kernels.nx``) with their polynomial degree, so
     ``kernels`` must be the :class:`ControllerKernels` of ``solve_controller_kernels`` (their

@@ -1,12 +1,12 @@
 """Quadrature weights that stay high order for integrands with half-integer power expansions.
 
 Why: the moving point source of (kerP) crosses the Dirichlet wall at the corner (0, 0), so
-p_y(x, 0) = c0 + c1 sqrt(x) + c2 x + ... (control-audit §1.5).  Through (kerGma) and (kerKb) this
-gives gamma, k(x, 0), hence k(x, y) ~ (x - y)^{3/2}, l ~ (x - y)^{5/2}, H ~ (x - y)^{3/2} along the
-diagonal of D and x^{3/2}, x^{5/2}, ... at x = 0 in every 1-D quantity.  A polynomial-based rule
-integrates t^{3/2} near an end point with an O(h^{5/2}) error (Navot's generalised
-Euler–Maclaurin expansion), which on the blade (p2 mu2(0) = -10, growth e^7) limited the whole
-solver to order ~2.2.
+p_y(x, 0) = c0 + c1 sqrt(x) + c2 x + ... (docs/theory/controller_kernels.md §6).  Through
+(kerGma) and (kerKb) this gives gamma, k(x, 0), hence k(x, y) ~ (x - y)^{3/2},
+l ~ (x - y)^{5/2}, H ~ (x - y)^{3/2} along the diagonal of D and x^{3/2}, x^{5/2}, ... at x = 0
+in every 1-D quantity.  A polynomial-based rule integrates t^{3/2} near an end point with an
+O(h^{5/2}) error (Navot's generalised Euler–Maclaurin expansion), which on the blade
+(p2 mu2(0) = -10, growth e^7) limited the whole solver to order ~2.2.
 
 Remedy (universal weights, no knowledge of the coefficients): at an end point where the
 integrand behaves like ``sum_beta c_beta t^beta`` with beta in :data:`EXPONENTS` =

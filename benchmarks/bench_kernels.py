@@ -18,13 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "src"))
-sys.path.insert(0, str(ROOT / "tests"))
-
-from plants import CONSTANT_K, blade_plant, constant_plant  # noqa: E402
-from thermobeam.kernels import inverse_kernels, solve_controller_kernels  # noqa: E402
-from thermobeam.kernels.references import constant_case_picard  # noqa: E402
+from thermobeam.examples import CONSTANT_K, blade_plant, constant_plant
+from thermobeam.kernels import inverse_kernels, solve_controller_kernels
+from thermobeam.kernels.references import constant_case_picard
 
 
 def _timed(f, *a, **k):

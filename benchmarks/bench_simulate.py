@@ -5,7 +5,7 @@ Usage::
     python benchmarks/bench_simulate.py [--quick] [--T 1.0] [--dt-out 0.01]
 
 Plant: ``SemiDiscretePlant(Blade().mixed_system(), grid)`` (d included) from the paper's initial
-data (tests/mms.py::blade_paper_initial_state), simulated to t = T with output step dt_out.
+data (thermobeam.examples.blade_paper_initial_state), simulated to t = T with output step dt_out.
 For every grid (Chebyshev nx = 16..192, upwind nx = 25..400; ``--quick`` uses a few small ones):
 
 * ``expm``: ``propagate(method='expm')``, exact in time for the LTI semi-discrete system
@@ -46,15 +46,12 @@ import scipy
 import scipy.integrate
 import scipy.linalg
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
-
-from mms import blade_paper_initial_state  # noqa: E402
-from thermobeam.blade import Blade  # noqa: E402
-from thermobeam.errors import SimulationBlowUp  # noqa: E402
-from thermobeam.grid import make_grid  # noqa: E402
-from thermobeam.semidiscrete import SemiDiscretePlant  # noqa: E402
-from thermobeam.simulate import propagate  # noqa: E402
+from thermobeam.blade import Blade
+from thermobeam.errors import SimulationBlowUp
+from thermobeam.examples import blade_paper_initial_state
+from thermobeam.grid import make_grid
+from thermobeam.semidiscrete import SemiDiscretePlant
+from thermobeam.simulate import propagate
 
 RK45_STABILITY = 3.3  # |lambda h| on the negative real axis for Dormand–Prince 5(4)
 RTOLS = [10.0**-k for k in range(2, 13)]

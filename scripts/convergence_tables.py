@@ -5,7 +5,8 @@ Usage::
     python scripts/convergence_tables.py [--out docs/convergence.md]
 
 Every number in the generated page is computed here, with the same functions the tests in
-tests/test_convergence.py assert on (tests/mms.py), so page and tests cannot drift apart.
+tests/test_convergence.py assert on (thermobeam.examples), so page and tests cannot drift
+apart.
 Takes about a minute on two cores.
 """
 
@@ -19,15 +20,10 @@ from pathlib import Path
 import numpy as np
 import scipy
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
+from thermobeam.examples.manufactured import mms_error, observed_orders
+from thermobeam.examples.open_loop import blade_open_loop_growth, blade_rightmost
 
-from mms import (  # noqa: E402
-    blade_open_loop_growth,
-    blade_rightmost,
-    mms_error,
-    observed_orders,
-)
+ROOT = Path(__file__).resolve().parents[1]
 
 CHEB_MMS = [8, 12, 16, 20, 24, 32, 40]
 UPWIND_MMS = [25, 50, 100, 200, 400]

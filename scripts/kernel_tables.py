@@ -15,15 +15,21 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
-sys.path.insert(0, str(ROOT / "src"))
+from thermobeam.examples.plants import (
+    CONSTANT_K,
+    CONSTANT_REFERENCE,
+    GENERIC_K,
+    blade_plant,
+    constant_plant,
+    mu2_only_K,
+    mu2_only_plant,
+)
+from thermobeam.examples.plants import generic_test_plant as generic_plant
+from thermobeam.kernels import inverse_kernels, solve_controller_kernels
+from thermobeam.kernels.checks import definition_residual, round_trip
+from thermobeam.kernels.references import constant_case_picard, point_source_series
 
-from plants import (CONSTANT_K, CONSTANT_REFERENCE, GENERIC_K, blade_plant,  # noqa: E402
-                    constant_plant, generic_plant, mu2_only_K, mu2_only_plant)
-from thermobeam.kernels import inverse_kernels, solve_controller_kernels  # noqa: E402
-from thermobeam.kernels.checks import definition_residual, round_trip  # noqa: E402
-from thermobeam.kernels.references import constant_case_picard, point_source_series  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 DOC = ROOT / "docs" / "kernels.md"
 BEGIN = "<!-- BEGIN GENERATED: scripts/kernel_tables.py -->"

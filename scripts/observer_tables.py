@@ -6,7 +6,8 @@ Usage::
 
 Every number in the generated page is computed here with the helpers that
 tests/test_kernels_observer.py asserts on (definition-based kernel residual, target-system
-check), so page and tests cannot drift apart.  Takes well under a minute on two cores.
+check: thermobeam.examples.observer_checks), so page and tests cannot drift apart.  Takes well
+under a minute on two cores.
 """
 
 from __future__ import annotations
@@ -19,20 +20,18 @@ from pathlib import Path
 import numpy as np
 import scipy
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
-
-from mms import generic_test_plant  # noqa: E402
-from test_kernels_observer import TargetCheck, compatible_state, kernel_residual  # noqa: E402
-
-from thermobeam import propagate  # noqa: E402
-from thermobeam.blade import Blade  # noqa: E402
-from thermobeam.kernels.observer import (  # noqa: E402
+from thermobeam import propagate
+from thermobeam.blade import Blade
+from thermobeam.examples import generic_test_plant
+from thermobeam.examples.observer_checks import TargetCheck, compatible_state, kernel_residual
+from thermobeam.kernels.observer import (
     design_observer,
     observer_gains,
     observer_target,
     solve_observer_kernels,
 )
+
+ROOT = Path(__file__).resolve().parents[1]
 
 KERNEL_NX = [4, 6, 8, 10, 12, 16, 20, 24, 32]
 SIM_N = [8, 12, 16, 20, 24, 32]

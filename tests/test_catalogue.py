@@ -47,7 +47,8 @@ class Case:
 
 
 def cli(args: str, key: str, status: int = 2) -> Case:
-    return Case("cli", f"thermobeam {args}", key, status, argv=tuple(args.split()))
+    shown = args.replace(SIM, "simulate …")
+    return Case("cli", f"thermobeam {shown}", key, status, argv=tuple(args.split()))
 
 
 def toml(text: str, key: str, expect: type[BaseException] = ParameterError) -> Case:
@@ -336,7 +337,10 @@ the command line exits with status 2 and prints no traceback; the Python API rai
 `ResourceError` (more memory than the machine has), all subclasses of `ThermobeamError`.
 Expressions in a config are evaluated by the whitelist evaluator of `thermobeam.expressions`
 (nothing is executed; rows with `__import__`, `__class__`, lambdas and comprehensions). `DIR`
-stands for the test's temporary directory.
+stands for the test's temporary directory; `simulate …` for a small run,
+`simulate --preset paper --nx 16 --t-final 1 --dt-out 0.5 --no-figures --quiet`. Where a file
+is meant: `DIR/file.txt` is a file, `DIR/full` a non-empty directory, `DIR/binary.toml` 1 kB of
+binary data.
 
 """
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import fields
 
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from thermobeam.errors import ConfigError, ParameterError
@@ -74,6 +74,8 @@ def _load(path) -> None:
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(doc=documents())
+@example(doc="[design]\nkernel_nx = 0\nK_poles = [0, []]\n")  # found by this test: ragged poles
+@example(doc="[design]\nK_poles = []\n")  # found by this test: empty poles
 def test_structured_documents_give_a_scenario_or_a_named_error(doc, tmp_path):
     path = tmp_path / "fuzz.toml"
     path.write_text(doc)

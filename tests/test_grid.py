@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from thermobeam import ParameterError, make_grid
+from thermobeam.errors import ResourceError
 
 
 def f(x):
@@ -85,3 +86,17 @@ def test_triangle_and_kinked_rules(kind, N, tol):
     assert abs(V @ g.x - (1 - np.cos(g.x))).max() < tol
     S = g.split_integral(lambda x, y: np.where(y <= x, y * (1 - x), x * (1 - y)))
     assert abs(S @ np.ones(N + 1) - g.x * (1 - g.x) / 2).max() < tol
+
+
+def test_large_upwind_grid_is_sparse_and_its_dense_matrices_are_guarded(monkeypatch):
+    # nx = 20000: three-diagonal CSR differences (O(N)); the dense Q or a kernel matrix on the
+    # square (3.2 GB each) is refused before allocation under a 100 MiB limit.
+    g = make_grid("upwind", 20000)
+    assert g.D2.nnz <= 3 * 20001 and g.D_left.nnz <= 2 * 20001
+    v = np.cos(g.x)
+    assert abs(g.cumulative(v) - np.sin(g.x)).max() < 1e-9  # trapezoid, O(h^2)
+    monkeypatch.setenv("THERMOBEAM_MEMORY_LIMIT", "100M")
+    with pytest.raises(ResourceError, match="Volterra matrix"):
+        g.Q  # noqa: B018
+    with pytest.raises(ResourceError, match="volterra_lower"):
+        g.volterra_lower(lambda x, y: x + y)

@@ -1,11 +1,11 @@
-"""Physical reconstruction, energy and power balance (thermobeam.physics; model-audit §4).
+"""Physical reconstruction, energy and power balance (thermobeam.physics; docs/theory/blade_model.md §7-§8).
 
 * (i)   Phi, Phi_x and u1 = Phi_x(1) against an independent high-accuracy solution of the mu = 0
         moment equation (ODE) ``Phi_xx - b^2 Phi = -b^2 varpi_x - I0 Delta T_x``,
         Phi(0) = 0, Phi_x(0) = sigma I0 Delta T(0) (scipy solve_ivp, DOP853), on a manufactured
         field;
 * (ii)  varpi, varpi_t, varpi_x, Delta T, Delta omega, Delta theta against the manufactured field;
-* (iii) the power balance dE_model/dt = sum of the works (model-audit §4.3) along simulated
+* (iii) the power balance dE_model/dt = sum of the works (docs/theory/blade_model.md §8) along simulated
         trajectories of the SemiDiscretePlant (Chebyshev grid, method='expm'), with the
         destabilising terms off (only the root works remain) and on (the paper's blade), and
         its convergence with nx.
@@ -20,6 +20,8 @@ the power balance converges at a clear rate (about nx^-3).
 """
 
 from __future__ import annotations
+
+import itertools
 
 import numpy as np
 import pytest
@@ -134,7 +136,7 @@ def test_Phi_matches_independent_moment_ode(blade):
     # Independent truth: solve_ivp (DOP853, rtol 1e-13) of the mu = 0 moment ODE with the
     # manufactured varpi_x and Delta T_x, Phi(0) = 0 (u1 chosen by (ps0)) and
     # Phi_x(0) = sigma I0 Delta T(0) ((eq:Phi0) printed sigma = +1; Hamilton sigma = -1).
-    plant, rec, (w, v, u, d0), S0 = setup(blade, 32, order=0)
+    plant, rec, (w, _v, u, _d0), S0 = setup(blade, 32, order=0)
     b2, I0 = blade.a / blade.eps, blade.I0
     sigma = -1.0 if blade.choices.tip_heat_sign == "hamilton" else 1.0
     wx, ux = w.deriv(), u.deriv()
@@ -159,9 +161,9 @@ def test_Phi_matches_independent_moment_ode(blade):
 
 def test_varpi_reconstruction_matches_manufactured_field():
     # Independent truth: the manufactured polynomials themselves (varpi = X + 1/2 int zeta,
-    # the corrected Remark formula E22; model-audit §4.1).
+    # the corrected Remark formula E22; docs/theory/blade_model.md §7).
     blade = PAPER
-    plant, rec, (w, v, u, d0), S0 = setup(blade, 32, order=0)
+    plant, rec, (w, v, u, _d0), S0 = setup(blade, 32, order=0)
     x, R = plant.grid.x, blade.params.R / blade.params.L
     sc = np.abs(w(x)).max() + np.abs(v(x)).max()
     assert np.abs(rec.varpi(S0) - w(x)).max() <= 1e-12 * sc
@@ -190,10 +192,10 @@ def test_reconstruction_on_upwind_grid_converges():
     b2, I0 = blade.a / blade.eps, blade.I0
     wx, ux = w.deriv(), u.deriv()
     errs = []
+    s, r0, R = np.sqrt(blade.eps), blade.r0, blade.params.R / blade.params.L
     for nx in (50, 100, 200):
         grid = make_grid("upwind", nx)
         plant = SemiDiscretePlant(blade.mixed_system(), grid)
-        s, r0, R = np.sqrt(blade.eps), blade.r0, blade.params.R / blade.params.L
         S0 = plant.initial_state(lambda x: (s * v(x) + wx(x)) / blade.phi2(x),
                                  lambda x: (s * v(x) - wx(x)) / (r0 * blade.phi1(x)),
                                  u, v(1.0) / R, [w(0.0)], d0)
@@ -210,9 +212,9 @@ def test_reconstruction_on_upwind_grid_converges():
 
 def test_energy_parts_match_independent_quadrature():
     # Independent truth: Gauss–Legendre quadrature of the manufactured fields and of the
-    # solve_ivp moment solution (model-audit §4.2 definitions).
+    # solve_ivp moment solution (docs/theory/blade_model.md §8 definitions).
     blade = PAPER
-    plant, rec, (w, v, u, d0), S0 = setup(blade, 40, order=0)
+    _plant, rec, (w, v, u, _d0), S0 = setup(blade, 40, order=0)
     a, b2, I0, J = blade.a, blade.a / blade.eps, blade.I0, blade.J_nd
     R = blade.params.R / blade.params.L
     wx, ux = w.deriv(), u.deriv()
@@ -264,7 +266,7 @@ NX_LEVELS = (16, 32, 64)
     (PAPER, ("pressure", "thermal", "tip", "root_shear", "root_moment", "disk")),
 ], ids=["destabilising-off", "paper-blade"])
 def test_power_balance_converges_with_nx(blade, active):
-    # Independent truth: the continuous power identity of model-audit §4.3 (re-derived in the
+    # Independent truth: the continuous power identity of docs/theory/blade_model.md §8 (re-derived in the
     # physics module docstring).  The discrete dE/dt (exact quadratic form of the simulated
     # semi-discrete state) must match the sum of the works up to the spatial discretisation
     # error, which must shrink with nx (observed about nx^-3 for these compatible data).
@@ -275,7 +277,7 @@ def test_power_balance_converges_with_nx(blade, active):
         inactive = set(terms) - set(active)
         for k in inactive:
             assert np.abs(terms[k]).max() <= 1e-12 * scale.max(), k
-    for coarse, fine in zip(errs, errs[1:]):
+    for coarse, fine in itertools.pairwise(errs):
         assert fine <= coarse / 3.0, errs
     assert errs[-1] <= 2e-5, errs
     # Every active work is needed: leaving one out breaks the balance far beyond the error.
@@ -286,7 +288,7 @@ def test_power_balance_converges_with_nx(blade, active):
 
 def test_disk_power_with_input():
     # Independent truth: (st3), d/dt 1/2 J dOmega^2 = dOmega (2 c dOmega + U_beam), U_beam = J U_g.
-    plant, rec, _, S0 = setup(PAPER, 16, order=0)
+    _plant, rec, _, S0 = setup(PAPER, 16, order=0)
     Ug = 0.37
     dS = rec.rate(S0, Ug)
     dw = rec.delta_omega(S0)
@@ -315,9 +317,9 @@ def test_energy_rate_and_Phi_t_match_time_differences():
 
 # --- units and interfaces ---------------------------------------------------------------------
 def test_physical_units():
-    # Independent truth: the scale factors of model-audit §4.1/§4.2 from Table I directly.
+    # Independent truth: the scale factors of docs/theory/blade_model.md §7 from Table I directly.
     blade = PAPER
-    plant, rec, (w, v, u, d0), S0 = setup(blade, 16, order=0)
+    plant, rec, (w, _v, _u, _d0), S0 = setup(blade, 16, order=0)
     p = blade.params
     EI_L = p.E * p.I / p.L
     sc = PhysicalScales.from_blade(blade)
@@ -350,7 +352,7 @@ def test_series_for_results_dataset():
     out = rec.series(traj, traj @ plant.A.T, U)
     for name in ("energy", "E_bending", "E_shear", "E_kinetic", "E_disk", "tip_displacement",
                  "U_beam", "disk_torque", "root_moment"):
-        dims, values, attrs = out[name]
+        dims, values, _attrs = out[name]
         assert dims == ("t",) and values.shape == (2,), name
     dims, values, _ = out["varpi"]
     assert dims == ("t", "x") and values.shape == (2, plant.grid.n_nodes)

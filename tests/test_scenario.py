@@ -78,3 +78,39 @@ def test_bad_blade_values_and_expressions():
         load_preset("paper", initial={"X0": [1.0, 2.0]})
     with pytest.raises(ParameterError, match="discretisation"):
         load_preset("paper", simulation={"discretisation": "fem"})
+
+
+def test_empty_pole_lists_are_named():
+    """Found by tests/test_config_fuzz.py: an empty list was a numpy error, not a named one."""
+    for key in ("K_poles", "L_x_poles", "L_d_poles"):
+        with pytest.raises(ParameterError, match=rf"\[design\] {key}.*must not be empty"):
+            load_preset("paper", design={key: []})
+
+
+def test_check_design_on_the_blade_and_its_keys():
+    """The paper's blade meets every assumption of its design (Assumptions 1, 2, (gstx));
+    a bad design value is named by its [design] key, a bad Ad by its [scenario] key."""
+    sc = load_preset("paper")
+    for loop in ("open", "state-feedback", "output-feedback"):
+        sc.check_design(loop)
+    with pytest.raises(ParameterError, match=r"'\[design\] K': A \+ B K must be Hurwitz"):
+        load_preset("paper", design={"K": [[10.0]]}).check_design("state-feedback")
+    bad = load_preset("paper", scenario={"Ad": [[0.5, 0.0], [0.0, 0.0]]})
+    bad.check_design("state-feedback")  # Assumption 1 is the observer's
+    with pytest.raises(ParameterError, match=r"'\[scenario\] Ad': Assumption 1"):
+        bad.check_design("output-feedback")
+
+
+def test_general_system_with_the_blade_defaults_says_where_sized_ones_are():
+    from mms import generic_test_plant
+
+    from thermobeam.scenario import Scenario, general_scenario
+
+    with pytest.raises(ParameterError, match=r"\[initial\] X0.*the blade's default.*"
+                                             r"general_scenario\(system\)"):
+        Scenario("mine", general=generic_test_plant())
+    sc = general_scenario(generic_test_plant(), simulation={"nx": 24})
+    assert sc.initial.X0 == (2.0, 2.0) and sc.design.K_poles == (-1.0, -2.0)
+    with pytest.raises(ParameterError, match=r"\[design\] L_d_poles.*has 1") as info:
+        general_scenario(generic_test_plant(), design={"L_d_poles": [-1.0]})
+    assert "blade's default" not in str(info.value)  # the user's own value: no hint

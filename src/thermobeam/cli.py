@@ -106,8 +106,8 @@ def _add_out_args(p: argparse.ArgumentParser) -> None:
 
 def cmd_params(args) -> int:
     scenario = _scenario(args)
-    if scenario.blade is None:
-        print(json.dumps(scenario.system.summary(), indent=2))
+    if scenario.blade is None:  # a [system] of your own: constants, matrices, expressions
+        print("\n".join(scenario.describe()))
         return 0
     blade = scenario.blade
     print(f"# scenario '{scenario.name}'")
@@ -146,10 +146,25 @@ def _measurement(args, dt_out: float):
             noise_std=tuple(args.noise_std) if args.noise_std else 0.0, seed=args.seed)
 
 
+def _warn_coarse(scenario: Scenario, loops: tuple[str, ...], nx: int | None = None) -> None:
+    """One warning line per resolution below its verified minimum (thermobeam.resolution)."""
+    from .resolution import grid_warnings
+
+    sim, d = scenario.simulation, scenario.design
+    seen = set()
+    for loop in loops:
+        for w in grid_warnings(sim.discretisation, nx or sim.nx, loop, d.kernel_nx,
+                               d.observer_nx):
+            if str(w) not in seen:
+                seen.add(str(w))
+                print(f"thermobeam: warning: {w}", file=sys.stderr)
+
+
 def cmd_simulate(args) -> int:
     prepare_output(args.out, args.overwrite)
     scenario = _scenario(args, tuple(SIMULATION_FLAGS))
     measurement = _measurement(args, scenario.simulation.dt_out)
+    _warn_coarse(scenario, (args.loop,))
     from tqdm import tqdm
 
     from .runs import simulate_scenario
@@ -184,6 +199,7 @@ def cmd_simulate(args) -> int:
 
 def cmd_spectrum(args) -> int:
     from .runs import build_plant, design_loop
+    from .spectra import rightmost_eigenvalues
 
     scenario = _scenario(args, ("discretisation",))
     nxs = args.nx_list or [scenario.simulation.nx]
@@ -195,16 +211,17 @@ def cmd_spectrum(args) -> int:
     cache: dict = {}  # the controller kernels do not depend on the plant grid: solved once
     for nx in nxs:
         plant = build_plant(scenario, nx=nx, discretisation=args.discretisation)
-        A = plant.A
+        A = plant.operator  # sparse on an upwind grid
         if args.loop == "state-feedback":
             law = design_loop(scenario, "state-feedback", plant=plant, cache=cache).law
             A = law.A_cl
             if nx == nxs[0]:
                 print(f"# design rate {law.design_rate:+.6f} (slower of eig(A+BK) and -c1bar)")
         keep = np.r_[0 : plant.layout.d.start]
-        lam = np.linalg.eigvals(A[np.ix_(keep, keep)])
-        lam = lam[np.argsort(-lam.real)][: args.count]
-        print(f"nx = {nx:4d}: " + "  ".join(f"{v.real:+.6f}{v.imag:+.6f}i" for v in lam))
+        spec = rightmost_eigenvalues(A, args.count, keep=keep)
+        print(f"nx = {nx:4d}: "
+              + "  ".join(f"{v.real:+.6f}{v.imag:+.6f}i" for v in spec.eigenvalues)
+              + f"   [{spec.method}, max residual {spec.residuals.max():.1e}]")
     return 0
 
 
@@ -291,6 +308,7 @@ def cmd_reproduce(args) -> int:
     with _as_flags(given):
         settings = ReproduceSettings(study=not (args.no_study or args.quick),
                                      figures=not args.no_figures, **kw)
+    _warn_coarse(scenario, ("open", "state-feedback", "output-feedback"), settings.nx)
     t0 = time.perf_counter()
 
     def log(msg: str) -> None:

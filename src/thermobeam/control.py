@@ -219,7 +219,8 @@ def design_state_feedback(plant: SemiDiscretePlant, *, K: Any = None, K_poles=No
     ``K_poles``; A + B K Hurwitz, (gstx)), the controller kernels (kerK)–(kerPUpb) and the law
     (U-dir) with c1bar > 0 (eq:beta1).  Every parameter is checked before the kernel solve."""
     from .kernels import solve_controller_kernels
-    from .kernels.controller import DEFAULT_ORDER, METHODS, NX_MAX, nx_minimum
+    from .kernels.controller import DEFAULT_ORDER, NX_MAX, nx_minimum
+    from .kernels.solve import METHODS
 
     sy = _plant(plant).system
     real("c1bar", c1bar, positive=True)

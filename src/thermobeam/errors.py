@@ -6,6 +6,12 @@ user never has to read a traceback from inside numpy to learn what went wrong.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # annotations only: errors.py imports nothing of thermobeam at run time
+    from .results import Results
+    from .simulate import Trajectory
+
 #: Longest excerpt of a user's value echoed in an error message.
 EXCERPT_LIMIT = 60
 
@@ -70,16 +76,26 @@ class TimeStepError(ThermobeamError, ValueError):
 class SimulationBlowUp(ThermobeamError, FloatingPointError):
     """A simulated state became non-finite or exceeded the blow-up threshold.
 
-    ``time`` is the first output time at which it happened, ``state`` names the component, and
-    ``partial`` (if not None) holds the trajectory recorded up to the last good output time.
+    ``time`` is the first output time at which it happened, ``state`` names the component,
+    ``value`` is its value there and ``threshold`` the bound it passed.  What was computed
+    before is kept: ``partial``, the trajectory recorded up to the last good output time (set
+    by :func:`thermobeam.simulate.propagate` and :func:`~thermobeam.simulate.propagate_sampled`),
+    and ``results``, the same run as :class:`thermobeam.results.Results` marked with the error
+    (set by :func:`thermobeam.runs.simulate_scenario`), so a caller can save it.  Either is
+    None where nothing had been recorded.
     """
 
-    def __init__(self, time: float, state: str, value: float, threshold: float, partial=None):
+    partial: Trajectory | None
+    results: Results | None
+
+    def __init__(self, time: float, state: str, value: float, threshold: float,
+                 partial: Trajectory | None = None, results: Results | None = None):
         self.time = time
         self.state = state
         self.value = value
         self.threshold = threshold
         self.partial = partial
+        self.results = results
         super().__init__(
             f"simulation blew up at t = {time:.6g}: {state} = {value:.3e} "
             f"(threshold |.| <= {threshold:.1e} and finite)"

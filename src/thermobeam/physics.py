@@ -1,6 +1,6 @@
 """Physical quantities, energy and power of the blade, reconstructed from general-form states.
 
-Everything here is the map back of model-audit §4.1 under scaling (b) of §1.5
+Everything here is the map back of docs/theory/blade_model.md §7 under scaling (b) of its §5
 (``eta = r0 eta_g``; xi, X, z = Delta omega and u = Delta T unchanged).  All quantities are
 *linear* in the semi-discrete state ``S`` of :class:`~thermobeam.semidiscrete.SemiDiscretePlant`,
 so :class:`Reconstruction` precomputes one matrix per field (``maps[name] @ S``) from the plant's
@@ -8,8 +8,8 @@ field maps ``E_xi``, ``E_eta``, ``E_u``, ``E_X``, ``E_z`` and the grid's matrice
 ``int_0^x`` is ``grid.Q`` (through :meth:`~thermobeam.grid.Grid.volterra`), every ``int_0^1`` is
 ``grid.w`` and every ``d/dx`` is ``grid.D``, the same discrete operators the plant integrates.
 
-Reconstruction (model-audit §4.1; zeta := phi2 xi - r0 phi1 eta_g = 2 varpi_x)
--------------------------------------------------------------------------------
+Reconstruction (docs/theory/blade_model.md §7; zeta := phi2 xi - r0 phi1 eta_g = 2 varpi_x)
+-------------------------------------------------------------------------------------------
 
 * ``varpi_t = (phi2 xi + r0 phi1 eta_g)/(2 s)``, ``varpi_x = zeta/2``  (inverse of (trm0), (trm1)),
 * ``varpi = X + 1/2 int_0^x zeta dy``  ((trm3); the Remark of Sec. V prints the integral without
@@ -29,8 +29,8 @@ Reconstruction (model-audit §4.1; zeta := phi2 xi - r0 phi1 eta_g = 2 varpi_x)
   Both solve the mu = 0 moment equation (ODE): ``Phi_xx - b^2 Phi = -b^2 varpi_x - I0 Delta T_x``.
 * shear strain ``gamma = varpi_x - Phi``; root moment ``u1(t) = Phi_x(1, t)`` (eq:Phi1).
 
-Energy (model-audit §4.2, dimensionless, unit E* I*/L*)
---------------------------------------------------------
+Energy (docs/theory/blade_model.md §8, dimensionless, unit E* I*/L*)
+--------------------------------------------------------------------
 
 ``E_model = 1/2 int [a varpi_t^2 + Phi_x^2 + b^2 (varpi_x - Phi)^2] dx + 1/2 J Delta omega^2``
 (transverse kinetic, bending, shear, disk), with a = rho A, b^2 = k'GA, and, reported
@@ -42,8 +42,8 @@ Rates are always the maps applied to dS/dt (not the plant's ``R_xi``, ``R_eta``)
 nodes this gives the rate the boundary conditions impose, i.e. the true time derivative of the
 discrete fields, so ``energy_rate`` is exactly d/dt of the discrete E_model.
 
-Power balance (model-audit §4.3, re-derived here)
--------------------------------------------------
+Power balance (docs/theory/blade_model.md §8, re-derived here)
+--------------------------------------------------------------
 
 Multiply (armw) ``eps varpi_tt = varpi_xx - Phi_x + k1 varpi_t + k2 varpi_x`` by ``b^2 varpi_t``
 (``a = eps b^2``), and use (ODE) ``b^2 (Phi - varpi_x) - Phi_xx = I0 Delta T_x``::
@@ -67,7 +67,7 @@ the boundary conditions of (shearb), (shearbon) and (eq:Phi1): at x = 1, ``varpi
                 + b^2 (Q1 X Xdot + Q2 Xdot^2)                            tip work
                 + Delta omega (2 c Delta omega + U_beam)                 disk power
 
-This agrees with model-audit §4.3 term by term (no correction needed).  Q2 > 0 and k1 > 0
+This agrees with docs/theory/blade_model.md §8 term by term.  Q2 > 0 and k1 > 0
 inject energy; ``b^2 Q1 X Xdot = d/dt (b^2 Q1 X^2 / 2)`` is a negative spring.  The disk power
 is computed as ``J Delta omega d(Delta omega)/dt`` from dS/dt, which equals the expression above
 by (st3) (``U_beam = J U_g``).  Because (beam2) drops the disk's reaction to the beam (erratum
@@ -76,7 +76,8 @@ E_model changes by the root-shear and root-moment works (the latter is done by t
 inner control u1).  On the semi-discrete plant the identity holds up to the spatial
 discretisation error (tests/test_physics.py measures it against nx).
 
-Physical units (model-audit §4.1, §4.2): ``x* = L x``, ``t* = t/omega0``, displacements ``* L``
+Physical units (docs/theory/blade_model.md §7): ``x* = L x``, ``t* = t/omega0``,
+displacements ``* L``
 [m], ``Delta omega* = omega0 Delta omega`` [rad/s], moments, torques and energies ``* E I/L``
 [N m], [J], Delta T in K; the disk torque is ``tau_m = U_beam/2 - c omega_d`` (U = 2(tau_m +
 c omega_d), erratum E7) with ``U_beam = J U_g``.
@@ -92,6 +93,12 @@ import numpy.typing as npt
 
 from .blade import Blade
 from .errors import ParameterError
+from ._gridops import cumulative_trapezoid
+from .resources import (
+    reconstruction_maps_bytes,
+    reconstruction_series_bytes,
+    require_memory,
+)
 from .semidiscrete import SemiDiscretePlant
 
 #: Field maps (N+1, size) provided by :class:`Reconstruction` (``maps[name] @ S``).
@@ -103,7 +110,7 @@ SCALAR_MAPS = ("X", "delta_omega", "delta_theta", "root_moment")
 
 @dataclass(frozen=True)
 class PhysicalScales:
-    """Conversion factors from dimensionless to SI quantities (model-audit §4.1, §4.2)."""
+    """Conversion factors from dimensionless to SI quantities (docs/theory/blade_model.md §7)."""
 
     length_m: float  # L*: x* = L x, displacement* = L displacement
     time_s: float  # 1/omega0: t* = t/omega0
@@ -113,7 +120,7 @@ class PhysicalScales:
     temperature_K: float = 1.0  # Delta T is already in K
 
     @classmethod
-    def from_blade(cls, blade: Blade) -> "PhysicalScales":
+    def from_blade(cls, blade: Blade) -> PhysicalScales:
         L = blade.params.L
         return cls(length_m=L, time_s=1.0 / blade.omega0, angular_velocity_rad_s=blade.omega0,
                    moment_Nm=blade.EI / L, energy_J=blade.EI / L)
@@ -124,7 +131,16 @@ class Reconstruction:
 
     ``Reconstruction(blade, plant)`` needs the plant built from ``blade.mixed_system()``.  Every
     method accepts a state ``S`` (size,) or a trajectory (K, size) and returns (N+1,) / (K, N+1)
-    for fields and () / (K,) for scalars.  ``maps`` holds the linear maps themselves.
+    for fields and () / (K,) for scalars.  ``maps`` holds the linear maps themselves and
+    ``energy_matrix`` the quadratic form of E_model.
+
+    On a dense (Chebyshev) plant the maps are built at construction and applied as matrices.
+    On a sparse (upwind) plant nothing of size (N+1) x S is formed: the fields are computed
+    from the nodal xi, eta, u of the plant's sparse maps, and every Volterra integral
+    ``int_0^x cosh(b(x-y)) g`` / ``sinh`` is the cumulative trapezoid of the exponentials
+    (``cosh(b(x-y)) = (e^{bx} e^{-by} + e^{-bx} e^{by}) / 2``), which has the same trapezoid
+    weights as ``grid.volterra`` (O(N) per state); ``maps`` and ``energy_matrix`` are then built
+    only on first access (memory-guarded).
     """
 
     def __init__(self, blade: Blade, plant: SemiDiscretePlant) -> None:
@@ -146,19 +162,37 @@ class Reconstruction:
         self.grid = g = plant.grid
         self.scales = PhysicalScales.from_blade(blade)
         x = g.x
-        s, b, r0, I0 = blade.s, blade.b, blade.r0, blade.I0
+        b = blade.b
         self.R = blade.params.R / blade.params.L
         self.a = blade.a
         self.b2 = b * b
         self.J = blade.J_nd
         self.c = blade.c_nd
         self.mu_phys = blade.mu_phys
-        self.I0 = I0
-        # Thermal coefficient of (Pbend) in the Hamilton reading, I0* L/(2 I*) (audit §4.2, E4).
+        self.I0 = blade.I0
+        # Thermal coefficient of (Pbend) in the Hamilton reading, I0* L/(2 I*) (blade_model.md §8, E4).
         half = 0.5 if blade.choices.I0_convention == "paper" else 1.0
-        self.I0_H = half * I0
-        sigma = -1.0 if blade.choices.tip_heat_sign == "hamilton" else 1.0
-        p1, p2 = blade.phi1(x)[:, None], blade.phi2(x)[:, None]
+        self.I0_H = half * blade.I0
+        self._sigma = -1.0 if blade.choices.tip_heat_sign == "hamilton" else 1.0
+        self._p1, self._p2 = blade.phi1(x), blade.phi2(x)
+        self._fieldwise = plant.is_sparse
+        self._maps: dict[str, np.ndarray] | None = None
+        self._energy_matrix: np.ndarray | None = None
+        if self._fieldwise:
+            self._ebx, self._emx = np.exp(b * x), np.exp(-b * x)
+        else:
+            N, S = g.N, plant.layout.size
+            require_memory(f"the physical reconstruction maps ({N + 1} x {S}, nx = {N})",
+                           reconstruction_maps_bytes(N, S))
+            self._build_maps()
+
+    def _build_maps(self) -> None:
+        """The dense maps and the energy matrix (docs/theory/blade_model.md §7, §8)."""
+        blade, plant, g = self.blade, self.plant, self.grid
+        x = g.x
+        s, b, r0, I0 = blade.s, blade.b, blade.r0, blade.I0
+        sigma = self._sigma
+        p1, p2 = self._p1[:, None], self._p2[:, None]
         Exi, Eeta, Eu = plant.E_xi, plant.E_eta, plant.E_u
         EX = plant.E_X[0]
         Ez = plant.E_z[0]
@@ -182,29 +216,100 @@ class Reconstruction:
             "X": EX.copy(), "delta_omega": Ez.copy(), "delta_theta": dtheta,
             "root_moment": Phi_x[-1].copy(),
         }
-        self.maps = maps
-        # E_model = S^T M S (model-audit §4.2); symmetric, built with the Clenshaw–Curtis / grid
+        self._maps = maps
+        # E_model = S^T M S (docs/theory/blade_model.md §8); symmetric, built with the Clenshaw–Curtis / grid
         # weights w.
         W = g.w[:, None]
         M = 0.5 * (self.a * vt.T @ (W * vt) + Phi_x.T @ (W * Phi_x)
                    + self.b2 * maps["shear_strain"].T @ (W * maps["shear_strain"])
                    + self.J * np.outer(Ez, Ez))
-        self.energy_matrix = 0.5 * (M + M.T)
+        self._energy_matrix = 0.5 * (M + M.T)
 
-    # --- generic application ---------------------------------------------------------------
+    @property
+    def maps(self) -> dict[str, np.ndarray]:
+        """The linear maps ``maps[name] @ S`` (built now for a sparse plant, memory-guarded)."""
+        if self._maps is None:
+            N, S = self.grid.N, self.plant.layout.size
+            require_memory(f"the dense physical reconstruction maps ({N + 1} x {S}, nx = {N}) "
+                           "of a sparse plant", reconstruction_maps_bytes(N, S))
+            self._build_maps()
+        return self._maps
+
+    @property
+    def energy_matrix(self) -> np.ndarray:
+        """M with E_model = S^T M S (symmetric, size x size)."""
+        if self._energy_matrix is None:
+            self.maps  # noqa: B018 - builds both
+        return self._energy_matrix
+
+    # --- generic application ---------------------------------------------------------------------
     def apply(self, name: str, S: npt.ArrayLike) -> np.ndarray:
         """``maps[name]`` applied to state(s) ``S`` (last axis = state)."""
-        try:
-            Mx = self.maps[name]
-        except KeyError:
-            raise ParameterError("name", f"must be one of {sorted(self.maps)}", name) from None
+        if name not in FIELD_MAPS + SCALAR_MAPS:
+            raise ParameterError("name", f"must be one of {sorted(FIELD_MAPS + SCALAR_MAPS)}",
+                                 name)
         S = np.asarray(S, dtype=float)
+        if self._fieldwise:
+            return self._field(name, S)
+        Mx = self._maps[name]
         return S @ Mx.T if Mx.ndim == 2 else S @ Mx
+
+    def _volterra(self, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(int_0^x cosh(b(x-y)) g dy, int_0^x sinh(b(x-y)) g dy)`` on the upwind grid
+        (last axis = nodes), by the cumulative trapezoid of the exponential factors."""
+        h = self.grid.h
+        up = self._ebx * cumulative_trapezoid(self._emx * g, h)  # int e^{b(x-y)} g
+        down = self._emx * cumulative_trapezoid(self._ebx * g, h)  # int e^{-b(x-y)} g
+        return 0.5 * (up + down), 0.5 * (up - down)
+
+    def _field(self, name: str, S: np.ndarray) -> np.ndarray:
+        """One reconstructed quantity of state(s) S from the nodal fields (sparse plant)."""
+        f = self.plant.fields(S)
+        if name == "X":
+            return f["X"][..., 0]
+        if name == "delta_omega":
+            return f["z"]
+        u = f["u"]
+        if name == "delta_T":
+            return u
+        if name == "delta_T_x":
+            flat = u.reshape(-1, u.shape[-1])
+            return (self.grid.D @ flat.T).T.reshape(u.shape)
+        blade = self.blade
+        r0, b, I0 = blade.r0, blade.b, self.I0
+        xi, eta = f["xi"], f["eta"]
+        if name == "varpi_t":
+            return (self._p2 * xi + r0 * self._p1 * eta) / (2.0 * blade.s)
+        vx = (self._p2 * xi - r0 * self._p1 * eta) / 2.0
+        if name == "varpi_x":
+            return vx
+        if name in ("varpi", "upsilon", "delta_theta", "alpha"):
+            v = f["X"][..., :1] + cumulative_trapezoid(vx, self.grid.h)
+            dtheta = v[..., -1] / self.R
+            if name == "varpi":
+                return v
+            if name == "delta_theta":
+                return dtheta
+            if name == "upsilon":
+                return v - (1.0 + self.R - self.grid.x) * dtheta[..., None]
+        x, T0 = self.grid.x, u[..., :1]
+        Cu, Su = self._volterra(u)
+        Cv, Sv = self._volterra(vx)
+        if name in ("Phi", "shear_strain", "alpha"):
+            Phi = (1.0 + self._sigma) * I0 / b * np.sinh(b * x) * T0 - I0 * Cu - b * Sv
+            if name == "Phi":
+                return Phi
+            if name == "shear_strain":
+                return vx - Phi
+            return Phi + dtheta[..., None]
+        Phi_x = ((1.0 + self._sigma) * I0 * np.cosh(b * x) * T0 - I0 * u - b * I0 * Su
+                 - self.b2 * Cv)
+        return Phi_x if name == "Phi_x" else Phi_x[..., -1]
 
     def rate(self, S: npt.ArrayLike, U: npt.ArrayLike | None = None) -> np.ndarray:
         """The plant's right-hand side ``dS/dt = A S + B U_g`` (U_g: general-form input)."""
         S = np.asarray(S, dtype=float)
-        out = S @ self.plant.A.T
+        out = self.plant.apply(S)
         if U is not None:
             out = out + np.multiply.outer(np.asarray(U, dtype=float), self.plant.B[:, 0])
         return out
@@ -216,7 +321,7 @@ class Reconstruction:
         """``int_0^1 f dx`` with the grid weights (last axis = nodes)."""
         return f @ self.grid.w
 
-    # --- fields (model-audit §4.1) -----------------------------------------------------------
+    # --- fields (docs/theory/blade_model.md §7) --------------------------------------------------
     def varpi(self, S: npt.ArrayLike) -> np.ndarray:
         """Reference-frame displacement varpi = X + 1/2 int_0^x zeta (trm3; Remark fixed, E22)."""
         return self.apply("varpi", S)
@@ -234,7 +339,7 @@ class Reconstruction:
         return self.apply("Phi", S)
 
     def Phi_x(self, S: npt.ArrayLike) -> np.ndarray:
-        """Curvature Phi_x (closed form of model-audit §4.1; Phi_x(1) = u1)."""
+        """Curvature Phi_x (closed form of docs/theory/blade_model.md §3; Phi_x(1) = u1)."""
         return self.apply("Phi_x", S)
 
     def Phi_t(self, S: npt.ArrayLike, dSdt: npt.ArrayLike | None = None,
@@ -279,16 +384,16 @@ class Reconstruction:
         """The inner control u1(t) = Phi_x(1, t) ((eq:Phi1); makes Phi(0) = 0, see (ps0))."""
         return self.apply("root_moment", S)
 
-    # --- inputs ---------------------------------------------------------------------------
+    # --- inputs ----------------------------------------------------------------------------------
     def beam_input(self, U_g: npt.ArrayLike) -> np.ndarray:
-        """U_beam = J U_g (model-audit §1.5, E15)."""
+        """U_beam = J U_g (docs/theory/blade_model.md §5, E15)."""
         return self.J * np.asarray(U_g, dtype=float)
 
     def disk_torque(self, U_g: npt.ArrayLike) -> np.ndarray:
         """Dimensionless disk torque tau_m = U_beam/2 - c omega_d (U = 2(tau_m + c omega_d), E7)."""
         return 0.5 * self.beam_input(U_g) - self.c * self.blade.scenario.omega_d
 
-    # --- energy (model-audit §4.2) -------------------------------------------------------------
+    # --- energy (docs/theory/blade_model.md §8) --------------------------------------------------
     def energy(self, S: npt.ArrayLike, dSdt: npt.ArrayLike | None = None,
                U: npt.ArrayLike | None = None) -> dict[str, np.ndarray]:
         """Energy series (unit E* I*/L*).
@@ -316,12 +421,20 @@ class Reconstruction:
 
     def energy_rate(self, S: npt.ArrayLike, dSdt: npt.ArrayLike | None = None,
                     U: npt.ArrayLike | None = None) -> np.ndarray:
-        """dE_model/dt = 2 S^T M dS/dt, exact for the discrete E_model = S^T M S."""
+        """dE_model/dt = 2 S^T M dS/dt, exact for the discrete E_model = S^T M S (on a sparse
+        plant the same bilinear form, term by term: a int varpi_t(S) varpi_t(dS) + ...)."""
         S = np.asarray(S, dtype=float)
         dS = self._dSdt(S, dSdt, U)
-        return 2.0 * np.sum((S @ self.energy_matrix) * dS, axis=-1)
+        if not self._fieldwise:
+            return 2.0 * np.sum((S @ self.energy_matrix) * dS, axis=-1)
 
-    # --- power (model-audit §4.3, re-derived in the module docstring) --------------------------
+        def pair(name: str) -> np.ndarray:
+            return self._int(self.apply(name, S) * self.apply(name, dS))
+
+        return (self.a * pair("varpi_t") + pair("Phi_x") + self.b2 * pair("shear_strain")
+                + self.J * self.delta_omega(S) * self.delta_omega(dS))
+
+    # --- power (docs/theory/blade_model.md §8, re-derived in the module docstring) ---------------
     def power(self, S: npt.ArrayLike, dSdt: npt.ArrayLike | None = None,
               U: npt.ArrayLike | None = None) -> dict[str, np.ndarray]:
         """The power terms whose sum is dE_model/dt (module docstring).
@@ -354,7 +467,7 @@ class Reconstruction:
     # --- SI series (for results / plots) ---------------------------------------------------------
     def physical(self, t: npt.ArrayLike, S: npt.ArrayLike, U: npt.ArrayLike | None = None,
                  dSdt: npt.ArrayLike | None = None) -> dict[str, np.ndarray]:
-        """The main quantities in SI units along a trajectory (model-audit §4.1).
+        """The main quantities in SI units along a trajectory (docs/theory/blade_model.md §7).
 
         Keys: ``x_m``, ``t_s``, ``tip_displacement_m`` (L X), ``varpi_m``, ``upsilon_m``,
         ``Phi_rad``, ``alpha_rad``, ``shear_strain``, ``delta_T_K``, ``delta_omega_rad_s``
@@ -394,6 +507,9 @@ class Reconstruction:
         physical quantities are in SI units.
         """
         S = np.atleast_2d(np.asarray(S, dtype=float))
+        require_memory(f"the physical series of {S.shape[0]} states (nx = {self.grid.N})",
+                       reconstruction_series_bytes(self.grid.N, S.shape[0],
+                                                   dense=not self._fieldwise))
         dS = self._dSdt(S, dSdt, U)
         sc = self.scales
         e = self.energy(S, dS)
@@ -401,7 +517,7 @@ class Reconstruction:
         eu = {"units": "E* I*/L*", "unit_J": sc.energy_J}
         out: dict[str, tuple[tuple[str, ...], np.ndarray, dict[str, Any]]] = {
             "energy": (("t",), e["model"], {"long_name": "E_model (bending + shear + transverse "
-                                            "kinetic + disk), model-audit 4.2", **eu}),
+                                            "kinetic + disk), docs/theory/blade_model.md §8", **eu}),
             "E_bending": (("t",), e["bending"], {"long_name": "1/2 int Phi_x^2", **eu}),
             "E_shear": (("t",), e["shear"], {"long_name": "1/2 b^2 int (varpi_x - Phi)^2", **eu}),
             "E_kinetic": (("t",), e["transverse_kinetic"],
@@ -414,7 +530,7 @@ class Reconstruction:
             "energy_rate": (("t",), self.energy_rate(S, dS),
                             {"long_name": "dE_model/dt = 2 S^T M dS/dt", **eu}),
             "power_total": (("t",), p["total"],
-                            {"long_name": "sum of the power terms, model-audit 4.3", **eu}),
+                            {"long_name": "sum of the power terms, docs/theory/blade_model.md §8", **eu}),
             "tip_displacement": (("t",), sc.length_m * self.tip_displacement(S),
                                  {"long_name": "tip displacement X = varpi(0) (reference frame)",
                                   "units": "m"}),
@@ -442,6 +558,6 @@ class Reconstruction:
                                   {"long_name": "disk torque tau_m* = (U_beam/2 - c omega_d) E I/L",
                                    "units": "N m"})
         for key in ("pressure", "thermal", "root_shear", "root_moment", "tip", "disk"):
-            out[f"P_{key}"] = (("t",), p[key], {"long_name": f"power: {key} (model-audit 4.3)",
+            out[f"P_{key}"] = (("t",), p[key], {"long_name": f"power: {key} (docs/theory/blade_model.md §8)",
                                                 **eu})
         return out

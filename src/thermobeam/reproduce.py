@@ -197,6 +197,8 @@ def reproduce(
             figures = reproduce_figures(runs, stage, study_rows)
             files += list(figures.values())
         summary = _summary(sc, settings, of_design, metrics, study_rows, timing)
+        summary["grid"]["warnings"] = sorted({w for r in runs.values()
+                                              for w in r.extra_summary.get("grid_warnings", [])})
         summary["timing"] = dict(timing)  # the report's copy: without the output step itself
         from .report import write_report
 

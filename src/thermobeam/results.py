@@ -85,7 +85,7 @@ class Results:
         S = self.trajectory.S
         U = self.trajectory.U
         # The plant's own right-hand side with the input actually applied (any loop).
-        dSdt = S @ self.plant.A.T + np.outer(U, self.plant.B[:, 0])
+        dSdt = self.plant.apply(S) + np.outer(U, self.plant.B[:, 0])
         return rec.series(S, dSdt, U)
 
     @cached_property

@@ -9,36 +9,53 @@ and :func:`simulate_scenario` runs it from the scenario's initial data; a
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
+from .control import c1bar_sufficient_bound, design_K, direct_state_feedback
 from .errors import ParameterError, SimulationBlowUp
 from .fingerprint import design_key
-from .control import c1bar_sufficient_bound, design_K, direct_state_feedback
 from .grid import make_grid
 from .kernels import solve_controller_kernels
 from .observer import ObserverDynamics, measurement_map
+from .resolution import grid_warnings
+from .resources import closed_loop_bytes, layout_size, require_memory
 from .results import Results
 from .scenario import Scenario
-from .semidiscrete import SemiDiscretePlant
-from .simulate import expm_propagator, propagate, propagate_sampled, radau_propagator
+from .semidiscrete import SemiDiscretePlant, SparseOperator
+from .simulate import (
+    SparseRadau,
+    as_sparse_operator,
+    expm_propagator,
+    propagate,
+    propagate_sampled,
+    radau_propagator,
+)
 
 LOOPS = ("open", "state-feedback", "output-feedback")
 
 
 def build_plant(scenario: Scenario, nx: int | None = None,
                 discretisation: str | None = None) -> SemiDiscretePlant:
-    """The scenario's semi-discrete plant on its (or the given) grid."""
+    """The scenario's semi-discrete plant on its (or the given) grid: dense on Chebyshev,
+    sparse on upwind (``plant.operator``); memory-guarded before assembly."""
     sim = scenario.simulation
     grid = make_grid(discretisation or sim.discretisation, nx if nx is not None else sim.nx)
     return SemiDiscretePlant(scenario.system, grid)
 
 
-def rightmost_eigenvalue(A: np.ndarray) -> float:
-    """Real part of the rightmost eigenvalue of ``A``."""
-    return float(np.linalg.eigvals(A).real.max())
+def rightmost_eigenvalue(A: np.ndarray | SparseOperator) -> float:
+    """Real part of the rightmost eigenvalue of ``A``: ``np.linalg.eigvals`` for a dense
+    ndarray, shift-invert ARPACK with a refined residual for a sparse operator
+    (:func:`thermobeam.spectra.rightmost_eigenvalues`)."""
+    if as_sparse_operator(A) is None:
+        return float(np.linalg.eigvals(A).real.max())
+    from .spectra import rightmost_eigenvalues
+
+    return float(rightmost_eigenvalues(A, 1).eigenvalues[0].real)
 
 
 @dataclass
@@ -83,12 +100,20 @@ class LoopDesign:
         A_c, B_c = self.observer.composite()
         return A_c + B_c @ np.hstack([np.zeros((1, self.size)), self.law.F])
 
-    def propagator(self, dt_out: float, method: str = "expm") -> np.ndarray:
-        """The one-step propagator over dt_out (``expm`` or ``radau``), built once per cadence."""
+    def propagator(self, dt_out: float, method: str = "expm") -> np.ndarray | SparseRadau:
+        """The one-step propagator over dt_out (``expm`` or ``radau``), built once per cadence:
+        a dense matrix (memory-guarded), or for a sparse operator and ``radau`` a
+        :class:`~thermobeam.simulate.SparseRadau` (its LU factorisations, with the input
+        weights of ``B``)."""
         key = (method, dt_out)
         if key not in self._propagators:
-            self._propagators[key] = (radau_propagator(self.operator, dt_out) if method == "radau"
-                                      else expm_propagator(self.operator, dt_out))
+            if method == "radau" and as_sparse_operator(self.operator) is not None:
+                P = SparseRadau(self.operator, dt_out, B=self.B)
+            elif method == "radau":
+                P = radau_propagator(self.operator, dt_out)
+            else:
+                P = expm_propagator(self.operator, dt_out)
+            self._propagators[key] = P
         return self._propagators[key]
 
     @property
@@ -111,7 +136,8 @@ def design_loop(scenario: Scenario, loop: str, plant: SemiDiscretePlant | None =
     size = plant.layout.size
     keep = np.r_[0: plant.layout.d.start]
     if loop == "open":
-        return LoopDesign(loop, plant, plant.A, plant.B, keep, {},
+        # plant.operator: the sparse form on an upwind grid, the dense matrix on Chebyshev.
+        return LoopDesign(loop, plant, plant.operator, plant.B, keep, {},
                           design_time_s=time.perf_counter() - start)
     d = scenario.design
     cache = {} if cache is None else cache
@@ -187,6 +213,12 @@ def simulate_scenario(
     used).  ``measurement``: a :class:`~thermobeam.observer.MeasurementModel` (sampling,
     noise) that feeds the observer instead of the ideal continuous measurements
     (output feedback only).
+
+    Memory: the open loop on the upwind grid stays sparse (``plant.operator``, propagated by
+    the sparse Radau map, with or without ``U``); the closed loops are dense (the law adds a
+    dense row, the observer a dense block) and their estimated peak is checked against the
+    available memory before anything is designed (:class:`~thermobeam.errors.ResourceError`
+    naming ``nx``).
     """
     if loop not in LOOPS:
         raise ParameterError("loop", f"must be one of {LOOPS}", loop)
@@ -196,8 +228,8 @@ def simulate_scenario(
         raise ParameterError("measurement", "feeds the observer: only for loop='output-feedback'")
     sim = replace(
         scenario.simulation,
-        **{k: v for k, v in dict(t_final=t_final, dt_out=dt_out, nx=nx,
-                                 discretisation=discretisation, method=method).items()
+        **{k: v for k, v in {"t_final": t_final, "dt_out": dt_out, "nx": nx,
+                             "discretisation": discretisation, "method": method}.items()
            if v is not None},
     )
     if design is not None:
@@ -208,14 +240,24 @@ def simulate_scenario(
                                                and discretisation != grid.kind.value):
             raise ParameterError("nx", "differs from the grid of the given design")
         sim = replace(sim, nx=grid.N, discretisation=grid.kind.value)
-    if (U is not None or measurement is not None) and sim.method == "radau":
-        # An input signal or held samples need the exponential with first-order / zero-order
-        # hold (Van Loan); the rational propagator is for the autonomous loop.
-        sim = replace(sim, method="expm")
+    elif loop != "open":
+        sy = scenario.system
+        states = layout_size(sim.nx, sy.n, sy.m) * (1 if loop == "state-feedback" else 2)
+        require_memory(f"the dense {loop} loop ({states} states: plant, law, operator and "
+                       f"its {sim.method} propagator)",
+                       closed_loop_bytes(sim.nx, sy.n, sy.m, loop, sim.method,
+                                         sim.discretisation))
     scenario = replace(scenario, simulation=sim)
     start = time.perf_counter()
     if design is None:
         design = design_loop(scenario, loop)
+    sparse = as_sparse_operator(design.operator) is not None
+    if sim.method == "radau" and (measurement is not None or U is not None and not sparse):
+        # Held samples, or an input signal on a dense operator, need the exponential with
+        # zero-order / first-order hold (Van Loan); the dense rational propagator is for the
+        # autonomous loop (the sparse Radau map takes U through its stage equations).
+        sim = replace(sim, method="expm")
+        scenario = replace(scenario, simulation=sim)
     plant, law, obs, size = design.plant, design.law, design.observer, design.size
     ini = scenario.initial_values()
     S0 = plant.initial_state(ini["xi0"], ini["eta0"], ini["u0"], ini["z0"], ini["X0"], ini["d0"])
@@ -223,6 +265,9 @@ def simulate_scenario(
         S0 = np.concatenate([S0, _observer_initial_state(scenario, plant, ini) - S0])
     extra = dict(design.info)
     extra["design_time_s"] = design.design_time_s
+    d = scenario.design
+    extra["grid_warnings"] = [str(w) for w in grid_warnings(
+        plant.grid.kind.value, plant.grid.N, loop, d.kernel_nx, d.observer_nx)]
     samples = None
 
     def results(traj) -> Results:
@@ -258,8 +303,9 @@ def simulate_scenario(
                                     "noise_std": np.ravel(getattr(measurement, "noise_std",
                                                                   0.0)).tolist()}
         else:
-            P = (design.propagator(sim.dt_out, sim.method)
-                 if sim.method in ("expm", "radau") and U is None else None)
+            reuse = sim.method in ("expm", "radau") and (U is None or sparse
+                                                         and sim.method == "radau")
+            P = design.propagator(sim.dt_out, sim.method) if reuse else None
             traj = propagate(design.operator, design.B, S0, sim.t_final, sim.dt_out, U=U,
                              method=sim.method, name_of=name_of, progress=progress,
                              propagator=P)
@@ -286,7 +332,7 @@ def _propagate_measured(design: LoopDesign, S0, sim, measurement, name_of, progr
     if sim.method != "expm":
         raise ParameterError("method", "a sampled measurement is integrated exactly with "
                              "'expm' (zero-order hold)", sim.method)
-    plant, obs, law, size = design.plant, design.observer, design.law, design.size
+    plant, obs, size = design.plant, design.observer, design.size
     if callable(getattr(measurement, "reset", None)):
         measurement.reset()  # a reused model repeats its noise sequence
     C_y = measurement_map(plant)

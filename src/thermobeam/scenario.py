@@ -24,25 +24,62 @@ not eta_g = eta/r0).
 
 Every value is checked when the scenario is built, before any work, and an error names the key
 as the user wrote it: ``[initial] X0``, ``[design] observer_nx``, ``[blade] E``.
+
+**Your own system.**  Instead of a preset, a ``[system]`` section describes any member of the
+general class (gsz)–(gxd) by the paper's names (the fields of
+:class:`~thermobeam.system.MixedSystem`); ``[initial]``, ``[design]`` and ``[simulation]`` work
+as for a preset, ``preset``, ``[blade]``, ``[scenario]`` and ``[choices]`` are refused with it::
+
+    [system]
+    eps1 = 0.8                  # constants: eps1, eps2, kappa0, q0, q1 (required), c0, cz
+    eps2 = 1.25                 #   (numbers or constant expressions such as "pi/2")
+    kappa0 = 0.4
+    q0 = 1.1
+    q1 = 0.9
+    A = [[0, 1], [1, -0.5]]     # matrices A (n x n), B (n x 1), C, p2 (1 x n), q (1 x m),
+    B = [[0], [1]]              #   Ad (m x m) (required); entries numbers or constant
+    C = [[1, 0.5]]              #   expressions
+    p2 = [[0.7, -0.3]]
+    q = [[1, 0.5]]
+    Ad = [[0, "pi"], ["-pi", 0]]
+    c1 = "0.8 + 0.4*x"          # c1, c2, g1, g2, mu1, mu2: number or expression in x
+    D1 = ["0.2*x", -0.1]        # D1, D2 (n entries), G1, G2 (m entries): one per entry
+    f22 = "0.25*exp(-(x - y))"  # f11 ... f23: number or expression in x, y
+
+Left out: c0, cz, every coefficient function = 0.  :func:`system_from_table` builds the
+MixedSystem, :func:`general_scenario` the scenario with the defaults of a general system
+(:func:`general_initial`, :func:`general_design`), and :meth:`Scenario.check_design` checks
+the assumptions a loop's design needs, naming ``[system]`` and ``[design]`` keys.
 """
 
 from __future__ import annotations
 
 import difflib
+import numbers
 import tomllib
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from . import validation as check
 from .blade import Blade, BladeParameters, BladeScenario, OpenChoices
 from .errors import ConfigError, ParameterError
-from .expressions import compile_expression
+from .expressions import Expression, compile_expression
 from .grid import GridKind
 from .simulate import METHODS
-from .system import MixedSystem
+from .system import (
+    CONSTANT_FIELDS,
+    KERNEL_FUNCTIONS,
+    MATRIX_FIELDS,
+    ROW_FUNCTIONS,
+    SCALAR_FUNCTIONS,
+    MixedSystem,
+    place_gain,
+)
 
 #: Points on which a profile is evaluated when the scenario is built, so that an expression
 #: that fails (log(x) at 0, a wrong shape) is reported before any work.
@@ -119,7 +156,9 @@ class InitialData:
     heat boundary conditions (the paper gives no u(x, 0); docs/theory/blade_model.md §6).
     ``d0 = "S0"`` means [S0, S0].  The observer's initial data are the plant's plus the
     ``*_hat_offset`` values (Sec. VI: d_hat(0) = d(0) + [S0, S0], X_hat(0) = X(0) + 1,
-    xi_hat = xi + sin(2 pi x), ...).
+    xi_hat = xi + sin(2 pi x), ...).  These defaults are the blade's (n = 1, m = 2, S0 = 7400);
+    a general system's, sized to its n and m, are :func:`general_initial` (``"S0"`` means 1
+    there).
     """
 
     z0: float = 1.0
@@ -179,6 +218,12 @@ class DesignParameters:
             value = getattr(self, name)
             if isinstance(value, (str, bytes)) or not np.iterable(value):
                 raise ParameterError(f"[design] {name}", "must be a list of poles", value)
+            if len(value) == 0:  # X and d have at least one component each
+                raise ParameterError(f"[design] {name}", "must not be empty (one pole per "
+                                     "state)", value)
+            if not all(isinstance(v, numbers.Number) and not isinstance(v, (bool, np.bool_))
+                       for v in value):  # nested lists, strings, booleans: not poles
+                raise ParameterError(f"[design] {name}", "must be a list of numbers", value)
             p = check.poles(f"[design] {name}", value, len(value))
             # eig(A + B K) (target (gstx)), eig(A - L_x C), eig(A_d - L_d q): the design's
             # exponential stability needs each in the open left half plane.
@@ -243,14 +288,28 @@ class Scenario:
         sy = self.system
         n, m = sy.n, sy.m
         ini, d = self.initial, self.design
-        # Sizes that depend on the system: each names the key the user wrote.
-        for name, size, keywords in (("X0", n, ()), ("X_hat_offset", n, ()),
-                                     ("d0", m, ("S0",)), ("d_hat_offset", m, ("S0",))):
-            _check_vector(f"[initial] {name}", getattr(ini, name), size, keywords=keywords)
-        if d.K is not None:
-            check.real_array("[design] K", d.K, (1, n))
-        for name, size in (("K_poles", n), ("L_x_poles", n), ("L_d_poles", m)):
-            check.poles(f"[design] {name}", getattr(d, name), size)
+        try:
+            # Sizes that depend on the system: each names the key the user wrote.
+            for name, size, keywords in (("X0", n, ()), ("X_hat_offset", n, ()),
+                                         ("d0", m, ("S0",)), ("d_hat_offset", m, ("S0",))):
+                _check_vector(f"[initial] {name}", getattr(ini, name), size, keywords=keywords)
+            if d.K is not None:
+                check.real_array("[design] K", d.K, (1, n))
+            for name, size in (("K_poles", n), ("L_x_poles", n), ("L_d_poles", m)):
+                check.poles(f"[design] {name}", getattr(d, name), size)
+        except ParameterError as exc:
+            defaults = {f"[{section}] {f.name}": f.default
+                        for section, cls in (("initial", InitialData), ("design", DesignParameters))
+                        for f in fields(cls)}
+            default = defaults.get(exc.parameter)
+            # (type first: a user's ndarray must not be compared elementwise)
+            if self.general is None or not (type(exc.value) is type(default)
+                                            and exc.value == default):
+                raise
+            # A dataclass default, which is the blade's (n = 1, m = 2): say where sized ones are.
+            raise ParameterError(exc.parameter, f"{exc.condition} (the blade's default); "
+                                 "general_scenario(system) gives defaults of the system's "
+                                 f"sizes n = {n}, m = {m}", exc.value) from None
 
     @property
     def system(self) -> MixedSystem:
@@ -280,15 +339,62 @@ class Scenario:
         scale = self.eta_scale
         if isinstance(ini.u0, str) and ini.u0 == "compatible":
             u_left = float(sy.q[0] @ d0 + sy.p2[0] @ X0)
-            u = lambda x: u_left * (1.0 - np.asarray(x, dtype=float))  # noqa: E731
+            u = lambda x: u_left * (1.0 - np.asarray(x, dtype=float))
         else:
             u = profile("[initial] u0", ini.u0)
         return {"xi0": xi, "eta0": lambda x: eta(x) / scale, "u0": u,
                 "z0": float(ini.z0), "X0": X0, "d0": d0}
 
-    def with_overrides(self, overrides: dict[str, dict[str, Any]]) -> "Scenario":
+    def with_overrides(self, overrides: dict[str, dict[str, Any]]) -> Scenario:
         """Apply ``{section: {key: value}}`` overrides; unknown names raise ConfigError."""
         return _apply(self, overrides, source="overrides")
+
+    def check_design(self, loop: str) -> None:
+        """Check, before any work, the assumptions the design of ``loop`` needs; each error
+        names the key the user wrote (``[design] K_poles``, ``[system] A, B``).
+
+        ``state-feedback`` (Sec. III): a given ``[design] K`` with A + B K Hurwitz (gstx), or
+        (A, B) controllable (Assumption 2) and ``K_poles`` placeable (n distinct poles in the
+        open left half-plane).  ``output-feedback`` (Sec. IV) also: Assumption 1 (Ad
+        diagonalisable, eigenvalues on the imaginary axis, (obd)), (A, C) and (Ad, q) observable
+        (Assumption 2), ``L_x_poles`` and ``L_d_poles`` placeable; L_z = c0 + L_z_margin > c0
+        (eq:Lz) holds since the margin is > 0.  ``open`` needs nothing.
+        """
+        check.one_of("loop", loop, ("open", "state-feedback", "output-feedback"))
+        if loop == "open":
+            return
+        sy, d = self.system, self.design
+        with _named_keys(self.general is not None):
+            if d.K is not None:
+                sy.check_gain(d.K, "[design] K")
+            else:
+                sy.require_controllable()
+                place_gain("[design] K_poles", sy.A, sy.B, d.K_poles)
+            if loop == "output-feedback":
+                sy.require_assumption1()
+                sy.require_observable()
+                place_gain("[design] L_x_poles", sy.A.T, sy.C.T, d.L_x_poles)
+                place_gain("[design] L_d_poles", sy.Ad.T, sy.q.T, d.L_d_poles)
+
+    def describe(self) -> list[str]:
+        """A general scenario as readable lines (``thermobeam params``): the system's constants,
+        matrices and coefficient functions (expression sources), design, initial data and
+        simulation settings."""
+        sy = self.system
+        info = sy.summary()
+        lines = [f"# scenario '{self.name}': a general system (gsz)-(gxd), X in R^{sy.n}, "
+                 + f"d in R^{sy.m}"]
+        lines.append("## constants")
+        lines += [f"  {k:8s} {_show(info[k])}" for k in CONSTANT_FIELDS]
+        lines.append("## matrices")
+        lines += [f"  {k:8s} {_show(info[k])}" for k in MATRIX_FIELDS]
+        lines.append("## coefficient functions (numbers are constants; 0 = left out)")
+        lines += [f"  {k:8s} {_show(v)}" for k, v in info["functions"].items()]
+        for title, part in (("design parameters", self.design), ("initial data", self.initial),
+                            ("simulation", self.simulation)):
+            lines.append(f"## {title}")
+            lines += [f"  {k:16s} {_show(v)}" for k, v in vars(part).items()]
+        return lines
 
 
 def _vector_or_S0(name: str, spec: Any, m: int, S0: float) -> np.ndarray:
@@ -300,6 +406,200 @@ def _vector_or_S0(name: str, spec: Any, m: int, S0: float) -> np.ndarray:
     if v.size != m:
         raise ParameterError(name, f"must have m = {m} entries", spec)
     return v
+
+
+@contextmanager
+def _named_keys(general: bool) -> Iterator[None]:
+    """Name a design-step error by the key the user wrote: the MixedSystem's checks name bare
+    fields ('(A, B)', 'Ad'), which are ``[system]`` keys for a general system and ``[scenario]``
+    keys (Ad, q) for the blade."""
+    try:
+        yield
+    except ParameterError as exc:
+        if exc.parameter.startswith("["):
+            raise
+        names = exc.parameter.strip("()")
+        if general:
+            key = f"[system] {names}"
+        elif names in ("Ad", "Ad, q"):
+            key = f"[scenario] {names}"
+        else:
+            raise
+        raise ParameterError(key, exc.condition, exc.value) from None
+
+
+def _show(value: Any) -> str:
+    """A value for ``thermobeam params``: numbers in short form, nested lists as written in
+    TOML, expression sources as they are."""
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(_show(v) for v in value) + "]"
+    if isinstance(value, bool) or value is None:
+        return str(value)
+    if isinstance(value, (int, float, np.floating, np.integer)):
+        text = repr(float(value))  # the shortest text that reads back as the same number
+        return text.removesuffix(".0")
+    return str(value)
+
+
+# --- your own system: the [system] section -------------------------------------------------
+#: [system] keys that must be given; the others (c0, cz and every coefficient function)
+#: default to 0.
+SYSTEM_REQUIRED = ("eps1", "eps2", "kappa0", "q0", "q1", "A", "B", "C", "p2", "q", "Ad")
+#: Every [system] key: the fields of MixedSystem by the paper's names.
+SYSTEM_KEYS = (*CONSTANT_FIELDS, *MATRIX_FIELDS, *SCALAR_FUNCTIONS, *ROW_FUNCTIONS,
+               *KERNEL_FUNCTIONS)
+
+
+@dataclass(frozen=True)
+class RowFunction:
+    """A row-valued coefficient (D_i, G_i of (gseta), (gsxi)) from one number or
+    :class:`~thermobeam.expressions.Expression` in x per entry: x -> array of shape
+    ``x.shape + (k,)``.  Frozen, hashable and picklable (Expressions pickle as their text)."""
+
+    entries: tuple
+
+    def __call__(self, x) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        return np.stack([np.broadcast_to(e(x) if isinstance(e, Expression) else e, x.shape)
+                         for e in self.entries], axis=-1)
+
+    @property
+    def source(self) -> tuple:
+        """The entries as written: expression texts and numbers."""
+        return tuple(e.source if isinstance(e, Expression) else e for e in self.entries)
+
+
+def _constant(key: str, value: Any) -> float:
+    """A number or a constant expression (no variables, e.g. ``"pi/2"``)."""
+    if isinstance(value, str):
+        return float(compile_expression(value, key, variables=())())
+    return check.real(key, value)
+
+
+def _matrix(key: str, value: Any, depth: int = 0) -> Any:
+    """Nested lists of numbers or constant expressions -> nested lists of floats (the shape is
+    MixedSystem's check); each entry's error names it, e.g. ``[system] Ad[0][1]``."""
+    if isinstance(value, (list, tuple)):
+        if depth == 2:  # a matrix is a list of rows; deeper nesting is never meant
+            raise ParameterError(key, "must be a matrix (a list of rows of numbers)", value)
+        return [_matrix(f"{key}[{i}]", v, depth + 1) for i, v in enumerate(value)]
+    return _constant(key, value)
+
+
+def _function(key: str, value: Any, variables: tuple[str, ...]) -> float | Expression:
+    """A coefficient function: a number (a constant) or an expression in ``variables``."""
+    if isinstance(value, str):
+        return compile_expression(value, key, variables)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(key, "must be a number or an expression in "
+                             f"{', '.join(variables)} (a string)", value)
+    return check.real(key, value)
+
+
+def _row(key: str, value: Any, k: int, dim: str) -> np.ndarray | RowFunction:
+    """A row coefficient: a list of k numbers or expressions in x (a 1 x k matrix and, for
+    k = 1, a single entry are accepted)."""
+    of = "X" if dim == "n" else "d"
+    if isinstance(value, (list, tuple)) and len(value) == 1 and isinstance(value[0], (list, tuple)):
+        value = value[0]  # written as a 1 x k matrix, like C or q
+    if not isinstance(value, (list, tuple)):
+        if k != 1:
+            raise ParameterError(key, f"must be a list of {dim} = {k} entries (numbers or "
+                                 f"expressions in x), one per component of {of}", value)
+        value = [value]
+    if any(isinstance(v, (list, tuple)) for v in value):
+        raise ParameterError(key, f"must be one row: a list of {dim} = {k} numbers or "
+                             "expressions in x, not a matrix", value)
+    if len(value) != k:
+        raise ParameterError(key, f"must have {dim} = {k} entries (one per component of {of}), "
+                             f"has {len(value)}", value)
+    parts = tuple(_function(f"{key}[{j}]", v, ("x",)) for j, v in enumerate(value))
+    if all(isinstance(v, float) for v in parts):
+        return np.array(parts)
+    return RowFunction(parts)
+
+
+@contextmanager
+def _system_keys() -> Iterator[None]:
+    """MixedSystem names its bare fields ('f22'); in a config they are ``[system] f22``."""
+    try:
+        yield
+    except ParameterError as exc:
+        if exc.parameter.startswith("["):
+            raise
+        raise ParameterError(f"[system] {exc.parameter}", exc.condition, exc.value) from None
+
+
+def system_from_table(table: Any, name: str = "system") -> MixedSystem:
+    """The MixedSystem of a ``[system]`` table (see the module docstring): keys are the
+    paper's names (:data:`SYSTEM_KEYS`), :data:`SYSTEM_REQUIRED` must be given.
+
+    Constants and matrix entries: numbers or constant expressions; c_i, g_i, mu_i: numbers or
+    expressions in x; D_i (n entries), G_i (m entries): lists of those; f_ij: numbers or
+    expressions in x, y.  Unknown keys raise ConfigError (with the closest valid key); every
+    other error is a ParameterError naming ``[system] <key>``."""
+    if not isinstance(table, dict):
+        raise ConfigError("[system] must be a table of key = value (a TOML section)")
+    for key in table:
+        if key not in SYSTEM_KEYS:
+            hint = difflib.get_close_matches(key, SYSTEM_KEYS, n=3, cutoff=0.5)
+            raise ConfigError(f"unknown key '{key}' in [system]"
+                              + (" (did you mean " + " or ".join(f"'{h}'" for h in hint)
+                                 + "?)" if hint else "")
+                              + f"; valid keys: {list(SYSTEM_KEYS)}")
+    missing = [k for k in SYSTEM_REQUIRED if k not in table]
+    if missing:
+        raise ParameterError(f"[system] {missing[0]}", "is required (missing: "
+                             f"{', '.join(missing)}; required: {', '.join(SYSTEM_REQUIRED)})")
+    P = "[system] "
+    kw: dict[str, Any] = {k: _constant(P + k, table[k]) for k in CONSTANT_FIELDS if k in table}
+    kw.update({k: _matrix(P + k, table[k]) for k in MATRIX_FIELDS})
+    with _system_keys():
+        # Constants and matrices first: their errors come before any function's, and n, m
+        # size the rows.
+        base = MixedSystem(name=name, **kw)
+    dims = {"n": base.n, "m": base.m}
+    kw.update({k: _function(P + k, table[k], ("x",)) for k in SCALAR_FUNCTIONS if k in table})
+    kw.update({k: _row(P + k, table[k], dims[dim], dim)
+               for k, dim in ROW_FUNCTIONS.items() if k in table})
+    kw.update({k: _function(P + k, table[k], ("x", "y")) for k in KERNEL_FUNCTIONS if k in table})
+    with _system_keys():
+        return MixedSystem(name=name, meta={"source": "[system]"}, **kw)
+
+
+def general_initial(n: int, m: int) -> InitialData:
+    """Default initial data of a general system (X in R^n, d in R^m): the pattern of Sec. VI
+    with every vector entry repeated and S0 = 1.
+
+    z0 = 1, X0 = (2, ..., 2), xi0 = eta0 = 2 sin(2 pi x), u0 the compatible linear profile
+    (q d0 + p2 X0)(1 - x), d0 = (1, ..., 1); observer: X_hat(0) = X0 + 1, d_hat(0) = d0 + 1,
+    xi_hat = xi + sin(2 pi x), eta_hat = eta + sin(2 pi x), z_hat = z, u_hat = u.  (For
+    n = 1, m = 2 this is the blade's InitialData() with S0 = 1.)"""
+    return InitialData(X0=(2.0,) * n, X_hat_offset=(1.0,) * n, d0=(1.0,) * m,
+                       d_hat_offset=(1.0,) * m)
+
+
+def general_design(n: int, m: int) -> DesignParameters:
+    """Default design of a general system: K_poles = (-1, -2, ..., -n), L_x_poles = (-5, -6,
+    ..., -(n + 4)), L_d_poles = (-2, -3, ..., -(m + 1)); c1bar = 10, kernel_nx = 96,
+    observer_nx = 24, L_z_margin = 5 as :class:`DesignParameters`.  (For n = 1, m = 2 this is
+    DesignParameters() itself, the blade's design.)"""
+    return DesignParameters(K_poles=tuple(-1.0 - k for k in range(n)),
+                            L_x_poles=tuple(-5.0 - k for k in range(n)),
+                            L_d_poles=tuple(-2.0 - k for k in range(m)))
+
+
+def general_scenario(system: MixedSystem, name: str | None = None,
+                     **overrides: dict[str, Any]) -> Scenario:
+    """A scenario of any member of the class: ``system`` with the defaults of a general
+    system (:func:`general_initial`, :func:`general_design`, :class:`SimulationSettings`)
+    and optional section overrides, e.g. ``general_scenario(mine, simulation={"nx": 24})``."""
+    if not isinstance(system, MixedSystem):
+        raise ParameterError("system", "must be a MixedSystem", type(system).__name__)
+    scenario = Scenario(name=name or system.name, general=system,
+                        initial=general_initial(system.n, system.m),
+                        design=general_design(system.n, system.m))
+    return _apply(scenario, overrides, source="general_scenario") if overrides else scenario
 
 
 def paper_scenario() -> Scenario:
@@ -394,20 +694,37 @@ def load_config(path: str | Path) -> Scenario:
         raise ConfigError(f"config file '{path}' is not valid TOML: {exc}") from None
     except OSError as exc:
         raise ConfigError(f"config file '{path}' cannot be read: {exc.strerror or exc}") from None
-    preset = data.pop("preset", "paper")
+    preset = data.pop("preset", None)
     name = data.pop("name", None)
-    if not isinstance(preset, str):
+    table = data.pop("system", None)
+    if preset is not None and not isinstance(preset, str):
         raise ConfigError(f"{path}: 'preset' must be a string (the name of a preset), "
                           f"got {type(preset).__name__}")
     if name is not None and not isinstance(name, str):
         raise ConfigError(f"{path}: 'name' must be a string, got {type(name).__name__}")
     for key, value in data.items():
         if not isinstance(value, dict):
-            hint = difflib.get_close_matches(key, ["preset", "name", *_SECTIONS], n=1)
+            hint = difflib.get_close_matches(key, ["preset", "name", "system", *_SECTIONS], n=1)
             raise ConfigError(f"{path}: unknown top-level key '{key}'"
                               + (f" (did you mean '{hint[0]}'?)" if hint else "")
                               + "; top-level keys are 'preset', 'name' and the sections "
-                              f"{sorted(_SECTIONS)}")
-    scenario = load_preset(preset)
-    scenario = _apply(scenario, data, source=str(path))
-    return replace(scenario, name=name) if name else scenario
+                              f"{sorted(['system', *_SECTIONS])}")
+    if table is None:
+        scenario = load_preset(preset if preset is not None else "paper")
+        scenario = _apply(scenario, data, source=str(path))
+        return replace(scenario, name=name) if name else scenario
+    # Your own system: no preset, and none of the blade's sections.
+    if preset is not None:
+        raise ConfigError(f"{path}: 'preset' and [system] exclude each other ([system] "
+                          "describes the whole system; leave 'preset' out)")
+    blade_sections = [f"[{k}]" for k in ("blade", "scenario", "choices") if k in data]
+    if blade_sections:
+        raise ConfigError(f"{path}: {', '.join(blade_sections)} "
+                          + ("describes" if len(blade_sections) == 1 else "describe")
+                          + " the blade and cannot be combined with [system] (give the "
+                          "system's coefficients in [system] instead)")
+    if not isinstance(table, dict):
+        raise ConfigError(f"{path}: 'system' must be a section [system] of key = value")
+    name = name or path.stem
+    return _apply(general_scenario(system_from_table(table, name), name), data,
+                  source=str(path))

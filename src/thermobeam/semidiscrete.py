@@ -19,18 +19,43 @@ nodes only: the boundary nodes take the values the boundary conditions give, so 
 incompatibility is a jump between the last interior node and the boundary node, which then
 travels along the characteristic (resolved by upwind as a smeared front, by Chebyshev with
 Gibbs oscillations that stay bounded and converge away from the front).
+
+Storage.  On the Chebyshev grid every matrix is a dense ndarray (the operator is dense).  On the
+upwind grid the differences couple neighbours only and the Volterra terms are cumulative
+trapezoids of smooth kernels, so the plant is stored as a :class:`SparseOperator`
+``A = local + left Q_blocks right``: ``local`` holds the differences, the pointwise
+coefficients, the ODEs and the boundary elimination (CSR, O(N) entries), and each term
+``sum_r a_r(x) int_0^x b_r(y) field(y) dy`` of the kernels factored on the nodes
+(:meth:`~thermobeam.grid.Grid.separable`, shared y-factors per field) is one cumulative-
+trapezoid block.  The dense attributes (``A``, ``E_*``, ``R_*``) are then formed on first
+access from that same representation (memory-guarded), for the consumers that need matrices
+(the control law, the observer, the closed loops).  A kernel that does not factor to
+round-off (rank > 40) makes the upwind plant dense as well.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
+from ._gridops import cumulative_trapezoid, cumulative_trapezoid_transpose
 from .errors import ParameterError
-from .grid import Grid
+from .grid import Grid, GridKind
+from .resources import (
+    dense_field_map_bytes,
+    dense_from_sparse_bytes,
+    dense_plant_bytes,
+    require_memory,
+    sparse_plant_bytes,
+)
 from .system import MixedSystem
+
+#: (field, kernel of the xi-equation, kernel of the eta-equation) of the Volterra terms.
+_VOLTERRA = (("xi", "f22", "f12"), ("eta", "f21", "f11"), ("u", "f23", "f13"))
 
 
 @dataclass(frozen=True)
@@ -84,22 +109,219 @@ class StateLayout:
         return f"d[{index - 3 * self.N - self.n}]"
 
 
+class SparseOperator:
+    """A semi-discrete operator ``A = local + left @ blockdiag(Q, ..., Q) @ right`` (shape (S, S)).
+
+    ``local`` (S, S), ``left`` (S, k (N+1)) and ``right`` (k (N+1), S) are CSR arrays and ``Q`` is
+    the upwind grid's cumulative trapezoid (spacing ``h``, N + 1 nodes), applied in O(N) and never
+    formed: block r of ``right`` gives the integrand ``b_r * field`` at the nodes, block r of
+    ``left`` puts ``a_r(x_i) / eps`` into the rows of the equations at node i.  With no blocks
+    it is just the sparse matrix ``local``.
+
+    Products: ``op @ v`` (v of shape (S,) or (S, k)), :meth:`apply_rows` (``S @ A.T`` for a batch
+    of states), :meth:`rmatvec`.  Shifted solves ``(alpha A - shift I)^-1`` go through one sparse
+    LU of the augmented matrix (:meth:`factor`), in which the cumulative trapezoids are the
+    bidiagonal recursions ``w_i - w_{i-1} = h/2 (g_{i-1} + g_i)``, ``w_0 = 0``.
+    """
+
+    def __init__(self, local, left=None, right=None, *, n_nodes: int = 1, h: float = 1.0):
+        self.local = sp.csr_array(local)
+        S = self.local.shape[0]
+        if self.local.shape != (S, S):
+            raise ParameterError("A", f"must be square, has shape {self.local.shape}")
+        self.left = sp.csr_array((S, 0)) if left is None else sp.csr_array(left)
+        self.right = sp.csr_array((0, S)) if right is None else sp.csr_array(right)
+        self.n_nodes, self.h = int(n_nodes), float(h)
+        k = self.left.shape[1]
+        if self.right.shape != (k, S) or (k and k % self.n_nodes):
+            raise ParameterError("A", "left/right factors do not match the operator")
+        self.blocks = k // self.n_nodes if k else 0
+
+    # --- shape and products ----------------------------------------------------------------
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.local.shape
+
+    @property
+    def dtype(self):
+        return np.dtype(float)
+
+    @property
+    def nnz(self) -> int:
+        return int(self.local.nnz + self.left.nnz + self.right.nnz)
+
+    @property
+    def nbytes(self) -> int:
+        return sum(m.data.nbytes + m.indices.nbytes + m.indptr.nbytes
+                   for m in (self.local, self.left, self.right))
+
+    def _Q(self, g: np.ndarray, transpose: bool = False) -> np.ndarray:
+        """blockdiag(Q, ..., Q) (or its transpose) applied to g of shape (k (N+1), ...)."""
+        G = g.reshape((self.blocks, self.n_nodes) + g.shape[1:])
+        f = cumulative_trapezoid_transpose if transpose else cumulative_trapezoid
+        return f(G, self.h, axis=1).reshape(g.shape)
+
+    def matvec(self, v: np.ndarray) -> np.ndarray:
+        """``A @ v`` for v of shape (S,) or (S, k)."""
+        out = self.local @ v
+        if self.blocks:
+            out = out + self.left @ self._Q(self.right @ v)
+        return out
+
+    def rmatvec(self, y: np.ndarray) -> np.ndarray:
+        """``A.T @ y``."""
+        out = self.local.T @ y
+        if self.blocks:
+            out = out + self.right.T @ self._Q(self.left.T @ y, transpose=True)
+        return out
+
+    def __matmul__(self, v):
+        return self.matvec(np.asarray(v))
+
+    def apply_rows(self, S: np.ndarray) -> np.ndarray:
+        """``S @ A.T`` for state(s) S (last axis = state), without forming A."""
+        S = np.asarray(S, dtype=float)
+        flat = S.reshape(-1, S.shape[-1])
+        return self.matvec(flat.T).T.reshape(S.shape)
+
+    def __getitem__(self, index) -> SparseOperator:
+        """``op[np.ix_(rows, cols)]``: the operator restricted to those rows and columns."""
+        try:
+            rows, cols = (np.asarray(i).ravel() for i in index)
+        except (TypeError, ValueError):
+            raise ParameterError("index", "a SparseOperator is indexed by np.ix_(rows, cols)",
+                                 index) from None
+        return SparseOperator(self.local[rows][:, cols], self.left[rows], self.right[:, cols],
+                              n_nodes=self.n_nodes, h=self.h)
+
+    def toarray(self, what: str = "the dense operator") -> np.ndarray:
+        """The dense matrix (memory-guarded): ``local`` plus every block's ``left Q right``."""
+        S = self.shape[0]
+        require_memory(f"{what} ({S} x {S})",
+                       dense_from_sparse_bytes(S, self.n_nodes if self.blocks else 0))
+        A = self.local.toarray()
+        n = self.n_nodes
+        for r in range(self.blocks):
+            cols = slice(r * n, (r + 1) * n)
+            W = cumulative_trapezoid(self.right[cols].toarray(), self.h, axis=0)  # (N+1, S)
+            lb = self.left[:, cols].tocoo()
+            if np.unique(lb.row).size == lb.row.size:
+                A[lb.row] += lb.data[:, None] * W[lb.col]
+            else:
+                np.add.at(A, lb.row, lb.data[:, None] * W[lb.col])
+        return A
+
+    def onenorm(self) -> float:
+        """||A||_1: exact without blocks, else scipy's estimate (Higham–Tisseur)."""
+        if not self.blocks:
+            return float(abs(self.local).sum(axis=0).max()) if self.local.nnz else 0.0
+        lin = spla.LinearOperator(self.shape, matvec=self.matvec, rmatvec=self.rmatvec,
+                                  matmat=self.matvec, rmatmat=self.rmatvec, dtype=float)
+        return float(spla.onenormest(lin))
+
+    # --- shifted solves ----------------------------------------------------------------------
+    def shifted(self, alpha: float, shift: complex) -> sp.csc_array:
+        """The augmented matrix ``[[alpha local - shift I, alpha left], [-M right, D]]``
+        (CSC), whose solution of ``[v; 0]`` has ``(alpha A - shift I)^-1 v`` as first block."""
+        S = self.shape[0]
+        dtype = complex if np.iscomplexobj(shift) and np.imag(shift) != 0 else float
+        shift = shift if dtype is complex else float(np.real(shift))
+        top = alpha * self.local - shift * sp.eye_array(S, dtype=dtype, format="csr")
+        if not self.blocks:
+            return sp.csc_array(top.astype(dtype))
+        n = self.n_nodes
+        # w_0 = 0 and w_i - w_{i-1} = h/2 (g_{i-1} + g_i): D w = M g per block.
+        Dm = sp.diags_array([np.ones(n), -np.ones(n - 1)], offsets=[0, -1], shape=(n, n))
+        mdiag = np.full(n, 0.5 * self.h)
+        mdiag[0] = 0.0
+        Mm = sp.diags_array([mdiag, np.full(n - 1, 0.5 * self.h)], offsets=[0, -1],
+                            shape=(n, n))
+        eye_k = sp.eye_array(self.blocks, format="csr")
+        Dk, Mk = sp.kron(eye_k, Dm, format="csr"), sp.kron(eye_k, Mm, format="csr")
+        M = sp.block_array([[top, alpha * self.left], [-(Mk @ self.right), Dk]], format="csc")
+        return M.astype(dtype)
+
+    def factor(self, alpha: float, shift: complex) -> ShiftedSolver:
+        """A reusable solver for ``(alpha A - shift I) s = v`` (one sparse LU)."""
+        return ShiftedSolver(self, alpha, shift)
+
+
+class ShiftedSolver:
+    """``v -> (alpha A - shift I)^-1 v`` for a :class:`SparseOperator` A: one SuperLU
+    factorisation (COLAMD ordering, partial pivoting) of the augmented matrix, reused for every
+    right-hand side.  Not equilibrated: on the blade (heat rows 1e12 times the transport rows)
+    row scaling made SuperLU's pivots worse (solution errors 2e-15..5e-14 against 2e-16..8e-16
+    unscaled, measured against an exact rational solve and dense LAPACK)."""
+
+    def __init__(self, op: SparseOperator, alpha: float, shift: complex):
+        M = op.shifted(alpha, shift)
+        self.size = op.shape[0]
+        self.dtype = M.dtype
+        self._n_aug = M.shape[0]
+        # SuperLU's fill for these banded-plus-dense-column matrices stays a small multiple of
+        # nnz (measured: 3.2x on the blade); guard for 12x with its work arrays.
+        item = 16 if M.dtype.kind == "c" else 8
+        require_memory(f"the sparse LU of the shifted operator ({self._n_aug} unknowns, "
+                       f"{M.nnz} entries)", 12.0 * M.nnz * (item + 4) + 40.0 * self._n_aug * item)
+        try:
+            self._lu = spla.splu(M, permc_spec="COLAMD")
+        except RuntimeError as exc:  # "Factor is exactly singular"
+            raise ParameterError("shift", f"alpha A - {shift} I is singular ({exc})",
+                                 shift) from None
+
+    def solve(self, v: np.ndarray) -> np.ndarray:
+        """``(alpha A - shift I)^-1 v``, v of shape (S,) or (S, k)."""
+        v = np.asarray(v)
+        rhs = np.zeros((self._n_aug,) + v.shape[1:], dtype=np.result_type(self.dtype, v.dtype))
+        rhs[: self.size] = v
+        return self._lu.solve(rhs)[: self.size]
+
+
 class SemiDiscretePlant:
     """The plant (gsz)–(gxd) as ``dS/dt = A S + B U`` on ``grid``.
 
     Attributes: ``A`` (S, S), ``B`` (S, 1), ``layout``, ``grid``, ``system``, and the field maps
     ``E_xi``, ``E_eta``, ``E_u`` ((N+1, S): full nodal fields, boundary values included),
     ``E_z``, ``E_X``, ``E_d``; ``R_xi``, ``R_eta`` ((N+1, S)): the right-hand sides of (gsxi) and
-    (gseta) divided by eps2, eps1 at every node (the time derivatives xi_t, eta_t).
+    (gseta) divided by eps2, eps1 at every node (the time derivatives xi_t, eta_t).  All are
+    dense ndarrays.
+
+    On the upwind grid the plant is stored sparse (module docstring): ``A_sparse`` is the
+    :class:`SparseOperator`, ``sparse_maps`` the CSR field maps, and the dense attributes are
+    formed on first access (``dense_built`` tells whether that happened).  ``operator`` is the
+    cheapest exact form (``A_sparse`` or ``A``); :meth:`apply` and :meth:`fields` never form
+    the dense matrices.  On the Chebyshev grid ``A_sparse`` and ``sparse_maps`` are None.
     """
 
     def __init__(self, system: MixedSystem, grid: Grid):
+        if not isinstance(system, MixedSystem):
+            raise ParameterError("system", "must be a MixedSystem", type(system).__name__)
+        if not isinstance(grid, Grid):
+            raise ParameterError("grid", "must be a Grid (thermobeam.make_grid)",
+                                 type(grid).__name__)
         self.system = system
         self.grid = grid
         N, n, m = grid.N, system.n, system.m
         self.layout = L = StateLayout(N, n, m)
-        S = L.size
-        x = grid.x
+        self.B = np.zeros((L.size, 1))
+        self.B[L.z, 0] = 1.0
+        self._dense: dict[str, np.ndarray] = {}
+        self.A_sparse: SparseOperator | None = None
+        self.sparse_maps: dict[str, sp.csr_array] | None = None
+        blocks = (_upwind_volterra_blocks(system, grid) if grid.kind is GridKind.UPWIND
+                  else None)
+        if blocks is None:
+            require_memory(f"the dense plant operator ({L.size} x {L.size}, nx = {N})",
+                           dense_plant_bytes(N, n, m))
+            self._assemble_dense()
+        else:
+            require_memory(f"the sparse upwind plant ({L.size} states)",
+                           sparse_plant_bytes(N, n, m, len(blocks)))
+            self._assemble_sparse(blocks)
+
+    def _assemble_dense(self) -> None:
+        system, grid, L = self.system, self.grid, self.layout
+        N, S = grid.N, L.size
         eye = np.eye(S)
         E_z = eye[[L.z]]
         E_X = eye[L.X]
@@ -114,6 +336,7 @@ class SemiDiscretePlant:
         E_u = np.zeros((N + 1, S))
         E_u[1:N] = eye[L.u]
         E_u[0] = system.q[0] @ E_d + system.p2[0] @ E_X
+        del eye
 
         rhs_xi, rhs_eta = pde_right_hand_sides(system, grid, E_xi, E_eta, E_u, E_X, E_d)
         sy = system
@@ -124,12 +347,160 @@ class SemiDiscretePlant:
         A[L.z] = sy.c0 * E_z[0] + sy.cz * E_xi[N]
         A[L.X] = sy.A @ E_X + sy.B @ E_xi[[0]]
         A[L.d] = sy.Ad @ E_d
-        B = np.zeros((S, 1))
-        B[L.z, 0] = 1.0
-        self.A, self.B = A, B
-        self.E_xi, self.E_eta, self.E_u = E_xi, E_eta, E_u
-        self.E_z, self.E_X, self.E_d = E_z, E_X, E_d
-        self.R_xi, self.R_eta = rhs_xi, rhs_eta
+        self._dense.update(A=A, E_xi=E_xi, E_eta=E_eta, E_u=E_u, E_z=E_z, E_X=E_X, E_d=E_d,
+                           R_xi=rhs_xi, R_eta=rhs_eta)
+
+    def _assemble_sparse(self, blocks) -> None:
+        """The same operator as :meth:`_assemble_dense`, in CSR plus cumulative-trapezoid
+        blocks (the upwind grid)."""
+        sy, grid, L = self.system, self.grid, self.layout
+        N, S, x = grid.N, L.size, grid.x
+        n1 = N + 1
+
+        def rows_of(nodes, states, vals=1.0, shape=(n1, S)) -> sp.csr_array:
+            nodes, states = np.atleast_1d(nodes), np.atleast_1d(states)
+            vals = np.broadcast_to(np.asarray(vals, dtype=float), nodes.shape)
+            return sp.csr_array((vals, (nodes, states)), shape=shape)
+
+        nX, nd = np.arange(L.X.start, L.X.stop), np.arange(L.d.start, L.d.stop)
+        E_z = rows_of(0, L.z, shape=(1, S))
+        E_X = rows_of(np.arange(sy.n), nX, shape=(sy.n, S))
+        E_d = rows_of(np.arange(sy.m), nd, shape=(sy.m, S))
+        i = np.arange(N)
+        # Same rows as the dense assembly: interior values, then (gsxib), (gsetab), (gxub).
+        E_xi = rows_of(np.r_[i, N, N], np.r_[L.xi.start + i, L.eta.stop - 1, L.z],
+                       np.r_[np.ones(N), -sy.q1, sy.q0])
+        E_eta = rows_of(np.r_[i + 1, 0, np.zeros(sy.n, int)], np.r_[L.eta.start + i, 0, nX],
+                        np.r_[np.ones(N), 1.0, sy.C[0]])
+        E_u = rows_of(np.r_[np.arange(1, N), np.zeros(sy.n + sy.m, int)],
+                      np.r_[np.arange(L.u.start, L.u.stop), nX, nd],
+                      np.r_[np.ones(N - 1), sy.p2[0], sy.q[0]])
+
+        def diag(v) -> sp.dia_array:
+            return sp.diags_array(np.asarray(v, dtype=float))
+
+        def dense_cols(M) -> sp.csr_array:
+            return sp.csr_array(np.asarray(M, dtype=float))
+
+        xi0 = E_xi[[0]]
+        R_xi = (grid.D_left @ E_xi + diag(sy.c2(x)) @ E_eta + dense_cols(sy.D2(x)) @ E_X
+                + dense_cols(sy.g2(x)[:, None]) @ xi0 + diag(sy.mu2(x)) @ E_u
+                + dense_cols(sy.G2(x)) @ E_d) / sy.eps2
+        R_eta = (-grid.D_right @ E_eta + diag(sy.c1(x)) @ E_xi + dense_cols(sy.D1(x)) @ E_X
+                 + dense_cols(sy.g1(x)[:, None]) @ xi0 + diag(sy.mu1(x)) @ E_u
+                 + dense_cols(sy.G1(x)) @ E_d) / sy.eps1
+        local = sp.vstack([R_xi[:N], R_eta[1:], sy.kappa0 * (grid.D2 @ E_u)[1:N],
+                           sy.c0 * E_z + sy.cz * E_xi[[N]],
+                           dense_cols(sy.A) @ E_X + dense_cols(sy.B) @ xi0,
+                           dense_cols(sy.Ad) @ E_d], format="csr")
+        maps = {"E_xi": E_xi, "E_eta": E_eta, "E_u": E_u, "E_z": E_z, "E_X": E_X, "E_d": E_d}
+        # Volterra blocks: right = b_r * field at the nodes; left = a_r / eps into the rows of
+        # xi at nodes 0..N-1 and of eta at nodes 1..N (the R_* rows take every node).
+        right, left_rows, left_cols, left_vals = [], [], [], []
+        R_rows = {"xi": [], "eta": []}
+        for r, (fname, b, a_xi, a_eta) in enumerate(blocks):
+            right.append(diag(b) @ maps["E_" + fname])
+            for eq, a, eps, start, nodes in (("xi", a_xi, sy.eps2, L.xi.start, np.arange(N)),
+                                             ("eta", a_eta, sy.eps1, L.eta.start - 1,
+                                              np.arange(1, n1))):
+                if a is None:
+                    continue
+                left_rows.append(start + nodes)
+                left_cols.append(r * n1 + nodes)
+                left_vals.append(a[nodes] / eps)
+                R_rows[eq].append((r, a / eps))
+        k = len(blocks) * n1
+        left = sp.csr_array((np.concatenate(left_vals), (np.concatenate(left_rows),
+                                                         np.concatenate(left_cols))),
+                            shape=(S, k)) if blocks else None
+        self.A_sparse = SparseOperator(local, left, sp.vstack(right, format="csr")
+                                       if blocks else None, n_nodes=n1, h=grid.h)
+        self.sparse_maps = maps
+        self._R_local = {"xi": sp.csr_array(R_xi), "eta": sp.csr_array(R_eta)}
+        self._R_blocks = R_rows
+        # The small maps are cheap dense: (n + m + 1) x S.
+        self._dense.update(E_z=E_z.toarray(), E_X=E_X.toarray(), E_d=E_d.toarray())
+
+    # --- dense attributes (formed on first access for a sparse plant) ------------------------
+    def _get(self, name: str) -> np.ndarray:
+        if name not in self._dense:
+            self._dense[name] = self._densify(name)
+        return self._dense[name]
+
+    def _densify(self, name: str) -> np.ndarray:
+        N, S = self.grid.N, self.layout.size
+        if name == "A":
+            return self.A_sparse.toarray(f"the dense plant operator A (nx = {N}) formed from "
+                                         "its sparse upwind form")
+        require_memory(f"the dense map {name} ({N + 1} x {S}, nx = {N})",
+                       dense_field_map_bytes(N, S, volterra=name.startswith("R_")))
+        if name.startswith("E_"):
+            return self.sparse_maps[name].toarray()
+        eq = name[2:]  # R_xi, R_eta: local rows plus a_r(x) int_0^x b_r field
+        R = self._R_local[eq].toarray()
+        op = self.A_sparse
+        n1 = N + 1
+        for r, a in self._R_blocks[eq]:
+            W = cumulative_trapezoid(op.right[r * n1:(r + 1) * n1].toarray(), op.h, axis=0)
+            R += a[:, None] * W
+        return R
+
+    @property
+    def A(self) -> np.ndarray:
+        return self._get("A")
+
+    @property
+    def E_xi(self) -> np.ndarray:
+        return self._get("E_xi")
+
+    @property
+    def E_eta(self) -> np.ndarray:
+        return self._get("E_eta")
+
+    @property
+    def E_u(self) -> np.ndarray:
+        return self._get("E_u")
+
+    @property
+    def E_z(self) -> np.ndarray:
+        return self._get("E_z")
+
+    @property
+    def E_X(self) -> np.ndarray:
+        return self._get("E_X")
+
+    @property
+    def E_d(self) -> np.ndarray:
+        return self._get("E_d")
+
+    @property
+    def R_xi(self) -> np.ndarray:
+        return self._get("R_xi")
+
+    @property
+    def R_eta(self) -> np.ndarray:
+        return self._get("R_eta")
+
+    @property
+    def is_sparse(self) -> bool:
+        """Stored as a :class:`SparseOperator` (upwind grid)."""
+        return self.A_sparse is not None
+
+    @property
+    def dense_built(self) -> bool:
+        """Whether the dense operator ``A`` exists (always for a dense plant)."""
+        return "A" in self._dense
+
+    @property
+    def operator(self) -> np.ndarray | SparseOperator:
+        """``A_sparse`` if the plant is sparse, else the dense ``A``."""
+        return self.A_sparse if self.A_sparse is not None else self.A
+
+    def apply(self, S: np.ndarray) -> np.ndarray:
+        """``S @ A.T`` for state(s) S (last axis = state): dS/dt without the input."""
+        if self.A_sparse is None:
+            return np.asarray(S) @ self.A.T
+        return self.A_sparse.apply_rows(S)
 
     # --- states ----------------------------------------------------------------------------
     def initial_state(self, xi0, eta0, u0, z0: float, X0, d0) -> np.ndarray:
@@ -150,16 +521,43 @@ class SemiDiscretePlant:
     def fields(self, S: np.ndarray) -> dict[str, np.ndarray]:
         """Full nodal fields of state(s) ``S`` (last axis = state): xi, eta, u, z, X, d."""
         S = np.asarray(S)
-        return {
-            "xi": S @ self.E_xi.T, "eta": S @ self.E_eta.T, "u": S @ self.E_u.T,
-            "z": S[..., self.layout.z], "X": S[..., self.layout.X], "d": S[..., self.layout.d],
-        }
+        L = self.layout
+        if self.sparse_maps is None:
+            E = {k: self._dense[k] for k in ("E_xi", "E_eta", "E_u")}
+            nodal = {k[2:]: S @ M.T for k, M in E.items()}
+        else:
+            flat = S.reshape(-1, S.shape[-1]).T
+            nodal = {k[2:]: (self.sparse_maps[k] @ flat).T.reshape(S.shape[:-1] + (-1,))
+                     for k in ("E_xi", "E_eta", "E_u")}
+        return {**nodal, "z": S[..., L.z], "X": S[..., L.X], "d": S[..., L.d]}
 
     def without_d(self) -> np.ndarray:
         """The operator with the disturbance switched off (d removed): the rows and columns of
-        every state but d."""
+        every state but d (dense; ``operator[np.ix_(keep, keep)]`` keeps a sparse plant
+        sparse)."""
         keep = np.r_[0 : self.layout.d.start]
         return self.A[np.ix_(keep, keep)]
+
+
+def _upwind_volterra_blocks(system: MixedSystem, grid: Grid):
+    """The Volterra terms of (gsxi), (gseta) on the upwind grid as separable blocks
+    ``[(field, b_r, a_r of the xi-equation or None, a_r of the eta-equation or None)]``: the
+    two kernels acting on one field share the y-factors b_r.  Kernels given as the constant 0
+    contribute nothing; None if some kernel does not factor (then the plant is dense)."""
+    blocks = []
+    for fname, k_xi, k_eta in _VOLTERRA:
+        ks = [(eq, getattr(system, k)) for eq, k in (("xi", k_xi), ("eta", k_eta))]
+        ks = [(eq, f) for eq, f in ks if f.constant != 0.0]
+        if not ks:
+            continue
+        sep = grid.separable([f for _, f in ks])
+        if sep is None:
+            return None
+        a = dict(zip((eq for eq, _ in ks), sep.a))
+        for r in range(sep.rank):
+            blocks.append((fname, sep.b[:, r], a["xi"][:, r] if "xi" in a else None,
+                           a["eta"][:, r] if "eta" in a else None))
+    return blocks
 
 
 def pde_right_hand_sides(system: MixedSystem, grid: Grid, E_xi: np.ndarray, E_eta: np.ndarray,
@@ -167,10 +565,29 @@ def pde_right_hand_sides(system: MixedSystem, grid: Grid, E_xi: np.ndarray, E_et
                          ) -> tuple[np.ndarray, np.ndarray]:
     """xi_t and eta_t at every node, (gsxi)/eps2 and (gseta)/eps1, as maps of a state vector.
 
-    The ``E_*`` are the full nodal fields (or ODE states) as linear maps of whatever state vector
-    the caller uses (the plant's, or plant + observer), so the observer reuses this assembly.
+    The ``E_*`` are the full nodal fields (or ODE states) as dense linear maps of whatever
+    state vector the caller uses (the plant's, or plant + observer), so the observer reuses
+    this assembly.  On the upwind grid the Volterra terms are the separable blocks of the
+    sparse plant (the same numbers as its ``A``), else ``grid.volterra(f)``.
     """
     sy, x = system, grid.x
+    blocks = (_upwind_volterra_blocks(system, grid) if grid.kind is GridKind.UPWIND
+              else None)
+    if blocks is not None:
+        E = {"xi": E_xi, "eta": E_eta, "u": E_u}
+        vol = {"xi": 0.0, "eta": 0.0}
+        for fname, b, a_xi, a_eta in blocks:
+            W = cumulative_trapezoid(b[:, None] * E[fname], grid.h, axis=0)
+            for eq, a in (("xi", a_xi), ("eta", a_eta)):
+                if a is not None:
+                    vol[eq] = vol[eq] + a[:, None] * W
+        rhs_xi = (grid.D_left @ E_xi + sy.c2(x)[:, None] * E_eta + sy.D2(x) @ E_X
+                  + np.outer(sy.g2(x), E_xi[0]) + sy.mu2(x)[:, None] * E_u + sy.G2(x) @ E_d
+                  + vol["xi"]) / sy.eps2
+        rhs_eta = (-grid.D_right @ E_eta + sy.c1(x)[:, None] * E_xi + sy.D1(x) @ E_X
+                   + np.outer(sy.g1(x), E_xi[0]) + sy.mu1(x)[:, None] * E_u + sy.G1(x) @ E_d
+                   + vol["eta"]) / sy.eps1
+        return rhs_xi, rhs_eta
     rhs_xi = (grid.D_left @ E_xi
               + sy.c2(x)[:, None] * E_eta
               + sy.D2(x) @ E_X

@@ -323,13 +323,36 @@ class MixedSystem:
                                  "numerically dependent)")
 
     def summary(self) -> dict[str, Any]:
-        """Constant parameters as plain Python values (for printing and attributes)."""
+        """Constant parameters as plain Python values (for printing and attributes), and under
+        ``"functions"`` every coefficient function as :meth:`coefficient_sources` gives it."""
         return {
             "eps1": self.eps1, "eps2": self.eps2, "kappa0": self.kappa0, "q0": self.q0,
             "q1": self.q1, "c0": self.c0, "cz": self.cz, "n": self.n, "m": self.m,
             "A": self.A.tolist(), "B": self.B.tolist(), "C": self.C.tolist(),
             "p2": self.p2.tolist(), "q": self.q.tolist(), "Ad": self.Ad.tolist(),
+            "functions": self.coefficient_sources(),
         }
+
+    def coefficient_sources(self) -> dict[str, Any]:
+        """Each coefficient function c1 ... mu2, D1 ... G2, f11 ... f23 as plain values: a
+        constant as its number (a row as a list), an expression as its text (anything with a
+        ``source``, e.g. a :class:`thermobeam.expressions.Expression`; a row of them as a
+        list), any other callable as ``"<python function NAME>"``."""
+        out: dict[str, Any] = {}
+        for name in (*SCALAR_FUNCTIONS, *ROW_FUNCTIONS, *KERNEL_FUNCTIONS):
+            fn = getattr(self, name)
+            if fn.constant is not None:
+                out[name] = np.asarray(fn.constant).tolist()
+                continue
+            source = getattr(fn._f, "source", None)
+            if isinstance(source, str):
+                out[name] = source
+            elif isinstance(source, (tuple, list)):
+                out[name] = [s if isinstance(s, str) else float(s) for s in source]
+            else:
+                label = getattr(fn._f, "__qualname__", type(fn._f).__name__)
+                out[name] = f"<python function {label}>"
+        return out
 
 
 def _check_values(name: str, fn, args, shape) -> np.ndarray:

@@ -121,16 +121,17 @@ def poles(key: str, value: Any, count: int) -> np.ndarray:
     output (C and q are one row), pole placement cannot assign a repeated pole; pairs because
     the gain must be real.
     """
-    if isinstance(value, (str, bytes)) or np.ndim(value) == 0 and not isinstance(
-            value, numbers.Number):
+    if isinstance(value, (str, bytes)):
         raise ParameterError(key, "must be a list of poles (numbers)", value)
     try:
-        p = np.atleast_1d(np.array(value)).ravel()
-    except (TypeError, ValueError):
+        p = np.atleast_1d(np.array(value))
+    except (TypeError, ValueError):  # ragged nesting
         raise ParameterError(key, "must be a list of poles (numbers)", value) from None
-    if p.dtype.kind not in "iufc" or p.dtype.kind == "b":
-        raise ParameterError(key, "must be a list of poles (numbers)", value)
+    if p.dtype.kind not in "iufc" or p.ndim != 1:
+        raise ParameterError(key, "must be a flat list of poles (numbers)", value)
     p = p.astype(complex)
+    if p.size == 0:
+        raise ParameterError(key, "must not be empty", value)
     if p.size != count:
         raise ParameterError(key, f"must have {count} entries (one per state), has {p.size}",
                              value)

@@ -10,11 +10,7 @@
   L_x, L_d by pole placement, with the observability and Assumption 1 checks.
 """
 
-from .controller import (
-    ControllerKernels,
-    KernelConvergenceError,
-    solve_controller_kernels,
-)
+from .controller import ControllerKernels, KernelConvergenceError
 from .observer import (
     ObserverKernelConvergenceError,
     ObserverKernels,
@@ -23,6 +19,7 @@ from .observer import (
     solve_observer_kernels,
 )
 from .resolvent import InverseKernels, inverse_kernels
+from .solve import solve_controller_kernels
 
 __all__ = [
     "ControllerKernels",

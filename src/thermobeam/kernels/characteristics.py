@@ -25,6 +25,7 @@ from functools import lru_cache
 import numpy as np
 import scipy.sparse as sp
 
+from .._readonly import readonly
 from .quadrature import row_cumulative
 from .singular import EXPONENTS, K_END, K_FIT, foot_correction, moment_rule_batched, \
     muntz_fit_weights
@@ -75,7 +76,7 @@ def diagonal_plan(N: int, p: int):
     else:
         tg = np.zeros((0, 3), dtype=np.int64)
         S = None
-    return flat, mask, lengths, tg, S
+    return readonly((flat, mask, lengths, tg, S))
 
 
 def integrate_diagonals(R: np.ndarray, k0: np.ndarray, p: int, h: float) -> np.ndarray:
@@ -214,7 +215,7 @@ def l_characteristic_operator(N: int, r: float, p: int):
     Lop.sum_duplicates()
     x0 = np.full((N + 1, N + 1), np.nan)
     x0[ii, jj] = xi0
-    return Lop, x0
+    return readonly((Lop, x0))
 
 
 def integrate_diagonals_from(R: np.ndarray, k0: np.ndarray, p: int, h: float, istar: int,
@@ -299,4 +300,4 @@ def l_restart_operator(N: int, r: float, p: int, istar: int):
     vals = np.concatenate(vals_all) if vals_all else np.zeros(0)
     Lop = sp.csr_matrix((vals, (rows, cols)), shape=((N + 1) ** 2, (N + 1) ** 2))
     Lop.sum_duplicates()
-    return ii, jj, yb, Lop
+    return readonly((ii, jj, yb, Lop))

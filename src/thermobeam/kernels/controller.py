@@ -23,7 +23,8 @@ The kernels solve the **corrected** system (K1)–(K7) of docs/theory/controller
 see docs/theory/controller_kernels.md §4).  Sign convention: U enters (gsz) with +,
 ``gamma(0) = -K``, so ``K`` is the gain of ``beta(0) = xi(0) - K X`` (A + B K Hurwitz).
 
-Method ``"grid"`` (:func:`solve_controller_kernels`): uniform grid x_i = y_i = i/nx on [0, 1]^2,
+Method ``"grid"`` (:func:`solve_grid`, through
+:func:`thermobeam.kernels.solve_controller_kernels`): uniform grid x_i = y_i = i/nx on [0, 1]^2,
 fixed point (successive approximations, Appendix D) of the whole loop (k, l, gamma, p):
 
 1. integrals on D by the composite degree-p rule (:mod:`.quadrature`, order p + 1), with the
@@ -58,6 +59,7 @@ import scipy.linalg
 from ..errors import ParameterError, ThermobeamError
 from ..system import MixedSystem
 from ..validation import integer, one_of, real
+from .._readonly import readonly
 from .characteristics import (
     integrate_diagonals,
     integrate_diagonals_from,
@@ -123,6 +125,9 @@ class ControllerKernels:
         self._gamma = LineInterpolant(self.gamma_grid, p, name="gamma")
         self._Ups = LineInterpolant(self.Upsilon_grid, p, name="Upsilon")
         self._py0 = LineInterpolant(self.p_y0_grid, p, sqrt_start=True, name="p_y0")
+        # Kernels are shared (design caches, the law, the observer): their arrays are read-only.
+        readonly((self.K, self.x, self.k_grid, self.l_grid, self.gamma_grid, self.p_grid,
+                  self.Upsilon_grid, self.p_y0_grid, self.M_grid))
 
     def k(self, x, y) -> np.ndarray:
         """k(x, y) on D (kerK), (kerKb)."""
@@ -160,18 +165,12 @@ class ControllerKernels:
 
 
 # --------------------------------------------------------------------------------------------
-#: Methods of :func:`solve_controller_kernels`.
-METHODS = ("grid", "power-series")
 #: Polynomial degrees p of the grid method's stencils, and the default.
 ORDERS = (3, 5, 7)
 DEFAULT_ORDER = 5
 #: Largest kernel grid: the cost grows like nx^3 (about 1 s at 96 on one core), so 1024 is
 #: already hours.
 NX_MAX = 1024
-#: Options of each method (anything else is refused by name).
-OPTIONS = {"grid": ("order", "tol", "max_iter", "n_modes", "n_modes_delta", "corner_levels",
-                    "anderson", "_variant"),
-           "power-series": ("degree", "bc_weight", "order")}
 
 
 def nx_minimum(order: int) -> int:
@@ -521,7 +520,8 @@ def _heat_outputs(level: _Level, ys: np.ndarray | None = None,
 def _grid_options(nx: int, order: int, tol: Any = 1e-12, max_iter: Any = 400,
                   n_modes: Any = None, n_modes_delta: Any = None, corner_levels: Any = 3,
                   anderson: Any = 0, _variant: str = "corrected") -> dict:
-    """The grid method's options, checked (defaults in :func:`solve_controller_kernels`)."""
+    """The grid method's options, checked (defaults in
+    :func:`thermobeam.kernels.solve_controller_kernels`)."""
     return {
         "order": order, "tol": real("tol", tol, positive=True),
         "max_iter": integer("max_iter", max_iter, minimum=1),
@@ -544,7 +544,7 @@ def _solve_grid(system: MixedSystem, K: np.ndarray, nx: int, *, order: int, tol:
         warnings.warn(
             f"controller kernels: nx = {nx} admits no corner refinement (needs nx >= 48 with a "
             f"divisor in [24, nx/2], e.g. 48, 72, 96, 144, 192); with p2 mu2(0) != 0 the "
-            "accuracy is then limited (docs/kernels.md)", UserWarning, stacklevel=3)
+            "accuracy is then limited (docs/kernels.md)", UserWarning, stacklevel=4)
     lev = _solve_level(system, K, nx, 1.0, p=order, tol=tol, max_iter=max_iter, n_modes=n_modes,
                        n_modes_delta=n_modes_delta, variant=_variant, levels=corner_levels,
                        anderson=anderson)
@@ -563,55 +563,12 @@ def _solve_grid(system: MixedSystem, K: np.ndarray, nx: int, *, order: int, tol:
               "system_fingerprint": system.fingerprint()})
 
 
-def solve_controller_kernels(system: MixedSystem, K, nx: int = 96, method: str = "grid",
-                             **options: Any) -> ControllerKernels:
-    """Solve the controller kernels (kerK)–(kerPUpb), corrected as in
-    docs/theory/controller_kernels.md §4.
-
-    Parameters
-    ----------
-    system : MixedSystem
-        The plant (gsz)–(gxd).
-    K : array (1, n)
-        Gain with the paper's convention gamma(0) = -K (kerLGmab), i.e. beta(0) = xi(0) - K X;
-        A + B K must be Hurwitz, as the target ODE (gstx) requires (checked: a K that is not
-        is refused, with the eigenvalues of A + B K in the message).
-    nx : int
-        Grid intervals of the uniform kernel grid (nx + 1 nodes per direction), an integer in
-        [4 p + 4, 1024].  For the corner refinement nx needs a divisor in [24, nx/2] (e.g. 48,
-        72, 96, 100, 128).
-    method : {"grid", "power-series"}
-        ``"grid"``: characteristics + sine-mode heat solver + fixed point (module docstring).
-        ``"power-series"``: the paper's total-degree-N polynomials for k, l, gamma by
-        least-squares collocation, p from the grid heat solver inside the fixed point
-        (:mod:`thermobeam.kernels.power_series`).
-    **options
-        grid: ``order`` (polynomial degree p: 3, 5 or 7; default 5), ``tol`` (1e-12, relative
-        sup-change of (k, l, gamma) between sweeps), ``max_iter`` (400), ``n_modes`` (sine
-        modes of the H source, 2 nx, at most 15 nx), ``n_modes_delta`` (modes of the point
-        source, 8 nx), ``corner_levels`` (3), ``anderson`` (0: depth of Anderson mixing of the
-        sweeps).  power-series: ``degree`` (10), ``bc_weight`` (30), ``order``; see
-        :func:`thermobeam.kernels.power_series.solve_power_series`.  Any other option is
-        refused by name.
-
-    The result's ``info["system_fingerprint"]`` is ``system.fingerprint()`` at solve time, so
-    that a law built on another system can refuse these kernels.
-
-    Raises
-    ------
-    ParameterError
-        naming the parameter or option that is invalid (all checked before any work).
-    KernelConvergenceError
-        if the fixed point does not converge (names method, nx, iterations, last change).
-    """
-    method = one_of("method", method, METHODS)
-    for name in options:
-        if name not in OPTIONS[method]:
-            raise ParameterError(name, f"is not an option of method {method!r} (options: "
-                                 f"{', '.join(OPTIONS[method])})")
-    if method == "power-series":
-        from .power_series import solve_power_series
-
-        return solve_power_series(system, K, nx, **options)
-    K, nx, order = check_design(system, K, nx, options.pop("order", DEFAULT_ORDER))
+def solve_grid(system: MixedSystem, K: Any, nx: Any = 96, *, order: Any = DEFAULT_ORDER,
+               **options: Any) -> ControllerKernels:
+    """The grid method (module docstring): ``K``, ``nx``, ``order`` checked by
+    :func:`check_design`, the options (``tol``, ``max_iter``, ``n_modes``, ``n_modes_delta``,
+    ``corner_levels``, ``anderson``) as documented in
+    :func:`thermobeam.kernels.solve_controller_kernels`, the entry point, which also refuses
+    unknown option names."""
+    K, nx, order = check_design(system, K, nx, order)
     return _solve_grid(system, K, nx, **_grid_options(nx, order, **options))

@@ -43,8 +43,9 @@ from functools import lru_cache
 import numpy as np
 
 from .quadrature import VolterraOperator, row_cumulative
-from .singular import EXPONENTS, K_FIT, _muntz_inverse, _muntz_pinv
+from .singular import EXPONENTS, K_FIT, muntz_inverse, muntz_pinv
 from .stencils import centre
+from .._readonly import readonly
 
 _GL64_U, _GL64_W = np.polynomial.legendre.leggauss(80)
 
@@ -170,7 +171,7 @@ def _tail_by_residue(n_max: int, P: int, k: int) -> np.ndarray:
 
     r = np.arange(P)
     n0 = r + P * ((n_max - r) // P + 1)  # smallest n > n_max with n = r (mod P)
-    return zeta(float(k), n0 / P) / float(P) ** k
+    return readonly(zeta(float(k), n0 / P) / float(P) ** k)
 
 
 _BERNOULLI = {
@@ -203,7 +204,7 @@ def _trig_tail(theta: np.ndarray, k: int, n_max: int) -> np.ndarray:
 
 @lru_cache(maxsize=16)
 def _heat_tables(N: int, X: float, Dh: float, p: int, Nm: int, Nmd: int) -> dict:
-    return HeatKernelSolver._build_tables(N, X, Dh, p, Nm, Nmd)
+    return readonly(HeatKernelSolver._build_tables(N, X, Dh, p, Nm, Nmd))
 
 
 @dataclass
@@ -375,7 +376,7 @@ class HeatKernelSolver:
         # their nodes.
         Le = self.END_INTERVALS
         mu_end = _power_fourier_moments(theta, float(Le), EXPONENTS)  # (beta, n)
-        mix = _muntz_pinv().T @ mu_end  # (K_FIT, n): weight of node i - k, times e^{i theta i}
+        mix = muntz_pinv().T @ mu_end  # (K_FIT, n): weight of node i - k, times e^{i theta i}
         if N >= self.L0:
             L = self.L0
             E_ = max(self.ncorr, K_FIT)
@@ -397,7 +398,7 @@ class HeatKernelSolver:
             else:
                 ex = EXPONENTS[: L + 1]
                 mu_L = _power_fourier_moments(theta, float(L), ex)
-                P = _muntz_inverse(ex) if L + 1 <= len(EXPONENTS) else _muntz_pinv(ex, L + 1)
+                P = muntz_inverse(ex) if L + 1 <= len(EXPONENTS) else muntz_pinv(ex, L + 1)
                 wL = P.T @ mu_L  # (L+1, n): node L - k
                 om = np.zeros((L + 1, theta.size), dtype=complex)
                 om[L - np.arange(L + 1)] = np.exp(1j * L * theta) * wL

@@ -68,6 +68,7 @@ import numpy as np
 import scipy.linalg
 from numpy.polynomial import chebyshev as npcheb
 
+from .._readonly import readonly
 from ..errors import ParameterError, ThermobeamError
 from ..system import MixedSystem, format_eigenvalues, place_gain
 from ..validation import integer, one_of, real, real_array
@@ -206,6 +207,8 @@ class ObserverKernels:
 
     def __post_init__(self) -> None:
         self._grid = _TriangleGrid(self.nx, self.n_quad)
+        # shared through the design caches: read-only
+        readonly((self.nodes, self.phi_nodes, self.psi_nodes, self.M_nodes))
 
     def phi(self, x, y) -> np.ndarray:
         """phi(x, y) on D, (O1)–(O2)."""

@@ -26,6 +26,7 @@ import numpy as np
 
 from .singular import EXPONENTS, K_END, end_correction, moment_rule
 from .stencils import centre, composite_weights, lower_cumulative_weights, omega_table
+from .._readonly import readonly
 
 
 
@@ -141,7 +142,7 @@ def _short_interval_rules(N: int, p: int):
             nodes = np.arange(m0, i + 1)
             w = moment_rule(tuple(float(i - m) for m in nodes), 0.0, float(i - j))
             corner.append((i, j, nodes, w))
-    return R0, table, corner
+    return R0, readonly(table), readonly(corner)
 
 
 @lru_cache(maxsize=8)
@@ -205,6 +206,8 @@ class VolterraOperator:
         # f functions for the row integrals
         cols = [np.asarray(f(x), dtype=float).reshape(N + 1, -1) for f in f_list]
         self.f = np.concatenate(cols, axis=1) if cols else np.zeros((N + 1, 0))
+        # shared through the heat solver's table cache: nothing writes into them
+        readonly((self.F, self.FC, self._Fs, self._upper, self.f))
 
     def volterra(self, g: np.ndarray) -> list[np.ndarray]:
         N, h = self.N, self.h

@@ -27,6 +27,7 @@ s = y, so that integral is split there.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from decimal import Decimal
 from functools import cache, lru_cache
 
 import numpy as np
@@ -35,8 +36,16 @@ from ..errors import ParameterError
 from .controller import ControllerKernels
 from .interpolate import LineInterpolant, SplitSquareInterpolant, TriangleInterpolant
 from .quadrature import singular_row_weights
-from .singular import EXPONENTS, K_END, end_correction
+from .singular import (
+    EXPONENTS,
+    K_END,
+    decimal_context,
+    decimal_min_norm,
+    decimal_pow,
+    end_correction,
+)
 from .stencils import composite_weights
+from .._readonly import readonly
 
 
 @lru_cache(maxsize=8)
@@ -60,25 +69,21 @@ def _interval_rules(N: int, p: int) -> dict:
             ex_both = ex_both[: L + 1]
             w = _two_sided_rule(L, tuple(ex_both))
         rules[L] = w
-    return rules
+    return readonly(rules)
 
 
 @cache
 def _two_sided_rule(L: int, basis: tuple) -> np.ndarray:
     """Weights on nodes 0..L exact for t^e ("lo") and (L - t)^e ("hi") over [0, L] (decimal)."""
-    from decimal import Decimal, getcontext
-
-    from .singular import _PREC, _min_norm, _pow
-
-    getcontext().prec = _PREC
-    t = [Decimal(k) for k in range(L + 1)]
-    Ld = Decimal(L)
-    V, c = [], []
-    for side, e in basis:
-        V.append([_pow(tk if side == "lo" else Ld - tk, e) for tk in t])
-        c.append(_pow(Ld, e + 1) / Decimal(repr(e + 1.0)))
-    w = _min_norm(V, c)
-    return np.array([float(v) for v in w])
+    with decimal_context():
+        t = [Decimal(k) for k in range(L + 1)]
+        Ld = Decimal(L)
+        V, c = [], []
+        for side, e in basis:
+            V.append([decimal_pow(tk if side == "lo" else Ld - tk, e) for tk in t])
+            c.append(decimal_pow(Ld, e + 1) / Decimal(repr(e + 1.0)))
+        w = decimal_min_norm(V, c)
+    return readonly(np.array([float(v) for v in w]))
 
 
 @dataclass
@@ -105,6 +110,8 @@ class InverseKernels:
         self._varrho = SplitSquareInterpolant(self.varrho_grid, p, "varrho")
         self._lambda = LineInterpolant(self.lambda_grid, p, name="lambda")
         self._vartheta = LineInterpolant(self.vartheta_grid, p, name="vartheta")
+        readonly((self.x, self.rho_grid, self.sigma_grid, self.lambda_grid, self.varrho_grid,
+                  self.vartheta_grid))
 
     def rho(self, x, y) -> np.ndarray:
         """rho(x, y) on D: resolvent kernel of k."""

@@ -17,12 +17,14 @@ integrand behaves like ``sum_beta c_beta t^beta`` with beta in :data:`EXPONENTS`
 
 the minimum-norm solution for K = 13 nodes (Navot / Lyness end corrections; for integer beta
 these are the Gregory conditions).  Rules on short ranges are the minimum-norm weights exact on
-the same span.  All tables are computed once in 60-digit decimal arithmetic.
+the same span.  All tables are computed once in 40-digit decimal arithmetic, in a local decimal context
+(:func:`decimal_context`: the caller's decimal settings are never changed), and handed out
+read-only.
 """
 
 from __future__ import annotations
 
-from decimal import Decimal, getcontext
+from decimal import Context, Decimal, localcontext
 from functools import lru_cache
 
 import numpy as np
@@ -33,28 +35,39 @@ EXPONENTS = (0.0, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 5.0)
 #: Nodes carrying the end correction.
 K_END = 13
 
-_PREC = 40
+#: Digits of the decimal arithmetic of the tables.
+DECIMAL_PRECISION = 40
+_CONTEXT = Context(prec=DECIMAL_PRECISION)
 
 
-def _pow(a: Decimal, b: float) -> Decimal:
+def decimal_context():
+    """``with decimal_context(): ...`` runs the block in a copy of the tables' decimal context
+    (:data:`DECIMAL_PRECISION` digits, the default rounding); the thread's own context is
+    restored on exit."""
+    return localcontext(_CONTEXT)
+
+
+def decimal_pow(a: Decimal, b: float) -> Decimal:
+    """``a ** b`` for a >= 0 in the tables' precision (cached)."""
     return _pow_cached(str(a), float(b))
 
 
 @lru_cache(maxsize=None)
 def _pow_cached(a: str, b: float) -> Decimal:
-    getcontext().prec = _PREC
-    a = Decimal(a)
-    if a == 0:
-        return Decimal(1) if b == 0 else Decimal(0)
-    if b == int(b):
-        return a ** int(b)
-    if 2 * b == int(2 * b):  # half-integer powers: exact square root
-        return a ** int(b - 0.5) * a.sqrt()
-    return (a.ln() * Decimal(repr(b))).exp()
+    with decimal_context():
+        a = Decimal(a)
+        if a == 0:
+            return Decimal(1) if b == 0 else Decimal(0)
+        if b == int(b):
+            return a ** int(b)
+        if 2 * b == int(2 * b):  # half-integer powers: exact square root
+            return a ** int(b - 0.5) * a.sqrt()
+        return (a.ln() * Decimal(repr(b))).exp()
 
 
-def _min_norm(V: list[list[Decimal]], c: list[Decimal]) -> list[Decimal]:
-    """Minimum-norm solution of V a = c (V: n x K, n <= K) in decimal arithmetic."""
+def decimal_min_norm(V: list[list[Decimal]], c: list[Decimal]) -> list[Decimal]:
+    """Minimum-norm solution of V a = c (V: n x K, n <= K) in decimal arithmetic (call it inside
+    :func:`decimal_context`)."""
     n, K = len(V), len(V[0])
     G = [[sum(V[i][k] * V[j][k] for k in range(K)) for j in range(n)] for i in range(n)]
     A = [row[:] + [c[i]] for i, row in enumerate(G)]
@@ -72,30 +85,30 @@ def _min_norm(V: list[list[Decimal]], c: list[Decimal]) -> list[Decimal]:
 @lru_cache(maxsize=None)
 def end_correction(exponents: tuple = EXPONENTS, K: int = K_END) -> np.ndarray:
     """``a[m]``, m = 0..K-1 (m counted from the singular end): weights there are ``1 + a[m]``."""
-    getcontext().prec = _PREC
-    m = [Decimal(i) for i in range(K)]
-    V = [[_pow(mm, b) for mm in m] for b in exponents]
-    c = [Decimal(-0.5) if b == 0 else Decimal(repr(float(-zeta(-b)))) for b in exponents]
-    a = _min_norm(V, c)
-    out = np.array([float(v) for v in a])
-    out.setflags(write=False)
-    return out
+    with decimal_context():
+        m = [Decimal(i) for i in range(K)]
+        V = [[decimal_pow(mm, b) for mm in m] for b in exponents]
+        c = [Decimal(-0.5) if b == 0 else Decimal(repr(float(-zeta(-b)))) for b in exponents]
+        a = decimal_min_norm(V, c)
+        out = np.array([float(v) for v in a])
+        out.setflags(write=False)
+        return out
 
 
 @lru_cache(maxsize=None)
 def moment_rule(positions: tuple, a: float, b: float, exponents: tuple = EXPONENTS) -> np.ndarray:
     """Min-norm weights on ``positions`` (distances t >= 0 from the singular point) such that
     ``sum_k w_k t_k^beta = int_a^b t^beta dt`` for the exponents (truncated to len(positions))."""
-    getcontext().prec = _PREC
-    ex = exponents[: len(positions)]
-    t = [Decimal(repr(float(v))) for v in positions]
-    A, B = Decimal(repr(float(a))), Decimal(repr(float(b)))
-    V = [[_pow(tk, e) for tk in t] for e in ex]
-    c = [(_pow(B, e + 1) - _pow(A, e + 1)) / Decimal(repr(e + 1.0)) for e in ex]
-    w = _min_norm(V, c)
-    out = np.array([float(v) for v in w])
-    out.setflags(write=False)
-    return out
+    with decimal_context():
+        ex = exponents[: len(positions)]
+        t = [Decimal(repr(float(v))) for v in positions]
+        A, B = Decimal(repr(float(a))), Decimal(repr(float(b)))
+        V = [[decimal_pow(tk, e) for tk in t] for e in ex]
+        c = [(decimal_pow(B, e + 1) - decimal_pow(A, e + 1)) / Decimal(repr(e + 1.0)) for e in ex]
+        w = decimal_min_norm(V, c)
+        out = np.array([float(v) for v in w])
+        out.setflags(write=False)
+        return out
 
 
 def foot_correction(g: np.ndarray, list_weights: np.ndarray, upper: np.ndarray,
@@ -145,26 +158,26 @@ def moment_rule_batched(U: np.ndarray, b: np.ndarray, exponents: tuple = EXPONEN
 
 
 @lru_cache(maxsize=None)
-def _muntz_inverse(exponents: tuple = EXPONENTS) -> np.ndarray:
+def muntz_inverse(exponents: tuple = EXPONENTS) -> np.ndarray:
     """``Minv`` with ``w(t) = Minv @ phi(t)`` the interpolation weights on nodes t = 0..n-1
     for the span {t^beta}, phi(t) = (t^beta)_beta (decimal inversion, then float)."""
-    getcontext().prec = _PREC
-    n = len(exponents)
-    M = [[_pow(Decimal(k), e) for e in exponents] for k in range(n)]  # M[k][beta]
-    # I(t) = phi(t)^T M^{-1} f: store M^{-1} (rows beta, columns nodes)
-    A = [row[:] for row in M]
-    inv = [[Decimal(int(i == j)) for j in range(n)] for i in range(n)]
-    A = [row[:] + inv[i] for i, row in enumerate(A)]
-    for i in range(n):
-        piv = max(range(i, n), key=lambda rr: abs(A[rr][i]))
-        A[i], A[piv] = A[piv], A[i]
-        for rr in range(n):
-            if rr != i and A[rr][i] != 0:
-                f = A[rr][i] / A[i][i]
-                A[rr] = [A[rr][k] - f * A[i][k] for k in range(2 * n)]
-    out = np.array([[float(A[i][n + j] / A[i][i]) for j in range(n)] for i in range(n)])
-    out.setflags(write=False)
-    return out
+    with decimal_context():
+        n = len(exponents)
+        M = [[decimal_pow(Decimal(k), e) for e in exponents] for k in range(n)]  # M[k][beta]
+        # I(t) = phi(t)^T M^{-1} f: store M^{-1} (rows beta, columns nodes)
+        A = [row[:] for row in M]
+        inv = [[Decimal(int(i == j)) for j in range(n)] for i in range(n)]
+        A = [row[:] + inv[i] for i, row in enumerate(A)]
+        for i in range(n):
+            piv = max(range(i, n), key=lambda rr: abs(A[rr][i]))
+            A[i], A[piv] = A[piv], A[i]
+            for rr in range(n):
+                if rr != i and A[rr][i] != 0:
+                    f = A[rr][i] / A[i][i]
+                    A[rr] = [A[rr][k] - f * A[i][k] for k in range(2 * n)]
+        out = np.array([[float(A[i][n + j] / A[i][i]) for j in range(n)] for i in range(n)])
+        out.setflags(write=False)
+        return out
 
 
 #: Nodes of the least-squares fit used for interpolation next to a singular line.
@@ -172,23 +185,23 @@ K_FIT = 14
 
 
 @lru_cache(maxsize=None)
-def _muntz_pinv(exponents: tuple = EXPONENTS, K: int = K_FIT) -> np.ndarray:
+def muntz_pinv(exponents: tuple = EXPONENTS, K: int = K_FIT) -> np.ndarray:
     """Pseudo-inverse ``(M^T M)^{-1} M^T`` (beta x K) of M[k, beta] = k^beta, k = 0..K-1."""
-    getcontext().prec = _PREC
-    n = len(exponents)
-    M = [[_pow(Decimal(k), e) for e in exponents] for k in range(K)]
-    G = [[sum(M[k][a] * M[k][b] for k in range(K)) for b in range(n)] for a in range(n)]
-    A = [G[i][:] + [M[k][i] for k in range(K)] for i in range(n)]
-    for i in range(n):
-        piv = max(range(i, n), key=lambda rr: abs(A[rr][i]))
-        A[i], A[piv] = A[piv], A[i]
-        for rr in range(n):
-            if rr != i and A[rr][i] != 0:
-                f = A[rr][i] / A[i][i]
-                A[rr] = [A[rr][k] - f * A[i][k] for k in range(n + K)]
-    out = np.array([[float(A[i][n + k] / A[i][i]) for k in range(K)] for i in range(n)])
-    out.setflags(write=False)
-    return out
+    with decimal_context():
+        n = len(exponents)
+        M = [[decimal_pow(Decimal(k), e) for e in exponents] for k in range(K)]
+        G = [[sum(M[k][a] * M[k][b] for k in range(K)) for b in range(n)] for a in range(n)]
+        A = [G[i][:] + [M[k][i] for k in range(K)] for i in range(n)]
+        for i in range(n):
+            piv = max(range(i, n), key=lambda rr: abs(A[rr][i]))
+            A[i], A[piv] = A[piv], A[i]
+            for rr in range(n):
+                if rr != i and A[rr][i] != 0:
+                    f = A[rr][i] / A[i][i]
+                    A[rr] = [A[rr][k] - f * A[i][k] for k in range(n + K)]
+        out = np.array([[float(A[i][n + k] / A[i][i]) for k in range(K)] for i in range(n)])
+        out.setflags(write=False)
+        return out
 
 
 def muntz_fit_weights(t: np.ndarray, exponents: tuple = EXPONENTS, K: int = K_FIT) -> np.ndarray:
@@ -198,4 +211,4 @@ def muntz_fit_weights(t: np.ndarray, exponents: tuple = EXPONENTS, K: int = K_FI
     t = np.asarray(t, dtype=float)
     ex = np.array(exponents)
     phi = np.where(ex == 0, 1.0, np.maximum(t, 0.0)[..., None] ** ex)
-    return phi @ _muntz_pinv(exponents, K)
+    return phi @ muntz_pinv(exponents, K)

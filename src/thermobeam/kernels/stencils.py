@@ -15,6 +15,7 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
+from .._readonly import readonly
 
 #: Gauss–Legendre nodes/weights on [-1, 1] used to integrate Lagrange polynomials exactly.
 _GL_U, _GL_W = np.polynomial.legendre.leggauss(8)
@@ -117,11 +118,11 @@ def composite_weights(n_nodes: int, p: int) -> np.ndarray:
     """
     w = np.zeros(n_nodes)
     if n_nodes < 2:
-        return w
+        return readonly(w)
     if n_nodes - 1 < p:
         nodes = np.arange(n_nodes, dtype=float)
         w[:] = lagrange_integral_weights(nodes, np.float64(0.0), np.float64(n_nodes - 1))
-        return w
+        return readonly(w)
     om = omega_table(p)
     q = np.arange(n_nodes - 1)
     st = stencil_start(q, 0, n_nodes - 1, p)
@@ -206,7 +207,7 @@ def _lattice_factor_derivative(t: np.ndarray, alpha: int) -> np.ndarray:
 def _lattice_multi_indices(p: int):
     a, b = np.meshgrid(np.arange(p + 1), np.arange(p + 1), indexing="ij")
     keep = b <= a
-    return a[keep], b[keep]
+    return readonly((a[keep], b[keep]))
 
 
 def lattice_weights(N: int, p: int, X: np.ndarray, Y: np.ndarray, dx: int = 0, dy: int = 0

@@ -12,9 +12,7 @@ thermobeam.kernels.references) against the exact solution; the blade against its
 from __future__ import annotations
 
 import argparse
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -40,7 +38,8 @@ def main(argv=None) -> None:
     X, Y = np.meshgrid(pts, pts, indexing="ij")
     m = Y <= X
     print("closed-form case (constant c1, c2): max error of k, l, gamma on 21x21 points of D")
-    print(f"{'nx':>5} {'levels':>6} {'cold [s]':>9} {'warm [s]':>9} {'+inverse [s]':>12} {'max err':>10}")
+    print(f"{'nx':>5} {'levels':>6} {'cold [s]':>9} {'warm [s]':>9} {'+inverse [s]':>12} "
+          f"{'max err':>10}")
     for nx in ns:
         ck, tc = _timed(solve_controller_kernels, constant_plant(), CONSTANT_K, nx=nx)
         ck, tw = _timed(solve_controller_kernels, constant_plant(), CONSTANT_K, nx=nx)
@@ -51,7 +50,8 @@ def main(argv=None) -> None:
         print(f"{nx:5d} {ck.info['corner_levels']:6d} {tc:9.2f} {tw:9.2f} {ti:12.2f} {e:10.2e}")
 
     s, K = blade_plant()
-    print("\nblade (K: A + B K = -2): relative difference to the finest nx of gamma(1), k(1,0), l(1,0)")
+    print("\nblade (K: A + B K = -2): relative difference to the finest nx of gamma(1), k(1,0), "
+          "l(1,0)")
     rows = {}
     for nx in ns:
         ck, tc = _timed(solve_controller_kernels, s, K, nx=nx)

@@ -51,21 +51,21 @@ def main() -> int:
             t0 = time.perf_counter()
             rep = reproduce(sc, args.out or tmp, ReproduceSettings(study=False), overwrite=True)
             wall = time.perf_counter() - t0
-        tm = rep.summary["timing"]
-        print(f"run {k + 1}: design {tm['design_s']:.2f} s, simulation {tm['simulation_s']:.2f} s, "
-              f"output {tm['output_s']:.2f} s, total {wall:.2f} s")
+        tm = rep.summary.timing
+        print(f"run {k + 1}: design {tm.design_s:.2f} s, simulation {tm.simulation_s:.2f} s, "
+              f"output {tm.output_s:.2f} s, total {wall:.2f} s")
         if best is None or wall < best[0]:
             best = (wall, tm)
     wall, tm = best
-    print(f"best: {wall:.2f} s (design {tm['design_s']:.2f}, simulation {tm['simulation_s']:.2f}, "
-          f"output {tm['output_s']:.2f}); target <= 10 s: {'met' if wall <= 10 else 'MISSED'}")
+    print(f"best: {wall:.2f} s (design {tm.design_s:.2f}, simulation {tm.simulation_s:.2f}, "
+          f"output {tm.output_s:.2f}); target <= 10 s: {'met' if wall <= 10 else 'MISSED'}")
     if args.study:
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
             rep = reproduce(sc, args.out or tmp, ReproduceSettings(study=True), overwrite=True)
             total = time.perf_counter() - t0
-        print(f"with the design study ({len(rep.summary['study']['rows'])} cases): {total:.2f} s, "
-              f"of which the study {rep.summary['timing']['study_s']:.2f} s")
+        print(f"with the design study ({len(rep.summary.study.rows)} cases): {total:.2f} s, "
+              f"of which the study {rep.summary.timing.study_s:.2f} s")
     return 0
 
 

@@ -30,16 +30,15 @@ scaling-and-squaring propagator.
 
 Times are wall-clock seconds per unit of simulated (dimensionless) time, the best of up to three
 repeats (cheap runs only; runs over 1 s are timed once). Multi-threaded BLAS makes small runs
-noisy; ``OPENBLAS_NUM_THREADS=1`` gives steadier numbers. Ratio = baseline time / expm time (> 1: expm faster).
+noisy; ``OPENBLAS_NUM_THREADS=1`` gives steadier numbers. Ratio = baseline time / expm time
+(> 1: expm faster).
 """
 
 from __future__ import annotations
 
 import argparse
 import re
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import scipy
@@ -83,12 +82,12 @@ class Case:
         blade = Blade()
         self.plant = P = SemiDiscretePlant(blade.mixed_system(), make_grid(kind, nx))
         self.S0 = blade_paper_initial_state(P, blade)
-        self.t = np.linspace(0.0, T, int(round(T / dt_out)) + 1)
+        self.t = np.linspace(0.0, T, round(T / dt_out) + 1)
         self.iX, self.iz = P.layout.X.start, P.layout.z
 
     def expm(self) -> dict:
         P = self.plant
-        t_build, E = timed(lambda: scipy.linalg.expm(P.A * self.dt_out))
+        t_build, _ = timed(lambda: scipy.linalg.expm(P.A * self.dt_out))
         t_total, tr = timed(lambda: propagate(P.A, P.B, self.S0, self.T, self.dt_out,
                                               method="expm"))
         z_exact = self.S0[self.iz] * np.exp(P.system.c0 * tr.t)
@@ -97,8 +96,9 @@ class Case:
 
     def propagate_ivp(self, rtol: float, method: str = "Radau"):
         P = self.plant
+        options = {"ivp_method": method, "rtol": rtol, "atol": rtol}
         return timed(lambda: propagate(P.A, P.B, self.S0, self.T, self.dt_out, method="ivp",
-                                       ivp_method=method, rtol=rtol, atol=rtol).S[:, self.iX])
+                                       options=options).S[:, self.iX])
 
     def one_call_ivp(self, rtol: float, method: str):
         A = self.plant.A
@@ -141,7 +141,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="skip RK45 when T rho(A)/3.3 exceeds this (default 3e4, quick 1e4)")
     args = ap.parse_args(argv)
     if args.quick:
-        grids = [("chebyshev", nx) for nx in (16, 32, 64)] + [("upwind", nx) for nx in (25, 50, 100)]
+        grids = ([("chebyshev", nx) for nx in (16, 32, 64)]
+                 + [("upwind", nx) for nx in (25, 50, 100)])
         ref_nx, budget = 128, args.rk45_steps or 1e4
     else:
         grids = ([("chebyshev", nx) for nx in (16, 24, 32, 48, 64, 96, 128, 192)]
@@ -168,10 +169,10 @@ def main(argv: list[str] | None = None) -> int:
         rho = float(np.abs(np.linalg.eigvals(case.plant.A)).max())
         rk_steps = T * rho / RK45_STABILITY
         baselines = [
-            ("Radau/propagate", lambda r: case.propagate_ivp(r)),
-            ("Radau/one call", lambda r: case.one_call_ivp(r, "Radau")),
-            ("RK45/one call", (lambda r: case.one_call_ivp(r, "RK45")) if rk_steps <= budget
-             else None),
+            ("Radau/propagate", lambda r, c=case: c.propagate_ivp(r)),
+            ("Radau/one call", lambda r, c=case: c.one_call_ivp(r, "Radau")),
+            ("RK45/one call", (lambda r, c=case: c.one_call_ivp(r, "RK45"))
+             if rk_steps <= budget else None),
         ]
         for i, (name, run) in enumerate(baselines):
             prefix = left if i == 0 else " " * len(left)
@@ -182,7 +183,8 @@ def main(argv: list[str] | None = None) -> int:
             rtol, err, secs, failed = matched_tolerance(run, ex["X"], e_space)
             flag = "" if err <= e_space else " (target missed)"
             if failed:
-                flag += f" [failed at rtol {', '.join(f'{r:.0e}' for r, _ in failed)}: {failed[0][1]}]"
+                rtols = ", ".join(f"{r:.0e}" for r, _ in failed)
+                flag += f" [failed at rtol {rtols}: {failed[0][1]}]"
             print(f"{prefix} | {name:<16} {rtol:>6.0e} {err:>8.1e} {secs / T:>9.4f} "
                   f"{secs / ex['t_total']:>7.1f}{flag}", flush=True)
     return 0

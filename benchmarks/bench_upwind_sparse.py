@@ -6,8 +6,8 @@ Usage::
                                              [--dense-max 1600]
 
 Plant: ``SemiDiscretePlant(Blade().mixed_system(), make_grid("upwind", nx))`` (d included),
-the paper's initial data (tests/mms.py::blade_paper_initial_state), propagated to t = T with
-output step dt_out by ``propagate(method="radau")`` (internal step 0.005):
+the paper's initial data (thermobeam.examples.blade_paper_initial_state), propagated to t = T
+with output step dt_out by ``propagate(method="radau")`` (internal step 0.005):
 
 * ``sparse``: on ``plant.operator`` (the SparseOperator: one sparse LU per Radau pole, the
   rational map applied to the state vector; no dense matrix);

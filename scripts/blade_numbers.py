@@ -7,8 +7,9 @@ pure Python (``math`` only); nothing from thermobeam is imported.  Each formula 
 derived in docs/theory/blade_model.md, section named in the comment.
 
 Run: ``python scripts/blade_numbers.py`` (prints every number; ``--omega0 W`` for another time
-scale, e.g. 2253.43 or 2307.37 rad/s, next to the singular value c_s/L* = 2291.37 rad/s).  ``blade_plant()`` returns the
-general-form coefficients as plain callables (numpy) for scripts/independent_controller.py.
+scale, e.g. 2253.43 or 2307.37 rad/s, next to the singular value c_s/L* = 2291.37 rad/s).
+``blade_plant()`` returns the general-form coefficients as plain callables (numpy) for
+scripts/independent_controller.py.
 """
 
 from __future__ import annotations
@@ -61,7 +62,8 @@ def numbers(c_reading: str = "dimensionless", omega0: float | None = None) -> di
     r0 = (s + Q2) / (s - Q2)
     R = R_STAR / L
     out = {
-        "omega0": omega0, "c_s": math.sqrt(K_SHEAR * G / RHO), "eps": eps, "sqrt_eps": s, "a": a, "b": b, "J": J, "c": c,
+        "omega0": omega0, "c_s": math.sqrt(K_SHEAR * G / RHO), "eps": eps, "sqrt_eps": s,
+        "a": a, "b": b, "J": J, "c": c,
         "I0": I0, "Gamma": Gamma, "a_r": a_r, "a_s": a_s, "phi1(1)": phi1_1,
         "phi2(1)": phi2_1, "r0": r0,
         # "Mapping onto the general form" (scaling eta_g = eta/r0, U_g = U/J)

@@ -1,6 +1,6 @@
 """Exact controller kernels of the constant-coefficient test case, in rational arithmetic.
 
-Independent reference for ``tests/plants.py::CONSTANT_REFERENCE`` (used by
+Independent reference for ``thermobeam.examples.CONSTANT_REFERENCE`` (used by
 tests/test_kernels_controller.py, tests/test_kernels_power_series.py, scripts/kernel_tables.py).
 Pure Python (``fractions``); nothing from thermobeam, numpy or the test suite is used.
 
@@ -25,7 +25,7 @@ iteration is a Volterra map: the increments fall like C^m/m!; the script stops w
 evaluated quantities no longer change in 20 significant digits.
 
 Run: ``python scripts/constant_case_exact.py`` (a few seconds).  Output (rounded to 10
-decimals, as stored in tests/plants.py): k(1,0) = -0.7572883046, l(1,0) = 0.7260771314,
+decimals, as stored in thermobeam.examples.plants): k(1,0) = -0.7572883046, l(1,0) = 0.7260771314,
 k(1,1) = -0.9756097561 (= -40/41 exactly), gamma(1) = 1.5134270579.
 """
 

@@ -13,7 +13,6 @@ Takes about a minute on two cores.
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
@@ -44,9 +43,10 @@ def mms_table(kind: str, nxs: list[int], rtol: float, atol: float) -> tuple[str,
     rows = [mms_error(kind, nx, T=T_MMS, rtol=rtol, atol=atol) for nx in nxs]
     errs = [r["error"] for r in rows]
     orders = [None] + observed_orders(nxs, errs)
-    lines = ["| nx | max error | observed order | xi | eta | u | z | X | d (time-integration floor) |",
-             "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    for r, p in zip(rows, orders):
+    lines = [
+        "| nx | max error | observed order | xi | eta | u | z | X | d (time-integration floor) |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r, p in zip(rows, orders, strict=True):
         pf = r["per_field"]
         lines.append(f"| {r['nx']} | {fmt(r['error'])} | {fmt(p, '.2f')} | "
                      + " | ".join(fmt(pf[k]) for k in ("xi", "eta", "u", "z", "X", "d")) + " |")
@@ -61,7 +61,7 @@ def spectrum_table(kind: str, nxs: list[int], lam_ref: float, with_order: bool) 
     data = [(nx, blade_rightmost(kind, nx, k=3)) for nx in nxs]
     diffs = [ev[0].real - lam_ref for _, ev in data]
     orders = [None] + observed_orders(nxs, np.abs(diffs))
-    for (nx, ev), dff, p in zip(data, diffs, orders):
+    for (nx, ev), dff, p in zip(data, diffs, orders, strict=True):
         order_cell = f" {fmt(p, '.2f')} |" if with_order else ""
         lines.append(f"| {nx} | {ev[0].real:.8f} | {dff:+.2e} |{order_cell} "
                      f"{ev[1].real:.6f} ± {abs(ev[1].imag):.6f}i | {ev[2].real:.8f} |")
@@ -99,9 +99,10 @@ nodes.
 
 ## 1. Method of manufactured solutions (full general form)
 
-Plant: the generic test plant of docs/theory/numerical_methods.md §5 (eps1 = 0.8 ≠ eps2 = 1.25, n = m = 2, every
-coefficient function and kernel non-zero), built in `tests/mms.py::generic_test_plant`.
-Manufactured solution (`tests/mms.py::ManufacturedSolution`), smooth and satisfying every boundary
+Plant: the generic test plant of docs/theory/numerical_methods.md §5 (eps1 = 0.8 ≠ eps2 = 1.25,
+n = m = 2, every coefficient function and kernel non-zero), built in
+`thermobeam.examples.generic_test_plant`. Manufactured solution
+(`thermobeam.examples.manufactured.ManufacturedSolution`), smooth and satisfying every boundary
 condition exactly:
 
 * X*(t) = [0.5 + sin 1.3t, cos 0.7t - 0.2t], d*(t) = expm(A_d t) [1, -0.5] (gxd, unforced),

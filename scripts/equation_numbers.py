@@ -5,8 +5,9 @@ arXiv:2503.21281; not shipped with this repository).  Prints ``label number sect
 numbered equation row, the basis of the table in docs/theory/README.md.
 
 Rules (those of the source's document class): every row of an ``align``/``equation``
-environment without ``\\notag``/``\\nonumber`` gets the next number; ``\\setcounter{equation}{0}``
-with ``\\renewcommand{\\theequation}{A.\\arabic{equation}}`` restarts the appendices as A.1, B.1, ...
+environment without ``\\notag``/``\\nonumber`` gets the next number;
+``\\setcounter{equation}{0}`` with ``\\renewcommand{\\theequation}{A.\\arabic{equation}}`` restarts
+the appendices as A.1, B.1, ...
 Comments are stripped first.  Pure Python.
 """
 
@@ -36,7 +37,7 @@ def numbers(tex: str) -> list[tuple[str, list[str], str, str]]:
             env = m.group(4)
             if env.endswith("*"):
                 continue
-            body = tex[m.end(): tex.index("\\end{%s}" % env, m.end())]
+            body = tex[m.end(): tex.index(f"\\end{{{env}}}", m.end())]
             for row in re.split(r"\\\\", body):
                 if not row.strip() or "\\notag" in row or "\\nonumber" in row:
                     continue

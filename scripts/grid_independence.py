@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import itertools
 import os
 import platform
 import subprocess
@@ -32,6 +33,7 @@ import scipy
 
 from thermobeam import load_preset
 from thermobeam.runs import design_loop, rightmost_eigenvalue, simulate_scenario
+from thermobeam.simulate import RADAU_DEFAULT_DT
 
 ROOT = Path(__file__).resolve().parents[1]
 T_FINAL = 40.0
@@ -87,6 +89,7 @@ def late_residual(t, X, omega):
 def run_record(res, ds, omega):
     """What the tables need from one run (the dataset is dropped afterwards)."""
     s = res.summary
+    sp = s.design.spectrum
     t = ds.t.values
     X = ds.X.values
     E = ds.energy.values
@@ -95,15 +98,17 @@ def run_record(res, ds, omega):
     amp, rest = late_residual(t, X, omega)
     return {
         "t": t, "X": X, "U": U, "energy": E,
-        "rightmost": s["rightmost_eigenvalue"],
-        "rightmost_err": s.get("rightmost_eigenvalue_error_coordinates", float("nan")),
+        "rightmost": sp.rightmost_eigenvalue,
+        # In error coordinates: the output-feedback loop's (the same operator's spectrum).
+        "rightmost_err": (sp.rightmost_eigenvalue if sp.observer_error_rightmost is not None
+                          else float("nan")),
         "peak_X": float(np.abs(X).max()), "t_peak_X": float(t[np.argmax(np.abs(X))]),
         "peak_U": float(np.abs(U).max()), "t_peak_U": float(t[np.argmax(np.abs(U))]),
         "X_mid": float(X[np.argmin(np.abs(t - T_MID))]),
         "X_final": abs(float(X[-1])), "E_ratio": float(E[-1] / E[0]),
         "t_small": float(t[big[-1]]) if big.size else 0.0,
         "late_amp": amp, "late_rest": rest,
-        "sim_s": float(s["simulation_time_s"]),
+        "sim_s": float(s.simulation_time_s),
     }
 
 
@@ -168,15 +173,14 @@ def design(label, nx, knx, onx, rows, composite_eig=False):
     t0 = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        d = design_loop(sc, "output-feedback")
-        d.rightmost_eigenvalue  # noqa: B018 - timed with the design
+        d = design_loop(sc, "output-feedback")  # with its spectrum
     t_design = time.perf_counter() - t0
     lam_c = None
     if composite_eig and hasattr(d, "composite_operator"):
         # The same loop in the coordinates (S, S_hat): the textbook form, for comparison only.
         lam_c = rightmost_eigenvalue(d.composite_operator()[np.ix_(d.keep, d.keep)])
     rows.append({"label": label, "nx": nx, "knx": knx, "onx": onx,
-                 "size": d.operator.shape[0], "design_s": t_design, "info": d.info,
+                 "size": d.operator.shape[0], "design_s": t_design, "record": d.record,
                  "warnings": sorted({str(w.message) for w in caught}), "lam_c": lam_c})
     print(f"{label}: design {t_design:.1f} s, {d.operator.shape[0]} states, "
           f"{len(caught)} warnings", flush=True)
@@ -253,7 +257,7 @@ def main(argv=None) -> int:
                 # entry by a relative PERTURB_REL (fixed seed) and rerun.
                 rng = np.random.default_rng(0)
                 dp = replace(d, operator=d.operator * (1.0 + PERTURB_REL * rng.standard_normal(
-                    d.operator.shape)), _propagators={})
+                    d.operator.shape)))
                 rp = simulate(f"{label}, perturbed", nx, knx, onx, dp, DT_OUT, omega,
                               inis=(INITIAL[0][0],))[INITIAL[0][0]]
                 perturbed = (label, differences(recs[INITIAL[0][0]], rp))
@@ -300,11 +304,12 @@ def main(argv=None) -> int:
                   "design [s] | warnings |",
                   "|---|---:|---:|---:|---:|---:|---:|---|---:|---|"]
     for r in designs + scan_designs:
-        info = r["info"]
-        gains = (f"{np.ravel(info['L_x'])[0]:.4f}; "
-                 + ", ".join(f"{v:.4f}" for v in np.ravel(info["L_d"])))
+        rec = r["record"]
+        gains = (f"{np.ravel(rec.observer.L_x)[0]:.4f}; "
+                 + ", ".join(f"{v:.4f}" for v in np.ravel(rec.observer.L_d)))
         grid_lines.append(f"| {r['label']} | {r['nx']} | {r['knx']} | {r['onx']} | {r['size']} | "
-                          f"{info['kernel_iterations']} | {info['kernel_change']:.1e} | {gains} | "
+                          f"{rec.controller.kernel_iterations} | "
+                          f"{rec.controller.kernel_change:.1e} | {gains} | "
                           f"{r['design_s']:.1f} | "
                           f"{'; '.join(r['warnings']) if r['warnings'] else 'none'} |")
     sim_warn = sorted({m for rec in runs.values() for m in rec["warnings"]}
@@ -320,18 +325,15 @@ def main(argv=None) -> int:
         late_max0 = np.abs(b["X"][b["t"] >= LATE[0] - 1e-9]).max()
         res_lines.append(f"| {lab} | {a['late_amp']:.3e} | {a['late_rest']:.1e} | "
                          f"{late_max0:.3e} |")
-    eig_lines = ["| resolution | summary `rightmost_eigenvalue` | "
-                 "`rightmost_eigenvalue_error_coordinates` | eig(A + B F) block | eig(A_o) | "
+    eig_lines = ["| resolution | `rightmost_eigenvalue` | eig(A + B F) block "
+                 "`state_feedback_rightmost` | eig(A_o) `observer_error_rightmost` | "
                  "eigvals of the (S, S_hat) form |",
-                 "|---|---:|---:|---:|---:|---:|"]
+                 "|---|---:|---:|---:|---:|"]
     for r in designs:
-        info = r["info"]
-        lab = r["label"]
+        sp = r["record"].spectrum
         eig_lines.append(
-            f"| {lab} | {R[(lab, ini0)]['rightmost']:.6f} | "
-            f"{info['rightmost_eigenvalue_error_coordinates']:.6f} | "
-            f"{info.get('rightmost_eigenvalue_state_feedback_block', float('nan')):.6f} | "
-            f"{info.get('rightmost_eigenvalue_observer_error', float('nan')):.6f} | "
+            f"| {r['label']} | {sp.rightmost_eigenvalue:.6f} | "
+            f"{sp.state_feedback_rightmost:.6f} | {sp.observer_error_rightmost:.6f} | "
             f"{fmt(r['lam_c'], '.6f')} |")
 
     scan_text, attrib = "", ""
@@ -362,7 +364,7 @@ def main(argv=None) -> int:
         kern_txt = ", ".join(f"{by[(lab, ini0)][2]}: {srel(lab):.1e}" for lab in kern_labels)
         kern_amp = ", ".join(f"{by[(lab, ini0)][2]}: {by[(lab, ini0)][5]['late_amp']:.1e}"
                              for lab in kern_labels)
-        obs_lab = [s[0] for s in SCAN if s[0].startswith("observer")][0]
+        obs_lab = next(s[0] for s in SCAN if s[0].startswith("observer"))
         obs_rel = max(srel(obs_lab, k) for k, _ in SIGNALS)
         plant_nx = [by[(lab, ini0)][1] for lab in plant_labels]
         above = [lab for lab in plant_labels if by[(lab, ini0)][1] > 160]
@@ -370,7 +372,7 @@ def main(argv=None) -> int:
         plant_max = max(srel(lab) for lab in plant_labels)
         # "Grows" only if the plant-grid drift is also large against the kernel-grid effect;
         # a monotone sequence at the 1e-5 level is the floor, not a drift.
-        grows = (all(srel(a) < srel(b) for a, b in zip(above, above[1:]))
+        grows = (all(srel(a) < srel(b) for a, b in itertools.pairwise(above))
                  and plant_max > 0.2 * kern_max)
         lab240 = next((lab for lab in plant_labels if by[(lab, ini0)][1] == 240), None)
         share = (srel(lab240) / max(rel["X"], 1e-300)) if lab240 else float("nan")
@@ -392,10 +394,11 @@ def main(argv=None) -> int:
         lab128 = next((lab for lab in plant_labels if by[(lab, ini0)][1] < 160), None)
         low_word = ""
         if lab128:
+            x128 = by[(lab128, ini0)][5]['X_mid']
             low_word = (f"Below the default the picture is different: plant nx "
                         f"{by[(lab128, ini0)][1]} and 160 agree to {srel(lab128):.1e} of the "
                         f"peak in X and {srel(lab128, 'energy'):.1e} in E (X({T_MID:g}) to "
-                        f"{abs(by[(lab128, ini0)][5]['X_mid'] / R[('default', ini0)]['X_mid'] - 1):.1e} "
+                        f"{abs(x128 / R[('default', ini0)]['X_mid'] - 1):.1e} "
                         f"relative), but U_of still differs by {srel(lab128, 'U'):.1e} of its "
                         f"peak, at t ≈ {by[(lab128, ini0)][6]['U']['t_max']:.2f}: that "
                         "pointwise feature of the input is not resolved on any of these grids.")
@@ -479,6 +482,9 @@ late d(0) = [S0, S0] residual (previous section; default: {amp0:.2e}).
             f"kernel grids changes X, U_of and E by at most {max(rel.values()):.1e} of their "
             f"peak values.")
     else:
+        peak_u_dev = max(abs(R[(g, ini)]['peak_U'] - R[('default', ini)]['peak_U'])
+                         / R[('default', ini)]['peak_U'] for g in ('fine', 'finer')
+                         for ini, _ in INITIAL)
         grid_sentence = (
             f"**The finer grids do not reproduce the default run to round-off, and the "
             f"differences do {'' if shrinks else 'not '}shrink under refinement.** Over the "
@@ -488,7 +494,7 @@ late d(0) = [S0, S0] residual (previous section; default: {amp0:.2e}).
             f"{'a short spike between' if spike else 'against'} U_of({t_u - 0.1:.2f}) ≈ "
             f"{u_before:.2e} and U_of({t_u + 0.1:.2f}) ≈ {u_after:.2e}; peak |U_of| itself "
             f"agrees to "
-            f"{max(abs(R[(g, ini)]['peak_U'] - R[('default', ini)]['peak_U']) / R[('default', ini)]['peak_U'] for g in ('fine', 'finer') for ini, _ in INITIAL):.1e}). "
+            f"{peak_u_dev:.1e}). "
             f"Fine vs default and finer vs fine give {rel_fd['X']:.1e} and "
             f"{rel_ff['X']:.1e} for X, {rel_fd['U']:.1e} and {rel_ff['U']:.1e} for U_of. "
             f"In the decay phase the pointwise differences are larger relative to the signal: "
@@ -502,8 +508,8 @@ late d(0) = [S0, S0] residual (previous section; default: {amp0:.2e}).
             f"magnified. With d(0) = [S0, S0], E(40)/E(0) agrees to "
             f"{late_d['energy']:.1e} (late), but X does not decay to zero on any grid: it "
             f"settles to an oscillation at the disturbance frequency {omega:.4f} whose "
-            f"amplitude and phase depend on the grid (late-residual table above), so its late-relative "
-            f"differences are O(1) ({late_d['X']:.1e}).")
+            f"amplitude and phase depend on the grid (late-residual table above), so its "
+            f"late-relative differences are O(1) ({late_d['X']:.1e}).")
     peak_note = (f" (U_of is sharply peaked at t ≈ {R[(HALF, ini0)]['t_peak_U']:.2f}: "
                  f"dt_out = {DT_OUT:g} does not sample its maximum)"
                  if peak_dev["U"] > 1e-3 else "")
@@ -518,8 +524,9 @@ machine (which may have been shared with other jobs).
 
 Preset `paper`, loop `output-feedback` (U_of = F S_hat: the state-feedback law of Sec. III on the
 observer's states), time propagation with the scenario's default `method='radau'` (the
-L-stable Radau IIA rational propagator, internal step 0.005; docs/expm_accuracy.md), t_final = {T_FINAL:g}. Two initial
-data: the printed one with d(0) = [S0, S0], and the same with d(0) = 0
+L-stable Radau IIA rational propagator, internal step {RADAU_DEFAULT_DT:g};
+docs/expm_accuracy.md), t_final = {T_FINAL:g}. Two initial data: the printed one with
+d(0) = [S0, S0], and the same with d(0) = 0
 (`with_overrides({{'initial': {{'d0': (0.0, 0.0)}}}})`; the observer still starts at d_hat(0) =
 d(0) + [S0, S0]). One `design_loop` per resolution serves both initial data (and, at the default
 grid, both cadences). The loop is simulated in the error coordinates (S, e = S_hat - S)
@@ -543,9 +550,10 @@ E* I*/L*). "Last t with |X| >= {X_SMALL:g}": after it |X| stays below {X_SMALL:g
 
 {figures_table(fig_rows)}
 
-Eigenvalues (d left out; identical for both initial data). The summary's `rightmost_eigenvalue`
-is the spectrum of the operator that is simulated (block triangular in error coordinates, so it
-is the larger of the two diagonal blocks' rightmost eigenvalues). The last column runs
+Eigenvalues (d left out; identical for both initial data), as in the summary's
+`design.spectrum`: `rightmost_eigenvalue` is the spectrum of the operator that is simulated
+(block triangular in error coordinates, so it is the larger of the two diagonal blocks'
+rightmost eigenvalues). The last column runs
 `numpy.linalg.eigvals` on the same loop written in (S, S_hat) (`LoopDesign.composite_operator`):
 the two forms are similar matrices, so any disagreement there is the conditioning of that
 non-normal form, not a property of the loop.

@@ -9,8 +9,8 @@ between the two is therefore evidence for both.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -87,7 +87,7 @@ class Plant:
 def generic_plant() -> Plant:
     """The generic test plant: eps1 != eps2, n = m = 2, every coefficient non-zero.
 
-    (Same data as tests/mms.py::generic_test_plant_coefficients, typed in again here.)"""
+    (Same data as thermobeam.examples.generic_test_plant_coefficients, typed in again here.)"""
     return Plant(
         name="generic test plant",
         eps1=0.8, eps2=1.25, kappa0=0.4, q0=1.1, q1=0.9, c0=0.6, cz=0.4,

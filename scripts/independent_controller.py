@@ -26,7 +26,8 @@ solved by successive approximations:
   moving discrete delta (value -mu2/h at the node it passes); p_y(x, 0) by the one-sided
   second-order difference, with the right limit -mu2(0)/(eps2 kappa0) at x = 0;
 * gamma, Upsilon by the trapezoid rule with the exact propagator expm(eps2 A h);
-* inverse kernels at x = 1 from the resolvent identity rho(1,y) = k(1,y) + int_y^1 rho(1,s) k(s,y) ds.
+* inverse kernels at x = 1 from the resolvent identity
+  rho(1,y) = k(1,y) + int_y^1 rho(1,s) k(s,y) ds.
 
 Results on N = 50, 100, 200 and the Richardson value (order 2) are printed.
 """
@@ -42,7 +43,7 @@ import numpy as np
 import scipy.linalg
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from independent_common import (  # noqa: E402
+from independent_common import (
     GENERIC_C1BAR,
     GENERIC_K,
     Plant,
@@ -116,7 +117,7 @@ def solve_kernels(P: Plant, K: np.ndarray, N: int, tol: float = 1e-12, max_iter:
     k = np.zeros((N + 1, N + 1))
     l = np.zeros((N + 1, N + 1))
     change, it = np.inf, 0
-    for it in range(1, max_iter + 1):
+    for it in range(1, max_iter + 1):  # noqa: B007 (the sweep count, returned)
         Rk = -f["f22"] + volterra_kz(k, f["f22"], h) + r * volterra_kz(l, f["f12"], h) \
             + r * c1[None, :] * l
         Rl = -f["f21"] + volterra_kz(k, f["f21"], h) + r * volterra_kz(l, f["f11"], h) \

@@ -31,13 +31,12 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from independent_common import Plant, characteristic_operator, generic_plant, richardson  # noqa: E402
+from independent_common import Plant, characteristic_operator, generic_plant, richardson
 
 
 def volterra_xz(F: np.ndarray, g: np.ndarray, h: float) -> np.ndarray:
     """V[i, j] = int_{y_j}^{x_i} F(x_i, z) g(z, y_j) dz (trapezoid), F[i, m] = f(x_i, z_m)."""
     S = h * (np.tril(F) @ np.tril(g))
-    i = np.arange(g.shape[0])
     S -= 0.5 * h * (F * np.diag(g)[None, :] + np.diag(F)[:, None] * g)
     return np.tril(S)
 
@@ -58,7 +57,7 @@ def solve(P: Plant, L_z: float, N: int, diagonal: str = "corrected", tol: float 
     phi = np.zeros((N + 1, N + 1))
     psi = np.zeros((N + 1, N + 1))
     change, it = np.inf, 0
-    for it in range(1, max_iter + 1):
+    for it in range(1, max_iter + 1):  # noqa: B007 (the sweep count, returned)
         # M from phi(1, .): M' = a M + b(x), b = eps2 cz q1 phi(1, x), backwards from x = 1
         bM = P.eps2 * P.cz * P.q1 * phi[N]
         M = np.zeros(N + 1)
@@ -119,7 +118,8 @@ def main() -> None:
             print(f"{diagonal:9s} N = {N:3d}: Gamma^z, Gamma^eta(0), Gamma^xi(1) = "
                   f"{np.array2string(out['gains'], precision=7)} ({out['sweeps']} sweeps, "
                   f"{time.time() - t0:.1f} s)", flush=True)
-        print(f"{diagonal:9s} Richardson:  {np.array2string(richardson(res[100], res[200]), precision=6)}")
+        rich = np.array2string(richardson(res[100], res[200]), precision=6)
+        print(f"{diagonal:9s} Richardson:  {rich}")
     e1, e2, c10, g10 = P.eps1, P.eps2, float(P.c1(np.array(0.0))), float(P.g1(np.array(0.0)))
     print(f"closed form Gamma^eta(0) = eps1 c1(0)/(eps1 + eps2) + g1(0) = "
           f"{e1 * c10 / (e1 + e2) + g10:.6f}; printed (phib): "

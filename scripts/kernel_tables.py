@@ -9,7 +9,6 @@ the code (timings vary with the machine).  Runtime: about two minutes on 2 cores
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
@@ -74,7 +73,7 @@ def constant_case():
                      f"{abs(ck.k(1.0, 0.0) - CONSTANT_REFERENCE['k(1,0)']):.1e}",
                      f"{abs(ck.gamma(1.0)[0] - CONSTANT_REFERENCE['gamma(1)']):.1e}",
                      f"{dt:.2f}"])
-    for r, o in zip(rows, orders(ns, errs)):
+    for r, o in zip(rows, orders(ns, errs), strict=True):
         r.insert(3, o)
     return table(["nx", "corner levels", "max err k, l, gamma (21x21 pts of D)", "order",
                   "k(1,0) vs exact", "gamma(1) vs exact", "time [s]"], rows)
@@ -87,13 +86,13 @@ def point_source():
         ck = solve_controller_kernels(mu2_only_plant(mu2, Dh), mu2_only_K(), nx=nx)
         xs = np.array([1, nx // 8, nx // 2, nx]) / nx
         ys = np.arange(nx + 1) / nx
-        p_ref, f_ref = point_source_series(mu2, Dh, xs, ys)
+        p_ref, _ = point_source_series(mu2, Dh, xs, ys)
         ep.append(np.abs(ck.p(xs[:, None], ys[None, :]) - p_ref).max())
         xf = np.array([nx // 8, nx // 2, nx]) / nx
         ef.append(np.abs(ck.p_y0(xf) - point_source_series(mu2, Dh, xf, ys[:1])[1]).max())
         rows.append([nx, f"{ep[-1]:.1e}", f"{ef[-1]:.1e}"])
-    return table(["nx", "max err p at nodes (x = h, 1/8, 1/2, 1)", "max err p_y(x,0) (x = 1/8, 1/2, 1)"],
-                 rows)
+    return table(["nx", "max err p at nodes (x = h, 1/8, 1/2, 1)",
+                  "max err p_y(x,0) (x = 1/8, 1/2, 1)"], rows)
 
 
 def generic():
@@ -113,11 +112,12 @@ def generic():
         dif.append(np.abs(vals(ck) - rv).max() / np.abs(rv).max())
         rows.append([nx, ck.info["corner_levels"], f"{res[-1]:.1e}", f"{dif[-1]:.1e}",
                      ck.iterations, f"{dt:.2f}"])
-    for r, o1, o2 in zip(rows, orders(ns, res), orders(ns, dif)):
+    for r, o1, o2 in zip(rows, orders(ns, res), orders(ns, dif), strict=True):
         r.insert(3, o1)
         r.insert(5, o2)
     rres = np.abs(definition_residual(ref)["residual"]).max()
-    rows.append([192, ref.info["corner_levels"], f"{rres:.1e}", "", "(reference)", "", ref.iterations, ""])
+    rows.append([192, ref.info["corner_levels"], f"{rres:.1e}", "", "(reference)", "",
+                 ref.iterations, ""])
     printed = []
     for var in ("printed-kerGma", "printed-kerUp"):
         rr = [np.abs(definition_residual(solve_controller_kernels(s, K, nx=nx, _variant=var))
@@ -150,7 +150,8 @@ def blade():
         rows.append([nx, ck.info["corner_levels"], f"{d[0]:.1e}", f"{d[1]:.1e}", f"{d[2]:.1e}",
                      f"{d[3]:.1e}", f"{d[4]:.1e}",
                      f"{np.abs(r['residual']).max() / np.abs(r['beta']).max():.1e}", f"{dt:.2f}"])
-    head = f"gamma(1) = {rv[0]:.6e}, k(1,0) = {rv[1]:.6e}, l(1,0) = {rv[2]:.6e} (nx = 192, {tref:.1f} s)"
+    head = (f"gamma(1) = {rv[0]:.6e}, k(1,0) = {rv[1]:.6e}, l(1,0) = {rv[2]:.6e} "
+            f"(nx = 192, {tref:.1f} s)")
     levels = []
     for lv in (0, 1, 2, 3):
         ck = solve_controller_kernels(s, K, nx=96, corner_levels=lv)
@@ -190,7 +191,7 @@ def inverse():
         inv, dt = timed(inverse_kernels, ck)
         errs.append(np.abs(round_trip(ck, inv)["error"]).max())
         rows.append([nx, f"{errs[-1]:.1e}", f"{dt:.2f}"])
-    for r, o in zip(rows, orders(ns, errs)):
+    for r, o in zip(rows, orders(ns, errs), strict=True):
         r.insert(2, o)
     sb, Kb = blade_plant()
     br = []
@@ -214,16 +215,18 @@ def generate() -> str:
     parts = [
         BEGIN,
         "",
-        "### Constant c1, c2 (exact successive approximations, docs/theory/controller_kernels.md §7)",
+        "### Constant c1, c2 (exact successive approximations, "
+        "docs/theory/controller_kernels.md §7)",
         "",
         "eps1 = 4/5, eps2 = 5/4, c1 = 3/2, c2 = -1, A = 0, B = 1, C = 1/2, K = -2. Reference: "
         "`references.constant_case_picard` (our derivation, polynomial arithmetic in s = x - y, "
         "w = r x + y); \"exact\": the exact rational values of `scripts/constant_case_exact.py` "
-        "(tests/plants.py::CONSTANT_REFERENCE, rounded to 10 digits).",
+        "(thermobeam.examples.CONSTANT_REFERENCE, rounded to 10 digits).",
         "",
         c,
         "",
-        "### Point source alone (mu2 = 0.7, Dh = 0.5; Fourier series with 2e5 modes, docs/theory/controller_kernels.md §7)",
+        "### Point source alone (mu2 = 0.7, Dh = 0.5; Fourier series with 2e5 modes, "
+        "docs/theory/controller_kernels.md §7)",
         "",
         ps_,
         "",

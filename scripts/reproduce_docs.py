@@ -26,7 +26,7 @@ def main() -> None:
             if f.suffix in (".md", ".png", ".json"):
                 shutil.copy2(f, DOCS / f.name)
     print(f"copied report.md, summary.json and {len(list(DOCS.glob('*.png')))} figures to {DOCS}")
-    print(rep.summary["timing"])
+    print(rep.summary.timing)
 
 
 if __name__ == "__main__":

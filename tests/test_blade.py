@@ -161,13 +161,13 @@ def test_general_form_residuals_equal_scaled_shearb_residual(name):
         xi, eta, xi_x, eta_x, xi_t, eta_t = riemann(m, c, x, t)
         eg, eg_x, eg_t = eta / c.r0, eta_x / c.r0, eta_t / c.r0  # scaling (b): eta_g = eta/r0
 
-        def xi_f(y):
+        def xi_f(y, t=t):
             return riemann(m, c, y, t)[0]
 
-        def eg_f(y):
+        def eg_f(y, t=t):
             return riemann(m, c, y, t)[1] / c.r0
 
-        def u_f(y):
+        def u_f(y, t=t):
             return m.dT(y, t)
 
         X, d, u, xi0 = m.varpi(0.0, t), m.d(t), m.dT(x, t), xi_f(0.0)
@@ -212,7 +212,7 @@ def test_general_form_boundary_conditions(name):
 def _eta_equation(m, c, x, t, last_divisor):
     """Residual of the (unscaled) eta-equation with the given divisor of its last term."""
     b, I0 = c.b, c.I0
-    xi, eta, xi_x, eta_x, xi_t, eta_t = riemann(m, c, x, t)
+    xi, _, _, eta_x, _, eta_t = riemann(m, c, x, t)
 
     def zeta(y):
         xi_y, eta_y = riemann(m, c, y, t)[:2]
@@ -255,7 +255,7 @@ def test_erratum_E22_remark_varpi_formula_gives_two_varpi_minus_tip():
     s, Q1, Q2 = c.s, c.Q1, c.Q2
     x = X_EVAL
     for t in T_EVAL:
-        def zeta(y):
+        def zeta(y, t=t):
             xi_y, eta_y = riemann(m, c, y, t)[:2]
             return c.phi2(y) * xi_y - c.phi1(y) * eta_y
 

@@ -16,9 +16,9 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import pytest
@@ -72,10 +72,11 @@ def _sys(**kw):
     return tb.MixedSystem(**base)
 
 
-def _propagate(S0=None, U=None, **kw):
+def _propagate(S0=None, U=None, method="expm", **options):
     A = -np.eye(3)
     B = np.ones((3, 1))
-    return tb.propagate(A, B, np.ones(3) if S0 is None else S0, 1.0, 0.5, U=U, **kw)
+    return tb.propagate(A, B, np.ones(3) if S0 is None else S0, 1.0, 0.5, U=U, method=method,
+                        options=options or None)
 
 
 def _design_K(poles, system=None):
@@ -226,8 +227,12 @@ CASES: list[Case] = [
         lambda d: _propagate(U=lambda t: [1.0, 2.0])),
     api("propagate(..., U=lambda t: 1j, method='expm')", "U", ParameterError,
         lambda d: _propagate(U=lambda t: 1j)),
-    api("propagate(..., method='ivp', ivp_method='Euler')", "ivp_method", ParameterError,
-        lambda d: _propagate(method="ivp", ivp_method="Euler")),
+    api("propagate(..., method='ivp', options={'ivp_method': 'Euler'})", "ivp_method",
+        ParameterError, lambda d: _propagate(method="ivp", ivp_method="Euler")),
+    api("propagate(..., method='radau', options={'rtol': 1e-9})", "rtol", ParameterError,
+        lambda d: _propagate(method="radau", rtol=1e-9)),
+    api("propagate(..., method='radau', options={'dt': -1})", "dt", ParameterError,
+        lambda d: _propagate(method="radau", dt=-1.0)),
     api("design_K(two-state plant, poles=[-1+1j, -2])", "poles", ParameterError,
         lambda d: _design_K([-1 + 1j, -2.0])),
     api("design_K(two-state plant, poles=[-1, -1])", "poles", ParameterError,
@@ -255,10 +260,18 @@ def _setup(tmp: Path) -> None:
 
 
 def _run(case: Case, tmp: Path) -> tuple[object, str]:
-    """(outcome, message): the exit status or exception class, and the one-line message."""
+    """(outcome, message): the exit status or exception class, and the one-line message.
+
+    Runs inside ``tmp`` with ``DIR`` written as ``.``, so that messages hold no temporary path
+    and the generated page is the same on every run."""
     _setup(tmp)
+    with contextlib.chdir(tmp):
+        return _run_here(case)
+
+
+def _run_here(case: Case) -> tuple[object, str]:
     if case.surface == "cli":
-        argv = [a.replace(TMP_TOKEN, str(tmp)) for a in case.argv]
+        argv = [a.replace(TMP_TOKEN, ".") for a in case.argv]
         err, out = io.StringIO(), io.StringIO()
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
             try:
@@ -268,11 +281,11 @@ def _run(case: Case, tmp: Path) -> tuple[object, str]:
         return status, err.getvalue()
     try:
         if case.surface == "toml":
-            path = tmp / "case.toml"
-            path.write_text(case.toml.replace(TMP_TOKEN, str(tmp)))
+            path = Path("case.toml")
+            path.write_text(case.toml.replace(TMP_TOKEN, "."))
             tb.load_config(path)
         else:
-            case.run(tmp)
+            case.run(Path("."))
     except (ThermobeamError, ValueError, TypeError, KeyboardInterrupt) as exc:
         return type(exc), str(exc)
     return None, ""
@@ -292,7 +305,7 @@ def test_bad_input_gives_one_named_error(case, tmp_path):
         last = lines[-1] if lines else ""
         # argparse prints its usage line first; our own errors are a single line.
         assert last.startswith("thermobeam: error:") or last.startswith("thermobeam: "), message
-        assert case.key.replace(TMP_TOKEN, str(tmp_path)) in last, message
+        assert case.key in last, message
         assert len(last) < 400, "an error message must stay one readable line"
     else:
         assert outcome is not None, f"{case.shown} was accepted"
@@ -315,12 +328,12 @@ def _table(tmp_root: Path) -> str:
         tmp.mkdir()
         outcome, message = _run(case, tmp)
         message = message.strip().splitlines()[-1] if message.strip() else ""
-        message = message.replace(str(tmp), TMP_TOKEN)
         shown = case.shown.replace("\n", " ⏎ ")
         if len(shown) > 90:
             shown = shown[:70] + f"... ({len(case.shown)} characters)"
-        what = f"exit {outcome}" if case.surface == "cli" else getattr(outcome, "__name__", "accepted")
-        cell = lambda s: s.replace("|", "\\|")  # noqa: E731
+        what = (f"exit {outcome}" if case.surface == "cli"
+                else getattr(outcome, "__name__", "accepted"))
+        cell = lambda s: s.replace("|", "\\|")
         rows.append(f"| {i} | {case.surface} | `{cell(shown)}` | {what} | {cell(message)} |")
     return "\n".join(rows) + "\n"
 
@@ -337,7 +350,8 @@ the command line exits with status 2 and prints no traceback; the Python API rai
 `ResourceError` (more memory than the machine has), all subclasses of `ThermobeamError`.
 Expressions in a config are evaluated by the whitelist evaluator of `thermobeam.expressions`
 (nothing is executed; rows with `__import__`, `__class__`, lambdas and comprehensions). `DIR`
-stands for the test's temporary directory; `simulate …` for a small run,
+stands for the test's temporary directory (the cases run inside it, so it is written `.`);
+`simulate …` for a small run,
 `simulate --preset paper --nx 16 --t-final 1 --dt-out 0.5 --no-figures --quiet`. Where a file
 is meant: `DIR/file.txt` is a file, `DIR/full` a non-empty directory, `DIR/binary.toml` 1 kB of
 binary data.

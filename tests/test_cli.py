@@ -8,8 +8,10 @@ import xarray as xr
 
 from thermobeam.cli import main
 
-REQUIRED_SUMMARY = ("loop", "t_final", "nx", "discretisation", "X_initial", "X_final",
-                    "max_abs_U", "energy_initial", "energy_final", "rightmost_eigenvalue")
+REQUIRED_SUMMARY = ("scenario", "loop", "completed", "error", "discretisation", "nx", "dt_out",
+                    "t_final_requested", "time_method", "time_method_requested", "time_step",
+                    "grid_warnings", "measurement", "design", "metrics", "simulation_time_s",
+                    "total_time_s")
 
 
 def test_simulate_writes_results_summary_and_figures(tmp_path, capsys):
@@ -18,21 +20,36 @@ def test_simulate_writes_results_summary_and_figures(tmp_path, capsys):
                "--dt-out", "0.05", "--out", str(out), "--quiet"])
     assert rc == 0
     summary = json.loads((out / "summary.json").read_text())
-    assert all(k in summary for k in REQUIRED_SUMMARY)
-    assert summary["nx"] == 16 and summary["loop"] == "open" and summary["X_initial"] == 2.0
+    assert set(REQUIRED_SUMMARY) <= set(summary)
+    m = summary["metrics"]
+    assert summary["nx"] == 16 and summary["loop"] == "open" and m["X_initial"] == 2.0
+    assert summary["time_method"] == summary["time_method_requested"] == "radau"
     # The open loop's rightmost eigenvalue (~7.2263, docs/convergence.md) and growth.
-    assert summary["rightmost_eigenvalue"] == pytest.approx(7.2263, abs=1e-3)
+    assert summary["design"]["spectrum"]["rightmost_eigenvalue"] == pytest.approx(7.2263,
+                                                                                  abs=1e-3)
+    assert summary["design"]["controller"] is None and m["observer"] is None
+    # What simulate prints: a digest of the summary under the same names.
+    printed = json.loads(capsys.readouterr().out.split("\nwrote ")[0])
+    assert printed["X_final"] == m["X_final"] and printed["time_method"] == "radau"
+    assert printed["physical.energy_final"] == m["physical"]["energy_final"]
     ds = xr.open_dataset(out / "results.nc")
     for name, dims in (("xi", ("t", "x")), ("eta", ("t", "x")), ("u", ("t", "x")), ("X", ("t",)),
                        ("z", ("t",)), ("d", ("t", "m")), ("U", ("t",)), ("energy", ("t",))):
         assert ds[name].dims == dims, name
         assert "units" in ds[name].attrs
     assert ds.sizes["t"] == 21 and ds.sizes["x"] == 17
-    assert ds.attrs["nx"] == 16 and json.loads(ds.attrs["open_choices_json"])["omega0"] == "euler-bernoulli"
+    assert ds.attrs["nx"] == 16
+    assert json.loads(ds.attrs["open_choices_json"])["omega0"] == "euler-bernoulli"
     # eta in the file is the beam's eta = r0 eta_g: at t = 0 it is the printed 2 sin(2 pi x).
     x = ds["x"].values
     assert ds["eta"].values[0, 1:] == pytest.approx(2 * np.sin(2 * np.pi * x[1:]), abs=1e-12)
-    assert ds["X"].values[-1] == pytest.approx(summary["X_final"])
+    # Every metric recomputed from the data file (the run's own truth).
+    X = ds["X"].values
+    assert m["X_final"] == pytest.approx(abs(X[-1]), rel=1e-12)
+    assert m["X_peak"] == pytest.approx(np.abs(X).max(), rel=1e-12)
+    assert m["t_final"] == ds.attrs["t_final"] == 1.0
+    assert ds.attrs["time_method"] == summary["time_method"]
+    assert m["physical"]["energy_final"] == pytest.approx(ds["energy"].values[-1], rel=1e-12)
     for png in ("xi_surface", "eta_surface", "u_surface", "X", "z", "U", "energy"):
         assert (out / f"{png}.png").stat().st_size > 10_000
     ds.close()
@@ -92,8 +109,10 @@ def test_blow_up_saves_the_partial_run(tmp_path, capsys):
     assert summary["completed"] is False and "blew up" in summary["error"]
     status = json.loads((out / "status.json").read_text())  # published marked incomplete
     assert status["complete"] is False and "blew up" in status["reason"]
-    assert 40 < summary["t_final"] < 48
-    assert xr.open_dataset(out / "results.nc").sizes["t"] == int(summary["t_final"]) + 1
+    t_final = summary["metrics"]["t_final"]
+    assert 40 < t_final < 48 and summary["t_final_requested"] == 120
+    with xr.open_dataset(out / "results.nc") as ds:
+        assert ds.sizes["t"] == int(t_final) + 1
 
 
 def test_kernels_command_writes_kernels_and_residual_report(tmp_path, capsys):
@@ -118,14 +137,17 @@ def test_state_feedback_run_reports_design_rate(tmp_path):
     assert main(["simulate", "--config", str(cfg), "--loop", "state-feedback", "--t-final", "2",
                  "--dt-out", "0.05", "--out", str(out), "--quiet", "--no-figures"]) == 0
     s = json.loads((out / "summary.json").read_text())
-    assert s["loop"] == "state-feedback" and s["design_rate"] == pytest.approx(-1.0)
-    assert isinstance(s["rightmost_eigenvalue"], float) and s["rightmost_eigenvalue"] < 0
+    sp = s["design"]["spectrum"]
+    assert s["loop"] == "state-feedback" and sp["design_rate"] == pytest.approx(-1.0)
+    assert sp["controller_design_rate"] == sp["design_rate"] and sp["observer_design_rate"] is None
+    assert isinstance(sp["rightmost_eigenvalue"], float) and sp["rightmost_eigenvalue"] < 0
+    assert s["design"]["controller"]["kernel_nx"] == 48 and s["design"]["observer"] is None
     ds = xr.open_dataset(out / "results.nc")
     assert "beta" in ds and abs(ds["U"].values).max() > 0
     ds.close()
 
 
-def test_simulate_with_sampled_noisy_measurement(tmp_path):
+def test_simulate_with_sampled_noisy_measurement(tmp_path, capsys):
     """The CLI's measurement options reach the observer: the summary records the model, and
     the same seed repeats the run while another seed changes it."""
     def run(seed, name):
@@ -138,11 +160,15 @@ def test_simulate_with_sampled_noisy_measurement(tmp_path):
         return json.loads((out / "summary.json").read_text()), xr.open_dataset(out / "results.nc")
 
     s1, d1 = run(1, "a")
-    s2, d2 = run(1, "b")
+    err = capsys.readouterr().err
+    assert "thermobeam: warning: a sampled measurement is integrated exactly" in err
+    _, d2 = run(1, "b")
     _, d3 = run(2, "c")
     assert s1["measurement"] == {"model": "SampledMeasurement", "period": 0.01,
                                  "noise_std": [1e-3, 0.0, 0.0]}
-    assert s1["time_method"] == "expm-zoh"  # held samples need the exponential with hold
+    # Held samples need the exponential with hold: the switch from the default is recorded.
+    assert (s1["time_method"], s1["time_method_requested"]) == ("expm-zoh", "radau")
+    assert d1.attrs["time_method_requested"] == "radau"
     assert np.array_equal(d1["X_hat"].values, d2["X_hat"].values)
     assert not np.array_equal(d1["xi_hat"].values, d3["xi_hat"].values)
     for d in (d1, d2, d3):
@@ -154,3 +180,31 @@ def test_measurement_options_need_output_feedback(tmp_path, capsys):
                "16", "--noise-std", "0.1", "--out", str(tmp_path / "x"), "--quiet"])
     assert rc == 2
     assert "--sample-period/--noise-std" in capsys.readouterr().err
+
+
+def test_figures_leave_pyplot_and_the_backend_alone(tmp_path):
+    """Truth: a fresh interpreter with a backend of its own choosing (MPLBACKEND=svg): after
+    thermobeam draws and writes figures, pyplot is still not imported and the backend is the
+    user's, so plotting here changes nothing for a caller's own pyplot figures."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, numpy as np, matplotlib\n"
+        "from pathlib import Path\n"
+        "from thermobeam import plots\n"
+        "out = Path(sys.argv[1])\n"
+        "t = np.linspace(0, 1, 11); x = np.linspace(0, 1, 5)\n"
+        "plots.lines(out / 'a.png', t, {'y': np.exp(-t)}, 'title', 'y')\n"
+        "plots.surface(out / 'b.png', t, x, np.outer(t, x), 'title', 'z')\n"
+        "plots.panels(out / 'c.png', [{'series': {'y': (t, t)}, 'ylabel': 'y'}], 's')\n"
+        "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'\n"
+        "print(matplotlib.get_backend())\n")
+    env = {**os.environ, "MPLBACKEND": "svg"}
+    done = subprocess.run([sys.executable, "-c", code, str(tmp_path)], capture_output=True,
+                          text=True, env=env, check=False)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "svg"
+    for name in ("a", "b", "c"):
+        assert (tmp_path / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

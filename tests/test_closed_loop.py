@@ -97,11 +97,12 @@ def test_blade_beta_at_one_decays_at_c1bar(blade_design):
 def test_blade_X_decays_at_the_design_rate(d0):
     sc = PAPER.with_overrides({"initial": {"d0": d0}})
     res = simulate_scenario(sc, loop="state-feedback", t_final=16.0, dt_out=0.05)
-    s = res.summary
-    assert s["rightmost_eigenvalue"] == pytest.approx(s["design_rate"], rel=0.05)
+    sp, m = res.summary.design.spectrum, res.metrics
+    assert sp.rightmost_eigenvalue == pytest.approx(sp.design_rate, rel=0.05)
+    assert sp.design_rate == sp.controller_design_rate == res.controller.design_rate
     # Fitted on the second half, past the transient (peak |X| ~ 2e4 with the paper's data).
-    assert s["X_growth_rate_fit"] == pytest.approx(s["design_rate"], rel=0.05)
-    assert abs(s["X_final"]) < 1e-2 * abs(s["X_initial"])
+    assert m.X_rate_fit == pytest.approx(sp.design_rate, rel=0.05)
+    assert m.X_final < 1e-2 * m.X_initial
     E = res.dataset["energy"].values
     if d0 == (0.0, 0.0):
         assert E[-1] < 1e-6 * E.max()  # everything decays without disturbance
@@ -127,11 +128,11 @@ def test_blade_output_feedback_converges():
     # composite's spectrum must lie in the open left half-plane and, in error coordinates
     # (separation: eig(A + B F) and eig(A_o)), at the slower of the two design rates.
     res = simulate_scenario(PAPER, loop="output-feedback", t_final=30.0, dt_out=0.05)
-    s = res.summary
-    assert s["rightmost_eigenvalue"] < 0
-    assert s["observer_design_rate"] == pytest.approx(-2.0)
-    assert s["rightmost_eigenvalue_error_coordinates"] == pytest.approx(
-        max(s["design_rate"], s["observer_design_rate"]), rel=0.05)
+    sp = res.summary.design.spectrum
+    assert sp.rightmost_eigenvalue < 0
+    assert sp.observer_design_rate == pytest.approx(-2.0)
+    assert sp.design_rate == max(sp.controller_design_rate, sp.observer_design_rate)
+    assert sp.rightmost_eigenvalue == pytest.approx(sp.design_rate, rel=0.05)
     X = res.dataset["X"].values
     assert abs(X[-1]) < 1e-7 * np.abs(X).max()
     err = np.abs(res.dataset["xi_err"].values).max(axis=1)

@@ -41,7 +41,8 @@ scalars = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True).map(_toml_float),
     st.booleans().map(lambda b: "true" if b else "false"),
     st.text(max_size=20).map(_toml_string),
-    st.lists(st.sampled_from(EXPRESSION_TOKENS), max_size=12).map(lambda t: _toml_string("".join(t))),
+    st.lists(st.sampled_from(EXPRESSION_TOKENS), max_size=12).map(
+        lambda t: _toml_string("".join(t))),
     st.sampled_from(['"S0"', '"compatible"', '"euler-bernoulli"', '"upwind"', '"chebyshev"',
                      '"radau"', "1979-05-27", "07:32:00", '"paper"']),
 )
@@ -72,7 +73,10 @@ def _load(path) -> None:
     assert isinstance(result, Scenario)
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+FUZZ = {"deadline": None, "suppress_health_check": [HealthCheck.function_scoped_fixture]}
+
+
+@settings(max_examples=300, **FUZZ)
 @given(doc=documents())
 @example(doc="[design]\nkernel_nx = 0\nK_poles = [0, []]\n")  # found by this test: ragged poles
 @example(doc="[design]\nK_poles = []\n")  # found by this test: empty poles
@@ -82,7 +86,7 @@ def test_structured_documents_give_a_scenario_or_a_named_error(doc, tmp_path):
     _load(path)
 
 
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=200, **FUZZ)
 @given(data=st.binary(max_size=200))
 def test_arbitrary_bytes_give_a_scenario_or_a_named_error(data, tmp_path):
     path = tmp_path / "fuzz.toml"

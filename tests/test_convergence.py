@@ -3,9 +3,9 @@
 Independent truths used here (each test names its own):
 
 * MMS: a smooth manufactured solution of the full general form (gsz)–(gxd) on the generic test
-  plant of docs/theory/numerical_methods.md §5 (tests/mms.py); its forcing is built from
-  hand-coded analytic derivatives and Gauss–Legendre Volterra integrals, never from thermobeam's
-  grid matrices.
+  plant of docs/theory/numerical_methods.md §5 (thermobeam.examples.manufactured); its forcing is
+  built from hand-coded analytic derivatives and Gauss–Legendre Volterra integrals, never from
+  thermobeam's grid matrices.
 * Spectrum: no closed form exists for the blade; the Chebyshev value is checked for
   self-consistency across resolutions and serves as the limit for the upwind scheme.
 * Growth: the slope of log|X(t)| of a simulated trajectory against the rightmost eigenvalue
@@ -89,7 +89,8 @@ def test_gauss_volterra_matches_quad(coeffs, solution):
         kern = coeffs[kname]
         for phi, _ in terms:
             got = gauss_volterra(kern, phi.f, x)
-            ref = [scipy.integrate.quad(lambda y, xi=xi: float(kern(xi, y) * phi.f(np.array(y))),
+            ref = [scipy.integrate.quad(lambda y, xi=xi, kern=kern, phi=phi:
+                                        float(kern(xi, y) * phi.f(np.array(y))),
                                         0.0, xi, epsabs=1e-14, epsrel=1e-13)[0] for xi in x]
             np.testing.assert_allclose(got, ref, atol=1e-13, rtol=1e-12)
 
@@ -137,7 +138,7 @@ def test_input_channel_in_mms():
     S0 = ms.exact_state(plant.layout, plant.grid.x, 0.0)
     F = ms.forcing(plant.layout, plant.grid.x, with_U=False)
     tr = propagate(plant.A, plant.B, S0, 1.0, 1.0, U=ms.U, forcing=F, method="ivp",
-                   rtol=1e-10, atol=1e-12)
+                   options={"rtol": 1e-10, "atol": 1e-12})
     assert abs(tr.S[-1, plant.layout.z] - ms.z(1.0)) > 0.1
 
 
@@ -147,10 +148,11 @@ def test_expm_first_order_hold_input_converges_second_order():
     plant = SemiDiscretePlant(generic_test_plant(), make_grid("chebyshev", 10))
     ms = ManufacturedSolution(generic_test_plant_coefficients())
     S0 = ms.exact_state(plant.layout, plant.grid.x, 0.0)
-    ref = propagate(plant.A, plant.B, S0, 1.0, 0.5, U=ms.U, method="ivp", rtol=1e-12, atol=1e-13)
+    ref = propagate(plant.A, plant.B, S0, 1.0, 0.5, U=ms.U, method="ivp",
+                    options={"rtol": 1e-12, "atol": 1e-13})
     errs = []
     for dt in (0.1, 0.05, 0.025):
-        tr = propagate(plant.A, plant.B, S0, 1.0, 0.5, U=ms.U, method="expm", dt=dt)
+        tr = propagate(plant.A, plant.B, S0, 1.0, 0.5, U=ms.U, method="expm", options={"dt": dt})
         errs.append(np.abs(tr.S[-1] - ref.S[-1]).max())
     orders = observed_orders([1 / 0.1, 1 / 0.05, 1 / 0.025], errs)
     assert all(1.8 < p < 2.2 for p in orders), (errs, orders)

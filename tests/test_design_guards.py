@@ -12,6 +12,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+
 from mms import generic_test_plant_coefficients
 from plants import (
     CONSTANT_K,
@@ -20,7 +21,6 @@ from plants import (
     generic_output_feedback_scenario,
     generic_plant,
 )
-
 from thermobeam import MixedSystem, ParameterError, SemiDiscretePlant, make_grid
 from thermobeam.control import (
     c1bar_sufficient_bound,
@@ -58,7 +58,7 @@ def _no_solve(*args, **kwargs):
     raise AssertionError("a kernel solve started before the parameters were checked")
 
 
-# --- K: pole placement and a given K ------------------------------------------------------------
+# --- K: pole placement and a given K --------------------------------------------------------------
 @pytest.mark.parametrize("poles", [[-1.0, -2.0], [-1 + 2j, -1 - 2j], [-0.5, -7.25]])
 def test_placed_poles_are_the_requested_ones(poles):
     sy = generic_plant()
@@ -111,7 +111,7 @@ def test_uncontrollable_pair_is_refused():
     refused("(A, B)", design_K, sy, poles=[-1.0], match="controllable")
 
 
-# --- controller kernels ----------------------------------------------------------------------------
+# --- controller kernels ---------------------------------------------------------------------------
 def test_solve_controller_kernels_refuses_K_with_A_plus_BK_not_Hurwitz(const_kernels):
     sy = constant_plant()  # A = 0, B = 1: eig(A + B K) = K
     err = refused("K", solve_controller_kernels, sy, [[0.5]], nx=24, match="Hurwitz")
@@ -146,7 +146,7 @@ def test_kernel_entry_points_check_their_arguments():
     refused("kernels", inverse_kernels, SimpleNamespace(k=None))
 
 
-# --- state-feedback law ----------------------------------------------------------------------------
+# --- state-feedback law ---------------------------------------------------------------------------
 def test_law_refuses_kernels_of_another_system_or_K(const_kernels):
     grid = make_grid("chebyshev", 16)
     plant = SemiDiscretePlant(constant_plant(), grid)
@@ -199,7 +199,7 @@ def test_appendix_gains_check_their_inputs(const_kernels):
     refused("s", u_direct, const_kernels, {"xi": 0}, 3.0)
 
 
-# --- observer ----------------------------------------------------------------------------------------
+# --- observer -------------------------------------------------------------------------------------
 @pytest.mark.parametrize("kwargs, parameter, match", [
     ({"L_z": 0.6}, "L_z", "eq:Lz"), ({"L_z": -1.0}, "L_z", "c0"), ({"L_z": "4"}, "L_z", None),
     ({"L_x_poles": [-3.0, -3.0]}, "L_x_poles", "distinct"),
@@ -249,7 +249,7 @@ def test_observer_gains_refuse_kernels_of_another_system():
     refused("system", solve_observer_kernels, None, 3.6, 6)
 
 
-# --- design caches -------------------------------------------------------------------------------------
+# --- design caches --------------------------------------------------------------------------------
 def _f22_scenarios():
     """The generic output-feedback scenario and one that differs only in f22 (K unchanged)."""
     a = generic_output_feedback_scenario()
@@ -276,8 +276,8 @@ def test_design_loop_cache_does_not_share_kernels_between_systems():
     cache: dict = {}
     da = design_loop(a, "state-feedback", cache=cache)
     db = design_loop(b, "state-feedback", cache=cache)
-    assert np.array_equal(da.law.K, db.law.K)  # the same K ...
-    assert db.law.kernels is not da.law.kernels  # ... but b's own kernels
-    assert db.law.kernels.info["system_fingerprint"] == b.system.fingerprint()
+    assert np.array_equal(da.controller.K, db.controller.K)  # the same K ...
+    assert db.controller.kernels is not da.controller.kernels  # ... but b's own kernels
+    assert db.controller.kernels.info["system_fingerprint"] == b.system.fingerprint()
     assert sum(1 for key in cache if key[0] == "kernels") == 2
-    assert da.law.kernels is design_loop(a, "state-feedback", cache=cache).law.kernels
+    assert da.controller.kernels is design_loop(a, "state-feedback", cache=cache).controller.kernels

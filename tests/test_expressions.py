@@ -29,7 +29,7 @@ CASES = [
     ("-x**2 + 2**-1*x", lambda x: -(x**2) + 0.5 * x),
     ("x if x < 0.5 else 1 - x", lambda x: np.where(x < 0.5, x, 1 - x)),
     ("where(x > 0.5, x**2, -x)", lambda x: np.where(x > 0.5, x**2, -x)),
-    ("0.25 < x <= 0.75", lambda x: ((0.25 < x) & (x <= 0.75)).astype(float)),
+    ("0.25 < x <= 0.75", lambda x: ((x > 0.25) & (x <= 0.75)).astype(float)),
     ("x < 0.2 or x > 0.8", lambda x: ((x < 0.2) | (x > 0.8)).astype(float)),
     ("x > 0.2 and not x > 0.8", lambda x: ((x > 0.2) & ~(x > 0.8)).astype(float)),
     ("(x < 0.5)*2 - (x < 0.25)", lambda x: 2.0 * (x < 0.5) - 1.0 * (x < 0.25)),

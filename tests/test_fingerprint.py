@@ -12,8 +12,8 @@ import sys
 
 import numpy as np
 import pytest
-from mms import generic_test_plant_coefficients
 
+from mms import generic_test_plant_coefficients
 from thermobeam import MixedSystem, ParameterError
 from thermobeam.control import design_K
 from thermobeam.fingerprint import design_key

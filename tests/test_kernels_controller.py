@@ -24,8 +24,11 @@ from plants import CONSTANT_REFERENCE, GENERIC_K, blade_plant, generic_plant, so
 from thermobeam.errors import ParameterError
 from thermobeam.kernels import KernelConvergenceError, solve_controller_kernels
 from thermobeam.kernels.checks import definition_residual
-from thermobeam.kernels.references import constant_case_picard, point_source_series, \
-    step_source_series
+from thermobeam.kernels.references import (
+    constant_case_picard,
+    point_source_series,
+    step_source_series,
+)
 
 
 # ------------------------------------------------------------------ definition-based residual

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from thermobeam import ParameterError, SemiDiscretePlant, ThermobeamError, make_grid, propagate
+from thermobeam import ParameterError, ThermobeamError, propagate
 from thermobeam.blade import Blade
 from thermobeam.examples import generic_test_plant
 from thermobeam.examples.observer_checks import TargetCheck, compatible_state, kernel_residual
@@ -37,7 +37,6 @@ from thermobeam.kernels.observer import (
     place_L_x,
     solve_observer_kernels,
 )
-from thermobeam.observer import ObserverDynamics
 from thermobeam.system import MixedSystem
 
 L_Z_TEST = 2.0  # the reference value of docs/theory/numerical_methods.md §5
@@ -110,7 +109,7 @@ def test_gains_test_plant_match_independent_solver(plant_sys):
     assert np.abs(kd.phi_nodes - k.phi_nodes).max() < 1e-12
 
 
-# --- closed forms -----------------------------------------------------------------------------------
+# --- closed forms ---------------------------------------------------------------------------------
 def _small_system(**kw):
     base = dict(eps1=0.8, eps2=1.25, kappa0=1.0, q0=1.1, q1=0.9, c0=0.6, cz=0.4, A=[[0.0]],
                 B=[[1.0]], C=[[1.0]], p2=[[0.0]], q=[[1.0]], Ad=[[0.0]])
@@ -194,7 +193,7 @@ class _Poly:
         x^a y^d (x^n - y^n)/n with n = b + c + 1."""
         D = cls.DEG
         out = np.zeros((2 * D + 3, 2 * D + 3))
-        for a, b in zip(*np.nonzero(F)):
+        for a, b in zip(*np.nonzero(F), strict=True):
             for c in range(D + 1):
                 n = b + c + 1
                 row = F[a, b] * G[c] / n
@@ -234,16 +233,18 @@ def test_exact_picard_polynomials():
     ell_form = (1 / (1 + rp), -1 / (1 + rp), 0.0)   # x - x0
     diag = P.subst(c1, x0_form, (0, 0, 0)) * e2 / (e1 + e2)
     phi, psi = np.zeros_like(c1), np.zeros_like(c1)
-    for it in range(80):
-        F_phi = f12 + P.times_linear(psi, (0.4, 0, 0.8)) + P.volterra(f12, psi) + P.volterra(f11, phi)
+    for it in range(80):  # noqa: B007 (the sweep count, asserted below)
+        F_phi = (f12 + P.times_linear(psi, (0.4, 0, 0.8)) + P.volterra(f12, psi)
+                 + P.volterra(f11, phi))
         Ft = P.subst(F_phi, (1, 1, 0), (1, -rp, 0))          # F(x0 + tau, x0 - r' tau)
         phi_new = diag + P.subst(P.integral(Ft, 1), x0_form, ell_form)
-        F_psi = -f22 - P.times_linear(phi_new, (0.5, 0, -0.6)) - P.volterra(f22, psi) - P.volterra(f21, phi_new)
+        F_psi = (-f22 - P.times_linear(phi_new, (0.5, 0, -0.6)) - P.volterra(f22, psi)
+                 - P.volterra(f21, phi_new))
         K = P.integral(P.subst(F_psi, (0, 1, 0), (-1, 1, 0)), 1)   # in (c, s): F(s, s - c)
         phi1 = P.subst(phi_new, (0, 0, 1), (1, 0, 0))        # phi(1, x) as a polynomial in x
         Phi1 = P.integral(phi1, 0)
         M = -e2 * cz * q1 * (P.subst(Phi1, (0, 0, 1), (0, 0, 0)) - Phi1)
-        M[0, 0] += M1                                        # M(eta) = M1 - eps2 cz q1 int_eta^1 phi(1,.)
+        M[0, 0] += M1  # M(eta) = M1 - eps2 cz q1 int_eta^1 phi(1,.)
         psi1 = -q1 * phi1 + q0 * M
         psi_new = (P.subst(psi1, (-1, 1, 1), (0, 0, 0))
                    - (P.subst(K, (1, -1, 0), (0, 0, 1)) - P.subst(K, (1, -1, 0), (1, 0, 0))))
@@ -261,11 +262,11 @@ def test_exact_picard_polynomials():
     assert np.abs(k.M(xs) - P.evaluate(M, xs, 0 * xs)).max() < 1e-12
 
 
-# --- the target error system (TargetCheck, compatible_state: thermobeam.examples) ----------------
+# --- the target error system (TargetCheck, compatible_state: thermobeam.examples) -----------------
 @pytest.fixture(scope="module")
 def test_plant_design(plant_sys):
-    kernels, gains = design_observer(plant_sys, L_z=L_Z_TEST, nx=20)
-    return kernels, gains, observer_target(plant_sys, kernels)
+    design = design_observer(plant_sys, L_z=L_Z_TEST, nx=20)
+    return design.kernels, design.gains, observer_target(plant_sys, design.kernels)
 
 
 def test_target_system_instantaneous(plant_sys, test_plant_design):
@@ -290,7 +291,8 @@ def test_target_system_instantaneous(plant_sys, test_plant_design):
 def test_target_system_printed_diagonal_fails(plant_sys):
     """With the printed (phib) diagonal value the alpha~ equation (tgal) is missed by O(0.5)
     under refinement (docs/theory/observer.md §3); the beta~, Y~ equations still hold."""
-    kernels, gains = design_observer(plant_sys, L_z=L_Z_TEST, nx=16, _diagonal="printed")
+    design = design_observer(plant_sys, L_z=L_Z_TEST, nx=16, _diagonal="printed")
+    kernels, gains = design.kernels, design.gains
     tg = observer_target(plant_sys, kernels)
     for N in (12, 20):
         chk = TargetCheck(plant_sys, kernels, gains, tg, N)
@@ -331,9 +333,16 @@ def test_blade_design_and_spectrum(blade_sys):
     L_d = [3.1159, 1.8841] = [(5 + pi - 6/pi)/2, (5 - pi + 6/pi)/2] (q = [1 1],
     A_d = [[0, pi], [-pi, 0]]; closed form in docs/theory/observer.md §5); the error
     operator's spectral abscissa is -2 = max eig(A_d - L_d q), and the target equations hold."""
-    kernels, gains = design_observer(blade_sys, nx=20)
+    design = design_observer(blade_sys, nx=20)
+    kernels, gains = design.kernels, design.gains
     L_d = [(5 + np.pi - 6 / np.pi) / 2, (5 - np.pi + 6 / np.pi) / 2]  # = [3.1159, 1.8841]
     assert np.allclose(gains.L_d.ravel(), L_d, atol=5e-5)
+    # The ObserverDesign record: its gains are the ObserverGains', its rate the slowest target
+    # max(c0 - L_z, L_x pole -3, L_d poles {-2, -3}) = -2 (L_z = c0 + 5), its grid nx.
+    assert design.L_z == pytest.approx(blade_sys.c0 + 5.0) and design.nx == 20
+    assert np.array_equal(design.L_d, gains.L_d) and np.array_equal(design.L_x, gains.L_x)
+    assert design.Gamma_z == gains.Gamma_z == pytest.approx(kernels.M(0.0) / blade_sys.eps2)
+    assert design.design_rate == pytest.approx(-2.0, abs=1e-9)
     assert np.allclose(np.linalg.eigvals(blade_sys.A - gains.L_x @ blade_sys.C), -3.0)
     tg = observer_target(blade_sys, kernels)
     chk = TargetCheck(blade_sys, kernels, gains, tg, 24)
@@ -343,7 +352,7 @@ def test_blade_design_and_spectrum(blade_sys):
     assert max(chk.residuals(S0).values()) < 1e-9
 
 
-# --- bad input --------------------------------------------------------------------------------------
+# --- bad input ------------------------------------------------------------------------------------
 def test_L_z_must_exceed_c0(plant_sys):
     with pytest.raises(ParameterError, match="L_z"):
         solve_observer_kernels(plant_sys, plant_sys.c0)

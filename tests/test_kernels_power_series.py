@@ -12,8 +12,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from plants import CONSTANT_K, CONSTANT_REFERENCE, GENERIC_K, blade_plant, constant_plant, \
-    generic_plant, solved
+from plants import (
+    CONSTANT_K,
+    CONSTANT_REFERENCE,
+    GENERIC_K,
+    blade_plant,
+    constant_plant,
+    generic_plant,
+    solved,
+)
 from thermobeam.kernels import solve_controller_kernels
 from thermobeam.kernels.references import constant_case_picard
 

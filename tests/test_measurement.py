@@ -8,6 +8,7 @@ sampled loop, with the first-order error of a zero-order hold; the plant's own x
 the recorded noisy samples; superposition (the loop is linear in the injected noise).
 """
 
+import itertools
 from dataclasses import replace
 
 import numpy as np
@@ -18,7 +19,7 @@ from plants import generic_output_feedback_scenario
 from thermobeam import ParameterError
 from thermobeam.observer import MeasurementModel, SampledMeasurement
 from thermobeam.runs import design_loop, simulate_scenario
-from thermobeam.simulate import propagate_sampled
+from thermobeam.simulate import MethodSwitchWarning, propagate_sampled
 
 # --- a tiny LTI system: x' = A x + G y_k, y_k = C x(t_k) + w(t_k) held on [t_k, t_k + p) ------
 A3 = np.array([[-0.3, 1.0, 0.0], [-1.0, -0.2, 0.5], [0.2, 0.0, -1.5]])
@@ -37,15 +38,15 @@ def reference_sampled(t_final, dt_out, period):
     times), with y re-sampled only at the sample times k * period."""
     n_samples = int(np.ceil(t_final / period - 1e-9))
     t_samples = period * np.arange(n_samples)
-    t_out = dt_out * np.arange(int(round(t_final / dt_out)) + 1)
+    t_out = dt_out * np.arange(round(t_final / dt_out) + 1)
     breaks = np.unique(np.round(np.r_[t_samples, t_out], 12))
     x, y = X3.copy(), None
     out, ys = {0.0: X3.copy()}, []
-    for a, b in zip(breaks[:-1], breaks[1:]):
+    for a, b in itertools.pairwise(breaks):
         if np.min(np.abs(t_samples - a)) < 1e-12:
             y = measure3(a, x)
             ys.append(y)
-        sol = scipy.integrate.solve_ivp(lambda t, s: A3 @ s + G3 @ y, (a, b), x,
+        sol = scipy.integrate.solve_ivp(lambda t, s, y=y: A3 @ s + G3 @ y, (a, b), x,
                                         method="DOP853", rtol=1e-13, atol=1e-15)
         x = sol.y[:, -1]
         out[round(b, 12)] = x.copy()
@@ -107,7 +108,10 @@ def test_sampled_measurement_rejects_noise_std_of_wrong_length():
 
 # --- the generic plant's output-feedback loop ---------------------------------------------------
 def generic_scenario(t_final=5.0, dt_out=0.02, **initial):
-    return generic_output_feedback_scenario(t_final, dt_out, **initial)
+    """The generic plant's loop with the exact exponential ('expm'): the ideal run is exact
+    and the sampled runs use it with zero-order hold without a method switch."""
+    sc = generic_output_feedback_scenario(t_final, dt_out, **initial)
+    return replace(sc, simulation=replace(sc.simulation, method="expm"))
 
 
 @pytest.fixture(scope="module")
@@ -128,7 +132,9 @@ def test_sampled_loop_converges_to_the_ideal_loop_at_first_order(generic_design)
         res = simulate_scenario(sc, "output-feedback", design=design,
                                 measurement=SampledMeasurement(period=p))
         assert res.t == pytest.approx(ideal.t)
-        assert res.summary["measurement"]["period"] == p
+        assert res.summary.measurement.period == p
+        assert (res.trajectory.method, res.summary.time_method_requested) == ("expm-zoh",
+                                                                              "expm")
         errs.append(np.abs(res.dataset["X"].values - X_ideal).max())
     errs = np.array(errs)
     orders = np.log2(errs[:-1] / errs[1:])
@@ -181,6 +187,24 @@ def test_noisy_measurement(generic_design):
     assert np.linalg.norm(r0.trajectory.S[-1]) < 0.2 * norm[0]
 
 
+def test_the_default_radau_switches_to_the_held_exponential_and_says_so(generic_design):
+    """Truths: the run with 'expm' asked for (the same integrator, so the same numbers), and
+    the documented contract (a MethodSwitchWarning; the method used and the one asked for
+    both recorded, in the summary and in the data file's attributes)."""
+    sc, design = generic_design
+    radau = replace(sc, simulation=replace(sc.simulation, method="radau", t_final=1.0))
+    m = SampledMeasurement(period=0.02, noise_std=0.01, seed=3)
+    with pytest.warns(MethodSwitchWarning, match="'expm-zoh'"):
+        a = simulate_scenario(radau, "output-feedback", design=design, measurement=m)
+    b = simulate_scenario(radau, "output-feedback", design=design, measurement=m,
+                          method="expm")
+    assert np.array_equal(a.trajectory.S, b.trajectory.S)
+    s = a.summary
+    assert (s.time_method, s.time_method_requested) == ("expm-zoh", "radau")
+    assert b.summary.time_method_requested == "expm"
+    assert a.dataset.attrs["time_method_requested"] == "radau"
+
+
 def test_reused_measurement_repeats_its_noise(generic_design):
     """Truth: the documented contract (the noise restarts from the seed at every run)."""
     sc, design = generic_design
@@ -199,7 +223,7 @@ def test_measurement_of_wrong_size_is_named(generic_design):
         def __call__(self, t, y):
             return y[:2]
 
-    with pytest.raises(ParameterError, match="measurement.*returned 2 values"):
+    with pytest.raises(ParameterError, match=r"measurement.*returned 2 values"):
         simulate_scenario(sc, "output-feedback", design=design, measurement=TwoSignals())
 
 

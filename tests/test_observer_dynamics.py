@@ -26,12 +26,15 @@ def test_separation_and_error_system(kind, N):
     # Error system (erz)-(erd), assembled from the printed equations.
     S = L.size
     eye = np.eye(S)
-    Exi = np.zeros((N + 1, S)); Exi[:N] = eye[L.xi]
-    Eeta = np.zeros((N + 1, S)); Eeta[1:] = eye[L.eta]
+    Exi = np.zeros((N + 1, S))
+    Exi[:N] = eye[L.xi]
+    Eeta = np.zeros((N + 1, S))
+    Eeta[1:] = eye[L.eta]
     Ez, EX, Ed = eye[[L.z]], eye[L.X], eye[L.d]
     Exi[N] = -sy.q1 * Eeta[N] + sy.q0 * Ez[0]      # (eretab)
     Eeta[0] = 0.0                                   # (eretab): eta~(0) = 0
-    Eu = np.zeros((N + 1, S)); Eu[1:N] = eye[L.u]
+    Eu = np.zeros((N + 1, S))
+    Eu[1:N] = eye[L.u]
     Eu[0] = sy.q[0] @ Ed + sy.p2[0] @ EX            # (eru)
     rxi, reta = pde_right_hand_sides(sy, plant.grid, Exi, Eeta, Eu, EX, Ed)
     rxi -= np.outer(np.cos(x), Exi[0]) / sy.eps2    # (erxi)

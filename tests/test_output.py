@@ -75,8 +75,9 @@ def test_overwrite_replaces_the_earlier_run_as_a_whole(tmp_path, monkeypatch, sw
     with RunDirectory(target) as run:
         atomic_write_text(run.path / "summary.json", "first\n")
         atomic_write_text(run.path / "stale.png", "a figure of the first run\n")
-    assert listing(target) == {"summary.json": b"first\n", "stale.png": b"a figure of the first run\n"}
-    with pytest.raises(ParameterError, match="out_dir.*overwrite=True"):
+    assert listing(target) == {"summary.json": b"first\n",
+                               "stale.png": b"a figure of the first run\n"}
+    with pytest.raises(ParameterError, match=r"out_dir.*overwrite=True"):
         RunDirectory(target)
     with RunDirectory(target, overwrite=True) as run:
         atomic_write_text(run.path / "summary.json", "second\n")

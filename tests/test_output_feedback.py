@@ -22,7 +22,7 @@ import scipy.linalg
 
 from plants import generic_output_feedback_scenario
 from thermobeam import ParameterError, load_preset
-from thermobeam.results import fitted_rate
+from thermobeam.metrics import fitted_rate
 from thermobeam.runs import design_loop, simulate_scenario
 
 PLANT = ("xi", "eta", "u", "z", "X")
@@ -58,8 +58,8 @@ def test_generic_plant_whole_state_decays(generic_run):
     """Truths: d' = A_d d with d(0) = 0; the design targets (slowest mode max(K_poles) = -1,
     observer error at max(L_d_poles, L_x_poles, c0 - L_z) = -2); decay approaching the
     spectral abscissa asymptotically."""
-    sc, design, res = generic_run
-    ds, t, s = res.dataset, res.t, res.summary
+    sc, _, res = generic_run
+    ds, t, sp = res.dataset, res.t, res.summary.design.spectrum
     sy = sc.general
     assert sy.eps1 != sy.eps2 and sy.n == 2 and sy.m == 2
     assert np.all(ds["d"].values == 0.0)  # the exosystem from d(0) = 0
@@ -69,7 +69,7 @@ def test_generic_plant_whole_state_decays(generic_run):
         assert m.max() > 0.1, name  # every component is excited
         assert m[-1] < 1e-7 * m.max(), (name, m[-1], m.max())
         total += m / m.max()
-    lam = s["rightmost_eigenvalue_error_coordinates"]
+    lam = sp.rightmost_eigenvalue
     target = max(max(K_POLES), -C1BAR, -sy.kappa0 * np.pi**2)
     assert target == -1.0
     assert lam == pytest.approx(target, abs=1e-3)
@@ -82,8 +82,8 @@ def test_generic_plant_whole_state_decays(generic_run):
     err = sum(sup_norm(ds, n) / sup_norm(ds, n).max() for n in ERRORS)
     obs_target = max(max(L_D_POLES), max(L_X_POLES), -L_Z_MARGIN)
     assert obs_target == -2.0
-    assert s["observer_design_rate"] == pytest.approx(obs_target, abs=1e-9)
-    assert s["rightmost_eigenvalue_observer_error"] == pytest.approx(obs_target, abs=1e-3)
+    assert sp.observer_design_rate == pytest.approx(obs_target, abs=1e-9)
+    assert sp.observer_error_rightmost == pytest.approx(obs_target, abs=1e-3)
     assert fitted_rate(t, err) == pytest.approx(obs_target, rel=0.05)
     # ... while the plant state follows the slowest closed-loop mode.
     assert fitted_rate(t, sup_norm(ds, "X")) == pytest.approx(lam, rel=0.05)
@@ -93,10 +93,10 @@ def test_generic_plant_X_and_d_errors_follow_erx_erd(generic_run):
     """Truth: the paper's error ODEs (erx) X~' = (A - L_x C) X~ and
     (erd) d~' = (A_d - L_d q) d~ - L_d p2 X~ (u~(0) = q d~ + p2 X~), solved by expm, with the
     gains' spectra checked against the requested poles."""
-    sc, design, res = generic_run
-    sy, s = sc.general, res.summary
-    Lx = np.array(s["L_x"]).reshape(-1, 1)
-    Ld = np.array(s["L_d"]).reshape(-1, 1)
+    sc, _, res = generic_run
+    sy, obs = sc.general, res.summary.design.observer
+    Lx = np.array(obs.L_x).reshape(-1, 1)
+    Ld = np.array(obs.L_d).reshape(-1, 1)
     Ax, Ad = sy.A - Lx @ sy.C, sy.Ad - Ld @ sy.q
     assert np.sort(np.linalg.eigvals(Ax).real) == pytest.approx(sorted(L_X_POLES), abs=1e-9)
     assert np.sort(np.linalg.eigvals(Ad).real) == pytest.approx(sorted(L_D_POLES), abs=1e-9)
@@ -117,22 +117,22 @@ def test_generic_plant_spectrum_of_the_composite(generic_run):
     """Truth: the (S, S_hat) form of the loop (ObserverDynamics.composite with u = F S_hat),
     well conditioned on this small plant, and the design targets -1 (state feedback) and -2
     (observer); the composite's spectral abscissa is the larger of the two."""
-    sc, design, res = generic_run
-    s = res.summary
-    A_c, B_c = design.observer.composite()
+    _, design, res = generic_run
+    sp = res.summary.design.spectrum
+    A_c, B_c = design.observer_dynamics.composite()
     size = design.size
-    op = A_c + B_c @ np.hstack([np.zeros((1, size)), design.law.F])
+    op = A_c + B_c @ np.hstack([np.zeros((1, size)), design.controller.F])
     d = design.plant.layout.d
     keep = np.r_[0:d.start, size + np.arange(size)]  # the plant's d (imaginary axis) off
     lam = np.linalg.eigvals(op[np.ix_(keep, keep)]).real.max()
     assert lam < 0
-    block, obs = s["rightmost_eigenvalue_state_feedback_block"], \
-        s["rightmost_eigenvalue_observer_error"]
+    block, obs = sp.state_feedback_rightmost, sp.observer_error_rightmost
     assert block == pytest.approx(max(max(K_POLES), -C1BAR), abs=1e-3)
     assert obs == pytest.approx(max(max(L_D_POLES), max(L_X_POLES), -L_Z_MARGIN), abs=1e-3)
     assert lam == pytest.approx(max(block, obs), abs=1e-6)
-    assert s["rightmost_eigenvalue_error_coordinates"] == pytest.approx(max(block, obs), abs=1e-12)
-    assert s["rightmost_eigenvalue"] == pytest.approx(lam, abs=1e-6)
+    assert sp.rightmost_eigenvalue == pytest.approx(max(block, obs), abs=1e-12)
+    assert sp.rightmost_eigenvalue == pytest.approx(lam, abs=1e-6)
+    assert np.allclose(design.composite_operator(), op)
 
 
 @pytest.fixture(scope="module")
@@ -145,7 +145,8 @@ def test_blade_output_feedback_without_disturbance_decays(blade_run):
     """Truths: d' = A_d d with d(0) = 0; the design targets (K at -1, c1bar = 10: rate -1;
     observer at -2); energy quadratic in the state (its rate is twice the state's)."""
     sc, res = blade_run
-    ds, t, s = res.dataset, res.t, res.summary
+    ds, t = res.dataset, res.t
+    sp, metrics = res.summary.design.spectrum, res.summary.metrics
     assert np.all(ds["d"].values == 0.0)
     E = ds["energy"].values
     assert E[-1] < 1e-8 * E[0] and E[-1] < 1e-12 * E.max()
@@ -168,15 +169,15 @@ def test_blade_output_feedback_without_disturbance_decays(blade_run):
     obs_target = max(max(sc.design.L_d_poles), max(sc.design.L_x_poles),
                      -sc.design.L_z_margin)
     assert (target, obs_target) == (-1.0, -2.0)
-    lam = s["rightmost_eigenvalue_error_coordinates"]
+    lam = sp.rightmost_eigenvalue
     assert lam == pytest.approx(target, rel=0.01)
-    assert s["rightmost_eigenvalue"] == pytest.approx(lam, rel=1e-9)
-    assert s["rightmost_eigenvalue_observer_error"] == pytest.approx(obs_target, rel=0.01)
+    assert max(sp.state_feedback_rightmost, sp.observer_error_rightmost) == lam
+    assert sp.observer_error_rightmost == pytest.approx(obs_target, rel=0.01)
     # Rates past the (large, non-normal) transient: peak |X| is ~1e5 times X(0).
     assert fitted_rate(t, total) == pytest.approx(lam, rel=0.05)
     assert window_rate(t, total, 30.0, 40.0) == pytest.approx(lam, rel=0.02)
-    assert s["X_growth_rate_fit"] == pytest.approx(lam, rel=0.05)
-    assert s["energy_growth_rate_fit"] == pytest.approx(2 * lam, rel=0.05)
+    assert metrics.X_rate_fit == pytest.approx(lam, rel=0.05)
+    assert metrics.physical.energy_rate_fit == pytest.approx(2 * lam, rel=0.05)
     assert fitted_rate(t, err) == pytest.approx(obs_target, rel=0.05)
 
 
@@ -189,7 +190,7 @@ def test_design_reuse_matches_independent_runs():
     design = design_loop(sc_a, "output-feedback")
     reused = [simulate_scenario(sc, "output-feedback", design=design) for sc in (sc_a, sc_b)]
     fresh = [simulate_scenario(sc, "output-feedback") for sc in (sc_a, sc_b)]
-    for r, f in zip(reused, fresh):
+    for r, f in zip(reused, fresh, strict=True):
         scale = np.abs(f.trajectory.S).max()
         assert np.abs(r.trajectory.S - f.trajectory.S).max() < 1e-10 * scale
         assert np.abs(r.trajectory.U - f.trajectory.U).max() < 1e-10 * np.abs(f.trajectory.U).max()

@@ -1,12 +1,13 @@
-"""Physical reconstruction, energy and power balance (thermobeam.physics; docs/theory/blade_model.md §7-§8).
+"""Physical reconstruction, energy and power balance (thermobeam.physics;
+docs/theory/blade_model.md §7-§8).
 
 * (i)   Phi, Phi_x and u1 = Phi_x(1) against an independent high-accuracy solution of the mu = 0
         moment equation (ODE) ``Phi_xx - b^2 Phi = -b^2 varpi_x - I0 Delta T_x``,
         Phi(0) = 0, Phi_x(0) = sigma I0 Delta T(0) (scipy solve_ivp, DOP853), on a manufactured
         field;
 * (ii)  varpi, varpi_t, varpi_x, Delta T, Delta omega, Delta theta against the manufactured field;
-* (iii) the power balance dE_model/dt = sum of the works (docs/theory/blade_model.md §8) along simulated
-        trajectories of the SemiDiscretePlant (Chebyshev grid, method='expm'), with the
+* (iii) the power balance dE_model/dt = sum of the works (docs/theory/blade_model.md §8) along
+        simulated trajectories of the SemiDiscretePlant (Chebyshev grid, method='expm'), with the
         destabilising terms off (only the root works remain) and on (the paper's blade), and
         its convergence with nx.
 
@@ -266,10 +267,11 @@ NX_LEVELS = (16, 32, 64)
     (PAPER, ("pressure", "thermal", "tip", "root_shear", "root_moment", "disk")),
 ], ids=["destabilising-off", "paper-blade"])
 def test_power_balance_converges_with_nx(blade, active):
-    # Independent truth: the continuous power identity of docs/theory/blade_model.md §8 (re-derived in the
-    # physics module docstring).  The discrete dE/dt (exact quadratic form of the simulated
-    # semi-discrete state) must match the sum of the works up to the spatial discretisation
-    # error, which must shrink with nx (observed about nx^-3 for these compatible data).
+    # Independent truth: the continuous power identity of docs/theory/blade_model.md §8
+    # (re-derived in the physics module docstring).  The discrete dE/dt (exact quadratic form of
+    # the simulated semi-discrete state) must match the sum of the works up to the spatial
+    # discretisation error, which must shrink with nx (observed about nx^-3 for these compatible
+    # data).
     errs = []
     for nx in NX_LEVELS:
         err, dE, terms, scale = balance_error(blade, nx)

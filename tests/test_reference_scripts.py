@@ -31,7 +31,7 @@ def load(name: str):
 
 
 def test_constant_case_reference_is_the_exact_rational_solution():
-    vals, sweeps, change = load("constant_case_exact").solve()
+    vals, _, change = load("constant_case_exact").solve()
     assert change < 1e-20
     assert vals["k(1,1)"] == Fraction(-40, 41)
     for key, want in CONSTANT_REFERENCE.items():

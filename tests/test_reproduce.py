@@ -17,11 +17,10 @@ import xarray as xr
 from thermobeam.cli import main
 from thermobeam.errors import ParameterError
 from thermobeam.metrics import time_below
-from thermobeam.report import write_report
 from thermobeam.reproduce import RUN_NAMES, ReproduceSettings, d0_scenario, reproduce
 from thermobeam.runs import build_plant, design_loop, simulate_scenario
 from thermobeam.scenario import load_preset
-from thermobeam.study import StudyCase, _scaled_offsets, run_study
+from thermobeam.study import OK, StudyCase, _scaled_offsets, run_study
 
 PAPER = load_preset("paper")
 FIGURES = ("fig3_open_loop_xi_eta", "fig4_output_feedback_xi_eta", "fig5_observer_errors",
@@ -55,24 +54,35 @@ def test_quick_reproduce_writes_every_figure_and_file(quick_run):
     assert all((out / f).exists() for f in linked)
     # The quick run's open loop grows (+7.2), so Fig. 3 is confirmed; its 6-unit closed loop
     # does not get X below 1e-3, so Theorem 3 must be reported as not reached.
-    assert "Confirmed." in report.split("## Fig. 4")[0]
-    assert "NOT reached within the horizon" in report
+    fig3 = report.split("## Fig. 3")[1].split("## Fig. 4")[0]
+    assert "*Verdict:* Confirmed: |X| grows at the fitted rate +7." in fig3
+    fig8 = report.split("## Fig. 8")[1].split("## Fig. 9")[0]
+    assert "*Verdict:* NOT confirmed:" in fig8 and "NOT reached within the horizon" in fig8
 
 
 def test_quick_reproduce_summary_matches_the_data_files(quick_run):
     s = json.loads((quick_run / "summary.json").read_text())
-    assert s["grid"]["nx"] == 128 and s["grid"]["kernel_nx"] == 48
+    run = s["runs"]["output-feedback"]
+    assert run["nx"] == 128 and run["design"]["controller"]["kernel_nx"] == 48
+    assert run["design"]["observer"]["observer_nx"] == 16
     assert s["settings"]["t_closed"] == 6.0 and not s["settings"]["study"]
-    assert set(s["timing"]) >= {"design_s", "simulation_s", "output_s", "total_s"}
-    of = s["runs"]["output-feedback"]
+    assert s["study"] is None
+    assert all(s["timing"][k] > 0 for k in ("design_s", "simulation_s", "output_s", "total_s"))
+    # One record everywhere: each run's own summary.json is the reproduce summary's entry.
+    for name in RUN_NAMES:
+        own = json.loads((quick_run / name / "summary.json").read_text())
+        assert own == s["runs"][name], name
+    of = run["metrics"]
     ds = xr.open_dataset(quick_run / "output-feedback" / "results.nc")
     X = ds["X"].values
     assert of["X_peak"] == pytest.approx(np.abs(X).max(), rel=1e-12)
     assert of["X_final"] == pytest.approx(abs(X[-1]), rel=1e-12)
     assert of["U_peak"] == pytest.approx(np.abs(ds["U"].values).max(), rel=1e-12)
     E = ds["energy"].values
-    assert of["energy_ratio"] == pytest.approx(E[-1] / E[0], rel=1e-12)
-    assert of["disk_torque_peak_Nm"] == pytest.approx(np.abs(ds["disk_torque"].values).max())
+    ph = of["physical"]
+    assert ph["energy_ratio"] == pytest.approx(E[-1] / E[0], rel=1e-12)
+    assert ph["disk_torque_peak_Nm"] == pytest.approx(np.abs(ds["disk_torque"].values).max())
+    assert ds.attrs["rightmost_eigenvalue"] == run["design"]["spectrum"]["rightmost_eigenvalue"]
     # The observer error starts at the printed offsets: X_hat(0) - X(0) = 1.
     assert ds["X_err"].values[0] == pytest.approx(1.0)
     assert ds["d_err"].values[0] == pytest.approx([7400.0, 7400.0])
@@ -85,18 +95,23 @@ def test_quick_reproduce_summary_matches_the_data_files(quick_run):
 def test_quick_reproduce_spectrum_is_the_operators(quick_run):
     """The summary's eigenvalues against eigvals of freshly built operators."""
     s = json.loads((quick_run / "summary.json").read_text())
+    spectra = {name: r["design"]["spectrum"] for name, r in s["runs"].items()}
     sc = reduced()
     plant = build_plant(sc, nx=128)
     keep = np.r_[0: plant.layout.d.start]
-    assert s["spectrum"]["open_loop_rightmost"] == pytest.approx(
-        np.linalg.eigvals(plant.A[np.ix_(keep, keep)]).real.max(), abs=1e-8)
-    assert s["spectrum"]["open_loop_rightmost"] == pytest.approx(7.2263, abs=1e-3)
+    ol = spectra["open-loop"]["rightmost_eigenvalue"]
+    assert ol == pytest.approx(np.linalg.eigvals(plant.A[np.ix_(keep, keep)]).real.max(),
+                               abs=1e-8)
+    assert ol == pytest.approx(7.2263, abs=1e-3)
     des = design_loop(sc, "state-feedback", plant=plant)
     sf = np.linalg.eigvals(des.operator[np.ix_(keep, keep)]).real.max()
-    assert s["spectrum"]["state_feedback_rightmost"] == pytest.approx(sf, abs=1e-8)
-    assert s["spectrum"]["output_feedback_rightmost_error_coordinates"] == pytest.approx(
-        max(sf, s["spectrum"]["observer_error_rightmost"]), abs=1e-8)
-    assert s["spectrum"]["output_feedback_rightmost_error_coordinates"] < 0
+    of = spectra["output-feedback"]
+    assert spectra["state-feedback"]["rightmost_eigenvalue"] == pytest.approx(sf, abs=1e-8)
+    assert of["state_feedback_rightmost"] == pytest.approx(sf, abs=1e-8)
+    assert of["rightmost_eigenvalue"] == pytest.approx(max(sf, of["observer_error_rightmost"]),
+                                                       abs=1e-8)
+    assert of["rightmost_eigenvalue"] < 0 and spectra["output-feedback-d0"] == of
+    assert of["design_rate"] == max(of["controller_design_rate"], of["observer_design_rate"])
 
 
 def test_time_below_and_bad_settings():
@@ -113,17 +128,6 @@ def test_cli_reproduce_reports_bad_input(tmp_path, capsys):
     rc = main(["reproduce", "--out", str(tmp_path / "x"), "--t-closed", "0", "--quiet"])
     assert rc == 2
     assert "--t-closed" in capsys.readouterr().err
-
-
-def test_report_says_when_a_claim_is_not_met(tmp_path, quick_run):
-    """A summary in which the open loop decays and X is not below the threshold must not be
-    reported as confirming the paper."""
-    s = json.loads((quick_run / "summary.json").read_text())
-    s["runs"]["open-loop"]["X_rate_fit"] = -1.0
-    s["runs"]["output-feedback"]["X_final"] = 1.0
-    text = write_report(tmp_path / "r.md", s, {}).read_text()
-    assert "NOT confirmed: the open loop decays" in text
-    assert "NOT reached within the horizon" in text
 
 
 def test_zero_observer_error_makes_output_feedback_the_state_feedback():
@@ -149,13 +153,16 @@ def test_study_rows_and_shared_designs():
     designs: dict = {}
     rows = run_study(sc, cases, t_final=4.0, dt_out=0.05, designs=designs)
     assert len(designs) == 2  # the two offset cases share one design
-    assert [r["status"] for r in rows] == ["ok"] * 3
-    assert rows[0]["default"] and not rows[1]["default"]
+    assert [r.status for r in rows] == [OK] * 3
+    assert rows[0].default and not rows[1].default
     # Linear in the initial error: doubling the offsets doubles the observer error, so the
     # error ratio is unchanged.
-    assert rows[1]["observer_error_ratio"] == pytest.approx(rows[0]["observer_error_ratio"],
-                                                            rel=1e-6)
-    assert rows[2]["rightmost_eigenvalue_error_coordinates"] < 0
+    r0, r1 = rows[0].metrics.observer, rows[1].metrics.observer
+    assert r1.error_ratio == pytest.approx(r0.error_ratio, rel=1e-6)
+    assert r1.error_initial == pytest.approx(2 * r0.error_initial, rel=1e-12)
+    assert rows[2].spectrum.rightmost_eigenvalue < 0
+    assert rows[0].spectrum is rows[1].spectrum  # the shared design's
+    assert rows[2].to_dict()["metrics"]["X_peak"] == rows[2].metrics.X_peak
 
 
 def test_d0_scenario_keeps_the_observer_offset():

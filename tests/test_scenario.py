@@ -25,9 +25,9 @@ def test_paper_preset_contents():
 def test_overrides_and_unknown_names():
     sc = load_preset("paper", scenario={"k1": 0.5}, simulation={"nx": 32})
     assert sc.blade.scenario.k1 == 0.5 and sc.simulation.nx == 32
-    with pytest.raises(ConfigError, match="unknown preset 'papr'.*did you mean 'paper'"):
+    with pytest.raises(ConfigError, match=r"unknown preset 'papr'.*did you mean 'paper'"):
         load_preset("papr")
-    with pytest.raises(ConfigError, match="unknown key 'nxx'.*did you mean 'nx'"):
+    with pytest.raises(ConfigError, match=r"unknown key 'nxx'.*did you mean 'nx'"):
         load_preset("paper", simulation={"nxx": 3})
     with pytest.raises(ConfigError, match=r"unknown section \[simulaton\]"):
         load_preset("paper", simulaton={"nx": 3})
@@ -103,7 +103,6 @@ def test_check_design_on_the_blade_and_its_keys():
 
 def test_general_system_with_the_blade_defaults_says_where_sized_ones_are():
     from mms import generic_test_plant
-
     from thermobeam.scenario import Scenario, general_scenario
 
     with pytest.raises(ParameterError, match=r"\[initial\] X0.*the blade's default.*"

@@ -6,6 +6,9 @@
 * Every relative Markdown link resolves to a file inside the repository.
 * Every page docs/*.md is linked from README.md; every page docs/theory/*.md from README.md or
   from docs/theory/README.md, which README.md links.
+* Every repository path a file names (``docs/usage.md`` in a help text, a script's path in a
+  docstring) exists, and every test a file cites as ``tests/test_<module>.py::<test>`` is
+  defined there: a renamed file or test cannot leave a stale reference behind.
 """
 
 from __future__ import annotations
@@ -26,6 +29,9 @@ OUTSIDE = {
 }
 BINARY = {".png", ".jpg", ".jpeg", ".gif", ".pdf", ".nc", ".npz", ".npy", ".h5", ".zip", ".gz"}
 LINK = re.compile(r"\]\(([^)\s]+)\)")
+REPO_PATH = re.compile(
+    r"(?<![\w./-])((?:docs|scripts|tests|benchmarks|src)/[\w./-]*\.(?:md|py|toml))\b")
+TEST_REF = re.compile(r"(?<![\w./-])(tests/test_\w+\.py)::(\w+)")
 
 
 def repository_files() -> list[Path]:
@@ -99,3 +105,25 @@ def test_every_docs_page_is_linked_from_the_readme():
                 if p.resolve() not in readme | theory and p != theory_index]
     assert not missing, "pages not linked from README.md (or docs/theory/README.md): " + \
         ", ".join(str(p.relative_to(ROOT)) for p in missing)
+
+
+def test_every_repository_path_named_in_a_file_exists():
+    bad = []
+    for path, text in text_files():
+        for lineno, line in enumerate(text.splitlines(), 1):
+            for target in REPO_PATH.findall(line):
+                if not (ROOT / target).exists():
+                    bad.append(f"{path.relative_to(ROOT)}:{lineno}: {target}")
+    assert not bad, "paths that do not exist:\n" + "\n".join(bad)
+
+
+def test_every_cited_test_exists():
+    bad = []
+    for path, text in text_files():
+        for lineno, line in enumerate(text.splitlines(), 1):
+            for target, name in TEST_REF.findall(line):
+                source = ROOT / target
+                if not source.exists() or not re.search(
+                        rf"^(?:def|class) {name}\b", source.read_text(encoding="utf-8"), re.M):
+                    bad.append(f"{path.relative_to(ROOT)}:{lineno}: {target}::{name}")
+    assert not bad, "cited tests that do not exist:\n" + "\n".join(bad)

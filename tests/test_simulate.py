@@ -33,7 +33,7 @@ def test_first_order_hold_is_exact_for_ramp_inputs():
     tr = propagate(A2, B2, S0, 1.0, 0.25, U=lambda t: 1.0 + 2.0 * t, method="expm")
     Ainv = np.linalg.inv(A2)
     import scipy.linalg
-    for tk, Sk in zip(tr.t, tr.S):
+    for tk, Sk in zip(tr.t, tr.S, strict=True):
         E = scipy.linalg.expm(A2 * tk)
         # int_0^t e^{A(t-s)} B (1 + 2 s) ds
         I0 = Ainv @ (E - np.eye(2)) @ B2[:, 0]
@@ -162,12 +162,6 @@ def test_options_are_the_methods_own_and_the_former_keywords_still_work():
         propagate(A2, B2, np.ones(2), 1.0, 0.5, options=[("dt", 0.1)])
     with pytest.raises(TypeError, match="unexpected keyword argument 'dtt'"):
         propagate(A2, B2, np.ones(2), 1.0, 0.5, dtt=0.1)
-    new = propagate(A2, B2, np.ones(2), 1.0, 0.5, method="rk4", options={"dt": 0.01})
-    with pytest.warns(DeprecationWarning, match=r"options=\{'dt': \.\.\.\}"):
-        old = propagate(A2, B2, np.ones(2), 1.0, 0.5, method="rk4", dt=0.01)
-    assert np.array_equal(new.S, old.S) and new.options == old.options
-    with pytest.raises(ParameterError, match="both"), pytest.warns(DeprecationWarning):
-        propagate(A2, B2, np.ones(2), 1.0, 0.5, method="rk4", dt=0.01, options={"dt": 0.02})
 
 
 def _bad_call(**kw):

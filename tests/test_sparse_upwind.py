@@ -75,7 +75,7 @@ def test_cross_approximation_reproduces_the_kernels():
           lambda x, y: np.sinh(b * (x - y)) / (1 + x)]
     sep = g.separable(fs)
     assert sep.rank == 4
-    for f, a in zip(fs, sep.a):
+    for f, a in zip(fs, sep.a, strict=True):
         F = f(X, Y)
         assert np.abs(a @ sep.b.T - F).max() <= 1e-13 * np.abs(F).max()
     gauss = g.separable([lambda x, y: np.exp(-30 * (x - y) ** 2)])
@@ -179,9 +179,10 @@ def test_sparse_radau_with_input_converges_to_the_exact_forced_solution():
     def U(t):
         return np.sin(3 * t)
 
-    ref = propagate(plant.A, plant.B, S0, 1.0, 0.1, U=U, method="expm", dt=1e-4).S
+    ref = propagate(plant.A, plant.B, S0, 1.0, 0.1, U=U, method="expm", options={"dt": 1e-4}).S
     errs = [np.abs(propagate(plant.operator, plant.B, S0, 1.0, 0.1, U=U, method="radau",
-                             dt=dt).S - ref).max() / np.abs(ref).max() for dt in (0.05, 0.025)]
+                             options={"dt": dt}).S - ref).max() / np.abs(ref).max()
+            for dt in (0.05, 0.025)]
     assert errs[1] < 1e-7 and 4.0 < np.log2(errs[0] / errs[1]) < 5.5, errs
 
 
@@ -225,7 +226,7 @@ def test_sparse_open_loop_with_an_input_signal_in_simulate_scenario():
                           U=U, method="expm")
     assert a.trajectory.method == "radau-sparse" and b.trajectory.method == "expm"
     assert np.abs(a.trajectory.S - b.trajectory.S).max() < 1e-5 * np.abs(b.trajectory.S).max()
-    assert a.trajectory.U == pytest.approx(U(a.t))
+    assert pytest.approx(U(a.t)) == a.trajectory.U
 
 
 def test_reconstruction_of_a_sparse_plant_equals_the_dense_maps():

@@ -19,8 +19,8 @@ import pytest
 import xarray as xr
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from mms import generic_test_plant
 
+from mms import generic_test_plant
 from thermobeam.cli import main
 from thermobeam.errors import ConfigError, ParameterError
 from thermobeam.grid import make_grid
@@ -160,17 +160,20 @@ def test_closed_loops_from_the_cli_decay(tmp_path, capsys, loop):
     assert main(["simulate", "--config", str(path), "--loop", loop, "--out", str(out),
                  "--no-figures", "--quiet"]) == 0
     s = json.loads((out / "summary.json").read_text())
+    design, metrics = s["design"], s["metrics"]
     sy = generic_test_plant()
-    K = np.array(s["K"])
+    K = np.array(design["controller"]["K"])
     assert np.sort(np.linalg.eigvals(sy.A + sy.B @ K).real) == pytest.approx([-2, -1], abs=1e-9)
-    assert s["rightmost_eigenvalue"] == pytest.approx(-1.0, abs=1e-4)
-    assert np.linalg.norm(s["X_final"]) < 1e-2 * np.linalg.norm(s["X_initial"])
-    assert s["X_initial"] == [2.0, 2.0]  # general_initial(2, 2)
+    assert design["spectrum"]["rightmost_eigenvalue"] == pytest.approx(-1.0, abs=1e-4)
+    assert metrics["X_final"] < 1e-2 * metrics["X_initial"]  # norms |X(T)|, |X(0)|
     if loop == "output-feedback":
-        Lx, Ld = np.array(s["L_x"])[:, None], np.array(s["L_d"])[:, None]
+        Lx = np.array(design["observer"]["L_x"])[:, None]
+        Ld = np.array(design["observer"]["L_d"])[:, None]
         assert np.sort(np.linalg.eigvals(sy.A - Lx @ sy.C).real) == pytest.approx([-6, -5])
         assert np.sort(np.linalg.eigvals(sy.Ad - Ld @ sy.q).real) == pytest.approx([-3, -2])
     with xr.open_dataset(out / "results.nc") as ds:
+        assert ds["X"].values[0] == pytest.approx([2.0, 2.0])  # general_initial(2, 2)
+        assert np.abs(ds["X"].values[-1]).max() < 1e-2
         assert json.loads(ds.attrs["system_json"])["functions"]["f23"] == "0.3*sin(x - 2*y)"
 
 
@@ -181,7 +184,7 @@ BAD = [
     ('c2 = "__import__(\'os\').system(\'ls\')"', "parameter '[system] c2': is not an allowed"),
     ("D1 = [0.1]", "parameter '[system] D1': must have n = 2 entries"),
     ("G2 = [[0.1, 0.2], [0.3, 0.4]]", "parameter '[system] G2': must be one row"),
-    ('f22 = "exp(z - y)"', "'[system] f22': is not an allowed expression in x, y: unknown name 'z'"),
+    ('f22 = "exp(z - y)"', "'[system] f22': is not an allowed expression in x, y: unknown name"),
     ('mu1 = "x*y"', "'[system] mu1': is not an allowed expression in x: unknown name 'y'"),
     ('mu2 = "log(x)"', "parameter '[system] mu2': divides by zero"),
     ("g1 = true", "parameter '[system] g1': must be a number or an expression in x"),

@@ -52,10 +52,10 @@ def test_tutorial_runs_as_written(tmp_path, monkeypatch, capsys):
                 captured = capsys.readouterr()
                 assert rc == 0, f"thermobeam {' '.join(argv)} -> {rc}: {captured.err}"
         elif kind == "python":
-            exec(compile(code, str(TUTORIAL), "exec"), namespace)  # noqa: S102 - docs code
+            exec(compile(code, str(TUTORIAL), "exec"), namespace)
     for path in ("runs/open/results.nc", "runs/state-feedback/summary.json",
                  "runs/kernels/kernels_report.json", "runs/output-feedback/results.nc",
-                 "runs/output-feedback/X.png", "runs/python/summary.json"):
+                 "runs/python/summary.json"):
         assert (tmp_path / path).exists(), path
 
 

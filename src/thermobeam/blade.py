@@ -10,7 +10,8 @@ Chain (equation labels of the paper; corrections from ``docs/errata.md``; deriva
    rho = rho* L^6 omega0^2/(E I) (E1), J = J* omega0^2 L/(E I) (E3), c as chosen (E2, O3),
    I0 from a rectangular section matching A*, I* (O2, E4, E8).
 3. eps = rho/(k'G), b^2 = k'GA, Riemann variables (trm0)–(trm3) with
-   phi1 = exp(a_s x), phi2 = exp(-a_r x), a_r = (k1 + s k2)/(2s), a_s = (k1 - s k2)/(2s), s = sqrt(eps).
+   phi1 = exp(a_s x), phi2 = exp(-a_r x), a_r = (k1 + s k2)/(2s), a_s = (k1 - s k2)/(2s),
+   s = sqrt(eps).
 4. The rescaling eta_g = eta/r0, r0 = (s + Q2)/(s - Q2), which makes eta(0) = xi(0) + C X exact
    (E14), U_g = U/J (E15), and the corrected 1/phi1 in the last term of (eta) (E12).
 
@@ -20,7 +21,7 @@ Everything derived is inspectable through :meth:`Blade.derived`.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, replace
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -49,7 +50,7 @@ class BladeParameters:
     S0: float = 7400.0  # average heat flux level S0 [W/m^2]
     beta: float = 0.0897  # heat parameter beta* [m]
 
-    UNITS = {
+    UNITS: ClassVar[dict[str, str]] = {
         "E": "Pa", "G": "Pa", "rho": "kg/m^3", "A": "m^2", "I": "m^4", "k_shear": "-",
         "L": "m", "R": "m", "J": "kg m^2", "alpha0": "1/K", "S0": "W/m^2", "beta": "m",
     }
@@ -317,7 +318,7 @@ class Blade:
             meta={"eta_scale": r0, "U_scale": 1.0 / self.J_nd},
         )
 
-    def with_(self, **overrides: Any) -> "Blade":
+    def with_(self, **overrides: Any) -> Blade:
         """A copy with fields of params / scenario / choices replaced by name."""
         groups = {"params": {}, "scenario": {}, "choices": {}}
         for key, value in overrides.items():
@@ -326,7 +327,8 @@ class Blade:
                     groups[g][key] = value
                     break
             else:
-                raise ParameterError(key, "is not a blade parameter, scenario constant or open choice")
+                raise ParameterError(key, "is not a blade parameter, scenario constant or open "
+                                     "choice")
         return Blade(replace(self.params, **groups["params"]),
                      replace(self.scenario, **groups["scenario"]),
                      replace(self.choices, **groups["choices"]))

@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 import tempfile
 import traceback
+import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -141,9 +143,16 @@ def _measurement(args, dt_out: float):
 
     with _as_flags({"measurement.period": "--sample-period",
                     "measurement.noise_std": "--noise-std"}):
-        return SampledMeasurement(
+        measurement = SampledMeasurement(
             period=args.sample_period if args.sample_period is not None else dt_out,
             noise_std=tuple(args.noise_std) if args.noise_std else 0.0, seed=args.seed)
+    # The sampled propagator steps at the shorter of the two; checked here, before the design.
+    short, long = sorted((measurement.period, dt_out))
+    ratio = long / short
+    if abs(ratio - round(ratio)) > 1e-9 * ratio:
+        raise ParameterError("--sample-period", f"and --dt-out = {dt_out:g} must be whole "
+                             "multiples of one another", measurement.period)
+    return measurement
 
 
 def _warn_coarse(scenario: Scenario, loops: tuple[str, ...], nx: int | None = None) -> None:
@@ -160,6 +169,43 @@ def _warn_coarse(scenario: Scenario, loops: tuple[str, ...], nx: int | None = No
                 print(f"thermobeam: warning: {w}", file=sys.stderr)
 
 
+def _digest(summary) -> dict:
+    """What ``simulate`` prints of its :class:`~thermobeam.results.RunSummary`: the run, its
+    time integrator, the design's spectrum and rates, and the main figures of merit (names as
+    in summary.json)."""
+    m, sp = summary.metrics, summary.design.spectrum
+    out = {"scenario": summary.scenario, "loop": summary.loop, "completed": summary.completed,
+           "discretisation": summary.discretisation, "nx": summary.nx,
+           "time_method": summary.time_method}
+    if summary.time_method_requested != summary.time_method:
+        out["time_method_requested"] = summary.time_method_requested
+    out.update({"rightmost_eigenvalue": sp.rightmost_eigenvalue, "design_rate": sp.design_rate,
+                "t_final": m.t_final, "X_initial": m.X_initial, "X_peak": m.X_peak,
+                "X_final": m.X_final, "X_rate_fit": m.X_rate_fit, "U_peak": m.U_peak})
+    if m.observer is not None:
+        out["observer.error_ratio"] = m.observer.error_ratio
+    if m.physical is not None:
+        p = m.physical
+        out.update({"physical.energy_initial": p.energy_initial,
+                    "physical.energy_final": p.energy_final,
+                    "physical.tip_displacement_peak_m": p.tip_displacement_peak_m})
+    return out
+
+
+def _save_run(results, out: str, figures: bool, overwrite: bool) -> list[Path]:
+    """``results.nc``, ``summary.json`` and (``figures``) the PNG figures, published as one
+    run directory (marked incomplete after a blow-up)."""
+    with RunDirectory(out, overwrite=overwrite, key="--out") as run:
+        written = results.write(run.path)
+        if figures:
+            from .plots import plot_results
+
+            written += plot_results(results, run.path)
+        if not results.completed:
+            run.publish(incomplete=results.error or "the run stopped before t_final")
+    return [run.final(p) for p in written]
+
+
 def cmd_simulate(args) -> int:
     prepare_output(args.out, args.overwrite)
     scenario = _scenario(args, tuple(SIMULATION_FLAGS))
@@ -168,6 +214,7 @@ def cmd_simulate(args) -> int:
     from tqdm import tqdm
 
     from .runs import simulate_scenario
+    from .simulate import MethodSwitchWarning
 
     sim = scenario.simulation
     n_steps = round(sim.t_final / sim.dt_out)
@@ -179,20 +226,19 @@ def cmd_simulate(args) -> int:
 
         pause_point("design")
         try:
-            results = simulate_scenario(scenario, loop=args.loop, progress=progress,
-                                        measurement=measurement)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", MethodSwitchWarning)
+                results = simulate_scenario(scenario, loop=args.loop, progress=progress,
+                                            measurement=measurement)
         except SimulationBlowUp as exc:
-            partial = getattr(exc, "results", None)
-            if partial is not None:  # saved marked incomplete; main() says where
-                partial.extra_summary["error"] = str(exc)
-                partial.save(args.out, figures=not args.no_figures, overwrite=args.overwrite)
+            if exc.results is not None:  # saved marked incomplete; main() says where
+                _save_run(exc.results, args.out, not args.no_figures, args.overwrite)
             raise
-    files = results.save(args.out, figures=not args.no_figures, overwrite=args.overwrite)
-    summary = results.summary
-    print(json.dumps({k: summary[k] for k in ("loop", "t_final", "nx", "discretisation",
-                                              "X_initial", "X_final", "max_abs_U",
-                                              "energy_initial", "energy_final",
-                                              "rightmost_eigenvalue")}, indent=2))
+        finally:
+            for w in caught:  # one line each, like every other message of the command line
+                print(f"thermobeam: warning: {w.message}", file=sys.stderr)
+    files = _save_run(results, args.out, not args.no_figures, args.overwrite)
+    print(json.dumps(_digest(results.summary), indent=2))
     print("wrote " + ", ".join(str(f) for f in files))
     return 0
 
@@ -206,14 +252,16 @@ def cmd_spectrum(args) -> int:
     with _as_flags({"[simulation] nx": "--nx"}):
         for nx in nxs:  # every grid checked before the first is computed
             scenario.with_overrides({"simulation": {"nx": nx}})
-    print(f"# rightmost eigenvalues of the semi-discrete {args.loop}-loop operator (d switched off)")
-    print(f"# scenario '{scenario.name}', discretisation {args.discretisation or scenario.simulation.discretisation}")
+    kind = args.discretisation or scenario.simulation.discretisation
+    print(f"# rightmost eigenvalues of the semi-discrete {args.loop}-loop operator "
+          "(d switched off)")
+    print(f"# scenario '{scenario.name}', discretisation {kind}")
     cache: dict = {}  # the controller kernels do not depend on the plant grid: solved once
     for nx in nxs:
         plant = build_plant(scenario, nx=nx, discretisation=args.discretisation)
         A = plant.operator  # sparse on an upwind grid
         if args.loop == "state-feedback":
-            law = design_loop(scenario, "state-feedback", plant=plant, cache=cache).law
+            law = design_loop(scenario, "state-feedback", plant=plant, cache=cache).controller
             A = law.A_cl
             if nx == nxs[0]:
                 print(f"# design rate {law.design_rate:+.6f} (slower of eig(A+BK) and -c1bar)")
@@ -244,7 +292,8 @@ def cmd_kernels(args) -> int:
         with _as_flags({"[design] kernel_nx": "--nx", "[design] kernel_method": "--method"}):
             scenario = scenario.with_overrides({"design": given})
     sy, d = scenario.system, scenario.design
-    K = design_K(sy, K=d.K, poles=d.K_poles)
+    scenario.check_design("state-feedback")
+    K = design_K(sy, K=d.K, poles=d.K_poles, poles_key="[design] K_poles")
     nx = d.kernel_nx
     t0 = time.perf_counter()
     ker = solve_controller_kernels(sy, K, nx=nx, method=d.kernel_method)
@@ -317,11 +366,17 @@ def cmd_reproduce(args) -> int:
 
     rep = reproduce(scenario, args.out, settings, log=log, overwrite=args.overwrite)
     s = rep.summary
-    of = s["runs"]["output-feedback"]
-    key = {k: of.get(k) for k in ("X_peak", "X_final", "time_to_X_below_threshold", "U_peak",
-                                  "energy_ratio", "observer_error_ratio")}
-    print(json.dumps({"spectrum": s["spectrum"], "output_feedback": key,
-                      "timing": s["timing"]}, indent=2))
+    of = s.runs["output-feedback"]
+    m = of.metrics
+    key = {"X_peak": m.X_peak, "X_final": m.X_final,
+           "time_to_X_below_threshold": m.time_to_X_below_threshold, "U_peak": m.U_peak,
+           "observer.error_ratio": m.observer.error_ratio}
+    if m.physical is not None:
+        key["physical.energy_ratio"] = m.physical.energy_ratio
+    spectra = {name: r.design.spectrum.to_dict() for name, r in s.runs.items()
+               if name != "output-feedback-d0"}  # the d = 0 run shares the design
+    print(json.dumps({"spectrum": spectra, "output_feedback": key,
+                      "timing": s.timing.to_dict()}, indent=2))
     print(f"wrote {len(rep.files)} files to {args.out}; read {Path(args.out) / 'report.md'}")
     return 0
 
@@ -334,7 +389,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario_args(p)
     p.set_defaults(func=cmd_params)
 
-    p = sub.add_parser("simulate", help="simulate a scenario and write results.nc, summary.json, PNGs")
+    p = sub.add_parser("simulate",
+                       help="simulate a scenario and write results.nc, summary.json, PNGs")
     _add_scenario_args(p)
     _add_sim_args(p)
     p.add_argument("--loop", default="open", choices=["open", "state-feedback", "output-feedback"],
@@ -343,7 +399,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--t-final", dest="t_final", type=_number(positive=True),
                    help="final (dimensionless) time")
     p.add_argument("--dt-out", dest="dt_out", type=_number(positive=True), help="output cadence")
-    p.add_argument("--method", choices=["expm", "radau", "rk4", "ivp"], help="time integrator")
+    p.add_argument("--method", choices=["expm", "radau", "rk4", "ivp"],
+                   help="time integrator (default: the scenario's, radau)")
     _add_out_args(p)
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -389,7 +446,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-study", action="store_true", help="skip the design study")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--quick", action="store_true",
-                   help="reduced run (nx 128, kernels on 48, short horizons, no study) to check the pipeline")
+                   help="reduced run (nx 128, kernels on 48, short horizons, no study) to "
+                        "check the pipeline")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     p.set_defaults(func=cmd_reproduce)
     return parser
@@ -419,11 +477,16 @@ def main(argv: list[str] | None = None) -> int:
             return args.func(args)
         except ThermobeamError as exc:
             return fail(f"error: {exc}", 2)
+        except BrokenPipeError:  # the reader of stdout went away (``thermobeam ... | head``)
+            # Point stdout at /dev/null so that the interpreter's final flush stays quiet.
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+            return 0
         except KeyboardInterrupt as exc:  # Interrupted (SIGINT, SIGTERM) or a plain Ctrl-C
             signum = getattr(exc, "signum", signal.SIGINT)
             return fail(f"interrupted ({signal.Signals(signum).name})"
                         + ("" if journal else "; nothing written"), 128 + signum)
-        except Exception as exc:  # noqa: BLE001 - the one place that reports every failure
+        except Exception as exc:  # the one place that reports every failure
             path = _traceback_file(exc)
             return fail(f"internal error: {type(exc).__name__}: {exc}; traceback written to "
                         f"{path}", 1)

@@ -7,7 +7,8 @@ ODE is ``Xdot = (A + B K) X + B beta(0)`` (gstx), so K must make A + B K Hurwitz
 The direct law (docs/theory/control_law.md §1) comes from requiring the dynamic boundary
 (eq:beta1), beta_t(1, t) = -c1bar beta(1, t):
 
-    q0 U = -c1bar beta(1) + q1 eta_t(1) - (c0 + q0 cz) xi(1) - c0 q1 eta(1) - gamma(1)(A X + B xi(0))
+    q0 U = -c1bar beta(1) + q1 eta_t(1) - (c0 + q0 cz) xi(1) - c0 q1 eta(1)
+           - gamma(1)(A X + B xi(0))
            + int_0^1 k(1,y) xi_t dy + int_0^1 l(1,y) eta_t dy + kappa0 int_0^1 p(1,y) u_yy dy
            - Upsilon(1) A_d d                                                          (U-dir)
 
@@ -34,24 +35,21 @@ from typing import Any
 
 import numpy as np
 
+from ._readonly import readonly
 from .errors import ParameterError
 from .semidiscrete import SemiDiscretePlant
 from .system import MixedSystem, place_gain
-from .validation import integer, one_of, real, real_array
+from .validation import instance, integer, one_of, real, real_array
 
 ROUTES = ("pde", "exact-boundary")
 
 
 def _system(system: Any) -> MixedSystem:
-    if not isinstance(system, MixedSystem):
-        raise ParameterError("system", "must be a MixedSystem", type(system).__name__)
-    return system
+    return instance("system", system, MixedSystem, "a MixedSystem")
 
 
 def _plant(plant: Any) -> SemiDiscretePlant:
-    if not isinstance(plant, SemiDiscretePlant):
-        raise ParameterError("plant", "must be a SemiDiscretePlant", type(plant).__name__)
-    return plant
+    return instance("plant", plant, SemiDiscretePlant, "a SemiDiscretePlant")
 
 
 def place_K(system: MixedSystem, poles, *, key: str = "poles") -> np.ndarray:
@@ -139,6 +137,9 @@ class StateFeedback:
     T: np.ndarray
     F: np.ndarray
 
+    def __post_init__(self) -> None:
+        readonly((self.T, self.F))  # a law is shared (design caches, runs, the observer loop)
+
     @property
     def A_cl(self) -> np.ndarray:
         """Closed-loop semi-discrete operator A + B F."""
@@ -157,7 +158,8 @@ def _check_kernels(plant: SemiDiscretePlant, kernels: Any, K: np.ndarray) -> Non
     Kernels of :func:`~thermobeam.kernels.solve_controller_kernels` carry the fingerprint of
     their system (``info["system_fingerprint"]``) and their K; any other object must provide
     the callables k, l, p, gamma, Upsilon (closed-form kernels in the tests)."""
-    missing = [f for f in ("k", "l", "p", "gamma", "Upsilon") if not callable(getattr(kernels, f, None))]
+    missing = [f for f in ("k", "l", "p", "gamma", "Upsilon")
+               if not callable(getattr(kernels, f, None))]
     if missing:
         raise ParameterError("kernels", f"must provide the kernel callables {missing}",
                              type(kernels).__name__)

@@ -144,7 +144,8 @@ class Expression:
         # Equal shapes let the conditional restrict every variable with one boolean mask.
         env = tuple(np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in values)))
         shape = env[0].shape if env else ()
-        at = f"for the given {', '.join(self.variables)}"
+        at = (f"for the given {', '.join(self.variables)}" if self.variables
+              else "as a constant")
         try:
             # Underflow to zero is the right answer (exp(-1000)); the others are errors.
             with np.errstate(over="raise", invalid="raise", divide="raise", under="ignore"):
@@ -319,7 +320,7 @@ class _Compiler:
         def evaluate(env):
             values = [operand(env) for operand in operands]
             result = ufuncs[0](values[0], values[1])
-            for ufunc, a, b in zip(ufuncs[1:], values[1:], values[2:]):
+            for ufunc, a, b in zip(ufuncs[1:], values[1:], values[2:], strict=False):
                 result = np.logical_and(result, ufunc(a, b))
             return _as_float(result)
 

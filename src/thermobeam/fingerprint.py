@@ -24,6 +24,7 @@ import numpy as np
 
 from .errors import ParameterError
 from .system import MixedSystem
+from .validation import instance
 
 
 def design_key(system: MixedSystem, **parameters: Any) -> str:
@@ -33,8 +34,7 @@ def design_key(system: MixedSystem, **parameters: Any) -> str:
     kernel grid and the method; for an observer built on a plant's grid: L_z, the L_x and L_d
     poles, the observer kernel grid and the plant grid's kind and N).
     """
-    if not isinstance(system, MixedSystem):
-        raise ParameterError("system", "must be a MixedSystem", type(system).__name__)
+    instance("system", system, MixedSystem, "a MixedSystem")
     h = hashlib.sha256(b"thermobeam.design_key/1")
     h.update(system.fingerprint().encode())
     for name in sorted(parameters):

@@ -23,7 +23,7 @@ import numpy as np
 
 from .errors import ParameterError
 from .kernels import ControllerKernels, InverseKernels
-from .validation import boolean, real
+from .validation import boolean, instance, real
 
 _G = 40
 
@@ -78,14 +78,12 @@ def beta(kernels, s: State, x: np.ndarray) -> np.ndarray:
 
 
 def _check_kernels(kernels) -> None:
-    if not isinstance(kernels, ControllerKernels):
-        raise ParameterError("kernels", "must be the ControllerKernels of "
-                             "solve_controller_kernels", type(kernels).__name__)
+    instance("kernels", kernels, ControllerKernels,
+             "the ControllerKernels of solve_controller_kernels")
 
 
 def _check_state(s) -> None:
-    if not isinstance(s, State):
-        raise ParameterError("s", "must be a thermobeam.gains.State", type(s).__name__)
+    instance("s", s, State, "a thermobeam.gains.State")
 
 
 def u_direct(kernels, s: State, c1bar: float) -> float:
@@ -98,7 +96,8 @@ def u_direct(kernels, s: State, c1bar: float) -> float:
     b1 = beta(kernels, s, one)[0]
     g1, u1 = kernels.gamma(one)[0], kernels.Upsilon(one)[0]
     xi0 = float(s.xi(np.array(0.0)))
-    q0U = (-c1bar * b1 + sy.q1 * float(s.eta_t(one)[0]) - (sy.c0 + sy.q0 * sy.cz) * float(s.xi(one)[0])
+    q0U = (-c1bar * b1 + sy.q1 * float(s.eta_t(one)[0])
+           - (sy.c0 + sy.q0 * sy.cz) * float(s.xi(one)[0])
            - sy.c0 * sy.q1 * float(s.eta(one)[0]) - g1 @ (sy.A @ s.X + sy.B[:, 0] * xi0)
            + _int01(lambda y: kernels.k(np.ones_like(y), y) * s.xi_t(y))
            + _int01(lambda y: kernels.l(np.ones_like(y), y) * s.eta_t(y))
@@ -140,9 +139,11 @@ class AppendixGains:
         self.h4 = -float(inv.sigma(1.0, 0.0)) / e1
         lam1, th1 = inv.lambda_(one)[0], inv.vartheta(one)[0]
         self.h5 = (lam1 @ (sy.A + sy.B @ self.K)
-                   - np.array([_int01(lambda y, i=i: sig1(y) * self.D1cal(y)[..., i]) for i in range(sy.n)]) / e1
+                   - np.array([_int01(lambda y, i=i: sig1(y) * self.D1cal(y)[..., i])
+                               for i in range(sy.n)]) / e1
                    - self.a * lam1)
-        self.h6 = (-np.array([_int01(lambda y, i=i: sig1(y) * self.D2cal(y)[..., i]) for i in range(sy.m)]) / e1
+        self.h6 = (-np.array([_int01(lambda y, i=i: sig1(y) * self.D2cal(y)[..., i])
+                              for i in range(sy.m)]) / e1
                    - self.a * th1 + th1 @ sy.Ad)
 
     # --- Appendix A --------------------------------------------------------------------------
@@ -265,7 +266,8 @@ class AppendixGains:
 
         def tail(kern, y, lo_zero=False):
             y = np.asarray(y, float)
-            parts = [(np.zeros_like(y), y), (y, np.ones_like(y))] if lo_zero else [(y, np.ones_like(y))]
+            parts = ([(np.zeros_like(y), y), (y, np.ones_like(y))] if lo_zero
+                     else [(y, np.ones_like(y))])
             total = 0.0
             for a, b in parts:
                 Z, W = _rule(a, b)

@@ -51,7 +51,7 @@ from .errors import ParameterError
 from .resources import grid_volterra_bytes, require_memory
 
 
-class GridKind(str, Enum):
+class GridKind(str, Enum):  # noqa: UP042 (a StrEnum would change str() of its members)
     """Available spatial discretisations."""
 
     CHEBYSHEV = "chebyshev"
@@ -148,8 +148,8 @@ class Grid:
         For kernels that live on the triangle (the backstepping kernels k, l): upwind uses the
         lower-triangular trapezoid rows; Chebyshev maps ``nq`` (default N + 1) Gauss–Legendre
         points onto each [0, x_i] through y = x_i (1 - t^2), which clusters them at the diagonal
-        where the kernels behave like (x - y)^{3/2} (docs/theory/controller_kernels.md §6), and interpolates v
-        there with the collocation polynomial.
+        where the kernels behave like (x - y)^{3/2} (docs/theory/controller_kernels.md §6), and
+        interpolates v there with the collocation polynomial.
         """
         if self.kind is GridKind.UPWIND:
             self._require_square("grid.volterra_lower")
@@ -245,7 +245,7 @@ class Grid:
         kernels = tuple(kernels)
         key = ("separable", tuple(id(k) for k in kernels), tol, max_rank)
         hit = self._rules.get(key)
-        if hit is None or any(a is not b for a, b in zip(hit[0], kernels)):
+        if hit is None or any(a is not b for a, b in zip(hit[0], kernels, strict=True)):
             hit = (kernels, _cross_approximation(kernels, self.x, tol, max_rank))
             self._rules[key] = hit
         return hit[1]
@@ -278,7 +278,7 @@ def _cross_approximation(kernels, x: np.ndarray, tol: float, max_rank: int):
         if not np.all(np.isfinite(raw)):
             return None
         scale = max(scale, float(np.abs(raw).max()))
-        r = raw - sum(u[I] * v for u, v in zip(U, V))
+        r = raw - sum(u[I] * v for u, v in zip(U, V, strict=True))
         used[I] = True
         j = int(np.argmax(np.abs(r)))
         if abs(r[j]) <= tol * scale:
@@ -295,7 +295,7 @@ def _cross_approximation(kernels, x: np.ndarray, tol: float, max_rank: int):
         v = r / r[j]
         c = col(j)
         scale = max(scale, float(np.abs(c).max()))
-        U.append(c - sum(vv[j] * u for u, vv in zip(U, V)))
+        U.append(c - sum(vv[j] * u for u, vv in zip(U, V, strict=True)))
         V.append(v)
         masked = np.where(used, -1.0, np.abs(U[-1]))
         I = int(np.argmax(masked))

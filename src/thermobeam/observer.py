@@ -6,7 +6,8 @@ operators) with output injections only where the paper puts them:
 * ``z_hat' = c0 z_hat + cz xi_hat(1) - Gamma^z (xi_hat(0) - xi(0)) + U``          (obz)
 * ``eps1 eta_hat_t = ... - Gamma^eta(x) (xi_hat(0) - xi(0))``                       (obeta)
 * ``eps2 xi_hat_t  = ... - Gamma^xi(x) (xi_hat(0) - xi(0))``                        (obxi)
-* ``xi_hat(1) = -q1 eta_hat(1) + q0 z_hat``,  ``eta_hat(0) = xi(0) + C X`` (measured)   (obxib, obetab)
+* ``xi_hat(1) = -q1 eta_hat(1) + q0 z_hat``,  ``eta_hat(0) = xi(0) + C X`` (measured)
+                                                                                   (obxib, obetab)
 * ``X_hat' = A X_hat + B xi(0) - L_x (C X_hat - C X)``                                (obx)
 * ``u_hat_t = kappa0 u_hat_xx``, ``u_hat(0) = q d_hat + p2 X_hat``, ``u_hat(1) = 0``     (obu)
 * ``d_hat' = A_d d_hat - L_d (u_hat(0) - u(0))``                                       (obd)
@@ -26,11 +27,13 @@ measurement=...)`` feeds to the observer held constant over each sampling period
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from ._readonly import readonly
 from .errors import ParameterError
 from .semidiscrete import SemiDiscretePlant, pde_right_hand_sides
 
@@ -163,6 +166,8 @@ class ObserverDynamics:
         self.B_U = plant.B.copy()
         self.E_xi, self.E_eta, self.E_u = Exi, Eeta, Eu
         self.R_xi, self.R_eta = rhs_xi, rhs_eta
+        # shared through the design caches: read-only
+        readonly((self.A_o, self.B_y, self.B_U, Exi, Eeta, Eu, rhs_xi, rhs_eta))
 
     def composite(self, C_y: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Plant + observer with measurements ``y = C_y S`` (ideal by default):

@@ -278,7 +278,8 @@ def prepare_output(path: str | Path, overwrite: bool = False, key: str = "--out"
                                  "writable)", str(path))
     base = next(p for p in target.parents if p.exists())
     if not base.is_dir():
-        raise ParameterError(key, f"lies below a file ({base})", str(path))
+        given = next((p for p in Path(path).parents if p.exists()), base)  # as the user wrote it
+        raise ParameterError(key, f"lies below a file ({given})", str(path))
     if not os.access(base, os.W_OK | os.X_OK):
         raise ParameterError(key, f"cannot be created: {base} is not writable", str(path))
     return target

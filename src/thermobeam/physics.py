@@ -56,8 +56,9 @@ Multiply (armw) ``eps varpi_tt = varpi_xx - Phi_x + k1 varpi_t + k2 varpi_x`` by
 The first terms of lines one and two combine to ``b^2 [varpi_t gamma]_0^1``; the remaining
 ``int Phi_t (b^2 (Phi - varpi_x) - Phi_xx) = I0 int Delta T_x Phi_t``.  With (st3),
 ``d/dt 1/2 J Delta omega^2 = Delta omega (2 c Delta omega + U_beam)``.  The boundary terms reduce by
-the boundary conditions of (shearb), (shearbon) and (eq:Phi1): at x = 1, ``varpi_t(1) = R Delta omega`` and
-``Phi_x(1) = u1``; at x = 0, ``gamma(0) = varpi_x(0) - Phi(0) = -Q1 X - Q2 Xdot`` (tip BC) and
+the boundary conditions of (shearb), (shearbon) and (eq:Phi1): at x = 1,
+``varpi_t(1) = R Delta omega`` and ``Phi_x(1) = u1``; at x = 0,
+``gamma(0) = varpi_x(0) - Phi(0) = -Q1 X - Q2 Xdot`` (tip BC) and
 ``Phi_t(0) = 0`` (Phi(0) = 0 for all t).  Hence::
 
     dE_model/dt = b^2 int (k1 varpi_t^2 + k2 varpi_t varpi_x)           pressure work (eq:pressure)
@@ -91,9 +92,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from ._gridops import cumulative_trapezoid
+from ._readonly import readonly
 from .blade import Blade
 from .errors import ParameterError
-from ._gridops import cumulative_trapezoid
 from .resources import (
     reconstruction_maps_bytes,
     reconstruction_series_bytes,
@@ -170,7 +172,8 @@ class Reconstruction:
         self.c = blade.c_nd
         self.mu_phys = blade.mu_phys
         self.I0 = blade.I0
-        # Thermal coefficient of (Pbend) in the Hamilton reading, I0* L/(2 I*) (blade_model.md §8, E4).
+        # Thermal coefficient of (Pbend) in the Hamilton reading, I0* L/(2 I*)
+        # (docs/theory/blade_model.md §8, E4).
         half = 0.5 if blade.choices.I0_convention == "paper" else 1.0
         self.I0_H = half * blade.I0
         self._sigma = -1.0 if blade.choices.tip_heat_sign == "hamilton" else 1.0
@@ -217,13 +220,15 @@ class Reconstruction:
             "root_moment": Phi_x[-1].copy(),
         }
         self._maps = maps
-        # E_model = S^T M S (docs/theory/blade_model.md §8); symmetric, built with the Clenshaw–Curtis / grid
-        # weights w.
+        # E_model = S^T M S (docs/theory/blade_model.md §8); symmetric, built with the
+        # Clenshaw–Curtis / grid weights w.
         W = g.w[:, None]
         M = 0.5 * (self.a * vt.T @ (W * vt) + Phi_x.T @ (W * Phi_x)
                    + self.b2 * maps["shear_strain"].T @ (W * maps["shear_strain"])
                    + self.J * np.outer(Ez, Ez))
         self._energy_matrix = 0.5 * (M + M.T)
+        # cached and handed out: read-only
+        readonly((tuple(self._maps.values()), self._energy_matrix))
 
     @property
     def maps(self) -> dict[str, np.ndarray]:
@@ -516,8 +521,9 @@ class Reconstruction:
         p = self.power(S, dS)
         eu = {"units": "E* I*/L*", "unit_J": sc.energy_J}
         out: dict[str, tuple[tuple[str, ...], np.ndarray, dict[str, Any]]] = {
-            "energy": (("t",), e["model"], {"long_name": "E_model (bending + shear + transverse "
-                                            "kinetic + disk), docs/theory/blade_model.md §8", **eu}),
+            "energy": (("t",), e["model"], {
+                "long_name": "E_model (bending + shear + transverse kinetic + disk), "
+                             "docs/theory/blade_model.md §8", **eu}),
             "E_bending": (("t",), e["bending"], {"long_name": "1/2 int Phi_x^2", **eu}),
             "E_shear": (("t",), e["shear"], {"long_name": "1/2 b^2 int (varpi_x - Phi)^2", **eu}),
             "E_kinetic": (("t",), e["transverse_kinetic"],
@@ -530,7 +536,8 @@ class Reconstruction:
             "energy_rate": (("t",), self.energy_rate(S, dS),
                             {"long_name": "dE_model/dt = 2 S^T M dS/dt", **eu}),
             "power_total": (("t",), p["total"],
-                            {"long_name": "sum of the power terms, docs/theory/blade_model.md §8", **eu}),
+                            {"long_name": "sum of the power terms, docs/theory/blade_model.md §8",
+                             **eu}),
             "tip_displacement": (("t",), sc.length_m * self.tip_displacement(S),
                                  {"long_name": "tip displacement X = varpi(0) (reference frame)",
                                   "units": "m"}),
@@ -558,6 +565,6 @@ class Reconstruction:
                                   {"long_name": "disk torque tau_m* = (U_beam/2 - c omega_d) E I/L",
                                    "units": "N m"})
         for key in ("pressure", "thermal", "root_shear", "root_moment", "tip", "disk"):
-            out[f"P_{key}"] = (("t",), p[key], {"long_name": f"power: {key} (docs/theory/blade_model.md §8)",
-                                                **eu})
+            out[f"P_{key}"] = (("t",), p[key], {
+                "long_name": f"power: {key} (docs/theory/blade_model.md §8)", **eu})
         return out

@@ -1,4 +1,9 @@
-"""Figures of a run (matplotlib, Agg backend, imported lazily: nothing in the core needs it).
+"""Figures of a run (matplotlib, imported lazily: nothing in the core needs it).
+
+Every figure is a :class:`matplotlib.figure.Figure` with its own Agg canvas
+(``FigureCanvasAgg``): pyplot and its global state (the backend, the current figure, the
+figure manager) are never touched, so plotting here changes nothing for a caller who uses
+pyplot, and needs no display.
 
 3-D surfaces of xi, eta, u over (x, t) and line plots of X, z, U and the energy.  Series that
 span many orders of magnitude (the open loop grows like e^{7t}) are drawn on a log axis of
@@ -15,13 +20,14 @@ import numpy as np
 from .output import atomic_savefig
 
 
-def _plt():
-    import matplotlib
+def _figure(**kwargs):
+    """A new figure drawn on its own Agg canvas (``kwargs`` go to ``Figure``)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
+    fig = Figure(**kwargs)
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def _subsample(t: np.ndarray, max_points: int = 160) -> np.ndarray:
@@ -35,7 +41,6 @@ def _subsample(t: np.ndarray, max_points: int = 160) -> np.ndarray:
 def surface(path: Path, t: np.ndarray, x: np.ndarray, Z: np.ndarray, title: str,
             zlabel: str) -> Path:
     """A 3-D surface of ``Z(t, x)`` saved to ``path``."""
-    plt = _plt()
     idx = _subsample(t)
     T, Xg = np.meshgrid(t[idx], x, indexing="ij")
     Zs = Z[idx]
@@ -47,7 +52,7 @@ def surface(path: Path, t: np.ndarray, x: np.ndarray, Z: np.ndarray, title: str,
     if squash:
         Zs = np.arcsinh(Zs)
         zlabel = f"asinh({zlabel})"
-    fig = plt.figure(figsize=(7, 5))
+    fig = _figure(figsize=(7, 5))
     ax = fig.add_subplot(projection="3d")
     ax.plot_surface(Xg, T, Zs, cmap="viridis", linewidth=0, antialiased=True)
     ax.set_xlabel("x")
@@ -56,15 +61,14 @@ def surface(path: Path, t: np.ndarray, x: np.ndarray, Z: np.ndarray, title: str,
     ax.set_title(f"{title}  (max |.| = {np.abs(Z).max():.3g})")
     fig.tight_layout()
     atomic_savefig(fig, path, dpi=110)
-    plt.close(fig)
     return path
 
 
 def lines(path: Path, t: np.ndarray, series: dict[str, np.ndarray], title: str, ylabel: str,
           log_if_spread: bool = True) -> Path:
     """Line plot of several series; log scale of |.| when they span > 4 decades."""
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig = _figure(figsize=(7, 4))
+    ax = fig.subplots()
     values = np.concatenate([np.abs(np.ravel(v)) for v in series.values()])
     positive = values[values > 0]
     use_log = (log_if_spread and positive.size > 0
@@ -80,7 +84,6 @@ def lines(path: Path, t: np.ndarray, series: dict[str, np.ndarray], title: str, 
     ax.legend()
     fig.tight_layout()
     atomic_savefig(fig, path, dpi=110)
-    plt.close(fig)
     return path
 
 
@@ -109,14 +112,14 @@ def plot_results(results, out_dir: str | Path) -> list[Path]:
     return written
 
 
-def kernel_surfaces(out_dir: str | Path, x: np.ndarray, kernels: dict[str, np.ndarray]) -> list[Path]:
+def kernel_surfaces(out_dir: str | Path, x: np.ndarray,
+                    kernels: dict[str, np.ndarray]) -> list[Path]:
     """Surfaces of kernels on (x, y) (NaN where a kernel is not defined)."""
-    plt = _plt()
     out = Path(out_dir)
     written = []
     X, Y = np.meshgrid(x, x, indexing="ij")
     for name, Z in kernels.items():
-        fig = plt.figure(figsize=(6.5, 5))
+        fig = _figure(figsize=(6.5, 5))
         ax = fig.add_subplot(projection="3d")
         ax.plot_surface(X, Y, np.ma.masked_invalid(Z), cmap="viridis", linewidth=0)
         ax.set_xlabel("x")
@@ -126,7 +129,6 @@ def kernel_surfaces(out_dir: str | Path, x: np.ndarray, kernels: dict[str, np.nd
         fig.tight_layout()
         path = out / f"kernel_{name}.png"
         atomic_savefig(fig, path, dpi=110)
-        plt.close(fig)
         written.append(path)
     return written
 
@@ -148,8 +150,7 @@ def surfaces(path: Path, panels: list[tuple[np.ndarray, np.ndarray, np.ndarray, 
 
     The surfaces are drawn on at most ``max_t`` x ``max_x`` samples (the data file keeps all).
     """
-    plt = _plt()
-    fig = plt.figure(figsize=(6.2 * len(panels), 4.8))
+    fig = _figure(figsize=(6.2 * len(panels), 4.8))
     for i, (t, x, Z, title, zlabel) in enumerate(panels):
         it = _subsample(t, max_t)
         ix = _subsample(x, max_x)
@@ -166,19 +167,17 @@ def surfaces(path: Path, panels: list[tuple[np.ndarray, np.ndarray, np.ndarray, 
     # Fixed margins: tight_layout on 3-D axes costs more than drawing them.
     fig.subplots_adjust(left=0.02, right=0.95, bottom=0.05, top=0.85, wspace=0.1)
     atomic_savefig(fig, path, dpi=100)
-    plt.close(fig)
     return path
 
 
 def panels(path: Path, rows: list[dict], suptitle: str, ncols: int | None = None) -> Path:
     """Line-plot panels.  Each row: ``{'t': t, 'series': {label: y}, 'ylabel': str,
     'title': str, 'log': bool}`` (log: semilog of |y|)."""
-    plt = _plt()
     ncols = ncols or len(rows)
     nrows = int(np.ceil(len(rows) / ncols))
-    fig, axes = plt.subplots(nrows, ncols, figsize=(5.6 * ncols, 3.8 * nrows), squeeze=False,
-                             layout="constrained")
-    for ax, row in zip(axes.ravel(), rows):
+    fig = _figure(figsize=(5.6 * ncols, 3.8 * nrows), layout="constrained")
+    axes = fig.subplots(nrows, ncols, squeeze=False)
+    for ax, row in zip(axes.ravel(), rows, strict=False):  # spare axes hidden below
         for label, (t, y) in row["series"].items():
             y = np.asarray(y, dtype=float)
             if row.get("log"):
@@ -200,7 +199,6 @@ def panels(path: Path, rows: list[dict], suptitle: str, ncols: int | None = None
         ax.set_visible(False)
     fig.suptitle(suptitle)
     atomic_savefig(fig, path, dpi=100)
-    plt.close(fig)
     return path
 
 
@@ -305,21 +303,24 @@ def reproduce_figures(runs: dict, out_dir: str | Path, study_rows: list | None =
     return figs
 
 
-def study_figure(path: Path, rows: list[dict]) -> Path:
-    """Horizontal bars per case: peak |X|, peak |U_of| and the time to |X| < threshold."""
-    plt = _plt()
-    labels = [f"{r['parameter']} = {r['value']}" + (" *" if r.get("default") else "")
-              for r in rows]
+def study_figure(path: Path, rows: list) -> Path:
+    """Horizontal bars per case (:class:`~thermobeam.study.StudyRow`): peak |X|, peak |U_of|
+    and the time to |X| < threshold."""
+    from .study import OK
+
+    labels = [f"{r.parameter} = {r.value}" + (" *" if r.default else "") for r in rows]
     metrics = [("X_peak", "peak |X|", True), ("U_peak", "peak |U_of| (U_g)", True),
                ("time_to_X_below_threshold", "time to |X| < threshold", False)]
-    fig, axes = plt.subplots(1, 3, figsize=(15, 0.32 * len(rows) + 1.8), sharey=True)
+    fig = _figure(figsize=(15, 0.32 * len(rows) + 1.8))
+    axes = fig.subplots(1, 3, sharey=True)
     y = np.arange(len(rows))
-    for ax, (key, title, log) in zip(axes, metrics):
-        vals = np.array([np.nan if r.get(key) is None else r[key] for r in rows], dtype=float)
-        ok = np.array([r.get("status") == "ok" for r in rows])
+    ok = np.array([r.status == OK for r in rows])
+    for ax, (key, title, log) in zip(axes, metrics, strict=True):
+        got = [None if r.metrics is None else getattr(r.metrics, key) for r in rows]
+        vals = np.array([np.nan if v is None else v for v in got], dtype=float)
         ax.barh(y[ok], vals[ok], color="tab:blue")
         ax.barh(y[~ok], np.nan_to_num(vals[~ok], nan=0.0), color="tab:red")
-        for yi, v, good in zip(y, vals, ok):
+        for yi, v, good in zip(y, vals, ok, strict=True):
             if not np.isfinite(v) or not good:
                 ax.text(0.02, yi, "not reached" if good else "unstable / failed",
                         transform=ax.get_yaxis_transform(), va="center", fontsize=7, color="red")
@@ -332,5 +333,4 @@ def study_figure(path: Path, rows: list[dict]) -> Path:
     fig.suptitle("Design study (one parameter at a time; * = default design)")
     fig.tight_layout()
     atomic_savefig(fig, path, dpi=100)
-    plt.close(fig)
     return path

@@ -9,9 +9,10 @@ then four runs from the printed initial data:
 ``state-feedback``      U = F S (the law on the true state), for comparison.
 
 Written to ``DIR``: one sub-directory per run (``results.nc``, ``summary.json``), the figures
-``fig3_…png`` to ``fig9_…png`` and the extra figures, ``summary.json`` (the figures of merit of
-every run, the spectrum, the design, the grid and step, the timings) and ``report.md``, published
-as a whole (``thermobeam.output``).
+``fig3_…png`` to ``fig9_…png`` and the extra figures, ``summary.json`` (a
+:class:`ReproduceSummary`: the settings, every run's :class:`~thermobeam.results.RunSummary`
+with its design, spectrum and figures of merit, the design study, the timings) and
+``report.md``, published as a whole (``thermobeam.output``).
 """
 
 from __future__ import annotations
@@ -20,19 +21,20 @@ import json
 import platform
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from . import __version__
 from .errors import ParameterError, SimulationBlowUp
-from .metrics import run_metrics
+from .metrics import DEFAULT_X_THRESHOLD
 from .output import RunDirectory, atomic_path, atomic_write_text, pause_point
-from .results import Results, _jsonable
-from .runs import LoopDesign, design_loop, simulate_scenario
+from .records import Record
+from .results import Results, RunSummary
+from .runs import LoopDesign, design_loop, simulate_scenario, state_feedback_design
 from .scenario import Scenario
+from .study import StudyRow
 
 
 @dataclass(frozen=True)
@@ -47,7 +49,7 @@ class ReproduceSettings:
     t_closed: float = 40.0
     dt_out: float = 0.02
     nx: int | None = None
-    X_threshold: float = 1e-3
+    X_threshold: float = DEFAULT_X_THRESHOLD
     study: bool = True
     study_t_final: float = 40.0
     study_dt_out: float = 0.05
@@ -71,27 +73,58 @@ class ReproduceSettings:
 RUN_NAMES = ("open-loop", "output-feedback", "output-feedback-d0", "state-feedback")
 
 
+@dataclass(frozen=True)
+class StudyRecord(Record):
+    """The design study of ``reproduce``: its horizon ``t_final``, cadence ``dt_out`` and
+    ``X_threshold`` (dimensionless), and one :class:`~thermobeam.study.StudyRow` per case."""
+
+    t_final: float
+    dt_out: float
+    X_threshold: float
+    rows: tuple[StudyRow, ...]
+
+
+@dataclass(frozen=True)
+class ReproduceTiming(Record):
+    """Wall times of ``reproduce`` (s): the design, the four simulations, the study (None if
+    not run), the output (figures, report, files; None in the report's own copy, written
+    during it) and the total."""
+
+    design_s: float
+    simulation_s: float
+    study_s: float | None = None
+    output_s: float | None = None
+    total_s: float | None = None
+
+
+@dataclass(frozen=True)
+class ReproduceSummary(Record):
+    """``summary.json`` of ``reproduce``: the version, scenario, machine and settings, every
+    run's :class:`~thermobeam.results.RunSummary` (keyed by :data:`RUN_NAMES`), the design
+    study and the timings."""
+
+    thermobeam_version: str
+    scenario: str
+    machine: dict[str, str]
+    settings: ReproduceSettings
+    runs: dict[str, RunSummary]
+    study: StudyRecord | None
+    timing: ReproduceTiming
+
+    @property
+    def grid_warnings(self) -> tuple[str, ...]:
+        """The runs' grid warnings, each once."""
+        return tuple(sorted({w for r in self.runs.values() for w in r.grid_warnings}))
+
+
 @dataclass
 class Reproduction:
     """What ``reproduce`` computed: the runs, the design, the summary and the files written."""
 
     runs: dict[str, Results]
     design: LoopDesign
-    summary: dict[str, Any]
+    summary: ReproduceSummary
     files: list[Path]
-
-
-def _state_feedback_design(of: LoopDesign) -> LoopDesign:
-    """The state-feedback loop of an output-feedback design (same law, no observer)."""
-    p = of.plant
-    info = {k: v for k, v in of.info.items()
-            if k in ("design_rate", "K", "c1bar", "c1bar_sufficient_bound", "law_route",
-                     "kernel_nx", "kernel_method", "kernel_iterations", "kernel_change")}
-    sf = LoopDesign("state-feedback", p, of.law.A_cl, p.B, np.r_[0: p.layout.d.start], info,
-                    law=of.law)
-    sf._rightmost = of.info["rightmost_eigenvalue_state_feedback_block"]  # same matrix
-    sf.design_time_s = of.design_time_s  # the same law
-    return sf
 
 
 def d0_scenario(scenario: Scenario) -> Scenario:
@@ -119,7 +152,6 @@ def reproduce(
     finished runs marked incomplete (``status.json``).
     """
     log = log or (lambda msg: None)
-    timing: dict[str, float] = {}
     sc = scenario
     if settings.nx is not None:
         sc = replace(sc, simulation=replace(sc.simulation, nx=settings.nx))
@@ -129,15 +161,12 @@ def reproduce(
         stage = run.path
         t0 = time.perf_counter()
         pause_point("design")
-        log("design: controller kernels, law, observer kernels and gains")
+        log("design: controller kernels, law, observer kernels and gains, spectra")
         parts: dict = {}  # kernels and observer, shared with the design study
         of_design = design_loop(sc, "output-feedback", cache=parts)
-        of_design.rightmost_eigenvalue  # noqa: B018 - the spectrum is part of the design step
-        sf_design = _state_feedback_design(of_design)
-        sf_design.rightmost_eigenvalue  # noqa: B018
+        sf_design = state_feedback_design(of_design)
         open_design = design_loop(sc, "open", plant=of_design.plant)
-        open_design.rightmost_eigenvalue  # noqa: B018
-        timing["design_s"] = time.perf_counter() - t0
+        design_s = time.perf_counter() - t0
 
         t0 = time.perf_counter()
         write_s = 0.0  # the runs' files, written as each run finishes: output time
@@ -152,40 +181,39 @@ def reproduce(
             pause_point("simulate")
             log(f"simulate: {name} to t = {t_final:g}")
             try:
-                runs[name] = simulate_scenario(scen, loop, t_final=t_final, design=design)
+                res = simulate_scenario(scen, loop, t_final=t_final, design=design)
             except SimulationBlowUp as exc:
                 # Publish what was computed (the finished runs and the partial one), marked
                 # incomplete, then report.
-                partial = getattr(exc, "results", None)
-                if partial is not None:
-                    partial.extra_summary["error"] = str(exc)
-                    runs[name] = partial
-                    partial.save(stage / name, figures=False)
+                if exc.results is not None:
+                    runs[name] = replace(exc.results, X_threshold=settings.X_threshold)
+                    runs[name].save(stage / name)
                 error = f"run '{name}': {exc}"
                 atomic_write_text(stage / "summary.json", json.dumps(
                     {"complete": False, "error": error, "saved_runs": list(runs)},
                     indent=2) + "\n")
                 run.publish(incomplete=error)
                 raise
+            runs[name] = replace(res, X_threshold=settings.X_threshold)
             w0 = time.perf_counter()
-            files += runs[name].save(stage / name, figures=False)
+            files += runs[name].save(stage / name)
             write_s += time.perf_counter() - w0
-        metrics = {name: run_metrics(r, settings.X_threshold) for name, r in runs.items()}
-        timing["simulation_s"] = time.perf_counter() - t0 - write_s
+        simulation_s = time.perf_counter() - t0 - write_s
 
-        study_rows = None
+        study, study_s = None, None
         if settings.study:
             t0 = time.perf_counter()
             from .study import _design_key, run_study
 
             log("design study (one parameter at a time)")
-            study_rows = run_study(sc, t_final=settings.study_t_final,
-                                   dt_out=settings.study_dt_out,
-                                   X_threshold=settings.X_threshold,
-                                   designs={_design_key(sc): of_design}, parts=parts,
-                                   progress=lambda k, n, c: log(f"  study {k + 1}/{n}: "
-                                                                f"{c.parameter} = {c.value}"))
-            timing["study_s"] = time.perf_counter() - t0
+            rows = run_study(sc, t_final=settings.study_t_final, dt_out=settings.study_dt_out,
+                             X_threshold=settings.X_threshold,
+                             designs={_design_key(sc): of_design}, parts=parts,
+                             progress=lambda k, n, c: log(f"  study {k + 1}/{n}: "
+                                                          f"{c.parameter} = {c.value}"))
+            study = StudyRecord(settings.study_t_final, settings.study_dt_out,
+                                settings.X_threshold, tuple(rows))
+            study_s = time.perf_counter() - t0
 
         t0 = time.perf_counter() - write_s
         pause_point("write")
@@ -194,61 +222,23 @@ def reproduce(
         if settings.figures:
             from .plots import reproduce_figures
 
-            figures = reproduce_figures(runs, stage, study_rows)
+            figures = reproduce_figures(runs, stage, study.rows if study else None)
             files += list(figures.values())
-        summary = _summary(sc, settings, of_design, metrics, study_rows, timing)
-        summary["grid"]["warnings"] = sorted({w for r in runs.values()
-                                              for w in r.extra_summary.get("grid_warnings", [])})
-        summary["timing"] = dict(timing)  # the report's copy: without the output step itself
+        # The report's copy of the timing: without the output step it is written in.
+        summary = ReproduceSummary(
+            thermobeam_version=__version__, scenario=sc.name,
+            machine={"python": platform.python_version(), "platform": platform.platform()},
+            settings=settings, runs={name: r.summary for name, r in runs.items()},
+            study=study, timing=ReproduceTiming(design_s, simulation_s, study_s))
         from .report import write_report
 
         with atomic_path(stage / "report.md") as tmp:
             write_report(tmp, summary, figures)
         files.append(stage / "report.md")
-        timing["output_s"] = time.perf_counter() - t0
-        timing["total_s"] = sum(timing[k] for k in ("design_s", "simulation_s", "output_s",
-                                                    "study_s") if k in timing)
-        summary["timing"] = timing
+        output_s = time.perf_counter() - t0
+        total_s = design_s + simulation_s + output_s + (study_s or 0.0)
+        summary = replace(summary, timing=ReproduceTiming(design_s, simulation_s, study_s,
+                                                          output_s, total_s))
         files.append(atomic_write_text(stage / "summary.json",
-                                       json.dumps(_jsonable(summary), indent=2) + "\n"))
+                                       json.dumps(summary.to_dict(), indent=2) + "\n"))
     return Reproduction(runs, of_design, summary, [run.final(f) for f in files])
-
-
-def _summary(sc: Scenario, settings: ReproduceSettings, design: LoopDesign,
-             metrics: dict[str, dict], study_rows, timing) -> dict[str, Any]:
-    info = design.info
-    grid = design.plant.grid
-    out: dict[str, Any] = {
-        "thermobeam_version": __version__,
-        "scenario": sc.name,
-        "machine": {"python": platform.python_version(), "platform": platform.platform()},
-        "settings": asdict(settings),
-        "grid": {"discretisation": grid.kind.value, "nx": int(grid.N),
-                 "kernel_nx": sc.design.kernel_nx, "kernel_method": sc.design.kernel_method,
-                 "observer_nx": sc.design.observer_nx, "time_method": sc.simulation.method,
-                 "dt_out": settings.dt_out,
-                 "time_step": (f"'{sc.simulation.method}' propagator of the semi-discrete LTI "
-                               "system (radau: L-stable Radau IIA rational propagator, order 5, "
-                               "internal step 0.005, converged in the step; expm: exact "
-                               "exponential up to round-off)")},
-        "design": {k: info[k] for k in ("K", "c1bar", "c1bar_sufficient_bound", "law_route",
-                                        "L_z", "L_x", "L_d", "Gamma_z") if k in info},
-        "spectrum": {
-            "open_loop_rightmost": metrics["open-loop"]["rightmost_eigenvalue"],
-            "state_feedback_rightmost": metrics["state-feedback"]["rightmost_eigenvalue"],
-            "controller_design_rate": info["design_rate"],
-            "observer_error_rightmost": info["rightmost_eigenvalue_observer_error"],
-            "observer_design_rate": info["observer_design_rate"],
-            "output_feedback_rightmost_error_coordinates":
-                info["rightmost_eigenvalue_error_coordinates"],
-        },
-        "runs": metrics,
-    }
-    if sc.blade is not None:
-        out["units"] = {"time_unit_s": metrics["open-loop"].get("time_unit_s"),
-                        "length_unit_m": float(sc.blade.params.L),
-                        "energy_unit_J": float(sc.blade.EI / sc.blade.params.L)}
-    if study_rows is not None:
-        out["study"] = {"t_final": settings.study_t_final, "dt_out": settings.study_dt_out,
-                        "X_threshold": settings.X_threshold, "rows": study_rows}
-    return out

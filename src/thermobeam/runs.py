@@ -1,33 +1,44 @@
 """Run a scenario: grid -> semi-discrete plant -> loop design -> propagation -> Results.
 
 :func:`design_loop` does the design once (state-feedback law of Sec. III, observer of Sec. IV)
-and :func:`simulate_scenario` runs it from the scenario's initial data; a
-:class:`LoopDesign` can be reused for several initial data (the d = 0 scenario of
-``thermobeam reproduce``) since nothing in the design depends on them.
+and returns a :class:`LoopDesign`; :func:`simulate_scenario` runs it from the scenario's
+initial data.  A :class:`LoopDesign` can be reused for several initial data (the d = 0
+scenario of ``thermobeam reproduce``) since nothing in the design depends on them.
+
+What a design reports (``summary.json``'s ``"design"``) is its :class:`DesignRecord`: the
+controller (:class:`ControllerRecord`), the observer (:class:`ObserverRecord`) and the
+spectrum of the loop (:class:`LoopSpectrum`), all dimensionless (rates and eigenvalues in
+1/time, t = omega0* t*).
 """
 
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Any
+from functools import cached_property
 
 import numpy as np
 
-from .control import c1bar_sufficient_bound, design_K, direct_state_feedback
+from .control import StateFeedback, c1bar_sufficient_bound, design_K, direct_state_feedback
 from .errors import ParameterError, SimulationBlowUp
 from .fingerprint import design_key
 from .grid import make_grid
 from .kernels import solve_controller_kernels
-from .observer import ObserverDynamics, measurement_map
+from .kernels.observer import ObserverDesign, design_observer
+from .observer import MeasurementModel, ObserverDynamics, measurement_map
+from .records import Record
 from .resolution import grid_warnings
 from .resources import closed_loop_bytes, layout_size, require_memory
-from .results import Results
-from .scenario import Scenario
+from .results import MeasurementRecord, Results
+from .scenario import DesignParameters, Scenario
 from .semidiscrete import SemiDiscretePlant, SparseOperator
 from .simulate import (
+    DEFAULT_METHOD,
+    MethodSwitchWarning,
     SparseRadau,
+    Trajectory,
     as_sparse_operator,
     expm_propagator,
     propagate,
@@ -58,72 +69,185 @@ def rightmost_eigenvalue(A: np.ndarray | SparseOperator) -> float:
     return float(rightmost_eigenvalues(A, 1).eigenvalues[0].real)
 
 
-@dataclass
-class LoopDesign:
-    """A designed loop on one plant: the closed-loop operator and what the summary reports.
+# --- the records of a design -------------------------------------------------------------------
 
-    ``operator`` acts on the plant state (open, state feedback) or on ``[S; S_hat]`` (output
-    feedback); ``keep`` are the indices of the d-off spectrum (the plant's exosystem d, with
-    eigenvalues on the imaginary axis, left out); ``info`` the design figures.
+@dataclass(frozen=True)
+class ControllerRecord(Record):
+    """The state-feedback law of Sec. III as designed: the gain ``K`` (1, n) with A + B K
+    Hurwitz (gamma(0) = -K), the target rate ``c1bar`` and the paper's sufficient bound on it
+    (eq:conditionbarc1; reported, not needed), the law's discrete route, and the controller
+    kernels' grid, solver, iterations and last change."""
+
+    K: list[list[float]]
+    c1bar: float
+    c1bar_sufficient_bound: float
+    law_route: str
+    kernel_nx: int
+    kernel_method: str
+    kernel_iterations: int
+    kernel_change: float
+
+
+@dataclass(frozen=True)
+class ObserverRecord(Record):
+    """The observer of Sec. IV as designed: ``L_z`` (> c0, eq:Lz), ``L_x`` (n entries),
+    ``L_d`` (m entries), ``Gamma_z`` (Gamz) and the observer kernels' grid ``observer_nx``."""
+
+    L_z: float
+    L_x: list[float]
+    L_d: list[float]
+    Gamma_z: float
+    observer_nx: int
+
+
+@dataclass(frozen=True)
+class LoopSpectrum(Record):
+    """The spectrum of a designed loop with the disturbance d switched off (its eigenvalues lie
+    on the imaginary axis, Assumption 1), real parts in 1/time.
+
+    ``rightmost_eigenvalue``: of the loop's operator (output feedback: the slower of its two
+    diagonal blocks in error coordinates, the separation principle);
+    ``state_feedback_rightmost``: of A + B F (state and output feedback);
+    ``observer_error_rightmost``: of the observer-error operator A_o (output feedback);
+    ``controller_design_rate``: max(eig(A + B K), -c1bar); ``observer_design_rate``:
+    max(c0 - L_z, eig(A - L_x C), eig(A_d - L_d q)); ``design_rate``: the slower of the two
+    present (None in the open loop); ``observer_copy_defect``: max|A_o + B_y C_y - A| (the
+    observer is a copy of the plant: round-off size).
+    """
+
+    rightmost_eigenvalue: float
+    state_feedback_rightmost: float | None = None
+    observer_error_rightmost: float | None = None
+    controller_design_rate: float | None = None
+    observer_design_rate: float | None = None
+    observer_copy_defect: float | None = None
+    design_rate: float | None = field(init=False)
+
+    def __post_init__(self) -> None:
+        rates = [r for r in (self.controller_design_rate, self.observer_design_rate)
+                 if r is not None]
+        object.__setattr__(self, "design_rate", max(rates) if rates else None)
+
+
+@dataclass(frozen=True)
+class DesignRecord(Record):
+    """What ``summary.json`` reports of a :class:`LoopDesign` (``"design"``): the loop, its
+    controller and observer (None where the loop has none), its spectrum and the design's
+    wall time (s)."""
+
+    loop: str
+    controller: ControllerRecord | None
+    observer: ObserverRecord | None
+    spectrum: LoopSpectrum
+    design_time_s: float
+
+
+@dataclass(frozen=True, eq=False)
+class LoopDesign:
+    """A designed loop on one plant.
+
+    ``operator`` acts on the plant state (open, state feedback) or on ``[S; e]`` with
+    ``e = S_hat - S`` the observer error (output feedback, error coordinates), ``B`` is its
+    input column; ``keep`` are the indices of the d-off spectrum (the plant's exosystem d
+    left out).  ``controller`` is the law of Sec. III (:class:`~thermobeam.control
+    .StateFeedback`, ``U = F S``), ``observer`` the observer of Sec. IV (kernels and gains,
+    :class:`~thermobeam.kernels.observer.ObserverDesign`) and ``observer_dynamics`` its
+    matrices on the plant's grid; ``parameters`` the design parameters used; ``spectrum`` the
+    loop's spectrum (computed with the design); ``design_time_s`` the wall time of the design
+    (s).  :attr:`record` is what a summary reports.
     """
 
     loop: str
     plant: SemiDiscretePlant
-    operator: np.ndarray
+    operator: np.ndarray | SparseOperator
     B: np.ndarray
     keep: np.ndarray
-    info: dict
-    law: Any = None
-    observer: Any = None
+    spectrum: LoopSpectrum
+    parameters: DesignParameters | None = None
+    controller: StateFeedback | None = None
+    observer: ObserverDesign | None = None
+    observer_dynamics: ObserverDynamics | None = None
     design_time_s: float = 0.0
-    _propagators: dict = field(default_factory=dict, repr=False)
-    _rightmost: float | None = field(default=None, repr=False)
+    _propagators: dict = field(default_factory=dict, init=False, repr=False)
 
     @property
     def rightmost_eigenvalue(self) -> float:
-        """Rightmost eigenvalue of the d-off operator (computed once; for output feedback from
-        the two diagonal blocks of the error-coordinate operator)."""
-        if self._rightmost is None:
-            if "rightmost_eigenvalue_error_coordinates" in self.info:
-                self._rightmost = float(self.info["rightmost_eigenvalue_error_coordinates"])
-            else:
-                self._rightmost = rightmost_eigenvalue(self.operator[np.ix_(self.keep,
-                                                                            self.keep)])
-        return self._rightmost
+        """``spectrum.rightmost_eigenvalue``: of the d-off loop."""
+        return self.spectrum.rightmost_eigenvalue
+
+    @property
+    def size(self) -> int:
+        """Number of plant states."""
+        return self.plant.layout.size
+
+    @cached_property
+    def record(self) -> DesignRecord:
+        """The design as :class:`DesignRecord` (``summary.json``'s ``"design"``)."""
+        controller = observer = None
+        p, law = self.parameters, self.controller
+        if law is not None:
+            controller = ControllerRecord(
+                K=np.asarray(law.K, dtype=float).tolist(), c1bar=float(law.c1bar),
+                c1bar_sufficient_bound=float(c1bar_sufficient_bound(self.plant.system, law.K)),
+                law_route=p.law_route, kernel_nx=int(p.kernel_nx),
+                kernel_method=p.kernel_method, kernel_iterations=int(law.kernels.iterations),
+                kernel_change=float(law.kernels.change))
+        if self.observer is not None:
+            o = self.observer
+            observer = ObserverRecord(L_z=float(o.L_z), L_x=np.ravel(o.L_x).tolist(),
+                                      L_d=np.ravel(o.L_d).tolist(), Gamma_z=o.Gamma_z,
+                                      observer_nx=int(o.nx))
+        return DesignRecord(self.loop, controller, observer, self.spectrum,
+                            float(self.design_time_s))
 
     def composite_operator(self) -> np.ndarray:
         """Output feedback: the same loop in the coordinates (S, S_hat), the textbook form.
         Not used to simulate, and not for spectra of stiff plants: on the blade its computed
         eigenvalues are off by ~0.2 (-1.17 and spurious pairs against the blocks' -1.0008)."""
-        if self.observer is None:
+        if self.observer_dynamics is None:
             raise ParameterError("design", "has no observer")
-        A_c, B_c = self.observer.composite()
-        return A_c + B_c @ np.hstack([np.zeros((1, self.size)), self.law.F])
+        A_c, B_c = self.observer_dynamics.composite()
+        return A_c + B_c @ np.hstack([np.zeros((1, self.size)), self.controller.F])
 
-    def propagator(self, dt_out: float, method: str = "expm") -> np.ndarray | SparseRadau:
-        """The one-step propagator over dt_out (``expm`` or ``radau``), built once per cadence:
-        a dense matrix (memory-guarded), or for a sparse operator and ``radau`` a
-        :class:`~thermobeam.simulate.SparseRadau` (its LU factorisations, with the input
-        weights of ``B``)."""
+    def propagator(self, dt_out: float, method: str = DEFAULT_METHOD) -> np.ndarray | SparseRadau:
+        """The one-step propagator over dt_out (``radau`` or ``expm``, default options), built
+        once per cadence: a dense matrix (memory-guarded), or for a sparse operator and
+        ``radau`` a :class:`~thermobeam.simulate.SparseRadau` (its LU factorisations, with the
+        input weights of ``B``)."""
         key = (method, dt_out)
         if key not in self._propagators:
             if method == "radau" and as_sparse_operator(self.operator) is not None:
                 P = SparseRadau(self.operator, dt_out, B=self.B)
             elif method == "radau":
                 P = radau_propagator(self.operator, dt_out)
-            else:
+            elif method == "expm":
                 P = expm_propagator(self.operator, dt_out)
+            else:
+                raise ParameterError("method", "a one-step propagator is 'radau' or 'expm'",
+                                     method)
             self._propagators[key] = P
         return self._propagators[key]
 
-    @property
-    def size(self) -> int:
-        return self.plant.layout.size
+
+def state_feedback_design(design: LoopDesign) -> LoopDesign:
+    """The state-feedback loop of an output-feedback (or state-feedback) design: the same law
+    on the true state, no observer; its spectrum is the A + B F block's, already computed."""
+    if design.controller is None:
+        raise ParameterError("design", f"of the {design.loop} loop has no controller")
+    if design.loop == "state-feedback":
+        return design
+    p, sp = design.plant, design.spectrum
+    spectrum = LoopSpectrum(sp.state_feedback_rightmost, sp.state_feedback_rightmost,
+                            controller_design_rate=sp.controller_design_rate)
+    return LoopDesign("state-feedback", p, design.controller.A_cl, p.B,
+                      np.r_[0: p.layout.d.start], spectrum, parameters=design.parameters,
+                      controller=design.controller, design_time_s=design.design_time_s)
 
 
 def design_loop(scenario: Scenario, loop: str, plant: SemiDiscretePlant | None = None, *,
                 cache: dict | None = None) -> LoopDesign:
-    """Design ``loop`` for ``scenario`` on ``plant`` (default: the scenario's grid).
+    """Design ``loop`` for ``scenario`` on ``plant`` (default: the scenario's grid), with its
+    spectrum.
 
     ``cache``: a dict shared between designs (the design study) in which the controller
     kernels (keyed by K and the kernel grid) and the observer (keyed by its parameters and the
@@ -131,15 +255,18 @@ def design_loop(scenario: Scenario, loop: str, plant: SemiDiscretePlant | None =
     gain reuses the controller."""
     if loop not in LOOPS:
         raise ParameterError("loop", f"must be one of {LOOPS}", loop)
+    scenario.check_design(loop)  # assumptions first, named by the user's keys
     start = time.perf_counter()
     plant = plant if plant is not None else build_plant(scenario)
     size = plant.layout.size
     keep = np.r_[0: plant.layout.d.start]
+    d = scenario.design
     if loop == "open":
         # plant.operator: the sparse form on an upwind grid, the dense matrix on Chebyshev.
-        return LoopDesign(loop, plant, plant.operator, plant.B, keep, {},
+        op = plant.operator
+        spectrum = LoopSpectrum(rightmost_eigenvalue(op[np.ix_(keep, keep)]))
+        return LoopDesign(loop, plant, op, plant.B, keep, spectrum, parameters=d,
                           design_time_s=time.perf_counter() - start)
-    d = scenario.design
     cache = {} if cache is None else cache
     K = design_K(plant.system, K=d.K, poles=d.K_poles, poles_key="K_poles")
     # Keyed on content: the system's coefficients and every parameter the object depends on.
@@ -148,44 +275,56 @@ def design_loop(scenario: Scenario, loop: str, plant: SemiDiscretePlant | None =
         cache[kkey] = solve_controller_kernels(plant.system, K, nx=d.kernel_nx,
                                                method=d.kernel_method)
     law = direct_state_feedback(plant, cache[kkey], K, d.c1bar, route=d.law_route)
-    info = {"design_rate": law.design_rate, "K": law.K.tolist(), "c1bar": law.c1bar,
-            "c1bar_sufficient_bound": c1bar_sufficient_bound(plant.system, law.K),
-            "law_route": d.law_route, "kernel_nx": d.kernel_nx,
-            "kernel_method": d.kernel_method,
-            "kernel_iterations": int(law.kernels.iterations),
-            "kernel_change": float(law.kernels.change)}
+    block = rightmost_eigenvalue(law.A_cl[np.ix_(keep, keep)])
     if loop == "state-feedback":
-        return LoopDesign(loop, plant, law.A_cl, plant.B, keep, info, law=law,
-                          design_time_s=time.perf_counter() - start)
+        spectrum = LoopSpectrum(block, block, controller_design_rate=law.design_rate)
+        return LoopDesign(loop, plant, law.A_cl, plant.B, keep, spectrum, parameters=d,
+                          controller=law, design_time_s=time.perf_counter() - start)
     okey = ("observer", design_key(plant.system, L_z=plant.system.c0 + d.L_z_margin,
                                    L_x_poles=d.L_x_poles, L_d_poles=d.L_d_poles,
                                    nx=d.observer_nx, grid_kind=plant.grid.kind.value,
                                    grid_N=plant.grid.N))
     if okey not in cache:
         cache[okey] = _observer(scenario, plant)
-    obs, obs_info = cache[okey]
+    obs, dyn, obs_rightmost = cache[okey]
     # Simulated in error coordinates (S, e = S_hat - S): with the ideal measurement the
     # observer copies the plant (A_o + B_y C_y = A, checked below), so
     #   S' = (A + B F) S + B F e,   e' = A_o e.
     # The same loop in (S, S_hat) subtracts two huge nearly equal states (the heat rows of A
     # reach 7e12 on the blade) and loses every digit of e at late times (docs/observer.md).
     BF = plant.B @ law.F
-    copy_defect = np.abs(obs.A_o + obs.B_y @ measurement_map(plant) - plant.A).max()
+    copy_defect = float(np.abs(dyn.A_o + dyn.B_y @ measurement_map(plant) - plant.A).max())
     if not copy_defect <= 1e-12 * np.abs(plant.A).max():
         raise ParameterError("observer", f"is not a copy of the plant: max|A_o + B_y C_y - A| = "
                              f"{copy_defect:.3g}")
-    operator = np.block([[plant.A + BF, BF], [np.zeros((size, size)), obs.A_o]])
+    operator = np.block([[law.A_cl, BF], [np.zeros((size, size)), dyn.A_o]])
     B = np.vstack([plant.B, np.zeros_like(plant.B)])
-    block = rightmost_eigenvalue((plant.A + BF)[np.ix_(keep, keep)])
-    info.update(obs_info)
-    info["observer_copy_defect"] = float(copy_defect)
-    info["rightmost_eigenvalue_state_feedback_block"] = block
     # Block triangular: the spectrum is eig(A + B F) with eig(A_o), computed on the blocks.
-    info["rightmost_eigenvalue_error_coordinates"] = max(
-        block, obs_info["rightmost_eigenvalue_observer_error"])
+    spectrum = LoopSpectrum(max(block, obs_rightmost), block, obs_rightmost,
+                            controller_design_rate=law.design_rate,
+                            observer_design_rate=obs.design_rate,
+                            observer_copy_defect=copy_defect)
     keep = np.r_[keep, size + np.arange(size)]  # d off in the plant; the d_hat error stays
-    return LoopDesign(loop, plant, operator, B, keep, info, law=law, observer=obs,
+    return LoopDesign(loop, plant, operator, B, keep, spectrum, parameters=d, controller=law,
+                      observer=obs, observer_dynamics=dyn,
                       design_time_s=time.perf_counter() - start)
+
+
+def _time_method(requested: str, measurement: MeasurementModel | None) -> str:
+    """The integrator a run uses for the ``requested`` one: held samples need the exponential
+    with zero-order hold (``'expm-zoh'``), so 'radau' becomes 'expm-zoh' with a warning and any
+    other method but 'expm' is refused.  (An input signal on a dense operator with 'radau' is
+    switched, with its own warning, by propagate.)"""
+    if measurement is None:
+        return requested
+    if requested == "radau":
+        warnings.warn("a sampled measurement is integrated exactly by the exponential with "
+                      "zero-order hold ('expm-zoh'), not by the requested 'radau'; pass "
+                      "method='expm' to choose it", MethodSwitchWarning, stacklevel=3)
+    elif requested != "expm":
+        raise ParameterError("method", "a sampled measurement is integrated exactly with "
+                             "'expm' (zero-order hold)", requested)
+    return "expm-zoh"
 
 
 def simulate_scenario(
@@ -200,7 +339,7 @@ def simulate_scenario(
     U: Callable[[float], float] | None = None,
     progress: Callable[[int, int], None] | None = None,
     design: LoopDesign | None = None,
-    measurement=None,
+    measurement: MeasurementModel | None = None,
 ) -> Results:
     """Simulate ``scenario``.
 
@@ -214,11 +353,20 @@ def simulate_scenario(
     noise) that feeds the observer instead of the ideal continuous measurements
     (output feedback only).
 
+    The time integrator is ``method`` (default: the scenario's, ``'radau'``); where it cannot
+    do what the run needs, another is used with a :class:`~thermobeam.simulate
+    .MethodSwitchWarning` (held samples: ``'expm-zoh'``; an input signal on a dense operator:
+    ``'expm'``), and the results record both (``summary.time_method``,
+    ``summary.time_method_requested``).
+
     Memory: the open loop on the upwind grid stays sparse (``plant.operator``, propagated by
     the sparse Radau map, with or without ``U``); the closed loops are dense (the law adds a
     dense row, the observer a dense block) and their estimated peak is checked against the
     available memory before anything is designed (:class:`~thermobeam.errors.ResourceError`
     naming ``nx``).
+
+    A blow-up raises :class:`~thermobeam.errors.SimulationBlowUp` with the part of the run
+    computed before it as ``exc.results`` (marked with the error), for the caller to save.
     """
     if loop not in LOOPS:
         raise ParameterError("loop", f"must be one of {LOOPS}", loop)
@@ -226,6 +374,9 @@ def simulate_scenario(
         raise ParameterError("U", "an input signal is only for the open loop")
     if measurement is not None and loop != "output-feedback":
         raise ParameterError("measurement", "feeds the observer: only for loop='output-feedback'")
+    if measurement is not None and not isinstance(measurement, MeasurementModel):
+        raise ParameterError("measurement", "must have a 'period' and be callable as "
+                             "measurement(t, y_ideal) -> y")
     sim = replace(
         scenario.simulation,
         **{k: v for k, v in {"t_final": t_final, "dt_out": dt_out, "nx": nx,
@@ -236,11 +387,12 @@ def simulate_scenario(
         if design.loop != loop:
             raise ParameterError("design", f"is for loop '{design.loop}', not '{loop}'")
         grid = design.plant.grid
-        if nx is not None and nx != grid.N or (discretisation is not None
+        if (nx is not None and nx != grid.N) or (discretisation is not None
                                                and discretisation != grid.kind.value):
             raise ParameterError("nx", "differs from the grid of the given design")
         sim = replace(sim, nx=grid.N, discretisation=grid.kind.value)
-    elif loop != "open":
+    used = _time_method(sim.method, measurement)  # before the design: refusals cost nothing
+    if design is None and loop != "open":
         sy = scenario.system
         states = layout_size(sim.nx, sy.n, sy.m) * (1 if loop == "state-feedback" else 2)
         require_memory(f"the dense {loop} loop ({states} states: plant, law, operator and "
@@ -252,71 +404,57 @@ def simulate_scenario(
     if design is None:
         design = design_loop(scenario, loop)
     sparse = as_sparse_operator(design.operator) is not None
-    if sim.method == "radau" and (measurement is not None or U is not None and not sparse):
-        # Held samples, or an input signal on a dense operator, need the exponential with
-        # zero-order / first-order hold (Van Loan); the dense rational propagator is for the
-        # autonomous loop (the sparse Radau map takes U through its stage equations).
-        sim = replace(sim, method="expm")
-        scenario = replace(scenario, simulation=sim)
-    plant, law, obs, size = design.plant, design.law, design.observer, design.size
+    plant, law, size = design.plant, design.controller, design.size
     ini = scenario.initial_values()
     S0 = plant.initial_state(ini["xi0"], ini["eta0"], ini["u0"], ini["z0"], ini["X0"], ini["d0"])
-    if obs is not None:
+    if design.observer is not None:
         S0 = np.concatenate([S0, _observer_initial_state(scenario, plant, ini) - S0])
-    extra = dict(design.info)
-    extra["design_time_s"] = design.design_time_s
     d = scenario.design
-    extra["grid_warnings"] = [str(w) for w in grid_warnings(
-        plant.grid.kind.value, plant.grid.N, loop, d.kernel_nx, d.observer_nx)]
-    samples = None
+    warned = tuple(str(w) for w in grid_warnings(
+        plant.grid.kind.value, plant.grid.N, loop, d.kernel_nx, d.observer_nx))
+    record = None if measurement is None else MeasurementRecord(
+        model=type(measurement).__name__, period=float(measurement.period),
+        noise_std=tuple(np.ravel(getattr(measurement, "noise_std", 0.0)).tolist()))
 
-    def results(traj) -> Results:
+    def results(traj: Trajectory, error: str | None = None) -> Results:
         extra_data = {}
-        if obs is not None:
+        if design.observer is not None:
             Se = traj.S[:, size:]
             Sh = traj.S[:, :size] + Se
-            traj = replace(traj, S=traj.S[:, :size])
-            extra_data = _observer_fields(scenario, plant, traj.S, Se)
-            traj.U = Sh @ law.F[0]
+            extra_data = _observer_fields(scenario, plant, traj.S[:, :size], Se)
+            traj = replace(traj, S=traj.S[:, :size], U=Sh @ law.F[0])
         elif law is not None:
-            traj.U = traj.S @ law.F[0]
-        summary = dict(extra)
-        summary["simulation_time_s"] = time.perf_counter() - sim_start
-        return Results(scenario=scenario, plant=plant, trajectory=traj, loop=loop,
-                       operator=design.operator, wall_time_s=time.perf_counter() - start,
-                       rightmost_eigenvalue=design.rightmost_eigenvalue,
-                       extra_summary=summary, law=law, extra_data=extra_data)
+            traj = replace(traj, U=traj.S @ law.F[0])
+        now = time.perf_counter()
+        return Results(scenario=scenario, design=design, trajectory=traj,
+                       simulation_time_s=now - sim_start, total_time_s=now - start,
+                       measurement=record, grid_warnings=warned, extra_data=extra_data,
+                       error=error)
 
     def name_of(i: int) -> str:
         if i >= size:
             return "observer error " + plant.layout.name_of(i - size, plant.grid.x)
         return plant.layout.name_of(i, plant.grid.x)
 
-    design.rightmost_eigenvalue  # noqa: B018 - part of the design cost, not the simulation
     sim_start = time.perf_counter()
     try:
         if measurement is not None:
             traj = _propagate_measured(design, S0, sim, measurement, name_of, progress)
-            samples = traj.info
-            extra["measurement"] = {"model": type(measurement).__name__,
-                                    "period": float(measurement.period),
-                                    "noise_std": np.ravel(getattr(measurement, "noise_std",
-                                                                  0.0)).tolist()}
+            traj = replace(traj, method_requested=sim.method)
         else:
-            reuse = sim.method in ("expm", "radau") and (U is None or sparse
-                                                         and sim.method == "radau")
-            P = design.propagator(sim.dt_out, sim.method) if reuse else None
+            reuse = used in ("expm", "radau") and (U is None or (sparse and used == "radau"))
+            P = design.propagator(sim.dt_out, used) if reuse else None
             traj = propagate(design.operator, design.B, S0, sim.t_final, sim.dt_out, U=U,
-                             method=sim.method, name_of=name_of, progress=progress,
-                             propagator=P)
+                             method=used, name_of=name_of, progress=progress, propagator=P)
     except SimulationBlowUp as exc:
         # Keep what was computed: the caller (e.g. the CLI) saves it before reporting.
-        exc.results = results(exc.partial) if exc.partial is not None else None
+        if exc.partial is not None:
+            partial = exc.partial
+            if measurement is not None:
+                partial = replace(partial, method_requested=sim.method)
+            exc.results = results(partial, error=str(exc))
         raise
-    out = results(traj)
-    if samples is not None:
-        out.trajectory.info.update(samples)
-    return out
+    return results(traj)
 
 
 def _propagate_measured(design: LoopDesign, S0, sim, measurement, name_of, progress):
@@ -324,21 +462,13 @@ def _propagate_measured(design: LoopDesign, S0, sim, measurement, name_of, progr
 
     In error coordinates: e' = A_o e + B_y (y_k - C_y S), so the operator gains -B_y C_y in
     its lower-left block and y_k enters through G = [0; B_y]."""
-    from .observer import MeasurementModel
-
-    if not isinstance(measurement, MeasurementModel):
-        raise ParameterError("measurement", "must have a 'period' and be callable as "
-                             "measurement(t, y_ideal) -> y")
-    if sim.method != "expm":
-        raise ParameterError("method", "a sampled measurement is integrated exactly with "
-                             "'expm' (zero-order hold)", sim.method)
-    plant, obs, size = design.plant, design.observer, design.size
+    plant, dyn, size = design.plant, design.observer_dynamics, design.size
     if callable(getattr(measurement, "reset", None)):
         measurement.reset()  # a reused model repeats its noise sequence
     C_y = measurement_map(plant)
     A = design.operator.copy()
-    A[size:, :size] -= obs.B_y @ C_y
-    G = np.vstack([np.zeros((size, C_y.shape[0])), obs.B_y])
+    A[size:, :size] -= dyn.B_y @ C_y
+    G = np.vstack([np.zeros((size, C_y.shape[0])), dyn.B_y])
 
     def measure(t, x):
         return measurement(t, C_y @ x[:size])
@@ -347,23 +477,15 @@ def _propagate_measured(design: LoopDesign, S0, sim, measurement, name_of, progr
                              float(measurement.period), name_of=name_of, progress=progress)
 
 
-def _observer(scenario: Scenario, plant: SemiDiscretePlant):
-    """Observer design (kernels, gains) and its dynamics on the plant's grid (Sec. IV)."""
-    from .kernels.observer import design_observer
-
+def _observer(scenario: Scenario, plant: SemiDiscretePlant
+              ) -> tuple[ObserverDesign, ObserverDynamics, float]:
+    """Observer design (kernels, gains), its dynamics on the plant's grid (Sec. IV) and the
+    rightmost eigenvalue of the error operator A_o."""
     sy, d = plant.system, scenario.design
-    _, gains = design_observer(sy, L_z=sy.c0 + d.L_z_margin, L_x_poles=d.L_x_poles,
-                               L_d_poles=d.L_d_poles, nx=d.observer_nx)
-    obs = ObserverDynamics(plant, gains)
-    info = {"L_z": sy.c0 + d.L_z_margin, "L_x": np.ravel(gains.L_x).tolist(),
-            "L_d": np.ravel(gains.L_d).tolist(), "Gamma_z": float(gains.Gamma_z),
-            "observer_nx": d.observer_nx,
-            "observer_design_rate": float(max(
-                sy.c0 - (sy.c0 + d.L_z_margin),
-                np.linalg.eigvals(sy.A - np.asarray(gains.L_x).reshape(-1, 1) @ sy.C).real.max(),
-                np.linalg.eigvals(sy.Ad - np.asarray(gains.L_d).reshape(-1, 1) @ sy.q).real.max())),
-            "rightmost_eigenvalue_observer_error": rightmost_eigenvalue(obs.A_o)}
-    return obs, info
+    design = design_observer(sy, L_z=sy.c0 + d.L_z_margin, L_x_poles=d.L_x_poles,
+                             L_d_poles=d.L_d_poles, nx=d.observer_nx)
+    dyn = ObserverDynamics(plant, design.gains)
+    return design, dyn, rightmost_eigenvalue(dyn.A_o)
 
 
 def _observer_initial_state(scenario: Scenario, plant: SemiDiscretePlant, ini: dict) -> np.ndarray:

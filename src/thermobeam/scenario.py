@@ -615,7 +615,8 @@ def load_preset(name: str, **overrides: dict[str, Any]) -> Scenario:
     ``load_preset("paper", simulation={"nx": 64}, scenario={"k1": 0.5})``."""
     if name not in PRESETS:
         hint = difflib.get_close_matches(name, PRESETS, n=1)
-        raise ConfigError(f"unknown preset '{name}'" + (f" (did you mean '{hint[0]}'?)" if hint else "")
+        raise ConfigError(f"unknown preset '{name}'"
+                          + (f" (did you mean '{hint[0]}'?)" if hint else "")
                           + f"; available: {sorted(PRESETS)}")
     scenario = PRESETS[name]()
     return _apply(scenario, overrides, source="load_preset") if overrides else scenario

@@ -42,7 +42,9 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from . import validation as check
 from ._gridops import cumulative_trapezoid, cumulative_trapezoid_transpose
+from ._readonly import readonly
 from .errors import ParameterError
 from .grid import Grid, GridKind
 from .resources import (
@@ -294,17 +296,15 @@ class SemiDiscretePlant:
     """
 
     def __init__(self, system: MixedSystem, grid: Grid):
-        if not isinstance(system, MixedSystem):
-            raise ParameterError("system", "must be a MixedSystem", type(system).__name__)
-        if not isinstance(grid, Grid):
-            raise ParameterError("grid", "must be a Grid (thermobeam.make_grid)",
-                                 type(grid).__name__)
+        check.instance("system", system, MixedSystem, "a MixedSystem")
+        check.instance("grid", grid, Grid, "a Grid (thermobeam.make_grid)")
         self.system = system
         self.grid = grid
         N, n, m = grid.N, system.n, system.m
         self.layout = L = StateLayout(N, n, m)
         self.B = np.zeros((L.size, 1))
         self.B[L.z, 0] = 1.0
+        readonly(self.B)
         self._dense: dict[str, np.ndarray] = {}
         self.A_sparse: SparseOperator | None = None
         self.sparse_maps: dict[str, sp.csr_array] | None = None
@@ -347,8 +347,8 @@ class SemiDiscretePlant:
         A[L.z] = sy.c0 * E_z[0] + sy.cz * E_xi[N]
         A[L.X] = sy.A @ E_X + sy.B @ E_xi[[0]]
         A[L.d] = sy.Ad @ E_d
-        self._dense.update(A=A, E_xi=E_xi, E_eta=E_eta, E_u=E_u, E_z=E_z, E_X=E_X, E_d=E_d,
-                           R_xi=rhs_xi, R_eta=rhs_eta)
+        self._dense.update(readonly(dict(A=A, E_xi=E_xi, E_eta=E_eta, E_u=E_u, E_z=E_z,
+                                         E_X=E_X, E_d=E_d, R_xi=rhs_xi, R_eta=rhs_eta)))
 
     def _assemble_sparse(self, blocks) -> None:
         """The same operator as :meth:`_assemble_dense`, in CSR plus cumulative-trapezoid
@@ -419,12 +419,17 @@ class SemiDiscretePlant:
         self._R_local = {"xi": sp.csr_array(R_xi), "eta": sp.csr_array(R_eta)}
         self._R_blocks = R_rows
         # The small maps are cheap dense: (n + m + 1) x S.
-        self._dense.update(E_z=E_z.toarray(), E_X=E_X.toarray(), E_d=E_d.toarray())
+        self._dense.update(readonly(dict(E_z=E_z.toarray(), E_X=E_X.toarray(),
+                                         E_d=E_d.toarray())))
+        op = self.A_sparse
+        readonly((tuple(maps.values()), op.local, op.left, op.right,
+                  tuple(self._R_local.values())))
 
     # --- dense attributes (formed on first access for a sparse plant) ------------------------
     def _get(self, name: str) -> np.ndarray:
         if name not in self._dense:
-            self._dense[name] = self._densify(name)
+            # the plant's operators are shared (laws, observers, runs): read-only
+            self._dense[name] = readonly(self._densify(name))
         return self._dense[name]
 
     def _densify(self, name: str) -> np.ndarray:
@@ -513,9 +518,9 @@ class SemiDiscretePlant:
         S0[L.xi] = _nodal("xi0", xi0, x)[: L.N]
         S0[L.eta] = _nodal("eta0", eta0, x)[1:]
         S0[L.u] = _nodal("u0", u0, x)[1:-1]
-        S0[L.z] = _finite("z0", z0)
-        S0[L.X] = _vector("X0", X0, L.n)
-        S0[L.d] = _vector("d0", d0, L.m)
+        S0[L.z] = check.real("z0", z0)
+        S0[L.X] = check.vector("X0", X0, L.n)
+        S0[L.d] = check.vector("d0", d0, L.m)
         return S0
 
     def fields(self, S: np.ndarray) -> dict[str, np.ndarray]:
@@ -553,7 +558,7 @@ def _upwind_volterra_blocks(system: MixedSystem, grid: Grid):
         sep = grid.separable([f for _, f in ks])
         if sep is None:
             return None
-        a = dict(zip((eq for eq, _ in ks), sep.a))
+        a = dict(zip((eq for eq, _ in ks), sep.a, strict=True))
         for r in range(sep.rank):
             blocks.append((fname, sep.b[:, r], a["xi"][:, r] if "xi" in a else None,
                            a["eta"][:, r] if "eta" in a else None))
@@ -607,25 +612,6 @@ def pde_right_hand_sides(system: MixedSystem, grid: Grid, E_xi: np.ndarray, E_et
                + grid.volterra(sy.f13) @ E_u
                + sy.G1(x) @ E_d) / sy.eps1
     return rhs_xi, rhs_eta
-
-
-def _finite(name: str, v) -> float:
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        raise ParameterError(name, "must be a real number", v) from None
-    if not np.isfinite(f):
-        raise ParameterError(name, "must be finite", v)
-    return f
-
-
-def _vector(name: str, v, k: int) -> np.ndarray:
-    a = np.atleast_1d(np.asarray(v, dtype=float)).ravel()
-    if a.size != k:
-        raise ParameterError(name, f"must have {k} entries, has {a.size}")
-    if not np.all(np.isfinite(a)):
-        raise ParameterError(name, "must be finite")
-    return a
 
 
 def _nodal(name: str, f: Callable | np.ndarray | float, x: np.ndarray) -> np.ndarray:

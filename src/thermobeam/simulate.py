@@ -80,7 +80,7 @@ from .resources import (
 from .semidiscrete import SparseOperator
 from .validation import real
 
-METHODS = ("radau", "expm", "rk4", "ivp")
+METHODS = ("expm", "radau", "rk4", "ivp")
 #: The one default integrator (propagate, the scenario's [simulation] method, the CLI).
 DEFAULT_METHOD = "radau"
 #: The integrators of scipy.integrate.solve_ivp (``ivp_method``).
@@ -100,7 +100,6 @@ METHOD_OPTIONS: dict[str, dict[str, Any]] = {
 #: stops the run with :class:`~thermobeam.errors.SimulationBlowUp`.
 COMMON_OPTIONS: dict[str, Any] = {"blowup_threshold": 1e150}
 # Keyword arguments of the former signature, folded into ``options`` with a warning.
-_LEGACY_OPTIONS = ("dt", "rtol", "atol", "ivp_method", "blowup_threshold")
 
 
 class MethodSwitchWarning(UserWarning):
@@ -278,27 +277,6 @@ def method_options(method: str, options: Mapping[str, Any] | None = None) -> dic
     return out
 
 
-def _fold_legacy(options: Mapping[str, Any] | None, legacy: dict[str, Any]) -> dict | None:
-    """The former keyword options (``dt=``, ``rtol=``, ...) moved into ``options``."""
-    unknown = [k for k in legacy if k not in _LEGACY_OPTIONS]
-    if unknown:
-        raise TypeError(f"propagate() got an unexpected keyword argument '{unknown[0]}'")
-    if options is not None and not isinstance(options, Mapping):
-        raise ParameterError("options", "must be a dict of the method's options",
-                             type(options).__name__)
-    if not legacy:
-        return None if options is None else dict(options)
-    warnings.warn(f"propagate({', '.join(f'{k}=...' for k in legacy)}) is deprecated: pass "
-                  f"options={{{', '.join(repr(k) + ': ...' for k in legacy)}}}",
-                  DeprecationWarning, stacklevel=3)
-    merged = dict(options or {})
-    for key, value in legacy.items():
-        if key in merged:
-            raise ParameterError(key, "given both as a keyword and in options")
-        merged[key] = value
-    return merged
-
-
 def propagate(
     A: np.ndarray | SparseOperator,
     B: np.ndarray,
@@ -314,7 +292,6 @@ def propagate(
     name_of: Callable[[int], str] | None = None,
     progress: Callable[[int, int], None] | None = None,
     propagator: np.ndarray | SparseRadau | None = None,
-    **legacy: Any,
 ) -> Trajectory:
     """Integrate ``dS/dt = A S + B U + forcing(t)`` from ``S0`` and record at ``dt_out``.
 
@@ -333,10 +310,11 @@ def propagate(
     the method used and the one requested.  ``propagator``: a precomputed ``expm(A dt_out)``
     or ``radau_propagator(A, dt_out)`` (dense, no input signal), or a :class:`SparseRadau` of
     the same sparse operator and ``dt_out``, so that several runs of one operator build it
-    once.  The former keyword options (``dt=``, ``rtol=``, ``atol=``, ``ivp_method=``,
-    ``blowup_threshold=``) are still accepted, with a DeprecationWarning.
+    once.
     """
-    options = _fold_legacy(options, legacy)
+    if options is not None and not isinstance(options, Mapping):
+        raise ParameterError("options", "must be a dict of the method's options",
+                             type(options).__name__)
     t = output_times(t_final, dt_out)
     dt_out = float(dt_out)
     requested = method
@@ -588,7 +566,8 @@ class SparseRadau:
             tj = t0 + j * self.h
             S = self.step(S)
             if U is not None:
-                S = S + sum(U(tj + c * self.h) * g for c, g in zip(RADAU_C, self.gamma))
+                S = S + sum(U(tj + c * self.h) * g
+                            for c, g in zip(RADAU_C, self.gamma, strict=True))
         return S
 
 
@@ -733,8 +712,9 @@ def _rk4_stepper(A, B, dt_out, dt, input_at, forcing):
     if h > limit:
         raise TimeStepError(
             f"parameter 'dt': RK4 step {h:.3e} exceeds the stability limit {limit:.3e} "
-            f"(= {RK4_STABILITY_LIMIT} / max|eig(A)|, max|eig(A)| = {RK4_STABILITY_LIMIT / limit:.3e}); "
-            "use method='expm' or a smaller dt"
+            f"(= {RK4_STABILITY_LIMIT} / max|eig(A)|, "
+            f"max|eig(A)| = {RK4_STABILITY_LIMIT / limit:.3e}); "
+            "use method='expm' or a smaller options['dt']"
         )
     b = B[:, 0]
 
@@ -778,10 +758,11 @@ def _ivp_run(A, B, S0, t, input_at, forcing, rtol, atol, ivp_method, threshold, 
     sol = scipy.integrate.solve_ivp(f, (t[0], t[-1]), S0, method=ivp_method, t_eval=t,
                                     rtol=rtol, atol=atol, jac=jac, events=too_large)
     S = sol.y.T
-    U = np.array([input_at(tk, Sk) for tk, Sk in zip(sol.t, S)])
+    U = np.array([input_at(tk, Sk) for tk, Sk in zip(sol.t, S, strict=True)])
     traj = Trajectory(sol.t, S, U, "ivp", float("nan"), {"nfev": int(sol.nfev)})
     if sol.status != 0 or sol.t.size < t.size:
-        t_bad = float(sol.t_events[0][0]) if sol.status == 1 else float(sol.t[-1] if sol.t.size else 0)
+        t_bad = (float(sol.t_events[0][0]) if sol.status == 1
+                 else float(sol.t[-1] if sol.t.size else 0))
         if sol.status == 1:
             x_bad = sol.y_events[0][0]
             i = int(np.argmax(np.abs(x_bad)))

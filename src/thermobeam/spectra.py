@@ -256,7 +256,8 @@ def _nearest(op, sigma: complex, nev: int) -> tuple[np.ndarray, np.ndarray, comp
     except spla.ArpackNoConvergence as exc:  # keep what converged
         lam, vec = exc.eigenvalues, exc.eigenvectors
         if lam.size == 0:
-            raise ParameterError("A", f"ARPACK found no eigenvalue near sigma = {sigma:.6g}")
+            raise ParameterError("A", f"ARPACK found no eigenvalue near sigma = {sigma:.6g}"
+                                 ) from exc
     return lam, vec, sigma
 
 

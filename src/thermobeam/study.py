@@ -7,6 +7,10 @@ of the observer's initial errors (the Sec. VI offsets scaled by a factor; 0 star
 on the true state, which makes U_of the state-feedback law).  Each case reports peak |X|,
 peak |U_of|, the time after which |X| < threshold, and the rightmost semi-discrete eigenvalue;
 a design that is unstable on the grid or blows up is reported as such, not dropped.
+
+Each case is a :class:`StudyRow`: the case, its status, the design's spectrum
+(:class:`~thermobeam.runs.LoopSpectrum`) and the run's figures of merit
+(:class:`~thermobeam.metrics.RunMetrics`), in the vocabulary of :mod:`thermobeam.metrics`.
 """
 
 from __future__ import annotations
@@ -20,8 +24,9 @@ import numpy as np
 
 from .errors import SimulationBlowUp, ThermobeamError
 from .fingerprint import design_key
-from .metrics import run_metrics
-from .runs import LoopDesign, build_plant, design_loop, simulate_scenario
+from .metrics import DEFAULT_X_THRESHOLD, RunMetrics, run_metrics
+from .records import Record
+from .runs import LoopSpectrum, build_plant, design_loop, simulate_scenario
 from .scenario import Scenario
 
 
@@ -33,6 +38,27 @@ class StudyCase:
     value: str
     scenario: Scenario
     default: bool = False
+
+
+#: ``StudyRow.status`` of a case whose design and run succeeded and whose loop is stable.
+OK = "ok"
+
+
+@dataclass(frozen=True)
+class StudyRow(Record):
+    """One case of the study: ``parameter`` = ``value`` (``default``: the scenario's own
+    value), its ``status`` (:data:`OK`, ``"unstable on the grid"`` (a rightmost eigenvalue
+    >= 0), or what failed: ``"design failed: ..."``, ``"blew up: ..."``, ``"simulation failed:
+    ..."``), the design's ``spectrum`` and the run's ``metrics`` (None where they were not
+    reached), and the case's wall time (s)."""
+
+    parameter: str
+    value: str
+    default: bool
+    status: str
+    spectrum: LoopSpectrum | None
+    metrics: RunMetrics | None
+    wall_time_s: float
 
 
 def _scaled_offsets(sc: Scenario, s: float) -> Scenario:
@@ -68,7 +94,8 @@ def default_cases(scenario: Scenario) -> list[StudyCase]:
     cases += [StudyCase("c1bar", f"{c:g}", with_design(c1bar=c), c == d.c1bar)
               for c in (5.0, 10.0, 20.0)]
     cases += [StudyCase("L_d_poles", str(list(p)), with_design(L_d_poles=p),
-                        p == tuple(d.L_d_poles)) for p in ((-1.0, -1.5), (-2.0, -3.0), (-4.0, -6.0))]
+                        p == tuple(d.L_d_poles))
+              for p in ((-1.0, -1.5), (-2.0, -3.0), (-4.0, -6.0))]
     cases += [StudyCase("L_z_margin", f"{mz:g}", with_design(L_z_margin=mz), mz == d.L_z_margin)
               for mz in (2.0, 5.0, 10.0)]
     cases += [StudyCase("observer_error_scale", f"{s:g}", _scaled_offsets(scenario, s), s == 1.0)
@@ -91,15 +118,16 @@ def run_study(
     *,
     t_final: float = 40.0,
     dt_out: float = 0.05,
-    X_threshold: float = 1e-3,
+    X_threshold: float = DEFAULT_X_THRESHOLD,
     designs: dict | None = None,
     parts: dict | None = None,
     progress: Callable[[int, int, StudyCase], None] | None = None,
-) -> list[dict[str, Any]]:
-    """Run every case (output feedback) and return one row of figures per case.
+) -> list[StudyRow]:
+    """Run every case (output feedback) and return one :class:`StudyRow` per case.
 
     Designs are shared between cases that differ only in initial data; ``designs`` may hold
-    already-built :class:`LoopDesign` objects keyed like the study's own cache.
+    already-built :class:`~thermobeam.runs.LoopDesign` objects keyed like the study's own
+    cache.
     """
     cases = default_cases(scenario) if cases is None else cases
     designs = {} if designs is None else designs
@@ -109,39 +137,24 @@ def run_study(
     for k, case in enumerate(cases):
         if progress is not None:
             progress(k, len(cases), case)
-        row: dict[str, Any] = {"parameter": case.parameter, "value": case.value,
-                               "default": case.default}
         start = time.perf_counter()
+        spectrum = metrics = None
         try:
             key = _design_key(case.scenario)
             if key not in designs:
                 designs[key] = design_loop(case.scenario, "output-feedback", plant=plant,
                                            cache=parts)
-        except ThermobeamError as exc:
-            row["status"] = f"design failed: {exc}"
-            row["wall_time_s"] = time.perf_counter() - start
-            rows.append(row)
-            continue
-        try:
-            design: LoopDesign = designs[key]
-            row["design_rate"] = max(design.info["design_rate"],
-                                     design.info["observer_design_rate"])
-            row["rightmost_eigenvalue"] = design.rightmost_eigenvalue
-            row["rightmost_eigenvalue_error_coordinates"] = design.info[
-                "rightmost_eigenvalue_error_coordinates"]
+            design = designs[key]
+            spectrum = design.spectrum
             res = simulate_scenario(case.scenario, "output-feedback", t_final=t_final,
                                     dt_out=dt_out, design=design)
-            m = run_metrics(res, X_threshold)
-            row.update({key_: m.get(key_) for key_ in (
-                "X_peak", "X_final", "time_to_X_below_threshold", "U_peak", "U_beam_peak",
-                "disk_torque_peak_Nm", "tip_displacement_peak_m", "energy_ratio",
-                "observer_error_ratio", "X_rate_fit")})
-            row["status"] = "ok" if row["rightmost_eigenvalue_error_coordinates"] < 0 else \
-                "unstable on the grid"
+            metrics = run_metrics(res, X_threshold)
+            status = OK if spectrum.rightmost_eigenvalue < 0 else "unstable on the grid"
         except SimulationBlowUp as exc:
-            row["status"] = f"blew up: {exc}"
+            status = f"blew up: {exc}"
         except ThermobeamError as exc:
-            row["status"] = f"simulation failed: {exc}"
-        row["wall_time_s"] = time.perf_counter() - start
-        rows.append(row)
+            status = (f"simulation failed: {exc}" if spectrum is not None
+                      else f"design failed: {exc}")
+        rows.append(StudyRow(case.parameter, case.value, case.default, status, spectrum,
+                             metrics, time.perf_counter() - start))
     return rows

@@ -4,10 +4,12 @@
 
     \\dot z &= c_0 z + c_z \\xi(1) + U                                         && (gsz)\\\\
     \\varepsilon_1 \\eta_t &= -\\eta_x + c_1 \\xi + D_1 X + \\int_0^x f_{12}\\xi
-        + g_1 \\xi(0) + \\int_0^x f_{11} \\eta + \\mu_1 u + \\int_0^x f_{13} u + G_1 d   && (gseta)\\\\
+        + g_1 \\xi(0) + \\int_0^x f_{11} \\eta + \\mu_1 u + \\int_0^x f_{13} u
+        + G_1 d  && (gseta)\\\\
     \\varepsilon_2 \\xi_t &= \\xi_x + c_2 \\eta + D_2 X + \\int_0^x f_{22}\\xi
-        + g_2 \\xi(0) + \\int_0^x f_{21} \\eta + \\mu_2 u + \\int_0^x f_{23} u + G_2 d   && (gsxi)\\\\
-    \\xi(1) &= -q_1 \\eta(1) + q_0 z,\\qquad \\eta(0) = \\xi(0) + C X             && (gsxib, gsetab)\\\\
+        + g_2 \\xi(0) + \\int_0^x f_{21} \\eta + \\mu_2 u + \\int_0^x f_{23} u
+        + G_2 d  && (gsxi)\\\\
+    \\xi(1) &= -q_1 \\eta(1) + q_0 z,\\qquad \\eta(0) = \\xi(0) + C X  && (gsxib, gsetab)\\\\
     \\dot X &= A X + B \\xi(0),\\qquad u_t = \\kappa_0 u_{xx}                     && (gsx, gxu)\\\\
     u(0) &= q d + \\acute p_2 X,\\quad u(1) = 0,\\qquad \\dot d = A_d d           && (gxub, gxd)
 
@@ -219,7 +221,8 @@ class MixedSystem:
         dims = {"n": n, "m": m}
         for name, dim in ROW_FUNCTIONS.items():
             value = getattr(self, name)
-            setattr(self, name, _Row(name, np.zeros(dims[dim]) if value is None else value, dims[dim]))
+            setattr(self, name, _Row(name, np.zeros(dims[dim]) if value is None else value,
+                                     dims[dim]))
         for name in KERNEL_FUNCTIONS:
             setattr(self, name, _Kernel(name, getattr(self, name)))
         self._probe()
@@ -366,7 +369,8 @@ def _check_values(name: str, fn, args, shape) -> np.ndarray:
         raise ParameterError(name, f"evaluating the coefficient function failed: {exc}") from exc
     v = np.asarray(v)
     if v.shape != shape:
-        raise ParameterError(name, f"must evaluate to shape {shape} on the probe grid, got {v.shape}")
+        raise ParameterError(name, f"must evaluate to shape {shape} on the probe grid, "
+                             f"got {v.shape}")
     if not np.all(np.isfinite(v)):
         raise ParameterError(name, "must be finite on [0, 1] (NaN or inf on the probe grid)")
     return v

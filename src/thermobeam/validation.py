@@ -22,7 +22,7 @@ from .errors import ParameterError
 def real(key: str, value: Any, *, positive: bool = False, nonnegative: bool = False,
          nonzero: bool = False, finite: bool = True) -> float:
     """A real number (int or float, not bool, str or complex), finite unless told otherwise."""
-    if isinstance(value, (bool, np.bool_)) or isinstance(value, (str, bytes)):
+    if isinstance(value, (bool, np.bool_, str, bytes)):
         raise ParameterError(key, "must be a real number", value)
     if isinstance(value, numbers.Complex) and not isinstance(value, numbers.Real):
         raise ParameterError(key, "must be real, not complex", value)
@@ -112,6 +112,23 @@ def real_array(key: str, value: Any, shape: Sequence[int] | None = None, *,
     if ndim is not None and a.ndim != ndim:
         raise ParameterError(key, f"must be {ndim}-dimensional, is {a.ndim}-dimensional", value)
     return a
+
+
+def vector(key: str, value: Any, size: int) -> np.ndarray:
+    """``size`` finite real numbers as a 1-D array: a list or array of that many entries (any
+    shape, flattened), or a number when ``size`` is 1."""
+    a = np.atleast_1d(real_array(key, value)).ravel()
+    if a.size != size:
+        raise ParameterError(key, f"must have {size} entries, has {a.size}", value)
+    return a
+
+
+def instance(key: str, value: Any, cls: type | tuple[type, ...], what: str) -> Any:
+    """``value`` if it is an instance of ``cls``; else the error "``key`` must be ``what``",
+    naming the type given (``what``: e.g. ``"a MixedSystem"``)."""
+    if not isinstance(value, cls):
+        raise ParameterError(key, f"must be {what}", type(value).__name__)
+    return value
 
 
 def poles(key: str, value: Any, count: int) -> np.ndarray:

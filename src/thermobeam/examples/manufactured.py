@@ -155,7 +155,8 @@ class ManufacturedSolution:
         # (gsxib) defines z*.
         q0, q1 = c["q0"], c["q1"]
         self.zfn = TimeFn(
-            lambda t: (self._at(self.xi_terms, 1.0, t) + q1 * self._at(self.eta_terms, 1.0, t)) / q0,
+            lambda t: (self._at(self.xi_terms, 1.0, t)
+                       + q1 * self._at(self.eta_terms, 1.0, t)) / q0,
             lambda t: (self._at(self.xi_terms, 1.0, t, dt=True)
                        + q1 * self._at(self.eta_terms, 1.0, t, dt=True)) / q0)
 
@@ -218,7 +219,8 @@ class ManufacturedSolution:
                 "z": np.float64(self.z(t)), "X": self.X(t), "d": self.d(t)}
 
     # --- residual forcing -----------------------------------------------------------------------
-    def forcing(self, layout, x: np.ndarray, *, with_U: bool = False) -> Callable[[float], np.ndarray]:
+    def forcing(self, layout, x: np.ndarray, *, with_U: bool = False
+                ) -> Callable[[float], np.ndarray]:
         """Residual forcing ``F(t)`` on the state nodes of ``layout`` (nodes ``x``).
 
         ``with_U``: the run passes ``U=self.U`` to the simulator, so the z-row of F omits it
@@ -311,7 +313,7 @@ def mms_error(kind: str, nx: int, *, T: float = 1.0, with_U: bool = True, rtol: 
     S0 = ms.exact_state(plant.layout, grid.x, 0.0)
     F = ms.forcing(plant.layout, grid.x, with_U=with_U)
     traj = propagate(plant.A, plant.B, S0, T, T, U=ms.U if with_U else None, forcing=F,
-                     method="ivp", rtol=rtol, atol=atol)
+                     method="ivp", options={"rtol": rtol, "atol": atol})
     num = plant.fields(traj.S[-1])
     ex = ms.exact_fields(grid.x, T)
     per = {k: float(np.max(np.abs(np.asarray(num[k]) - ex[k]))) for k in ex}

@@ -27,7 +27,7 @@ _OFF = np.arange(-3, 4)
 
 def _d(f, x, y, h, axis):
     dx, dy = (h, 0.0) if axis == 0 else (0.0, h)
-    return sum(c * f(x + o * dx, y + o * dy) for c, o in zip(_FD, _OFF)) / h
+    return sum(c * f(x + o * dx, y + o * dy) for c, o in zip(_FD, _OFF, strict=True)) / h
 
 
 def _volterra(f, k, x, y, order=40):
@@ -60,7 +60,7 @@ def kernel_residual(sy, k, L_z, n=200, h=2e-3, seed=1):
     o2 = phi(t, t) - sy.eps2 * sy.c1(t) / (sy.eps1 + sy.eps2)
     o4 = psi(np.ones_like(t), t) + sy.q1 * phi(np.ones_like(t), t) - sy.q0 * k.M(t)
     tm = np.linspace(4 * h, 1 - 4 * h, 101)
-    Mfun = lambda a, b: k.M(a)  # noqa: E731
+    Mfun = lambda a, b: k.M(a)
     o5 = (_d(Mfun, tm, 0 * tm, h, 0) + sy.eps2 * sy.c0 * k.M(tm)
           + sy.eps2 * sy.cz * psi(np.ones_like(tm), tm))
     o5b = k.M(1.0) - sy.eps2 * (L_z / sy.q0 + sy.cz)
@@ -124,10 +124,11 @@ def compatible_state(sy, gains, check: TargetCheck, X0, d0):
     u0 = float(sy.q[0] @ d0 + sy.p2[0] @ X0)
 
     def build(lam, kap, p):
-        xi = lambda x: np.cos(2 * x) + 0.3 * x + lam * x * (1 - x)  # noqa: E731
-        eta = lambda x: np.sin(3 * x) * x + kap * x * np.exp(-x)  # noqa: E731
+        xi = lambda x: np.cos(2 * x) + 0.3 * x + lam * x * (1 - x)
+        eta = lambda x: np.sin(3 * x) * x + kap * x * np.exp(-x)
         z0 = (xi(1.0) + sy.q1 * eta(1.0)) / sy.q0
-        return p.initial_state(xi, eta, lambda x: u0 * (1 - x) + 0.5 * np.sin(np.pi * x), z0, X0, d0)
+        return p.initial_state(xi, eta, lambda x: u0 * (1 - x) + 0.5 * np.sin(np.pi * x), z0,
+                               X0, d0)
 
     S, N = plant.layout.size, 48
 

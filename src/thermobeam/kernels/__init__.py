@@ -5,9 +5,18 @@
   (default, high order) and ``"power-series"`` (the paper's polynomials for k, l, gamma).
 * :func:`inverse_kernels` — rho, sigma, lambda, varrho, vartheta of (cbt2xi) by the Volterra
   resolvent (docs/theory/inverse_kernels.md).
-* :func:`design_observer` — Sec. IV: the observer kernels phi, psi, M (:func:`solve_observer_kernels`,
-  eqs. phi–K0b corrected), the gains Gamma^z, Gamma^eta, Gamma^xi (:func:`observer_gains`) and
-  L_x, L_d by pole placement, with the observability and Assumption 1 checks.
+* :func:`design_observer` — Sec. IV: the observer kernels phi, psi, M
+  (:func:`solve_observer_kernels`, eqs. phi–K0b corrected), the gains Gamma^z, Gamma^eta,
+  Gamma^xi (:func:`observer_gains`) and L_x, L_d by pole placement, with the observability and
+  Assumption 1 checks.
+
+Modules, in import order (each imports only those above it): :mod:`.stencils`,
+:mod:`.singular` (end corrections, decimal tables), :mod:`.quadrature`, :mod:`.interpolate`,
+:mod:`.characteristics`, :mod:`.heat` (the sine-mode solver of p) -> :mod:`.controller` (the
+grid method, :class:`ControllerKernels`) -> :mod:`.power_series` -> :mod:`.solve` (the entry
+point :func:`solve_controller_kernels`); :mod:`.resolvent` (inverse kernels), :mod:`.observer`,
+:mod:`.checks` (definition-based residuals), :mod:`.references` (closed-form solutions).  Every
+cached table is read-only.
 """
 
 from .controller import ControllerKernels, KernelConvergenceError

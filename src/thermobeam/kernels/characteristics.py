@@ -27,10 +27,21 @@ import scipy.sparse as sp
 
 from .._readonly import readonly
 from .quadrature import row_cumulative
-from .singular import EXPONENTS, K_END, K_FIT, foot_correction, moment_rule_batched, \
-    muntz_fit_weights
-from .stencils import centre, lagrange_integral_weights, lattice_weights, omega_table, \
-    uniform_interp_stencil
+from .singular import (
+    EXPONENTS,
+    K_END,
+    K_FIT,
+    foot_correction,
+    moment_rule_batched,
+    muntz_fit_weights,
+)
+from .stencils import (
+    centre,
+    lagrange_integral_weights,
+    lattice_weights,
+    omega_table,
+    uniform_interp_stencil,
+)
 
 _GU, _GW = np.polynomial.legendre.leggauss(10)
 
@@ -62,7 +73,6 @@ def diagonal_plan(N: int, p: int):
     flat = np.where(mask, (d + m) * (N + 1) + m, 0)
     lengths = N - np.arange(N + 1)
     # diagonals with fewer than p steps: Gauss–Legendre on each partial segment
-    rows, cols, vals = [], [], []
     targets = []
     for dd in range(max(N - p + 1, 1), N):
         L = N - dd
@@ -120,7 +130,7 @@ def l_characteristic_operator(N: int, r: float, p: int):
     T = 1 + M + Fav
     rows_all, cols_all, vals_all = [], [], []
     node_flat = ii * (N + 1) + jj
-    good = T >= p + 1
+    good = p + 1 <= T
     gi = np.nonzero(good)[0]
     Mg, Tg, gg = M[gi], T[gi], (i_f - xi0)[gi]  # gg: first gap, in (0, 1]
     Tmax = int(Tg.max()) if gi.size else 1
@@ -144,8 +154,8 @@ def l_characteristic_operator(N: int, r: float, p: int):
         if sel.size == 0:
             continue
         g = gg[sel]
-        pos = np.concatenate([-g[:, None], np.broadcast_to(np.arange(p, dtype=float), (sel.size, p))],
-                             axis=1)
+        pos = np.concatenate([-g[:, None],
+                              np.broadcast_to(np.arange(p, dtype=float), (sel.size, p))], axis=1)
         a_ = -g if k == 0 else np.full(sel.size, float(k - 1))
         b_ = np.zeros(sel.size) if k == 0 else np.full(sel.size, float(k))
         Wq[sel, : p + 1] += lagrange_integral_weights(pos, a_, b_)
@@ -225,7 +235,7 @@ def integrate_diagonals_from(R: np.ndarray, k0: np.ndarray, p: int, h: float, is
     ``k(x, y) = k(x*, x* - d) + int_{x*}^{x} R_k(s, s - d) ds`` (d = x - y < x*)."""
     N = R.shape[0] - 1
     out = integrate_diagonals(R, k0, p, h)
-    flat, mask, lengths, tg, S = diagonal_plan(N, p)
+    flat, mask, lengths, _, _ = diagonal_plan(N, p)
     Rd = np.where(mask, R.ravel()[flat], 0.0)
     C = row_cumulative(Rd, lengths, p) * h
     d = np.arange(istar)
@@ -256,7 +266,8 @@ def l_restart_operator(N: int, r: float, p: int, istar: int):
     yb = jj + r * (ii - istar)
     M = ii - istar  # intervals in [x*, x]
     Fmax = p
-    Fav = np.minimum.reduce([np.full(ii.shape, Fmax), N - ii, np.floor((jj + 1e-9) / r).astype(np.int64)])
+    Fav = np.minimum.reduce([np.full(ii.shape, Fmax), N - ii,
+                             np.floor((jj + 1e-9) / r).astype(np.int64)])
     # backward crossings (columns < istar, the characteristic still below the diagonal) so that
     # the first intervals have centred stencils
     Bav = np.minimum(p, np.floor((istar - yb) / (1.0 + r) + 1e-9).astype(np.int64))

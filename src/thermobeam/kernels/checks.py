@@ -17,8 +17,8 @@ with the original xi is the discretisation error of the pair.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -46,7 +46,7 @@ class ProbeState:
     u_yy: Callable
 
     @classmethod
-    def default(cls, system: MixedSystem) -> "ProbeState":
+    def default(cls, system: MixedSystem) -> ProbeState:
         s = system
         X = np.resize(np.array([0.7, -0.4]), s.n)
         d = np.resize(np.array([0.5, 0.8]), s.m)

@@ -8,15 +8,20 @@ Transformation (cxi2bt)::
 The kernels solve the **corrected** system (K1)–(K7) of docs/theory/controller_kernels.md §4
 (r = eps2/eps1, Dh = eps2 kappa0, D = {0 <= y <= x <= 1}):
 
-(K1) = (kerK)      k_x + k_y = -f22 + int_y^x f22(z,y) k(x,z) dz + r int_y^x f12(z,y) l(x,z) dz + r c1(y) l
-(K2) = (kerL)      l_x - r l_y = -f21 + int_y^x f21(z,y) k(x,z) dz + r int_y^x f11(z,y) l(x,z) dz + c2(y) k
+(K1) = (kerK)      k_x + k_y = -f22 + int_y^x f22(z,y) k(x,z) dz + r int_y^x f12(z,y) l(x,z) dz
+                              + r c1(y) l
+(K2) = (kerL)      l_x - r l_y = -f21 + int_y^x f21(z,y) k(x,z) dz + r int_y^x f11(z,y) l(x,z) dz
+                                + c2(y) k
 (K3) = (kerLGmab)  l(x, x) = -eps1 c2(x)/(eps1 + eps2)
 (K4) = (kerKb)     k(x, 0) = r l(x,0) - eps2 gamma(x) B + int_0^x k g2 + r int_0^x l g1 - g2(x)
 (K5) = (kerGma)    gamma' = eps2 gamma A + D2 - int_0^x k D2 - r int_0^x l D1 - r l(x,0) C
                             - Dh p_y(x,0) p2,   gamma(0) = -K   (kerLGmab)
-(K6) = (kerP), (kerPb)  p_x = Dh p_yy + 1_{y<x} H - mu2(x) delta(y - x),  p(x,0) = p(x,1) = p(0,y) = 0,
-                   H = r l mu1(y) + k mu2(y) - f23 + int_y^x f23(z,y) k(x,z) dz + r int_y^x f13(z,y) l(x,z) dz
-(K7) = (kerUp), (kerPUpb)  Upsilon' = eps2 Upsilon Ad + G2 - int_0^x k G2 - r int_0^x l G1 - Dh p_y(x,0) q,
+(K6) = (kerP), (kerPb)  p_x = Dh p_yy + 1_{y<x} H - mu2(x) delta(y - x),
+                   p(x,0) = p(x,1) = p(0,y) = 0,
+                   H = r l mu1(y) + k mu2(y) - f23 + int_y^x f23(z,y) k(x,z) dz
+                       + r int_y^x f13(z,y) l(x,z) dz
+(K7) = (kerUp), (kerPUpb)  Upsilon' = eps2 Upsilon Ad + G2 - int_0^x k G2 - r int_0^x l G1
+                                      - Dh p_y(x,0) q,
                    Upsilon(0) = 0
 
 (the printed (kerGma) repeats three terms and the printed (kerUp) misses ``-int k G2 - r int l G1``;
@@ -56,10 +61,10 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from .._readonly import readonly
 from ..errors import ParameterError, ThermobeamError
 from ..system import MixedSystem
-from ..validation import integer, one_of, real
-from .._readonly import readonly
+from ..validation import instance, integer, one_of, real
 from .characteristics import (
     integrate_diagonals,
     integrate_diagonals_from,
@@ -79,7 +84,8 @@ class KernelConvergenceError(ThermobeamError, RuntimeError):
     """The fixed point for the controller kernels did not converge."""
 
     def __init__(self, method: str, nx: int, iterations: int, change: float, tol: float):
-        self.method, self.nx, self.iterations, self.change, self.tol = method, nx, iterations, change, tol
+        self.method, self.nx, self.iterations = method, nx, iterations
+        self.change, self.tol = change, tol
         super().__init__(
             f"controller kernels (method={method!r}, nx={nx}) did not converge: "
             f"{iterations} iterations, last relative sup-change {change:.3e} > tol {tol:.1e}")
@@ -183,8 +189,7 @@ def check_design(system: Any, K: Any, nx: Any, order: Any = DEFAULT_ORDER
     """The checks shared by both methods: ``system`` a MixedSystem; ``K`` a real (1, n) row with
     A + B K Hurwitz, the target ODE (gstx); ``order`` in :data:`ORDERS`; ``nx`` an integer in
     [4 order + 4, :data:`NX_MAX`].  Returns (K, nx, order)."""
-    if not isinstance(system, MixedSystem):
-        raise ParameterError("system", "must be a MixedSystem", type(system).__name__)
+    instance("system", system, MixedSystem, "a MixedSystem")
     order = integer("order", order)
     if order not in ORDERS:
         raise ParameterError("order", f"polynomial degree must be one of {list(ORDERS)}", order)
@@ -334,7 +339,8 @@ def _sweep(S: _Setup, k, l, K, variant, F: _Frozen | None = None):
     if F is None:
         k_new = integrate_diagonals(Rk, k0, S.p, h)
     else:
-        l_new[F.rest_i, F.rest_j] = F.l_start + h * (F.Lrest @ Rl.ravel())[F.rest_i * (N + 1) + F.rest_j]
+        l_new[F.rest_i, F.rest_j] = (F.l_start
+                                     + h * (F.Lrest @ Rl.ravel())[F.rest_i * (N + 1) + F.rest_j])
         l_new[: F.istar + 1] = F.l
         kf = np.zeros_like(k)
         kf[: F.istar + 1] = F.k
@@ -437,7 +443,8 @@ def _make_frozen(child: _Level, S: _Setup, istar: int) -> _Frozen:
     # l on the column x*: the finer level's last row, at fine positions q * yb
     l_start = _column_interpolate(child.l[Sc.N, : Sc.N + 1], q * yb, p)
     return _Frozen(istar=istar, k=kf, l=lf, gamma=child.gamma[ci], M=child.loop["M"][ci],
-                   a_star=a_star, Ups_star=child.Ups[Sc.N], Ups=child.Ups[ci], rest_i=rest_i, rest_j=rest_j,
+                   a_star=a_star, Ups_star=child.Ups[Sc.N], Ups=child.Ups[ci], rest_i=rest_i,
+                   rest_j=rest_j,
                    l_start=l_start, Lrest=Lrest, Wrest=_restart_line_weights(N, p, istar, S.h),
                    child=child)
 
@@ -463,7 +470,7 @@ def _solve_level(system: MixedSystem, K: np.ndarray, N: int, X: float, *, p: int
     shape_k = k.shape
     hist_u, hist_f = [], []
     u = np.concatenate([k.ravel(), l.ravel()])
-    for it in range(1, max_iter + 1):
+    for it in range(1, max_iter + 1):  # noqa: B007 (the sweep count, used below)
         k_new, l_new, g_new, loop = _sweep(S, k, l, K, variant, F)
         scale = max(np.abs(k_new).max(), np.abs(l_new).max(), np.abs(g_new).max())
         diff = max(np.abs(k_new - k).max(), np.abs(l_new - l).max(), np.abs(g_new - gamma).max())

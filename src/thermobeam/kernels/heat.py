@@ -42,10 +42,10 @@ from functools import lru_cache
 
 import numpy as np
 
+from .._readonly import readonly
 from .quadrature import VolterraOperator, row_cumulative
 from .singular import EXPONENTS, K_FIT, muntz_inverse, muntz_pinv
 from .stencils import centre
-from .._readonly import readonly
 
 _GL64_U, _GL64_W = np.polynomial.legendre.leggauss(80)
 
@@ -77,7 +77,8 @@ def _local_basis_coefficients(p: int) -> np.ndarray:
 
 
 def psi_moments(z: np.ndarray, kmax: int) -> np.ndarray:
-    """``psi[k] = int_0^1 exp(-z (1 - u)) u^k du`` for k = 0..kmax (z real >= 0 or complex, Re z >= 0).
+    """``psi[k] = int_0^1 exp(-z (1 - u)) u^k du`` for k = 0..kmax (z real >= 0 or complex,
+    Re z >= 0).
 
     Taylor series for |z| <= 1, 80-point Gauss–Legendre for 1 < |z| <= 40, the stable forward
     recurrence of the phi-functions for |z| > 40.
@@ -104,10 +105,7 @@ def psi_moments(z: np.ndarray, kmax: int) -> np.ndarray:
         zm = z[mid]
         E = np.exp(-np.multiply.outer(zm, 1.0 - _GL64_U))  # (..., G)
         Wk = np.stack([_GL64_W * _GL64_U**k for k in range(kmax + 1)], axis=1)
-        if np.iscomplexobj(E):
-            vals = E.real @ Wk + 1j * (E.imag @ Wk)
-        else:
-            vals = E @ Wk
+        vals = E.real @ Wk + 1j * (E.imag @ Wk) if np.iscomplexobj(E) else E @ Wk
         for k in range(kmax + 1):
             out[k][mid] = vals[..., k]
     if np.any(big):
@@ -194,7 +192,7 @@ def _trig_tail(theta: np.ndarray, k: int, n_max: int) -> np.ndarray:
     theta = np.asarray(theta, dtype=float)
     t = np.mod(theta, 2 * np.pi) / (2 * np.pi)
     half = (k - 1) // 2 if k % 2 else k // 2
-    sign = (-1.0) ** (half - 1) if k % 2 == 0 else (-1.0) ** (half - 1)
+    sign = (-1.0) ** (half - 1)
     full = sign * (2 * np.pi) ** k / (2.0 * factorial(k)) * _BERNOULLI[k](t)
     n = np.arange(1, n_max + 1, dtype=float)
     trig = np.cos if k % 2 == 0 else np.sin
@@ -233,7 +231,7 @@ class HeatKernelSolver:
         self.x = np.linspace(0.0, self.X, self.N + 1)
         # period (in n) of sin(n pi x_i) on this grid, for the folded tail sums
         P = 2.0 * self.N / self.X
-        self.P = int(round(P))
+        self.P = round(P)
         if abs(P - self.P) > 1e-9:
             raise ValueError("2 N / X must be an integer")
         self.mu2 = np.asarray(mu2, dtype=float)
@@ -254,7 +252,7 @@ class HeatKernelSolver:
         self.N, self.X, self.Dh, self.p, self.Nm, self.Nmd = N, X, Dh, p, Nm, Nmd
         self.h = X / N
         self.x = np.linspace(0.0, X, N + 1)
-        self.P = int(round(2.0 * N / X))
+        self.P = round(2.0 * N / X)
         self._coef = _local_basis_coefficients(p)
         self._setup_march()
         self._setup_filon()
@@ -295,7 +293,8 @@ class HeatKernelSolver:
         self._step_i, self._step_st, self._step_t = self._step_stencils()
 
     def _increments(self, b: np.ndarray, Ew: np.ndarray) -> np.ndarray:
-        """``c[i] = int_{x_{i-1}}^{x_i} e^{-lambda (x_i - s)} b(s) ds``, b interpolated from nodes."""
+        """``c[i] = int_{x_{i-1}}^{x_i} e^{-lambda (x_i - s)} b(s) ds``, b interpolated from
+        nodes."""
         i, st, t = self._step_i, self._step_st, self._step_t
         c = np.zeros((self.N + 1, Ew.shape[2]), dtype=np.result_type(b, Ew))
         for s in range(self.p + 1):
@@ -398,7 +397,7 @@ class HeatKernelSolver:
             else:
                 ex = EXPONENTS[: L + 1]
                 mu_L = _power_fourier_moments(theta, float(L), ex)
-                P = muntz_inverse(ex) if L + 1 <= len(EXPONENTS) else muntz_pinv(ex, L + 1)
+                P = muntz_inverse(ex) if len(EXPONENTS) >= L + 1 else muntz_pinv(ex, L + 1)
                 wL = P.T @ mu_L  # (L+1, n): node L - k
                 om = np.zeros((L + 1, theta.size), dtype=complex)
                 om[L - np.arange(L + 1)] = np.exp(1j * L * theta) * wL
@@ -406,7 +405,8 @@ class HeatKernelSolver:
         self.E = np.exp(1j * np.multiply.outer(np.arange(N + 1), theta))  # e^{i theta m}, (m, n)
 
     def sine_coefficients(self, H: np.ndarray) -> np.ndarray:
-        """``b[i, n] = 2 int_0^{x_i} H(x_i, y) sin(n pi y) dy`` (Filon), H zero above the diagonal."""
+        """``b[i, n] = 2 int_0^{x_i} H(x_i, y) sin(n pi y) dy`` (Filon), H zero above the
+        diagonal."""
         N = self.N
         h = self.h
         b = np.zeros((N + 1, self.Nm))
@@ -425,7 +425,7 @@ class HeatKernelSolver:
 
     # ------------------------------------------------------------------ point source (once)
     def _solve_delta(self):
-        N, p, Dh = self.N, self.p, self.Dh
+        N, Dh = self.N, self.Dh
         n = np.arange(1, self.Nmd + 1)
         lam = Dh * (n * np.pi) ** 2
         om = n * np.pi
@@ -442,8 +442,9 @@ class HeatKernelSolver:
         mu2 = self.mu2
         dmu2 = np.gradient(mu2, x, edge_order=2) if N >= 2 else np.zeros_like(mu2)
         # Tails n > Nmd of the remainder, from its large-n expansion with mu2 frozen at x
-        # (exact for constant mu2: rem_n = 2 mu2 [cos/(w (D^2 w^2 + 1)) + sin/(D w^2 (D^2 w^2 + 1))],
-        # w = n pi, D = Dh) plus the leading mu2' term; powers of 1/n summed by Hurwitz zeta.
+        # (exact for constant mu2:
+        # rem_n = 2 mu2 [cos/(w (D^2 w^2 + 1)) + sin/(D w^2 (D^2 w^2 + 1))], w = n pi, D = Dh)
+        # plus the leading mu2' term; powers of 1/n summed by Hurwitz zeta.
         D = Dh
         m2 = 2.0 * mu2
         th = np.pi * x
@@ -503,7 +504,7 @@ class HeatKernelSolver:
         N, p = self.N, self.p
         J0 = np.diagonal(H).copy()
         J1 = np.zeros(N + 1)
-        if N >= p:
+        if p <= N:
             ii = np.arange(p, N + 1)
             J1[ii] = (H[ii[:, None], ii[:, None] - np.arange(p + 1)] @ self._dback) / self.h
         X, Y = np.meshgrid(x, x, indexing="ij")

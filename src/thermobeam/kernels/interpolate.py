@@ -20,8 +20,12 @@ import numpy as np
 
 from ..errors import ParameterError
 from .singular import K_FIT, muntz_fit_weights
-from .stencils import lagrange_derivative_weights, lagrange_point_weights, lattice_weights, \
-    uniform_interp_stencil
+from .stencils import (
+    lagrange_derivative_weights,
+    lagrange_point_weights,
+    lattice_weights,
+    uniform_interp_stencil,
+)
 
 _TOL = 1e-12
 

@@ -62,7 +62,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import scipy.linalg
@@ -71,7 +71,10 @@ from numpy.polynomial import chebyshev as npcheb
 from .._readonly import readonly
 from ..errors import ParameterError, ThermobeamError
 from ..system import MixedSystem, format_eigenvalues, place_gain
-from ..validation import integer, one_of, real, real_array
+from ..validation import instance, integer, one_of, real, real_array
+
+if TYPE_CHECKING:  # imported lazily at run time (thermobeam.observer imports the plant)
+    from ..observer import ObserverGains
 
 #: Diagonal value of (O2): the corrected one and the printed one (phib), kept as a private option
 #: so that a test can show the printed one fails.
@@ -86,7 +89,8 @@ class ObserverKernelConvergenceError(ThermobeamError, RuntimeError):
     """The fixed point for the observer kernels (O1)–(O5) did not converge."""
 
     def __init__(self, method: str, nx: int, iterations: int, change: float, tol: float):
-        self.method, self.nx, self.iterations, self.change, self.tol = method, nx, iterations, change, tol
+        self.method, self.nx, self.iterations = method, nx, iterations
+        self.change, self.tol = change, tol
         hint = (" (try method='direct', or a larger max_iter)" if method == "picard"
                 else " (the collocation matrix is numerically singular; try another nx)")
         super().__init__(
@@ -94,7 +98,7 @@ class ObserverKernelConvergenceError(ThermobeamError, RuntimeError):
             f"iterations, last relative sup-change {change:.3e} > tol {tol:.1e}{hint}")
 
 
-# --- Chebyshev tensor grid in collapsed coordinates ----------------------------------------------
+# --- Chebyshev tensor grid in collapsed coordinates -----------------------------------------------
 class _ChebLine:
     """Chebyshev–Lobatto nodes t_k = (1 - cos(pi k/N))/2 on [0, 1] and interpolation matrices."""
 
@@ -225,23 +229,22 @@ class ObserverKernels:
     @property
     def max_abs(self) -> dict[str, float]:
         """Sup norms of the nodal values (a kernel's size sets the size of the gains)."""
-        return {"phi": float(np.abs(self.phi_nodes).max()), "psi": float(np.abs(self.psi_nodes).max()),
+        return {"phi": float(np.abs(self.phi_nodes).max()),
+                "psi": float(np.abs(self.psi_nodes).max()),
                 "M": float(np.abs(self.M_nodes).max())}
 
 
 # --- the solver -----------------------------------------------------------------------------------
 def _check_L_z(system: MixedSystem, L_z: Any) -> float:
-    L = real("L_z", L_z)
-    if not L > system.c0:
+    value = real("L_z", L_z)
+    if not value > system.c0:
         raise ParameterError("L_z", f"(eq:Lz) needs L_z > c0 = {system.c0:.6g} (the target "
                              "Y~-equation decays at rate L_z - c0)", L_z)
-    return L
+    return value
 
 
 def _check_system(system: Any) -> MixedSystem:
-    if not isinstance(system, MixedSystem):
-        raise ParameterError("system", "must be a MixedSystem", type(system).__name__)
-    return system
+    return instance("system", system, MixedSystem, "a MixedSystem")
 
 
 def _fixed_point_map(system: MixedSystem, L_z: float, grid: _TriangleGrid, diagonal: str
@@ -267,7 +270,8 @@ def _fixed_point_map(system: MixedSystem, L_z: float, grid: _TriangleGrid, diago
     c_diag = (e2 if diagonal == "corrected" else e1) / (e1 + e2)
     # psi: characteristic x - y = const from x = 1; psi(1, eta) = -q1 phi(1, eta) + q0 M(eta).
     h = (1.0 - X)[:, None]
-    Cpsi = grid.operator(h * wq[None, :], X[:, None] + h * tau[None, :], Y[:, None] + h * tau[None, :])
+    Cpsi = grid.operator(h * wq[None, :], X[:, None] + h * tau[None, :],
+                         Y[:, None] + h * tau[None, :])
     Eeta = line.matrix(Y + 1.0 - X)  # (P, N+1) interpolation in s on the edge x = 1
     Rphi = np.zeros((P, P))
     Rphi[:, N * (N + 1):] = Eeta  # phi(1, s) is the row i = N of the nodal array
@@ -297,12 +301,14 @@ def _fixed_point_map(system: MixedSystem, L_z: float, grid: _TriangleGrid, diago
     return G, b
 
 
-def solve_observer_kernels(system: MixedSystem, L_z: float, nx: int = 24, *, method: str = "picard",
-                           n_quad: int | None = None, tol: float = 1e-13, max_iter: int | None = None,
-                           _diagonal: str = "corrected") -> ObserverKernels:
+def solve_observer_kernels(system: MixedSystem, L_z: float, nx: int = 24, *,
+                           method: str = "picard", n_quad: int | None = None, tol: float = 1e-13,
+                           max_iter: int | None = None, _diagonal: str = "corrected"
+                           ) -> ObserverKernels:
     """Solve the corrected observer kernel system (O1)–(O5) on D = {0 <= y <= x <= 1}.
 
-    ``L_z`` must satisfy (eq:Lz) ``L_z > c0``; it enters only through ``M(1) = eps2 (L_z/q0 + c_z)``.
+    ``L_z`` must satisfy (eq:Lz) ``L_z > c0``; it enters only through
+    ``M(1) = eps2 (L_z/q0 + c_z)``.
     ``nx`` (4..48): Chebyshev intervals per direction of the collapsed grid (the solution
     converges exponentially in nx for analytic data: residual about 1e-12 from nx = 16 for the
     test plant and the blade, docs/observer.md; cost O(nx^6), 0.4 s at the default 24).  ``n_quad``:
@@ -325,7 +331,8 @@ def solve_observer_kernels(system: MixedSystem, L_z: float, nx: int = 24, *, met
     11.6077
     """
     L_z = _check_L_z(_check_system(system), L_z)
-    nx = integer("nx", nx, minimum=4, maximum=48)  # dense G: (2 (nx+1)^2)^2 doubles, 190 MB at nx = 48
+    # dense G: (2 (nx+1)^2)^2 doubles, 190 MB at nx = 48
+    nx = integer("nx", nx, minimum=4, maximum=48)
     n_quad = nx + 8 if n_quad is None else integer("n_quad", n_quad, minimum=4, maximum=400)
     one_of("method", method, METHODS)
     one_of("_diagonal", _diagonal, DIAGONALS)
@@ -375,18 +382,17 @@ def solve_observer_kernels(system: MixedSystem, L_z: float, nx: int = 24, *, met
         info={"unknowns": n, "system_fingerprint": system.fingerprint()})
 
 
-# --- gains ------------------------------------------------------------------------------------------
+# --- gains ----------------------------------------------------------------------------------------
 def _require_hurwitz(name: str, M: np.ndarray, what: str) -> None:
     lam = np.linalg.eigvals(M)
     if not np.all(lam.real < 0):
         raise ParameterError(name, f"{what} must be Hurwitz; its eigenvalues are "
-                             f"{format_eigenvalues(lam)} (rightmost real part {lam.real.max():.4g})")
+                             f"{format_eigenvalues(lam)} (rightmost real part "
+                             f"{lam.real.max():.4g})")
 
 
 def _check_kernels(system: MixedSystem, kernels: ObserverKernels) -> None:
-    if not isinstance(kernels, ObserverKernels):
-        raise ParameterError("kernels", "must be the ObserverKernels of solve_observer_kernels",
-                             type(kernels).__name__)
+    instance("kernels", kernels, ObserverKernels, "the ObserverKernels of solve_observer_kernels")
     if kernels.info.get("system_fingerprint") != system.fingerprint():
         raise ParameterError("kernels", "were solved for another system (its fingerprint "
                              "differs)")
@@ -396,7 +402,8 @@ def observer_gains(system: MixedSystem, kernels: ObserverKernels, L_x: Any, L_d:
     """The observer gains (Gamz)–(Gamxi) of ``kernels`` and the ODE gains, as an
     :class:`thermobeam.observer.ObserverGains`::
 
-        Gamma^z = M(0)/eps2,  Gamma^eta(x) = (eps1/eps2) phi(x, 0) + g1(x),  Gamma^xi(x) = psi(x, 0) + g2(x)
+        Gamma^z = M(0)/eps2,  Gamma^eta(x) = (eps1/eps2) phi(x, 0) + g1(x),
+        Gamma^xi(x) = psi(x, 0) + g2(x)
 
     ``L_x`` (n, 1) and ``L_d`` (m, 1) are checked: ``A - L_x C`` and ``A_d - L_d q`` must be
     Hurwitz (see :func:`place_L_x`, :func:`place_L_d`).  Gamma^eta, Gamma^xi are vectorised
@@ -468,10 +475,43 @@ def default_L_d_poles(m: int) -> np.ndarray:
 KERNEL_OPTIONS = ("method", "n_quad", "tol", "max_iter", "_diagonal")
 
 
+@dataclass(frozen=True)
+class ObserverDesign:
+    """The observer of Sec. IV designed for one system (what :func:`design_observer` returns).
+
+    ``kernels`` phi, psi, M (O1)–(O5) on ``nx`` Chebyshev intervals; ``gains`` Gamma^z,
+    Gamma^eta(x), Gamma^xi(x) (O6), L_x (n, 1), L_d (m, 1); ``L_z`` the heat-boundary gain
+    (eq:Lz, > c0); ``design_rate`` the slowest target rate of the error system,
+    max(c0 - L_z, eig(A - L_x C), eig(A_d - L_d q)) (dimensionless, 1/time).
+    """
+
+    kernels: ObserverKernels
+    gains: ObserverGains
+    L_z: float
+    nx: int
+    design_rate: float
+
+    @property
+    def L_x(self) -> np.ndarray:
+        """L_x (n, 1): eig(A - L_x C) are the L_x poles (obx)."""
+        return self.gains.L_x
+
+    @property
+    def L_d(self) -> np.ndarray:
+        """L_d (m, 1): eig(A_d - L_d q) are the L_d poles (obd)."""
+        return self.gains.L_d
+
+    @property
+    def Gamma_z(self) -> float:
+        """Gamma^z = M(0)/eps2 (Gamz)."""
+        return float(self.gains.Gamma_z)
+
+
 def design_observer(system: MixedSystem, L_z: float | None = None,
                     L_x_poles: Sequence[complex] | None = None,
-                    L_d_poles: Sequence[complex] | None = None, nx: int = 24, **options):
-    """Kernels and gains of the observer (obz)–(obd) in one call: returns ``(kernels, gains)``.
+                    L_d_poles: Sequence[complex] | None = None, nx: int = 24,
+                    **options) -> ObserverDesign:
+    """Kernels and gains of the observer (obz)–(obd) in one call: an :class:`ObserverDesign`.
 
     Defaults (documented design choices, docs/theory/observer.md §5): ``L_z = c0 + 5`` (the
     target Y~ decays at rate 5), ``L_x_poles`` = :func:`default_L_x_poles` (-3, -4, ...),
@@ -495,20 +535,24 @@ def design_observer(system: MixedSystem, L_z: float | None = None,
     Lx = place_L_x(system, default_L_x_poles(system.n) if L_x_poles is None else L_x_poles)
     Ld = place_L_d(system, default_L_d_poles(system.m) if L_d_poles is None else L_d_poles)
     kernels = solve_observer_kernels(system, L_z, nx, **options)
-    return kernels, observer_gains(system, kernels, Lx, Ld)
+    gains = observer_gains(system, kernels, Lx, Ld)
+    rate = max(system.c0 - L_z, np.linalg.eigvals(system.A - Lx @ system.C).real.max(),
+               np.linalg.eigvals(system.Ad - Ld @ system.q).real.max())
+    return ObserverDesign(kernels, gains, float(L_z), int(nx), float(rate))
 
 
-# --- target error system (Appendix G) ----------------------------------------------------------------
+# --- target error system (Appendix G) -------------------------------------------------------------
 @dataclass
 class ObserverTarget:
     """Target error system (tgY)–(tgalbtb), Appendix G (docs/theory/observer.md §3)::
 
-        eps1 alpha~_t = -alpha~_x + int_0^x S11 alpha~ + int_0^x S13 u~ + mu1 u~ + N1 X~ + N3 d~   (tgal)
+        eps1 alpha~_t = -alpha~_x + int_0^x S11 alpha~ + int_0^x S13 u~ + mu1 u~ + N1 X~
+                        + N3 d~                                                     (tgal)
         eps2 beta~_t  =  beta~_x + int_0^x S21 alpha~ + c2 alpha~ + int_0^x S23 u~ + mu2 u~
-                         + N2 X~ + N4 d~                                                      (tgbt)
-        beta~(1) = -q1 alpha~(1) + q0 Y~,   alpha~(0) = 0                                     (tgalbtb)
+                         + N2 X~ + N4 d~                                            (tgbt)
+        beta~(1) = -q1 alpha~(1) + q0 Y~,   alpha~(0) = 0                           (tgalbtb)
         Y~' = Y_decay Y~ + Y_alpha1 alpha~(1) + int_0^1 G1 alpha~ + int_0^1 G3 u~
-              + Y_X X~ + Y_d d~                                                               (tgY)
+              + Y_X X~ + Y_d d~                                                     (tgY)
 
     with ``Y_decay = c0 - L_z``, ``Y_alpha1 = L_z q1/q0`` (corrected; printed ``L_z/q0``),
     ``Y_X = -int_0^1 M N2 / eps2``, ``Y_d = -int_0^1 M N4 / eps2``.  Callables: ``S11 .. S23`` on

@@ -2,7 +2,8 @@
 
 Theory: docs/theory/numerical_methods.md §2.
 
-    k(x, y) = sum_{i <= N} sum_{j <= i} k_ij x^(i-j) y^j,   l likewise,   gamma_c(x) = sum_i g_ci x^i
+    k(x, y) = sum_{i <= N} sum_{j <= i} k_ij x^(i-j) y^j,   l likewise,
+    gamma_c(x) = sum_i g_ci x^i
 
 (total degree N, N = 10 in the paper: 66 coefficients per kernel).  They are fitted by weighted
 least squares to the corrected equations (kerK), (kerL) on a Gauss grid of D mapped from the
@@ -129,7 +130,8 @@ def solve_power_series(system: MixedSystem, K: np.ndarray, nx: int = 96, *, degr
     rhs.append(-s.f22(Xs, Ys))
     # (K2)
     A2 = np.zeros((P, nu))
-    A2[:, B:2 * B] = mono(Xs, Ys, 1, 0) - r * mono(Xs, Ys, 0, 1) - r * _volterra_rows(s.f11, Xs, Ys, a, b)
+    A2[:, B:2 * B] = (mono(Xs, Ys, 1, 0) - r * mono(Xs, Ys, 0, 1)
+                      - r * _volterra_rows(s.f11, Xs, Ys, a, b))
     A2[:, :B] = -_volterra_rows(s.f21, Xs, Ys, a, b) - c2y[:, None] * mono(Xs, Ys)
     rows.append(A2)
     rhs.append(-s.f21(Xs, Ys))
@@ -182,7 +184,8 @@ def solve_power_series(system: MixedSystem, K: np.ndarray, nx: int = 96, *, degr
         _, _, hc_ = heat.moment(H)
         return LineInterpolant(heat.flux(H, hc_), order, sqrt_start=True)(xl)
 
-    phi = np.where(low[None], Sg.X2[None] ** a[:, None, None] * Sg.Y2[None] ** b[:, None, None], 0.0)
+    phi = np.where(low[None], Sg.X2[None] ** a[:, None, None] * Sg.Y2[None] ** b[:, None, None],
+                   0.0)
     f0 = flux_at_xl(np.where(low, -c["f23"], 0.0))
     fd = flux_at_xl(np.zeros_like(c["f23"]))  # point source only
     Tk = np.zeros((xl.size, B))
@@ -229,7 +232,8 @@ def solve_power_series(system: MixedSystem, K: np.ndarray, nx: int = 96, *, degr
     r1 = (mono(xr, yr, 1, 0) + mono(xr, yr, 0, 1) - _volterra_rows(s.f22, xr, yr, a, b)) @ kc \
         - (r * _volterra_rows(s.f12, xr, yr, a, b) + r * s.c1(yr)[:, None] * mono(xr, yr)) @ lc \
         + s.f22(xr, yr)
-    r2 = (mono(xr, yr, 1, 0) - r * mono(xr, yr, 0, 1) - r * _volterra_rows(s.f11, xr, yr, a, b)) @ lc \
+    r2 = (mono(xr, yr, 1, 0) - r * mono(xr, yr, 0, 1)
+          - r * _volterra_rows(s.f11, xr, yr, a, b)) @ lc \
         - (_volterra_rows(s.f21, xr, yr, a, b) + s.c2(yr)[:, None] * mono(xr, yr)) @ kc \
         + s.f21(xr, yr)
     xb = rng.random(100)

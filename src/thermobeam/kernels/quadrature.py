@@ -19,15 +19,14 @@ centred stencils, order p + 1 for smooth integrands).  Arrays on D are stored as
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from functools import lru_cache
-from typing import Callable, Sequence
 
 import numpy as np
 
+from .._readonly import readonly
 from .singular import EXPONENTS, K_END, end_correction, moment_rule
 from .stencils import centre, composite_weights, lower_cumulative_weights, omega_table
-from .._readonly import readonly
-
 
 
 @lru_cache(maxsize=32)
@@ -168,7 +167,7 @@ def _short_interval_gather(N: int, p: int):
     if corner:
         m = np.zeros((len(corner), width), dtype=np.int64)
         wt = np.zeros((len(corner), width))
-        for r_, (ci, cj, nodes, w) in enumerate(corner):
+        for r_, (_, _, nodes, w) in enumerate(corner):
             m[r_, : nodes.size] = nodes
             wt[r_, : nodes.size] = w
         Rs.append(np.array([c[0] for c in corner]))
@@ -217,7 +216,7 @@ class VolterraOperator:
         out = [A[:, k * (N + 1):(k + 1) * (N + 1)] for k in range(self.nF)]
         R, Cc, Mi, Wt = self._gR, self._gC, self._gM, self._gW
         gw = Wt * g[R[:, None], Mi]
-        for V, F in zip(out, self._Fs):
+        for V, F in zip(out, self._Fs, strict=True):
             V[R, Cc] = h * np.sum(gw * F[Mi, Cc[:, None]], axis=1)
             V[self._upper] = 0.0
             V[np.arange(N + 1), np.arange(N + 1)] = 0.0

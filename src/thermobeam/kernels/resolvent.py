@@ -32,7 +32,8 @@ from functools import cache, lru_cache
 
 import numpy as np
 
-from ..errors import ParameterError
+from .._readonly import readonly
+from ..validation import instance
 from .controller import ControllerKernels
 from .interpolate import LineInterpolant, SplitSquareInterpolant, TriangleInterpolant
 from .quadrature import singular_row_weights
@@ -45,7 +46,6 @@ from .singular import (
     end_correction,
 )
 from .stencils import composite_weights
-from .._readonly import readonly
 
 
 @lru_cache(maxsize=8)
@@ -55,7 +55,7 @@ def _interval_rules(N: int, p: int) -> dict:
     a = end_correction()
     rules = {}
     for L in range(1, N + 1):
-        if L + 1 >= 2 * K_END + p + 3:
+        if 2 * K_END + p + 3 <= L + 1:
             w = np.array(composite_weights(L + 1, p))
             w[:K_END] = 1.0 + a
             w[L - K_END + 1:] = 1.0 + a[::-1]
@@ -154,9 +154,8 @@ def inverse_kernels(kernels: ControllerKernels) -> InverseKernels:
     ``kernels`` must be the :class:`ControllerKernels` of ``solve_controller_kernels`` (their
     grid values, not only callables).
     """
-    if not isinstance(kernels, ControllerKernels):
-        raise ParameterError("kernels", "must be the ControllerKernels of "
-                             "solve_controller_kernels", type(kernels).__name__)
+    instance("kernels", kernels, ControllerKernels,
+             "the ControllerKernels of solve_controller_kernels")
     k, l, p_ = kernels.k_grid, kernels.l_grid, kernels.p_grid
     N, order = kernels.nx, kernels.order
     h = 1.0 / N

@@ -17,15 +17,15 @@ integrand behaves like ``sum_beta c_beta t^beta`` with beta in :data:`EXPONENTS`
 
 the minimum-norm solution for K = 13 nodes (Navot / Lyness end corrections; for integer beta
 these are the Gregory conditions).  Rules on short ranges are the minimum-norm weights exact on
-the same span.  All tables are computed once in 40-digit decimal arithmetic, in a local decimal context
-(:func:`decimal_context`: the caller's decimal settings are never changed), and handed out
-read-only.
+the same span.  All tables are computed once in 40-digit decimal arithmetic, in a local
+decimal context (:func:`decimal_context`: the caller's decimal settings are never changed), and
+handed out read-only.
 """
 
 from __future__ import annotations
 
 from decimal import Context, Decimal, localcontext
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 from scipy.special import zeta
@@ -52,7 +52,7 @@ def decimal_pow(a: Decimal, b: float) -> Decimal:
     return _pow_cached(str(a), float(b))
 
 
-@lru_cache(maxsize=None)
+@cache
 def _pow_cached(a: str, b: float) -> Decimal:
     with decimal_context():
         a = Decimal(a)
@@ -82,20 +82,20 @@ def decimal_min_norm(V: list[list[Decimal]], c: list[Decimal]) -> list[Decimal]:
     return [sum(V[i][k] * y[i] for i in range(n)) for k in range(K)]
 
 
-@lru_cache(maxsize=None)
+@cache
 def end_correction(exponents: tuple = EXPONENTS, K: int = K_END) -> np.ndarray:
     """``a[m]``, m = 0..K-1 (m counted from the singular end): weights there are ``1 + a[m]``."""
     with decimal_context():
         m = [Decimal(i) for i in range(K)]
         V = [[decimal_pow(mm, b) for mm in m] for b in exponents]
-        c = [Decimal(-0.5) if b == 0 else Decimal(repr(float(-zeta(-b)))) for b in exponents]
+        c = [Decimal("-0.5") if b == 0 else Decimal(repr(float(-zeta(-b)))) for b in exponents]
         a = decimal_min_norm(V, c)
         out = np.array([float(v) for v in a])
         out.setflags(write=False)
         return out
 
 
-@lru_cache(maxsize=None)
+@cache
 def moment_rule(positions: tuple, a: float, b: float, exponents: tuple = EXPONENTS) -> np.ndarray:
     """Min-norm weights on ``positions`` (distances t >= 0 from the singular point) such that
     ``sum_k w_k t_k^beta = int_a^b t^beta dt`` for the exponents (truncated to len(positions))."""
@@ -145,7 +145,7 @@ def moment_rule_batched(U: np.ndarray, b: np.ndarray, exponents: tuple = EXPONEN
     """
     U = np.asarray(U, dtype=float)
     b = np.asarray(b, dtype=float)
-    C, T = U.shape
+    _, T = U.shape
     ex = np.array(exponents[:T])
     scale = np.max(U, axis=1)
     Us = U / scale[:, None]
@@ -157,7 +157,7 @@ def moment_rule_batched(U: np.ndarray, b: np.ndarray, exponents: tuple = EXPONEN
     return np.einsum("ckn,cn->ck", Qm, z) * scale[:, None]
 
 
-@lru_cache(maxsize=None)
+@cache
 def muntz_inverse(exponents: tuple = EXPONENTS) -> np.ndarray:
     """``Minv`` with ``w(t) = Minv @ phi(t)`` the interpolation weights on nodes t = 0..n-1
     for the span {t^beta}, phi(t) = (t^beta)_beta (decimal inversion, then float)."""
@@ -184,7 +184,7 @@ def muntz_inverse(exponents: tuple = EXPONENTS) -> np.ndarray:
 K_FIT = 14
 
 
-@lru_cache(maxsize=None)
+@cache
 def muntz_pinv(exponents: tuple = EXPONENTS, K: int = K_FIT) -> np.ndarray:
     """Pseudo-inverse ``(M^T M)^{-1} M^T`` (beta x K) of M[k, beta] = k^beta, k = 0..K-1."""
     with decimal_context():

@@ -12,9 +12,10 @@ trapezoid rule with end corrections of width ~p, of order ``p + 1`` for smooth i
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
+
 from .._readonly import readonly
 
 #: Gauss–Legendre nodes/weights on [-1, 1] used to integrate Lagrange polynomials exactly.
@@ -88,15 +89,16 @@ def lagrange_integral_weights(nodes: np.ndarray, a: np.ndarray, b: np.ndarray,
     half = 0.5 * (b - a)
     mid = 0.5 * (b + a)
     out = 0.0
-    for u, w in zip(_GL_U, _GL_W):
+    for u, w in zip(_GL_U, _GL_W, strict=True):
         t = mid + half * u
         out = out + (w * half)[..., None] * lagrange_point_weights(nodes, t, valid)
     return np.asarray(out)
 
 
-@lru_cache(maxsize=None)
+@cache
 def omega_table(p: int) -> np.ndarray:
-    """``Omega[t, s] = int_t^{t+1} l_s(u) du`` for nodes 0..p (interval at position t in the stencil)."""
+    """``Omega[t, s] = int_t^{t+1} l_s(u) du`` for nodes 0..p (interval at position t in the
+    stencil)."""
     nodes = np.arange(p + 1, dtype=float)
     out = np.empty((p, p + 1))
     for t in range(p):
@@ -110,7 +112,7 @@ def stencil_start(q: np.ndarray, lo: np.ndarray, hi: np.ndarray, p: int) -> np.n
     return np.clip(np.asarray(q) - centre(p), lo, np.maximum(np.asarray(hi) - p, lo))
 
 
-@lru_cache(maxsize=None)
+@cache
 def composite_weights(n_nodes: int, p: int) -> np.ndarray:
     """Node weights (index units) of ``int_0^{n_nodes-1}`` by the composite interval rule.
 
@@ -132,7 +134,7 @@ def composite_weights(n_nodes: int, p: int) -> np.ndarray:
     return w
 
 
-@lru_cache(maxsize=None)
+@cache
 def row_weights(N: int, p: int) -> np.ndarray:
     """``Q[i, m]``: weights of ``int_0^{x_i}`` on nodes 0..i (index units), zero for m > i."""
     Q = np.zeros((N + 1, N + 1))
@@ -142,7 +144,7 @@ def row_weights(N: int, p: int) -> np.ndarray:
     return Q
 
 
-@lru_cache(maxsize=None)
+@cache
 def lower_cumulative_weights(N: int, p: int) -> np.ndarray:
     """``C[m, j]``: weights of ``int_0^{y_j}`` by centred stencils clipped at 0 only.
 
@@ -203,7 +205,7 @@ def _lattice_factor_derivative(t: np.ndarray, alpha: int) -> np.ndarray:
     return out
 
 
-@lru_cache(maxsize=None)
+@cache
 def _lattice_multi_indices(p: int):
     a, b = np.meshgrid(np.arange(p + 1), np.arange(p + 1), indexing="ij")
     keep = b <= a
@@ -232,12 +234,12 @@ def lattice_weights(N: int, p: int, X: np.ndarray, Y: np.ndarray, dx: int = 0, d
     al = (p - a, a - b, b)
     t = [p * l for l in (l1, l2, l3)]
     f = [np.stack([_lattice_factor(tk, k) for k in range(p + 1)], axis=1)[:, alk]
-         for tk, alk in zip(t, al)]
+         for tk, alk in zip(t, al, strict=True)]
     if dx == 0 and dy == 0:
         W = f[0] * f[1] * f[2]
     elif dx + dy == 1:
         g = [np.stack([_lattice_factor_derivative(tk, k) for k in range(p + 1)], axis=1)[:, alk]
-             for tk, alk in zip(t, al)]
+             for tk, alk in zip(t, al, strict=True)]
         # d(p l1)/dX = -1, d(p l2)/dX = +1, d(p l2)/dY = -1, d(p l3)/dY = +1
         if dx:
             W = -g[0] * f[1] * f[2] + f[0] * g[1] * f[2]
@@ -248,7 +250,7 @@ def lattice_weights(N: int, p: int, X: np.ndarray, Y: np.ndarray, dx: int = 0, d
     return i0[:, None] + a[None, :], j0[:, None] + b[None, :], W
 
 
-@lru_cache(maxsize=None)
+@cache
 def line_weights(N: int, p: int) -> np.ndarray:
     """``Q1[i, m]``: weights of ``int_0^{x_i}`` for functions of one variable known on all nodes.
 

@@ -1,0 +1,41 @@
+"""The JSON form of thermobeam's typed records (``summary.json``, the netCDF attributes).
+
+Every record of a run (:class:`~thermobeam.metrics.RunMetrics`,
+:class:`~thermobeam.results.RunSummary`, :class:`~thermobeam.runs.DesignRecord`, the study's
+rows, the reproduce summary) is a frozen dataclass deriving from :class:`Record`; its
+``to_dict()`` is :func:`jsonable` of it, the one path from a record to JSON: dataclasses by
+field name (nested records nested), numpy arrays as lists, numpy scalars as Python numbers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields, is_dataclass
+from typing import Any
+
+import numpy as np
+
+
+def jsonable(obj: Any) -> Any:
+    """``obj`` as plain JSON data (dicts, lists, numbers, strings, None)."""
+    if is_dataclass(obj) and not isinstance(obj, type):
+        # Field by field (not dataclasses.asdict): asdict deep-copies every value first.
+        return {f.name: jsonable(getattr(obj, f.name)) for f in fields(obj)}
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (np.floating, np.integer, np.bool_)):
+        return obj.item()
+    if callable(obj):
+        return getattr(obj, "__name__", repr(obj))
+    return obj
+
+
+class Record:
+    """Mixin of the typed records: ``to_dict()``, their JSON form."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """The record as plain JSON data, nested like the record (:func:`jsonable`)."""
+        return jsonable(self)

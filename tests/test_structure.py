@@ -1,0 +1,328 @@
+"""The package's import structure: no cycles, and every import points down the layers.
+
+The graph is read from the source with ``ast`` (every ``import`` and ``from ... import`` of a
+thermobeam module, at module level or inside a function; imports under ``if TYPE_CHECKING:``
+are annotations only and not counted), so a lazy import inside a function cannot hide a cycle.
+
+Layers, lowest first (a module may import its own layer and the layers below; README.md,
+"Layout"):
+
+foundations  errors, validation, resources, output, expressions, the private helpers
+model        system, blade, fingerprint
+grid         grid, resolution
+kernels      kernels/* (controller, power series, resolvent, observer kernels)
+operators    semidiscrete (the plant's operator)
+laws         control, gains, observer (controller and observer dynamics)
+simulation   simulate, spectra
+physics      physics
+scenarios    scenario
+results      results, records, metrics
+runs         runs, study
+reports      report, plots
+campaigns    reproduce, examples
+cli          cli
+
+The facade ``thermobeam/__init__.py`` imports its public names lazily and is not part of the
+graph.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "src" / "thermobeam"
+ROOT = "thermobeam"
+
+LAYERS = [
+    ("foundations", {"errors", "validation", "resources", "output", "expressions", "_gridops",
+                     "_readonly"}),
+    ("model", {"system", "blade", "fingerprint"}),
+    ("grid", {"grid", "resolution"}),
+    ("kernels", {"kernels"}),
+    ("operators", {"semidiscrete"}),
+    ("laws", {"control", "gains", "observer"}),
+    ("simulation", {"simulate", "spectra"}),
+    ("physics", {"physics"}),
+    ("scenarios", {"scenario"}),
+    ("results", {"results", "records", "metrics"}),
+    ("runs", {"runs", "study"}),
+    ("reports", {"report", "plots"}),
+    ("campaigns", {"reproduce", "examples"}),
+    ("cli", {"cli"}),
+]
+
+#: Known exceptions, each in a file its owner is changing; remove an entry when it is fixed
+#: (the tests fail on a new exception and on an entry that no longer applies).
+KNOWN_CYCLES: set[frozenset[str]] = set()
+KNOWN_UPWARD: set[tuple[str, str]] = {
+    # design_observer builds the ObserverGains of the observer dynamics (kernels -> laws)
+    ("kernels.observer", "observer"),
+}
+
+
+def module_name(path: Path) -> str:
+    parts = list(path.relative_to(PACKAGE).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts = parts[:-1]
+    return ".".join([ROOT, *parts])
+
+
+def modules() -> dict[str, Path]:
+    return {module_name(p): p for p in sorted(PACKAGE.rglob("*.py"))}
+
+
+def _is_type_checking(node: ast.If) -> bool:
+    t = node.test
+    return (isinstance(t, ast.Name) and t.id == "TYPE_CHECKING") or (
+        isinstance(t, ast.Attribute) and t.attr == "TYPE_CHECKING")
+
+
+def _imports(tree: ast.AST):
+    """Import nodes outside ``if TYPE_CHECKING:`` blocks."""
+    stack = [tree]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, ast.If) and _is_type_checking(node):
+            stack.extend(node.orelse)
+            continue
+        if isinstance(node, ast.Import | ast.ImportFrom):
+            yield node
+        stack.extend(ast.iter_child_nodes(node))
+
+
+def import_graph() -> dict[str, set[str]]:
+    """``module -> modules of thermobeam it imports`` (the facade thermobeam itself left out)."""
+    mods = modules()
+    graph: dict[str, set[str]] = {}
+    for name, path in mods.items():
+        if name == ROOT:
+            continue
+        package = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
+        targets: set[str] = set()
+        for node in _imports(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):
+                candidates = [a.name for a in node.names]
+            else:
+                base = package[:len(package) - node.level + 1] if node.level else []
+                mod = ".".join(base + ([node.module] if node.module else []))
+                # "from . import x": the submodule x if there is one, else the package
+                candidates = [f"{mod}.{a.name}" for a in node.names if f"{mod}.{a.name}" in mods]
+                if len(candidates) < len(node.names):
+                    candidates.append(mod)
+            for c in candidates:
+                while c and c not in mods:  # "import thermobeam.kernels.x as y" etc.
+                    c = c.rpartition(".")[0]
+                if c and c != name and c != ROOT:
+                    targets.add(c)
+        graph[name] = targets
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> set[frozenset[str]]:
+    """Strongly connected components with more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: set[frozenset[str]] = set()
+    counter = [0]
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on_stack.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = set()
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                comp.add(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                found.add(frozenset(m.removeprefix(ROOT + ".") for m in comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def layer_of(module: str) -> int:
+    short = module.removeprefix(ROOT + ".")
+    top = short.split(".")[0]
+    for rank, (_, members) in enumerate(LAYERS):
+        if short in members or top in members:
+            return rank
+    raise AssertionError(f"{module} is in no layer of tests/test_structure.py: add it to LAYERS")
+
+
+@pytest.fixture(scope="module")
+def graph():
+    return import_graph()
+
+
+def test_the_graph_sees_lazy_imports(graph):
+    # control imports the kernel solver inside design_state_feedback: still an edge
+    assert "thermobeam.kernels" in graph["thermobeam.control"]
+    assert "thermobeam.kernels.controller" in graph["thermobeam.kernels.power_series"]
+
+
+def test_there_are_no_import_cycles(graph):
+    found = cycles(graph)
+    new = found - KNOWN_CYCLES
+    assert not new, "import cycles: " + "; ".join(" <-> ".join(sorted(c)) for c in new)
+    assert not KNOWN_CYCLES - found, "fixed, remove from KNOWN_CYCLES: " + str(KNOWN_CYCLES - found)
+
+
+def test_every_module_is_in_a_layer(graph):
+    for module in graph:
+        layer_of(module)
+
+
+def test_imports_point_down_the_layers(graph):
+    upward = {(a.removeprefix(ROOT + "."), b.removeprefix(ROOT + "."))
+              for a, targets in graph.items() for b in targets if layer_of(b) > layer_of(a)}
+    new = upward - KNOWN_UPWARD
+    def layer(m: str) -> str:
+        return LAYERS[layer_of(f"{ROOT}.{m}")][0]
+
+    assert not new, "imports against the layering (module -> higher layer): " + ", ".join(
+        f"{a} -> {b} ({layer(a)} -> {layer(b)})" for a, b in sorted(new))
+    assert not KNOWN_UPWARD - upward, "fixed, remove from KNOWN_UPWARD: " + str(
+        KNOWN_UPWARD - upward)
+
+
+def test_only_the_cli_and_the_campaigns_reach_the_top(graph):
+    # nothing imports the command line; plotting only from the report layer up
+    for module, targets in graph.items():
+        assert "thermobeam.cli" not in targets, f"{module} imports the CLI"
+        if "thermobeam.plots" in targets:
+            assert layer_of(module) >= layer_of("thermobeam.plots"), (
+                f"{module} imports plotting ({LAYERS[layer_of(module)][0]} layer)")
+
+
+def test_nothing_in_the_library_imports_the_examples(graph):
+    users = sorted(m for m, t in graph.items()
+                   if any(x.startswith("thermobeam.examples") for x in t)
+                   and not m.startswith("thermobeam.examples"))
+    assert not users, f"library modules importing thermobeam.examples: {users}"
+
+
+# --- no process-wide side effects -----------------------------------------------------------------
+def test_the_decimal_tables_leave_the_callers_context_alone():
+    import decimal
+
+    from thermobeam.kernels import resolvent, singular
+
+    saved = decimal.getcontext().copy()
+    try:
+        decimal.getcontext().prec = 7
+        decimal.getcontext().rounding = decimal.ROUND_DOWN
+        # the cached functions themselves, bypassing their caches, so that their bodies run here
+        fresh = singular.end_correction.__wrapped__()
+        pinv = singular.muntz_pinv.__wrapped__()
+        rule = resolvent._two_sided_rule.__wrapped__(3, (("lo", 0.0), ("lo", 1.0), ("hi", 1.5)))
+        assert decimal.getcontext().prec == 7
+        assert decimal.getcontext().rounding == decimal.ROUND_DOWN
+    finally:
+        decimal.setcontext(saved)
+    # ... and their values do not depend on it (40 digits whatever the caller's precision)
+    assert np.array_equal(fresh, singular.end_correction())
+    assert np.array_equal(pinv, singular.muntz_pinv())
+    assert np.array_equal(rule, resolvent._two_sided_rule(3, (("lo", 0.0), ("lo", 1.0),
+                                                              ("hi", 1.5))))
+
+
+def _writable(obj) -> list[str]:
+    """Names of the writable arrays in obj (arrays, sparse matrices, containers)."""
+    import scipy.sparse as sp
+
+    out = []
+    if isinstance(obj, np.ndarray):
+        if obj.flags.writeable:
+            out.append(f"array {obj.shape}")
+    elif sp.issparse(obj):
+        out += [f"sparse.{n}" for n in ("data", "indices", "indptr")
+                if getattr(obj, n, None) is not None and getattr(obj, n).flags.writeable]
+    elif isinstance(obj, dict | tuple | list) or hasattr(obj, "items"):
+        items = obj.values() if hasattr(obj, "values") else obj
+        for v in items:
+            out += _writable(v)
+    return out
+
+
+def test_cached_tables_and_operators_are_read_only():
+    from thermobeam.kernels import characteristics, heat, quadrature, resolvent, singular, stencils
+
+    cached = {
+        "composite_weights (short)": stencils.composite_weights(3, 5),
+        "composite_weights": stencils.composite_weights(30, 5),
+        "omega_table": stencils.omega_table(5),
+        "line_weights": stencils.line_weights(30, 5),
+        "singular_row_weights": quadrature.singular_row_weights(30, 5),
+        "short_interval_rules": quadrature._short_interval_rules(30, 5)[1:],
+        "short_interval_gather": quadrature._short_interval_gather(30, 5),
+        "diagonal_plan": characteristics.diagonal_plan(30, 5),
+        "l_characteristic_operator": characteristics.l_characteristic_operator(30, 1.5, 5),
+        "end_correction": singular.end_correction(),
+        "interval_rules": resolvent._interval_rules(30, 5),
+        "heat tables": heat._heat_tables(30, 1.0, 0.5, 5, 60, 240),
+    }
+    bad = {name: w for name, obj in cached.items() if (w := _writable(obj))}
+    assert not bad, f"cached objects with writable arrays: {bad}"
+    with pytest.raises(ValueError):
+        stencils.composite_weights(30, 5)[0] = 1.0
+    with pytest.raises(TypeError):
+        resolvent._interval_rules(30, 5)[1] = None
+
+
+def test_grids_and_their_rules_are_read_only():
+    from thermobeam.grid import make_grid
+
+    for kind in ("chebyshev", "upwind"):
+        g = make_grid(kind, 16)
+        g.volterra_lower(lambda x, y: x + y)
+        g.Q  # noqa: B018 (built and cached on first access for the upwind grid)
+        arrays = [g.x, g.D_left, g.D_right, g.D, g.D2, g.w, g.Q, *g._rules.values()]
+        bad = [w for a in arrays for w in _writable(a)]
+        assert not bad, (kind, bad)
+        with pytest.raises(ValueError):
+            g.x[0] = 1.0
+
+
+def test_solved_kernels_are_read_only():
+    from thermobeam.examples import CONSTANT_K, constant_plant
+    from thermobeam.kernels import inverse_kernels, solve_controller_kernels
+
+    ck = solve_controller_kernels(constant_plant(), CONSTANT_K, nx=24, corner_levels=0)
+    ik = inverse_kernels(ck)
+    for obj in (ck, ik):
+        bad = [name for name, value in vars(obj).items()
+               if isinstance(value, np.ndarray) and value.flags.writeable]
+        assert not bad, (type(obj).__name__, bad)
+
+
+def test_plant_operators_are_read_only():
+    from thermobeam.examples import generic_test_plant
+    from thermobeam.grid import make_grid
+    from thermobeam.semidiscrete import SemiDiscretePlant
+
+    for kind, nx in (("chebyshev", 8), ("upwind", 40)):
+        plant = SemiDiscretePlant(generic_test_plant(), make_grid(kind, nx))
+        arrays = [plant.B, plant.A, plant.E_xi, plant.E_eta, plant.E_u, plant.R_xi, plant.R_eta]
+        if plant.is_sparse:
+            arrays += [plant.A_sparse.local, plant.A_sparse.right, *plant.sparse_maps.values()]
+        bad = [w for a in arrays for w in _writable(a)]
+        assert not bad, (kind, bad)

@@ -262,11 +262,20 @@ def _setup(tmp: Path) -> None:
 def _run(case: Case, tmp: Path) -> tuple[object, str]:
     """(outcome, message): the exit status or exception class, and the one-line message.
 
-    Runs inside ``tmp`` with ``DIR`` written as ``.``, so that messages hold no temporary path
-    and the generated page is the same on every run."""
+    Runs inside ``tmp`` with ``DIR`` written as ``.`` and a fixed memory limit, so that
+    messages hold no temporary path or machine figure and the page is the same everywhere."""
     _setup(tmp)
-    with contextlib.chdir(tmp):
-        return _run_here(case)
+    # A fixed memory limit, so that the memory refusal reads the same on every machine.
+    saved = os.environ.get("THERMOBEAM_MEMORY_LIMIT")
+    os.environ["THERMOBEAM_MEMORY_LIMIT"] = "8G"
+    try:
+        with contextlib.chdir(tmp):
+            return _run_here(case)
+    finally:
+        if saved is None:
+            del os.environ["THERMOBEAM_MEMORY_LIMIT"]
+        else:
+            os.environ["THERMOBEAM_MEMORY_LIMIT"] = saved
 
 
 def _run_here(case: Case) -> tuple[object, str]:

@@ -7,6 +7,7 @@ import pytest
 import xarray as xr
 
 from thermobeam.cli import main
+from thermobeam.results import open_results
 
 REQUIRED_SUMMARY = ("scenario", "loop", "completed", "error", "discretisation", "nx", "dt_out",
                     "t_final_requested", "time_method", "time_method_requested", "time_step",
@@ -157,7 +158,7 @@ def test_simulate_with_sampled_noisy_measurement(tmp_path, capsys):
                    "--noise-std", "1e-3", "0", "0", "--seed", str(seed), "--out", str(out),
                    "--quiet", "--no-figures"])
         assert rc == 0
-        return json.loads((out / "summary.json").read_text()), xr.open_dataset(out / "results.nc")
+        return json.loads((out / "summary.json").read_text()), open_results(out / "results.nc")
 
     s1, d1 = run(1, "a")
     err = capsys.readouterr().err

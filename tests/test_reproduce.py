@@ -7,7 +7,10 @@ identity "observer started on the true state => output feedback = state feedback
 """
 
 import json
+import os
 import re
+import subprocess
+import sys
 from dataclasses import replace
 
 import numpy as np
@@ -17,9 +20,11 @@ import xarray as xr
 from thermobeam.cli import main
 from thermobeam.errors import ParameterError
 from thermobeam.metrics import time_below
+from thermobeam.provenance import TIME_ATTRIBUTES
 from thermobeam.reproduce import RUN_NAMES, ReproduceSettings, d0_scenario, reproduce
 from thermobeam.runs import build_plant, design_loop, simulate_scenario
 from thermobeam.scenario import load_preset
+from thermobeam.spectra import rightmost_eigenvalues
 from thermobeam.study import OK, StudyCase, _scaled_offsets, run_study
 
 PAPER = load_preset("paper")
@@ -67,7 +72,9 @@ def test_quick_reproduce_summary_matches_the_data_files(quick_run):
     assert run["design"]["observer"]["observer_nx"] == 16
     assert s["settings"]["t_closed"] == 6.0 and not s["settings"]["study"]
     assert s["study"] is None
-    assert all(s["timing"][k] > 0 for k in ("design_s", "simulation_s", "output_s", "total_s"))
+    assert all(s["timing"][k] > 0 for k in ("design_s", "simulation_s", "output_s", "total_s",
+                                            "data_files_s"))
+    assert s["timing"]["data_files_s"] < s["timing"]["output_s"]
     # One record everywhere: each run's own summary.json is the reproduce summary's entry.
     for name in RUN_NAMES:
         own = json.loads((quick_run / name / "summary.json").read_text())
@@ -83,6 +90,12 @@ def test_quick_reproduce_summary_matches_the_data_files(quick_run):
     assert ph["energy_ratio"] == pytest.approx(E[-1] / E[0], rel=1e-12)
     assert ph["disk_torque_peak_Nm"] == pytest.approx(np.abs(ds["disk_torque"].values).max())
     assert ds.attrs["rightmost_eigenvalue"] == run["design"]["spectrum"]["rightmost_eigenvalue"]
+    # Provenance: the same scenario hash and code revision in the file and the summaries.
+    assert ds.attrs["configuration_sha256"] == run["configuration_sha256"]
+    assert ds.attrs["git_revision"] == run["git_revision"] == s["git_revision"]
+    # The command line's words, or the API call (thermobeam.reproduce.reproduce).
+    assert ds.attrs["history"].startswith(ds.attrs["date_created"] + ": ")
+    assert "reproduce" in ds.attrs["history"]
     # The observer error starts at the printed offsets: X_hat(0) - X(0) = 1.
     assert ds["X_err"].values[0] == pytest.approx(1.0)
     assert ds["d_err"].values[0] == pytest.approx([7400.0, 7400.0])
@@ -93,15 +106,18 @@ def test_quick_reproduce_summary_matches_the_data_files(quick_run):
 
 
 def test_quick_reproduce_spectrum_is_the_operators(quick_run):
-    """The summary's eigenvalues against eigvals of freshly built operators."""
+    """The summary's eigenvalues against freshly built operators (the open loop's against
+    shift-invert ARPACK, a second method; eigvals alone agrees only to ~1e-8 there)."""
     s = json.loads((quick_run / "summary.json").read_text())
     spectra = {name: r["design"]["spectrum"] for name, r in s["runs"].items()}
     sc = reduced()
     plant = build_plant(sc, nx=128)
     keep = np.r_[0: plant.layout.d.start]
     ol = spectra["open-loop"]["rightmost_eigenvalue"]
+    arpack = rightmost_eigenvalues(plant.A, 1, keep=keep, dense_limit=0).eigenvalues[0]
+    assert ol == pytest.approx(arpack.real, abs=1e-9)
     assert ol == pytest.approx(np.linalg.eigvals(plant.A[np.ix_(keep, keep)]).real.max(),
-                               abs=1e-8)
+                               abs=1e-7)
     assert ol == pytest.approx(7.2263, abs=1e-3)
     des = design_loop(sc, "state-feedback", plant=plant)
     sf = np.linalg.eigvals(des.operator[np.ix_(keep, keep)]).real.max()
@@ -190,3 +206,52 @@ def test_reproduce_keeps_a_blown_up_run(tmp_path):
 def test_settings_cadence_must_divide_the_horizons():
     with pytest.raises(ParameterError, match="dt_out"):
         ReproduceSettings(t_open=3.0, dt_out=0.07)
+
+
+#: Summary keys that are wall times: the only entries two runs of the same inputs may differ in.
+WALL_TIMES = {"timing", "design_time_s", "simulation_time_s", "total_time_s"}
+
+
+def _without_wall_times(obj):
+    if isinstance(obj, dict):
+        return {k: _without_wall_times(v) for k, v in obj.items() if k not in WALL_TIMES}
+    if isinstance(obj, list):
+        return [_without_wall_times(v) for v in obj]
+    return obj
+
+
+def test_two_reproduce_runs_of_the_same_inputs_give_identical_data(tmp_path):
+    """Truth: a second run in a fresh interpreter (another hash seed, no cache shared with this
+    process): every variable bit for bit, every attribute but the creation time and history,
+    every summary but its wall times, the report but its timing line."""
+    argv = ["reproduce", "--quick", "--no-figures", "--no-study", "--quiet"]
+    assert main([*argv, "--out", str(tmp_path / "a")]) == 0
+    env = {**os.environ, "PYTHONHASHSEED": "12345"}
+    done = subprocess.run([sys.executable, "-c", "import sys; from thermobeam.cli import main; "
+                           "sys.exit(main(sys.argv[1:]))", *argv, "--out", str(tmp_path / "b")],
+                          env=env, capture_output=True, text=True, check=False)
+    assert done.returncode == 0, done.stderr
+    a, b = tmp_path / "a", tmp_path / "b"
+    files = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(b) for p in b.rglob("*") if p.is_file())
+    assert sum(f.name == "results.nc" for f in files) == len(RUN_NAMES)
+    for f in files:
+        if f.suffix == ".nc":
+            with xr.open_dataset(a / f) as da, xr.open_dataset(b / f) as db:
+                assert list(da.variables) == list(db.variables), f
+                for name, var in da.variables.items():
+                    other = db.variables[name]
+                    assert var.dims == other.dims and var.attrs == other.attrs, (f, name)
+                    assert var.dtype == other.dtype, (f, name)
+                    assert np.array_equal(var.values, other.values, equal_nan=True), (f, name)
+                times = set(TIME_ATTRIBUTES)
+                assert times <= set(da.attrs) and da.attrs["date_created"] <= db.attrs[
+                    "date_created"]
+                assert ({k: v for k, v in da.attrs.items() if k not in times}
+                        == {k: v for k, v in db.attrs.items() if k not in times}), f
+        elif f.suffix == ".json":
+            ja, jb = (json.loads((d / f).read_text()) for d in (a, b))
+            assert _without_wall_times(ja) == _without_wall_times(jb), f
+        else:  # report.md: the same text up to its timing line
+            ta, tb = ((d / f).read_text().split("## Timing")[0] for d in (a, b))
+            assert ta == tb, f

@@ -48,7 +48,7 @@ def test_rotation_blocks_closed_form_dense_and_shift_invert(dense_limit):
     res = rightmost_eigenvalues(A, 4, dense_limit=dense_limit)
     exact = np.array([alpha[0] + 1j * omega[0], alpha[0] - 1j * omega[0],
                       alpha[1] + 1j * omega[1], alpha[1] - 1j * omega[1]])
-    assert res.method == ("dense" if dense_limit else "shift-invert")
+    assert res.method == ("dense+refined" if dense_limit else "shift-invert")
     assert np.abs(res.eigenvalues - exact).max() < 1e-9
     assert np.all(res.residuals < 1e-13)
 
@@ -69,7 +69,7 @@ def test_blade_upwind_open_loop_shift_invert_against_dense(nx, documented):
     keep = np.r_[0: plant.layout.d.start]
     sparse = rightmost_eigenvalues(plant.operator, 4, keep=keep)
     dense = rightmost_eigenvalues(plant.A, 4, keep=keep)
-    assert sparse.method == "shift-invert" and dense.method == "dense"
+    assert sparse.method == "shift-invert" and dense.method == "dense+refined"
     # eigvals' forward error here is ~1e-8 relative (eigenvalue condition numbers ~1e5-1e6);
     # the shift-invert values carry residuals ~1e-21 of ||A||_1 ~ 1e11.
     assert np.abs(sparse.eigenvalues - dense.eigenvalues).max() < 1e-6

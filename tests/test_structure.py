@@ -16,7 +16,7 @@ laws         control, gains, observer (controller and observer dynamics)
 simulation   simulate, spectra
 physics      physics
 scenarios    scenario
-results      results, records, metrics
+results      results, records, metrics, provenance
 runs         runs, study
 reports      report, plots
 campaigns    reproduce, examples
@@ -48,7 +48,7 @@ LAYERS = [
     ("simulation", {"simulate", "spectra"}),
     ("physics", {"physics"}),
     ("scenarios", {"scenario"}),
-    ("results", {"results", "records", "metrics"}),
+    ("results", {"results", "records", "metrics", "provenance"}),
     ("runs", {"runs", "study"}),
     ("reports", {"report", "plots"}),
     ("campaigns", {"reproduce", "examples"}),

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import signal
 import sys
 import tempfile
@@ -25,6 +26,7 @@ from typing import TYPE_CHECKING, NoReturn
 
 import numpy as np
 
+from . import provenance
 from .errors import ParameterError, SimulationBlowUp, ThermobeamError
 from .output import RunDirectory, interrupt_handling, pause_point, prepare_output
 from .validation import integer, real
@@ -304,13 +306,22 @@ def cmd_kernels(args) -> int:
     k = np.where(lower, ker.k(X, np.minimum(X, Y)), np.nan)
     l = np.where(lower, ker.l(X, np.minimum(X, Y)), np.nan)
     p = ker.p(X, Y)
+    one = {"units": "1"}  # the kernels are dimensionless (general-form variables)
     ds = xr.Dataset(
-        {"k": (("x", "y"), k, {"long_name": "k(x,y) on 0<=y<=x<=1 (kerK), NaN above"}),
-         "l": (("x", "y"), l, {"long_name": "l(x,y) on 0<=y<=x<=1 (kerL), NaN above"}),
-         "p": (("x", "y"), p, {"long_name": "p(x,y) on [0,1]^2 (kerP)"}),
-         "gamma": (("x", "n"), ker.gamma(x), {"long_name": "gamma(x) (kerGma), gamma(0) = -K"}),
-         "Upsilon": (("x", "m"), ker.Upsilon(x), {"long_name": "Upsilon(x) (kerUp, corrected)"})},
-        coords={"x": x, "y": x})
+        {"k": (("x", "y"), k, {"long_name": "k(x,y) on 0<=y<=x<=1 (kerK), NaN above", **one}),
+         "l": (("x", "y"), l, {"long_name": "l(x,y) on 0<=y<=x<=1 (kerL), NaN above", **one}),
+         "p": (("x", "y"), p, {"long_name": "p(x,y) on [0,1]^2 (kerP)", **one}),
+         "gamma": (("x", "n"), ker.gamma(x),
+                   {"long_name": "gamma(x) (kerGma), gamma(0) = -K", **one}),
+         "Upsilon": (("x", "m"), ker.Upsilon(x),
+                     {"long_name": "Upsilon(x) (kerUp, corrected)", **one})},
+        coords={"x": ("x", x, {"long_name": "dimensionless position x", **one}),
+                "y": ("y", x, {"long_name": "dimensionless position y", **one})})
+    ds.attrs.update(provenance.global_attributes(
+        f"thermobeam controller kernels: scenario '{scenario.name}'",
+        "Backstepping kernels k, l, p, gamma, Upsilon of the state-feedback law (Sec. III)"))
+    ds.attrs.update(provenance.creation_attributes("thermobeam kernels"))
+    ds.attrs.update(provenance.configuration_attributes(scenario))
     ds.attrs.update({"scenario": scenario.name, "K": json.dumps(K.tolist()), "kernel_nx": nx,
                      "method": ker.method, "iterations": int(ker.iterations),
                      "change": float(ker.change), "solve_time_s": wall})
@@ -473,8 +484,10 @@ def main(argv: list[str] | None = None) -> int:
             args = build_parser().parse_args(argv)
         except SystemExit as exc:  # a usage error (one line already printed) or --help
             return int(exc.code or 0)
+        command = shlex.join(["thermobeam", *(argv if argv is not None else sys.argv[1:])])
         try:
-            return args.func(args)
+            with provenance.invoked_as(command):  # the 'history' of every file written
+                return args.func(args)
         except ThermobeamError as exc:
             return fail(f"error: {exc}", 2)
         except BrokenPipeError:  # the reader of stdout went away (``thermobeam ... | head``)

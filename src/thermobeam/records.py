@@ -4,7 +4,8 @@ Every record of a run (:class:`~thermobeam.metrics.RunMetrics`,
 :class:`~thermobeam.results.RunSummary`, :class:`~thermobeam.runs.DesignRecord`, the study's
 rows, the reproduce summary) is a frozen dataclass deriving from :class:`Record`; its
 ``to_dict()`` is :func:`jsonable` of it, the one path from a record to JSON: dataclasses by
-field name (nested records nested), numpy arrays as lists, numpy scalars as Python numbers.
+field name (nested records nested), numpy arrays as lists, numpy scalars as Python numbers,
+complex numbers (complex poles given from Python) as ``{"real": ..., "imag": ...}``.
 """
 
 from __future__ import annotations
@@ -25,9 +26,11 @@ def jsonable(obj: Any) -> Any:
     if isinstance(obj, (list, tuple)):
         return [jsonable(v) for v in obj]
     if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, (np.floating, np.integer, np.bool_)):
-        return obj.item()
+        return jsonable(obj.tolist()) if np.iscomplexobj(obj) else obj.tolist()
+    if isinstance(obj, (np.floating, np.integer, np.bool_, np.complexfloating)):
+        obj = obj.item()
+    if isinstance(obj, complex):  # JSON has no complex numbers
+        return {"real": obj.real, "imag": obj.imag}
     if callable(obj):
         return getattr(obj, "__name__", repr(obj))
     return obj

@@ -18,6 +18,7 @@ with its design, spectrum and figures of merit, the design study, the timings) a
 from __future__ import annotations
 
 import json
+import os
 import platform
 import time
 from collections.abc import Callable
@@ -26,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from . import __version__, provenance
 from .errors import ParameterError, SimulationBlowUp
 from .metrics import DEFAULT_X_THRESHOLD
 from .output import RunDirectory, atomic_path, atomic_write_text, pause_point
@@ -88,20 +89,25 @@ class StudyRecord(Record):
 class ReproduceTiming(Record):
     """Wall times of ``reproduce`` (s): the design, the four simulations, the study (None if
     not run), the output (figures, report, files; None in the report's own copy, written
-    during it) and the total."""
+    during it), the total, and of the output the writing of the runs' data files
+    (``results.nc``, compressed, and ``summary.json`` of the four runs).  The runs' datasets
+    and figures of merit count as simulation."""
 
     design_s: float
     simulation_s: float
     study_s: float | None = None
     output_s: float | None = None
     total_s: float | None = None
+    data_files_s: float | None = None
 
 
 @dataclass(frozen=True)
 class ReproduceSummary(Record):
     """``summary.json`` of ``reproduce``: the version, scenario, machine and settings, every
     run's :class:`~thermobeam.results.RunSummary` (keyed by :data:`RUN_NAMES`), the design
-    study and the timings."""
+    study, the timings, and the provenance: the code's ``git_revision`` and the scenario's
+    ``configuration_sha256`` (:mod:`thermobeam.provenance`; each run's results.nc holds its
+    own, the d = 0 run's differs)."""
 
     thermobeam_version: str
     scenario: str
@@ -110,6 +116,8 @@ class ReproduceSummary(Record):
     runs: dict[str, RunSummary]
     study: StudyRecord | None
     timing: ReproduceTiming
+    git_revision: str = "unknown"
+    configuration_sha256: str = ""
 
     @property
     def grid_warnings(self) -> tuple[str, ...]:
@@ -125,6 +133,19 @@ class Reproduction:
     design: LoopDesign
     summary: ReproduceSummary
     files: list[Path]
+
+
+def _machine() -> dict[str, str]:
+    """Python, platform, CPUs and the BLAS thread setting: OpenBLAS's LU and eigenvalue
+    routines sum in an order that depends on its thread count, so runs are bit-identical only
+    at the same count (1 and 2 threads differ by 1e-13 in the open loop, 5e-9 after the
+    closed loops' transient; docs/benchmarks.md)."""
+    threads = {k: os.environ[k] for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
+               if k in os.environ}
+    return {"python": platform.python_version(), "platform": platform.platform(),
+            "cpu_count": str(os.cpu_count()),
+            "blas_threads": ", ".join(f"{k}={v}" for k, v in threads.items())
+            or "not set (OpenBLAS: one per CPU)"}
 
 
 def d0_scenario(scenario: Scenario) -> Scenario:
@@ -151,7 +172,13 @@ def reproduce(
     interrupted or failed reproduce leaves an earlier run in ``out_dir`` intact, or else the
     finished runs marked incomplete (``status.json``).
     """
-    log = log or (lambda msg: None)
+    # The files' history names this call unless a command line is already recorded.
+    with provenance.invoked_as(provenance.invocation("thermobeam.reproduce.reproduce")):
+        return _reproduce(scenario, out_dir, settings, log or (lambda msg: None), overwrite)
+
+
+def _reproduce(scenario: Scenario, out_dir: str | Path, settings: ReproduceSettings,
+               log: Callable[[str], None], overwrite: bool) -> Reproduction:
     sc = scenario
     if settings.nx is not None:
         sc = replace(sc, simulation=replace(sc.simulation, nx=settings.nx))
@@ -195,6 +222,7 @@ def reproduce(
                 run.publish(incomplete=error)
                 raise
             runs[name] = replace(res, X_threshold=settings.X_threshold)
+            _ = runs[name].summary  # dataset and figures of merit: simulation time, not output
             w0 = time.perf_counter()
             files += runs[name].save(stage / name)
             write_s += time.perf_counter() - w0
@@ -227,9 +255,13 @@ def reproduce(
         # The report's copy of the timing: without the output step it is written in.
         summary = ReproduceSummary(
             thermobeam_version=__version__, scenario=sc.name,
-            machine={"python": platform.python_version(), "platform": platform.platform()},
+            machine=_machine(),
             settings=settings, runs={name: r.summary for name, r in runs.items()},
-            study=study, timing=ReproduceTiming(design_s, simulation_s, study_s))
+            study=study, timing=ReproduceTiming(design_s, simulation_s, study_s,
+                                                data_files_s=write_s),
+            git_revision=provenance.git_revision(),
+            configuration_sha256=provenance.configuration_attributes(sc)[
+                "configuration_sha256"])
         from .report import write_report
 
         with atomic_path(stage / "report.md") as tmp:
@@ -238,7 +270,7 @@ def reproduce(
         output_s = time.perf_counter() - t0
         total_s = design_s + simulation_s + output_s + (study_s or 0.0)
         summary = replace(summary, timing=ReproduceTiming(design_s, simulation_s, study_s,
-                                                          output_s, total_s))
+                                                          output_s, total_s, write_s))
         files.append(atomic_write_text(stage / "summary.json",
                                        json.dumps(summary.to_dict(), indent=2) + "\n"))
     return Reproduction(runs, of_design, summary, [run.final(f) for f in files])

@@ -58,14 +58,26 @@ def build_plant(scenario: Scenario, nx: int | None = None,
     return SemiDiscretePlant(scenario.system, grid)
 
 
-def rightmost_eigenvalue(A: np.ndarray | SparseOperator) -> float:
-    """Real part of the rightmost eigenvalue of ``A``: ``np.linalg.eigvals`` for a dense
-    ndarray, shift-invert ARPACK with a refined residual for a sparse operator
-    (:func:`thermobeam.spectra.rightmost_eigenvalues`)."""
-    if as_sparse_operator(A) is None:
-        return float(np.linalg.eigvals(A).real.max())
-    from .spectra import rightmost_eigenvalues
+#: Dense eigenvalue estimates refined by inverse iteration (the rightmost few by real part).
+REFINED_CANDIDATES = 4
 
+
+def rightmost_eigenvalue(A: np.ndarray | SparseOperator) -> float:
+    """Real part of the rightmost eigenvalue of ``A``.
+
+    Dense ``A``: ``np.linalg.eigvals``, then the rightmost :data:`REFINED_CANDIDATES` estimates
+    refined by inverse iteration (:func:`thermobeam.spectra.refine_eigenvalue`).  The blade's
+    closed loops are so non-normal (eigenvalue condition numbers ~1e10) that eigvals alone is
+    off by ~5e-4 at nx = 160 and by more on finer grids, and its error depends on the BLAS
+    thread count; the refined value has a residual ~1e-20 and agrees with shift-invert ARPACK.
+    Sparse ``A``: shift-invert ARPACK with a refined residual
+    (:func:`thermobeam.spectra.rightmost_eigenvalues`)."""
+    from .spectra import refine_eigenvalue, rightmost_eigenvalues
+
+    if as_sparse_operator(A) is None:
+        lam = np.linalg.eigvals(A)
+        candidates = lam[np.argsort(-lam.real)[:REFINED_CANDIDATES]]
+        return float(max(refine_eigenvalue(A, c).eigenvalue.real for c in candidates))
     return float(rightmost_eigenvalues(A, 1).eigenvalues[0].real)
 
 
@@ -203,7 +215,7 @@ class LoopDesign:
     def composite_operator(self) -> np.ndarray:
         """Output feedback: the same loop in the coordinates (S, S_hat), the textbook form.
         Not used to simulate, and not for spectra of stiff plants: on the blade its computed
-        eigenvalues are off by ~0.2 (-1.17 and spurious pairs against the blocks' -1.0008)."""
+        eigenvalues are off by ~0.2 (-1.17 and spurious pairs against the blocks' -1.0010)."""
         if self.observer_dynamics is None:
             raise ParameterError("design", "has no observer")
         A_c, B_c = self.observer_dynamics.composite()

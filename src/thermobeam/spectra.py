@@ -219,18 +219,24 @@ def rightmost_eigenvalues(A, count: int, *, keep=None, dense_limit: int = DENSE_
 
 
 def _dense(op: np.ndarray, count: int) -> Spectrum:
+    """eigvals, then each of the rightmost ``count`` estimates refined by inverse iteration
+    (eigvals alone is off by ~5e-4 on the blade's Chebyshev closed loops; module docstring)."""
     require_memory(f"the dense eigenvalues of a {op.shape[0]} x {op.shape[0]} operator",
                    8.0 * 4 * op.shape[0] ** 2)
     lam = np.linalg.eigvals(op)
     lam = lam[_ordered(lam)][:count]
+    out = np.empty(count, dtype=complex)
     res = np.empty(count)
-    done: dict[complex, float] = {}
+    done: dict[complex, RefinedEigenvalue] = {}
     for i, value in enumerate(lam):
-        key = complex(value.real, abs(value.imag))  # a conjugate has the same residual
+        key = complex(value.real, abs(value.imag))  # a conjugate pair is refined once
         if key not in done:
-            done[key] = refine_eigenvalue(op, value, update=False).residual
-        res[i] = done[key]
-    return Spectrum(lam, res, "dense")
+            done[key] = refine_eigenvalue(op, key)
+        refined = done[key].eigenvalue
+        out[i] = refined if value.imag >= 0 else np.conj(refined)
+        res[i] = done[key].residual
+    order = _ordered(out)
+    return Spectrum(out[order], res[order], "dense+refined")
 
 
 def _nearest(op, sigma: complex, nev: int) -> tuple[np.ndarray, np.ndarray, complex]:

@@ -162,3 +162,11 @@ def test_closed_loop_estimate_matches_the_traced_design():
     _, peak = traced_peak(design)
     est = R.closed_loop_bytes(96, 1, 2, "state-feedback", "radau", "chebyshev")
     assert peak / 2 <= est <= 2 * peak, (est, peak)
+
+
+def test_a_memory_limit_that_overflows_float_is_a_named_error():
+    from thermobeam.errors import ParameterError
+    from thermobeam.resources import parse_bytes
+
+    with pytest.raises(ParameterError, match="THERMOBEAM_MEMORY_LIMIT"):
+        parse_bytes("THERMOBEAM_MEMORY_LIMIT", "1e400")

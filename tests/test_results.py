@@ -178,3 +178,17 @@ def test_complex_poles_have_a_json_form():
     assert jsonable((complex(-1, 2), np.complex128(-1 - 2j))) == [
         {"real": -1.0, "imag": 2.0}, {"real": -1.0, "imag": -2.0}]
     assert jsonable(np.array([1 + 1j])) == [{"real": 1.0, "imag": 1.0}]
+
+
+def test_summary_json_has_no_nan_or_infinity():
+    # JSON has no NaN/inf (json.dumps would write the invalid token NaN): a rate that cannot be
+    # fitted is stored as null.  Independent truth: the strict parser of the standard library.
+    import json
+    import math
+
+    from thermobeam.records import jsonable
+
+    data = {"X_rate_fit": math.nan, "peak": [1.0, math.inf], "z": complex(1.0, -math.inf)}
+    text = json.dumps(jsonable(data), allow_nan=False)
+    assert json.loads(text) == {"X_rate_fit": None, "peak": [1.0, None],
+                                "z": {"real": 1.0, "imag": None}}

@@ -500,7 +500,10 @@ def main(argv: list[str] | None = None) -> int:
             return fail(f"interrupted ({signal.Signals(signum).name})"
                         + ("" if journal else "; nothing written"), 128 + signum)
         except Exception as exc:  # the one place that reports every failure
-            path = _traceback_file(exc)
+            try:
+                path = _traceback_file(exc)
+            except OSError:
+                path = "nowhere (the temporary directory is not writable)"
             return fail(f"internal error: {type(exc).__name__}: {exc}; traceback written to "
                         f"{path}", 1)
 

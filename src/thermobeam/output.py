@@ -392,7 +392,12 @@ class RunDirectory:
                     old = self.target.with_name(f".{self.target.name}.old-{os.getpid()}")
                     _unfinished.add(old)
                     os.rename(self.target, old)
-                    os.rename(self.path, self.target)
+                    try:
+                        os.rename(self.path, self.target)
+                    except OSError:  # put the earlier run back before reporting
+                        os.rename(old, self.target)
+                        _unfinished.discard(old)
+                        raise
                 if old != self.path:
                     _unfinished.discard(self.path)
             _fsync(self.target.parent)

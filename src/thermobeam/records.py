@@ -10,6 +10,7 @@ complex numbers (complex poles given from Python) as ``{"real": ..., "imag": ...
 
 from __future__ import annotations
 
+import math
 from dataclasses import fields, is_dataclass
 from typing import Any
 
@@ -30,7 +31,9 @@ def jsonable(obj: Any) -> Any:
     if isinstance(obj, (np.floating, np.integer, np.bool_, np.complexfloating)):
         obj = obj.item()
     if isinstance(obj, complex):  # JSON has no complex numbers
-        return {"real": obj.real, "imag": obj.imag}
+        return {"real": jsonable(obj.real), "imag": jsonable(obj.imag)}
+    if isinstance(obj, float) and not math.isfinite(obj):  # JSON has no NaN or inf
+        return None
     if callable(obj):
         return getattr(obj, "__name__", repr(obj))
     return obj

@@ -26,6 +26,7 @@ or, when none of them can be read, :data:`FALLBACK_BYTES` (4 GiB).  The environm
 
 from __future__ import annotations
 
+import math
 import os
 import re
 from pathlib import Path
@@ -51,8 +52,8 @@ def parse_bytes(key: str, text: str) -> int:
         raise ParameterError(key, "must be a number of bytes, optionally with a suffix K, M, G "
                              "or T (e.g. 2G)", text)
     value = float(m.group(1)) * _SUFFIX[m.group(2).upper()]
-    if not value >= 1:
-        raise ParameterError(key, "must be at least one byte", text)
+    if not (math.isfinite(value) and value >= 1):
+        raise ParameterError(key, "must be a finite number of at least one byte", text)
     return int(value)
 
 
@@ -159,10 +160,6 @@ def require_memory(what: str, nbytes: float, key: str = "nx") -> None:
 def layout_size(N: int, n: int, m: int) -> int:
     """Size of the semi-discrete state (semidiscrete.StateLayout)."""
     return 3 * N + n + m
-
-
-def dense_matrix_bytes(rows: int, cols: int, *, complex_: bool = False) -> float:
-    return float(rows) * cols * (_C16 if complex_ else _F8)
 
 
 def dense_plant_bytes(N: int, n: int, m: int) -> float:

@@ -58,27 +58,17 @@ def build_plant(scenario: Scenario, nx: int | None = None,
     return SemiDiscretePlant(scenario.system, grid)
 
 
-#: Dense eigenvalue estimates refined by inverse iteration (the rightmost few by real part).
-REFINED_CANDIDATES = 4
-
-
 def rightmost_eigenvalue(A: np.ndarray | SparseOperator) -> float:
-    """Real part of the rightmost eigenvalue of ``A``.
+    """Real part of the rightmost eigenvalue of ``A``
+    (:func:`thermobeam.spectra.rightmost_eigenvalues`): for a dense ``A`` eigvals refined by
+    inverse iteration, because the blade's closed loops are so non-normal (eigenvalue
+    condition numbers ~1e10) that eigvals alone is off by ~5e-4 at nx = 160, more on finer
+    grids, and varies with the BLAS thread count; shift-invert ARPACK for a sparse one."""
+    from .spectra import rightmost_eigenvalues
 
-    Dense ``A``: ``np.linalg.eigvals``, then the rightmost :data:`REFINED_CANDIDATES` estimates
-    refined by inverse iteration (:func:`thermobeam.spectra.refine_eigenvalue`).  The blade's
-    closed loops are so non-normal (eigenvalue condition numbers ~1e10) that eigvals alone is
-    off by ~5e-4 at nx = 160 and by more on finer grids, and its error depends on the BLAS
-    thread count; the refined value has a residual ~1e-20 and agrees with shift-invert ARPACK.
-    Sparse ``A``: shift-invert ARPACK with a refined residual
-    (:func:`thermobeam.spectra.rightmost_eigenvalues`)."""
-    from .spectra import refine_eigenvalue, rightmost_eigenvalues
-
-    if as_sparse_operator(A) is None:
-        lam = np.linalg.eigvals(A)
-        candidates = lam[np.argsort(-lam.real)[:REFINED_CANDIDATES]]
-        return float(max(refine_eigenvalue(A, c).eigenvalue.real for c in candidates))
-    return float(rightmost_eigenvalues(A, 1).eigenvalues[0].real)
+    dense = as_sparse_operator(A) is None
+    limit = A.shape[0] if dense else 0
+    return float(rightmost_eigenvalues(A, 1, dense_limit=limit).eigenvalues[0].real)
 
 
 # --- the records of a design -------------------------------------------------------------------

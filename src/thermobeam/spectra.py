@@ -14,18 +14,19 @@ error is that times the eigenvalue's condition number).
 
 Two methods (:func:`rightmost_eigenvalues`):
 
-``dense``
-    ``np.linalg.eigvals`` (LAPACK geev) for a dense operator of at most ``dense_limit`` states;
-    each reported eigenvalue's vector comes from two steps of inverse iteration
-    (:func:`refine_eigenvalue` without updating the value).
+``dense+refined``
+    ``np.linalg.eigvals`` (LAPACK geev) for a dense operator of at most ``dense_limit`` states,
+    each reported eigenvalue then refined by two steps of inverse iteration at it and the
+    Rayleigh quotient (:func:`refine_eigenvalue`).
 ``shift-invert``
     For a sparse operator (:class:`~thermobeam.semidiscrete.SparseOperator`, scipy.sparse) or
     a larger dense one: ARPACK (``scipy.sparse.linalg.eigs``) on ``(A - sigma I)^-1`` (one
     sparse or dense LU), which finds the eigenvalues nearest ``sigma``.  A first pass around
     ``sigma_0`` (default 0) locates the spectrum's right end; the final pass uses
     ``sigma = Re(lambda_max) + 0.5 + 0.1 |lambda_max|``, just right of it, so that the
-    rightmost eigenvalues are the nearest; the two passes are cross-checked (the rightmost
-    eigenvalue of the first must be among the second's, ``info['cross_check']``) and every
+    rightmost eigenvalues are the nearest; the two passes are compared (the distance of the
+    first pass's rightmost eigenvalue to the second's, ``info['cross_check']``; a warning
+    when it exceeds 1e-6 relative) and every
     result is refined by inverse iteration at itself (Rayleigh quotient).
 
     Limitation: a shift finds the eigenvalues in a disc around it.  An eigenvalue further
@@ -68,8 +69,8 @@ DENSE_LIMIT = 1500
 @dataclass(frozen=True)
 class Spectrum:
     """``eigenvalues`` (complex, by decreasing real part, then decreasing imaginary part),
-    their ``residuals`` (module docstring), the ``method`` (``"dense"`` or
-    ``"shift-invert"``), the final ``shift`` and ``info`` (passes, shifts, search radius,
+    their ``residuals`` (module docstring), the ``method`` (``"dense+refined"``
+    or ``"shift-invert"``), the final ``shift`` and ``info`` (passes, shifts, search radius,
     cross-check and refinement differences)."""
 
     eigenvalues: np.ndarray
@@ -279,8 +280,11 @@ def _shift_invert(op, count: int, sigma0: float, probes: int) -> Spectrum:
     if lam.size < count:
         raise ParameterError("count", f"only {lam.size} eigenvalues converged near "
                              f"sigma = {sigma:.6g}", count)
-    # The first pass's rightmost eigenvalue must be among the second's.
+    # The first pass's rightmost eigenvalue should be among the second's.
     cross = float(np.abs(lam - top).min() / max(1.0, abs(top)))
+    if cross > 1e-6:
+        warnings.warn(f"shift-invert passes disagree: the first pass's rightmost eigenvalue "
+                      f"{top:.6g} is {cross:.1e} (relative) from the second's", stacklevel=3)
     radius = float(np.abs(lam - sigma).max())
     pool_lam, pool_vec = [lam], [vec]
     centres: list[float] = []

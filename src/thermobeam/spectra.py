@@ -24,9 +24,9 @@ Two methods (:func:`rightmost_eigenvalues`):
     sparse or dense LU), which finds the eigenvalues nearest ``sigma``.  A first pass around
     ``sigma_0`` (default 0) locates the spectrum's right end; the final pass uses
     ``sigma = Re(lambda_max) + 0.5 + 0.1 |lambda_max|``, just right of it, so that the
-    rightmost eigenvalues are the nearest; the two passes are compared (the distance of the
-    first pass's rightmost eigenvalue to the second's, ``info['cross_check']``; a warning
-    when it exceeds 1e-6 relative) and every
+    rightmost eigenvalues are the nearest; the distance of the first pass's rightmost
+    eigenvalue to the second's set is reported (``info['cross_check']``; small when the first
+    disc already reached the right end) and every
     result is refined by inverse iteration at itself (Rayleigh quotient).
 
     Limitation: a shift finds the eigenvalues in a disc around it.  An eigenvalue further
@@ -280,11 +280,9 @@ def _shift_invert(op, count: int, sigma0: float, probes: int) -> Spectrum:
     if lam.size < count:
         raise ParameterError("count", f"only {lam.size} eigenvalues converged near "
                              f"sigma = {sigma:.6g}", count)
-    # The first pass's rightmost eigenvalue should be among the second's.
+    # Reported, not enforced: the second pass keeps only the nev eigenvalues nearest its
+    # shift, which need not include the first pass's (it may lie far left, near sigma_0).
     cross = float(np.abs(lam - top).min() / max(1.0, abs(top)))
-    if cross > 1e-6:
-        warnings.warn(f"shift-invert passes disagree: the first pass's rightmost eigenvalue "
-                      f"{top:.6g} is {cross:.1e} (relative) from the second's", stacklevel=3)
     radius = float(np.abs(lam - sigma).max())
     pool_lam, pool_vec = [lam], [vec]
     centres: list[float] = []

@@ -542,11 +542,7 @@ def system_from_table(table: Any, name: str = "system") -> MixedSystem:
         raise ConfigError("[system] must be a table of key = value (a TOML section)")
     for key in table:
         if key not in SYSTEM_KEYS:
-            hint = difflib.get_close_matches(key, SYSTEM_KEYS, n=3, cutoff=0.5)
-            raise ConfigError(f"unknown key '{key}' in [system]"
-                              + (" (did you mean " + " or ".join(f"'{h}'" for h in hint)
-                                 + "?)" if hint else "")
-                              + f"; valid keys: {list(SYSTEM_KEYS)}")
+            raise _unknown_key("", "system", key, list(SYSTEM_KEYS))
     missing = [k for k in SYSTEM_REQUIRED if k not in table]
     if missing:
         raise ParameterError(f"[system] {missing[0]}", "is required (missing: "
@@ -628,6 +624,15 @@ _SECTIONS = {
 }
 
 
+def _unknown_key(prefix: str, section: str, key: str, valid: list[str]) -> ConfigError:
+    """The error for a key that ``[section]`` does not have, with the closest valid keys."""
+    hint = difflib.get_close_matches(key, valid, n=3, cutoff=0.5)
+    return ConfigError(f"{prefix}unknown key '{key}' in [{section}]"
+                       + (" (did you mean " + " or ".join(f"'{h}'" for h in hint) + "?)"
+                          if hint else "")
+                       + f"; valid keys: {valid}")
+
+
 def _apply(scenario: Scenario, overrides: dict[str, Any], source: str) -> Scenario:
     groups: dict[str, dict[str, Any]] = {}
     for section, values in overrides.items():
@@ -641,11 +646,7 @@ def _apply(scenario: Scenario, overrides: dict[str, Any], source: str) -> Scenar
         valid = [f.name for f in fields(_SECTIONS[section])]
         for key in values:
             if key not in valid:
-                hint = difflib.get_close_matches(key, valid, n=3, cutoff=0.5)
-                raise ConfigError(f"{source}: unknown key '{key}' in [{section}]"
-                                  + (" (did you mean " + " or ".join(f"'{h}'" for h in hint)
-                                     + "?)" if hint else "")
-                                  + f"; valid keys: {valid}")
+                raise _unknown_key(f"{source}: ", section, key, valid)
         groups[section] = {k: _freeze(v) for k, v in values.items()}
     blade_groups = {k: groups.pop(k) for k in ("blade", "scenario", "choices") if k in groups}
     blade = scenario.blade

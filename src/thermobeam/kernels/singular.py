@@ -65,20 +65,27 @@ def _pow_cached(a: str, b: float) -> Decimal:
         return (a.ln() * Decimal(repr(b))).exp()
 
 
-def decimal_min_norm(V: list[list[Decimal]], c: list[Decimal]) -> list[Decimal]:
-    """Minimum-norm solution of V a = c (V: n x K, n <= K) in decimal arithmetic (call it inside
-    :func:`decimal_context`)."""
-    n, K = len(V), len(V[0])
-    G = [[sum(V[i][k] * V[j][k] for k in range(K)) for j in range(n)] for i in range(n)]
-    A = [row[:] + [c[i]] for i, row in enumerate(G)]
+def _decimal_solve(M: list[list[Decimal]], rhs: list[list[Decimal]]) -> list[list[Decimal]]:
+    """X with M X = rhs (M: n x n, rhs: n x r) by Gauss-Jordan with partial pivoting in decimal
+    arithmetic (call it inside :func:`decimal_context`)."""
+    n, r = len(M), len(rhs[0])
+    A = [M[i][:] + rhs[i][:] for i in range(n)]
     for i in range(n):
         piv = max(range(i, n), key=lambda rr: abs(A[rr][i]))
         A[i], A[piv] = A[piv], A[i]
         for rr in range(n):
             if rr != i and A[rr][i] != 0:
                 f = A[rr][i] / A[i][i]
-                A[rr] = [A[rr][k] - f * A[i][k] for k in range(n + 1)]
-    y = [A[i][n] / A[i][i] for i in range(n)]
+                A[rr] = [A[rr][k] - f * A[i][k] for k in range(n + r)]
+    return [[A[i][n + j] / A[i][i] for j in range(r)] for i in range(n)]
+
+
+def decimal_min_norm(V: list[list[Decimal]], c: list[Decimal]) -> list[Decimal]:
+    """Minimum-norm solution of V a = c (V: n x K, n <= K) in decimal arithmetic (call it inside
+    :func:`decimal_context`): a = V^T y with (V V^T) y = c."""
+    n, K = len(V), len(V[0])
+    G = [[sum(V[i][k] * V[j][k] for k in range(K)) for j in range(n)] for i in range(n)]
+    y = [row[0] for row in _decimal_solve(G, [[ci] for ci in c])]
     return [sum(V[i][k] * y[i] for i in range(n)) for k in range(K)]
 
 
@@ -165,17 +172,8 @@ def muntz_inverse(exponents: tuple = EXPONENTS) -> np.ndarray:
         n = len(exponents)
         M = [[decimal_pow(Decimal(k), e) for e in exponents] for k in range(n)]  # M[k][beta]
         # I(t) = phi(t)^T M^{-1} f: store M^{-1} (rows beta, columns nodes)
-        A = [row[:] for row in M]
-        inv = [[Decimal(int(i == j)) for j in range(n)] for i in range(n)]
-        A = [row[:] + inv[i] for i, row in enumerate(A)]
-        for i in range(n):
-            piv = max(range(i, n), key=lambda rr: abs(A[rr][i]))
-            A[i], A[piv] = A[piv], A[i]
-            for rr in range(n):
-                if rr != i and A[rr][i] != 0:
-                    f = A[rr][i] / A[i][i]
-                    A[rr] = [A[rr][k] - f * A[i][k] for k in range(2 * n)]
-        out = np.array([[float(A[i][n + j] / A[i][i]) for j in range(n)] for i in range(n)])
+        eye = [[Decimal(int(i == j)) for j in range(n)] for i in range(n)]
+        out = np.array([[float(v) for v in row] for row in _decimal_solve(M, eye)])
         out.setflags(write=False)
         return out
 

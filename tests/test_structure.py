@@ -18,8 +18,9 @@ physics      physics
 scenarios    scenario
 results      results, records, metrics, provenance
 runs         runs, study
+robustness   loops, margins, mismatch, baselines, designs (perturbed and robustified loops)
 reports      report, plots
-campaigns    reproduce, examples
+campaigns    reproduce, examples, cases, campaign, atlas
 cli          cli
 
 The facade ``thermobeam/__init__.py`` imports its public names lazily and is not part of the
@@ -50,8 +51,9 @@ LAYERS = [
     ("scenarios", {"scenario"}),
     ("results", {"results", "records", "metrics", "provenance"}),
     ("runs", {"runs", "study"}),
+    ("robustness", {"loops", "margins", "mismatch", "baselines", "designs"}),
     ("reports", {"report", "plots"}),
-    ("campaigns", {"reproduce", "examples"}),
+    ("campaigns", {"reproduce", "examples", "cases", "campaign", "atlas"}),
     ("cli", {"cli"}),
 ]
 

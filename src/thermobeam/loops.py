@@ -1,0 +1,527 @@
+"""A designed loop as one linear system, and what an implementation does to it.
+
+A :class:`LinearLoop` is a plant ``S' = A_p S + B_p U_a`` with measurements ``y = C_p S`` and a
+controller designed on the model ``(A, B, C)``: either state feedback on the true state,
+``U = F S``, or an observer ``S_hat' = A S_hat + B U + L (y - C S_hat)`` with ``U = F S_hat``
+(the observer of Sec. IV: ``L`` is ``B_y`` of :class:`~thermobeam.observer.ObserverDynamics`,
+``A_o = A - L C``; an LQG baseline has the same form).  Sign convention: ``U`` enters with +,
+``A + B F`` Hurwitz.  A :class:`~thermobeam.runs.LoopDesign` gives one
+(:meth:`LinearLoop.from_design`); the simulated plant may differ from the design model
+(parameter mismatch, :meth:`LinearLoop.with_plant`); the command may pass a first-order
+low-pass filter (``filter_bandwidth``, a robustified law).
+
+**Error coordinates.**  The loop is written in ``z = [S; e; f]`` with ``e = S_hat - S`` (and
+``f`` the filter state), never in ``(S, S_hat)``: the heat rows of the blade's ``A`` reach
+7e12, and ``S_hat - S`` formed from two such states loses every digit of ``e``
+(docs/observer.md).  With ``y_u`` the measurement the observer uses and ``U_c`` the command it
+issues (which it knows), ``U_a`` the input the plant receives:
+
+    e' = A_o e + (A - A_p) S + L (y_u - C S) + B U_c - B_p U_a,
+
+and the terms that vanish for the ideal, nominal loop are formed as differences
+(``(C_p - C) S``, ``(B - B_p) U_c``), so that they are exactly zero there.
+
+**Implementation** (:class:`Implementation`): the command held for a period ``h`` (zero-order
+hold, ``control_period``), the measurements sampled and held (``measurement_period``; both
+together: one clock, equal periods), an input delay ``U_a(t) = U_c(t - tau_u)`` and a
+measurement delay ``y_u(t) = y(t - tau_y)`` (each channel).  A delay is a transport equation
+``w_t = -w_s / tau`` on ``s in [0, 1]`` with ``w(0, t)`` the delayed signal's present value
+and ``w(1, t)`` its value ``tau`` ago, discretised by Chebyshev collocation on ``delay_nodes``
+intervals (the infinitesimal-generator discretisation of the delay; its eigenvalues converge
+spectrally in ``delay_nodes`` for ``|lambda| tau`` below about ``delay_nodes``).
+
+What the loop gives: :meth:`LinearLoop.generator` (the continuous loop, delays included, as a
+matrix on the d-off states), :meth:`LinearLoop.one_period_map` (the sampled-data loop over one
+period), :meth:`LinearLoop.rate` (the exponential rate: the rightmost real part, refined, or
+``log(spectral radius) / h``) and :func:`simulate_loop` (time stepping that does not use the
+delay discretisation: the delayed signal is read from the stored history).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+import scipy.linalg
+
+from .errors import ParameterError
+from .grid import make_grid
+from .validation import integer, real
+
+if TYPE_CHECKING:
+    from .runs import LoopDesign
+
+#: Delay-line intervals used unless a loop asks for more.
+DEFAULT_DELAY_NODES = 24
+
+
+@dataclass(frozen=True)
+class Implementation:
+    """How the designed law is implemented: sampling and hold, delays (time units of the
+    scenario).  ``None`` periods and zero delays are the ideal continuous loop."""
+
+    control_period: float | None = None
+    measurement_period: float | None = None
+    input_delay: float = 0.0
+    measurement_delay: float = 0.0
+    delay_nodes: int = DEFAULT_DELAY_NODES
+
+    def __post_init__(self) -> None:
+        for name in ("control_period", "measurement_period"):
+            v = getattr(self, name)
+            if v is not None:
+                object.__setattr__(self, name, real(name, v, positive=True))
+        for name in ("input_delay", "measurement_delay"):
+            object.__setattr__(self, name, real(name, getattr(self, name), nonnegative=True))
+        object.__setattr__(self, "delay_nodes",
+                           integer("delay_nodes", self.delay_nodes, minimum=2))
+        h = (self.control_period, self.measurement_period)
+        if self.sampled and (self.input_delay > 0 or self.measurement_delay > 0):
+            raise ParameterError("input_delay" if self.input_delay > 0 else
+                                 "measurement_delay", "a delay together with sampling is not "
+                                 "modelled: give one perturbation at a time")
+        if None not in h and h[0] != h[1]:
+            raise ParameterError("measurement_period", "a digital controller has one clock: "
+                                 f"must equal control_period = {h[0]:.6g}", h[1])
+
+    @property
+    def period(self) -> float | None:
+        """The sampling period (None: continuous)."""
+        return self.control_period or self.measurement_period
+
+    @property
+    def sampled(self) -> bool:
+        return self.period is not None
+
+
+@dataclass(frozen=True, eq=False)
+class LinearLoop:
+    """A plant and a linear controller designed on a model of it (module docstring).
+
+    ``A``, ``B``, ``C``: the design model (size x size, size x 1, ny x size); ``F`` (1 x size)
+    the law; ``L`` (size x ny) and ``A_o = A - L C`` the observer (None: state feedback on the
+    true state); ``keep`` the plant states of the d-off subspace (the exosystem d is
+    autonomous, so d = 0 is invariant); ``plant`` = ``(A_p, B_p, C_p)`` the simulated plant
+    (default: the model); ``filter_bandwidth`` omega_f of ``U_c' = omega_f (F S_hat - U_c)``
+    (None: no filter); ``name`` for reports.
+    """
+
+    name: str
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    F: np.ndarray
+    keep: np.ndarray
+    L: np.ndarray | None = None
+    A_o: np.ndarray | None = None
+    plant: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    filter_bandwidth: float | None = None
+    _cache: dict = field(default_factory=dict, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        n = self.A.shape[0]
+        if self.A.shape != (n, n) or self.B.shape != (n, 1) or self.C.shape[1] != n \
+                or self.F.shape != (1, n):
+            raise ParameterError("loop", f"inconsistent shapes A {self.A.shape}, B "
+                                 f"{self.B.shape}, C {self.C.shape}, F {self.F.shape}")
+        if (self.L is None) != (self.A_o is None):
+            raise ParameterError("loop", "an observer needs both L and A_o")
+        if self.L is not None and self.L.shape != (n, self.C.shape[0]):
+            raise ParameterError("L", f"must have shape {(n, self.C.shape[0])}")
+        if self.filter_bandwidth is not None:
+            object.__setattr__(self, "filter_bandwidth",
+                               real("filter_bandwidth", self.filter_bandwidth, positive=True))
+
+    # --- construction ----------------------------------------------------------------------
+    @classmethod
+    def from_design(cls, design: LoopDesign, *, name: str | None = None,
+                    filter_bandwidth: float | None = None) -> LinearLoop:
+        """The loop of a state- or output-feedback :class:`~thermobeam.runs.LoopDesign`."""
+        from .observer import measurement_map
+
+        if design.controller is None:
+            raise ParameterError("design", f"the {design.loop} loop has no controller")
+        p = design.plant
+        C = measurement_map(p)
+        L = A_o = None
+        if design.observer_dynamics is not None:
+            L, A_o = design.observer_dynamics.B_y, design.observer_dynamics.A_o
+        return cls(name or design.loop, p.A, p.B, C, np.asarray(design.controller.F), design.keep
+                   [design.keep < p.layout.size], L=L, A_o=A_o,
+                   filter_bandwidth=filter_bandwidth)
+
+    def with_plant(self, A_p: np.ndarray, B_p: np.ndarray, C_p: np.ndarray | None = None
+                   ) -> LinearLoop:
+        """The same controller on another plant (same state layout): parameter mismatch."""
+        C_p = self.C if C_p is None else C_p
+        if A_p.shape != self.A.shape or B_p.shape != self.B.shape or C_p.shape != self.C.shape:
+            raise ParameterError("plant", "must have the design model's shapes")
+        return replace(self, plant=(A_p, B_p, C_p))
+
+    def with_filter(self, bandwidth: float | None) -> LinearLoop:
+        return replace(self, filter_bandwidth=bandwidth)
+
+    @property
+    def size(self) -> int:
+        return self.A.shape[0]
+
+    @property
+    def has_observer(self) -> bool:
+        return self.L is not None
+
+    @property
+    def nominal(self) -> bool:
+        return self.plant is None
+
+    # --- the augmented system --------------------------------------------------------------
+    def system(self, impl: Implementation = Implementation()) -> LoopSystem:
+        """The loop under ``impl`` as ``z' = M z + G w`` with ``w = W z(t_k)`` the held signals
+        (none for a continuous loop) and ``keep`` the d-off states of ``z``."""
+        key = ("system", impl)
+        if key not in self._cache:
+            self._cache[key] = _assemble(self, impl)
+        return self._cache[key]
+
+    def generator(self, impl: Implementation = Implementation()) -> np.ndarray:
+        """The continuous loop's matrix on the d-off states (delays as transport lines)."""
+        if impl.sampled:
+            raise ParameterError("impl", "a sampled loop has a one-period map, not a generator")
+        s = self.system(impl)
+        return s.M[np.ix_(s.keep, s.keep)]
+
+    def one_period_map(self, impl: Implementation) -> np.ndarray:
+        """The sampled-data loop over one period h on the d-off states:
+        ``z(t_k + h) = (Phi + Gamma W) z(t_k)`` with ``[Phi, Gamma]`` from the exponential of
+        ``[[M, G], [0, 0]] h`` (exact zero-order hold)."""
+        if not impl.sampled:
+            raise ParameterError("impl", "needs a control_period or a measurement_period")
+        s = self.system(impl)
+        n, k = s.M.shape[0], s.G.shape[1]
+        aug = np.zeros((n + k, n + k))
+        aug[:n, :n] = s.M * impl.period
+        aug[:n, n:] = s.G * impl.period
+        E = scipy.linalg.expm(aug)
+        mono = E[:n, :n] + E[:n, n:] @ s.W
+        return mono[np.ix_(s.keep, s.keep)]
+
+    def rate(self, impl: Implementation = Implementation()) -> float:
+        """Exponential rate of the loop (1/time; negative: decaying): the refined rightmost real
+        part of the generator, or ``log(rho) / h`` with rho the spectral radius of the one-period
+        map (its largest eigenvalue in modulus refined by inverse iteration)."""
+        from .spectra import refine_eigenvalue, rightmost_eigenvalues
+
+        if impl.sampled:
+            mono = self.one_period_map(impl)
+            lam = np.linalg.eigvals(mono)
+            lam0 = lam[np.argmax(np.abs(lam))]
+            ref = refine_eigenvalue(mono, lam0)
+            rho = abs(ref.eigenvalue) if ref.residual < 1e-8 else abs(lam0)
+            return float(np.log(rho) / impl.period)
+        M = self.generator(impl)
+        return float(rightmost_eigenvalues(M, 1, dense_limit=M.shape[0]).eigenvalues[0].real)
+
+
+@dataclass(frozen=True, eq=False)
+class LoopSystem:
+    """``z' = M z + G w``, ``w = W z(t_k)`` held (columns of G: the command if held, then the
+    measurements if held), ``keep`` the d-off states; ``blocks`` the slices of ``z``
+    (``S``, ``e``, ``f``, ``line_u``, ``line_y``); ``held`` names the held signals."""
+
+    M: np.ndarray
+    G: np.ndarray
+    W: np.ndarray
+    keep: np.ndarray
+    blocks: dict[str, slice]
+    held: tuple[str, ...]
+
+
+def delay_line(nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    """Chebyshev collocation of ``w_t = -w_s`` on ``s in [0, 1]`` (divide by tau): returns
+    ``(D11, D10)`` with ``w' = -(D11 w + D10 v) / tau`` for the nodes ``s_1..s_N`` (``s_N = 1``,
+    the delayed output) and ``v = w(0)`` the input."""
+    g = make_grid("chebyshev", nodes)
+    D = np.asarray(g.D)
+    return D[1:, 1:], D[1:, :1]
+
+
+def _assemble(loop: LinearLoop, impl: Implementation) -> LoopSystem:
+    n, ny = loop.size, loop.C.shape[0]
+    A, B, C, F = loop.A, loop.B, loop.C, loop.F
+    A_p, B_p, C_p = loop.plant if loop.plant is not None else (A, B, C)
+    obs, filt = loop.has_observer, loop.filter_bandwidth is not None
+    Nd = impl.delay_nodes
+    tau_u, tau_y = impl.input_delay, impl.measurement_delay
+    if tau_y > 0 and not obs:
+        raise ParameterError("measurement_delay", "needs an observer (state feedback uses the "
+                             "true state; its delay is an input delay)")
+    # Block layout of z.
+    sizes = [("S", n), ("e", n if obs else 0), ("f", 1 if filt else 0),
+             ("line_u", Nd if tau_u > 0 else 0), ("line_y", ny * Nd if tau_y > 0 else 0)]
+    blocks, start = {}, 0
+    for name, k in sizes:
+        blocks[name] = slice(start, start + k)
+        start += k
+    N = start
+    Sb, eb, fb, ub, yb = (blocks[k] for k in ("S", "e", "f", "line_u", "line_y"))
+    M = np.zeros((N, N))
+
+    def row(vals: dict[str, np.ndarray], width: int) -> np.ndarray:
+        """A linear read-out of z from its blocks."""
+        R = np.zeros((width, N))
+        for b, v in vals.items():
+            R[:, blocks[b]] = v
+        return R
+
+    # The law's own signal F S_hat (state feedback: F S) and the command U_c.
+    law = row({"S": F, "e": F} if obs else {"S": F}, 1)
+    U_c = row({"f": np.ones((1, 1))}, 1) if filt else law
+    # The measurement now, y = C_p S.
+    y_now = row({"S": C_p}, ny)
+    D11, D10 = delay_line(Nd)
+    out = np.zeros((1, Nd))
+    out[0, -1] = 1.0
+    # Signals that feed the loop: U_a (applied), y_u (used); held ones become inputs.
+    held: list[str] = []
+    G_cols: list[np.ndarray] = []
+    W_rows: list[np.ndarray] = []
+
+    # --- the command: held or instantaneous ---
+    if impl.control_period is not None:
+        held.append("U_c")
+        W_rows.append(U_c)
+        u_src = None  # the held value enters through G
+    else:
+        u_src = U_c
+    # Input delay line: w(0) = U_c (a continuous loop: no held signal).
+    if tau_u > 0:
+        M[ub, ub] = -D11 / tau_u
+        M[ub] += -D10 / tau_u @ u_src
+        U_a = row({"line_u": out}, 1)
+    else:
+        U_a = None  # = U_c
+    # Plant: S' = A_p S + B_p U_a.
+    M[Sb, Sb] = A_p
+    g_u = np.zeros((N, 1))  # where a held U_c enters directly (no input delay)
+    if U_a is not None:
+        M[Sb] += B_p @ U_a
+    elif u_src is not None:
+        M[Sb] += B_p @ u_src
+    else:
+        g_u[Sb] = B_p
+    # Filter: f' = omega_f (F S_hat - f).
+    if filt:
+        w = loop.filter_bandwidth
+        M[fb] += w * (law - row({"f": np.ones((1, 1))}, 1))
+    # Observer error: e' = A_o e + (A - A_p) S + L (y_u - C S) + B U_c - B_p U_a.
+    g_y = None
+    if obs:
+        L = loop.L
+        M[eb, eb] = loop.A_o
+        if loop.plant is not None:
+            M[eb, Sb] += A - A_p
+        # Input terms.
+        if U_a is None:
+            dB = B - B_p
+            if u_src is not None:
+                if loop.plant is not None:
+                    M[eb] += dB @ u_src
+            else:
+                g_u[eb] = dB
+        else:
+            M[eb] += B @ u_src - B_p @ U_a
+        # Measurement terms: y_u is y(t - tau_y) and/or held.
+        if tau_y > 0:
+            for i in range(ny):
+                li = slice(yb.start + i * Nd, yb.start + (i + 1) * Nd)
+                M[li, li] = -D11 / tau_y
+                M[li] += -D10 / tau_y @ y_now[i:i + 1]
+            y_line = np.zeros((ny, N))
+            for i in range(ny):
+                y_line[i, yb.start + (i + 1) * Nd - 1] = 1.0
+        if impl.measurement_period is not None:
+            held.append("y")
+            W_rows.append(y_now)
+            M[eb, Sb] -= L @ C
+            g_y = np.zeros((N, ny))
+            g_y[eb] = L
+        elif tau_y > 0:
+            M[eb, Sb] -= L @ C
+            M[eb] += L @ y_line
+        elif loop.plant is not None:
+            M[eb, Sb] += L @ (C_p - C)
+    if "U_c" in held:
+        G_cols.insert(0, g_u)
+    if g_y is not None:
+        G_cols.append(g_y)
+    G = np.hstack(G_cols) if G_cols else np.zeros((N, 0))
+    W = np.vstack(W_rows) if W_rows else np.zeros((0, N))
+    keep = np.r_[np.asarray(loop.keep, dtype=int), np.arange(n, N)]
+    return LoopSystem(M, G, W, keep, blocks, tuple(held))
+
+
+# --- simulation, independent of the delay-line discretisation --------------------------------
+
+@dataclass(frozen=True)
+class LoopTrajectory:
+    """``t`` (output times), ``z`` (the loop state at them: S, then e, then f), ``U`` (the
+    applied input at them), ``norm`` (||z|| on the d-off states), ``rate`` (fitted exponential
+    rate of ``norm`` over the second half, 1/time) and ``saturated_fraction`` (of the control
+    updates that hit ``u_max``)."""
+
+    t: np.ndarray
+    z: np.ndarray
+    U: np.ndarray
+    norm: np.ndarray
+    rate: float
+    saturated_fraction: float = 0.0
+
+
+def simulate_loop(loop: LinearLoop, impl: Implementation, z0: np.ndarray, t_final: float, *,
+                  step: float | None = None, u_max: float | None = None,
+                  blow_up: float = 1e12, outputs: int = 400) -> LoopTrajectory:
+    """Simulate the loop from ``z0`` (``[S0; e0]`` or ``[S0]``, then ``f0`` with a filter) to
+    ``t_final`` with exact exponential steps of length ``step``.
+
+    Sampling: the held signals are updated every period (``step`` divides it; default: the
+    period).  Delays: by the method of steps, not by the transport line of
+    :meth:`LinearLoop.system`: the delayed signal over a step is the linear interpolant of its
+    stored history (first-order hold, second order in ``step``; default: a twentieth of the
+    smallest delay, which must be a multiple of ``step``).  ``u_max``: the actuator limit
+    ``|U| <= u_max``; the controller clips its held command and its observer sees the clipped
+    value (needs ``control_period``).  The run stops early once ``||z||`` exceeds ``blow_up``
+    times its start.  ``outputs``: about how many states are kept.
+    """
+    from .metrics import fitted_rate
+
+    t_final = real("t_final", t_final, positive=True)
+    if u_max is not None:
+        u_max = real("u_max", u_max, positive=True)
+        if impl.control_period is None:
+            raise ParameterError("u_max", "needs a held command (control_period)")
+    s = loop.system(replace(impl, input_delay=0.0, measurement_delay=0.0))
+    nz, n = s.M.shape[0], loop.size
+    z = np.array(z0, dtype=float).ravel()
+    if z.shape != (nz,):
+        raise ParameterError("z0", f"must have {nz} entries (S, e, f of the loop)")
+    delays = [d for d in (impl.input_delay, impl.measurement_delay) if d > 0]
+    if step is None:
+        step = impl.period or (min(delays) / 20 if delays else t_final / outputs)
+    step = real("step", step, positive=True)
+
+    def multiple(key: str, value: float) -> int:
+        k = round(value / step)
+        if k < 1 or abs(k * step - value) > 1e-9 * value:
+            raise ParameterError(key, f"must be a multiple of the step {step:.6g}", value)
+        return k
+
+    per = multiple("period", impl.period) if impl.sampled else 1
+    lag_u = multiple("input_delay", impl.input_delay) if impl.input_delay > 0 else 0
+    lag_y = multiple("measurement_delay", impl.measurement_delay) \
+        if impl.measurement_delay > 0 else 0
+    steps = int(np.ceil(t_final / step - 1e-9))
+    # The loop with the held signals, then the delayed U_a and y_u, as inputs (columns of G).
+    M, G = _delay_inputs(loop, s, lag_u > 0, lag_y > 0)
+    k = G.shape[1]
+    aug = np.zeros((nz + 2 * k, nz + 2 * k))
+    aug[:nz, :nz] = M * step
+    aug[:nz, nz:nz + k] = G * step
+    aug[nz:nz + k, nz + k:] = np.eye(k)
+    E = scipy.linalg.expm(aug)
+    Phi, G0, G1 = E[:nz, :nz], E[:nz, nz:nz + k], E[:nz, nz + k:]
+    command = _command_row(loop, s)
+    C_p = (loop.plant or (None, None, loop.C))[2]
+    ny = C_p.shape[0]
+    hist_u = np.zeros(steps + 1)
+    hist_y = np.zeros((steps + 1, ny))
+    every = max(1, steps // outputs)
+    ts, zs, Us = [0.0], [z.copy()], []
+    held = np.zeros(s.G.shape[1])
+    norm0 = max(float(np.linalg.norm(z[s.keep])), 1e-300)
+    hits = updates = 0
+    U_now = float(command @ z)
+    for j in range(steps):
+        if s.held and j % per == 0:
+            held = s.W @ z
+            if u_max is not None:
+                updates += 1
+                hits += abs(held[0]) > u_max
+                held[0] = np.clip(held[0], -u_max, u_max)
+        hist_u[j] = held[0] if "U_c" in s.held else command @ z
+        hist_y[j] = C_p @ z[:n]
+        v0, v1 = [held], [held]
+        if lag_u:  # U_a over the step: U_c at j - lag .. j - lag + 1 (zero before t = 0)
+            a, b = j - lag_u, j - lag_u + 1
+            v0.append([hist_u[a] if a >= 0 else 0.0])
+            v1.append([hist_u[b] if b >= 0 else 0.0])
+        if lag_y:
+            a, b = j - lag_y, j - lag_y + 1
+            v0.append(hist_y[a] if a >= 0 else np.zeros(ny))
+            v1.append(hist_y[b] if b >= 0 else np.zeros(ny))
+        U_now = v0[1][0] if lag_u else hist_u[j]
+        if k:
+            w0, w1 = np.concatenate(v0), np.concatenate(v1)
+            z = Phi @ z + G0 @ w0 + G1 @ (w1 - w0)
+        else:
+            z = Phi @ z
+        if (j + 1) % every == 0 or j + 1 == steps:
+            ts.append((j + 1) * step)
+            zs.append(z.copy())
+            Us.append(U_now)
+            if not np.all(np.isfinite(z)) or np.linalg.norm(z[s.keep]) > blow_up * norm0:
+                break
+    t, Z = np.asarray(ts), np.asarray(zs)
+    norm = np.linalg.norm(Z[:, s.keep], axis=1)
+    U = np.r_[hist_u[0] if not lag_u else 0.0, Us]
+    return LoopTrajectory(t, Z, U, norm, fitted_rate(t, norm),
+                          hits / updates if updates else 0.0)
+
+
+def _command_row(loop: LinearLoop, s: LoopSystem) -> np.ndarray:
+    """U_c as a row over z: F S_hat = F (S + e) (state feedback: F S), or the filter state."""
+    nz, n = s.M.shape[0], loop.size
+    r = np.zeros(nz)
+    if loop.filter_bandwidth is not None:
+        r[s.blocks["f"].start] = 1.0
+        return r
+    r[:n] = loop.F[0]
+    if loop.has_observer:
+        r[n:2 * n] = loop.F[0]
+    return r
+
+
+def _delay_inputs(loop: LinearLoop, s: LoopSystem, delay_u: bool, delay_y: bool
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """The continuous loop ``s`` (no delays) with the delayed input ``U_a`` and/or the delayed
+    measurements ``y_u`` turned into external inputs, appended after the held signals:
+    ``(M, G)``.  An input delay replaces ``B_p U_c`` in S and ``(B - B_p) U_c`` in e by
+    ``B_p U_a`` and ``B U_c - B_p U_a``; a measurement delay replaces ``L (C_p - C) S`` in e by
+    ``L (y_u - C S)``."""
+    M, G = s.M.copy(), s.G.copy()
+    n, nz = loop.size, s.M.shape[0]
+    A, B, C = loop.A, loop.B, loop.C
+    _, B_p, C_p = loop.plant if loop.plant is not None else (A, B, C)
+    e = slice(n, 2 * n)
+    cols = []
+    if delay_u:
+        law = _command_row(loop, s)[None, :]
+        M[:n] -= B_p @ law
+        g = np.zeros((nz, 1))
+        g[:n] = B_p
+        if loop.has_observer:
+            if loop.plant is not None:
+                M[e] -= (B - B_p) @ law
+            M[e] += B @ law
+            g[e] = -B_p
+        cols.append(g)
+    if delay_y:
+        if not loop.has_observer:
+            raise ParameterError("measurement_delay", "needs an observer (state feedback "
+                                 "uses the true state)")
+        if loop.plant is not None:
+            M[e, :n] -= loop.L @ (C_p - C)
+        M[e, :n] -= loop.L @ C
+        g = np.zeros((nz, C.shape[0]))
+        g[e] = loop.L
+        cols.append(g)
+    return M, (np.hstack([G, *cols]) if cols else G)

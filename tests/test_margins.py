@@ -1,0 +1,135 @@
+"""Margins of small loops with closed-form answers (thermobeam.margins, thermobeam.loops).
+
+Independent truths: the scalar loop x' = a x + b U(t - tau), U = -k x, is stable iff
+tau < arccos(a / (b k)) / sqrt((b k)^2 - a^2) (the root crosses at s = i w with
+w = sqrt((b k)^2 - a^2)); with zero-order hold of period h it is the map
+x_{j+1} = (e^{a h} - (b k / a)(e^{a h} - 1)) x_j, stable iff h < ln((bk/a + 1)/(bk/a - 1)) / a.
+Both margins are computed by the library from spectra (the delay as a Chebyshev transport
+line; the one-period map), from the loop transfer (Nyquist) and checked by simulation at
+0.8x / 1.25x (method of steps, which does not use the transport line).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from thermobeam.errors import ParameterError
+from thermobeam.loops import Implementation, LinearLoop, simulate_loop
+from thermobeam.margins import (
+    cross_check,
+    delay_implementation,
+    delay_margin,
+    delay_margin_nyquist,
+    grid_agreement,
+    max_period,
+    period_implementation,
+    saturation_amplitude,
+    stability_boundary,
+)
+
+A_, B_, K_ = 1.0, 1.0, 2.0
+TAU_STAR = np.arccos(A_ / (B_ * K_)) / np.sqrt((B_ * K_) ** 2 - A_**2)
+H_STAR = np.log((B_ * K_ / A_ + 1) / (B_ * K_ / A_ - 1)) / A_
+
+
+def scalar_loop(L: float | None = None) -> LinearLoop:
+    one = np.array([[1.0]])
+    kw = {} if L is None else {"L": np.array([[L]]), "A_o": np.array([[A_ - L]])}
+    return LinearLoop("scalar", A_ * one, B_ * one, one, np.array([[-K_]]), np.array([0]), **kw)
+
+
+def test_input_delay_margin_of_the_scalar_loop_is_the_closed_form():
+    lp = scalar_loop()
+    b = delay_margin(lp, "input", rtol=1e-4)
+    assert b.status == "found"
+    assert b.value == pytest.approx(TAU_STAR, rel=2e-4)
+    assert delay_margin_nyquist(lp).value == pytest.approx(TAU_STAR, rel=1e-9)
+    # the characteristic root is on the imaginary axis at tau*: rate 0 there
+    assert abs(lp.rate(Implementation(input_delay=TAU_STAR))) < 1e-8
+
+
+def test_zero_order_hold_margin_of_the_scalar_loop_is_the_closed_form():
+    lp = scalar_loop()
+    b = max_period(lp, "control", rtol=1e-4, stop=10.0)
+    assert b.value == pytest.approx(H_STAR, rel=2e-4)
+    # the one-period map is the scalar closed form
+    h = 0.5
+    mono = lp.one_period_map(Implementation(control_period=h))
+    assert mono[0, 0] == pytest.approx(np.exp(A_ * h) - B_ * K_ / A_ * (np.exp(A_ * h) - 1))
+
+
+def test_cross_check_by_simulation_decays_below_and_grows_above_each_margin():
+    lp = scalar_loop()
+    c = cross_check(lp, lambda t: delay_implementation("input", t, 24), TAU_STAR, [1.0], 30.0)
+    assert c.passed and c.below_rate < -0.1 and c.above_rate > 0.1
+    c = cross_check(lp, lambda h: period_implementation("control", h), H_STAR, [1.0], 30.0)
+    assert c.passed
+
+
+def test_simulated_rates_match_the_spectral_rates():
+    """Method of steps (history interpolation) against the transport-line spectrum, and exact
+    hold against the one-period map, for state and output feedback."""
+    for lp, z0 in ((scalar_loop(), [1.0]), (scalar_loop(L=3.0), [1.0, 0.5])):
+        for impl in (Implementation(input_delay=0.2), Implementation(control_period=0.1)):
+            tr = simulate_loop(lp, impl, z0, 40.0)
+            assert tr.rate == pytest.approx(lp.rate(impl), abs=0.02)
+    lp = scalar_loop(L=3.0)
+    for impl in (Implementation(measurement_delay=0.2), Implementation(measurement_period=0.1),
+                 Implementation(control_period=0.1, measurement_period=0.1)):
+        tr = simulate_loop(lp, impl, [1.0, 0.5], 40.0)
+        assert tr.rate == pytest.approx(lp.rate(impl), abs=0.03)
+
+
+def test_output_feedback_delay_margins_by_two_methods_agree():
+    """The observer-based scalar loop: eigenvalues of the transport-line loop and the loop
+    transfer agree on both channels; the input and the measurement channel of a scalar
+    observer loop see the same loop transfer, hence the same margin."""
+    lp = scalar_loop(L=3.0)
+    for ch in ("input", "measurement"):
+        n = delay_margin_nyquist(lp, ch).value
+        e = delay_margin(lp, ch, rtol=1e-4).value
+        assert e == pytest.approx(n, rel=3e-4)
+    assert delay_margin_nyquist(lp, "input").value == pytest.approx(
+        delay_margin_nyquist(lp, "measurement").value, rel=1e-9)
+
+
+def test_delay_line_converges_spectrally_in_its_nodes():
+    lp = scalar_loop()
+    exact_rate_at = 0.5  # below tau*: compare the rates on three delay grids
+    r = [lp.rate(Implementation(input_delay=exact_rate_at, delay_nodes=n)) for n in (4, 8, 16)]
+    assert abs(r[1] - r[2]) < 1e-3 * abs(r[2]) and abs(r[0] - r[2]) > abs(r[1] - r[2])
+
+
+def test_stability_boundary_statuses():
+    assert stability_boundary(lambda v: v - 0.3, "p", start=0.01, stop=1.0).status == "found"
+    assert stability_boundary(lambda v: -1.0, "p").status == "stable-throughout"
+    assert stability_boundary(lambda v: 1.0, "p").status == "unstable-at-start"
+    assert stability_boundary(lambda v: -1.0, "p", nominal_rate=0.5).status == "unstable-nominal"
+    b = stability_boundary(lambda v: v - 0.3, "p", start=0.01, stop=1.0, rtol=1e-3)
+    assert b.lower < 0.3 <= b.upper and b.upper / b.lower <= 1.001
+
+
+def test_saturation_amplitude_of_an_unstable_scalar_plant_is_the_closed_form():
+    """x' = a x + b sat(U), U = -k x held at period h: with saturation the loop pulls x back
+    only while b u_max > a |x|, so the region of attraction is |x| < b u_max / a (for small
+    h); from x0 = 1 the largest amplitude is b u_max / a."""
+    lp = scalar_loop()
+    impl = Implementation(control_period=1e-3)
+    res = saturation_amplitude(lp, impl, [1.0], u_max=3.0, t_final=15.0, rtol=0.01)
+    assert res.status == "found"
+    assert res.amplitude == pytest.approx(B_ * 3.0 / A_, rel=0.02)
+
+
+def test_grid_agreement_and_bad_input_names_the_key():
+    lp = scalar_loop()
+    a = delay_margin(lp, rtol=1e-3)
+    assert grid_agreement((8, 16), a, a).converged
+    with pytest.raises(ParameterError, match="measurement_period"):
+        Implementation(control_period=0.1, measurement_period=0.2)
+    with pytest.raises(ParameterError, match="input_delay"):
+        Implementation(control_period=0.1, input_delay=0.1)
+    with pytest.raises(ParameterError, match="which"):
+        max_period(lp, "both")  # state feedback holds only its command
+    with pytest.raises(ParameterError, match="measurement_delay"):
+        lp.rate(Implementation(measurement_delay=0.1))

@@ -20,7 +20,7 @@ results      results, records, metrics, provenance
 runs         runs, study
 robustness   loops, margins, mismatch, baselines, designs (perturbed and robustified loops)
 reports      report, plots
-campaigns    reproduce, examples, cases, campaign, atlas
+campaigns    reproduce, examples, cases, campaign, campaign_store, atlas
 cli          cli
 
 The facade ``thermobeam/__init__.py`` imports its public names lazily and is not part of the
@@ -53,7 +53,7 @@ LAYERS = [
     ("runs", {"runs", "study"}),
     ("robustness", {"loops", "margins", "mismatch", "baselines", "designs"}),
     ("reports", {"report", "plots"}),
-    ("campaigns", {"reproduce", "examples", "cases", "campaign", "atlas"}),
+    ("campaigns", {"reproduce", "examples", "cases", "campaign", "campaign_store", "atlas"}),
     ("cli", {"cli"}),
 ]
 

@@ -1,4 +1,4 @@
-"""Command line: ``thermobeam params | simulate | spectrum | kernels | reproduce``.
+"""Command line: ``thermobeam params | simulate | spectrum | kernels | reproduce | atlas``.
 
 Every value is checked before any work: a bad flag, file or parameter is one line on stderr
 naming it, exit status 2, never a traceback.  Output directories are checked first and written
@@ -392,6 +392,29 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+def cmd_atlas(args) -> int:
+    import time
+
+    from .atlas import AtlasSettings, run_atlas
+
+    prepare_output(args.out, args.overwrite)
+    scenario = _scenario(args)
+    settings = AtlasSettings.quick_settings() if args.quick else AtlasSettings()
+    t0 = time.perf_counter()
+
+    def log(msg: str) -> None:
+        if not args.quiet:
+            print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr)
+
+    atlas = run_atlas(scenario, args.out, settings, log=log, overwrite=args.overwrite)
+    keys = ("nominal_rightmost_eigenvalue", "max_control_period", "input_delay_margin",
+            "measurement_delay_margin")
+    print(json.dumps({name: {k: e.get(k) for k in keys} for name, e in atlas["loops"].items()},
+                     indent=2, default=str))
+    print(f"wrote {args.out}; read {Path(args.out) / 'report.md'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="thermobeam", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -461,6 +484,15 @@ def build_parser() -> argparse.ArgumentParser:
                         "check the pipeline")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     p.set_defaults(func=cmd_reproduce)
+
+    p = sub.add_parser("atlas", help="robustness atlas: sampling, delay and mismatch margins "
+                                     "of each loop on two grids, cross-checked by simulation")
+    _add_scenario_args(p)
+    _add_out_args(p)
+    p.add_argument("--quick", action="store_true",
+                   help="the state- and output-feedback loops and one mismatched parameter")
+    p.add_argument("--quiet", action="store_true", help="no progress messages")
+    p.set_defaults(func=cmd_atlas)
     return parser
 
 

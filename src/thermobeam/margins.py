@@ -326,26 +326,29 @@ def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
     # Crossings sit near lightly damped poles, narrower than any log grid: add points at
     # each pole's frequency and a few of its half-widths on either side.
     lam = np.diag(T)
-    near = [abs(l.imag) + f * max(abs(l.real), 1e-12) for l in lam
-            for f in (-4, -2, -1, -0.5, -0.25, 0, 0.25, 0.5, 1, 2, 4)]
+    lam = lam[(lam.imag >= 0) & (np.abs(lam.real) < np.abs(lam.imag))]  # one of each pair
+    near = [abs(l.imag) + f * abs(l.real) for l in lam for f in (-2, -0.5, 0, 0.5, 2)]
     ws = np.unique(np.r_[np.geomspace(w_min, w_max, points), near])
     ws = ws[(ws >= w_min) & (ws <= w_max)]
     counts = [inside(w) for w in ws]
+    brackets = [(ws[j], ws[j + 1], counts[j]) for j in range(ws.size - 1)
+                if counts[j] != counts[j + 1]]
+    # Refine only the brackets that can hold the smallest tau (their rough tau within 2x).
+    rough = [taus(float(np.sqrt(lo * hi)))[0] for lo, hi, _ in brackets]
+    best = min(rough, default=np.inf)
     crossings = []
-    for j in range(ws.size - 1):
-        if counts[j] != counts[j + 1]:
-            lo, hi = ws[j], ws[j + 1]
-            c_lo = counts[j]
-            for _ in range(50):
-                mid = np.sqrt(lo * hi)
-                if inside(mid) == c_lo:
-                    lo = mid
-                else:
-                    hi = mid
-                if hi / lo < 1 + 1e-12:
-                    break
-            w = float(np.sqrt(lo * hi))
-            crossings.extend((w, t) for t in taus(w))
+    for (lo, hi, c_lo), r in zip(brackets, rough, strict=True):
+        if r > 2 * best:
+            crossings.append((float(np.sqrt(lo * hi)), r))
+            continue
+        while hi / lo > 1 + 1e-10:
+            mid = np.sqrt(lo * hi)
+            if inside(mid) == c_lo:
+                lo = mid
+            else:
+                hi = mid
+        w = float(np.sqrt(lo * hi))
+        crossings.extend((w, t) for t in taus(w))
     if not crossings:
         return NyquistDelayMargin(channel, None, None, (), (w_min, w_max))
     w, t = min(crossings, key=lambda c: c[1])

@@ -1,0 +1,363 @@
+"""The robustness atlas of a scenario: every margin of each loop, on two grids, cross-checked.
+
+``thermobeam atlas --preset paper --out DIR [--quick]`` writes ``DIR/atlas.json`` (per loop:
+the margins under the names below, the grids, their agreement and the simulation checks),
+``DIR/report.md`` and figures.  Names (one per quantity, as in the JSON):
+
+``nominal_rightmost_eigenvalue``   rate of the ideal loop (refined, 1/time)
+``max_control_period``             h*: command held and measurements sampled (one clock);
+                                   state feedback: its command held
+``max_measurement_period``         h*: measurements only sampled (output feedback)
+``max_control_only_period``        h*: command only held (output feedback)
+``input_delay_margin``             tau* of the input (loop transfer, Nyquist)
+``input_delay_margin_spectrum``    the same from the transport-line spectrum (state feedback)
+``measurement_delay_margin``       tau* of the three measurements (Nyquist)
+``mismatch_margins``               parameter -> [largest negative delta, largest positive]
+``saturation_amplitude``           not computed by the atlas (see ``notes``)
+
+A margin below the search floor (1e-6) is reported as its bound: ``{"below": 1e-6}``; one
+beyond the search range as ``{"above": ...}``.  Loops: the paper's state and output feedback
+and the robustified designs (:data:`DESIGNS`).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .loops import Implementation, LinearLoop
+from .margins import (
+    SEARCH_FROM,
+    Boundary,
+    cross_check,
+    delay_implementation,
+    delay_margin,
+    delay_margin_nyquist,
+    grid_agreement,
+    max_period,
+    parameter_margin,
+    period_implementation,
+)
+from .mismatch import mismatched_loop
+from .output import RunDirectory, atomic_write_text
+from .records import jsonable
+from .runs import build_plant, design_loop, state_feedback_design
+from .scenario import Scenario
+
+#: Robustified designs: name -> (base loop, design overrides, command filter bandwidth).
+DESIGNS: dict[str, tuple[str, dict[str, Any], float | None]] = {
+    "state-feedback": ("state-feedback", {}, None),
+    "output-feedback": ("output-feedback", {}, None),
+    "output-feedback-filtered": ("output-feedback", {}, 100.0),
+    "state-feedback-c1bar-2": ("state-feedback", {"c1bar": 2.0}, None),
+}
+MISMATCH = ("E", "G", "rho", "J", "kappa", "k1", "Q2", "c")
+MISMATCH_QUICK = ("c",)
+
+
+@dataclass(frozen=True)
+class AtlasSettings:
+    """Grids (the margins on each, compared), the loops, the mismatched parameters and the
+    horizon of the simulation checks."""
+
+    nx: tuple[int, int] = (120, 160)
+    designs: tuple[str, ...] = tuple(DESIGNS)
+    mismatch: tuple[str, ...] = MISMATCH
+    t_check: float = 8.0
+    quick: bool = False
+
+    @classmethod
+    def quick_settings(cls) -> AtlasSettings:
+        return cls(designs=("state-feedback", "output-feedback"), mismatch=MISMATCH_QUICK,
+                   t_check=4.0, quick=True)
+
+
+@dataclass
+class _LoopResult:
+    name: str
+    grids: list[int] = field(default_factory=list)
+    rates: list[float] = field(default_factory=list)
+    margins: dict[str, list[Any]] = field(default_factory=dict)
+
+
+def _value(b: Any) -> Any:
+    """A margin for the JSON: the number, or its bound when not bracketed."""
+    if isinstance(b, Boundary):
+        if b.status == "found":
+            return b.value
+        if b.status == "stable-throughout":
+            return {"above": b.lower}
+        if b.status == "unstable-at-start":
+            return {"below": b.upper}
+        return {"unstable": True}
+    if b is None:
+        return None
+    return b.value if b.value is not None else {"above": "no crossing found"}
+
+
+def _loop(scenario: Scenario, name: str, nx: int, cache: dict) -> tuple[LinearLoop, Any]:
+    base, overrides, bandwidth = DESIGNS[name]
+    sc = scenario.with_overrides({"design": overrides}) if overrides else scenario
+    plant = build_plant(sc, nx=nx)
+    d = design_loop(sc, "output-feedback" if base == "output-feedback" else "state-feedback",
+                    plant, cache=cache)
+    if base == "state-feedback":
+        d = state_feedback_design(d)
+    return LinearLoop.from_design(d, name=name, filter_bandwidth=bandwidth), d
+
+
+def _margins(scenario: Scenario, lp: LinearLoop, grid: Any, mismatch: tuple[str, ...],
+             log: Callable[[str], None]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    obs = lp.has_observer
+    out["max_control_period"] = max_period(lp, "both" if obs else "control", rtol=0.02)
+    if obs:
+        out["max_measurement_period"] = max_period(lp, "measurement", rtol=0.02)
+        out["max_control_only_period"] = max_period(lp, "control", rtol=0.02)
+    out["input_delay_margin"] = delay_margin_nyquist(lp, "input", points=1500)
+    if not obs:  # the transport-line spectrum as a second method (reliable without observer)
+        out["input_delay_margin_spectrum"] = delay_margin(lp, "input", rtol=0.02)
+    if obs:
+        out["measurement_delay_margin"] = delay_margin_nyquist(lp, "measurement", points=1500)
+    mm = {}
+    for p in mismatch:
+        pair = []
+        for sign in (-1, 1):
+            pair.append(parameter_margin(
+                lambda dlt, p=p: mismatched_loop(lp, scenario, grid, {p: dlt}), p, sign,
+                start=1e-6, factor=4.0, rtol=0.05))
+        mm[p] = pair
+        log(f"  mismatch {p}: {_value(pair[0])}, {_value(pair[1])}")
+    out["mismatch_margins"] = mm
+    return out
+
+
+def _initial(lp: LinearLoop, seed: int = 0) -> np.ndarray:
+    """A seeded random loop state on the d-off states (d = 0): it excites every mode, so
+    that a simulation shows the growth of an unstable mode that smooth initial data would
+    leave at round-off level within the horizon."""
+    s = lp.system()
+    z = np.zeros(s.M.shape[0])
+    z[s.keep] = np.random.default_rng(seed).standard_normal(s.keep.size)
+    return z
+
+
+def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings = AtlasSettings(),
+              *, log: Callable[[str], None] = lambda m: None, overwrite: bool = False
+              ) -> dict[str, Any]:
+    """Compute the atlas and write ``atlas.json``, ``report.md`` and figures (returns the
+    JSON content)."""
+    start = time.perf_counter()
+    cache: dict = {}
+    atlas: dict[str, Any] = {"scenario": scenario.name, "grids": list(settings.nx),
+                             "quick": settings.quick, "loops": {}, "notes": []}
+    checks_for: dict[str, Any] = {}
+    rates_for: dict[str, Any] = {}
+    for name in settings.designs:
+        per_grid, rates, last = [], [], None
+        for nx in settings.nx:
+            lp, d = _loop(scenario, name, nx, cache)
+            r = lp.rate()
+            rates.append(r)
+            log(f"{name} nx={nx}: rate {r:.5f}")
+            per_grid.append(_margins(scenario, lp, d.plant.grid, settings.mismatch, log)
+                            if r < 0 else {})
+            last = (lp, d)
+        entry: dict[str, Any] = {"nominal_rightmost_eigenvalue": rates[-1],
+                                 "nominal_rightmost_eigenvalue_per_grid": rates}
+        fine = per_grid[-1]
+        agreement: dict[str, Any] = {}
+        for key, v in fine.items():
+            if key == "mismatch_margins":
+                entry[key] = {p: [_value(b) for b in pair] for p, pair in v.items()}
+                coarse = per_grid[0].get(key, {})
+                agreement[key] = {p: [grid_agreement(settings.nx,
+                                                     _as_b(coarse.get(p, [None, None])[i]),
+                                                     _as_b(pair[i])).to_dict()
+                                      for i in range(2)] for p, pair in v.items()}
+                continue
+            entry[key] = _value(v)
+            agreement[key] = grid_agreement(settings.nx, _as_b(per_grid[0].get(key)),
+                                            _as_b(v)).to_dict()
+        entry["saturation_amplitude"] = None
+        entry["grid_agreement"] = agreement
+        entry["details"] = {key: ([[jsonable(b.to_dict()) for b in pair]
+                                   for pair in v.values()] if key == "mismatch_margins"
+                                  else jsonable(v.to_dict()))
+                            for key, v in fine.items()}
+        lp = last[0]
+        checks = {}
+        if fine:
+            checks = _cross_checks(lp, fine, settings.t_check, log)
+        entry["cross_checks"] = checks
+        checks_for[name] = checks
+        rates_for[name] = fine
+        atlas["loops"][name] = entry
+    atlas["notes"].append(
+        "saturation_amplitude is not computed by the atlas on the blade: the saturated loop "
+        "needs a held command, and the output-feedback loop is unstable for every period "
+        "tried (max_control_period below 1e-6); thermobeam.margins.saturation_amplitude "
+        "works on any loop with a stable sampled implementation.")
+    atlas["wall_time_s"] = time.perf_counter() - start
+    with RunDirectory(out_dir, overwrite=overwrite, key="--out") as run:
+        atomic_write_text(run.path / "atlas.json", json.dumps(jsonable(atlas), indent=2))
+        figures = _figures(run.path, atlas, rates_for)
+        atomic_write_text(run.path / "report.md", _report(atlas, figures))
+    return atlas
+
+
+def _as_b(v: Any) -> Any:
+    """A margin record as a Boundary-like object with ``value`` for grid_agreement."""
+    if v is None:
+        return Boundary("", None, None, None, "missing", ())
+    if isinstance(v, Boundary):
+        return v
+    return Boundary(getattr(v, "channel", ""), v.value, None, None,
+                    "found" if v.value is not None else "none", ())
+
+
+def _cross_checks(lp: LinearLoop, fine: dict[str, Any], t_final: float,
+                  log: Callable[[str], None]) -> dict[str, Any]:
+    """Simulations at 0.8x and 1.25x each found margin from a seeded random state, where the
+    work (steps x states^2) stays below 2e11 (the others are named with the reason)."""
+    z0 = _initial(lp)
+    nz = lp.system().M.shape[0]
+    out: dict[str, Any] = {}
+    for key, v in fine.items():
+        if key == "mismatch_margins":
+            continue
+        value = v.value if isinstance(v, Boundary) and v.status == "found" else (
+            None if isinstance(v, Boundary) else v.value)
+        if value is None:
+            out[key] = {"skipped": "no bracketed margin to check"}
+            continue
+        if "period" in key:
+            which = {"max_control_period": "both" if lp.has_observer else "control",
+                     "max_measurement_period": "measurement",
+                     "max_control_only_period": "control"}[key]
+
+            def impl_at(h, which=which) -> Implementation:
+                return period_implementation(which, h)
+            steps = t_final / (0.8 * value)
+        else:
+            channel = "measurement" if key.startswith("measurement") else "input"
+
+            def impl_at(tau, channel=channel) -> Implementation:
+                return delay_implementation(channel, tau, 24)
+            steps = t_final / (0.8 * value / 20)
+        if steps * nz**2 > 2e11:
+            out[key] = {"skipped": f"a simulation would need {steps:.2g} steps of the "
+                        f"{lp.system().M.shape[0]}-state loop"}
+            continue
+        c = cross_check(lp, impl_at, value, z0, t_final)
+        log(f"  check {key}: rates {c.below_rate:.3f} at 0.8x, {c.above_rate:.3f} at 1.25x")
+        out[key] = c.to_dict()
+    return out
+
+
+def _figures(out: Path, atlas: dict[str, Any], fine: dict[str, Any]) -> list[str]:
+    from .output import atomic_savefig
+    from .plots import _figure
+
+    names = []
+    keys = ("max_control_period", "max_measurement_period", "max_control_only_period",
+            "input_delay_margin", "measurement_delay_margin")
+    fig = _figure(figsize=(9, 4.5))
+    ax = fig.add_subplot(1, 1, 1)
+    loops = list(atlas["loops"])
+    width = 0.8 / max(1, len(loops))
+    for i, name in enumerate(loops):
+        e = atlas["loops"][name]
+        vals = []
+        for k in keys:
+            v = e.get(k)
+            vals.append(v if isinstance(v, float) else (v.get("below") if isinstance(v, dict)
+                                                         and "below" in v else np.nan))
+        ax.bar(np.arange(len(keys)) + i * width, vals, width, label=name)
+    ax.set_yscale("log")
+    ax.set_xticks(np.arange(len(keys)) + 0.4 - width / 2, [k.replace("_", " ") for k in keys],
+                  rotation=15, fontsize=7)
+    ax.set_ylabel("margin (time units; bars at 1e-6: below the search floor)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    atomic_savefig(fig, out / "margins.png", dpi=110)
+    names.append("margins.png")
+    fig = _figure(figsize=(7, 4.5))
+    ax = fig.add_subplot(1, 1, 1)
+    for name, m in fine.items():
+        b = m.get("max_control_period")
+        if isinstance(b, Boundary) and b.rates:
+            h, r = np.array(sorted(b.rates)).T
+            ax.semilogx(h, r, "o-", ms=3, label=name)
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xlabel("sampling period h (time units)")
+    ax.set_ylabel("rate log(rho)/h of the one-period map")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    atomic_savefig(fig, out / "rate_vs_period.png", dpi=110)
+    names.append("rate_vs_period.png")
+    return names
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "—"
+    if isinstance(v, dict):
+        if "below" in v:
+            return f"< {v['below']:.3g}"
+        if "above" in v:
+            return f"> {v['above']:.3g}" if isinstance(v["above"], float) else "none found"
+        return "unstable"
+    return f"{v:.4g}"
+
+
+def _report(atlas: dict[str, Any], figures: list[str]) -> str:
+    nx = atlas["grids"]
+    lines = [f"# Robustness atlas: {atlas['scenario']}", "",
+             f"Grids nx = {nx[0]} and {nx[1]} (values on nx = {nx[1]}; agreement within 5 % "
+             "is marked ✓).  Times in the scenario's units (t = omega0* t*).  Definitions and "
+             "methods: docs/robustness.md.", ""]
+    keys = ("nominal_rightmost_eigenvalue", "max_control_period", "max_measurement_period",
+            "max_control_only_period", "input_delay_margin", "input_delay_margin_spectrum",
+            "measurement_delay_margin")
+    lines.append("| loop | " + " | ".join(k.replace("_", " ") for k in keys) + " |")
+    lines.append("|---" * (len(keys) + 1) + "|")
+    for name, e in atlas["loops"].items():
+        cells = []
+        for k in keys:
+            cell = _fmt(e.get(k))
+            ag = e.get("grid_agreement", {}).get(k)
+            if isinstance(ag, dict) and ag.get("converged"):
+                cell += " ✓"
+            cells.append(cell)
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += ["", "## Parameter mismatch (largest relative error, each sign)", ""]
+    params = sorted({p for e in atlas["loops"].values() for p in e.get("mismatch_margins", {})})
+    lines.append("| loop | " + " | ".join(params) + " |")
+    lines.append("|---" * (len(params) + 1) + "|")
+    for name, e in atlas["loops"].items():
+        mm = e.get("mismatch_margins", {})
+        lines.append(f"| {name} | " + " | ".join(
+            f"{_fmt(mm[p][0])} / {_fmt(mm[p][1])}" if p in mm else "—" for p in params) + " |")
+    lines += ["", "## Cross-checks by simulation (0.8x and 1.25x each margin)", ""]
+    for name, e in atlas["loops"].items():
+        for k, c in e.get("cross_checks", {}).items():
+            if "skipped" in c:
+                lines.append(f"* {name}, {k}: not simulated ({c['skipped']}).")
+            else:
+                verdict = "passed" if c["passed"] else "FAILED"
+                lines.append(f"* {name}, {k}: rate {c['below_rate']:.3g} at {c['below']:.3g}, "
+                             f"{c['above_rate']:.3g} at {c['above']:.3g}: {verdict}.")
+    lines += ["", "## Figures", ""] + [f"![{f}]({f})" for f in figures]
+    lines += ["", "## Notes", ""] + [f"* {n}" for n in atlas["notes"]]
+    lines += ["", f"Wall time {atlas['wall_time_s']:.0f} s.", ""]
+    return "\n".join(lines)
+
+
+__all__ = ["DESIGNS", "SEARCH_FROM", "AtlasSettings", "run_atlas"]

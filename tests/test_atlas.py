@@ -1,0 +1,66 @@
+"""The atlas pipeline end to end on the generic test plant (small grids), and its contract:
+the JSON keys of the issue per loop, margins that are consistent with the loop's own rate at
+the reported value (a second evaluation, not the search's), and the report's table.
+
+The paper's blade is the subject of ``thermobeam atlas --preset paper``
+(docs/robustness.md); its numbers are too slow for the suite.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from thermobeam.atlas import AtlasSettings, run_atlas
+from thermobeam.examples.plants import generic_output_feedback_scenario
+from thermobeam.loops import LinearLoop
+from thermobeam.margins import period_implementation
+from thermobeam.runs import build_plant, design_loop, state_feedback_design
+
+KEYS = ("max_control_period", "input_delay_margin", "mismatch_margins", "saturation_amplitude",
+        "nominal_rightmost_eigenvalue")
+
+
+@pytest.fixture(scope="module")
+def atlas(tmp_path_factory):
+    sc = generic_output_feedback_scenario()
+    settings = AtlasSettings(nx=(20, 24), designs=("state-feedback", "output-feedback"),
+                             mismatch=("c0",), t_check=6.0)
+    out = tmp_path_factory.mktemp("atlas") / "run"
+    run_atlas(sc, out, settings)
+    return sc, out, json.loads((out / "atlas.json").read_text())
+
+
+def test_atlas_has_every_key_per_loop_and_a_report(atlas):
+    _, out, a = atlas
+    for name in ("state-feedback", "output-feedback"):
+        e = a["loops"][name]
+        for k in KEYS:
+            assert k in e
+    of = a["loops"]["output-feedback"]
+    for k in ("max_measurement_period", "measurement_delay_margin"):
+        assert k in of
+    assert "c0" in of["mismatch_margins"] and len(of["mismatch_margins"]["c0"]) == 2
+    report = (out / "report.md").read_text()
+    assert "| state-feedback |" in report and (out / "margins.png").stat().st_size > 0
+
+
+def test_reported_period_margin_separates_stable_from_unstable(atlas):
+    """Recompute the state-feedback loop's rate at 0.9x and 1.1x the reported h*."""
+    sc, _, a = atlas
+    h = a["loops"]["state-feedback"]["max_control_period"]
+    assert isinstance(h, float)
+    d = state_feedback_design(design_loop(sc, "output-feedback", build_plant(sc, nx=24)))
+    lp = LinearLoop.from_design(d)
+    assert lp.rate(period_implementation("control", 0.9 * h)) < 0
+    assert lp.rate(period_implementation("control", 1.1 * h)) > 0
+
+
+def test_existing_atlas_is_not_overwritten(atlas, tmp_path):
+    from thermobeam.errors import ParameterError
+
+    sc, out, _ = atlas
+    with pytest.raises(ParameterError, match="--out"):
+        run_atlas(sc, out, AtlasSettings(nx=(20, 24), designs=("state-feedback",),
+                                          mismatch=()))

@@ -249,7 +249,9 @@ class NyquistDelayMargin(Record):
     ``|1 + 1/mu| = 1`` and ``tau = -arg(1 + 1/mu) / w`` (mod ``2 pi / w``).
 
     ``value``: tau* (None: no crossing in ``[w_min, w_max]``); ``frequency``: its w;
-    ``crossings``: every ``(w, tau)`` found; ``w_range``: the frequencies scanned."""
+    ``crossings``: every ``(w, tau)`` found (those whose rough tau is more than twice the
+    smallest are left at their bracket's midpoint, unrefined; two crossings closer than the
+    scan's spacing are missed); ``w_range``: the frequencies scanned."""
 
     channel: str
     value: float | None

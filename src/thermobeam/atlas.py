@@ -69,13 +69,13 @@ class AtlasSettings:
     nx: tuple[int, int] = (120, 160)
     designs: tuple[str, ...] = tuple(DESIGNS)
     mismatch: tuple[str, ...] = MISMATCH
-    t_check: float = 8.0
+    t_check: float = 30.0
     quick: bool = False
 
     @classmethod
     def quick_settings(cls) -> AtlasSettings:
         return cls(designs=("state-feedback", "output-feedback"), mismatch=MISMATCH_QUICK,
-                   t_check=4.0, quick=True)
+                   t_check=30.0, quick=True)
 
 
 @dataclass
@@ -250,7 +250,7 @@ def _cross_checks(lp: LinearLoop, fine: dict[str, Any], t_final: float,
 
             def impl_at(tau, channel=channel) -> Implementation:
                 return delay_implementation(channel, tau, 24)
-            steps = t_final / (0.8 * value / 20)
+            steps = t_final / (0.8 * value / 4)
         if steps * nz**2 > 2e11:
             out[key] = {"skipped": f"a simulation would need {steps:.2g} steps of the "
                         f"{lp.system().M.shape[0]}-state loop"}

@@ -201,17 +201,24 @@ class CrossCheck(Record):
 
 def cross_check(loop: LinearLoop, impl_at: Callable[[float], Implementation],
                 margin: float, z0: np.ndarray, t_final: float, *,
-                factors: tuple[float, float] = (0.8, 1.25),
+                factors: tuple[float, float] = (0.8, 1.25), substeps: int = 4,
                 loop_at: Callable[[float], LinearLoop] | None = None) -> CrossCheck:
     """Simulate at ``factors[0] * margin`` and ``factors[1] * margin`` (``impl_at(value)``
-    the implementation, or ``loop_at(value)`` the loop for a parameter margin)."""
+    the implementation, or ``loop_at(value)`` the loop for a parameter margin); a delay is
+    stepped with ``substeps`` steps per delay (first-order hold of the history), a sampled
+    loop with one step per period.  ``t_final`` must be long enough for a growing mode to
+    outgrow the decaying ones from ``z0``: on non-normal loops a mode's share of generic data
+    can be 1e-10 (about 25 / (1 + rate) time units)."""
     rates = []
     for f in factors:
         v = f * margin
         lp = loop_at(v) if loop_at is not None else loop
         impl = impl_at(v) if loop_at is None else Implementation()
+        delays = [d for d in (impl.input_delay, impl.measurement_delay) if d > 0]
         step = None
-        if not impl.sampled and impl.input_delay == 0 and impl.measurement_delay == 0:
+        if delays:
+            step = min(delays) / substeps
+        elif not impl.sampled:
             step = t_final / 2000
         tr = simulate_loop(lp, impl, z0, t_final, step=step)
         rates.append(tr.rate)
@@ -249,9 +256,8 @@ class NyquistDelayMargin(Record):
     ``|1 + 1/mu| = 1`` and ``tau = -arg(1 + 1/mu) / w`` (mod ``2 pi / w``).
 
     ``value``: tau* (None: no crossing in ``[w_min, w_max]``); ``frequency``: its w;
-    ``crossings``: every ``(w, tau)`` found (those whose rough tau is more than twice the
-    smallest are left at their bracket's midpoint, unrefined; two crossings closer than the
-    scan's spacing are missed); ``w_range``: the frequencies scanned."""
+    ``crossings``: every ``(w, tau)`` found, each refined to a relative width 1e-9 in w (two
+    crossings closer than the scan's spacing are missed); ``w_range``: the frequencies scanned."""
 
     channel: str
     value: float | None
@@ -260,7 +266,7 @@ class NyquistDelayMargin(Record):
     w_range: tuple[float, float]
 
 
-def _channel(loop: LinearLoop, channel: str):
+def _channel(loop: LinearLoop, channel: str, measurements: tuple[int, ...] | None = None):
     """``(M0, b, k)``: the ideal loop on its d-off states and the columns ``b`` where the
     delayed signal enters and rows ``k`` that read the undelayed one: the input
     (``U_a``: ``b = [B_p; -B_p]``, ``k`` = the command) or the measurements (``y_u``:
@@ -283,10 +289,17 @@ def _channel(loop: LinearLoop, channel: str):
         b[n:2 * n] = loop.L
         k = np.zeros((C_p.shape[0], nz))
         k[:, :n] = C_p
+        if measurements is not None:
+            sel = list(measurements)
+            if not sel or any(not 0 <= i < C_p.shape[0] for i in sel):
+                raise ParameterError("measurements", f"must be indices of the {C_p.shape[0]} "
+                                     "measurements", measurements)
+            b, k = b[:, sel], k[sel]
     return s.M[np.ix_(keep, keep)], b[keep], k[:, keep]
 
 
 def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
+                         measurements: tuple[int, ...] | None = None,
                          w_min: float = 1e-3, w_max: float = 1e9, points: int = 4000,
                          ) -> NyquistDelayMargin:
     """tau* of ``channel`` by scanning ``G(i w)`` on a log grid (``points``) densified around
@@ -295,13 +308,14 @@ def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
     triangular solve per frequency): a resolvent,
     whose accuracy does not suffer from the eigenvalue condition numbers (~1e10) that make
     dense eigenvalues of the blade's perturbed loops unreliable.  The ideal loop must be
-    stable (checked on its spectrum)."""
+    stable (checked on its spectrum).  ``measurements``: the indices of the delayed
+    measurements (default: all; ``thermobeam.observer.MEASUREMENTS`` names them)."""
     import scipy.linalg
 
     channel = one_of("channel", channel, CHANNELS)
     if not loop.rate() < 0:
         raise ParameterError("loop", "the ideal loop is not stable: no delay margin")
-    M0, b, k = _channel(loop, channel)
+    M0, b, k = _channel(loop, channel, measurements)
     T, Z = scipy.linalg.schur(M0.astype(complex), output="complex")
     Zb, kZ = Z.conj().T @ b, k @ Z
     eye = np.eye(T.shape[0])
@@ -335,15 +349,9 @@ def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
     counts = [inside(w) for w in ws]
     brackets = [(ws[j], ws[j + 1], counts[j]) for j in range(ws.size - 1)
                 if counts[j] != counts[j + 1]]
-    # Refine only the brackets that can hold the smallest tau (their rough tau within 2x).
-    rough = [taus(float(np.sqrt(lo * hi)))[0] for lo, hi, _ in brackets]
-    best = min(rough, default=np.inf)
     crossings = []
-    for (lo, hi, c_lo), r in zip(brackets, rough, strict=True):
-        if r > 2 * best:
-            crossings.append((float(np.sqrt(lo * hi)), r))
-            continue
-        while hi / lo > 1 + 1e-10:
+    for lo, hi, c_lo in brackets:
+        while hi / lo > 1 + 1e-9:
             mid = np.sqrt(lo * hi)
             if inside(mid) == c_lo:
                 lo = mid

@@ -13,7 +13,10 @@ the margins under the names below, the grids, their agreement and the simulation
 ``input_delay_margin_spectrum``    the same from the transport-line spectrum (state feedback)
 ``measurement_delay_margin``       tau* of the three measurements (Nyquist)
 ``mismatch_margins``               parameter -> [largest negative delta, largest positive]
-``saturation_amplitude``           not computed by the atlas (see ``notes``)
+``saturation_amplitude``           the largest multiple of the initial data (d = 0) brought to
+                                   rest with the command held at h*/4 and limited to half its
+                                   unsaturated peak (state feedback; ``saturation`` has the
+                                   limit, also in N m, and the simulations)
 
 A margin below the search floor (1e-6) is reported as its bound: ``{"below": 1e-6}``; one
 beyond the search range as ``{"above": ...}``.  Loops: the paper's state and output feedback
@@ -186,6 +189,13 @@ def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings =
             agreement[key] = grid_agreement(settings.nx, _as_b(per_grid[0].get(key)),
                                             _as_b(v)).to_dict()
         entry["saturation_amplitude"] = None
+        entry["saturation"] = {"skipped": "no stable sampled implementation"}
+        h = fine.get("max_control_period")
+        if (not last[0].has_observer and isinstance(h, Boundary) and h.status == "found"
+                and not settings.quick):
+            sat = _saturation(scenario, last[0], last[1], h.value / 4, log)
+            entry["saturation_amplitude"] = sat["amplitude"]
+            entry["saturation"] = sat
         entry["grid_agreement"] = agreement
         entry["details"] = {key: ([[jsonable(b.to_dict()) for b in pair]
                                    for pair in v.values()] if key == "mismatch_margins"
@@ -200,10 +210,9 @@ def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings =
         rates_for[name] = fine
         atlas["loops"][name] = entry
     atlas["notes"].append(
-        "saturation_amplitude is not computed by the atlas on the blade: the saturated loop "
-        "needs a held command, and the output-feedback loop is unstable for every period "
-        "tried (max_control_period below 1e-6); thermobeam.margins.saturation_amplitude "
-        "works on any loop with a stable sampled implementation.")
+        "saturation_amplitude needs a stable held implementation of the command: it is "
+        "computed for the state-feedback loops (not with --quick); the output-feedback loop "
+        "is unstable for every period tried.")
     atlas["wall_time_s"] = time.perf_counter() - start
     with RunDirectory(out_dir, overwrite=overwrite, key="--out") as run:
         atomic_write_text(run.path / "atlas.json", json.dumps(jsonable(atlas), indent=2))
@@ -220,6 +229,32 @@ def _as_b(v: Any) -> Any:
         return v
     return Boundary(getattr(v, "channel", ""), v.value, None, None,
                     "found" if v.value is not None else "none", ())
+
+
+def _saturation(scenario: Scenario, lp: LinearLoop, design: Any, period: float,
+                log: Callable[[str], None], t_final: float = 10.0) -> dict[str, Any]:
+    """The largest multiple of the scenario's initial data (d = 0) that the state feedback,
+    its command held at ``period`` (h*/4) and limited to half the unsaturated peak |U|,
+    brings to rest within ``t_final``; the limit also as a disk torque in N m."""
+    from .loops import simulate_loop
+    from .margins import saturation_amplitude
+
+    p = design.plant
+    ini = scenario.initial_values()
+    z0 = p.initial_state(ini["xi0"], ini["eta0"], ini["u0"], ini["z0"], ini["X0"],
+                         0 * np.asarray(ini["d0"], dtype=float))
+    impl = Implementation(control_period=period)
+    peak = float(np.abs(simulate_loop(lp, impl, z0, t_final).U).max())
+    u_max = 0.5 * peak
+    res = saturation_amplitude(lp, impl, z0, u_max, t_final, start=0.5, rtol=0.05)
+    out = {"amplitude": res.amplitude, "status": res.status, "u_max": u_max,
+           "unsaturated_peak_U": peak, "control_period": period, "t_final": t_final,
+           "tried": [list(a) for a in res.amplitudes]}
+    if scenario.blade is not None:
+        b = scenario.blade
+        out["u_max_Nm"] = u_max * b.params.J * b.omega0**2  # U_g = torque / (J* omega0^2)
+    log(f"  saturation: amplitude {res.amplitude} at u_max = {u_max:.4g}")
+    return out
 
 
 def _cross_checks(lp: LinearLoop, fine: dict[str, Any], t_final: float,

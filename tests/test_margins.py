@@ -133,3 +133,29 @@ def test_grid_agreement_and_bad_input_names_the_key():
         max_period(lp, "both")  # state feedback holds only its command
     with pytest.raises(ParameterError, match="measurement_delay"):
         lp.rate(Implementation(measurement_delay=0.1))
+
+
+def test_observer_fed_the_applied_input_has_the_state_feedback_delay_margin():
+    """With the observer fed the input the plant receives, an input delay no longer excites
+    the observer error (e' = A_o e exactly), so the loop's delay margin is the state
+    feedback's closed form arccos(a/(bk))/sqrt((bk)^2 - a^2); fed the command it is smaller."""
+    lo = scalar_loop(L=3.0)
+    la = lo.with_options(observer_input="applied")
+    assert delay_margin_nyquist(la).value == pytest.approx(TAU_STAR, rel=1e-9)
+    assert delay_margin(la, rtol=1e-4).value == pytest.approx(TAU_STAR, rel=3e-4)
+    assert delay_margin_nyquist(lo).value < 0.9 * TAU_STAR
+    tr = simulate_loop(la, Implementation(input_delay=0.5), [1.0, 0.5], 40.0)
+    assert tr.rate == pytest.approx(la.rate(Implementation(input_delay=0.5)), abs=0.02)
+
+
+def test_predictor_hold_decouples_the_sampled_observer_error():
+    """With the held innovation and the observer's own prediction between samples, the error
+    obeys e' = a e - L e(t_k), the map e_{k+1} = (e^{ah} - (L/a)(e^{ah} - 1)) e_k, and the
+    loop's rate is the slower of it and the continuous state feedback (a - bk = -1)."""
+    h, L = 0.3, 1.5
+    lp = scalar_loop(L=L).with_options(measurement_hold="predictor")
+    e_map = np.log(abs(np.exp(A_ * h) - (L / A_) * (np.exp(A_ * h) - 1))) / h
+    assert e_map > A_ - B_ * K_  # the error map is the slower one here
+    impl = Implementation(measurement_period=h)
+    assert lp.rate(impl) == pytest.approx(e_map, rel=1e-9)
+    assert simulate_loop(lp, impl, [1.0, 0.5], 40.0).rate == pytest.approx(e_map, abs=0.02)

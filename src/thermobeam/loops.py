@@ -47,13 +47,19 @@ import scipy.linalg
 
 from .errors import ParameterError
 from .grid import make_grid
-from .validation import integer, real
+from .validation import integer, one_of, real
 
 if TYPE_CHECKING:
     from .runs import LoopDesign
 
 #: Delay-line intervals used unless a loop asks for more.
 DEFAULT_DELAY_NODES = 24
+#: What the observer is fed as input: the command it issues, or the input the plant receives
+#: (a measured actuator torque: delays and limits of the actuator then reach the observer).
+OBSERVER_INPUTS = ("command", "applied")
+#: How sampled measurements feed the observer between samples: held (zero-order), or as the
+#: held innovation with the observer's own prediction, y_k + C (S_hat(t) - S_hat(t_k)).
+MEASUREMENT_HOLDS = ("zero-order", "predictor")
 
 
 @dataclass(frozen=True)
@@ -104,7 +110,9 @@ class LinearLoop:
     true state); ``keep`` the plant states of the d-off subspace (the exosystem d is
     autonomous, so d = 0 is invariant); ``plant`` = ``(A_p, B_p, C_p)`` the simulated plant
     (default: the model); ``filter_bandwidth`` omega_f of ``U_c' = omega_f (F S_hat - U_c)``
-    (None: no filter); ``name`` for reports.
+    (None: no filter); ``observer_input`` (:data:`OBSERVER_INPUTS`) and
+    ``measurement_hold`` (:data:`MEASUREMENT_HOLDS`) how the observer is fed; ``name`` for
+    reports.
     """
 
     name: str
@@ -117,6 +125,8 @@ class LinearLoop:
     A_o: np.ndarray | None = None
     plant: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
     filter_bandwidth: float | None = None
+    observer_input: str = "command"
+    measurement_hold: str = "zero-order"
     _cache: dict = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -129,6 +139,8 @@ class LinearLoop:
             raise ParameterError("loop", "an observer needs both L and A_o")
         if self.L is not None and self.L.shape != (n, self.C.shape[0]):
             raise ParameterError("L", f"must have shape {(n, self.C.shape[0])}")
+        one_of("observer_input", self.observer_input, OBSERVER_INPUTS)
+        one_of("measurement_hold", self.measurement_hold, MEASUREMENT_HOLDS)
         if self.filter_bandwidth is not None:
             object.__setattr__(self, "filter_bandwidth",
                                real("filter_bandwidth", self.filter_bandwidth, positive=True))
@@ -161,6 +173,11 @@ class LinearLoop:
 
     def with_filter(self, bandwidth: float | None) -> LinearLoop:
         return replace(self, filter_bandwidth=bandwidth)
+
+    def with_options(self, **options) -> LinearLoop:
+        """The same loop with ``observer_input``, ``measurement_hold`` or ``filter_bandwidth``
+        changed (robustified implementations of the same design)."""
+        return replace(self, **options)
 
     @property
     def size(self) -> int:
@@ -320,8 +337,11 @@ def _assemble(loop: LinearLoop, impl: Implementation) -> LoopSystem:
         M[eb, eb] = loop.A_o
         if loop.plant is not None:
             M[eb, Sb] += A - A_p
-        # Input terms.
-        if U_a is None:
+        # Input terms; an observer fed the applied input sees B U_a instead of B U_c.
+        applied = loop.observer_input == "applied"
+        if U_a is not None and applied:
+            M[eb] += (B - B_p) @ U_a
+        elif U_a is None:
             dB = B - B_p
             if u_src is not None:
                 if loop.plant is not None:
@@ -339,7 +359,14 @@ def _assemble(loop: LinearLoop, impl: Implementation) -> LoopSystem:
             y_line = np.zeros((ny, N))
             for i in range(ny):
                 y_line[i, yb.start + (i + 1) * Nd - 1] = 1.0
-        if impl.measurement_period is not None:
+        if impl.measurement_period is not None and loop.measurement_hold == "predictor":
+            # y_u - C S = C e + i_k, i_k = y_k - C S_hat_k held: e' = A e + ... + L i_k.
+            held.append("y")
+            W_rows.append(row({"S": C_p - C, "e": -C}, ny))
+            M[eb, eb] = A
+            g_y = np.zeros((N, ny))
+            g_y[eb] = L
+        elif impl.measurement_period is not None:
             held.append("y")
             W_rows.append(y_now)
             M[eb, Sb] -= L @ C
@@ -511,8 +538,11 @@ def _delay_inputs(loop: LinearLoop, s: LoopSystem, delay_u: bool, delay_y: bool
         if loop.has_observer:
             if loop.plant is not None:
                 M[e] -= (B - B_p) @ law
-            M[e] += B @ law
-            g[e] = -B_p
+            if loop.observer_input == "applied":
+                g[e] = B - B_p
+            else:
+                M[e] += B @ law
+                g[e] = -B_p
         cols.append(g)
     if delay_y:
         if not loop.has_observer:

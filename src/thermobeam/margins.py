@@ -280,7 +280,7 @@ def _channel(loop: LinearLoop, channel: str, measurements: tuple[int, ...] | Non
         b = np.zeros((nz, 1))
         b[:n] = B_p
         if loop.has_observer:
-            b[n:2 * n] = -B_p
+            b[n:2 * n] = (loop.B - B_p) if loop.observer_input == "applied" else -B_p
         k = _command_row(loop, s)[None, :]
     else:
         if not loop.has_observer:

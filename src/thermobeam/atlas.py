@@ -20,7 +20,7 @@ the margins under the names below, the grids, their agreement and the simulation
 
 A margin below the search floor (1e-6) is reported as its bound: ``{"below": 1e-6}``; one
 beyond the search range as ``{"above": ...}``.  Loops: the paper's state and output feedback
-and the robustified designs (:data:`DESIGNS`).
+and the robustified implementations and designs (:data:`DESIGNS`).
 """
 
 from __future__ import annotations
@@ -53,12 +53,27 @@ from .records import jsonable
 from .runs import build_plant, design_loop, state_feedback_design
 from .scenario import Scenario
 
-#: Robustified designs: name -> (base loop, design overrides, command filter bandwidth).
-DESIGNS: dict[str, tuple[str, dict[str, Any], float | None]] = {
-    "state-feedback": ("state-feedback", {}, None),
-    "output-feedback": ("output-feedback", {}, None),
-    "output-feedback-filtered": ("output-feedback", {}, 100.0),
-    "state-feedback-c1bar-2": ("state-feedback", {"c1bar": 2.0}, None),
+
+@dataclass(frozen=True)
+class Variant:
+    """A loop of the atlas: the base loop, design overrides, and how it is implemented
+    (:class:`~thermobeam.loops.LinearLoop` options)."""
+
+    base: str
+    overrides: dict[str, Any] = field(default_factory=dict)
+    filter_bandwidth: float | None = None
+    observer_input: str = "command"
+    measurement_hold: str = "zero-order"
+
+
+#: The paper's loops and the robustified ones.
+DESIGNS: dict[str, Variant] = {
+    "state-feedback": Variant("state-feedback"),
+    "output-feedback": Variant("output-feedback"),
+    "output-feedback-applied-predictor": Variant("output-feedback", observer_input="applied",
+                                                 measurement_hold="predictor"),
+    "output-feedback-filtered": Variant("output-feedback", filter_bandwidth=100.0),
+    "state-feedback-c1bar-2": Variant("state-feedback", {"c1bar": 2.0}),
 }
 MISMATCH = ("E", "G", "rho", "J", "kappa", "k1", "Q2", "c")
 MISMATCH_QUICK = ("c",)
@@ -81,14 +96,6 @@ class AtlasSettings:
                    t_check=30.0, quick=True)
 
 
-@dataclass
-class _LoopResult:
-    name: str
-    grids: list[int] = field(default_factory=list)
-    rates: list[float] = field(default_factory=list)
-    margins: dict[str, list[Any]] = field(default_factory=dict)
-
-
 def _value(b: Any) -> Any:
     """A margin for the JSON: the number, or its bound when not bracketed."""
     if isinstance(b, Boundary):
@@ -105,14 +112,17 @@ def _value(b: Any) -> Any:
 
 
 def _loop(scenario: Scenario, name: str, nx: int, cache: dict) -> tuple[LinearLoop, Any]:
-    base, overrides, bandwidth = DESIGNS[name]
-    sc = scenario.with_overrides({"design": overrides}) if overrides else scenario
+    v = DESIGNS[name]
+    sc = scenario.with_overrides({"design": v.overrides}) if v.overrides else scenario
     plant = build_plant(sc, nx=nx)
-    d = design_loop(sc, "output-feedback" if base == "output-feedback" else "state-feedback",
-                    plant, cache=cache)
-    if base == "state-feedback":
+    d = design_loop(sc, "output-feedback", plant, cache=cache)
+    if v.base == "state-feedback":
         d = state_feedback_design(d)
-    return LinearLoop.from_design(d, name=name, filter_bandwidth=bandwidth), d
+    lp = LinearLoop.from_design(d, name=name, filter_bandwidth=v.filter_bandwidth)
+    if lp.has_observer:
+        lp = lp.with_options(observer_input=v.observer_input,
+                             measurement_hold=v.measurement_hold)
+    return lp, d
 
 
 def _margins(scenario: Scenario, lp: LinearLoop, grid: Any, mismatch: tuple[str, ...],

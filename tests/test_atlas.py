@@ -25,7 +25,8 @@ KEYS = ("max_control_period", "input_delay_margin", "mismatch_margins", "saturat
 @pytest.fixture(scope="module")
 def atlas(tmp_path_factory):
     sc = generic_output_feedback_scenario()
-    settings = AtlasSettings(nx=(20, 24), designs=("state-feedback", "output-feedback"),
+    settings = AtlasSettings(nx=(20, 24), designs=("state-feedback", "output-feedback",
+                                                   "output-feedback-applied-predictor", "lqg"),
                              mismatch=("c0",), t_check=6.0)
     out = tmp_path_factory.mktemp("atlas") / "run"
     run_atlas(sc, out, settings)
@@ -34,7 +35,8 @@ def atlas(tmp_path_factory):
 
 def test_atlas_has_every_key_per_loop_and_a_report(atlas):
     _, out, a = atlas
-    for name in ("state-feedback", "output-feedback"):
+    for name in ("state-feedback", "output-feedback", "output-feedback-applied-predictor",
+                 "lqg"):
         e = a["loops"][name]
         for k in KEYS:
             assert k in e

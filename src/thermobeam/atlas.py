@@ -74,7 +74,11 @@ DESIGNS: dict[str, Variant] = {
                                                  measurement_hold="predictor"),
     "output-feedback-filtered": Variant("output-feedback", filter_bandwidth=100.0),
     "state-feedback-c1bar-2": Variant("state-feedback", {"c1bar": 2.0}),
+    "lqr": Variant("lqr"),
+    "lqg": Variant("lqg"),
 }
+#: The baselines' tuning: the backstepping design's rates (law 1, observer error 2).
+BASELINE_RATES = (1.0, 2.0)
 MISMATCH = ("E", "G", "rho", "J", "kappa", "k1", "Q2", "c")
 MISMATCH_QUICK = ("c",)
 
@@ -112,9 +116,12 @@ def _value(b: Any) -> Any:
 
 
 def _loop(scenario: Scenario, name: str, nx: int, cache: dict) -> tuple[LinearLoop, Any]:
+    """The loop ``name`` of :data:`DESIGNS` on the scenario's plant at ``nx``, and the plant."""
     v = DESIGNS[name]
     sc = scenario.with_overrides({"design": v.overrides}) if v.overrides else scenario
     plant = build_plant(sc, nx=nx)
+    if v.base in ("lqr", "lqg"):
+        return _baseline(v.base, plant, name, cache), plant
     d = design_loop(sc, "output-feedback", plant, cache=cache)
     if v.base == "state-feedback":
         d = state_feedback_design(d)
@@ -122,7 +129,28 @@ def _loop(scenario: Scenario, name: str, nx: int, cache: dict) -> tuple[LinearLo
     if lp.has_observer:
         lp = lp.with_options(observer_input=v.observer_input,
                              measurement_hold=v.measurement_hold)
-    return lp, d
+    return lp, plant
+
+
+def _baseline(kind: str, plant: Any, name: str, cache: dict) -> LinearLoop:
+    """LQR (``"lqr"``) or LQR + Kalman (``"lqg"``) on the same plant and measurements, tuned
+    to the backstepping design's rates (:data:`BASELINE_RATES`); the Kalman filter weighs the
+    u(0) channel by p2^2 (u(0) = q d + p2 X is p2 times larger than the other channels)."""
+    from .baselines import kalman_observer, lqr_feedback
+    from .observer import measurement_map
+
+    key = ("baseline-law", plant.grid.N, plant.system.fingerprint())
+    if key not in cache:
+        cache[key] = lqr_feedback(plant, decay_rate=BASELINE_RATES[0])
+    law = cache[key]
+    keep = np.r_[0: plant.layout.d.start]
+    C = measurement_map(plant)
+    if kind == "lqr":
+        return LinearLoop(name, plant.A, plant.B, C, law.F, keep)
+    p2 = float(np.asarray(plant.system.p2)[0, 0]) or 1.0
+    obs = kalman_observer(plant, decay_rate=BASELINE_RATES[1], V=[1.0, 1.0, p2**2])
+    return LinearLoop(name, plant.A, plant.B, C, law.F, keep, L=obs.L,
+                      A_o=plant.A - obs.L @ C)
 
 
 def _margins(scenario: Scenario, lp: LinearLoop, grid: Any, mismatch: tuple[str, ...],
@@ -175,13 +203,13 @@ def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings =
     for name in settings.designs:
         per_grid, rates, last = [], [], None
         for nx in settings.nx:
-            lp, d = _loop(scenario, name, nx, cache)
+            lp, plant = _loop(scenario, name, nx, cache)
             r = lp.rate()
             rates.append(r)
             log(f"{name} nx={nx}: rate {r:.5f}")
-            per_grid.append(_margins(scenario, lp, d.plant.grid, settings.mismatch, log)
+            per_grid.append(_margins(scenario, lp, plant.grid, settings.mismatch, log)
                             if r < 0 else {})
-            last = (lp, d)
+            last = (lp, plant)
         entry: dict[str, Any] = {"nominal_rightmost_eigenvalue": rates[-1],
                                  "nominal_rightmost_eigenvalue_per_grid": rates}
         fine = per_grid[-1]
@@ -241,7 +269,7 @@ def _as_b(v: Any) -> Any:
                     "found" if v.value is not None else "none", ())
 
 
-def _saturation(scenario: Scenario, lp: LinearLoop, design: Any, period: float,
+def _saturation(scenario: Scenario, lp: LinearLoop, plant: Any, period: float,
                 log: Callable[[str], None], t_final: float = 10.0) -> dict[str, Any]:
     """The largest multiple of the scenario's initial data (d = 0) that the state feedback,
     its command held at ``period`` (h*/4) and limited to half the unsaturated peak |U|,
@@ -249,7 +277,7 @@ def _saturation(scenario: Scenario, lp: LinearLoop, design: Any, period: float,
     from .loops import simulate_loop
     from .margins import saturation_amplitude
 
-    p = design.plant
+    p = plant
     ini = scenario.initial_values()
     z0 = p.initial_state(ini["xi0"], ini["eta0"], ini["u0"], ini["z0"], ini["X0"],
                          0 * np.asarray(ini["d0"], dtype=float))

@@ -18,8 +18,9 @@ the margins under the names below, the grids, their agreement and the simulation
                                    unsaturated peak (state feedback; ``saturation`` has the
                                    limit, also in N m, and the simulations)
 
-A margin below the search floor (1e-6) is reported as its bound: ``{"below": 1e-6}``; one
-beyond the search range as ``{"above": ...}``.  Loops: the paper's state and output feedback
+A margin below the search floor (1e-5 for periods, ``margins.PERIOD_FROM``; 1e-6 for
+mismatch) is reported as its bound, ``{"below": 1e-5}``; one beyond the search range as
+``{"above": ...}``.  Loops: the paper's state and output feedback
 and the robustified implementations and designs (:data:`DESIGNS`).
 """
 

@@ -33,6 +33,11 @@ from .validation import one_of, real
 
 #: Search range of periods and delays (time units).
 SEARCH_FROM, SEARCH_TO = 1e-6, 1.0
+#: Smallest sampling period searched: the one-period map is I + O(h M), and its computed
+#: spectral radius carries an error of about eps times the eigenvalue condition number
+#: (1e10 on the blade's loops), i.e. about 1e-6 / h in the rate log(rho)/h: below 1e-5 the
+#: rate is not resolved (measured: +3.4 at h = 1e-6 for a loop at -1.00 at h = 1e-5).
+PERIOD_FROM = 1e-5
 
 
 @dataclass(frozen=True)
@@ -107,13 +112,14 @@ def period_implementation(which: str, h: float) -> Implementation:
 def max_period(loop: LinearLoop, which: str = "both", **search) -> Boundary:
     """h*: the largest period of zero-order hold (``which``: ``"both"``, ``"control"``,
     ``"measurement"``) below which the sampled loop is stable (state feedback: only
-    ``"control"``, the state being measured)."""
+    ``"control"``, the state being measured); searched from :data:`PERIOD_FROM`."""
     which = one_of("which", which, PERIODS)
     if not loop.has_observer and which != "control":
         raise ParameterError("which", "state feedback samples only its command: 'control'",
                              which)
     name = {"both": "control_period", "control": "control_only_period",
             "measurement": "measurement_period"}[which]
+    search.setdefault("start", PERIOD_FROM)
     return stability_boundary(lambda h: loop.rate(period_implementation(which, h)), name,
                               nominal_rate=loop.rate(), **search)
 

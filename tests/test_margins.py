@@ -159,3 +159,11 @@ def test_predictor_hold_decouples_the_sampled_observer_error():
     impl = Implementation(measurement_period=h)
     assert lp.rate(impl) == pytest.approx(e_map, rel=1e-9)
     assert simulate_loop(lp, impl, [1.0, 0.5], 40.0).rate == pytest.approx(e_map, abs=0.02)
+
+
+def test_a_blown_up_simulation_reports_its_growth_rate():
+    """x' = x + U(t - 1.0), U = -2x is far beyond tau*: the run stops at blow_up and its rate
+    is the mean growth up to there, positive, so a cross-check counts it as not decaying."""
+    tr = simulate_loop(scalar_loop(), Implementation(input_delay=1.0), [1.0], 400.0,
+                       blow_up=1e6)
+    assert tr.t[-1] < 400.0 and np.isfinite(tr.rate) and tr.rate > 0.1

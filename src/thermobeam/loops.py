@@ -393,8 +393,9 @@ def _assemble(loop: LinearLoop, impl: Implementation) -> LoopSystem:
 class LoopTrajectory:
     """``t`` (output times), ``z`` (the loop state at them: S, then e, then f), ``U`` (the
     applied input at them), ``norm`` (||z|| on the d-off states), ``rate`` (fitted exponential
-    rate of ``norm`` over the second half, 1/time) and ``saturated_fraction`` (of the control
-    updates that hit ``u_max``)."""
+    rate of ``norm`` over the second half, 1/time; for a run stopped by ``blow_up``, its mean
+    growth rate up to the stop) and ``saturated_fraction`` (of the control updates that hit
+    ``u_max``)."""
 
     t: np.ndarray
     z: np.ndarray
@@ -500,8 +501,13 @@ def simulate_loop(loop: LinearLoop, impl: Implementation, z0: np.ndarray, t_fina
     t, Z = np.asarray(ts), np.asarray(zs)
     norm = np.linalg.norm(Z[:, s.keep], axis=1)
     U = np.r_[hist_u[0] if not lag_u else 0.0, Us]
-    return LoopTrajectory(t, Z, U, norm, fitted_rate(t, norm),
-                          hits / updates if updates else 0.0)
+    if t[-1] < t_final * (1 - 1e-9):
+        # Stopped by blow_up: the average growth rate up to the last finite state.
+        ok = np.flatnonzero(np.isfinite(norm))
+        rate = float(np.log(norm[ok[-1]] / norm0) / t[ok[-1]]) if ok[-1] > 0 else np.inf
+    else:
+        rate = fitted_rate(t, norm)
+    return LoopTrajectory(t, Z, U, norm, rate, hits / updates if updates else 0.0)
 
 
 def _command_row(loop: LinearLoop, s: LoopSystem) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""Command line: ``thermobeam params | simulate | spectrum | kernels | reproduce | atlas``.
+"""Command line: ``thermobeam params | simulate | spectrum | kernels | reproduce | atlas |
+campaign``.
 
 Every value is checked before any work: a bad flag, file or parameter is one line on stderr
 naming it, exit status 2, never a traceback.  Output directories are checked first and written
@@ -493,6 +494,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the state- and output-feedback loops and one mismatched parameter")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     p.set_defaults(func=cmd_atlas)
+
+    from .campaign import add_campaign_parser
+
+    add_campaign_parser(sub)
     return parser
 
 

@@ -696,37 +696,46 @@ def load_config(path: str | Path) -> Scenario:
         raise ConfigError(f"config file '{path}' is not valid TOML: {exc}") from None
     except OSError as exc:
         raise ConfigError(f"config file '{path}' cannot be read: {exc.strerror or exc}") from None
+    return scenario_from_document(data, str(path), path.stem)
+
+
+def scenario_from_document(data: dict[str, Any], source: str, default_name: str) -> Scenario:
+    """The scenario of a config document already read (TOML data: ``preset``, ``name``,
+    ``[system]`` and sections), ``source`` naming it in errors and ``default_name`` the name of
+    a ``[system]`` left unnamed (:func:`load_config` uses the file's path and stem; a campaign
+    spec's ``[base]`` table its own)."""
+    data = dict(data)
     preset = data.pop("preset", None)
     name = data.pop("name", None)
     table = data.pop("system", None)
     if preset is not None and not isinstance(preset, str):
-        raise ConfigError(f"{path}: 'preset' must be a string (the name of a preset), "
+        raise ConfigError(f"{source}: 'preset' must be a string (the name of a preset), "
                           f"got {type(preset).__name__}")
     if name is not None and not isinstance(name, str):
-        raise ConfigError(f"{path}: 'name' must be a string, got {type(name).__name__}")
+        raise ConfigError(f"{source}: 'name' must be a string, got {type(name).__name__}")
     for key, value in data.items():
         if not isinstance(value, dict):
             hint = difflib.get_close_matches(key, ["preset", "name", "system", *_SECTIONS], n=1)
-            raise ConfigError(f"{path}: unknown top-level key '{key}'"
+            raise ConfigError(f"{source}: unknown top-level key '{key}'"
                               + (f" (did you mean '{hint[0]}'?)" if hint else "")
                               + "; top-level keys are 'preset', 'name' and the sections "
                               f"{sorted(['system', *_SECTIONS])}")
     if table is None:
         scenario = load_preset(preset if preset is not None else "paper")
-        scenario = _apply(scenario, data, source=str(path))
+        scenario = _apply(scenario, data, source=source)
         return replace(scenario, name=name) if name else scenario
     # Your own system: no preset, and none of the blade's sections.
     if preset is not None:
-        raise ConfigError(f"{path}: 'preset' and [system] exclude each other ([system] "
+        raise ConfigError(f"{source}: 'preset' and [system] exclude each other ([system] "
                           "describes the whole system; leave 'preset' out)")
     blade_sections = [f"[{k}]" for k in ("blade", "scenario", "choices") if k in data]
     if blade_sections:
-        raise ConfigError(f"{path}: {', '.join(blade_sections)} "
+        raise ConfigError(f"{source}: {', '.join(blade_sections)} "
                           + ("describes" if len(blade_sections) == 1 else "describe")
                           + " the blade and cannot be combined with [system] (give the "
                           "system's coefficients in [system] instead)")
     if not isinstance(table, dict):
-        raise ConfigError(f"{path}: 'system' must be a section [system] of key = value")
-    name = name or path.stem
+        raise ConfigError(f"{source}: 'system' must be a section [system] of key = value")
+    name = name or default_name
     return _apply(general_scenario(system_from_table(table, name), name), data,
-                  source=str(path))
+                  source=source)

@@ -1,0 +1,133 @@
+"""Throughput of ``thermobeam campaign`` on a local cluster: cases per minute, 1 and 2 workers.
+
+Usage::
+
+    python benchmarks/bench_campaign.py [--quick] [--workers 1 2]
+
+Two campaigns on the paper's blade (preset ``paper``), each run once per worker count on a
+fresh local cluster (``run_campaign(..., workers=N)``, one thread and one BLAS thread per
+worker process) into a fresh store:
+
+* (a) ``spectrum``: state feedback on the Chebyshev grid nx = 96 (kernels on 48), a
+  ``design.c1bar`` axis of 200 values from 2 to 20 (40 with ``--quick``).  The cases share
+  the controller kernels (c1bar does not enter them: one solve per worker) and differ in the
+  law and its spectrum.
+* (b) ``simulate``: output feedback at the default grid (nx = 160, kernels on 96, observer on
+  24) to t = 10, an ``initial.X0`` scale axis of 16 factors from 0.5 to 2 (``--quick``: 6
+  factors, nx = 96, kernels on 48, t = 4).  The cases share one loop design, computed once
+  (one task) and sent to the worker that needs it.
+
+Figures per run: the wall time of ``run_campaign`` (cluster start-up and the workers' first
+imports included), the cases' own span (first ``started_at`` to last ``finished_at`` in the
+store, which leaves out the start-up), the mean wall and CPU times of a case on its worker
+(equal CPU times for 1 and 2 workers with a longer wall time mean the workers waited for a
+core: the machine had fewer free cores than workers), the parallelism actually reached (the
+sum of the cases' wall times over the span: about the number of workers when the driver keeps
+them busy), and two rates, cases per minute over the wall time and over the span; the
+speed-up is the ratio of the span rates of N and 1 workers (of the first worker count
+given).  Timings depend on the machine and its load (the load average is printed); nothing
+is asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from thermobeam.campaign import run_campaign
+
+SPECTRUM = """name = "bench spectrum"
+[base]
+preset = "paper"
+[base.design]
+kernel_nx = 48
+[base.simulation]
+nx = 96
+[run]
+kind = "spectrum"
+loop = "state-feedback"
+[[axis]]
+key = "design.c1bar"
+values = {values}
+"""
+
+SIMULATE = """name = "bench simulate"
+[base]
+preset = "paper"
+{grid}
+[base.simulation]
+{nx}t_final = {t_final}
+[run]
+kind = "simulate"
+loop = "output-feedback"
+[[axis]]
+key = "initial.X0"
+scale = {factors}
+"""
+
+
+def campaigns(quick: bool) -> list[tuple[str, str]]:
+    """(label, spec text) of the two campaigns."""
+    n = 40 if quick else 200
+    c1bar = [round(float(v), 6) for v in np.linspace(2.0, 20.0, n)]
+    factors = [round(float(v), 6) for v in np.linspace(0.5, 2.0, 6 if quick else 16)]
+    simulate = SIMULATE.format(
+        grid="[base.design]\nkernel_nx = 48" if quick else "", nx="nx = 96\n" if quick else "",
+        t_final=4.0 if quick else 10.0, factors=factors)
+    return [(f"(a) spectrum, {n} c1bar values, nx 96", SPECTRUM.format(values=c1bar)),
+            (f"(b) simulate, {len(factors)} X0 factors, "
+             + ("nx 96, t 4" if quick else "default grid, t 10"), simulate)]
+
+
+def run(text: str, workers: int, where: Path) -> dict:
+    """One campaign on a fresh cluster of ``workers``: wall time, span, rates."""
+    spec = where / f"spec-{workers}.toml"
+    spec.write_text(text)
+    store = where / f"store-{workers}"
+    t0 = time.perf_counter()
+    summary = run_campaign(spec, store, workers=workers, progress=False)
+    wall = time.perf_counter() - t0
+    with xr.open_zarr(store) as ds:
+        span = float(ds.finished_at.max() - ds.started_at.min())
+        busy = float(ds.wall_time_s.sum())
+        cpu = float(ds.cpu_time_s.sum())
+    n = summary.cases
+    return {"cases": n, "done": summary.done, "wall": wall, "span": span, "case": busy / n,
+            "cpu": cpu / n,
+            "parallel": busy / span, "rate_wall": 60 * n / wall, "rate_span": 60 * n / span}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer, smaller cases")
+    parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    args = parser.parse_args()
+    print(f"# thermobeam campaign throughput; {os.cpu_count()} CPUs, load average "
+          f"{os.getloadavg()[0]:.1f} at the start")
+    print(f"{'campaign':44s} {'workers':>7s} {'cases':>5s} {'wall s':>7s} {'span s':>7s} "
+          f"{'case s':>6s} {'cpu s':>6s} {'parallel':>8s} {'/min wall':>9s} {'/min span':>9s} "
+          f"{'speed-up':>8s}")
+    with tempfile.TemporaryDirectory(prefix="bench-campaign-") as tmp:
+        for k, (label, text) in enumerate(campaigns(args.quick)):
+            base = None
+            for workers in args.workers:
+                where = Path(tmp) / str(k)
+                where.mkdir(exist_ok=True)
+                r = run(text, workers, where)
+                base = base or r["rate_span"]
+                note = "" if r["done"] == r["cases"] else f"  ({r['cases'] - r['done']} not done)"
+                print(f"{label:44s} {workers:7d} {r['cases']:5d} {r['wall']:7.1f} "
+                      f"{r['span']:7.1f} {r['case']:6.2f} {r['cpu']:6.2f} {r['parallel']:8.2f} "
+                      f"{r['rate_wall']:9.1f} {r['rate_span']:9.1f} "
+                      f"{r['rate_span'] / base:7.2f}x{note}", flush=True)
+    print(f"# load average {os.getloadavg()[0]:.1f} at the end")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1125 @@
+"""Campaigns: many cases of one scenario, run in parallel on Dask, written to one Zarr store.
+
+``thermobeam campaign SPEC.toml --store DIR [--scheduler ADDRESS] [--workers N] [--overwrite]``
+(``docs/campaigns.md``).  A spec (:func:`load_spec`) names a base scenario (``[base]``, a
+``--config`` document), what to run (``[run]``: the kind of case, the loop, perturbation keys;
+``[measurement]``) and the axes along which cases differ (``[[axis]]``: a dotted key and its
+``values``, ``scale`` factors of the base value, or ``random`` draws); the axes form their
+product (an axis with ``zip = true`` varies together with the one before it).
+
+:func:`run_campaign` validates everything before any work (the spec, every case's scenario and
+design assumptions, the store, the scheduler), then evaluates the cases that are not done yet
+(:mod:`thermobeam.cases`) on a Dask cluster (a local one of ``workers`` processes, or the
+``scheduler`` given) and writes each case's results into the store as it finishes
+(:mod:`thermobeam.campaign_store`).  Rerunning the same spec on the same store resumes: cases
+already done are not recomputed; failed, interrupted and killed ones are.
+
+Cases with the same loop design (the same system, grid and design parameters) form a group:
+its design is computed once (one Dask task) and handed to the group's cases, and each worker
+keeps the designs and design parts (controller kernels, observers) it has by content key, so a
+change of c1bar reuses the kernels.  Cases are submitted grouped by design.
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import itertools
+import json
+import logging
+import shlex
+import signal
+import sys
+import time
+import tomllib
+from collections import Counter, deque
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass, fields
+from datetime import date, datetime
+from datetime import time as clock_time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, NoReturn, get_type_hints
+
+import numpy as np
+
+from . import __version__, provenance
+from . import validation as check
+from .campaign_store import (
+    FORMAT,
+    FORMAT_ATTRIBUTE,
+    IDENTITY_ATTRIBUTE,
+    CampaignStore,
+    Row,
+    StoreLayout,
+    Variable,
+    inspect_store,
+    store_counts,
+)
+from .errors import ConfigError, ParameterError, ThermobeamError
+from .output import interrupt_handling, pause_point
+from .records import Record
+
+if TYPE_CHECKING:  # the model is imported where it is used: the command line starts light
+    from .cases import Case, CaseKind, CaseResult
+    from .scenario import Scenario
+
+#: The sections of a blade preset (refused with a [system]).
+BLADE_SECTIONS = ("blade", "scenario", "choices")
+AXIS_KEYS = ("key", "values", "scale", "random", "zip")
+MODES = ("values", "scale", "random")
+DISTRIBUTIONS = {"uniform": ("low", "high"), "loguniform": ("low", "high"),
+                 "normal": ("mean", "std")}
+#: Most cases of one campaign (the store preallocates every variable for every case).
+MAX_CASES = 1_000_000
+#: Workers of the local cluster when none are asked for.
+DEFAULT_WORKERS = 2
+#: The environment of the local cluster's worker processes, set before they start: one
+#: BLAS/OpenMP thread each (the workers are the parallelism, and the spectra of the blade's
+#: closed loops vary with the BLAS thread count, thermobeam.runs), and glibc's malloc keeping
+#: freed memory below 1 GiB for reuse.  (Dask's default MALLOC_TRIM_THRESHOLD_ = 65536 alone
+#: turns every large numpy temporary into fresh pages: measured, 15 state-feedback designs of
+#: the blade at nx = 96 took 6.1 s instead of 2.4 s, half of it page faults.)
+WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+              "MALLOC_TRIM_THRESHOLD_": str(1 << 30), "MALLOC_MMAP_THRESHOLD_": str(32 << 20)}
+#: Finished cases are written at most this often (s), and waited for at this interval while
+#: some are not written yet.
+WRITE_INTERVAL_S = 0.5
+POLL_S = 0.02
+#: Seconds to connect to a scheduler, and to wait for its first worker.
+CONNECT_TIMEOUT_S = 10.0
+WORKER_WAIT_S = 30.0
+
+
+# --- the spec ---------------------------------------------------------------------------------
+
+def scenario_sections() -> dict[str, type]:
+    """The scenario sections an axis key may name, by their dataclass."""
+    from .blade import BladeParameters, BladeScenario, OpenChoices
+    from .scenario import DesignParameters, InitialData, SimulationSettings
+
+    return {"blade": BladeParameters, "scenario": BladeScenario, "choices": OpenChoices,
+            "initial": InitialData, "design": DesignParameters,
+            "simulation": SimulationSettings}
+
+
+def run_tables() -> tuple[str, ...]:
+    """The spec's tables of run settings (``run``, ``measurement``): the namespaces of
+    :data:`thermobeam.cases.RUN_KEYS`."""
+    from .cases import RUN_KEYS
+
+    return tuple(sorted({key.partition(".")[0] for key in RUN_KEYS}))
+
+
+@dataclass(frozen=True)
+class RandomDraw:
+    """``n`` draws of ``numpy.random.default_rng(seed)``: ``uniform(low, high, n)``,
+    ``normal(mean, std, n)`` or ``exp(uniform(log(low), log(high), n))`` (loguniform)."""
+
+    distribution: str
+    n: int
+    seed: int
+    low: float | None = None
+    high: float | None = None
+    mean: float | None = None
+    std: float | None = None
+
+    def draw(self) -> tuple[float, ...]:
+        rng = np.random.default_rng(self.seed)
+        if self.distribution == "uniform":
+            v = rng.uniform(self.low, self.high, self.n)
+        elif self.distribution == "normal":
+            v = rng.normal(self.mean, self.std, self.n)
+        else:
+            v = np.exp(rng.uniform(np.log(self.low), np.log(self.high), self.n))
+        return tuple(float(x) for x in v)
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One ``[[axis]]`` of a spec: its ``position`` (``axis[i]``), dotted ``key``, how its
+    values were given (``mode``: values, scale or random), the values themselves (plain data:
+    numbers, strings, booleans, lists), whether it is zipped with the axis before it, and the
+    scale factors or random draw it was given."""
+
+    position: int
+    key: str
+    mode: str
+    values: tuple
+    zip: bool = False
+    factors: tuple[float, ...] | None = None
+    random: RandomDraw | None = None
+
+    @property
+    def label(self) -> str:
+        return f"axis[{self.position}]"
+
+
+@dataclass(frozen=True, eq=False)
+class CampaignSpec:
+    """A validated campaign spec: where it came from (``source``), its ``text`` and the
+    SHA-256 of the text; ``content_sha256``, the SHA-256 of its content (canonical JSON of
+    the parsed TOML: comments and layout do not count), which identifies its store; its
+    ``name``, ``kind``, base document (``base_json``, canonical JSON) and base scenario, the
+    ``[run]``/``[measurement]`` values given (``run``: spec key -> value) and its axes."""
+
+    source: str
+    text: str
+    sha256: str
+    content_sha256: str
+    name: str
+    kind: str
+    base_json: str
+    base: Scenario
+    run: tuple[tuple[str, Any], ...]
+    axes: tuple[Axis, ...]
+
+    def base_document(self) -> dict[str, Any]:
+        """A fresh copy of the ``[base]`` document."""
+        return json.loads(self.base_json)
+
+    @property
+    def factors(self) -> list[list[Axis]]:
+        """The axes grouped into the factors of the product (zipped axes together)."""
+        out: list[list[Axis]] = []
+        for axis in self.axes:
+            if axis.zip:
+                out[-1].append(axis)
+            else:
+                out.append([axis])
+        return out
+
+    @property
+    def n_cases(self) -> int:
+        return int(np.prod([len(f[0].values) for f in self.factors], dtype=np.int64))
+
+    def points(self) -> list[tuple[tuple[str, Any], ...]]:
+        """Every case as ``((axis key, value), ...)`` in axis order: the product of the
+        factors, the first one outermost (it varies slowest), like nested loops."""
+        factors = self.factors
+        out = []
+        for combo in itertools.product(*(range(len(f[0].values)) for f in factors)):
+            point: dict[str, Any] = {}
+            for k, factor in zip(combo, factors, strict=True):
+                for axis in factor:
+                    point[axis.key] = axis.values[k]
+            out.append(tuple((a.key, point[a.key]) for a in self.axes))
+        return out
+
+
+def _hint(word: str, options: Sequence[str]) -> str:
+    close = difflib.get_close_matches(word, list(options), n=1, cutoff=0.5)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def _table_key(spec_key: str) -> str:
+    """``run.sample_period`` as the user wrote it: ``[run] sample_period``."""
+    table, _, name = spec_key.partition(".")
+    return f"[{table}] {name}"
+
+
+def _no_dates(value: Any, where: str, source: str) -> None:
+    """TOML dates and times have no place in a spec (and no canonical JSON form)."""
+    if isinstance(value, (datetime, date, clock_time)):
+        raise ConfigError(f"{source}: {where} is a date/time; numbers, strings, booleans and "
+                          "lists are expected")
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _no_dates(v, f"{where}.{k}" if where else k, source)
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            _no_dates(v, f"{where}[{i}]", source)
+
+
+@contextmanager
+def _base_keys(source: str) -> Iterator[None]:
+    """Name a [base] error by the key as written in the spec (``[base.design] c1bar``) and
+    the spec (``source [base]: ...``)."""
+    try:
+        yield
+    except ParameterError as exc:
+        section, close, rest = exc.parameter.partition("] ")
+        if exc.parameter.startswith("[") and close:
+            raise ParameterError(f"[base.{section[1:]}] {rest}", exc.condition,
+                                 exc.value) from None
+        raise
+    except ConfigError as exc:
+        if str(exc).startswith(source):
+            raise
+        raise ConfigError(f"{source} [base]: {exc}") from None
+
+
+def _numeric(value: Any) -> np.ndarray | None:
+    """``value`` as a float array if it is a real number or an array of them, else None."""
+    if value is None or isinstance(value, (bool, np.bool_, str, bytes)) or callable(value):
+        return None
+    try:
+        a = np.asarray(value)
+    except (TypeError, ValueError):
+        return None
+    if a.dtype.kind not in "iuf" or not np.all(np.isfinite(a)):
+        return None
+    return a
+
+
+def _scaled(label: str, target: _Target, factors: Sequence[float]) -> tuple:
+    """The base value times each factor: an integer key stays integral (refused otherwise),
+    an array is scaled entry by entry (as nested lists)."""
+    from .errors import excerpt
+
+    a = _numeric(target.base)
+    if a is None:
+        raise ParameterError(f"{label}.scale", f"needs a number (or numbers) as the base value "
+                             f"of {target.key} to scale; the base has {excerpt(target.base)} "
+                             "(give values instead)")
+    out = []
+    for j, f in enumerate(factors):
+        v = a.astype(float) * f
+        if target.integer:
+            if not np.all(np.abs(v - np.round(v)) <= 1e-12 * np.maximum(1.0, np.abs(v))):
+                raise ParameterError(f"{label}.scale[{j}]", f"gives {v.tolist()} for "
+                                     f"{target.key}, which takes an integer", f)
+            v = np.round(v).astype(int)
+        out.append(v.tolist())
+    return tuple(out)
+
+
+def _random(label: str, spec: Any, source: str) -> RandomDraw:
+    """The ``random = {...}`` table of ``label``, checked."""
+    where = f"{label}.random"
+    if not isinstance(spec, dict):
+        raise ConfigError(f"{source}: {where} must be a table {{ distribution = ..., n = ..., "
+                          "seed = ..., ... }}")
+    dist = spec.get("distribution")
+    if dist not in DISTRIBUTIONS:
+        raise ParameterError(f"{where}.distribution", f"must be one of {sorted(DISTRIBUTIONS)}",
+                             dist)
+    allowed = ("distribution", "n", "seed", *DISTRIBUTIONS[dist])
+    for k in spec:
+        if k not in allowed:
+            raise ConfigError(f"{source}: {where}: unknown key '{k}' for distribution '{dist}'"
+                              + _hint(k, allowed) + f"; valid keys: {list(allowed)}")
+    for k in allowed:
+        if k not in spec:
+            raise ParameterError(f"{where}.{k}", f"is required (distribution '{dist}' takes "
+                                 f"{', '.join(allowed[1:])})")
+    n = check.integer(f"{where}.n", spec["n"], minimum=1, maximum=MAX_CASES)
+    seed = check.integer(f"{where}.seed", spec["seed"], minimum=0)
+    if dist == "normal":
+        return RandomDraw(dist, n, seed, mean=check.real(f"{where}.mean", spec["mean"]),
+                          std=check.real(f"{where}.std", spec["std"], nonnegative=True))
+    low = check.real(f"{where}.low", spec["low"], positive=dist == "loguniform")
+    high = check.real(f"{where}.high", spec["high"])
+    if not high > low:
+        raise ParameterError(f"{where}.high", f"must be > low = {low:g}", spec["high"])
+    return RandomDraw(dist, n, seed, low=low, high=high)
+
+
+@dataclass(frozen=True)
+class _Target:
+    """What an axis key names: the ``key``, its ``base`` value, whether it takes one real
+    number (``real``: a random axis may draw it) and whether it takes integers."""
+
+    key: str
+    base: Any
+    real: bool
+    integer: bool
+
+
+def _axis_base(label: str, key: str, base: Scenario, run: Mapping[str, Any], kind: CaseKind,
+               source: str) -> _Target:
+    """What the axis key ``key`` names: a scenario key (``design.c1bar``, ``system.eps1`` for
+    a [system] base) or a run setting the kind reads; anything else is a ConfigError naming
+    ``label.key`` with the closest valid name."""
+    from .cases import RUN_KEYS, run_setting_default, run_setting_is_integer, run_setting_is_real
+    from .scenario import SYSTEM_KEYS
+    from .system import CONSTANT_FIELDS
+
+    sections, tables = scenario_sections(), run_tables()
+    section, dot, name = key.partition(".")
+    where = f"{source}: {label}.key"
+    general = base.blade is None
+    if section in sections or section == "system":
+        if section == "system" and not general:
+            raise ConfigError(f"{where}: '{key}' needs a [base.system]; the base is a preset "
+                              "(use its sections: blade., scenario., choices., ...)")
+        if section in BLADE_SECTIONS and general:
+            raise ConfigError(f"{where}: '{key}' needs a blade base (a preset); the base is a "
+                              "[system] (use system.<name>)")
+        valid = (list(SYSTEM_KEYS) if section == "system"
+                 else [f.name for f in fields(sections[section])])
+        if name not in valid:
+            raise ConfigError(f"{where}: unknown key '{name}' in [{section}]"
+                              + _hint(name, valid) + f"; valid keys: {valid}")
+        if section == "system":
+            return _Target(key, getattr(base.system, name), name in CONSTANT_FIELDS, False)
+        owner = (getattr(base.blade, {"blade": "params"}.get(section, section))
+                 if section in BLADE_SECTIONS else getattr(base, section))
+        hint = get_type_hints(sections[section])[name]
+        return _Target(key, getattr(owner, name), hint is float, hint is int)
+    if section in tables:
+        if key not in RUN_KEYS:
+            names = [k for k in RUN_KEYS if k.startswith(section + ".")]
+            raise ConfigError(f"{where}: unknown key '{name}' in [{section}]"
+                              + _hint(key, names) + f"; valid keys: {names}")
+        if RUN_KEYS[key] not in {"loop", *kind.uses}:
+            raise ConfigError(f"{where}: '{key}' is not read by kind '{kind.name}'")
+        return _Target(key, run.get(key, run_setting_default(key)), run_setting_is_real(key),
+                       run_setting_is_integer(key))
+    namespaces = sorted([*sections, "system", *tables])
+    raise ConfigError(f"{where}: '{key}' names no setting"
+                      + ("" if dot else " (a key is <section>.<name>, e.g. design.c1bar)")
+                      + _hint(section, namespaces) + f"; sections: {namespaces}")
+
+
+def _axis(position: int, table: Any, base: Scenario, run: Mapping[str, Any], kind: CaseKind,
+          source: str) -> Axis:
+    """One ``[[axis]]`` table, checked and expanded."""
+    label = f"axis[{position}]"
+    if not isinstance(table, dict):
+        raise ConfigError(f"{source}: {label} must be a table ([[axis]] key = ..., values = ...)")
+    for k in table:
+        if k not in AXIS_KEYS:
+            raise ConfigError(f"{source}: {label}: unknown key '{k}'" + _hint(k, AXIS_KEYS)
+                              + f"; valid keys: {list(AXIS_KEYS)}")
+    key = table.get("key")
+    if not isinstance(key, str):
+        raise ParameterError(f"{label}.key", "is required: a dotted key such as "
+                             "'design.c1bar' (a string)", key)
+    target = _axis_base(label, key, base, run, kind, source)
+    given = [m for m in MODES if m in table]
+    if len(given) != 1:
+        raise ParameterError(label, f"needs exactly one of {', '.join(MODES)} (has "
+                             f"{', '.join(given) or 'none'})")
+    mode = given[0]
+    zipped = check.boolean(f"{label}.zip", table.get("zip", False))
+    spec = table[mode]
+    if mode == "random":
+        if not target.real:
+            raise ParameterError(f"{label}.random", f"draws real numbers; {key} is not one "
+                                 "real number (give values or scale)")
+        draw = _random(label, spec, source)
+        return Axis(position, key, mode, draw.draw(), zipped, random=draw)
+    if not isinstance(spec, list) or not spec:
+        raise ParameterError(f"{label}.{mode}", "must be a non-empty list", spec)
+    if len(spec) > MAX_CASES:
+        raise ParameterError(f"{label}.{mode}", f"has {len(spec)} entries (at most {MAX_CASES})")
+    if mode == "values":
+        return Axis(position, key, mode, tuple(spec), zipped)
+    factors = tuple(check.real(f"{label}.scale[{j}]", f) for j, f in enumerate(spec))
+    return Axis(position, key, mode, _scaled(label, target, factors), zipped, factors=factors)
+
+
+def parse_spec(text: str, source: str = "<spec>") -> CampaignSpec:
+    """The :class:`CampaignSpec` of the TOML ``text`` (``docs/campaigns.md``), checked: an
+    error names the key as written (``axis[2].scale``, ``[run] kind``, ``[base.design]
+    c1bar``) and, for an unknown key, the closest valid one.  ``source`` names the spec in
+    errors (its path)."""
+    from .cases import KINDS, RUN_KEYS, make_case, run_settings
+
+    tables = run_tables()
+    top_level = ("name", "base", "axis", *tables)
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"campaign spec '{source}' is not valid TOML: {exc}") from None
+    _no_dates(doc, "", source)
+    for key in doc:
+        if key not in top_level:
+            raise ConfigError(f"{source}: unknown top-level key '{key}'" + _hint(key, top_level)
+                              + f"; valid: {list(top_level)}")
+    name = doc.get("name", Path(source).stem)
+    if not isinstance(name, str):
+        raise ConfigError(f"{source}: 'name' must be a string, got {type(name).__name__}")
+    base_doc = doc.get("base")
+    if not isinstance(base_doc, dict):
+        raise ConfigError(f"{source}: [base] is required: a table with the schema of a --config "
+                          "file (preset = ..., [base.design], ... or [base.system])")
+    with _base_keys(source):
+        from .scenario import scenario_from_document
+        base = scenario_from_document(base_doc, f"{source} [base]", name)
+    # [run] and [measurement]
+    run_table = doc.get("run")
+    if not isinstance(run_table, dict):
+        raise ConfigError(f"{source}: [run] is required: kind = {sorted(KINDS)}, loop = ...")
+    kind_name = run_table.get("kind")
+    if kind_name not in KINDS:
+        raise ParameterError("[run] kind", f"is required, one of {sorted(KINDS)}", kind_name)
+    if "loop" not in run_table:
+        raise ParameterError("[run] loop", "is required: 'open', 'state-feedback' or "
+                             "'output-feedback'")
+    kind = KINDS[kind_name]
+    run: dict[str, Any] = {}
+    for table_name in tables:
+        table = doc.get(table_name, {})
+        if not isinstance(table, dict):
+            raise ConfigError(f"{source}: [{table_name}] must be a table of key = value")
+        names = [k.partition(".")[2] for k in RUN_KEYS if k.startswith(table_name + ".")]
+        for k, v in table.items():
+            if table_name == "run" and k == "kind":
+                continue
+            if k not in names:
+                raise ConfigError(f"{source}: unknown key '{k}' in [{table_name}]"
+                                  + _hint(k, names) + f"; valid keys: {names}")
+            run[f"{table_name}.{k}"] = v
+    try:
+        settings = run_settings(run)
+        make_case(-1, kind, base, settings)  # the kind reads what is given
+    except ParameterError as exc:
+        raise ParameterError(_table_key(exc.parameter) if exc.parameter in RUN_KEYS
+                             else exc.parameter, exc.condition, exc.value) from None
+    # the axes
+    axis_tables = doc.get("axis", [])
+    if not isinstance(axis_tables, list):
+        raise ConfigError(f"{source}: 'axis' must be an array of tables ([[axis]])")
+    axes = tuple(_axis(i, t, base, run, kind, source) for i, t in enumerate(axis_tables))
+    seen: dict[str, int] = {}
+    for axis in axes:
+        if axis.key in seen:
+            raise ParameterError(f"{axis.label}.key", f"repeats the key of axis[{seen[axis.key]}]",
+                                 axis.key)
+        seen[axis.key] = axis.position
+        if axis.zip:
+            if axis.position == 0:
+                raise ParameterError(f"{axis.label}.zip", "the first axis has no axis before it "
+                                     "to vary with")
+            before = axes[axis.position - 1]
+            if len(axis.values) != len(before.values):
+                raise ParameterError(f"{axis.label}.zip", f"varies with {before.label}, which has "
+                                     f"{len(before.values)} values; this axis has "
+                                     f"{len(axis.values)}")
+    spec = CampaignSpec(source=source, text=text, sha256=provenance.sha256(text),
+                        content_sha256=provenance.sha256(provenance.canonical_json(doc)),
+                        name=name, kind=kind_name, base_json=provenance.canonical_json(base_doc),
+                        base=base, run=tuple(sorted(run.items())), axes=axes)
+    if spec.n_cases > MAX_CASES:
+        raise ParameterError("axis", f"the axes give {spec.n_cases} cases (at most "
+                             f"{MAX_CASES})")
+    return spec
+
+
+def load_spec(path: str | Path) -> CampaignSpec:
+    """Read and check the campaign spec at ``path`` (:func:`parse_spec`)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"campaign spec '{path}' does not exist") from None
+    except IsADirectoryError:
+        raise ConfigError(f"campaign spec '{path}' is a directory, not a TOML file") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"campaign spec '{path}' is not text (binary or not UTF-8)") from None
+    except OSError as exc:
+        raise ConfigError(f"campaign spec '{path}' cannot be read: {exc.strerror or exc}") from None
+    return parse_spec(text, str(path))
+
+
+# --- cases ------------------------------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class CampaignCases:
+    """The cases of a spec: ``points`` (every case's axis values), the ``cases`` that can run
+    and, by index, the ``refused`` ones with their error and its type (a value the scenario or
+    its design assumptions refuse: recorded as failed before any work)."""
+
+    points: tuple[tuple[tuple[str, Any], ...], ...]
+    cases: tuple[Case, ...]
+    refused: Mapping[int, tuple[str, str]]
+
+
+def _label(point: Sequence[tuple[str, Any]]) -> str:
+    from .errors import excerpt
+
+    return ", ".join(f"{k} = {excerpt(v, 30)}" for k, v in point)
+
+
+def build_cases(spec: CampaignSpec) -> CampaignCases:
+    """Every case of ``spec``: its scenario (the base document with the case's scenario-axis
+    values, built and checked like a config file, its design assumptions checked for its
+    loop) and its run settings.  A case whose values are refused is recorded with the error,
+    prefixed by its axis values."""
+    from .cases import KINDS, describe, make_case, run_settings
+
+    tables = run_tables()
+    kind = KINDS[spec.kind]
+    base_run = dict(spec.run)
+    points = spec.points()
+    scenarios: dict[str, Scenario | Exception] = {}
+    checked: dict[tuple[str, str], Exception | None] = {}  # (scenario, loop) -> its error
+    cases, refused = [], {}
+    for index, point in enumerate(points):
+        scenario_values = [(k, v) for k, v in point if k.partition(".")[0] not in tables]
+        try:
+            memo = provenance.canonical_json(scenario_values)
+            if memo not in scenarios:
+                try:
+                    doc = spec.base_document()
+                    for key, value in scenario_values:
+                        section, _, name = key.partition(".")
+                        doc.setdefault(section, {})[name] = value
+                    from .scenario import scenario_from_document
+                    scenarios[memo] = scenario_from_document(doc, f"{spec.source} [base]",
+                                                             spec.name)
+                except (ThermobeamError, ValueError, TypeError) as exc:
+                    scenarios[memo] = exc
+            scenario = scenarios[memo]
+            if isinstance(scenario, Exception):
+                raise scenario
+            settings = run_settings({**base_run, **{k: v for k, v in point
+                                                    if k.partition(".")[0] in tables}})
+            if (memo, settings.loop) not in checked:
+                try:
+                    scenario.check_design(settings.loop)
+                    checked[memo, settings.loop] = None
+                except (ThermobeamError, ValueError, TypeError) as exc:
+                    checked[memo, settings.loop] = exc
+            if checked[memo, settings.loop] is not None:
+                raise checked[memo, settings.loop]
+            cases.append(make_case(index, kind, scenario, settings))
+        except (ThermobeamError, ValueError, TypeError) as exc:
+            refused[index] = (f"{_label(point)}: {describe(exc)}" if point else describe(exc),
+                              type(exc).__name__)
+    return CampaignCases(tuple(points), tuple(cases), refused)
+
+
+# --- the store's layout -----------------------------------------------------------------------
+
+#: The bookkeeping of every case: name -> (dtype, long_name, units or "").
+BOOKKEEPING = {
+    "status": ("str", "state of the case: pending, done or failed", ""),
+    "error": ("str", "the error of a failed case (one line)", ""),
+    "error_type": ("str", "the class of the error of a failed case", ""),
+    "warnings": ("str", "the distinct warnings the case raised, joined by ' | '", ""),
+    "wall_time_s": ("float64", "wall time of the case on its worker", "s"),
+    "cpu_time_s": ("float64", "CPU time of the case (its worker thread; BLAS threads left out)",
+                   "s"),
+    "started_at": ("float64", "when the case started (Unix time)", "s"),
+    "finished_at": ("float64", "when the case finished (Unix time)", "s"),
+    "session": ("int32", "index of the run of the campaign (attribute 'sessions') that computed "
+                "the case; -1: not computed", ""),
+    "worker": ("str", "host:pid of the worker process that computed the case", ""),
+    "design_source": ("str", "where the case's loop design came from: cache (the worker's), "
+                      "shared (its group's, computed once) or computed (by the case)", ""),
+    "design_parts_computed": ("int32", "design parts (controller kernels, observer) the case "
+                              "computed itself; -1: not computed", ""),
+}
+#: Bookkeeping that depends on where and when a case ran, not on its inputs.
+NONDETERMINISTIC = ("warnings", "wall_time_s", "cpu_time_s", "started_at", "finished_at",
+                    "session", "worker", "design_source", "design_parts_computed")
+
+
+def _coordinate(values: Sequence[Any]) -> np.ndarray:
+    """An axis's values as one array: numbers, strings or booleans as they are, anything else
+    (lists, mixed types) as canonical JSON text."""
+    kinds = {type(v) for v in values}
+    if kinds <= {bool}:
+        return np.array(values, dtype=bool)
+    if kinds <= {int}:
+        return np.array(values, dtype=np.int64)
+    if kinds <= {int, float}:
+        return np.array(values, dtype=float)
+    if kinds <= {str}:
+        return np.array(values, dtype=object)
+    return np.array([provenance.canonical_json(v) for v in values], dtype=object)
+
+
+def _series_layout(spec: CampaignSpec, built: CampaignCases) -> tuple[np.ndarray | None,
+                                                                      dict[str, int]]:
+    """The series' times and components, one for every case (else ParameterError)."""
+    from .cases import KINDS
+
+    kind = KINDS[spec.kind]
+    layouts = {(c.settings.horizon(c.scenario), c.settings.series,
+                tuple(kind.series_components(c.settings, c.scenario.system.n).items()))
+               for c in built.cases if c.settings.series}
+    layouts = {lay for lay in layouts if lay[2]}
+    if not layouts:
+        return None, {}
+    if len(layouts) > 1:
+        raise ParameterError("[run] series", "needs the same t_final, number of times and "
+                             "system size in every case (the axes vary them: "
+                             f"{sorted(str(lay[:2]) for lay in layouts)})")
+    (horizon, n, components), = layouts
+    return np.linspace(0.0, horizon, n), dict(components)
+
+
+def _layout(spec: CampaignSpec, built: CampaignCases) -> StoreLayout:
+    """The store of ``spec`` before its first case (:class:`StoreLayout`)."""
+    from .cases import KINDS
+
+    kind = KINDS[spec.kind]
+    n = len(built.points)
+    times, components = _series_layout(spec, built)
+    coords: dict[str, tuple] = {"case": (("case",), np.arange(n),
+                                         {"long_name": "index of the case"})}
+    for axis in spec.axes:
+        values = [dict(p)[axis.key] for p in built.points]
+        coords[axis.key] = (("case",), _coordinate(values),
+                            {"long_name": f"{axis.label} ({axis.mode})", "axis": axis.position})
+    sizes: dict[str, int] = {}
+    variables = [Variable(name, ("case",), dtype,
+                          {"long_name": text, **({"units": unit} if unit else {})},
+                          initial="pending" if name == "status" else None)
+                 for name, (dtype, text, unit) in BOOKKEEPING.items()]
+    for name, kind_type in kind.outcome.scalar_types().items():
+        variables.append(Variable(name, ("case",), "str" if kind_type is str else "float64"))
+    if times is not None:
+        sizes["t"] = times.size
+        coords["t"] = (("t",), times, {"long_name": "time of the series (downsampled)"})
+        for name, k in components.items():
+            dims = ("case", "t") if k == 1 else ("case", "t", f"{name}_component")
+            if k > 1:
+                sizes[f"{name}_component"] = k
+            variables.append(Variable(name, dims, "float64",
+                                      {"long_name": f"{name}(t) at the times t (linear "
+                                       "interpolation of the run's output)"}))
+    names = [v.name for v in variables]
+    clash = sorted((set(names) & set(coords)) | {x for x in names if names.count(x) > 1})
+    if clash:
+        raise ParameterError("axis", f"names clash with the store's variables: {clash}")
+    # Groups of cases sharing one loop design, numbered in the order they are submitted.
+    keys = sorted({(c.parts_key, c.design_key) for c in built.cases})
+    number = {design: i for i, (_, design) in enumerate(keys)}
+    group = np.full(n, -1, dtype=np.int32)
+    for c in built.cases:
+        group[c.index] = number[c.design_key]
+    static = {"design_group": (("case",), group, {
+        "long_name": "group of cases sharing one loop design (-1: refused before any work)"})}
+    seeds = {f"{a.label} {a.key}": a.random.seed for a in spec.axes if a.random is not None}
+    axes = [{"axis": a.position, "key": a.key, "mode": a.mode, "zip": a.zip,
+             "count": len(a.values), **({"factors": list(a.factors)} if a.factors else {}),
+             **({"random": vars(a.random)} if a.random else {})} for a in spec.axes]
+    base = provenance.configuration_attributes(spec.base)
+    attrs = {
+        **provenance.global_attributes(
+            f"thermobeam campaign '{spec.name}'",
+            f"{n} cases of kind '{spec.kind}' (one per index 'case'), their status, errors and "
+            "results; docs/campaigns.md"),
+        **provenance.creation_attributes("thermobeam.campaign.run_campaign"),
+        FORMAT_ATTRIBUTE: FORMAT, IDENTITY_ATTRIBUTE: spec.content_sha256,
+        "campaign_name": spec.name, "campaign_kind": spec.kind, "n_cases": str(n),
+        "spec_source": spec.source, "spec_toml": spec.text, "spec_sha256": spec.sha256,
+        "random_seeds": json.dumps(seeds), "axes_json": json.dumps(axes),
+        "base_configuration_json": base["configuration_json"],
+        "base_configuration_sha256": base["configuration_sha256"],
+        "sessions": "[]",
+    }
+    return StoreLayout(n, sizes, coords, tuple(variables), static, attrs, spec.content_sha256)
+
+
+def _outcome_fill(layout: StoreLayout) -> dict[str, Any]:
+    """The fill values of every result variable (a failed case's results)."""
+    sizes = {"case": 1, **layout.sizes}
+    out = {}
+    for v in layout.variables:
+        if v.name in BOOKKEEPING:
+            continue
+        shape = tuple(sizes[d] for d in v.dims[1:])
+        out[v.name] = v.fill if not shape else np.full(shape, v.fill)
+    return out
+
+
+def _result_row(result: CaseResult, session: int, fill: Mapping[str, Any]) -> Row:
+    """What the store records of a case its worker evaluated (done or failed)."""
+    values: dict[str, Any] = {
+        "status": "failed" if result.error is not None else "done",
+        "error": result.error or "", "error_type": result.error_type or "",
+        "warnings": " | ".join(result.warnings), "wall_time_s": result.wall_time_s,
+        "cpu_time_s": result.cpu_time_s,
+        "started_at": result.started_at, "finished_at": result.finished_at,
+        "session": session, "worker": result.worker, "design_source": result.design_source,
+        "design_parts_computed": result.design_parts_computed, **fill}
+    if result.outcome is not None:
+        values.update(result.outcome.scalars())
+        values.update(result.outcome.series_values())
+    return Row(result.index, values)
+
+
+def _failed_row(index: int, error: str, error_type: str, session: int,
+                fill: Mapping[str, Any]) -> Row:
+    """A case that failed outside its evaluation (refused before any work, or its group's
+    design or its worker failed)."""
+    return Row(index, {"status": "failed", "error": error, "error_type": error_type,
+                       "warnings": "", "wall_time_s": np.nan, "cpu_time_s": np.nan,
+                       "started_at": np.nan,
+                       "finished_at": np.nan, "session": session, "worker": "",
+                       "design_source": "", "design_parts_computed": -1, **fill})
+
+
+# --- execution --------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class CampaignSummary(Record):
+    """What one run of a campaign did: the ``store``, this run's ``session`` index, the number
+    of ``cases`` and how many are ``done``, ``failed`` and ``pending`` now, how many this run
+    ``computed`` (evaluated or refused) and ``skipped`` (done before), the ``designs`` it
+    computed once for a group of cases, and its wall time (s)."""
+
+    store: str
+    session: int
+    cases: int
+    done: int
+    failed: int
+    pending: int
+    computed: int
+    skipped: int
+    designs: int
+    wall_time_s: float
+
+
+@dataclass(frozen=True)
+class _Names:
+    """How errors name the arguments: the Python API's names, or the command line's flags."""
+
+    store: str = "store"
+    scheduler: str = "scheduler"
+    workers: str = "workers"
+
+
+_FLAGS = _Names("--store", "--scheduler", "--workers")
+
+
+def _worker_version() -> str:
+    """The thermobeam version of the process this runs in (on a worker)."""
+    from . import __version__ as version
+
+    return version
+
+
+@contextmanager
+def _client(scheduler: str | None, workers: int, names: _Names) -> Iterator[Any]:
+    """A Dask client: of a new local cluster of ``workers`` processes (one thread and one
+    BLAS thread each) or connected to ``scheduler``, whose workers must run this version of
+    thermobeam.  Closed (the local cluster shut down) on leaving."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    from .cases import describe
+
+    with ExitStack() as stack:
+        if scheduler is None:
+            # Set in the nanny's environment before the workers start (numpy and malloc read
+            # them at start-up); the nanny leaves them in this process's environment too.
+            spawn = {**dask.config.get("distributed.nanny.pre-spawn-environ"), **WORKER_ENV}
+            with dask.config.set({"distributed.nanny.pre-spawn-environ": spawn}):
+                cluster = stack.enter_context(LocalCluster(
+                    n_workers=workers, threads_per_worker=1, processes=True,
+                    dashboard_address=":0", silence_logs=logging.ERROR))
+            client = stack.enter_context(Client(cluster, set_as_default=False))
+        else:
+            try:
+                client = stack.enter_context(Client(scheduler, timeout=CONNECT_TIMEOUT_S,
+                                                    set_as_default=False))
+            except (OSError, TimeoutError, ValueError, TypeError) as exc:
+                raise ParameterError(names.scheduler, f"cannot be reached: {describe(exc)}",
+                                     scheduler) from None
+            try:
+                client.wait_for_workers(1, timeout=WORKER_WAIT_S)
+            except TimeoutError:
+                raise ParameterError(names.scheduler, f"has no workers (waited "
+                                     f"{WORKER_WAIT_S:g} s)", scheduler) from None
+            try:
+                versions = client.run(_worker_version)
+            except Exception as exc:  # a worker without thermobeam (or an older one)
+                raise ParameterError(names.scheduler, "has workers that cannot run thermobeam: "
+                                     f"{describe(exc)}", scheduler) from None
+            wrong = {w: v for w, v in versions.items() if v != __version__}
+            if wrong:
+                w, v = next(iter(wrong.items()))
+                raise ParameterError(names.scheduler, f"has workers running another thermobeam "
+                                     f"({w}: {v}; this process: {__version__})", scheduler)
+        yield client
+
+
+def _execute(client: Any, todo: Sequence[Case], store: CampaignStore, session: int,
+             fill: Mapping[str, Any], progress: _Progress) -> tuple[int, int]:
+    """Evaluate ``todo`` on ``client`` and write each case as it finishes; returns (cases
+    written, designs computed for groups).
+
+    Cases are submitted in design order, a group's design as one task that its cases depend
+    on (Dask moves it to the workers that need it, once each); at most a few tasks per worker
+    thread are in flight, so that memory stays bounded and the workers are never idle while
+    the driver writes.  The cases that finished are written together, at most every
+    :data:`WRITE_INTERVAL_S` (each write of the store costs the driver about as much for one
+    case as for a hundred)."""
+    from distributed import as_completed
+
+    from .cases import describe, design_task, evaluate_case
+
+    size = Counter(c.design_key for c in todo)
+    window = max(16, 8 * sum(client.nthreads().values()))
+    queue = deque(sorted(todo, key=lambda c: (c.parts_key, c.design_key, c.index)))
+    shared: dict[str, list] = {}  # design key -> [design future, cases not finished]
+    inflight: dict[str, tuple[Any, Case]] = {}
+    running = as_completed(loop=client.loop)
+    written = designs = 0
+
+    def submit() -> None:
+        nonlocal designs
+        while queue and len(inflight) < window:
+            case = queue.popleft()
+            dependency = None
+            if size[case.design_key] > 1:
+                if case.design_key not in shared:
+                    shared[case.design_key] = [client.submit(design_task, case, pure=False),
+                                               size[case.design_key]]
+                    designs += 1
+                dependency = shared[case.design_key][0]
+            future = client.submit(evaluate_case, case, dependency, pure=False)
+            inflight[future.key] = (future, case)
+            running.add(future)
+
+    rows: list[Row] = []
+    last_write = time.monotonic()
+    try:
+        submit()
+        while inflight or rows:
+            # Block for results only when nothing waits to be written; else poll, so that
+            # finished cases reach the store within WRITE_INTERVAL_S.
+            batch = (running.next_batch(block=not rows) if inflight else [])
+            for future in batch:
+                _, case = inflight.pop(future.key)
+                if future.status == "finished":
+                    rows.append(_result_row(future.result(), session, fill))
+                elif future.status == "error":  # its group's design or its worker failed
+                    exc = future.exception()
+                    rows.append(_failed_row(case.index, describe(exc), type(exc).__name__,
+                                            session, fill))
+                # cancelled (the scheduler or its workers went away): the case stays pending
+                entry = shared.get(case.design_key)
+                if entry is not None:
+                    entry[1] -= 1
+                    if entry[1] == 0:  # the group is finished: its design can go
+                        del shared[case.design_key]
+            submit()
+            now = time.monotonic()
+            if rows and (not inflight or now - last_write >= WRITE_INTERVAL_S):
+                store.write(rows)
+                pause_point("campaign-batch")  # test hook: a batch is on disk, more running
+                written += len(rows)
+                progress.update(rows)
+                rows, last_write = [], now
+            elif not batch:
+                time.sleep(POLL_S)
+    finally:
+        if inflight:  # interrupted: nothing more is computed for this driver
+            client.cancel([f for f, _ in inflight.values()])
+    return written, designs
+
+
+class _Progress:
+    """A tqdm bar over the cases (ETA from this run's rate) that counts the failed ones."""
+
+    def __init__(self, total: int, done: int, name: str, enabled: bool):
+        from tqdm import tqdm
+
+        self._bar = tqdm(total=total, initial=done, desc=f"campaign {name}", unit="case",
+                         file=sys.stderr, disable=not enabled, dynamic_ncols=True)
+        self.failed = 0
+
+    def update(self, rows: Sequence[Row]) -> None:
+        self.failed += sum(r.values["status"] == "failed" for r in rows)
+        if self.failed:
+            self._bar.set_postfix(failed=self.failed, refresh=False)
+        self._bar.update(len(rows))
+
+    def close(self) -> None:
+        self._bar.close()
+
+
+def _session_info(scheduler: str | None, client: Any) -> dict[str, Any]:
+    """What the ``sessions`` attribute records of one run of the campaign."""
+    revision, status = provenance.git_state()
+    return {"started": provenance.utc_now(), "thermobeam_version": __version__,
+            "git_revision": revision, "git_status": status,
+            "scheduler": scheduler or "local cluster",
+            "workers": 0 if client is None else len(client.nthreads()),
+            "history": provenance.invocation("thermobeam.campaign.run_campaign")}
+
+
+def run_campaign(spec: CampaignSpec | str | Path, store: str | Path, *,
+                 scheduler: str | None = None, workers: int | None = None,
+                 overwrite: bool = False, progress: bool = True) -> CampaignSummary:
+    """Run the campaign ``spec`` (a :class:`CampaignSpec` or the path of its TOML file) into
+    the Zarr store ``store`` and return what this run did.
+
+    Everything is checked before any work: the spec, every case (a case whose values the
+    scenario or its design assumptions refuse is recorded as failed with the error), the
+    store (absent, empty, or the store of this same spec, which is then resumed; another
+    campaign's store or any other non-empty directory only with ``overwrite``, which replaces
+    it as a whole) and the scheduler.  The cases not done yet run on a local cluster of
+    ``workers`` processes (default 2, one thread each) or on the Dask scheduler at
+    ``scheduler`` (``tcp://HOST:PORT``); each is written to the store as it finishes.  A case
+    that raises is recorded with its error and the others go on.  ``progress``: a progress
+    bar with ETA on stderr."""
+    return _run(spec, store, scheduler, workers, overwrite, progress, _Names())
+
+
+def _run(spec: CampaignSpec | str | Path, store: str | Path, scheduler: str | None,
+         workers: int | None, overwrite: bool, progress: bool, names: _Names) -> CampaignSummary:
+    """:func:`run_campaign`, its errors naming the arguments by ``names`` (the API's names
+    or the command line's flags)."""
+    start = time.perf_counter()
+    if not isinstance(spec, CampaignSpec):
+        spec = load_spec(spec)
+    if scheduler is not None:
+        if workers is not None:
+            raise ParameterError(names.workers, "sizes the local cluster; with a scheduler, "
+                                 "its workers run the cases", workers)
+        if not isinstance(scheduler, str) or not scheduler.strip():
+            raise ParameterError(names.scheduler, "must be the address of a Dask scheduler, "
+                                 "e.g. tcp://HOST:PORT", scheduler)
+    else:
+        workers = check.integer(names.workers, DEFAULT_WORKERS if workers is None else workers,
+                                minimum=1, maximum=1024)
+    built = build_cases(spec)
+    layout = _layout(spec, built)
+    mode = inspect_store(store, spec.content_sha256, overwrite=overwrite, key=names.store)
+    fill = _outcome_fill(layout)
+    with ExitStack() as stack:
+        st = (stack.enter_context(CampaignStore.open(store, layout, key=names.store))
+              if mode == "resume" else None)
+        status = (st.status() if st is not None
+                  else np.full(layout.n_cases, "pending", dtype=object))
+        done_before = int(np.count_nonzero(status == "done"))
+        todo = [c for c in built.cases if status[c.index] != "done"]
+        # The scheduler is checked (or the cluster started) before a new store is written.
+        client = stack.enter_context(_client(scheduler, workers, names)) if todo else None
+        if st is None:
+            st = stack.enter_context(CampaignStore.create(
+                store, layout, overwrite=mode == "replace", key=names.store))
+        session = st.add_session(_session_info(scheduler, client))
+        bar = _Progress(layout.n_cases, done_before, spec.name, progress)
+        stack.callback(bar.close)
+        refused = [_failed_row(i, error, error_type, session, fill)
+                   for i, (error, error_type) in sorted(built.refused.items())]
+        st.write(refused)
+        bar.update(refused)
+        written, designs = (_execute(client, todo, st, session, fill, bar) if todo
+                            else (0, 0))
+        counts = st.counts()
+    return CampaignSummary(store=str(st.path), session=session, cases=layout.n_cases,
+                           done=counts["done"], failed=counts["failed"],
+                           pending=counts["pending"], computed=written + len(refused),
+                           skipped=done_before, designs=designs,
+                           wall_time_s=time.perf_counter() - start)
+
+
+# --- the command line -------------------------------------------------------------------------
+
+def _positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    try:
+        return check.integer("value", int(text), minimum=1)
+    except ValueError as exc:
+        condition = getattr(exc, "condition", "must be an integer")
+        raise argparse.ArgumentTypeError(f"{condition} (got {text!r})") from None
+
+
+def _arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("spec", help="the campaign spec, a TOML file (docs/campaigns.md)")
+    p.add_argument("--store", required=True,
+                   help="the Zarr store of the results (absent, empty, or this spec's store, "
+                        "which is resumed)")
+    p.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://HOST:PORT); "
+                                       "default: a local cluster of --workers processes")
+    p.add_argument("--workers", type=_positive_int,
+                   help=f"worker processes of the local cluster (default {DEFAULT_WORKERS})")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the store as a whole (another spec's, or start this one over)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=campaign_command)
+
+
+def add_campaign_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``campaign`` subcommand to the command line's ``subparsers``; it runs
+    :func:`campaign_command`."""
+    p = subparsers.add_parser(
+        "campaign", help="run the cases of a campaign spec in parallel (Dask) into a Zarr store; "
+                         "rerun to resume")
+    _arguments(p)
+    return p
+
+
+def _kept(store: str) -> str:
+    """What an interrupted campaign kept, for the command line's last line."""
+    counts = store_counts(store)
+    if counts is None:
+        return f"nothing written to {store}"
+    return (f"campaign store {store} kept: {counts['done']} of {counts['cases']} cases done, "
+            f"{counts['failed']} failed, {counts['pending']} pending (rerun the same command "
+            "to resume)")
+
+
+def campaign_command(args: argparse.Namespace) -> int:
+    """``thermobeam campaign``: run the campaign, print its summary (JSON) and say how many
+    cases failed or are left; 0 when the run ends (failed cases included), errors as
+    ThermobeamError for the command line to report."""
+    with interrupt_handling() as journal:  # the command line's, when it runs under it
+        start = len(journal)
+        try:
+            summary = _run(args.spec, args.store, args.scheduler, args.workers, args.overwrite,
+                           not args.quiet, _FLAGS)
+        except BaseException as exc:
+            del journal[start:]  # the new store's publication is not what counts here
+            if isinstance(exc, KeyboardInterrupt):
+                journal.append(_kept(args.store))
+            raise
+        del journal[start:]
+    print(json.dumps(summary.to_dict(), indent=2))
+    if summary.failed:
+        print(f"thermobeam: warning: {summary.failed} of {summary.cases} cases failed (their "
+              f"messages: variable 'error' of {summary.store})", file=sys.stderr)
+    if summary.pending:
+        print(f"thermobeam: warning: {summary.pending} cases were not computed (the scheduler "
+              "or its workers went away); rerun the same command to resume", file=sys.stderr)
+    return 0
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line, like every other error of the command line."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"thermobeam: error: {message} (see '{self.prog} --help')\n")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m thermobeam.campaign SPEC --store DIR ...``: the campaign command on its own,
+    with the command line's conventions (bad input: one line, exit status 2; SIGINT/SIGTERM:
+    one line saying what was kept, 128 + signal; an internal error: one line, exit status 1,
+    the traceback in a file it names)."""
+    parser = _Parser(prog="python -m thermobeam.campaign",
+                     description="Run the cases of a campaign spec into a Zarr store.")
+    _arguments(parser)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    with interrupt_handling() as journal:
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit as exc:  # a usage error (one line already printed) or --help
+            return int(exc.code or 0)
+        try:
+            with provenance.invoked_as(shlex.join(["python", "-m", "thermobeam.campaign",
+                                                   *argv])):
+                return args.func(args)
+        except ThermobeamError as exc:
+            print("; ".join([f"thermobeam: error: {exc}", *journal]), file=sys.stderr)
+            return 2
+        except KeyboardInterrupt as exc:
+            signum = getattr(exc, "signum", signal.SIGINT)
+            print("; ".join([f"thermobeam: interrupted ({signal.Signals(signum).name})",
+                             *journal]), file=sys.stderr)
+            return 128 + signum
+        except Exception as exc:  # the one place that reports every other failure
+            import tempfile
+            import traceback
+
+            with tempfile.NamedTemporaryFile("w", prefix="thermobeam-traceback-",
+                                             suffix=".txt", delete=False) as fh:
+                fh.write("".join(traceback.format_exception(exc)))
+            print(f"thermobeam: internal error: {type(exc).__name__}: {exc}; traceback written "
+                  f"to {fh.name}", file=sys.stderr)
+            return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,699 @@
+"""Campaigns (thermobeam.campaign, thermobeam.cases, thermobeam.campaign_store; docs/campaigns.md).
+
+Every case runs on a small general system (a [system] of the class (gsz)-(gxd) with n = 2,
+m = 2, kernels on 24 intervals, the observer on 8, the plant on 12), so that a case takes a
+fraction of a second.  The independent truths:
+
+* axis expansion: lists written out by hand, and numpy's generator called as docs/campaigns.md
+  states it;
+* spec validation: the key the user wrote appears in the message;
+* results: the same scenario built and run directly through the library (design_loop,
+  simulate_scenario), outside any campaign, cluster or cache;
+* failed cases: the error the library itself raises for that input;
+* resume: an uninterrupted run of the same spec, and the evaluation times and sessions that
+  the killed run left in the store;
+* provenance: hashlib on the spec's text and git on the checkout.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from thermobeam import __version__, campaign
+from thermobeam.campaign import (
+    NONDETERMINISTIC,
+    build_cases,
+    load_spec,
+    parse_spec,
+    run_campaign,
+)
+from thermobeam.campaign_store import store_counts
+from thermobeam.errors import ConfigError, ParameterError
+from thermobeam.observer import SampledMeasurement
+from thermobeam.runs import design_loop, simulate_scenario
+from thermobeam.scenario import scenario_from_document
+
+#: What the campaign's own local cluster gives its workers, for the ones started here.
+WORKER_ENV = campaign.WORKER_ENV
+
+BASE = """
+[base]
+name = "small"
+[base.system]
+eps1 = 0.8
+eps2 = 1.25
+kappa0 = 0.4
+q0 = 1.1
+q1 = 0.9
+c0 = 0.6
+cz = 0.4
+A = [[0, 1], [1, -0.5]]
+B = [[0], [1]]
+C = [[1, 0.5]]
+p2 = [[0.7, -0.3]]
+q = [[1, 0.5]]
+Ad = [[0, "pi"], ["-pi", 0]]
+c1 = "0.8 + 0.4*x"
+f22 = "0.25*exp(-(x - y))"
+[base.design]
+c1bar = 3.0
+K_poles = [-1.0, -2.0]
+kernel_nx = 24
+observer_nx = 8
+L_x_poles = [-3.0, -4.0]
+L_z_margin = 3.0
+[base.initial]
+X0 = [1.0, -0.5]
+d0 = [0.0, 0.0]
+X_hat_offset = [0.5, 0.2]
+d_hat_offset = [0.3, -0.2]
+[base.simulation]
+nx = 12
+t_final = 2.0
+dt_out = 0.05
+method = "expm"
+"""
+
+SPECTRUM = BASE + """
+[run]
+kind = "spectrum"
+loop = "state-feedback"
+"""
+
+SIMULATE = BASE + """
+[run]
+kind = "simulate"
+loop = "output-feedback"
+sample_period = 0.05
+noise_std = 0.001
+series = 9
+"""
+
+
+def spec_of(text: str, tmp_path: Path, name: str = "spec.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def scenario_with(**sections):
+    """The base scenario with ``{section: {key: value}}`` applied, built outside the campaign
+    (the config-file path: thermobeam.scenario)."""
+    import tomllib
+
+    doc = tomllib.loads(BASE)["base"]
+    for section, values in sections.items():
+        doc.setdefault(section, {}).update(values)
+    return scenario_from_document(doc, "test", "small")
+
+
+@pytest.fixture(scope="module")
+def scheduler():
+    """One local cluster (2 worker processes, one thread and one BLAS thread each) for the
+    tests that do not test the cluster itself."""
+    import dask
+    from distributed import LocalCluster
+
+    spawn = {**dask.config.get("distributed.nanny.pre-spawn-environ"), **campaign.WORKER_ENV}
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": spawn}):
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                               dashboard_address=":0")
+    with cluster:
+        yield cluster.scheduler_address
+
+
+def same(expected):
+    """Equal up to round-off: the workers run one BLAS thread, this process may run several,
+    and the order of a BLAS sum changes the last bits."""
+    return pytest.approx(expected, rel=1e-10, abs=1e-13)
+
+
+def opened(store) -> xr.Dataset:
+    with xr.open_zarr(store) as ds:
+        return ds.load()
+
+
+# --- axes -------------------------------------------------------------------------------------
+
+def test_axes_form_their_product_in_spec_order():
+    spec = parse_spec(SPECTRUM + """
+[[axis]]
+key = "design.c1bar"
+values = [2.0, 4.0]
+[[axis]]
+key = "design.law_route"
+values = ["pde", "exact-boundary", "pde"]
+""")
+    # Written out by hand: the first axis outermost, like nested loops.
+    assert spec.points() == [
+        (("design.c1bar", 2.0), ("design.law_route", "pde")),
+        (("design.c1bar", 2.0), ("design.law_route", "exact-boundary")),
+        (("design.c1bar", 2.0), ("design.law_route", "pde")),
+        (("design.c1bar", 4.0), ("design.law_route", "pde")),
+        (("design.c1bar", 4.0), ("design.law_route", "exact-boundary")),
+        (("design.c1bar", 4.0), ("design.law_route", "pde")),
+    ]
+    assert spec.n_cases == 6
+
+
+def test_zipped_axes_vary_together():
+    spec = parse_spec(SIMULATE + """
+[[axis]]
+key = "design.c1bar"
+values = [2.0, 3.0, 5.0]
+[[axis]]
+key = "measurement.seed"
+values = [7, 8, 9]
+zip = true
+[[axis]]
+key = "run.sample_period"
+values = [0.05, 0.1]
+""")
+    assert spec.points() == [
+        (("design.c1bar", c), ("measurement.seed", s), ("run.sample_period", p))
+        for c, s in ((2.0, 7), (3.0, 8), (5.0, 9)) for p in (0.05, 0.1)]
+
+
+def test_scale_multiplies_the_base_value():
+    spec = parse_spec(SPECTRUM + """
+[[axis]]
+key = "design.c1bar"
+scale = [0.5, 2.0]
+[[axis]]
+key = "design.K_poles"
+scale = [1.0, 3.0]
+zip = true
+[[axis]]
+key = "design.kernel_nx"
+scale = [1.0, 2.0]
+""")
+    # base c1bar = 3, K_poles = (-1, -2), kernel_nx = 24 ([base.design])
+    c1bar, poles, nx = (a.values for a in spec.axes)
+    assert c1bar == (1.5, 6.0)
+    assert poles == ([-1.0, -2.0], [-3.0, -6.0])
+    assert nx == (24, 48) and all(type(v) is int for v in nx)
+
+
+def test_random_draws_follow_the_documented_recipe():
+    spec = parse_spec(SPECTRUM + """
+[[axis]]
+key = "design.c1bar"
+random = { distribution = "uniform", low = 2.0, high = 6.0, n = 4, seed = 7 }
+[[axis]]
+key = "design.L_z_margin"
+random = { distribution = "loguniform", low = 0.1, high = 10.0, n = 4, seed = 8 }
+zip = true
+[[axis]]
+key = "system.eps1"
+random = { distribution = "normal", mean = 0.8, std = 0.01, n = 2, seed = 9 }
+""")
+    uniform, loguniform, normal = (np.array(a.values) for a in spec.axes)
+    # docs/campaigns.md: numpy.random.default_rng(seed), one generator per axis
+    assert np.array_equal(uniform, np.random.default_rng(7).uniform(2.0, 6.0, 4))
+    assert np.array_equal(loguniform,
+                          np.exp(np.random.default_rng(8).uniform(np.log(0.1), np.log(10.0), 4)))
+    assert np.array_equal(normal, np.random.default_rng(9).normal(0.8, 0.01, 2))
+    assert np.all((uniform >= 2.0) & (uniform < 6.0))
+    assert np.all((loguniform >= 0.1) & (loguniform < 10.0))
+    assert spec.n_cases == 4 * 2  # the first two zipped
+    assert spec.points()[3] == (("design.c1bar", uniform[1]), ("design.L_z_margin", loguniform[1]),
+                                ("system.eps1", normal[1]))
+
+
+# --- validation -------------------------------------------------------------------------------
+
+BAD_SPECS = [
+    # (what is appended to SPECTRUM or replaces a part of it, text the error must contain)
+    ('[[axis]]\nkey = "design.c1bra"\nvalues = [1.0]\n', "axis[0].key"),
+    ('[[axis]]\nkey = "design.c1bra"\nvalues = [1.0]\n', "did you mean 'c1bar'"),
+    ('[[axis]]\nkey = "scenario.k1"\nvalues = [1.0]\n', "needs a blade base"),
+    ('[[axis]]\nkey = "c1bar"\nvalues = [1.0]\n', "a key is <section>.<name>"),
+    ('[[axis]]\nkey = "design.c1bar"\nvalues = [1.0]\nscale = [2.0]\n', "axis[0]"),
+    ('[[axis]]\nkey = "design.c1bar"\n', "exactly one of values, scale, random"),
+    ('[[axis]]\nkey = "design.c1bar"\nvalues = []\n', "axis[0].values"),
+    ('[[axis]]\nkey = "design.c1bar"\nscale = ["x"]\n', "axis[0].scale[0]"),
+    ('[[axis]]\nkey = "design.K"\nscale = [2.0]\n', "axis[0].scale"),
+    ('[[axis]]\nkey = "design.kernel_nx"\nscale = [1.1]\n', "axis[0].scale[0]"),
+    ('[[axis]]\nkey = "design.kernel_nx"\nrandom = { distribution = "uniform", low = 1, '
+     'high = 2, n = 3, seed = 0 }\n', "axis[0].random"),
+    ('[[axis]]\nkey = "design.c1bar"\nrandom = { distribution = "uniform", low = 1, high = 2, '
+     'n = 3 }\n', "axis[0].random.seed"),
+    ('[[axis]]\nkey = "design.c1bar"\nrandom = { distribution = "gamma", n = 3, seed = 0 }\n',
+     "axis[0].random.distribution"),
+    ('[[axis]]\nkey = "design.c1bar"\nrandom = { distribution = "uniform", low = 2, high = 1, '
+     'n = 3, seed = 0 }\n', "axis[0].random.high"),
+    ('[[axis]]\nkey = "design.c1bar"\nvalues = [1.0]\nzip = true\n', "axis[0].zip"),
+    ('[[axis]]\nkey = "design.c1bar"\nvalues = [1.0, 2.0]\n[[axis]]\nkey = "design.L_z_margin"\n'
+     'values = [1.0]\nzip = true\n', "axis[1].zip"),
+    ('[[axis]]\nkey = "design.c1bar"\nvalues = [1.0]\n[[axis]]\nkey = "design.c1bar"\n'
+     'values = [2.0]\n', "axis[1].key"),
+    ('[[axis]]\nkey = "design.c1bar"\nvalues = [1.0]\nstep = 2\n', "unknown key 'step'"),
+    ('[[axis]]\nkey = "measurement.seed"\nvalues = [1]\n', "not read by kind 'spectrum'"),
+    ('[[axis]]\nkey = "run.t_final"\nvalues = [1.0]\n', "not read by kind 'spectrum'"),
+    ("[measurement]\nseed = 3\n", "[measurement] seed"),
+    ("[runs]\nkind = 1\n", "did you mean 'run'"),
+]
+
+
+@pytest.mark.parametrize("extra, named", BAD_SPECS)
+def test_spec_errors_name_the_key(extra, named):
+    with pytest.raises((ConfigError, ParameterError)) as info:
+        parse_spec(SPECTRUM + extra, "spec.toml")
+    assert named in str(info.value)
+
+
+@pytest.mark.parametrize("old, new, named", [
+    ('kind = "spectrum"', 'kind = "spectra"', "[run] kind"),
+    ('loop = "state-feedback"', 'loop = "closed"', "[run] loop"),
+    ('kind = "spectrum"', 'kind = "simulate"\nsample_period = -1.0', "[run] sample_period"),
+    ('kind = "spectrum"', 'kind = "simulate"\nnoise_std = 0.1', "[run] noise_std"),
+    ("c1bar = 3.0", "c1bar = -3.0", "[base.design] c1bar"),
+    ("kappa0 = 0.4", "kappa0 = 0.4\nkapa1 = 1", "[base]"),
+    ("[base.system]", "[base.sistem]", "unknown section [sistem]"),
+])
+def test_run_and_base_errors_name_the_key(old, new, named):
+    assert old in SPECTRUM
+    with pytest.raises((ConfigError, ParameterError)) as info:
+        parse_spec(SPECTRUM.replace(old, new, 1), "spec.toml")
+    assert named in str(info.value)
+
+
+def test_nothing_in_a_spec_is_executed(tmp_path):
+    # A Python expression is a string value: refused where a number is needed, and never
+    # evaluated where an expression is (the whitelist grammar of thermobeam.expressions).
+    witness = tmp_path / "witness"
+    code = f"__import__('pathlib').Path('{witness}').touch()"
+    spec = parse_spec(SPECTRUM + f'[[axis]]\nkey = "design.c1bar"\nvalues = ["{code}"]\n'
+                      f'[[axis]]\nkey = "system.c1"\nvalues = ["{code}", "1 + x"]\n')
+    built = build_cases(spec)
+    assert sorted(built.refused) == [0, 1] and not built.cases  # both cases hold the code
+    assert "[design] c1bar" in built.refused[1][0] and "[system] c1" in built.refused[0][0]
+    assert not witness.exists()
+
+
+# --- runs -------------------------------------------------------------------------------------
+
+def test_failing_cases_are_recorded_and_the_others_finish(tmp_path, scheduler):
+    # Five cases (zipped axes): one that runs, three refused before any work (a negative
+    # c1bar, A + B K not Hurwitz, a sampling period that does not fit dt_out = 0.05) and one
+    # that fails on its worker (rk4 cannot integrate held samples).
+    spec = spec_of(BASE + """
+[run]
+kind = "simulate"
+loop = "output-feedback"
+sample_period = 0.05
+[[axis]]
+key = "design.c1bar"
+values = [2.0, -1.0, 2.0, 2.0, 2.0]
+[[axis]]
+key = "design.K"
+values = [[[-3.0, -2.5]], [[-3.0, -2.5]], [[1.0, 1.0]], [[-3.0, -2.5]], [[-3.0, -2.5]]]
+zip = true
+[[axis]]
+key = "run.sample_period"
+values = [0.05, 0.05, 0.05, 0.03, 0.05]
+zip = true
+[[axis]]
+key = "simulation.method"
+values = ["expm", "expm", "expm", "expm", "rk4"]
+zip = true
+""", tmp_path)
+    summary = run_campaign(spec, tmp_path / "store", scheduler=scheduler, progress=False)
+    ds = opened(tmp_path / "store")
+    assert summary.cases == 5 and summary.done == 1 and summary.failed == 4
+    assert list(ds.status.values) == ["done"] + ["failed"] * 4
+    good = {"c1bar": 2.0, "K": [[-3.0, -2.5]]}
+    # The library's own errors for those inputs, raised outside the campaign:
+    with pytest.raises(ParameterError) as negative:
+        scenario_with(design={"c1bar": -1.0})
+    with pytest.raises(ParameterError) as unstable:
+        design_loop(scenario_with(design={"K": [[1.0, 1.0]]}), "output-feedback")
+    with pytest.raises(ParameterError) as rk4:
+        simulate_scenario(scenario_with(design=good, simulation={"method": "rk4"}),
+                          "output-feedback", measurement=SampledMeasurement(0.05))
+    error = [str(e) for e in ds.error.values]
+    assert error[0] == "" and error[1].endswith(str(negative.value))
+    assert error[2].endswith(str(unstable.value))
+    assert "run.sample_period" in error[3] and "whole multiples" in error[3]
+    assert error[4] == str(rk4.value)
+    # refused before any work: no worker, no design; the rk4 case ran on a worker
+    assert list(ds.worker.values[1:4]) == [""] * 3 and set(ds.error_type.values[1:]) == {
+        "ParameterError"}
+    assert ds.worker.values[4] != "" and ds.design_source.values[4] != ""
+    assert np.all(np.isnan(ds.X_final.values[1:])) and np.all(np.isnan(ds.U_peak.values[1:]))
+    # The case that ran: the same scenario simulated directly.
+    direct = simulate_scenario(scenario_with(design=good), "output-feedback",
+                               measurement=SampledMeasurement(0.05))
+    assert float(ds.X_final[0]) == same(direct.metrics.X_final)
+    assert float(ds["observer.error_final"][0]) == same(direct.metrics.observer.error_final)
+    assert float(ds.rightmost_eigenvalue[0]) == same(direct.design.spectrum.rightmost_eigenvalue)
+
+
+def test_a_failing_shared_design_fails_its_cases_once(tmp_path, scheduler):
+    # f22 this strong: the controller kernels' fixed point does not converge on 24 intervals.
+    f22 = "60*exp(-(x - y))"
+    spec = spec_of(SIMULATE + f"""
+[[axis]]
+key = "system.f22"
+values = ["{f22}", "0.25*exp(-(x - y))"]
+[[axis]]
+key = "measurement.seed"
+values = [0, 1]
+""", tmp_path)
+    summary = run_campaign(spec, tmp_path / "store", scheduler=scheduler, progress=False)
+    ds = opened(tmp_path / "store")
+    assert summary.designs == 2 and summary.done == 2 and summary.failed == 2
+    with pytest.raises(Exception) as direct:  # the library's own error, outside the campaign
+        design_loop(scenario_with(system={"f22": f22}), "output-feedback")
+    strong = ds["system.f22"].values == f22
+    assert list(ds.status.values[strong]) == ["failed"] * 2
+    assert list(ds.status.values[~strong]) == ["done"] * 2
+    assert set(ds.error.values[strong]) == {str(direct.value)}
+    assert set(ds.error_type.values[strong]) == {type(direct.value).__name__}
+    # The group's design failed once, in its task: its cases never ran (nor designed again).
+    assert set(ds.design_source.values[strong]) == {""} and set(ds.worker.values[strong]) == {""}
+    assert set(ds.design_parts_computed.values[strong]) == {-1}
+
+
+def test_cases_that_share_a_design_do_not_redesign(tmp_path, scheduler):
+    # One design for 6 cases that differ in their measurement only (sampling, noise seed).
+    spec = spec_of(SIMULATE + """
+[[axis]]
+key = "measurement.seed"
+values = [0, 1, 2]
+[[axis]]
+key = "run.sample_period"
+values = [0.05, 0.1]
+""", tmp_path)
+    summary = run_campaign(spec, tmp_path / "store", scheduler=scheduler, progress=False)
+    ds = opened(tmp_path / "store")
+    assert summary.done == 6 and summary.designs == 1
+    assert set(ds.design_group.values) == {0}
+    # Every case got the group's design (from the worker's cache or shipped to it); none
+    # designed anything itself.
+    assert set(ds.design_source.values) <= {"cache", "shared"}
+    assert ds.design_parts_computed.values.sum() == 0
+    times = np.linspace(0.0, 2.0, 9)
+    design = design_loop(scenario_with(), "output-feedback")
+    for i in range(6):
+        seed, period = int(ds["measurement.seed"][i]), float(ds["run.sample_period"][i])
+        direct = simulate_scenario(scenario_with(), "output-feedback", design=design,
+                                   measurement=SampledMeasurement(period, noise_std=0.001,
+                                                                  seed=seed))
+        assert float(ds.X_final[i]) == same(direct.metrics.X_final)
+        assert float(ds["observer.error_ratio"][i]) == same(direct.metrics.observer.error_ratio)
+        X = direct.dataset["X"].values
+        expected = np.stack([np.interp(times, direct.t, X[:, j]) for j in range(2)], axis=1)
+        assert ds.X.values[i] == same(expected)
+        U = direct.dataset["U"].values
+        assert ds.U.values[i] == same(np.interp(times, direct.t, U))
+    assert np.array_equal(ds.t.values, times)
+
+
+def test_a_change_of_c1bar_reuses_the_kernels(tmp_path, scheduler):
+    values = [1.5, 2.0, 2.5, 3.0, 3.5, 4.0]
+    poles = [-1.3, -2.3]  # kernels that no other test has solved on these workers
+    text = SPECTRUM.replace("K_poles = [-1.0, -2.0]", f"K_poles = {poles}")
+    spec = spec_of(text + f'[[axis]]\nkey = "design.c1bar"\nvalues = {values}\n', tmp_path)
+    summary = run_campaign(spec, tmp_path / "store", scheduler=scheduler, progress=False)
+    ds = opened(tmp_path / "store")
+    assert summary.done == 6 and summary.designs == 0  # six designs, one case each
+    # The controller kernels do not depend on c1bar: solved at most once per worker (2),
+    # not once per case (6).
+    assert 1 <= ds.design_parts_computed.values.sum() <= 2
+    for i, c1bar in enumerate(values):
+        direct = design_loop(scenario_with(design={"c1bar": c1bar, "K_poles": poles}),
+                             "state-feedback")
+        assert float(ds.rightmost_eigenvalue[i]) == same(direct.spectrum.rightmost_eigenvalue)
+        assert float(ds.controller_design_rate[i]) == same(direct.spectrum.controller_design_rate)
+        assert np.isnan(ds.observer_error_rightmost[i])  # no observer in state feedback
+
+
+def test_provenance_is_in_the_store(tmp_path, scheduler):
+    text = SPECTRUM + """
+[[axis]]
+key = "design.c1bar"
+random = { distribution = "uniform", low = 2.0, high = 4.0, n = 2, seed = 11 }
+"""
+    run_campaign(spec_of(text, tmp_path), tmp_path / "store", scheduler=scheduler,
+                 progress=False)
+    attrs = opened(tmp_path / "store").attrs
+    # truths: the spec's text and hashlib on it, the seed as written, git on this checkout
+    assert attrs["thermobeam_version"] == __version__
+    assert attrs["spec_toml"] == text
+    assert attrs["spec_sha256"] == hashlib.sha256(text.encode()).hexdigest()
+    assert attrs["base_configuration_sha256"] == hashlib.sha256(
+        attrs["base_configuration_json"].encode()).hexdigest()
+    assert json.loads(attrs["base_configuration_json"])["design"]["kernel_nx"] == 24
+    assert json.loads(attrs["random_seeds"]) == {"axis[0] design.c1bar": 11}
+    assert attrs["campaign_kind"] == "spectrum" and attrs["n_cases"] == "2"
+    sessions = json.loads(attrs["sessions"])
+    assert [s["session"] for s in sessions] == [0]
+    assert sessions[0]["thermobeam_version"] == __version__
+    revision = attrs["git_revision"]
+    root = Path(__file__).resolve().parents[1]
+    if subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True).returncode:
+        assert revision == "unknown"  # not a git checkout
+    else:  # HEAD or, if someone committed since the store was made, before it
+        git = subprocess.run(["git", "merge-base", "--is-ancestor", revision, "HEAD"],
+                             cwd=root, capture_output=True)
+        assert git.returncode == 0, f"{revision} is not a commit of this checkout"
+        assert attrs["git_status"] in ("clean", "modified")
+
+
+def test_another_spec_on_a_store_is_refused_unless_overwrite(tmp_path, scheduler):
+    first = spec_of(SPECTRUM + '[[axis]]\nkey = "design.c1bar"\nvalues = [2.0]\n', tmp_path,
+                    "first.toml")
+    second = spec_of(SPECTRUM + '[[axis]]\nkey = "design.c1bar"\nvalues = [3.0, 4.0]\n',
+                     tmp_path, "second.toml")
+    store = tmp_path / "store"
+    run_campaign(first, store, scheduler=scheduler, progress=False)
+    # truth: the store's own content, read afresh after each attempt
+    with pytest.raises(ParameterError, match=r"another campaign spec.*overwrite=True"):
+        run_campaign(second, store, scheduler=scheduler, progress=False)
+    assert opened(store)["design.c1bar"].values.tolist() == [2.0]  # untouched
+    other = tmp_path / "notes"
+    other.mkdir()
+    (other / "a.txt").write_text("x")
+    with pytest.raises(ParameterError, match="not a campaign store"):
+        run_campaign(first, other, scheduler=scheduler, progress=False)
+    run_campaign(second, store, scheduler=scheduler, overwrite=True, progress=False)
+    ds = opened(store)
+    assert ds["design.c1bar"].values.tolist() == [3.0, 4.0]
+    assert ds.attrs["spec_toml"] == second.read_text() and list(ds.status.values) == ["done"] * 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["first.toml", "notes", "second.toml",
+                                                         "store"]  # no staging left behind
+
+
+def wait_for_pause(proc: subprocess.Popen) -> None:
+    """Read the process's stderr up to the announcement of the test hook's pause."""
+    seen = []
+    for line in proc.stderr:
+        if line.strip() == "thermobeam: test pause at campaign-batch":
+            return
+        seen.append(line)
+    raise AssertionError("the driver ended without pausing:\n" + "".join(seen))
+
+
+def group_members(group: int) -> list[int]:
+    """The live (not zombie) processes of the process group ``group`` (Linux /proc)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rpartition(")")[2].split()  # state, ppid, pgrp, ...
+        except OSError:
+            continue
+        if int(fields[2]) == group and fields[0] != "Z":
+            out.append(int(stat.parent.name))
+    return out
+
+
+def test_resume_after_the_driver_is_killed(tmp_path, scheduler):
+    # The driver (python -m thermobeam.campaign, its own local cluster of one worker) is
+    # killed with SIGKILL once its first batch of cases is in the store, while its worker is
+    # computing more (the test hook THERMOBEAM_TEST_PAUSE_AT holds the driver there).
+    poles = [[-1.0 - 0.05 * k, -3.0] for k in range(6)]
+    spec = spec_of(SIMULATE + f'[[axis]]\nkey = "design.K_poles"\nvalues = {poles}\n', tmp_path)
+    store = tmp_path / "store"
+    env = {**os.environ, **WORKER_ENV, "THERMOBEAM_TEST_PAUSE_AT": "campaign-batch:60"}
+    proc = subprocess.Popen([sys.executable, "-m", "thermobeam.campaign", str(spec), "--store",
+                             str(store), "--workers", "1", "--quiet"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        wait_for_pause(proc)
+        assert len(group_members(proc.pid)) >= 2  # the driver and its worker process
+        os.kill(proc.pid, signal.SIGKILL)
+        assert proc.wait(timeout=30) == -signal.SIGKILL
+        # its worker ends with it: nothing is left computing or writing
+        deadline = time.monotonic() + 20
+        while group_members(proc.pid) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert group_members(proc.pid) == []
+    finally:
+        for pid in group_members(proc.pid):
+            os.kill(pid, signal.SIGKILL)
+        proc.kill()
+        proc.communicate()
+    before = opened(store)
+    finished = before.status.values == "done"
+    assert 1 <= finished.sum() < 6 and set(before.status.values[~finished]) == {"pending"}
+    assert store_counts(store) == {"done": finished.sum(), "failed": 0,
+                                   "pending": 6 - finished.sum(), "cases": 6}
+    # Rerun the same campaign: it resumes.
+    summary = run_campaign(spec, store, scheduler=scheduler, progress=False)
+    assert summary.session == 1 and summary.skipped == finished.sum()
+    assert summary.computed == 6 - finished.sum() and summary.done == 6
+    after = opened(store)
+    # The finished cases were not recomputed: their session, times and worker are the killed
+    # run's; every other case is the second session's.
+    for name in ("session", "started_at", "finished_at", "worker", "wall_time_s"):
+        assert np.array_equal(after[name].values[finished], before[name].values[finished]), name
+    assert set(after.session.values[finished]) == {0}
+    assert set(after.session.values[~finished]) == {1}
+    assert len(json.loads(after.attrs["sessions"])) == 2
+    # The same campaign uninterrupted gives the same store, but for where and when cases ran.
+    run_campaign(spec, tmp_path / "reference", scheduler=scheduler, progress=False)
+    reference = opened(tmp_path / "reference")
+    assert set(after.variables) == set(reference.variables)
+    for name in set(after.variables) - set(NONDETERMINISTIC):
+        assert after[name].dims == reference[name].dims, name
+        np.testing.assert_array_equal(after[name].values, reference[name].values, err_msg=name)
+    assert list(after.status.values) == ["done"] * 6
+
+
+def test_sigint_stops_the_driver_and_keeps_the_store(tmp_path, scheduler):
+    spec = spec_of(SPECTRUM + '[[axis]]\nkey = "design.c1bar"\nvalues = [2.0, 3.0, 4.0, 5.0]\n',
+                   tmp_path)
+    store = tmp_path / "store"
+    env = {**os.environ, **WORKER_ENV, "THERMOBEAM_TEST_PAUSE_AT": "campaign-batch:60"}
+    proc = subprocess.Popen([sys.executable, "-m", "thermobeam.campaign", str(spec), "--store",
+                             str(store), "--scheduler", scheduler, "--quiet"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for_pause(proc)
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        rest = proc.stderr.read()
+        assert proc.wait(timeout=30) == 130
+        assert time.monotonic() - sent < 5  # the command line's watchdog allows 1.5 s
+    finally:
+        proc.kill()
+        proc.communicate()
+    counts = store_counts(store)
+    lines = rest.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in rest
+    assert lines[0] == (f"thermobeam: interrupted (SIGINT); campaign store {store} kept: "
+                        f"{counts['done']} of 4 cases done, 0 failed, {counts['pending']} "
+                        "pending (rerun the same command to resume)")
+    assert counts["done"] >= 1 and counts["done"] + counts["pending"] == 4
+
+
+def test_a_running_dask_scheduler_and_worker(tmp_path):
+    env = {**os.environ, **WORKER_ENV}
+    file = tmp_path / "scheduler.json"
+    dask = Path(sys.executable).with_name("dask")
+    started = [subprocess.Popen([str(dask), "scheduler", "--host", "127.0.0.1", "--port", "0",
+                                 "--no-dashboard", "--scheduler-file", str(file)], env=env,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        deadline = time.monotonic() + 60
+        while not (file.exists() and file.stat().st_size):
+            assert time.monotonic() < deadline and started[0].poll() is None
+            time.sleep(0.1)
+        address = json.loads(file.read_text())["address"]
+        assert address.startswith("tcp://")
+        started.append(subprocess.Popen([str(dask), "worker", address, "--nworkers", "1",
+                                         "--nthreads", "1", "--no-dashboard"], env=env,
+                                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        spec = spec_of(SPECTRUM + '[[axis]]\nkey = "design.c1bar"\nvalues = [2.0, 5.0]\n',
+                       tmp_path)
+        summary = run_campaign(spec, tmp_path / "store", scheduler=address, progress=False)
+        ds = opened(tmp_path / "store")
+        assert summary.done == 2
+        sessions = json.loads(ds.attrs["sessions"])
+        assert sessions[0]["scheduler"] == address and sessions[0]["workers"] == 1
+        for i, c1bar in enumerate((2.0, 5.0)):
+            direct = design_loop(scenario_with(design={"c1bar": c1bar}), "state-feedback")
+            assert float(ds.rightmost_eigenvalue[i]) == same(direct.spectrum.rightmost_eigenvalue)
+        with pytest.raises(ParameterError, match=r"workers.*with a scheduler"):
+            run_campaign(spec, tmp_path / "other", scheduler=address, workers=2)
+    finally:
+        for proc in reversed(started):
+            proc.terminate()
+        for proc in reversed(started):
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+def test_an_unreachable_scheduler_is_an_error_naming_it(tmp_path, monkeypatch):
+    import socket
+
+    with socket.socket() as s:  # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    monkeypatch.setattr(campaign, "CONNECT_TIMEOUT_S", 1.0)
+    spec = spec_of(SPECTRUM, tmp_path)
+    with pytest.raises(ParameterError, match="'scheduler': cannot be reached"):
+        run_campaign(spec, tmp_path / "store", scheduler=f"tcp://127.0.0.1:{port}")
+    assert not (tmp_path / "store").exists()  # checked before any store is written
+
+
+def test_bad_input_on_the_command_line_is_one_line_and_status_2(tmp_path, capsys):
+    bad = spec_of(SPECTRUM + '[[axis]]\nkey = "design.c1bar"\nscale = "big"\n', tmp_path)
+    store = str(tmp_path / "store")
+    # In a process of its own: stderr is all there is.
+    done = subprocess.run([sys.executable, "-m", "thermobeam.campaign", str(bad), "--store",
+                           store], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert done.stderr.splitlines() == [
+        "thermobeam: error: parameter 'axis[0].scale': must be a non-empty list (got 'big')"]
+    # The same entry point in this process, for more inputs.
+    good = spec_of(SPECTRUM, tmp_path, "good.toml")
+    for argv, named in (([str(tmp_path / "missing.toml")], "does not exist"),
+                        ([str(bad), "--workers", "0"], "argument --workers: must be >= 1"),
+                        ([str(good), "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"],
+                         "parameter '--workers': sizes the local cluster")):
+        assert campaign.main([*argv, "--store", store]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("thermobeam: error:") and named in err[0], err
+    assert not (tmp_path / "store").exists()
+
+
+def test_load_spec_reads_a_file(tmp_path):
+    path = spec_of(SPECTRUM, tmp_path, "my campaign.toml")
+    spec = load_spec(path)
+    assert spec.name == "my campaign" and spec.source == str(path) and spec.n_cases == 1
+    # the same content in another layout is the same campaign (the store's identity)
+    again = parse_spec("# a comment\n" + SPECTRUM.replace("c1bar = 3.0", "c1bar    = 3.0"))
+    assert again.content_sha256 == spec.content_sha256 and again.sha256 != spec.sha256
+
+
+def test_the_docs_list_every_run_setting_and_kind():
+    from thermobeam.cases import KINDS, RUN_KEYS
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "campaigns.md").read_text()
+    # The example spec of the page is a valid spec of the 3 x 3 x 4 cases it says it has.
+    example = page.split("```toml\n", 1)[1].split("```", 1)[0]
+    spec = parse_spec(example, "example.toml")
+    assert spec.n_cases == 36 and "This spec has 3 x 3 x 4 = 36 cases" in page
+    assert not build_cases(spec).refused
+    for key in RUN_KEYS:  # the table of [run] and [measurement] keys
+        table, _, name = key.partition(".")
+        assert f"| `[{table}] {name}` |" in page, key
+    for kind in KINDS:
+        assert f"`{kind}`" in page, kind

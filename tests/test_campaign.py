@@ -697,3 +697,39 @@ def test_the_docs_list_every_run_setting_and_kind():
         assert f"| `[{table}] {name}` |" in page, key
     for kind in KINDS:
         assert f"`{kind}`" in page, kind
+
+
+def test_rate_and_margins_kinds_match_the_loop_computed_directly(scheduler, tmp_path):
+    """Kinds "rate" (a control_period axis) and "margins" against thermobeam.loops and
+    thermobeam.margins called here on the same design (the engine adds nothing)."""
+    from thermobeam.loops import Implementation, LinearLoop
+    from thermobeam.margins import delay_margin_nyquist, max_period
+
+    spec = spec_of(BASE + """
+[run]
+kind = "rate"
+loop = "output-feedback"
+[[axis]]
+key = "run.control_period"
+values = [0.01, 0.05]
+""", tmp_path)
+    run_campaign(spec, tmp_path / "store", scheduler=scheduler, progress=False)
+    ds = opened(tmp_path / "store")
+    lp = LinearLoop.from_design(design_loop(scenario_with(), "output-feedback"))
+    for i, h in enumerate((0.01, 0.05)):
+        expected = lp.rate(Implementation(control_period=h, measurement_period=h))
+        assert float(ds["rate"].values[i]) == pytest.approx(expected, rel=1e-8)
+    assert float(ds["ideal_rate"].values[0]) == pytest.approx(lp.rate(), rel=1e-8)
+    spec = spec_of(BASE + """
+[run]
+kind = "margins"
+loop = "output-feedback"
+""", tmp_path, "margins.toml")
+    run_campaign(spec, tmp_path / "margins", scheduler=scheduler, progress=False)
+    ds = opened(tmp_path / "margins")
+    assert list(ds.status.values) == ["done"]
+    tau = delay_margin_nyquist(lp, "input", points=1500).value
+    assert float(ds["input_delay_margin"].values[0]) == pytest.approx(tau, rel=1e-8)
+    h = max_period(lp, "both", rtol=0.02)
+    got = float(ds["max_control_period"].values[0])
+    assert (np.isnan(got) if h.status != "found" else got == pytest.approx(h.value, rel=1e-8))

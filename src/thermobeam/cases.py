@@ -90,6 +90,13 @@ class RunSettings:
     series: int = field(default=0, metadata=_key(
         "run.series", "simulate: store X(t) and U(t) at this many equally spaced times from "
         "0 to t_final (0: none)"))
+    control_period: float | None = field(default=None, metadata=_key(
+        "run.control_period", "rate: the command held (zero-order hold) with this period, and "
+        "the measurements sampled with it (output feedback)"))
+    input_delay: float = field(default=0.0, metadata=_key(
+        "run.input_delay", "rate: delay of the input (thermobeam.loops)"))
+    measurement_delay: float = field(default=0.0, metadata=_key(
+        "run.measurement_delay", "rate, output feedback: delay of the three measurements"))
 
     def __post_init__(self) -> None:
         k = {f.name: f.metadata["key"] for f in fields(self)}
@@ -112,6 +119,10 @@ class RunSettings:
         if series == 1:
             raise ParameterError(k["series"], "must be 0 (no series) or >= 2 (the times "
                                  "include 0 and t_final)", self.series)
+        if self.control_period is not None:
+            check.real(k["control_period"], self.control_period, positive=True)
+        check.real(k["input_delay"], self.input_delay, nonnegative=True)
+        check.real(k["measurement_delay"], self.measurement_delay, nonnegative=True)
         if self.measured and self.loop != "output-feedback":
             name = k["sample_period"] if self.sample_period is not None else k["noise_std"]
             raise ParameterError(name, "feeds the observer: only with run.loop = "
@@ -273,6 +284,30 @@ class SimulateOutcome(Outcome):
         return {"X": self.series.X, "U": self.series.U}
 
 
+@dataclass(frozen=True)
+class RateOutcome(Outcome):
+    """The exponential rate (1/time) of the designed loop under the case's implementation
+    (:meth:`thermobeam.loops.LinearLoop.rate`: refined rightmost real part, or
+    log(spectral radius)/h of the one-period map), and of the ideal loop."""
+
+    rate: float
+    ideal_rate: float
+
+
+@dataclass(frozen=True)
+class MarginsOutcome(Outcome):
+    """The margins of the designed loop (:mod:`thermobeam.margins`; None where not bracketed
+    or not defined for the loop): h* with command and measurements held (state feedback: the
+    command), with measurements only, tau* of the input and of the measurements (loop
+    transfer), and the ideal loop's rate."""
+
+    nominal_rightmost_eigenvalue: float
+    max_control_period: float | None
+    max_measurement_period: float | None
+    input_delay_margin: float | None
+    measurement_delay_margin: float | None
+
+
 # --- cases and their design keys --------------------------------------------------------------
 
 #: The design parameters each loop's design depends on (besides the system and the grid).
@@ -380,6 +415,43 @@ def _simulate(case: Case, design: LoopDesign) -> SimulateOutcome:
     return SimulateOutcome(res.metrics, design.spectrum, res.summary.time_method, series)
 
 
+def _linear_loop(case: Case, design: LoopDesign):
+    from .loops import LinearLoop
+
+    if case.settings.loop == "open":
+        raise ParameterError("run.loop", "rates and margins are of a closed loop", "open")
+    return LinearLoop.from_design(design)
+
+
+def _rate(case: Case, design: LoopDesign) -> RateOutcome:
+    """The loop's rate under the case's hold or delays (one perturbation at a time)."""
+    from .loops import Implementation
+
+    s, lp = case.settings, _linear_loop(case, design)
+    h = s.control_period
+    impl = Implementation(control_period=h,
+                          measurement_period=h if lp.has_observer else None,
+                          input_delay=s.input_delay, measurement_delay=s.measurement_delay)
+    return RateOutcome(lp.rate(impl), lp.rate())
+
+
+def _margins(case: Case, design: LoopDesign) -> MarginsOutcome:
+    """Sampling and delay margins of the designed loop."""
+    from .margins import delay_margin_nyquist, max_period
+
+    lp = _linear_loop(case, design)
+    obs = lp.has_observer
+
+    def value(b):
+        return b.value if b.status == "found" else None
+
+    return MarginsOutcome(
+        lp.rate(), value(max_period(lp, "both" if obs else "control", rtol=0.02)),
+        value(max_period(lp, "measurement", rtol=0.02)) if obs else None,
+        delay_margin_nyquist(lp, "input", points=1500).value,
+        delay_margin_nyquist(lp, "measurement", points=1500).value if obs else None)
+
+
 #: The kinds by name (:func:`register_kind`).
 KINDS: dict[str, CaseKind] = {}
 
@@ -402,6 +474,13 @@ register_kind(CaseKind(
     frozenset({"t_final", "sample_period", "noise_std", "seed", "series"}),
     "simulate the designed loop (simulate_scenario) and report RunMetrics, the spectrum and "
     "optional series X(t), U(t)", _check_simulate))
+register_kind(CaseKind(
+    "rate", _rate, RateOutcome,
+    frozenset({"control_period", "input_delay", "measurement_delay"}),
+    "the designed loop's exponential rate under a hold or a delay (thermobeam.loops)"))
+register_kind(CaseKind(
+    "margins", _margins, MarginsOutcome, frozenset(),
+    "sampling and delay margins of the designed loop (thermobeam.margins)"))
 
 
 # --- the per-worker design cache --------------------------------------------------------------

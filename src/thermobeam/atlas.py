@@ -426,8 +426,9 @@ def _report(atlas: dict[str, Any], figures: list[str]) -> str:
                 lines.append(f"* {name}, {k}: not simulated ({c['skipped']}).")
             else:
                 verdict = "passed" if c["passed"] else "FAILED"
-                lines.append(f"* {name}, {k}: rate {c['below_rate']:.3g} at {c['below']:.3g}, "
-                             f"{c['above_rate']:.3g} at {c['above']:.3g}: {verdict}.")
+                lines.append(f"* {name}, {k}: rate {_fmt(c['below_rate'])} at "
+                             f"{_fmt(c['below'])}, {_fmt(c['above_rate'])} at "
+                             f"{_fmt(c['above'])}: {verdict}.")
     lines += ["", "## Figures", ""] + [f"![{f}]({f})" for f in figures]
     lines += ["", "## Notes", ""] + [f"* {n}" for n in atlas["notes"]]
     lines += ["", f"Wall time {atlas['wall_time_s']:.0f} s.", ""]

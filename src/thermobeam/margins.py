@@ -161,7 +161,7 @@ def parameter_margin(loop_at: Callable[[float], LinearLoop], parameter: str, sig
 class SaturationResult(Record):
     """The largest multiple ``amplitude`` of the initial data for which the loop with
     ``|U| <= u_max`` decays (``status`` as for :class:`Boundary`; ``amplitudes``: each
-    amplitude tried with its fitted rate and final/initial norm ratio)."""
+    amplitude tried with its fitted rate and final/peak norm ratio)."""
 
     u_max: float
     amplitude: float | None
@@ -176,7 +176,7 @@ def saturation_amplitude(loop: LinearLoop, impl: Implementation, z0: np.ndarray,
                          factor: float = 2.0, rtol: float = 0.02) -> SaturationResult:
     """Bisection on simulations (:func:`~thermobeam.loops.simulate_loop`, exact between
     control updates, period ``impl.control_period``): an amplitude converges when the final
-    norm is below 1e-2 of the initial and the fitted rate is negative; the loop is linear
+    norm is below 1e-2 of the run's peak norm and the fitted rate is negative; the loop is linear
     below saturation, so amplitude 1 with ``u_max`` above its peak input is the unsaturated
     loop."""
     u_max = real("u_max", u_max, positive=True)
@@ -184,7 +184,8 @@ def saturation_amplitude(loop: LinearLoop, impl: Implementation, z0: np.ndarray,
 
     def rate(a: float) -> float:
         tr = simulate_loop(loop, impl, a * np.asarray(z0, dtype=float), t_final, u_max=u_max)
-        ratio = float(tr.norm[-1] / tr.norm[0]) if tr.t[-1] >= t_final * (1 - 1e-9) \
+        # From its peak, not its start: the blade's loops amplify their data ~1e5 first.
+        ratio = float(tr.norm[-1] / tr.norm.max()) if tr.t[-1] >= t_final * (1 - 1e-9) \
             else float("inf")
         tried.append((a, tr.rate, ratio))
         return -1.0 if (ratio < 1e-2 and tr.rate < 0) else 1.0

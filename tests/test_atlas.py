@@ -44,6 +44,9 @@ def test_atlas_has_every_key_per_loop_and_a_report(atlas):
     for k in ("max_measurement_period", "measurement_delay_margin"):
         assert k in of
     assert "c0" in of["mismatch_margins"] and len(of["mismatch_margins"]["c0"]) == 2
+    mc = a["loops"]["state-feedback"]["monte_carlo"]
+    assert mc["n"] == 20 and 0.0 <= mc["fraction_stable"] <= 1.0
+    assert len(mc["samples"]["rates"]) == 20
     report = (out / "report.md").read_text()
     assert "| state-feedback |" in report and (out / "margins.png").stat().st_size > 0
 

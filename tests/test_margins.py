@@ -167,3 +167,30 @@ def test_a_blown_up_simulation_reports_its_growth_rate():
     tr = simulate_loop(scalar_loop(), Implementation(input_delay=1.0), [1.0], 400.0,
                        blow_up=1e6)
     assert tr.t[-1] < 400.0 and np.isfinite(tr.rate) and tr.rate > 0.1
+
+
+def test_joint_mismatch_monte_carlo_matches_the_scalar_closed_form():
+    """x' = a(1 + delta) x + b U, U = -k x (a = 1.5, b k = 2): the rate is a(1 + delta) - bk
+    exactly, stable iff delta < bk/a - 1 = 1/3, so with delta uniform on [-0.9, 0.9] the
+    stable fraction is (1/3 + 0.9)/1.8 = 0.685 (binomial scatter for 400 samples)."""
+    from thermobeam.margins import joint_mismatch
+
+    a = 1.5
+
+    def loop_at(d):
+        one = np.array([[1.0]])
+        base = LinearLoop("s", a * one, B_ * one, one, np.array([[-K_]]), np.array([0]))
+        return base.with_plant(a * (1 + d["a"]) * one, B_ * one)
+
+    mc = joint_mismatch(loop_at, ("a",), 0.9, 400, seed=7, z0=np.array([1.0]),
+                        t_final=5.0, X_index=np.array([0]))
+    d = np.asarray(mc.deltas)[:, 0]
+    np.testing.assert_allclose(mc.rates, a * (1 + d) - B_ * K_, atol=1e-10)
+    p = (1 / 3 + 0.9) / 1.8
+    assert abs(mc.fraction_stable - p) < 4 * np.sqrt(p * (1 - p) / 400)
+    # peaks: |x| starts at 1 and decays or grows monotonically
+    X = np.asarray(mc.X_peaks)
+    stable = np.asarray(mc.rates) < 0
+    np.testing.assert_allclose(X[stable], 1.0, rtol=1e-12)
+    assert np.all(X[~stable] > 1.0)
+    assert joint_mismatch(loop_at, ("a",), 0.9, 5, seed=7).rates == mc.rates[:5]

@@ -94,11 +94,12 @@ class AtlasSettings:
     mismatch: tuple[str, ...] = MISMATCH
     t_check: float = 30.0
     quick: bool = False
+    monte_carlo: tuple[float, int, int] = (0.01, 20, 0)  # spread, samples, seed
 
     @classmethod
     def quick_settings(cls) -> AtlasSettings:
         return cls(designs=("state-feedback", "output-feedback"), mismatch=MISMATCH_QUICK,
-                   t_check=30.0, quick=True)
+                   t_check=30.0, quick=True, monte_carlo=(0.01, 6, 0))
 
 
 def _value(b: Any) -> Any:
@@ -245,6 +246,8 @@ def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings =
         if fine:
             checks = _cross_checks(lp, fine, settings.t_check, log)
         entry["cross_checks"] = checks
+        if fine and settings.mismatch:
+            entry["monte_carlo"] = _monte_carlo(scenario, last[0], last[1], settings, log)
         checks_for[name] = checks
         rates_for[name] = fine
         atlas["loops"][name] = entry
@@ -294,6 +297,35 @@ def _saturation(scenario: Scenario, lp: LinearLoop, plant: Any, period: float,
         out["u_max_Nm"] = u_max * b.params.J * b.omega0**2  # U_g = torque / (J* omega0^2)
     log(f"  saturation: amplitude {res.amplitude} at u_max = {u_max:.4g}")
     return out
+
+
+def _monte_carlo(scenario: Scenario, lp: LinearLoop, plant: Any, settings: AtlasSettings,
+                 log: Callable[[str], None]) -> dict[str, Any]:
+    """Joint mismatch of the atlas's parameters (seeded, uniform in +-spread): the fraction
+    stable and the quartiles of the rate, peak |X| and peak |U| from the scenario's data."""
+    from .margins import joint_mismatch
+
+    spread, n, seed = settings.monte_carlo
+    ini = scenario.initial_values()
+    S0 = plant.initial_state(ini["xi0"], ini["eta0"], ini["u0"], ini["z0"], ini["X0"],
+                             0 * np.asarray(ini["d0"], dtype=float))
+    z0 = np.zeros(lp.system().M.shape[0])
+    z0[:S0.size] = S0
+    X = np.arange(plant.layout.X.start, plant.layout.X.stop)
+    mc = joint_mismatch(lambda d: mismatched_loop(lp, scenario, plant.grid, d),
+                        tuple(settings.mismatch), spread, n, seed, z0=z0, t_final=10.0,
+                        X_index=X)
+
+    def quartiles(v) -> list[float]:
+        v = np.asarray(v, dtype=float)
+        v = v[np.isfinite(v)]
+        return np.quantile(v, [0.0, 0.25, 0.5, 0.75, 1.0]).tolist() if v.size else []
+
+    log(f"  Monte Carlo: {mc.fraction_stable:.2f} of {n} stable at +-{spread:g}")
+    return {"spread": spread, "n": n, "seed": seed, "parameters": list(mc.parameters),
+            "fraction_stable": mc.fraction_stable, "rate_quartiles": quartiles(mc.rates),
+            "X_peak_quartiles": quartiles(mc.X_peaks), "U_peak_quartiles": quartiles(mc.U_peaks),
+            "samples": mc.to_dict()}
 
 
 def _cross_checks(lp: LinearLoop, fine: dict[str, Any], t_final: float,
@@ -419,6 +451,17 @@ def _report(atlas: dict[str, Any], figures: list[str]) -> str:
         mm = e.get("mismatch_margins", {})
         lines.append(f"| {name} | " + " | ".join(
             f"{_fmt(mm[p][0])} / {_fmt(mm[p][1])}" if p in mm else "—" for p in params) + " |")
+    lines += ["", "## Joint mismatch (Monte Carlo)", "",
+              "| loop | spread | samples | fraction stable | rate (min / median / max) | "
+              "peak abs(X) median | peak abs(U) median |", "|---|---|---|---|---|---|---|"]
+    for name, e in atlas["loops"].items():
+        mc = e.get("monte_carlo")
+        if mc:
+            r, x, u = mc["rate_quartiles"], mc["X_peak_quartiles"], mc["U_peak_quartiles"]
+            lines.append(f"| {name} | {mc['spread']:g} | {mc['n']} | "
+                         f"{mc['fraction_stable']:.2f} | {_fmt(r[0])} / {_fmt(r[2])} / "
+                         f"{_fmt(r[4])} | {_fmt(x[2] if x else None)} | "
+                         f"{_fmt(u[2] if u else None)} |")
     lines += ["", "## Cross-checks by simulation (0.8x and 1.25x each margin)", ""]
     for name, e in atlas["loops"].items():
         for k, c in e.get("cross_checks", {}).items():

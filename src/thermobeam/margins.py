@@ -370,3 +370,53 @@ def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
         return NyquistDelayMargin(channel, None, None, (), (w_min, w_max))
     w, t = min(crossings, key=lambda c: c[1])
     return NyquistDelayMargin(channel, t, w, tuple(crossings), (w_min, w_max))
+
+
+@dataclass(frozen=True)
+class JointMismatch(Record):
+    """A seeded Monte Carlo of joint parameter errors: every parameter of ``parameters``
+    scaled by ``1 + delta``, ``delta`` uniform in ``[-spread, spread]``, independently, for
+    ``n`` samples (``seed``).  Per sample: ``deltas`` (n x parameters), ``rates`` (the loop's
+    rate), ``X_peaks`` and ``U_peaks`` (of a simulation from ``z0`` over ``t_final``; NaN
+    when not simulated); ``fraction_stable`` of the samples with a negative rate."""
+
+    parameters: tuple[str, ...]
+    spread: float
+    n: int
+    seed: int
+    fraction_stable: float
+    deltas: tuple[tuple[float, ...], ...]
+    rates: tuple[float, ...]
+    X_peaks: tuple[float, ...]
+    U_peaks: tuple[float, ...]
+
+
+def joint_mismatch(loop_at: Callable[[dict[str, float]], LinearLoop],
+                   parameters: tuple[str, ...], spread: float, n: int, seed: int, *,
+                   z0: np.ndarray | None = None, t_final: float = 10.0,
+                   X_index: np.ndarray | None = None) -> JointMismatch:
+    """The Monte Carlo of :class:`JointMismatch`; ``loop_at(deltas)`` the loop with its plant
+    in error by ``{parameter: delta}`` (e.g. :func:`thermobeam.mismatch.mismatched_loop`).
+    With ``z0``, each sample is also simulated (exact exponential steps of the continuous
+    loop) for its peaks: ``X_index`` the plant states whose norm is |X|, the input U."""
+    spread = real("spread", spread, positive=True)
+    if not spread < 1:
+        raise ParameterError("spread", "must be < 1 (a parameter keeps its sign)", spread)
+    rng = np.random.default_rng(seed)
+    D = rng.uniform(-spread, spread, size=(n, len(parameters)))
+    rates, xs, us = [], [], []
+    for row in D:
+        lp = loop_at(dict(zip(parameters, row.tolist(), strict=True)))
+        rates.append(lp.rate())
+        if z0 is None:
+            xs.append(np.nan)
+            us.append(np.nan)
+            continue
+        tr = simulate_loop(lp, Implementation(), z0, t_final, step=t_final / 400)
+        X = tr.z[:, X_index] if X_index is not None else tr.z[:, :0]
+        xs.append(float(np.linalg.norm(X, axis=1).max()) if X.size else np.nan)
+        us.append(float(np.abs(tr.U).max()))
+    r = np.asarray(rates)
+    return JointMismatch(tuple(parameters), spread, n, seed, float(np.mean(r < 0)),
+                         tuple(map(tuple, D.tolist())), tuple(r.tolist()), tuple(xs),
+                         tuple(us))

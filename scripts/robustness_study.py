@@ -51,7 +51,13 @@ def main() -> None:
     t0 = time.perf_counter()
     D = design_loop(base, "output-feedback", build_plant(base, nx=args.nx))
     of = LinearLoop.from_design(D)
-    print(f"nx = {args.nx}\n")
+    sy, p = base.system, D.plant
+    keep = np.r_[0: p.layout.d.start]
+    lam = np.linalg.eigvals(p.A[np.ix_(keep, keep)])
+    chain = lam[(np.abs(lam.imag) > 100) & (np.abs(lam.imag) < 1000)].real
+    print(f"nx = {args.nx}; open loop, median real part for 100 < |Im| < 1000: "
+          f"{np.median(chain):.4f} (ln(q1)/(eps1 + eps2) = "
+          f"{np.log(sy.q1) / (sy.eps1 + sy.eps2):.4f})\n")
     print("| measurement delayed alone | tau* | w* |\n|---|---|---|")
     for i, name in enumerate(MEASUREMENTS):
         r = delay_margin_nyquist(of, "measurement", measurements=(i,), points=1500)

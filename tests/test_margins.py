@@ -194,3 +194,20 @@ def test_joint_mismatch_monte_carlo_matches_the_scalar_closed_form():
     np.testing.assert_allclose(X[stable], 1.0, rtol=1e-12)
     assert np.all(X[~stable] > 1.0)
     assert joint_mismatch(loop_at, ("a",), 0.9, 5, seed=7).rates == mc.rates[:5]
+
+
+def test_parameter_margin_of_the_scalar_loop_is_the_closed_form():
+    """x' = a (1 + delta) x + b U, U = -k x is stable iff delta < bk/a - 1 = 1 (a = 1,
+    bk = 2); on the negative side it stays stable up to the search's end (0.9)."""
+    from thermobeam.margins import parameter_margin
+
+    one = np.array([[1.0]])
+    base = scalar_loop()
+
+    def loop_at(d):
+        return base.with_plant(A_ * (1 + d) * one, B_ * one)
+
+    up = parameter_margin(loop_at, "a", +1, stop=5.0, rtol=1e-4)
+    assert up.status == "found" and up.value == pytest.approx(B_ * K_ / A_ - 1, rel=2e-4)
+    down = parameter_margin(loop_at, "a", -1)
+    assert down.status == "stable-throughout" and down.lower == 0.9

@@ -733,3 +733,30 @@ loop = "output-feedback"
     h = max_period(lp, "both", rtol=0.02)
     got = float(ds["max_control_period"].values[0])
     assert (np.isnan(got) if h.status != "found" else got == pytest.approx(h.value, rel=1e-8))
+
+
+def test_mismatch_axis_of_rate_cases_matches_the_mismatched_loop(scheduler, tmp_path):
+    """A [mismatch] c0 axis of kind "rate": each case's rate against the loop with its plant
+    in error built here (thermobeam.mismatch), and a bad delta refused naming its key."""
+    from thermobeam.loops import LinearLoop
+    from thermobeam.mismatch import mismatched_loop
+
+    spec = spec_of(BASE + """
+[run]
+kind = "rate"
+loop = "state-feedback"
+[[axis]]
+key = "mismatch.c0"
+values = [-0.2, 0.3]
+""", tmp_path)
+    run_campaign(spec, tmp_path / "store", scheduler=scheduler, progress=False)
+    ds = opened(tmp_path / "store")
+    sc = scenario_with()
+    d = design_loop(sc, "state-feedback")
+    lp = LinearLoop.from_design(d)
+    for i, delta in enumerate((-0.2, 0.3)):
+        expected = mismatched_loop(lp, sc, d.plant.grid, {"c0": delta}).rate()
+        assert float(ds["rate"].values[i]) == pytest.approx(expected, rel=1e-8)
+    with pytest.raises(ParameterError, match=r"\[mismatch\] c0"):
+        parse_spec(BASE + '[run]\nkind = "rate"\nloop = "state-feedback"\n[mismatch]\nc0 = -2.0\n',
+                   "bad.toml")

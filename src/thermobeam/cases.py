@@ -44,7 +44,7 @@ import time
 import warnings
 from collections import OrderedDict
 from collections.abc import Callable, Iterator, MutableMapping
-from dataclasses import MISSING, dataclass, field, fields, is_dataclass, replace
+from dataclasses import MISSING, dataclass, field, fields, is_dataclass, make_dataclass, replace
 from types import NoneType, UnionType
 from typing import Any, Union, get_args, get_origin, get_type_hints
 
@@ -67,8 +67,23 @@ def _key(spec_key: str, doc: str) -> dict[str, str]:
     return {"key": spec_key, "doc": doc}
 
 
+def _mismatch_fields():
+    """``mismatch_<name>``: the relative error delta of one parameter of the simulated plant
+    (``[mismatch] <name>``; the blade's parameters, or a general system's coefficients)."""
+    from .mismatch import BLADE_PARAMETERS, GENERAL_COEFFICIENTS
+
+    return [(f"mismatch_{name}", float, field(default=0.0, metadata=_key(
+        f"mismatch.{name}", f"rate: the simulated plant's {name} scaled by 1 + delta "
+        f"({'blade' if name in BLADE_PARAMETERS else 'general system'}; the design "
+        "nominal)"))) for name in (*BLADE_PARAMETERS, *GENERAL_COEFFICIENTS)]
+
+
+#: The mismatch settings, a base of :class:`RunSettings` (one field per parameter).
+_MismatchSettings = make_dataclass("_MismatchSettings", _mismatch_fields(), frozen=True)
+
+
 @dataclass(frozen=True)
-class RunSettings:
+class RunSettings(_MismatchSettings):
     """What a case runs besides its scenario: the loop and the perturbation keys.
 
     Each field's metadata names its spec key (``run.<name>`` is ``[run] <name>``,
@@ -123,10 +138,20 @@ class RunSettings:
             check.real(k["control_period"], self.control_period, positive=True)
         check.real(k["input_delay"], self.input_delay, nonnegative=True)
         check.real(k["measurement_delay"], self.measurement_delay, nonnegative=True)
+        for name, delta in self.mismatch.items():
+            if not check.real(f"mismatch.{name}", delta) > -1:
+                raise ParameterError(f"mismatch.{name}", "must be > -1 (the parameter keeps "
+                                     "its sign)", delta)
         if self.measured and self.loop != "output-feedback":
             name = k["sample_period"] if self.sample_period is not None else k["noise_std"]
             raise ParameterError(name, "feeds the observer: only with run.loop = "
                                  "'output-feedback'", self.loop)
+
+    @property
+    def mismatch(self) -> dict[str, float]:
+        """``{parameter: delta}`` of the non-zero mismatch settings."""
+        return {f.name.removeprefix("mismatch_"): getattr(self, f.name) for f in fields(self)
+                if f.name.startswith("mismatch_") and getattr(self, f.name) != 0.0}
 
     @property
     def measured(self) -> bool:
@@ -287,8 +312,8 @@ class SimulateOutcome(Outcome):
 @dataclass(frozen=True)
 class RateOutcome(Outcome):
     """The exponential rate (1/time) of the designed loop under the case's implementation
-    (:meth:`thermobeam.loops.LinearLoop.rate`: refined rightmost real part, or
-    log(spectral radius)/h of the one-period map), and of the ideal loop."""
+    and plant mismatch (:meth:`thermobeam.loops.LinearLoop.rate`: refined rightmost real
+    part, or log(spectral radius)/h of the one-period map), and of the ideal loop."""
 
     rate: float
     ideal_rate: float
@@ -416,11 +441,14 @@ def _simulate(case: Case, design: LoopDesign) -> SimulateOutcome:
 
 
 def _linear_loop(case: Case, design: LoopDesign):
+    """The designed loop, its plant in error by the case's mismatch settings."""
     from .loops import LinearLoop
+    from .mismatch import mismatched_loop
 
     if case.settings.loop == "open":
         raise ParameterError("run.loop", "rates and margins are of a closed loop", "open")
-    return LinearLoop.from_design(design)
+    lp = LinearLoop.from_design(design)
+    return mismatched_loop(lp, case.scenario, design.plant.grid, case.settings.mismatch)
 
 
 def _rate(case: Case, design: LoopDesign) -> RateOutcome:
@@ -476,8 +504,10 @@ register_kind(CaseKind(
     "optional series X(t), U(t)", _check_simulate))
 register_kind(CaseKind(
     "rate", _rate, RateOutcome,
-    frozenset({"control_period", "input_delay", "measurement_delay"}),
-    "the designed loop's exponential rate under a hold or a delay (thermobeam.loops)"))
+    frozenset({"control_period", "input_delay", "measurement_delay",
+               *(f.name for f in fields(_MismatchSettings))}),
+    "the designed loop's exponential rate under a hold, a delay or a plant in error "
+    "(thermobeam.loops, thermobeam.mismatch)"))
 register_kind(CaseKind(
     "margins", _margins, MarginsOutcome, frozenset(),
     "sampling and delay margins of the designed loop (thermobeam.margins)"))

@@ -126,11 +126,12 @@ def scheduler():
     from distributed import LocalCluster
 
     spawn = {**dask.config.get("distributed.nanny.pre-spawn-environ"), **campaign.WORKER_ENV}
-    with dask.config.set({"distributed.nanny.pre-spawn-environ": spawn}):
-        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                               dashboard_address=":0")
-    with cluster:
-        yield cluster.scheduler_address
+    with campaign.preserved_environment(spawn):
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": spawn}):
+            cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                   dashboard_address=":0")
+        with cluster:
+            yield cluster.scheduler_address
 
 
 def same(expected):
@@ -760,3 +761,13 @@ values = [-0.2, 0.3]
     with pytest.raises(ParameterError, match=r"\[mismatch\] c0"):
         parse_spec(BASE + '[run]\nkind = "rate"\nloop = "state-feedback"\n[mismatch]\nc0 = -2.0\n',
                    "bad.toml")
+
+
+def test_a_campaign_leaves_the_environment_as_it_was(tmp_path):
+    """The nanny writes the workers' settings into its parent's environment; after a campaign
+    this process's environment (which its subprocesses inherit) is what it was."""
+    import os
+
+    before = {k: os.environ.get(k) for k in campaign.WORKER_ENV}
+    run_campaign(spec_of(SPECTRUM, tmp_path), tmp_path / "store", workers=1, progress=False)
+    assert {k: os.environ.get(k) for k in campaign.WORKER_ENV} == before

@@ -256,7 +256,8 @@ def test_simulation_brackets_the_full_cancellation_margin():
     assert b.status == "found"
     x, _ = cheb(16)
     z0 = np.r_[np.sin(np.pi * x[1:]), np.cos(np.pi * x[:-1])]
-    c = cross_check(lp, lambda t: delay_implementation("input", t, 24), b.value, z0, 60.0)
+    c = cross_check(lp, lambda t: delay_implementation("input", t, 24), b.value, z0, 60.0,
+                    substeps=20)
     assert c.passed
     # measured: -0.0952 and +0.0870, equal to the spectral rates to 1.1e-4
     assert c.below_rate < -0.05 and c.above_rate > 0.05

@@ -27,6 +27,7 @@ import difflib
 import itertools
 import json
 import logging
+import os
 import shlex
 import signal
 import sys
@@ -82,6 +83,25 @@ DEFAULT_WORKERS = 2
 #: the blade at nx = 96 took 6.1 s instead of 2.4 s, half of it page faults.)
 WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
               "MALLOC_TRIM_THRESHOLD_": str(1 << 30), "MALLOC_MMAP_THRESHOLD_": str(32 << 20)}
+
+
+@contextmanager
+def preserved_environment(keys) -> Iterator[None]:
+    """Restore this process's values of the environment variables ``keys`` on exit: the
+    nanny writes the workers' settings (:data:`WORKER_ENV`) into its parent's environment,
+    and a later subprocess of the caller would inherit one BLAS thread (and round
+    differently)."""
+    saved = {k: os.environ.get(k) for k in keys}
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 #: Finished cases are written at most this often (s), and waited for at this interval while
 #: some are not written yet.
 WRITE_INTERVAL_S = 0.5
@@ -801,6 +821,7 @@ def _client(scheduler: str | None, workers: int, names: _Names) -> Iterator[Any]
             # Set in the nanny's environment before the workers start (numpy and malloc read
             # them at start-up); the nanny leaves them in this process's environment too.
             spawn = {**dask.config.get("distributed.nanny.pre-spawn-environ"), **WORKER_ENV}
+            stack.enter_context(preserved_environment(spawn))
             with dask.config.set({"distributed.nanny.pre-spawn-environ": spawn}):
                 cluster = stack.enter_context(LocalCluster(
                     n_workers=workers, threads_per_worker=1, processes=True,

@@ -451,6 +451,19 @@ def _report(atlas: dict[str, Any], figures: list[str]) -> str:
         mm = e.get("mismatch_margins", {})
         lines.append(f"| {name} | " + " | ".join(
             f"{_fmt(mm[p][0])} / {_fmt(mm[p][1])}" if p in mm else "—" for p in params) + " |")
+    lines += ["", "## Saturation", "",
+              "The largest multiple of the initial data (d = 0) brought to rest with the "
+              "command held at h*/4 and |U| limited to half its unsaturated peak.", "",
+              "| loop | amplitude | u_max (U_g) | u_max (N m) | period |", "|---|---|---|---|---|"]
+    for name, e in atlas["loops"].items():
+        sat = e.get("saturation") or {}
+        if "u_max" in sat:
+            amp = sat["amplitude"]
+            shown = _fmt(amp) if amp is not None else (
+                f"< {sat['tried'][0][0]:g}" if sat.get("status") == "unstable-at-start"
+                and sat.get("tried") else "—")
+            lines.append(f"| {name} | {shown} | {_fmt(sat['u_max'])} | "
+                         f"{_fmt(sat.get('u_max_Nm'))} | {_fmt(sat['control_period'])} |")
     lines += ["", "## Joint mismatch (Monte Carlo)", "",
               "| loop | spread | samples | fraction stable | rate (min / median / max) | "
               "peak abs(X) median | peak abs(U) median |", "|---|---|---|---|---|---|---|"]

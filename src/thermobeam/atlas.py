@@ -221,13 +221,13 @@ def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings =
                 entry[key] = {p: [_value(b) for b in pair] for p, pair in v.items()}
                 coarse = per_grid[0].get(key, {})
                 agreement[key] = {p: [grid_agreement(settings.nx,
-                                                     _as_b(coarse.get(p, [None, None])[i]),
-                                                     _as_b(pair[i])).to_dict()
+                                                     coarse.get(p, [None, None])[i],
+                                                     pair[i]).to_dict()
                                       for i in range(2)] for p, pair in v.items()}
                 continue
             entry[key] = _value(v)
-            agreement[key] = grid_agreement(settings.nx, _as_b(per_grid[0].get(key)),
-                                            _as_b(v)).to_dict()
+            agreement[key] = grid_agreement(settings.nx, per_grid[0].get(key),
+                                            v).to_dict()
         entry["saturation_amplitude"] = None
         entry["saturation"] = {"skipped": "no stable sampled implementation"}
         h = fine.get("max_control_period")
@@ -263,14 +263,12 @@ def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings =
     return atlas
 
 
-def _as_b(v: Any) -> Any:
-    """A margin record as a Boundary-like object with ``value`` for grid_agreement."""
-    if v is None:
-        return Boundary("", None, None, None, "missing", ())
-    if isinstance(v, Boundary):
-        return v
-    return Boundary(getattr(v, "channel", ""), v.value, None, None,
-                    "found" if v.value is not None else "none", ())
+def _initial_state(scenario: Scenario, plant: Any) -> np.ndarray:
+    """The scenario's initial data on ``plant`` with d = 0 (the margins are of the d-off
+    loop)."""
+    ini = scenario.initial_values()
+    return plant.initial_state(ini["xi0"], ini["eta0"], ini["u0"], ini["z0"], ini["X0"],
+                               0 * np.asarray(ini["d0"], dtype=float))
 
 
 def _saturation(scenario: Scenario, lp: LinearLoop, plant: Any, period: float,
@@ -281,10 +279,7 @@ def _saturation(scenario: Scenario, lp: LinearLoop, plant: Any, period: float,
     from .loops import simulate_loop
     from .margins import saturation_amplitude
 
-    p = plant
-    ini = scenario.initial_values()
-    z0 = p.initial_state(ini["xi0"], ini["eta0"], ini["u0"], ini["z0"], ini["X0"],
-                         0 * np.asarray(ini["d0"], dtype=float))
+    z0 = _initial_state(scenario, plant)
     impl = Implementation(control_period=period)
     peak = float(np.abs(simulate_loop(lp, impl, z0, t_final).U).max())
     u_max = 0.5 * peak
@@ -306,9 +301,7 @@ def _monte_carlo(scenario: Scenario, lp: LinearLoop, plant: Any, settings: Atlas
     from .margins import joint_mismatch
 
     spread, n, seed = settings.monte_carlo
-    ini = scenario.initial_values()
-    S0 = plant.initial_state(ini["xi0"], ini["eta0"], ini["u0"], ini["z0"], ini["X0"],
-                             0 * np.asarray(ini["d0"], dtype=float))
+    S0 = _initial_state(scenario, plant)
     z0 = np.zeros(lp.system().M.shape[0])
     z0[:S0.size] = S0
     X = np.arange(plant.layout.X.start, plant.layout.X.stop)

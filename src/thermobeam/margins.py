@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -244,12 +245,13 @@ class GridAgreement(Record):
     converged: bool
 
 
-def grid_agreement(nx: tuple[int, int], a: Boundary, b: Boundary,
-                   rtol: float = 0.05) -> GridAgreement:
-    if a.value is None or b.value is None:
-        return GridAgreement(nx, (a.value, b.value), None, False)
-    rel = abs(a.value - b.value) / max(abs(a.value), abs(b.value))
-    return GridAgreement(nx, (a.value, b.value), float(rel), bool(rel <= rtol))
+def grid_agreement(nx: tuple[int, int], a: Any, b: Any, rtol: float = 0.05) -> GridAgreement:
+    """Compare two margins (any records with a ``value``, None where not found, or None)."""
+    va, vb = getattr(a, "value", None), getattr(b, "value", None)
+    if va is None or vb is None:
+        return GridAgreement(nx, (va, vb), None, False)
+    rel = abs(va - vb) / max(abs(va), abs(vb))
+    return GridAgreement(nx, (va, vb), float(rel), bool(rel <= rtol))
 
 
 

@@ -7,8 +7,11 @@ controller designed on the model ``(A, B, C)``: either state feedback on the tru
 ``A_o = A - L C``; an LQG baseline has the same form).  Sign convention: ``U`` enters with +,
 ``A + B F`` Hurwitz.  A :class:`~thermobeam.runs.LoopDesign` gives one
 (:meth:`LinearLoop.from_design`); the simulated plant may differ from the design model
-(parameter mismatch, :meth:`LinearLoop.with_plant`); the command may pass a first-order
-low-pass filter (``filter_bandwidth``, a robustified law).
+(parameter mismatch, :meth:`LinearLoop.with_plant`), or even have another state
+(:meth:`LinearLoop.on_plant`: a :class:`SimulatedPlant` ``P' = A_p P + B_p U_a``, ``y = C_p P``
+whose design-model state is ``S = Pi P``, e.g. the full Timoshenko blade under the slender
+design, :mod:`thermobeam.timoshenko`); the command may pass a first-order low-pass filter
+(``filter_bandwidth``, a robustified law).
 
 **Error coordinates.**  The loop is written in ``z = [S; e; f]`` with ``e = S_hat - S`` (and
 ``f`` the filter state), never in ``(S, S_hat)``: the heat rows of the blade's ``A`` reach
@@ -19,7 +22,11 @@ issues (which it knows), ``U_a`` the input the plant receives:
     e' = A_o e + (A - A_p) S + L (y_u - C S) + B U_c - B_p U_a,
 
 and the terms that vanish for the ideal, nominal loop are formed as differences
-(``(C_p - C) S``, ``(B - B_p) U_c``), so that they are exactly zero there.
+(``(C_p - C) S``, ``(B - B_p) U_c``), so that they are exactly zero there.  On a plant with
+its own state ``P`` (``S = Pi P``, ``e = S_hat - Pi P``) the same equation reads
+``e' = A_o e + (A Pi - Pi A_p) P + L (y_u - C Pi P) + B U_c - Pi B_p U_a - Pi G_e e``, where
+``G_e e`` is what the plant receives from the estimate besides ``U`` (``from_error``: the
+root moment u1 computed by the observer).
 
 **Implementation** (:class:`Implementation`): the command held for a period ``h`` (zero-order
 hold, ``control_period``), the measurements sampled and held (``measurement_period``; both
@@ -102,14 +109,58 @@ class Implementation:
 
 
 @dataclass(frozen=True, eq=False)
+class SimulatedPlant:
+    """The plant a loop runs on: ``P' = A P + B U_a + from_error e``, ``y = C P``.
+
+    ``projection`` ``Pi`` (design size x plant size) gives the design model's state
+    ``S = Pi P`` (None: the plant has the design model's state, ``Pi = I``); ``keep`` the
+    plant states of the d-off subspace (None: the loop's); ``from_error`` (plant size x design
+    size) what the plant receives from the observer's estimate error besides U (None: nothing).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    projection: np.ndarray | None = None
+    keep: np.ndarray | None = None
+    from_error: np.ndarray | None = None
+
+    @property
+    def size(self) -> int:
+        return self.A.shape[0]
+
+
+@dataclass(frozen=True)
+class _PlantTerms:
+    """The plant's matrices as the loop assembly uses them (module docstring): ``n_p``, the
+    law and measurement map over P (``FS = F Pi``, ``CS = C Pi``), the defects ``dA = A Pi -
+    Pi A_p``, ``dB = B - Pi B_p``, ``dC = C_p - C Pi``, ``PB = Pi B_p``, ``G_e``, ``keep``."""
+
+    A_p: np.ndarray
+    B_p: np.ndarray
+    C_p: np.ndarray
+    n_p: int
+    FS: np.ndarray
+    CS: np.ndarray
+    dA: np.ndarray | None
+    dB: np.ndarray
+    dC: np.ndarray
+    PB: np.ndarray
+    G_e: np.ndarray | None
+    PG_e: np.ndarray | None
+    keep: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
 class LinearLoop:
     """A plant and a linear controller designed on a model of it (module docstring).
 
     ``A``, ``B``, ``C``: the design model (size x size, size x 1, ny x size); ``F`` (1 x size)
     the law; ``L`` (size x ny) and ``A_o = A - L C`` the observer (None: state feedback on the
     true state); ``keep`` the plant states of the d-off subspace (the exosystem d is
-    autonomous, so d = 0 is invariant); ``plant`` = ``(A_p, B_p, C_p)`` the simulated plant
-    (default: the model); ``filter_bandwidth`` omega_f of ``U_c' = omega_f (F S_hat - U_c)``
+    autonomous, so d = 0 is invariant); ``plant`` the simulated plant
+    (:class:`SimulatedPlant`; default: the model); ``filter_bandwidth`` omega_f of
+    ``U_c' = omega_f (F S_hat - U_c)``
     (None: no filter); ``observer_input`` (:data:`OBSERVER_INPUTS`) and
     ``measurement_hold`` (:data:`MEASUREMENT_HOLDS`) how the observer is fed; ``name`` for
     reports.
@@ -123,7 +174,7 @@ class LinearLoop:
     keep: np.ndarray
     L: np.ndarray | None = None
     A_o: np.ndarray | None = None
-    plant: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    plant: SimulatedPlant | None = None
     filter_bandwidth: float | None = None
     observer_input: str = "command"
     measurement_hold: str = "zero-order"
@@ -169,7 +220,44 @@ class LinearLoop:
         C_p = self.C if C_p is None else C_p
         if A_p.shape != self.A.shape or B_p.shape != self.B.shape or C_p.shape != self.C.shape:
             raise ParameterError("plant", "must have the design model's shapes")
-        return replace(self, plant=(A_p, B_p, C_p))
+        return replace(self, plant=SimulatedPlant(A_p, B_p, C_p))
+
+    def on_plant(self, plant: SimulatedPlant) -> LinearLoop:
+        """The same controller on a plant with its own state (``S = Pi P``)."""
+        n, n_p, ny = self.size, plant.size, self.C.shape[0]
+        Pi = np.eye(n) if plant.projection is None else plant.projection
+        if plant.B.shape != (n_p, 1) or plant.C.shape != (ny, n_p) or Pi.shape != (n, n_p):
+            raise ParameterError("plant", f"inconsistent shapes A {plant.A.shape}, B "
+                                 f"{plant.B.shape}, C {plant.C.shape}, projection {Pi.shape} "
+                                 f"(design model: {n} states, {ny} measurements)")
+        if plant.from_error is not None and (not self.has_observer
+                                             or plant.from_error.shape != (n_p, n)):
+            raise ParameterError("from_error", f"needs an observer and shape {(n_p, n)}")
+        return replace(self, plant=plant)
+
+    def _plant_terms(self) -> _PlantTerms:
+        """The plant's matrices for the assembly (cached)."""
+        if "terms" in self._cache:
+            return self._cache["terms"]
+        A, B, C, F = self.A, self.B, self.C, self.F
+        p = self.plant
+        if p is None:
+            z = np.zeros_like(B)
+            terms = _PlantTerms(A, B, C, self.size, F, C, None, z, np.zeros_like(C), B, None,
+                                None, np.asarray(self.keep, dtype=int))
+        else:
+            Pi = p.projection
+            if Pi is None:
+                dA, PB, CS, FS = A - p.A, p.B, C, F
+            else:
+                dA, PB, CS, FS = A @ Pi - Pi @ p.A, Pi @ p.B, C @ Pi, F @ Pi
+            G_e = p.from_error
+            PG_e = None if G_e is None else (G_e if Pi is None else Pi @ G_e)
+            keep = np.asarray(self.keep if p.keep is None else p.keep, dtype=int)
+            terms = _PlantTerms(p.A, p.B, p.C, p.size, FS, CS, dA, B - PB, p.C - CS, PB,
+                                G_e, PG_e, keep)
+        self._cache["terms"] = terms
+        return terms
 
     def with_filter(self, bandwidth: float | None) -> LinearLoop:
         return replace(self, filter_bandwidth=bandwidth)
@@ -264,8 +352,9 @@ def delay_line(nodes: int) -> tuple[np.ndarray, np.ndarray]:
 
 def _assemble(loop: LinearLoop, impl: Implementation) -> LoopSystem:
     n, ny = loop.size, loop.C.shape[0]
-    A, B, C, F = loop.A, loop.B, loop.C, loop.F
-    A_p, B_p, C_p = loop.plant if loop.plant is not None else (A, B, C)
+    B, C, F = loop.B, loop.C, loop.F
+    pt = loop._plant_terms()
+    A_p, B_p, C_p, n_p = pt.A_p, pt.B_p, pt.C_p, pt.n_p
     obs, filt = loop.has_observer, loop.filter_bandwidth is not None
     Nd = impl.delay_nodes
     tau_u, tau_y = impl.input_delay, impl.measurement_delay
@@ -273,7 +362,7 @@ def _assemble(loop: LinearLoop, impl: Implementation) -> LoopSystem:
         raise ParameterError("measurement_delay", "needs an observer (state feedback uses the "
                              "true state; its delay is an input delay)")
     # Block layout of z.
-    sizes = [("S", n), ("e", n if obs else 0), ("f", 1 if filt else 0),
+    sizes = [("S", n_p), ("e", n if obs else 0), ("f", 1 if filt else 0),
              ("line_u", Nd if tau_u > 0 else 0), ("line_y", ny * Nd if tau_y > 0 else 0)]
     blocks, start = {}, 0
     for name, k in sizes:
@@ -291,7 +380,7 @@ def _assemble(loop: LinearLoop, impl: Implementation) -> LoopSystem:
         return R
 
     # The law's own signal F S_hat (state feedback: F S) and the command U_c.
-    law = row({"S": F, "e": F} if obs else {"S": F}, 1)
+    law = row({"S": pt.FS, "e": F} if obs else {"S": pt.FS}, 1)
     U_c = row({"f": np.ones((1, 1))}, 1) if filt else law
     # The measurement now, y = C_p S.
     y_now = row({"S": C_p}, ny)
@@ -330,26 +419,30 @@ def _assemble(loop: LinearLoop, impl: Implementation) -> LoopSystem:
     if filt:
         w = loop.filter_bandwidth
         M[fb] += w * (law - row({"f": np.ones((1, 1))}, 1))
-    # Observer error: e' = A_o e + (A - A_p) S + L (y_u - C S) + B U_c - B_p U_a.
+    # Observer error: e' = A_o e + (A - A_p) S + L (y_u - C S) + B U_c - B_p U_a
+    # (module docstring; on a plant with its own state every S is Pi P).
     g_y = None
     if obs:
         L = loop.L
         M[eb, eb] = loop.A_o
-        if loop.plant is not None:
-            M[eb, Sb] += A - A_p
+        if pt.dA is not None:
+            M[eb, Sb] += pt.dA
+        if pt.G_e is not None:  # the plant fed by the estimate: P' += G_e e, e' -= Pi G_e e
+            M[Sb, eb] += pt.G_e
+            M[eb, eb] -= pt.PG_e
         # Input terms; an observer fed the applied input sees B U_a instead of B U_c.
         applied = loop.observer_input == "applied"
+        dB = pt.dB
         if U_a is not None and applied:
-            M[eb] += (B - B_p) @ U_a
+            M[eb] += dB @ U_a
         elif U_a is None:
-            dB = B - B_p
             if u_src is not None:
                 if loop.plant is not None:
                     M[eb] += dB @ u_src
             else:
                 g_u[eb] = dB
         else:
-            M[eb] += B @ u_src - B_p @ U_a
+            M[eb] += B @ u_src - pt.PB @ U_a
         # Measurement terms: y_u is y(t - tau_y) and/or held.
         if tau_y > 0:
             for i in range(ny):
@@ -362,28 +455,30 @@ def _assemble(loop: LinearLoop, impl: Implementation) -> LoopSystem:
         if impl.measurement_period is not None and loop.measurement_hold == "predictor":
             # y_u - C S = C e + i_k, i_k = y_k - C S_hat_k held: e' = A e + ... + L i_k.
             held.append("y")
-            W_rows.append(row({"S": C_p - C, "e": -C}, ny))
-            M[eb, eb] = A
+            W_rows.append(row({"S": pt.dC, "e": -C}, ny))
+            M[eb, eb] = loop.A
+            if pt.G_e is not None:
+                M[eb, eb] -= pt.PG_e
             g_y = np.zeros((N, ny))
             g_y[eb] = L
         elif impl.measurement_period is not None:
             held.append("y")
             W_rows.append(y_now)
-            M[eb, Sb] -= L @ C
+            M[eb, Sb] -= L @ pt.CS
             g_y = np.zeros((N, ny))
             g_y[eb] = L
         elif tau_y > 0:
-            M[eb, Sb] -= L @ C
+            M[eb, Sb] -= L @ pt.CS
             M[eb] += L @ y_line
         elif loop.plant is not None:
-            M[eb, Sb] += L @ (C_p - C)
+            M[eb, Sb] += L @ pt.dC
     if "U_c" in held:
         G_cols.insert(0, g_u)
     if g_y is not None:
         G_cols.append(g_y)
     G = np.hstack(G_cols) if G_cols else np.zeros((N, 0))
     W = np.vstack(W_rows) if W_rows else np.zeros((0, N))
-    keep = np.r_[np.asarray(loop.keep, dtype=int), np.arange(n, N)]
+    keep = np.r_[pt.keep, np.arange(n_p, N)]
     return LoopSystem(M, G, W, keep, blocks, tuple(held))
 
 
@@ -428,7 +523,7 @@ def simulate_loop(loop: LinearLoop, impl: Implementation, z0: np.ndarray, t_fina
         if impl.control_period is None:
             raise ParameterError("u_max", "needs a held command (control_period)")
     s = loop.system(replace(impl, input_delay=0.0, measurement_delay=0.0))
-    nz, n = s.M.shape[0], loop.size
+    nz, n = s.M.shape[0], loop._plant_terms().n_p
     z = np.array(z0, dtype=float).ravel()
     if z.shape != (nz,):
         raise ParameterError("z0", f"must have {nz} entries (S, e, f of the loop)")
@@ -458,7 +553,7 @@ def simulate_loop(loop: LinearLoop, impl: Implementation, z0: np.ndarray, t_fina
     E = scipy.linalg.expm(aug)
     Phi, G0, G1 = E[:nz, :nz], E[:nz, nz:nz + k], E[:nz, nz + k:]
     command = _command_row(loop, s)
-    C_p = (loop.plant or (None, None, loop.C))[2]
+    C_p = loop._plant_terms().C_p
     ny = C_p.shape[0]
     hist_u = np.zeros(steps + 1)
     hist_y = np.zeros((steps + 1, ny))
@@ -512,14 +607,14 @@ def simulate_loop(loop: LinearLoop, impl: Implementation, z0: np.ndarray, t_fina
 
 def _command_row(loop: LinearLoop, s: LoopSystem) -> np.ndarray:
     """U_c as a row over z: F S_hat = F (S + e) (state feedback: F S), or the filter state."""
-    nz, n = s.M.shape[0], loop.size
+    nz, pt = s.M.shape[0], loop._plant_terms()
     r = np.zeros(nz)
     if loop.filter_bandwidth is not None:
         r[s.blocks["f"].start] = 1.0
         return r
-    r[:n] = loop.F[0]
+    r[s.blocks["S"]] = pt.FS[0]
     if loop.has_observer:
-        r[n:2 * n] = loop.F[0]
+        r[s.blocks["e"]] = loop.F[0]
     return r
 
 
@@ -531,32 +626,30 @@ def _delay_inputs(loop: LinearLoop, s: LoopSystem, delay_u: bool, delay_y: bool
     ``B_p U_a`` and ``B U_c - B_p U_a``; a measurement delay replaces ``L (C_p - C) S`` in e by
     ``L (y_u - C S)``."""
     M, G = s.M.copy(), s.G.copy()
-    n, nz = loop.size, s.M.shape[0]
-    A, B, C = loop.A, loop.B, loop.C
-    _, B_p, C_p = loop.plant if loop.plant is not None else (A, B, C)
-    e = slice(n, 2 * n)
+    nz, B, C, pt = s.M.shape[0], loop.B, loop.C, loop._plant_terms()
+    Sb, e = s.blocks["S"], s.blocks["e"]
     cols = []
     if delay_u:
         law = _command_row(loop, s)[None, :]
-        M[:n] -= B_p @ law
+        M[Sb] -= pt.B_p @ law
         g = np.zeros((nz, 1))
-        g[:n] = B_p
+        g[Sb] = pt.B_p
         if loop.has_observer:
             if loop.plant is not None:
-                M[e] -= (B - B_p) @ law
+                M[e] -= pt.dB @ law
             if loop.observer_input == "applied":
-                g[e] = B - B_p
+                g[e] = pt.dB
             else:
                 M[e] += B @ law
-                g[e] = -B_p
+                g[e] = -pt.PB
         cols.append(g)
     if delay_y:
         if not loop.has_observer:
             raise ParameterError("measurement_delay", "needs an observer (state feedback "
                                  "uses the true state)")
         if loop.plant is not None:
-            M[e, :n] -= loop.L @ (C_p - C)
-        M[e, :n] -= loop.L @ C
+            M[e, Sb] -= loop.L @ pt.dC
+        M[e, Sb] -= loop.L @ pt.CS
         g = np.zeros((nz, C.shape[0]))
         g[e] = loop.L
         cols.append(g)

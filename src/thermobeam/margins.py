@@ -283,21 +283,21 @@ def _channel(loop: LinearLoop, channel: str, measurements: tuple[int, ...] | Non
     from .loops import _command_row
 
     s = loop.system(Implementation())
-    keep, n, nz = s.keep, loop.size, s.M.shape[0]
-    _, B_p, C_p = loop.plant if loop.plant is not None else (loop.A, loop.B, loop.C)
+    keep, nz, pt = s.keep, s.M.shape[0], loop._plant_terms()
+    Sb, eb, C_p = s.blocks["S"], s.blocks["e"], pt.C_p
     if channel == "input":
         b = np.zeros((nz, 1))
-        b[:n] = B_p
+        b[Sb] = pt.B_p
         if loop.has_observer:
-            b[n:2 * n] = (loop.B - B_p) if loop.observer_input == "applied" else -B_p
+            b[eb] = pt.dB if loop.observer_input == "applied" else -pt.PB
         k = _command_row(loop, s)[None, :]
     else:
         if not loop.has_observer:
             raise ParameterError("channel", "state feedback has no measurement channel")
         b = np.zeros((nz, C_p.shape[0]))
-        b[n:2 * n] = loop.L
+        b[eb] = loop.L
         k = np.zeros((C_p.shape[0], nz))
-        k[:, :n] = C_p
+        k[:, Sb] = C_p
         if measurements is not None:
             sel = list(measurements)
             if not sel or any(not 0 <= i < C_p.shape[0] for i in sel):

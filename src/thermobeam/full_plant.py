@@ -1,0 +1,74 @@
+"""The slender design on the full Timoshenko plant: is the paper's loop stable on the physics
+it neglected (docs/timoshenko.md)?
+
+A state- or output-feedback :class:`~thermobeam.loops.LinearLoop` designed on the slender
+plant (mu = 0) is put on the :class:`~thermobeam.timoshenko.TimoshenkoPlant` of the same grid:
+the law and the observer see the slender variables of the full state (``S = Pi P``,
+:meth:`~thermobeam.timoshenko.TimoshenkoPlant.slender_projection`), the measurements
+``xi(0), C X, u(0)`` are computed from the full state, and the root moment u1 (eq:Phi1) is the
+paper's functional of
+
+* the true state (``u1_source="state"``, the default: as in the slender model, where u1 is
+  part of the open loop and the design assumes it exact; this isolates the effect of mu), or
+* the observer's estimate (``"estimate"``, output feedback only: what an implementation without
+  a full-state sensor would do; the estimate is of the slender variables, so u1 also misses
+  the full model's Phi(0)).
+
+:func:`slenderness_margin` is the largest mu below which the loop is stable (scan and
+bisection on the refined rightmost eigenvalue, :func:`~thermobeam.margins.stability_boundary`).
+Every margin of :mod:`thermobeam.margins` applies to the returned loops unchanged.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import ParameterError
+from .loops import LinearLoop, SimulatedPlant
+from .margins import Boundary, stability_boundary
+from .semidiscrete import SemiDiscretePlant
+from .timoshenko import TimoshenkoModel, TimoshenkoPlant, slender_u1_row
+from .validation import one_of, real
+
+#: Where the root moment u1 is computed from.
+U1_SOURCES = ("state", "estimate")
+
+
+def full_plant_loop(loop: LinearLoop, slender_plant: SemiDiscretePlant,
+                    model: TimoshenkoModel, *, u1_source: str = "state") -> LinearLoop:
+    """``loop`` (designed on ``slender_plant``) on the full plant of ``model`` on the same
+    grid (module docstring)."""
+    one_of("u1_source", u1_source, U1_SOURCES)
+    if u1_source == "estimate" and not loop.has_observer:
+        raise ParameterError("u1_source", "'estimate' needs an observer (state feedback "
+                             "computes u1 from the true state)")
+    if u1_source == "estimate" and model.root != "paper":
+        raise ParameterError("u1_source", f"'estimate' needs the paper's root moment, the "
+                             f"model has root = {model.root!r}")
+    plant = TimoshenkoPlant(model, slender_plant.grid)
+    Pi = plant.slender_projection(slender_plant.system.n)
+    if Pi.shape[0] != loop.size:
+        raise ParameterError("slender_plant", f"has {Pi.shape[0]} states on this grid, the "
+                             f"loop {loop.size}: design and plant must share the grid")
+    C_y = plant.measurements(float(np.asarray(slender_plant.system.C)[0, 0]))
+    A_p, from_error = plant.A, None
+    if u1_source == "estimate":
+        K_s = slender_u1_row(slender_plant, model)[None, :]
+        A_p = plant.A_free + plant.B_u1 @ (K_s @ Pi)
+        from_error = plant.B_u1 @ K_s
+    sim = SimulatedPlant(A_p, plant.B, C_y, projection=Pi, keep=plant.keep,
+                         from_error=from_error)
+    return loop.on_plant(sim)
+
+
+def slenderness_margin(loop: LinearLoop, slender_plant: SemiDiscretePlant,
+                       model: TimoshenkoModel, *, u1_source: str = "state",
+                       start: float = 1e-6, stop: float | None = None, factor: float = 4.0,
+                       rtol: float = 0.02) -> Boundary:
+    """The largest mu (searched from ``start`` up to ``stop``, default the model's mu) with
+    ``loop`` on the full plant still stable."""
+    stop = model.mu if stop is None else real("stop", stop, positive=True)
+    return stability_boundary(
+        lambda mu: full_plant_loop(loop, slender_plant, model.with_(mu=mu),
+                                   u1_source=u1_source).rate(),
+        "mu", start=start, stop=stop, factor=factor, rtol=rtol, nominal_rate=loop.rate())

@@ -11,14 +11,15 @@ foundations  errors, validation, resources, output, expressions, the private hel
 model        system, blade, fingerprint
 grid         grid, resolution
 kernels      kernels/* (controller, power series, resolvent, observer kernels)
-operators    semidiscrete (the plant's operator)
+operators    semidiscrete (the plant's operator), timoshenko (the full plant)
 laws         control, gains, observer (controller and observer dynamics)
 simulation   simulate, spectra
-physics      physics
+physics      physics, timoshenko_energy
 scenarios    scenario
 results      results, records, metrics, provenance
 runs         runs, study
-robustness   loops, margins, mismatch, baselines, designs (perturbed and robustified loops)
+robustness   loops, margins, mismatch, baselines, designs, implemented (perturbed and robustified
+             loops), full_plant (the slender design on the full Timoshenko plant)
 reports      report, plots
 campaigns    reproduce, examples, cases, campaign, campaign_store, atlas
 cli          cli
@@ -44,14 +45,15 @@ LAYERS = [
     ("model", {"system", "blade", "fingerprint"}),
     ("grid", {"grid", "resolution"}),
     ("kernels", {"kernels"}),
-    ("operators", {"semidiscrete"}),
+    ("operators", {"semidiscrete", "timoshenko"}),
     ("laws", {"control", "gains", "observer"}),
     ("simulation", {"simulate", "spectra"}),
-    ("physics", {"physics"}),
+    ("physics", {"physics", "timoshenko_energy"}),
     ("scenarios", {"scenario"}),
     ("results", {"results", "records", "metrics", "provenance"}),
     ("runs", {"runs", "study"}),
-    ("robustness", {"loops", "margins", "mismatch", "baselines", "designs"}),
+    ("robustness", {"loops", "margins", "mismatch", "baselines", "designs", "implemented",
+                    "full_plant"}),
     ("reports", {"report", "plots"}),
     ("campaigns", {"reproduce", "examples", "cases", "campaign", "campaign_store", "atlas"}),
     ("cli", {"cli"}),

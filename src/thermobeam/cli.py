@@ -33,6 +33,7 @@ from .output import RunDirectory, interrupt_handling, pause_point, prepare_outpu
 from .validation import integer, real
 
 if TYPE_CHECKING:
+    from .loops import Implementation
     from .scenario import Scenario
 
 # The scenario's key for each value a flag overrides (``[simulation] nx`` for ``--nx``).
@@ -192,6 +193,9 @@ def _digest(summary) -> dict:
         out.update({"physical.energy_initial": p.energy_initial,
                     "physical.energy_final": p.energy_final,
                     "physical.tip_displacement_peak_m": p.tip_displacement_peak_m})
+    implementation = getattr(summary, "implementation", None)
+    if implementation is not None:
+        out.update({f"implementation.{k}": v for k, v in implementation.to_dict().items()})
     return out
 
 
@@ -209,9 +213,96 @@ def _save_run(results, out: str, figures: bool, overwrite: bool) -> list[Path]:
     return [run.final(p) for p in written]
 
 
+#: The flags of an implemented loop (thermobeam.implemented) by their argparse destination,
+#: which is the library's key where the library has one.
+IMPLEMENTATION_FLAGS = {"control_period": "--control-period", "input_delay": "--input-delay",
+                        "measurement_delay": "--measurement-delay", "u_max": "--u-max",
+                        "u_max_torque": "--u-max-torque"}
+
+
+def _implementation(args, scenario: Scenario) -> tuple[Implementation, float | None] | None:
+    """``(Implementation, u_max)`` of the implementation flags, or None when none is given
+    (the ideal loop); every combination the model does not cover refused, naming the flags."""
+    given = [flag for key, flag in IMPLEMENTATION_FLAGS.items()
+             if getattr(args, key) is not None]
+    if not given:
+        return None
+    if args.loop not in ("state-feedback", "output-feedback"):
+        raise ParameterError(given[0], "implements a designed law: only with --loop "
+                             "state-feedback or output-feedback")
+    if args.sample_period is not None or args.noise_std is not None:
+        name = "--sample-period" if args.sample_period is not None else "--noise-std"
+        raise ParameterError(name, "is the sampled, noisy measurement of the ideal loop and "
+                             f"does not combine with {given[0]} (--control-period samples "
+                             "the measurements at its own clock)")
+    if args.measurement_delay is not None and args.loop != "output-feedback":
+        raise ParameterError("--measurement-delay", "delays the measurements of the observer: "
+                             "only with --loop output-feedback (state feedback uses the true "
+                             "state; its delay is --input-delay)")
+    delay = next((f for f in ("--input-delay", "--measurement-delay") if f in given), None)
+    if delay is not None and args.control_period is not None:
+        raise ParameterError(delay, "together with --control-period (a delay together with "
+                             "sampling) is not modelled: give one perturbation at a time")
+    if args.u_max is not None and args.u_max_torque is not None:
+        raise ParameterError("--u-max-torque", "and --u-max are the same limit: give one")
+    limit = "--u-max" if args.u_max is not None else "--u-max-torque"
+    if limit in given and args.control_period is None:
+        raise ParameterError(limit, "limits the held command: needs --control-period")
+    u_max = args.u_max
+    if args.u_max_torque is not None:
+        from .implemented import input_unit_Nm
+
+        unit = input_unit_Nm(scenario)
+        if unit is None:
+            raise ParameterError("--u-max-torque", "needs the blade's scaling (J*, omega0*): "
+                                 "give --u-max in the input unit of the system")
+        u_max = args.u_max_torque / unit
+    from .implemented import check_implemented, loop_implementation
+
+    names = {k: v for k, v in IMPLEMENTATION_FLAGS.items() if v in given}
+    if u_max is not None:
+        names["u_max"] = limit
+    with _as_flags(names):
+        impl = loop_implementation(args.loop, control_period=args.control_period,
+                                   input_delay=args.input_delay or 0.0,
+                                   measurement_delay=args.measurement_delay or 0.0)
+        check_implemented(scenario, args.loop, impl, u_max)
+    return impl, u_max
+
+
+def _simulate_implemented(args, scenario: Scenario, impl: Implementation,
+                          u_max: float | None) -> int:
+    """``simulate`` of a loop as implemented (thermobeam.implemented): the same run
+    directory as an ideal run, its summary with the implementation."""
+    from .implemented import simulate_implemented
+    from .simulate import MethodSwitchWarning
+
+    pause_point("design")
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", MethodSwitchWarning)
+            with _as_flags({"method": "--method"} if args.method else {}):
+                results = simulate_implemented(scenario, args.loop, impl, u_max=u_max)
+    except SimulationBlowUp as exc:
+        if exc.results is not None:  # saved marked incomplete; main() says where
+            _save_run(exc.results, args.out, not args.no_figures, args.overwrite)
+        raise
+    finally:
+        for w in caught:
+            print(f"thermobeam: warning: {w.message}", file=sys.stderr)
+    files = _save_run(results, args.out, not args.no_figures, args.overwrite)
+    print(json.dumps(_digest(results.summary), indent=2))
+    print("wrote " + ", ".join(str(f) for f in files))
+    return 0
+
+
 def cmd_simulate(args) -> int:
     prepare_output(args.out, args.overwrite)
     scenario = _scenario(args, tuple(SIMULATION_FLAGS))
+    implementation = _implementation(args, scenario)
+    if implementation is not None:
+        _warn_coarse(scenario, (args.loop,))
+        return _simulate_implemented(args, scenario, *implementation)
     measurement = _measurement(args, scenario.simulation.dt_out)
     _warn_coarse(scenario, (args.loop,))
     from tqdm import tqdm
@@ -446,6 +537,21 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output feedback: Gaussian noise on the samples (one value, or three: "
                         "xi(0), C X, u(0)); the period defaults to --dt-out")
     p.add_argument("--seed", type=_count(0), default=0, help="seed of the measurement noise")
+    p.add_argument("--control-period", dest="control_period", type=_number(positive=True),
+                   metavar="H", help="digital controller: the command held (zero-order hold) "
+                   "for H, computed from the state (state feedback) or the measurements "
+                   "(output feedback) sampled at the same clock")
+    p.add_argument("--input-delay", dest="input_delay", type=_number(nonnegative=True),
+                   metavar="TAU", help="the plant receives the command TAU late")
+    p.add_argument("--measurement-delay", dest="measurement_delay",
+                   type=_number(nonnegative=True), metavar="TAU",
+                   help="output feedback: the observer receives the measurements TAU late")
+    p.add_argument("--u-max", dest="u_max", type=_number(positive=True), metavar="U",
+                   help="actuator limit |U_g| <= U on the held command (needs "
+                        "--control-period)")
+    p.add_argument("--u-max-torque", dest="u_max_torque", type=_number(positive=True),
+                   metavar="NM", help="the same limit in N m: |J* omega0*^2 U_g| <= NM (the "
+                   "blade)")
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("spectrum", help="rightmost eigenvalues of the semi-discrete operator")

@@ -21,6 +21,8 @@ Every margin of :mod:`thermobeam.margins` applies to the returned loops unchange
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .errors import ParameterError
@@ -72,3 +74,17 @@ def slenderness_margin(loop: LinearLoop, slender_plant: SemiDiscretePlant,
         lambda mu: full_plant_loop(loop, slender_plant, model.with_(mu=mu),
                                    u1_source=u1_source).rate(),
         "mu", start=start, stop=stop, factor=factor, rtol=rtol, nominal_rate=loop.rate())
+
+
+def full_state_from_slender(S: np.ndarray, slender_plant: SemiDiscretePlant, blade: Any,
+                            plant: TimoshenkoPlant) -> np.ndarray:
+    """The full plant's state with the physical fields of the slender state ``S``:
+    varpi_t, varpi_x and DeltaT as they are, Phi_x the slender model's quasi-static
+    curvature (docs/theory/blade_model.md §3), Phi_t = 0 and Y = Phi(0) = 0 (what the
+    slender u1 enforces)."""
+    from .physics import Reconstruction
+
+    rec = Reconstruction(blade, slender_plant)
+    L = slender_plant.layout
+    return plant.initial_state(rec.varpi_t(S), rec.varpi_x(S), 0.0, rec.Phi_x(S),
+                               rec.delta_T(S), float(S[L.z]), float(S[L.X][0]), 0.0, S[L.d])

@@ -406,11 +406,8 @@ def simulate_scenario(
     if design is None:
         design = design_loop(scenario, loop)
     sparse = as_sparse_operator(design.operator) is not None
-    plant, law, size = design.plant, design.controller, design.size
-    ini = scenario.initial_values()
-    S0 = plant.initial_state(ini["xi0"], ini["eta0"], ini["u0"], ini["z0"], ini["X0"], ini["d0"])
-    if design.observer is not None:
-        S0 = np.concatenate([S0, _observer_initial_state(scenario, plant, ini) - S0])
+    plant, size = design.plant, design.size
+    S0 = initial_loop_state(scenario, design)
     d = scenario.design
     warned = tuple(str(w) for w in grid_warnings(
         plant.grid.kind.value, plant.grid.N, loop, d.kernel_nx, d.observer_nx))
@@ -419,14 +416,7 @@ def simulate_scenario(
         noise_std=tuple(np.ravel(getattr(measurement, "noise_std", 0.0)).tolist()))
 
     def results(traj: Trajectory, error: str | None = None) -> Results:
-        extra_data = {}
-        if design.observer is not None:
-            Se = traj.S[:, size:]
-            Sh = traj.S[:, :size] + Se
-            extra_data = _observer_fields(scenario, plant, traj.S[:, :size], Se)
-            traj = replace(traj, S=traj.S[:, :size], U=Sh @ law.F[0])
-        elif law is not None:
-            traj = replace(traj, U=traj.S @ law.F[0])
+        traj, extra_data = plant_trajectory(scenario, design, traj)
         now = time.perf_counter()
         return Results(scenario=scenario, design=design, trajectory=traj,
                        simulation_time_s=now - sim_start, total_time_s=now - start,
@@ -457,6 +447,38 @@ def simulate_scenario(
             exc.results = results(partial, error=str(exc))
         raise
     return results(traj)
+
+
+def initial_loop_state(scenario: Scenario, design: LoopDesign) -> np.ndarray:
+    """The scenario's initial data as a state of the designed loop: the plant state ``S0``
+    (open loop, state feedback), or ``[S0; e0]`` with ``e0 = S_hat0 - S0`` the observer's
+    initial error (the offsets of ``[initial] *_hat_offset``; output feedback)."""
+    plant = design.plant
+    ini = scenario.initial_values()
+    S0 = plant.initial_state(ini["xi0"], ini["eta0"], ini["u0"], ini["z0"], ini["X0"], ini["d0"])
+    if design.observer is not None:
+        S0 = np.concatenate([S0, _observer_initial_state(scenario, plant, ini) - S0])
+    return S0
+
+
+def plant_trajectory(scenario: Scenario, design: LoopDesign, traj: Trajectory,
+                     U: np.ndarray | None = None) -> tuple[Trajectory, dict]:
+    """A trajectory of the designed loop as :class:`~thermobeam.results.Results` holds it: the
+    plant state S (the first ``design.size`` columns of ``[S; e]``) with the input ``U`` (the
+    input the plant received; default: the law's command, ``F S_hat = F (S + e)`` or ``F S``,
+    the open loop's own ``traj.U``), and the observer's dataset fields (its estimates and
+    errors, from ``e`` itself; none without an observer)."""
+    law, size = design.controller, design.size
+    S = traj.S[:, :size]
+    extra_data = {}
+    if design.observer is not None:
+        Se = traj.S[:, size:]
+        extra_data = _observer_fields(scenario, design.plant, S, Se)
+        if U is None:
+            U = (S + Se) @ law.F[0]
+    elif law is not None and U is None:
+        U = S @ law.F[0]
+    return replace(traj, S=S, U=traj.U if U is None else U), extra_data
 
 
 def _propagate_measured(design: LoopDesign, S0, sim, measurement, name_of, progress):

@@ -771,3 +771,146 @@ def test_a_campaign_leaves_the_environment_as_it_was(tmp_path):
     before = {k: os.environ.get(k) for k in campaign.WORKER_ENV}
     run_campaign(spec_of(SPECTRUM, tmp_path), tmp_path / "store", workers=1, progress=False)
     assert {k: os.environ.get(k) for k in campaign.WORKER_ENV} == before
+
+
+# --- the full Timoshenko plant (run.model = "timoshenko") -------------------------------------
+
+#: The paper's blade on the smallest grid of these tests (the plant on 12 intervals, kernels
+#: on 48): its slender design is not stable there, so the truths are the library's own
+#: computations on the same design, not a sign.
+PAPER = """
+[base]
+preset = "paper"
+[base.design]
+kernel_nx = 48
+[base.simulation]
+nx = 12
+"""
+
+
+def paper_scenario():
+    import tomllib
+
+    return scenario_from_document(tomllib.loads(PAPER)["base"], "test", "paper")
+
+
+def test_mu_axis_of_rate_cases_matches_the_slender_design_on_the_full_plant(scheduler, tmp_path):
+    """A run.mu axis of kind "rate" on the full plant: each case's rate against
+    full_plant_loop built here on the same design, and one design for all the cases."""
+    from thermobeam.full_plant import full_plant_loop
+    from thermobeam.loops import LinearLoop
+    from thermobeam.timoshenko import TimoshenkoModel
+
+    mus = [1e-9, 1e-6, 1e-3, 0.343]
+    spec = spec_of(PAPER + f"""
+[run]
+kind = "rate"
+loop = "state-feedback"
+model = "timoshenko"
+[[axis]]
+key = "run.mu"
+values = {mus}
+""", tmp_path)
+    summary = run_campaign(spec, tmp_path / "store", scheduler=scheduler, progress=False)
+    ds = opened(tmp_path / "store")
+    assert list(ds.status.values) == ["done"] * len(mus)
+    assert summary.designs == 1 and set(ds.design_group.values) == {0}  # one design, shared
+    assert set(ds.design_source.values) <= {"shared", "cache"}
+    assert ds["run.mu"].values.tolist() == mus
+    sc = paper_scenario()
+    d = design_loop(sc, "state-feedback")
+    lp = LinearLoop.from_design(d)
+    rates = [full_plant_loop(lp, d.plant, TimoshenkoModel.from_blade(sc.blade, mu=mu)).rate()
+             for mu in mus]
+    np.testing.assert_allclose(ds["rate"].values, rates, rtol=1e-8)
+    np.testing.assert_allclose(ds["ideal_rate"].values, rates, rtol=1e-8)  # no hold, no delay
+    assert len(set(np.round(rates, 6))) == len(mus)  # mu changes the plant: the rates differ
+    assert all(abs(r - lp.rate()) > 1e-6 for r in rates)  # and none is the slender plant's
+
+
+def test_full_plant_defaults_estimate_and_margins_match_the_library(tmp_path):
+    """Output feedback on the full plant with mu left out (the blade's physical value), u1
+    from the estimate and a root damping, evaluated in this process: kind "rate" against
+    full_plant_loop, kind "margins" against thermobeam.margins on the same loop."""
+    from thermobeam.cases import describe, evaluate_case
+    from thermobeam.full_plant import full_plant_loop
+    from thermobeam.loops import Implementation, LinearLoop
+    from thermobeam.margins import delay_margin_nyquist, max_period
+    from thermobeam.timoshenko import TimoshenkoModel
+
+    run = ('loop = "output-feedback"\nmodel = "timoshenko"\nu1_source = "estimate"\n'
+           "root_damping = 0.5\n")
+    rate_case, = build_cases(parse_spec(
+        PAPER + f'[run]\nkind = "rate"\n{run}control_period = 0.01\n')).cases
+    margins_case, = build_cases(parse_spec(PAPER + f'[run]\nkind = "margins"\n{run}')).cases
+    sc = paper_scenario()
+    d = design_loop(sc, "output-feedback")
+    model = TimoshenkoModel.from_blade(sc.blade).with_(root_damping=0.5)
+    assert model.mu == sc.blade.mu_phys == pytest.approx(0.343, abs=5e-4)
+    lp = full_plant_loop(LinearLoop.from_design(d), d.plant, model, u1_source="estimate")
+    got = evaluate_case(rate_case)
+    assert got.error is None, got.error
+    h = Implementation(control_period=0.01, measurement_period=0.01)
+    assert got.outcome.rate == pytest.approx(lp.rate(h), rel=1e-8)
+    assert got.outcome.ideal_rate == pytest.approx(lp.rate(), rel=1e-8)
+    # The margins of that loop: not stable on this grid, so no delay margin (the library's
+    # own error), as the case records.
+    assert max_period(lp, "both", rtol=0.02).status == "unstable-nominal"
+    with pytest.raises(ParameterError) as direct:
+        delay_margin_nyquist(lp, "input", points=1500)
+    got = evaluate_case(margins_case)
+    assert got.outcome is None and got.error == describe(direct.value)
+
+
+@pytest.mark.parametrize("base, run, named", [
+    ("paper", 'model = "timoshenko"\nmu = -1.0', "parameter '[run] mu': must be > 0"),
+    ("paper", 'model = "timoshenko"\nmu = 0.0', "parameter '[run] mu': must be > 0"),
+    ("paper", 'model = "euler"', "parameter '[run] model': must be one of ['slender', "
+     "'timoshenko']"),
+    ("paper", 'model = "timoshenko"\nu1_source = "estimate"', "parameter '[run] u1_source': "
+     "'estimate'"),
+    ("paper", 'model = "timoshenko"\nu1_source = "sensor"', "parameter '[run] u1_source': must "
+     "be one of"),
+    ("paper", "mu = 0.1", "parameter '[run] mu': is a setting of the full plant"),
+    ("paper", 'model = "slender"\nroot_damping = 0.2', "parameter '[run] root_damping': is a "
+     "setting of the full plant"),
+    ("paper", 'model = "timoshenko"\nroot_damping = -0.2', "parameter '[run] root_damping': "
+     "must be >= 0"),
+    ("paper", 'model = "timoshenko"\n[mismatch]\nE = 0.1', "parameter '[mismatch] E': scales a "
+     "parameter of the slender plant"),
+    ("system", 'model = "timoshenko"', "parameter '[run] model': 'timoshenko' is the full model "
+     "of the blade"),
+])
+def test_full_plant_settings_are_refused_naming_the_key(tmp_path, capsys, base, run, named):
+    """Refused before any work: status 2, one line naming the key as written."""
+    base = {"paper": PAPER, "system": BASE}[base]
+    bad = spec_of(base + f'[run]\nkind = "rate"\nloop = "state-feedback"\n{run}\n', tmp_path)
+    assert campaign.main([str(bad), "--store", str(tmp_path / "store")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("thermobeam: error:") and named in err[0], err
+    assert not (tmp_path / "store").exists()
+
+
+def test_full_plant_settings_on_an_axis_refuse_their_cases():
+    spec = parse_spec(PAPER + """
+[run]
+kind = "rate"
+loop = "state-feedback"
+model = "timoshenko"
+[[axis]]
+key = "run.mu"
+values = [-1.0, 0.1]
+[[axis]]
+key = "run.model"
+values = ["timoshenko", "slender"]
+""")
+    built = build_cases(spec)
+    assert [c.index for c in built.cases] == [2]  # mu = 0.1 on the full plant
+    assert built.refused[0][0] == ("run.mu = -1.0, run.model = 'timoshenko': parameter 'run.mu': "
+                                   "must be > 0 (got -1.0)")
+    assert "run.model = 'slender': parameter 'run.mu': is a setting of the full plant" in (
+        built.refused[3][0])
+    # the kinds that do not run a plant do not read the settings
+    with pytest.raises(ParameterError, match=r"'\[run\] model': is not used by kind 'spectrum'"):
+        parse_spec(PAPER + '[run]\nkind = "spectrum"\nloop = "state-feedback"\n'
+                   'model = "timoshenko"\n')

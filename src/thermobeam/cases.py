@@ -12,7 +12,12 @@ outcome record:
 * ``"simulate"`` (:class:`SimulateOutcome`): :func:`thermobeam.runs.simulate_scenario` on the
   designed loop, every scalar of :class:`~thermobeam.metrics.RunMetrics` (``X_peak``,
   ``observer.error_final``, ``physical.energy_final``, ...), the loop's spectrum, the time
-  integrator used and, with ``run.series = N``, X(t) and U(t) at N equally spaced times.
+  integrator used and, with ``run.series = N``, X(t) and U(t) at N equally spaced times;
+* ``"rate"`` (:class:`RateOutcome`) and ``"margins"`` (:class:`MarginsOutcome`): the designed
+  loop as a :class:`~thermobeam.loops.LinearLoop` on the case's plant (``run.model``: the
+  slender plant, possibly in error by ``[mismatch]``, or the full Timoshenko blade of
+  :func:`thermobeam.full_plant.full_plant_loop` with ``run.mu``, ``run.root_damping``,
+  ``run.u1_source``), its rate under a hold or a delay, or its margins.
 
 **Registries.**  :data:`KINDS` holds the kinds (:func:`register_kind` adds one: its
 evaluator, its outcome record and the run settings it reads).  The run settings are the
@@ -53,6 +58,7 @@ import numpy as np
 from . import validation as check
 from .errors import ParameterError, ThermobeamError
 from .fingerprint import design_key
+from .full_plant import U1_SOURCES
 from .metrics import RunMetrics
 from .observer import MEASUREMENTS, SampledMeasurement
 from .records import Record
@@ -80,6 +86,12 @@ def _mismatch_fields():
 
 #: The mismatch settings, a base of :class:`RunSettings` (one field per parameter).
 _MismatchSettings = make_dataclass("_MismatchSettings", _mismatch_fields(), frozen=True)
+
+#: The plants a loop of kind "rate" or "margins" runs on: the slender model it was designed
+#: on (mu = 0), or the full Timoshenko blade (:mod:`thermobeam.full_plant`).
+MODELS = ("slender", "timoshenko")
+#: The run settings of the full plant (besides ``model``), defaults meaning "not given".
+_FULL_PLANT_FIELDS = ("mu", "root_damping", "u1_source")
 
 
 @dataclass(frozen=True)
@@ -112,6 +124,20 @@ class RunSettings(_MismatchSettings):
         "run.input_delay", "rate: delay of the input (thermobeam.loops)"))
     measurement_delay: float = field(default=0.0, metadata=_key(
         "run.measurement_delay", "rate, output feedback: delay of the three measurements"))
+    model: str = field(default="slender", metadata=_key(
+        "run.model", "rate, margins: the plant the designed loop runs on: 'slender' (the "
+        "design model, mu = 0) or 'timoshenko' (the full blade, rotary inertia kept; "
+        "thermobeam.full_plant)"))
+    mu: float | None = field(default=None, metadata=_key(
+        "run.mu", "rate, margins, model = 'timoshenko': the rotary inertia mu = rho I of the "
+        "full plant (default: the blade's physical value, 0.343 for the paper's blade)"))
+    root_damping: float = field(default=0.0, metadata=_key(
+        "run.root_damping", "rate, margins, model = 'timoshenko': damping k of the root "
+        "moment, Phi_x(1) = u1 - k Phi_t(1)"))
+    u1_source: str = field(default="state", metadata=_key(
+        "run.u1_source", "rate, margins, model = 'timoshenko': the root moment u1 from the "
+        "plant's true state ('state') or from the observer's estimate ('estimate', output "
+        "feedback)"))
 
     def __post_init__(self) -> None:
         k = {f.name: f.metadata["key"] for f in fields(self)}
@@ -146,6 +172,31 @@ class RunSettings(_MismatchSettings):
             name = k["sample_period"] if self.sample_period is not None else k["noise_std"]
             raise ParameterError(name, "feeds the observer: only with run.loop = "
                                  "'output-feedback'", self.loop)
+        self._check_full_plant(k)
+
+    def _check_full_plant(self, k: dict[str, str]) -> None:
+        """The full-plant settings: each value alone, then together (``k``: field -> key)."""
+        check.one_of(k["model"], self.model, MODELS)
+        if self.mu is not None:
+            check.real(k["mu"], self.mu, positive=True)
+        check.real(k["root_damping"], self.root_damping, nonnegative=True)
+        check.one_of(k["u1_source"], self.u1_source, U1_SOURCES)
+        if self.model == "slender":
+            for name in _FULL_PLANT_FIELDS:
+                f = next(f for f in fields(self) if f.name == name)
+                if getattr(self, name) != f.default:
+                    raise ParameterError(k[name], "is a setting of the full plant: only with "
+                                         "run.model = 'timoshenko' (run.model is 'slender', "
+                                         "the design model, mu = 0)", getattr(self, name))
+            return
+        if self.u1_source == "estimate" and self.loop != "output-feedback":
+            raise ParameterError(k["u1_source"], "'estimate' computes u1 from the observer's "
+                                 "estimate: only with run.loop = 'output-feedback'", self.loop)
+        if self.mismatch:
+            name = next(iter(self.mismatch))
+            raise ParameterError(f"mismatch.{name}", "scales a parameter of the slender "
+                                 "plant: not with run.model = 'timoshenko' (one plant at a "
+                                 "time)", self.mismatch[name])
 
     @property
     def mismatch(self) -> dict[str, float]:
@@ -312,8 +363,10 @@ class SimulateOutcome(Outcome):
 @dataclass(frozen=True)
 class RateOutcome(Outcome):
     """The exponential rate (1/time) of the designed loop under the case's implementation
-    and plant mismatch (:meth:`thermobeam.loops.LinearLoop.rate`: refined rightmost real
-    part, or log(spectral radius)/h of the one-period map), and of the ideal loop."""
+    on the case's plant (the slender one, in error by the mismatch settings, or the full
+    Timoshenko blade: run.model) (:meth:`thermobeam.loops.LinearLoop.rate`: refined
+    rightmost real part, or log(spectral radius)/h of the one-period map), and of the ideal
+    loop on the same plant."""
 
     rate: float
     ideal_rate: float
@@ -321,8 +374,9 @@ class RateOutcome(Outcome):
 
 @dataclass(frozen=True)
 class MarginsOutcome(Outcome):
-    """The margins of the designed loop (:mod:`thermobeam.margins`; None where not bracketed
-    or not defined for the loop): h* with command and measurements held (state feedback: the
+    """The margins of the designed loop on the case's plant (the slender one, or the full
+    Timoshenko blade: run.model) (:mod:`thermobeam.margins`; None where not bracketed or not
+    defined for the loop): h* with command and measurements held (state feedback: the
     command), with measurements only, tau* of the input and of the measurements (loop
     transfer), and the ideal loop's rate."""
 
@@ -440,15 +494,39 @@ def _simulate(case: Case, design: LoopDesign) -> SimulateOutcome:
     return SimulateOutcome(res.metrics, design.spectrum, res.summary.time_method, series)
 
 
+def _check_plant(scenario: Scenario, settings: RunSettings) -> None:
+    """The full plant (run.model = 'timoshenko') exists only for the blade."""
+    if settings.model == "timoshenko" and scenario.blade is None:
+        raise ParameterError("run.model", "'timoshenko' is the full model of the blade: it "
+                             "needs a blade base (a preset), not a [system]", settings.model)
+
+
+def full_plant_model(scenario: Scenario, settings: RunSettings):
+    """The :class:`~thermobeam.timoshenko.TimoshenkoModel` of a case with run.model =
+    'timoshenko': the scenario's blade with the case's mu (default: the blade's physical
+    value) and root damping."""
+    from .timoshenko import TimoshenkoModel
+
+    _check_plant(scenario, settings)
+    model = TimoshenkoModel.from_blade(scenario.blade, mu=settings.mu)
+    return model.with_(root_damping=settings.root_damping) if settings.root_damping else model
+
+
 def _linear_loop(case: Case, design: LoopDesign):
-    """The designed loop, its plant in error by the case's mismatch settings."""
+    """The designed loop on the case's plant: the slender model in error by the case's
+    mismatch settings, or the full Timoshenko plant (run.model = 'timoshenko')."""
+    from .full_plant import full_plant_loop
     from .loops import LinearLoop
     from .mismatch import mismatched_loop
 
-    if case.settings.loop == "open":
+    s = case.settings
+    if s.loop == "open":
         raise ParameterError("run.loop", "rates and margins are of a closed loop", "open")
     lp = LinearLoop.from_design(design)
-    return mismatched_loop(lp, case.scenario, design.plant.grid, case.settings.mismatch)
+    if s.model == "timoshenko":
+        return full_plant_loop(lp, design.plant, full_plant_model(case.scenario, s),
+                               u1_source=s.u1_source)
+    return mismatched_loop(lp, case.scenario, design.plant.grid, s.mismatch)
 
 
 def _rate(case: Case, design: LoopDesign) -> RateOutcome:
@@ -504,13 +582,15 @@ register_kind(CaseKind(
     "optional series X(t), U(t)", _check_simulate))
 register_kind(CaseKind(
     "rate", _rate, RateOutcome,
-    frozenset({"control_period", "input_delay", "measurement_delay",
-               *(f.name for f in fields(_MismatchSettings))}),
-    "the designed loop's exponential rate under a hold, a delay or a plant in error "
-    "(thermobeam.loops, thermobeam.mismatch)"))
+    frozenset({"control_period", "input_delay", "measurement_delay", "model",
+               *_FULL_PLANT_FIELDS, *(f.name for f in fields(_MismatchSettings))}),
+    "the designed loop's exponential rate under a hold, a delay or a plant in error, on the "
+    "slender plant or the full Timoshenko blade (thermobeam.loops, thermobeam.mismatch, "
+    "thermobeam.full_plant)", _check_plant))
 register_kind(CaseKind(
-    "margins", _margins, MarginsOutcome, frozenset(),
-    "sampling and delay margins of the designed loop (thermobeam.margins)"))
+    "margins", _margins, MarginsOutcome, frozenset({"model", *_FULL_PLANT_FIELDS}),
+    "sampling and delay margins of the designed loop, on the slender plant or the full "
+    "Timoshenko blade (thermobeam.margins, thermobeam.full_plant)", _check_plant))
 
 
 # --- the per-worker design cache --------------------------------------------------------------

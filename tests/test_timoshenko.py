@@ -201,7 +201,7 @@ def test_uncoupled_frequencies_match_classical_frequency_equation(root, referenc
     mo = _uncoupled(blade, root)
     ref = frequencies(mo.eps, mo.mu, mo.b2, root=reference_root, count=6)
     om, ev = _beam_frequencies(mo, 60, 6)
-    assert np.abs(om - ref).max() < 1e-6 * ref.max(), (om, ref)
+    assert np.abs(om - ref).max() < 1e-12 * ref.max(), (om, ref)  # measured 6e-15
     # conservative: the modes below the 6th have zero real part to the discretisation error
     low = ev[np.abs(ev) <= ref[-1] * 1.01]
     assert np.abs(low.real).max() < 1e-6

@@ -289,7 +289,9 @@ def _saturation(scenario: Scenario, lp: LinearLoop, plant: Any, period: float,
            "tried": [list(a) for a in res.amplitudes]}
     if scenario.blade is not None:
         b = scenario.blade
-        out["u_max_Nm"] = u_max * b.params.J * b.omega0**2  # U_g = torque / (J* omega0^2)
+        # U_g = U / J and U = 2 (tau_m + c omega_d) (st3), so a bound u_max on U_g bounds the
+        # disk torque by u_max J* omega0*^2 / 2 N m (omega_d = 0, the paper's scenario).
+        out["u_max_Nm"] = 0.5 * u_max * b.params.J * b.omega0**2
     log(f"  saturation: amplitude {res.amplitude} at u_max = {u_max:.4g}")
     return out
 
@@ -447,7 +449,8 @@ def _report(atlas: dict[str, Any], figures: list[str]) -> str:
     lines += ["", "## Saturation", "",
               "The largest multiple of the initial data (d = 0) brought to rest with the "
               "command held at h*/4 and |U| limited to half its unsaturated peak.", "",
-              "| loop | amplitude | u_max (U_g) | u_max (N m) | period |", "|---|---|---|---|---|"]
+              "| loop | amplitude | u_max (U_g) | disk torque limit (N m) | period |",
+              "|---|---|---|---|---|"]
     for name, e in atlas["loops"].items():
         sat = e.get("saturation") or {}
         if "u_max" in sat:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from thermobeam.atlas import AtlasSettings, run_atlas
@@ -69,3 +70,26 @@ def test_existing_atlas_is_not_overwritten(atlas, tmp_path):
     with pytest.raises(ParameterError, match="--out"):
         run_atlas(sc, out, AtlasSettings(nx=(20, 24), designs=("state-feedback",),
                                           mismatch=()))
+
+
+def test_store_holds_the_margins_of_the_json(atlas):
+    # Truth: atlas.json (written from the same Boundary records by another path, _value).
+    import xarray as xr
+
+    _, out, a = atlas
+    ds = xr.open_zarr(out / "store.zarr").load()
+    assert list(ds.grid.values) == [20, 24]
+    for name, e in a["loops"].items():
+        assert ds.nominal_rightmost_eigenvalue.sel(loop=name, grid=24).item() == \
+            pytest.approx(e["nominal_rightmost_eigenvalue"], rel=1e-15)
+        for key in ("max_control_period", "input_delay_margin"):
+            v = e.get(key)
+            if isinstance(v, float):
+                assert ds[key].sel(loop=name, grid=24).item() == pytest.approx(v, rel=1e-15)
+        for p, pair in e.get("mismatch_margins", {}).items():
+            for s, v in zip((-1, 1), pair, strict=True):
+                got = ds.mismatch_margin.sel(loop=name, grid=24, parameter=p, sign=s).item()
+                assert (np.isnan(got) if not isinstance(v, float)
+                        else got == pytest.approx(v, rel=1e-15))
+    sf = a["loops"]["state-feedback"]["monte_carlo"]["samples"]
+    assert np.allclose(ds.monte_carlo_rate.sel(loop="state-feedback").values, sf["rates"])

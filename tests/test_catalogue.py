@@ -137,6 +137,18 @@ CASES: list[Case] = [
     cli("reproduce --out DIR/r --nx 1", "--nx"),
     cli("frobnicate", "frobnicate"),
     cli(f"{SIM} --out DIR/o --discretisation upwind --nx 20000 --loop state-feedback", "nx"),
+    cli(f"{SIM} --out DIR/o --loop state-feedback --measurement-delay 1e-3",
+        "--measurement-delay"),
+    cli(f"{SIM} --out DIR/o --loop state-feedback --u-max 1", "--u-max"),
+    cli(f"{SIM} --out DIR/o --model euler", "--model"),
+    cli(f"{SIM} --out DIR/o --mu 0.1", "--mu"),
+    cli(f"{SIM} --out DIR/o --model timoshenko --mu 0", "--mu"),
+    cli(f"{SIM} --out DIR/o --model timoshenko --root-damping -1", "--root-damping"),
+    cli(f"{SIM} --out DIR/o --model timoshenko --loop state-feedback --u1-source estimate",
+        "--u1-source"),
+    cli(f"{SIM} --out DIR/o --model timoshenko --loop output-feedback --sample-period 0.5",
+        "--sample-period"),
+    cli("spectrum --preset paper --nx 16 --root-damping 0.5", "--root-damping"),
     # --- TOML files -----------------------------------------------------------------------
     toml("[simulation\nnx = 16", "not valid TOML", ConfigError),
     toml("[simulaton]\nnx = 16", "simulaton", ConfigError),
@@ -207,6 +219,15 @@ CASES: list[Case] = [
     toml("[simulation]\ndt_out = 1e-9", "[simulation] dt_out"),
     toml('[simulation]\nmethod = "euler"', "[simulation] method"),
     toml('[simulation]\ndiscretisation = "fem"', "[simulation] discretisation"),
+    toml('[model]\nkind = "euler"', "[model] kind"),
+    toml('[model]\nkind = "timoshenko"\nmu = 0', "[model] mu"),
+    toml("[model]\nmu = 0.2", "[model] mu"),
+    toml('[model]\nkind = "timoshenko"\nroot_damping = -1', "[model] root_damping"),
+    toml('[model]\nkind = "timoshenko"\nu1_source = "observer"', "[model] u1_source"),
+    toml("[model]\nmu_phys = 0.3", "mu_phys", ConfigError),
+    toml("[system]\neps1 = 0.8\neps2 = 1.25\nkappa0 = 0.4\nq0 = 1.1\nq1 = 0.9\nA = [[0.0]]\n"
+         "B = [[1.0]]\nC = [[0.5]]\np2 = [[0.0]]\nq = [[1.0]]\nAd = [[0.0]]\n"
+         '[model]\nkind = "timoshenko"', "[model] kind"),
     # --- Python API -----------------------------------------------------------------------
     api("load_preset('paper', simulation={'nx': 'big'})", "[simulation] nx", ParameterError,
         lambda d: tb.load_preset("paper", simulation={"nx": "big"})),
@@ -249,6 +270,13 @@ CASES: list[Case] = [
         lambda d: tb.simulate_scenario(tb.load_preset("paper"), loop="closed")),
     api("compile_expression('x.__class__', 'xi0')", "xi0", ParameterError,
         lambda d: tb.expressions.compile_expression("x.__class__", "xi0")),
+    api("simulate_scenario(load_preset('paper', model={'kind': 'timoshenko'}))",
+        "[model] kind", ParameterError,
+        lambda d: tb.simulate_scenario(tb.load_preset("paper", model={"kind": "timoshenko"}))),
+    api("load_preset('paper', model={'kind': 'timoshenko'}).check_model('open') with "
+        "u1_source='estimate'", "[model] u1_source", ParameterError,
+        lambda d: tb.load_preset("paper", model={"kind": "timoshenko", "u1_source": "estimate"})
+        .check_model("open")),
 ]
 
 

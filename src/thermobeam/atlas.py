@@ -2,7 +2,8 @@
 
 ``thermobeam atlas --preset paper --out DIR [--quick]`` writes ``DIR/atlas.json`` (per loop:
 the margins under the names below, the grids, their agreement and the simulation checks),
-``DIR/report.md`` and figures.  Names (one per quantity, as in the JSON):
+``DIR/report.md``, figures and ``DIR/store.zarr`` (the same margins and the Monte Carlo
+samples as one xarray Dataset, :func:`_store`).  Names (one per quantity, as in the JSON):
 
 ``nominal_rightmost_eigenvalue``   rate of the ideal loop (refined, 1/time)
 ``max_control_period``             h*: command held and measurements sampled (one clock);
@@ -17,6 +18,10 @@ the margins under the names below, the grids, their agreement and the simulation
                                    rest with the command held at h*/4 and limited to half its
                                    unsaturated peak (state feedback; ``saturation`` has the
                                    limit, also in N m, and the simulations)
+``slenderness_margin``             the largest rotary inertia mu with the loop stable on the
+                                   full Timoshenko plant (the blade; docs/timoshenko.md),
+                                   searched from 1e-12; ``slenderness_margin_damped`` the same
+                                   with the root damper Phi_x(1) = u1 - sqrt(mu) Phi_t(1)
 
 A margin below the search floor (1e-5 for periods, ``margins.PERIOD_FROM``; 1e-6 for
 mismatch) is reported as its bound, ``{"below": 1e-5}``; one beyond the search range as
@@ -47,6 +52,7 @@ from .margins import (
     max_period,
     parameter_margin,
     period_implementation,
+    stability_boundary,
 )
 from .mismatch import mismatched_loop
 from .output import RunDirectory, atomic_write_text
@@ -155,8 +161,9 @@ def _baseline(kind: str, plant: Any, name: str, cache: dict) -> LinearLoop:
                       A_o=plant.A - obs.L @ C)
 
 
-def _margins(scenario: Scenario, lp: LinearLoop, grid: Any, mismatch: tuple[str, ...],
+def _margins(scenario: Scenario, lp: LinearLoop, plant: Any, mismatch: tuple[str, ...],
              log: Callable[[str], None]) -> dict[str, Any]:
+    grid = plant.grid
     out: dict[str, Any] = {}
     obs = lp.has_observer
     out["max_control_period"] = max_period(lp, "both" if obs else "control", rtol=0.02)
@@ -178,7 +185,30 @@ def _margins(scenario: Scenario, lp: LinearLoop, grid: Any, mismatch: tuple[str,
         mm[p] = pair
         log(f"  mismatch {p}: {_value(pair[0])}, {_value(pair[1])}")
     out["mismatch_margins"] = mm
+    if scenario.blade is not None:
+        for key, damped in SLENDERNESS.items():
+            out[key] = stability_boundary(lambda mu, d=damped: _on_full_plant(
+                scenario, lp, plant, mu, d).rate(), "mu", start=1e-12,
+                stop=scenario.blade.mu_phys, factor=10.0, rtol=0.05, nominal_rate=lp.rate())
+            log(f"  {key}: {_value(out[key])}")
     return out
+
+
+#: The slenderness margins: key -> with the matched root damper.
+SLENDERNESS = {"slenderness_margin": False, "slenderness_margin_damped": True}
+
+
+def _on_full_plant(scenario: Scenario, lp: LinearLoop, plant: Any, mu: float,
+                   damped: bool) -> LinearLoop:
+    """``lp`` on the full Timoshenko plant with rotary inertia ``mu`` (u1 from the state;
+    ``damped``: the root damper sqrt(mu) Phi_t(1))."""
+    from .full_plant import full_plant_loop
+    from .timoshenko import TimoshenkoModel
+
+    model = TimoshenkoModel.from_blade(scenario.blade, mu=mu)
+    if damped:
+        model = model.with_(root_damping=float(np.sqrt(mu)))
+    return full_plant_loop(lp, plant, model)
 
 
 def _initial(lp: LinearLoop, seed: int = 0) -> np.ndarray:
@@ -202,6 +232,7 @@ def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings =
                              "quick": settings.quick, "loops": {}, "notes": []}
     checks_for: dict[str, Any] = {}
     rates_for: dict[str, Any] = {}
+    margins_for: dict[str, list[dict[str, Any]]] = {}
     for name in settings.designs:
         per_grid, rates, last = [], [], None
         for nx in settings.nx:
@@ -209,7 +240,7 @@ def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings =
             r = lp.rate()
             rates.append(r)
             log(f"{name} nx={nx}: rate {r:.5f}")
-            per_grid.append(_margins(scenario, lp, plant.grid, settings.mismatch, log)
+            per_grid.append(_margins(scenario, lp, plant, settings.mismatch, log)
                             if r < 0 else {})
             last = (lp, plant)
         entry: dict[str, Any] = {"nominal_rightmost_eigenvalue": rates[-1],
@@ -244,12 +275,14 @@ def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings =
         lp = last[0]
         checks = {}
         if fine:
-            checks = _cross_checks(lp, fine, settings.t_check, log)
+            checks = _cross_checks(lp, fine, settings.t_check, log,
+                                   full_plant=(scenario, last[1]))
         entry["cross_checks"] = checks
         if fine and settings.mismatch:
             entry["monte_carlo"] = _monte_carlo(scenario, last[0], last[1], settings, log)
         checks_for[name] = checks
         rates_for[name] = fine
+        margins_for[name] = per_grid
         atlas["loops"][name] = entry
     atlas["notes"].append(
         "saturation_amplitude needs a stable held implementation of the command: it is "
@@ -259,6 +292,9 @@ def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings =
     with RunDirectory(out_dir, overwrite=overwrite, key="--out") as run:
         atomic_write_text(run.path / "atlas.json", json.dumps(jsonable(atlas), indent=2))
         figures = _figures(run.path, atlas, rates_for)
+        # Zarr format 2, as the campaign store (its string arrays have a stable encoding)
+        _store(atlas, margins_for, settings).to_zarr(run.path / "store.zarr", mode="w",
+                                                       zarr_format=2, consolidated=True)
         atomic_write_text(run.path / "report.md", _report(atlas, figures))
     return atlas
 
@@ -269,6 +305,72 @@ def _initial_state(scenario: Scenario, plant: Any) -> np.ndarray:
     ini = scenario.initial_values()
     return plant.initial_state(ini["xi0"], ini["eta0"], ini["u0"], ini["z0"], ini["X0"],
                                0 * np.asarray(ini["d0"], dtype=float))
+
+
+def _store(atlas: dict[str, Any], margins_for: dict[str, list[dict[str, Any]]],
+            settings: AtlasSettings):
+    """The atlas as one xarray Dataset (``DIR/store.zarr``): every margin per ``loop`` and
+    ``grid`` (its value, NaN where not bracketed, with ``<name>_status``, ``_lower``,
+    ``_upper``), the mismatch margins per ``parameter`` and ``sign``, and the Monte Carlo
+    samples per ``loop`` and ``sample`` (each parameter's delta, the rate, peak |X|, peak
+    |U|).  Names as in ``atlas.json``."""
+    import xarray as xr
+
+    loops, grids = list(margins_for), list(settings.nx)
+    keys = sorted({k for pg in margins_for.values() for m in pg for k in m
+                   if k != "mismatch_margins"})
+    params = list(settings.mismatch)
+    shape = (len(loops), len(grids))
+    data: dict[str, Any] = {}
+
+    def fields(b: Any) -> tuple[float, str, float, float]:
+        if b is None:
+            return np.nan, "not computed", np.nan, np.nan
+        if isinstance(b, Boundary):
+            return (b.value if b.value is not None else np.nan, b.status,
+                    np.nan if b.lower is None else b.lower,
+                    np.nan if b.upper is None else b.upper)
+        v = getattr(b, "value", None)  # a Nyquist margin
+        return (np.nan if v is None else v, "found" if v is not None else "no crossing",
+                np.nan, np.nan)
+
+    for k in keys:
+        cols = {s: np.full(shape, np.nan) for s in ("", "_lower", "_upper")}
+        status = np.full(shape, "not computed", dtype=object)
+        for i, name in enumerate(loops):
+            for j, m in enumerate(margins_for[name]):
+                v, st, lo, up = fields(m.get(k))
+                cols[""][i, j], cols["_lower"][i, j], cols["_upper"][i, j] = v, lo, up
+                status[i, j] = st
+        for s, arr in cols.items():
+            data[k + s] = (("loop", "grid"), arr)
+        data[k + "_status"] = (("loop", "grid"), status)
+    mm = np.full(shape + (len(params), 2), np.nan)
+    for i, name in enumerate(loops):
+        for j, m in enumerate(margins_for[name]):
+            for p, pair in m.get("mismatch_margins", {}).items():
+                for s, b in enumerate(pair):
+                    mm[i, j, params.index(p), s] = fields(b)[0]
+    data["mismatch_margin"] = (("loop", "grid", "parameter", "sign"), mm)
+    data["nominal_rightmost_eigenvalue"] = (("loop", "grid"), np.array(
+        [atlas["loops"][n]["nominal_rightmost_eigenvalue_per_grid"] for n in loops]))
+    n = settings.monte_carlo[1]
+    mc = {k: np.full((len(loops), n), np.nan) for k in ("rate", "X_peak", "U_peak")}
+    deltas = np.full((len(loops), n, len(params)), np.nan)
+    for i, name in enumerate(loops):
+        s = atlas["loops"][name].get("monte_carlo", {}).get("samples")
+        if s:
+            mc["rate"][i], mc["X_peak"][i], mc["U_peak"][i] = (s["rates"], s["X_peaks"],
+                                                              s["U_peaks"])
+            deltas[i] = np.asarray(s["deltas"])
+    for k, v in mc.items():
+        data[f"monte_carlo_{k}"] = (("loop", "sample"), v)
+    data["monte_carlo_delta"] = (("loop", "sample", "parameter"), deltas)
+    ds = xr.Dataset(data, coords={"loop": loops, "grid": grids, "parameter": params,
+                                  "sign": [-1, 1], "sample": np.arange(n)})
+    ds.attrs.update(scenario=atlas["scenario"], quick=int(atlas["quick"]),
+                    atlas_json="atlas.json", wall_time_s=float(atlas["wall_time_s"]))
+    return ds
 
 
 def _saturation(scenario: Scenario, lp: LinearLoop, plant: Any, period: float,
@@ -324,9 +426,12 @@ def _monte_carlo(scenario: Scenario, lp: LinearLoop, plant: Any, settings: Atlas
 
 
 def _cross_checks(lp: LinearLoop, fine: dict[str, Any], t_final: float,
-                  log: Callable[[str], None]) -> dict[str, Any]:
+                  log: Callable[[str], None], full_plant: tuple[Scenario, Any] | None = None
+                  ) -> dict[str, Any]:
     """Simulations at 0.8x and 1.25x each found margin from a seeded random state, where the
-    work (steps x states^2) stays below 2e11 (the others are named with the reason)."""
+    work (steps x states^2) stays below 2e11 (the others are named with the reason); a
+    slenderness margin on the full plant at 0.8x and 1.25x its mu (``full_plant``: the
+    scenario and the slender plant)."""
     z0 = _initial(lp)
     nz = lp.system().M.shape[0]
     out: dict[str, Any] = {}
@@ -337,6 +442,17 @@ def _cross_checks(lp: LinearLoop, fine: dict[str, Any], t_final: float,
             None if isinstance(v, Boundary) else v.value)
         if value is None:
             out[key] = {"skipped": "no bracketed margin to check"}
+            continue
+        if key in SLENDERNESS:
+            def loop_at(mu, d=SLENDERNESS[key], sp=full_plant) -> LinearLoop:
+                return _on_full_plant(sp[0], lp, sp[1], mu, d)
+
+            mid = loop_at(value)
+            c = cross_check(mid, lambda v: Implementation(), value, _initial(mid), t_final,
+                            loop_at=loop_at)
+            log(f"  check {key}: rates {c.below_rate:.3f} at 0.8x, {c.above_rate:.3f} at "
+                "1.25x")
+            out[key] = c.to_dict()
             continue
         if "period" in key:
             which = {"max_control_period": "both" if lp.has_observer else "control",
@@ -460,6 +576,23 @@ def _report(atlas: dict[str, Any], figures: list[str]) -> str:
                 and sat.get("tried") else "—")
             lines.append(f"| {name} | {shown} | {_fmt(sat['u_max'])} | "
                          f"{_fmt(sat.get('u_max_Nm'))} | {_fmt(sat['control_period'])} |")
+    if any(k in e for e in atlas["loops"].values() for k in SLENDERNESS):
+        lines += ["", "## Slenderness: the loop on the full Timoshenko plant", "",
+                  "The largest rotary inertia mu with the loop stable on the full plant "
+                  "(searched from 1e-12; the blade's mu is 0.343), with the paper's root "
+                  "moment and with the matched root damper (docs/timoshenko.md).  Below "
+                  "mu = 1e-4 the grids do not resolve the rotation branch of the undamped "
+                  "plant, so a bound below that is not a converged number.", "",
+                  "| loop | paper root | with the root damper |", "|---|---|---|"]
+        for name, e in atlas["loops"].items():
+            cells = []
+            for k in SLENDERNESS:
+                cell = _fmt(e.get(k))
+                ag = e.get("grid_agreement", {}).get(k)
+                if isinstance(ag, dict) and ag.get("converged"):
+                    cell += " ✓"
+                cells.append(cell)
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines += ["", "## Joint mismatch (Monte Carlo)", "",
               "| loop | spread | samples | fraction stable | rate (min / median / max) | "
               "peak abs(X) median | peak abs(U) median |", "|---|---|---|---|---|---|---|"]

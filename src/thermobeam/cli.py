@@ -34,11 +34,15 @@ from .validation import integer, real
 
 if TYPE_CHECKING:
     from .loops import Implementation
+    from .results import Results
     from .scenario import Scenario
 
 # The scenario's key for each value a flag overrides (``[simulation] nx`` for ``--nx``).
 SIMULATION_FLAGS = {"nx": "--nx", "discretisation": "--discretisation", "t_final": "--t-final",
                     "dt_out": "--dt-out", "method": "--method"}
+# The same for ``[model]`` (the argparse destination is the key).
+MODEL_FLAGS = {"kind": "--model", "mu": "--mu", "root_damping": "--root-damping",
+               "u1_source": "--u1-source"}
 
 
 @contextmanager
@@ -54,7 +58,8 @@ def _as_flags(names: dict[str, str]) -> Iterator[None]:
 
 
 def _scenario(args, names: tuple[str, ...] = ()) -> Scenario:
-    """The scenario of ``--preset``/``--config`` with the simulation flags ``names`` applied."""
+    """The scenario of ``--preset``/``--config`` with the simulation flags ``names`` and the
+    model flags the command has (``--model``, ``--mu``, ...) applied."""
     from .scenario import load_config, load_preset
 
     scenario = load_config(args.config) if args.config else load_preset(args.preset)
@@ -62,7 +67,17 @@ def _scenario(args, names: tuple[str, ...] = ()) -> Scenario:
     if overrides:
         with _as_flags({f"[simulation] {n}": SIMULATION_FLAGS[n] for n in overrides}):
             scenario = scenario.with_overrides({"simulation": overrides})
+    model = {k: getattr(args, k) for k in MODEL_FLAGS if getattr(args, k, None) is not None}
+    if model:
+        with _as_flags(_model_flags(args)):
+            scenario = scenario.with_overrides({"model": model})
     return scenario
+
+
+def _model_flags(args) -> dict[str, str]:
+    """``[model] <key>`` -> the flag, for the model flags given (their errors name them)."""
+    return {f"[model] {k}": flag for k, flag in MODEL_FLAGS.items()
+            if getattr(args, k, None) is not None}
 
 
 def _number(*, positive: bool = False, nonnegative: bool = False) -> Callable[[str], float]:
@@ -99,6 +114,22 @@ def _add_scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", help="TOML file: preset + overrides (see docs/usage.md)")
 
 
+def _add_model_args(p: argparse.ArgumentParser, u1_source: bool = False) -> None:
+    p.add_argument("--model", dest="kind", choices=["slender", "timoshenko"],
+                   help="the plant: the slender model the design is made on (default), or the "
+                        "full Timoshenko blade (rotary inertia kept) under that design")
+    p.add_argument("--mu", type=_number(positive=True), metavar="VALUE",
+                   help="--model timoshenko: the rotary inertia rho I, dimensionless (default: "
+                        "the blade's own, in the scenario's time scale)")
+    p.add_argument("--root-damping", dest="root_damping", type=_number(nonnegative=True),
+                   metavar="K", help="--model timoshenko: a root damper, the root moment "
+                   "Phi_x(1) = u1 - K Phi_t(1) (default 0)")
+    if u1_source:
+        p.add_argument("--u1-source", dest="u1_source", choices=["state", "estimate"],
+                       help="--model timoshenko: the root moment u1 from the true state "
+                            "(default) or from the observer's estimate (output feedback)")
+
+
 def _add_sim_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--nx", type=_count(1), help="number of grid intervals (nodes = nx + 1)")
     p.add_argument("--discretisation", choices=["chebyshev", "upwind"])
@@ -132,6 +163,10 @@ def cmd_params(args) -> int:
     print("## design parameters")
     for name, value in vars(scenario.design).items():
         print(f"  {name:14s} {value}")
+    if scenario.model.kind != "slender":  # the plant runs simulate (the design is slender)
+        print("## model (mu None: the blade's own, mu_phys above)")
+        for name, value in vars(scenario.model).items():
+            print(f"  {name:14s} {value}")
     return 0
 
 
@@ -196,6 +231,9 @@ def _digest(summary) -> dict:
     implementation = getattr(summary, "implementation", None)
     if implementation is not None:
         out.update({f"implementation.{k}": v for k, v in implementation.to_dict().items()})
+    model = getattr(summary, "model", None)
+    if model is not None:
+        out.update({f"model.{k}": v for k, v in model.to_dict().items()})
     return out
 
 
@@ -270,11 +308,10 @@ def _implementation(args, scenario: Scenario) -> tuple[Implementation, float | N
     return impl, u_max
 
 
-def _simulate_implemented(args, scenario: Scenario, impl: Implementation,
-                          u_max: float | None) -> int:
-    """``simulate`` of a loop as implemented (thermobeam.implemented): the same run
-    directory as an ideal run, its summary with the implementation."""
-    from .implemented import simulate_implemented
+def _simulate_implemented(args, run: Callable[[], Results]) -> int:
+    """``simulate`` of a loop through thermobeam.loops.simulate_loop (``run``: the loop as
+    implemented, or on the full plant, thermobeam.implemented): the same run directory as an
+    ideal run, its summary with the implementation (and the model)."""
     from .simulate import MethodSwitchWarning
 
     pause_point("design")
@@ -282,7 +319,7 @@ def _simulate_implemented(args, scenario: Scenario, impl: Implementation,
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", MethodSwitchWarning)
             with _as_flags({"method": "--method"} if args.method else {}):
-                results = simulate_implemented(scenario, args.loop, impl, u_max=u_max)
+                results = run()
     except SimulationBlowUp as exc:
         if exc.results is not None:  # saved marked incomplete; main() says where
             _save_run(exc.results, args.out, not args.no_figures, args.overwrite)
@@ -296,13 +333,38 @@ def _simulate_implemented(args, scenario: Scenario, impl: Implementation,
     return 0
 
 
+def _simulate_full_plant(args, scenario: Scenario) -> int:
+    """``simulate --model timoshenko``: the loop on the full plant (thermobeam.implemented
+    .simulate_full_plant), ideal or with the implementation flags."""
+    from .implemented import simulate_full_plant
+
+    for flag, value in (("--sample-period", args.sample_period),
+                        ("--noise-std", args.noise_std)):
+        if value is not None:
+            raise ParameterError(flag, "is the sampled, noisy measurement of the slender "
+                                 "model's run; on the full plant (--model timoshenko) the "
+                                 "measurements are sampled with --control-period")
+    impl, u_max = _implementation(args, scenario) or (None, None)
+    _warn_coarse(scenario, (args.loop,))
+    return _simulate_implemented(
+        args, lambda: simulate_full_plant(scenario, args.loop, impl, u_max=u_max))
+
+
 def cmd_simulate(args) -> int:
     prepare_output(args.out, args.overwrite)
     scenario = _scenario(args, tuple(SIMULATION_FLAGS))
+    with _as_flags(_model_flags(args)):
+        scenario.check_model(args.loop)
+    if scenario.model.kind == "timoshenko":
+        return _simulate_full_plant(args, scenario)
     implementation = _implementation(args, scenario)
     if implementation is not None:
+        from .implemented import simulate_implemented
+
+        impl, u_max = implementation
         _warn_coarse(scenario, (args.loop,))
-        return _simulate_implemented(args, scenario, *implementation)
+        return _simulate_implemented(
+            args, lambda: simulate_implemented(scenario, args.loop, impl, u_max=u_max))
     measurement = _measurement(args, scenario.simulation.dt_out)
     _warn_coarse(scenario, (args.loop,))
     from tqdm import tqdm
@@ -342,24 +404,41 @@ def cmd_spectrum(args) -> int:
     from .spectra import rightmost_eigenvalues
 
     scenario = _scenario(args, ("discretisation",))
+    scenario.check_model(args.loop)
     nxs = args.nx_list or [scenario.simulation.nx]
     with _as_flags({"[simulation] nx": "--nx"}):
         for nx in nxs:  # every grid checked before the first is computed
             scenario.with_overrides({"simulation": {"nx": nx}})
     kind = args.discretisation or scenario.simulation.discretisation
-    print(f"# rightmost eigenvalues of the semi-discrete {args.loop}-loop operator "
-          "(d switched off)")
+    model = None
+    if scenario.model.kind == "timoshenko":
+        from .implemented import full_loop, full_model
+        from .timoshenko import TimoshenkoPlant
+
+        model = full_model(scenario)
+        print(f"# rightmost eigenvalues of the {args.loop}-loop operator on the full Timoshenko "
+              f"plant (mu = {model.mu:.6g}, root damping {model.root_damping:g}; the design is "
+              "the slender model's) (d switched off)")
+    else:
+        print(f"# rightmost eigenvalues of the semi-discrete {args.loop}-loop operator "
+              "(d switched off)")
     print(f"# scenario '{scenario.name}', discretisation {kind}")
     cache: dict = {}  # the controller kernels do not depend on the plant grid: solved once
     for nx in nxs:
         plant = build_plant(scenario, nx=nx, discretisation=args.discretisation)
         A = plant.operator  # sparse on an upwind grid
+        keep = np.r_[0 : plant.layout.d.start]
         if args.loop == "state-feedback":
-            law = design_loop(scenario, "state-feedback", plant=plant, cache=cache).controller
+            design = design_loop(scenario, "state-feedback", plant=plant, cache=cache)
+            law = design.controller
             A = law.A_cl
             if nx == nxs[0]:
                 print(f"# design rate {law.design_rate:+.6f} (slower of eig(A+BK) and -c1bar)")
-        keep = np.r_[0 : plant.layout.d.start]
+            if model is not None:  # the loop on the full plant, on its d-off states
+                A, keep = full_loop(design, model).generator(), None
+        elif model is not None:
+            full = TimoshenkoPlant(model, plant.grid)
+            A, keep = full.A, full.keep
         spec = rightmost_eigenvalues(A, args.count, keep=keep)
         print(f"nx = {nx:4d}: "
               + "  ".join(f"{v.real:+.6f}{v.imag:+.6f}i" for v in spec.eigenvalues)
@@ -445,10 +524,11 @@ def cmd_kernels(args) -> int:
 def cmd_reproduce(args) -> int:
     import time
 
-    from .reproduce import ReproduceSettings, reproduce
+    from .reproduce import FULL_PLANT_T_CLOSED, ReproduceSettings, reproduce
 
     prepare_output(args.out, args.overwrite)
     scenario = _scenario(args, ("nx",))
+    scenario.check_model("output-feedback")  # u1 from the estimate: the output-feedback runs
     flags = {"t_open": "--t-open", "t_closed": "--t-closed", "dt_out": "--dt-out", "nx": "--nx"}
     kw = {k: getattr(args, k) for k in flags if getattr(args, k) is not None}
     given = {k: flags[k] for k in kw}
@@ -457,6 +537,8 @@ def cmd_reproduce(args) -> int:
         # the paper's numbers.
         scenario = scenario.with_overrides({"design": {"kernel_nx": 48, "observer_nx": 16}})
         kw = {"t_open": 1.0, "t_closed": 6.0, "dt_out": 0.05, "nx": 128, **kw}
+    if scenario.model.kind != "slender" and "t_closed" not in kw:
+        kw["t_closed"] = FULL_PLANT_T_CLOSED  # the paper's 40 grows past what figures draw
     with _as_flags(given):
         settings = ReproduceSettings(study=not (args.no_study or args.quick),
                                      figures=not args.no_figures, **kw)
@@ -478,8 +560,11 @@ def cmd_reproduce(args) -> int:
         key["physical.energy_ratio"] = m.physical.energy_ratio
     spectra = {name: r.design.spectrum.to_dict() for name, r in s.runs.items()
                if name != "output-feedback-d0"}  # the d = 0 run shares the design
-    print(json.dumps({"spectrum": spectra, "output_feedback": key,
-                      "timing": s.timing.to_dict()}, indent=2))
+    printed = {"spectrum": spectra, "output_feedback": key, "timing": s.timing.to_dict()}
+    if scenario.model.kind != "slender":  # the loops as run on the full plant
+        printed["model"] = {name: r.model.to_dict() for name, r in s.runs.items()
+                            if name != "output-feedback-d0"}
+    print(json.dumps(printed, indent=2))
     print(f"wrote {len(rep.files)} files to {args.out}; read {Path(args.out) / 'report.md'}")
     return 0
 
@@ -491,6 +576,10 @@ def cmd_atlas(args) -> int:
 
     prepare_output(args.out, args.overwrite)
     scenario = _scenario(args)
+    if scenario.model.kind != "slender":
+        raise ParameterError("[model] kind", "the atlas measures the margins of the slender "
+                             "model's loops; run it with kind = \"slender\"",
+                             scenario.model.kind)
     settings = AtlasSettings.quick_settings() if args.quick else AtlasSettings()
     t0 = time.perf_counter()
 
@@ -552,6 +641,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--u-max-torque", dest="u_max_torque", type=_number(positive=True),
                    metavar="NM", help="the same limit in N m: |J* omega0*^2 U_g| <= NM (the "
                    "blade)")
+    _add_model_args(p, u1_source=True)
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("spectrum", help="rightmost eigenvalues of the semi-discrete operator")
@@ -561,6 +651,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="one or more grid sizes")
     p.add_argument("--discretisation", choices=["chebyshev", "upwind"])
     p.add_argument("--count", type=_count(1), default=6, help="how many eigenvalues to print")
+    _add_model_args(p)
     p.set_defaults(func=cmd_spectrum)
 
     p = sub.add_parser("kernels", help="solve the controller kernels; write kernels.nc, surfaces "
@@ -590,6 +681,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="reduced run (nx 128, kernels on 48, short horizons, no study) to "
                         "check the pipeline")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
+    _add_model_args(p)
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser("atlas", help="robustness atlas: sampling, delay and mismatch margins "

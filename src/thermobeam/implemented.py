@@ -18,6 +18,16 @@ What the implementation adds is :class:`ImplementationRecord` (``summary.json``'
 
 The outputs come every ``dt_out`` like an ideal run's, so the propagator's step divides both
 ``dt_out`` and the implementation's times (:func:`exact_step`).
+
+**The full Timoshenko plant** (``thermobeam simulate --model timoshenko``,
+:func:`simulate_full_plant`): the same path with the slender design's loop put on the full
+plant of the scenario's ``[model]`` (:func:`thermobeam.full_plant.full_plant_loop`; the open
+loop is the full plant alone, U = 0), ideal or implemented.  Its loop state is ``z = [P; e]``
+with P the full state; :class:`FullPlantResults` holds the slender variables of P
+(``Pi P``: xi, eta, u, z, X, d under their usual names), the full model's energies (rotary
+kinetic included, :class:`~thermobeam.timoshenko_energy.TimoshenkoEnergy`) and
+:class:`ModelRecord` (``summary.json``'s ``"model"``: mu, root damping, u1 source, the
+rightmost eigenvalue of the loop on the full plant).
 """
 
 from __future__ import annotations
@@ -33,16 +43,21 @@ from typing import Any
 
 import numpy as np
 
+from . import provenance
 from .errors import ParameterError, SimulationBlowUp
+from .full_plant import full_plant_loop, full_state_from_slender
 from .loops import Implementation, LinearLoop, simulate_loop
+from .observer import measurement_map
 from .records import Record, jsonable
 from .resolution import grid_warnings
-from .resources import closed_loop_bytes, layout_size, require_memory
+from .resources import closed_loop_bytes, expm_propagator_bytes, layout_size, require_memory
 from .results import Results, RunSummary
-from .runs import design_loop, initial_loop_state, plant_trajectory
+from .runs import LoopDesign, design_loop, initial_loop_state, plant_trajectory
 from .scenario import Scenario
 from .simulate import COMMON_OPTIONS, MethodSwitchWarning, Trajectory, output_times
-from .validation import real
+from .timoshenko import TimoshenkoModel, TimoshenkoPlant, slender_u1_row
+from .timoshenko_energy import TimoshenkoEnergy
+from .validation import one_of, real
 
 #: The loops an implementation applies to (the open loop has no law to implement).
 IMPLEMENTED_LOOPS = ("state-feedback", "output-feedback")
@@ -177,19 +192,20 @@ def exact_step(impl: Implementation, dt_out: float, t_final: float) -> float:
     return step
 
 
-def _time_method(requested: str, impl: Implementation) -> str:
-    """The integrator used: exact exponential steps (``'expm-zoh'`` with held signals,
-    ``'expm-delay'`` with delays, else ``'expm'``); 'radau' is switched with a warning, any
-    other request but 'expm' refused."""
+def _time_method(requested: str, impl: Implementation, what: str = "an implemented loop"
+                 ) -> str:
+    """The integrator used for ``what``: exact exponential steps (``'expm-zoh'`` with held
+    signals, ``'expm-delay'`` with delays, else ``'expm'``); 'radau' is switched with a
+    warning, any other request but 'expm' refused."""
     used = "expm-zoh" if impl.sampled else (
         "expm-delay" if impl.input_delay > 0 or impl.measurement_delay > 0 else "expm")
     if requested == "radau":
-        warnings.warn(f"an implemented loop is integrated exactly by exponential steps "
-                      f"('{used}'), not by the requested 'radau'; pass method='expm' to choose "
-                      "it", MethodSwitchWarning, stacklevel=3)
+        warnings.warn(f"{what} is integrated exactly by exponential steps ('{used}'), not by "
+                      "the requested 'radau'; pass method='expm' to choose it",
+                      MethodSwitchWarning, stacklevel=3)
     elif requested != "expm":
-        raise ParameterError("method", "an implemented loop is integrated exactly by "
-                             "exponential steps: 'expm'", requested)
+        raise ParameterError("method", f"{what} is integrated exactly by exponential steps: "
+                             "'expm'", requested)
     return used
 
 
@@ -240,19 +256,53 @@ def simulate_implemented(scenario: Scenario, loop: str, impl: Implementation, *,
                    closed_loop_bytes(sim.nx, sy.n, sy.m, loop, "expm", sim.discretisation))
     start = time.perf_counter()
     design = design_loop(scenario, loop)
-    grid, d = design.plant.grid, scenario.design
-    warned = tuple(str(w) for w in grid_warnings(grid.kind.value, grid.N, loop, d.kernel_nx,
-                                                 d.observer_nx))
     lp = LinearLoop.from_design(design)
-    z0 = initial_loop_state(scenario, design)
+    run = _run_loop(lp, impl, initial_loop_state(scenario, design), sim, step, u_max)
+    record = _implementation_record(scenario, impl, u_max, step, run, lp.rate(impl))
+    traj, extra = _design_trajectory(scenario, design, impl, run, used, step, run.z)
+    res = ImplementedResults(scenario=scenario, design=design, trajectory=traj,
+                             simulation_time_s=run.seconds,
+                             total_time_s=time.perf_counter() - start,
+                             grid_warnings=_grid_warnings(design, scenario, loop),
+                             extra_data=extra,
+                             error=None if run.blow_up is None else str(run.blow_up),
+                             implementation=record)
+    if run.blow_up is not None:
+        run.blow_up.results = res
+        raise run.blow_up
+    return res
+
+
+@dataclass(frozen=True, eq=False)
+class _LoopRun:
+    """A run of :func:`~thermobeam.loops.simulate_loop` cut at a blow-up: the output times
+    ``t`` (exactly on the output grid), loop states ``z``, applied input ``U``, ``norm`` of the
+    d-off loop state, the fitted ``rate``, ``saturated_fraction``, the ``blow_up`` that
+    stopped it (None: it reached t_final) and its wall time ``seconds``."""
+
+    t: np.ndarray
+    z: np.ndarray
+    U: np.ndarray
+    norm: np.ndarray
+    rate: float
+    saturated_fraction: float
+    blow_up: SimulationBlowUp | None
+    seconds: float
+
+
+def _run_loop(lp: LinearLoop, impl: Implementation, z0: np.ndarray, sim: Any, step: float,
+              u_max: float | None) -> _LoopRun:
+    """``lp`` under ``impl`` from ``z0`` to ``sim.t_final``, outputs every ``sim.dt_out``;
+    past the ideal run's blow-up threshold (of ||z|| relative to its start) the last state is
+    dropped and the blow-up recorded."""
     keep = lp.system().keep
     threshold = COMMON_OPTIONS["blowup_threshold"]
     norm0 = max(float(np.linalg.norm(z0[keep])), 1e-300)
     outputs = round(sim.t_final / sim.dt_out)
-    sim_start = time.perf_counter()
+    t0 = time.perf_counter()
     tr = simulate_loop(lp, impl, z0, sim.t_final, step=step, u_max=u_max,
                        blow_up=threshold / norm0, outputs=outputs)
-    simulated = time.perf_counter() - sim_start
+    seconds = time.perf_counter() - t0
     t, Z, U, norm = tr.t, tr.z, tr.U, tr.norm
     blow_up = None
     if t[-1] < sim.t_final * (1 - 1e-9):  # the last state passed the threshold: keep the rest
@@ -260,29 +310,294 @@ def simulate_implemented(scenario: Scenario, loop: str, impl: Implementation, *,
                                    float(norm[-1]), threshold)
         t, Z, U, norm = t[:-1], Z[:-1], U[:-1], norm[:-1]
     t = output_times(sim.t_final, sim.dt_out)[:t.size]  # the same times, exactly on the grid
+    return _LoopRun(t, Z, U, norm, float(tr.rate), float(tr.saturated_fraction), blow_up,
+                    seconds)
+
+
+def _implementation_record(scenario: Scenario, impl: Implementation, u_max: float | None,
+                           step: float, run: _LoopRun, loop_rate: float
+                           ) -> ImplementationRecord:
     unit = input_unit_Nm(scenario)
-    record = ImplementationRecord(
+    return ImplementationRecord(
         control_period=impl.control_period, measurement_period=impl.measurement_period,
         input_delay=impl.input_delay, measurement_delay=impl.measurement_delay, u_max=u_max,
         u_max_Nm=None if u_max is None or unit is None else u_max * unit, step=step,
-        saturated_fraction=float(tr.saturated_fraction), rate_fit=float(tr.rate),
-        loop_rate=lp.rate(impl), blew_up=blow_up is not None)
-    traj = Trajectory(t, Z, U, used, step, info={"steps": round(float(t[-1]) / step)},
+        saturated_fraction=run.saturated_fraction, rate_fit=run.rate, loop_rate=loop_rate,
+        blew_up=run.blow_up is not None)
+
+
+def _design_trajectory(scenario: Scenario, design: LoopDesign, impl: Implementation,
+                       run: _LoopRun, used: str, step: float, z: np.ndarray
+                       ) -> tuple[Trajectory, dict]:
+    """The run as the design's :class:`~thermobeam.results.Results` holds it, from ``z``:
+    the loop state in the design's coordinates ``[S; e]``; adds ``loop_state_norm``."""
+    sim = scenario.simulation
+    traj = Trajectory(run.t, z, run.U, used, step,
+                      info={"steps": round(float(run.t[-1]) / step)},
                       method_requested=sim.method)
     # simulate_loop's U at t_i is the input over the step that ends there: the held command
     # (its left limit at t_i), the delayed one at t_i - step; without either the input at t_i
     # is the law's command F S_hat(t_i) itself (plant_trajectory's default).
     held_or_delayed = impl.control_period is not None or impl.input_delay > 0
-    traj, extra = plant_trajectory(scenario, design, traj, U=U if held_or_delayed else None)
-    extra["loop_state_norm"] = (("t",), norm, {
+    traj, extra = plant_trajectory(scenario, design, traj, U=run.U if held_or_delayed else None)
+    extra["loop_state_norm"] = (("t",), run.norm, {
         "long_name": "norm of the loop state [S; e] without d (its fitted rate: "
                      "implementation.rate_fit)", "units": "1"})
-    res = ImplementedResults(scenario=scenario, design=design, trajectory=traj,
-                             simulation_time_s=simulated,
-                             total_time_s=time.perf_counter() - start, grid_warnings=warned,
-                             extra_data=extra, error=None if blow_up is None else str(blow_up),
-                             implementation=record)
-    if blow_up is not None:
-        blow_up.results = res
-        raise blow_up
+    return traj, extra
+
+
+def _grid_warnings(design: LoopDesign, scenario: Scenario, loop: str) -> tuple[str, ...]:
+    grid, d = design.plant.grid, scenario.design
+    return tuple(str(w) for w in grid_warnings(grid.kind.value, grid.N, loop, d.kernel_nx,
+                                               d.observer_nx))
+
+
+# --- the full Timoshenko plant under the slender design (--model timoshenko) ------------------
+
+@dataclass(frozen=True)
+class ModelRecord(Record):
+    """The plant a full-model run simulated (``summary.json``'s ``"model"``, results.nc's
+    ``model_json``), dimensionless in the scenario's time scale.
+
+    ``kind``: ``"timoshenko"``; ``mu``: the rotary inertia rho I used and ``mu_physical`` the
+    blade's own (:attr:`~thermobeam.blade.Blade.mu_phys`); ``root_damping``: K of the root
+    damper, Phi_x(1) = u1 - K Phi_t(1); ``u1_source``: the paper's root moment u1 computed
+    from the true state or from the observer's estimate; ``rightmost_eigenvalue``: the
+    refined rightmost eigenvalue (1/time) of the continuous loop on the full plant with d off,
+    its exponential rate (``design.spectrum`` is the design's own, on the slender plant).
+    """
+
+    kind: str
+    mu: float
+    mu_physical: float
+    root_damping: float
+    u1_source: str
+    rightmost_eigenvalue: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class FullPlantRunSummary(ImplementedRunSummary):
+    """:class:`ImplementedRunSummary` of a run on the full plant, with its ``model``."""
+
+    model: ModelRecord
+
+
+@dataclass(kw_only=True)
+class FullPlantResults(ImplementedResults):
+    """A run of the slender design on the full Timoshenko plant (:func:`simulate_full_plant`).
+
+    The trajectory holds the slender variables of the full state P, ``S = Pi P``
+    (:meth:`~thermobeam.timoshenko.TimoshenkoPlant.slender_projection`: xi, eta, u, z, X, d
+    keep their names and meaning), the observer error ``e = S_hat - Pi P`` and the input the
+    plant received; ``full_states`` are P and ``full_rates`` dP/dt at the output times,
+    ``u1`` the root moment the plant received (dimensionless).  The energy series are the
+    full model's (:class:`~thermobeam.timoshenko_energy.TimoshenkoEnergy`, rotary kinetic
+    included), as are ``Phi``, ``shear_strain`` and ``root_moment``; the slender model's power
+    balance (``power_total``, ``P_*``) and thermal pairing ``E_thermal`` do not hold for this
+    plant and are left out.  With u1 from the estimate, the fields' values at the root node
+    (where p(1) follows from u1) are those of u1 of the true state, as the plant's field maps
+    give them; ``root_moment`` uses the u1 the plant received.
+    """
+
+    model: ModelRecord
+    full_plant: TimoshenkoPlant
+    full_states: np.ndarray
+    full_rates: np.ndarray
+    u1: np.ndarray
+
+    @cached_property
+    def summary(self) -> FullPlantRunSummary:
+        base = ImplementedResults.summary.func(self)
+        return FullPlantRunSummary(**{f.name: getattr(base, f.name) for f in fields(base)},
+                                   model=self.model)
+
+    @cached_property
+    def physical(self) -> dict[str, Any]:
+        from .physics import Reconstruction
+
+        fp, P, dP = self.full_plant, self.full_states, self.full_rates
+        Pi = fp.slender_projection(self.plant.system.n)
+        rec = Reconstruction(self.scenario.blade, self.plant)
+        # The slender series of the projected state, with its true rate Pi dP/dt: the fields
+        # the two models share (varpi, Delta T, Delta omega, the input) are exact.
+        out = rec.series(self.trajectory.S, dP @ Pi.T, self.trajectory.U)
+        for name in ("E_thermal", "power_total", *[k for k in out if k.startswith("P_")]):
+            out.pop(name, None)
+        en = TimoshenkoEnergy(fp)
+        E = en.energy(P)
+        sc = rec.scales
+        eu = {"units": "E* I*/L*", "unit_J": sc.energy_J}
+        mo = fp.model
+        Phi = en.field("Phi", P)
+        # Phi_x(1) = u1 - K Phi_t(1) with the inflow p(1) eliminated (TimoshenkoPlant).
+        kr = mo.root_damping / mo.m
+        q1 = P @ fp.E_q[-1]
+        out.update({
+            "energy": (("t",), E.total, {
+                "long_name": "E of the full Timoshenko model (transverse kinetic + rotary "
+                             "kinetic + bending + shear + disk), docs/timoshenko.md", **eu}),
+            "E_kinetic": (("t",), E.transverse_kinetic,
+                          {"long_name": "1/2 a int varpi_t^2", **eu}),
+            "E_rotary": (("t",), E.rotary_kinetic,
+                         {"long_name": f"1/2 mu int Phi_t^2 (mu = {mo.mu:.6g})", **eu}),
+            "E_bending": (("t",), E.bending, {"long_name": "1/2 int Phi_x^2", **eu}),
+            "E_shear": (("t",), E.shear, {"long_name": "1/2 b^2 int (varpi_x - Phi)^2", **eu}),
+            "E_disk": (("t",), E.disk, {"long_name": "1/2 J Delta omega^2", **eu}),
+            "energy_rate": (("t",), en.energy_rate(P, dP),
+                            {"long_name": "dE/dt of the full model along dP/dt", **eu}),
+            "Phi": (("t", "x"), Phi, {"long_name": "section rotation Phi (a state of the "
+                                                   "full model)", "units": "rad"}),
+            "shear_strain": (("t", "x"), en.field("varpi_x", P) - Phi,
+                             {"long_name": "shear strain varpi_x - Phi", "units": "1"}),
+            "root_moment": (("t",), sc.moment_Nm * (self.u1 - kr * q1) / (1.0 + kr),
+                            {"long_name": "root moment u1* = Phi_x(1) E I/L (u1 - K Phi_t(1) "
+                                          "on the full plant)", "units": "N m"}),
+        })
+        return out
+
+    def _attributes(self) -> dict[str, Any]:
+        attrs = super()._attributes()
+        m = self.model
+        attrs["summary"] = (f"The slender design on the full Timoshenko plant (mu = {m.mu:.6g}, "
+                            f"root damping {m.root_damping:g}, u1 from the {m.u1_source}): "
+                            + attrs["summary"])
+        attrs["model_json"] = json.dumps(jsonable(m))
+        attrs.update(configuration_attributes(self.scenario))
+        return attrs
+
+
+def configuration_attributes(scenario: Scenario) -> dict[str, str]:
+    """:func:`thermobeam.provenance.configuration_attributes` with the ``[model]`` section
+    when the scenario is not the slender model (so that the configuration of a full-model
+    run loads back as that run; a slender one's is unchanged)."""
+    if scenario.model.kind == "slender":
+        return provenance.configuration_attributes(scenario)
+    config = provenance.scenario_configuration(scenario)
+    config["model"] = {k: v for k, v in jsonable(scenario.model).items() if v is not None}
+    text = provenance.canonical_json(config)
+    return {"configuration_json": text, "configuration_sha256": provenance.sha256(text)}
+
+
+def full_model(scenario: Scenario) -> TimoshenkoModel:
+    """The full Timoshenko model of the scenario's blade with its ``[model]`` settings (mu
+    default: the blade's own; the paper's root moment, damped by ``root_damping``)."""
+    if scenario.blade is None or scenario.model.kind != "timoshenko":
+        raise ParameterError("[model] kind", 'the full plant needs a blade scenario with kind '
+                             '= "timoshenko"', scenario.model.kind)
+    ms = scenario.model
+    return TimoshenkoModel.from_blade(scenario.blade, mu=ms.mu).with_(
+        root_damping=ms.root_damping)
+
+
+def full_loop(design: LoopDesign, model: TimoshenkoModel, u1_source: str = "state"
+              ) -> LinearLoop:
+    """The loop of a slender ``design`` on the full plant of ``model`` on the design's grid:
+    :func:`~thermobeam.full_plant.full_plant_loop` of its law (and observer), or for the
+    open loop the full plant alone with U = 0 (a law F = 0)."""
+    if design.controller is None:
+        p = design.plant
+        lp = LinearLoop("open", p.A, p.B, measurement_map(p), np.zeros((1, p.layout.size)),
+                        design.keep)
+    else:
+        lp = LinearLoop.from_design(design)
+    return full_plant_loop(lp, design.plant, model, u1_source=u1_source)
+
+
+def full_plant_bytes(scenario: Scenario, loop: str) -> float:
+    """Peak memory of :func:`simulate_full_plant`, summed over its phases: the slender design
+    (:func:`~thermobeam.resources.closed_loop_bytes`; the open loop's plant counted as a state
+    feedback's), the dense full plant (its own estimate, 14 F^2 float64), the exact step of the
+    loop (``expm`` of the loop with its held and delayed inputs) and the loop's eigenvalues."""
+    sim, sy = scenario.simulation, scenario.system
+    S = layout_size(sim.nx, sy.n, sy.m)
+    F = 5 * sim.nx + 2 + sy.m  # TimoshenkoLayout.size
+    nz = F + (S if loop == "output-feedback" else 0)
+    design = closed_loop_bytes(sim.nx, sy.n, sy.m, "state-feedback" if loop == "open" else loop,
+                               "expm", sim.discretisation)
+    return design + 8.0 * 14 * F * F + expm_propagator_bytes(nz + 8) + 8.0 * 4 * nz * nz
+
+
+def simulate_full_plant(scenario: Scenario, loop: str, impl: Implementation | None = None,
+                        *, u_max: float | None = None, design: LoopDesign | None = None,
+                        cache: dict | None = None) -> FullPlantResults:
+    """The ``loop`` of ``scenario`` (designed on the slender model, as an ideal run's, or the
+    given ``design`` of that loop) simulated on the full Timoshenko plant of its ``[model]``
+    (:func:`full_model`, :func:`full_loop`) under ``impl`` (default: the ideal loop; held
+    command, delays and ``u_max`` as :func:`simulate_implemented`), by exact exponential steps
+    (:func:`~thermobeam.loops.simulate_loop`).
+
+    Initial data: the full state with the physical fields of the scenario's slender initial
+    state (:func:`~thermobeam.full_plant.full_state_from_slender`: Phi_t = 0, Phi(0) = 0, the
+    slender model's quasi-static curvature), and the observer error of the slender run.  The
+    loop state ``z = [P; e]`` becomes :class:`FullPlantResults` (the slender variables
+    ``Pi P``, the full model's energies).  Checked before any work; a blow-up (||z|| past 1e150
+    times its start) stops the run and raises :class:`~thermobeam.errors.SimulationBlowUp`
+    with the part computed as ``exc.results``, for the caller to save.
+
+    ``cache``: a dict shared between runs of one ``design`` (reproduce's d = 0 run), in which
+    the loop on the full plant and its rightmost eigenvalue are kept."""
+    one_of("loop", loop, ("open", *IMPLEMENTED_LOOPS))
+    impl = Implementation() if impl is None else impl
+    model = full_model(scenario)
+    scenario.check_model(loop)
+    if design is not None and design.loop != loop:
+        raise ParameterError("design", f"is for loop '{design.loop}', not '{loop}'")
+    sim = scenario.simulation
+    if loop == "open":
+        if impl != Implementation() or u_max is not None:
+            raise ParameterError("impl", "the open loop has no law to implement")
+        step = exact_step(impl, sim.dt_out, sim.t_final)
+    else:
+        step = check_implemented(scenario, loop, impl, u_max)
+    used = _time_method(sim.method, impl, what="a loop on the full plant")
+    F = 5 * sim.nx + 2 + scenario.system.m
+    require_memory(f"the {loop} loop on the dense full Timoshenko plant ({F} states)",
+                   full_plant_bytes(scenario, loop))
+    start = time.perf_counter()
+    design = design if design is not None else design_loop(scenario, loop)
+    u1_source = scenario.model.u1_source
+    cache = {} if cache is None else cache
+    key = (design, model.mu, model.root_damping, u1_source)  # a design is keyed by identity
+    if key not in cache:
+        lp = full_loop(design, model, u1_source)
+        cache[key] = lp, lp.rate()
+    lp, rightmost = cache[key]
+    fp = TimoshenkoPlant(model, design.plant.grid)
+    z_s = initial_loop_state(scenario, design)  # [S0] or [S0; e0] of the slender run
+    n, n_p = design.size, fp.layout.size
+    P0 = full_state_from_slender(z_s[:n], design.plant, scenario.blade, fp)
+    run = _run_loop(lp, impl, np.r_[P0, z_s[n:]], sim, step, u_max)
+    # The ideal loop's rate is its rightmost eigenvalue: computed once.
+    loop_rate = rightmost if impl == Implementation() else lp.rate(impl)
+    record = _implementation_record(scenario, impl, u_max, step, run, loop_rate)
+    P, e = run.z[:, :n_p], run.z[:, n_p:]
+    Pi = fp.slender_projection(scenario.system.n)
+    traj, extra = _design_trajectory(scenario, design, impl, run, used, step,
+                                     np.hstack([P @ Pi.T, e]))
+    extra["loop_state_norm"][2]["long_name"] = ("norm of the loop state [P; e] without d (P "
+                                                "the full plant's state)")
+    # What the plant received: dP/dt = A_p P + B_p U_a + G_e e (G_e: u1 from the estimate).
+    plant = lp.plant
+    dP = P @ plant.A.T + np.outer(run.U, plant.B[:, 0])
+    if u1_source == "estimate":
+        dP += e @ plant.from_error.T
+        u1 = (P @ Pi.T + e) @ slender_u1_row(design.plant, model)
+    else:
+        u1 = P @ fp.u1_row
+    ms = scenario.model
+    model_record = ModelRecord(kind=ms.kind, mu=float(model.mu),
+                               mu_physical=float(scenario.blade.mu_phys),
+                               root_damping=float(model.root_damping), u1_source=u1_source,
+                               rightmost_eigenvalue=float(rightmost))
+    res = FullPlantResults(scenario=scenario, design=design, trajectory=traj,
+                           simulation_time_s=run.seconds,
+                           total_time_s=time.perf_counter() - start,
+                           grid_warnings=_grid_warnings(design, scenario, loop),
+                           extra_data=extra,
+                           error=None if run.blow_up is None else str(run.blow_up),
+                           implementation=record, model=model_record, full_plant=fp,
+                           full_states=P, full_rates=dP, u1=u1)
+    if run.blow_up is not None:
+        run.blow_up.results = res
+        raise run.blow_up
     return res

@@ -562,7 +562,6 @@ def simulate_loop(loop: LinearLoop, impl: Implementation, z0: np.ndarray, t_fina
     held = np.zeros(s.G.shape[1])
     norm0 = max(float(np.linalg.norm(z[s.keep])), 1e-300)
     hits = updates = 0
-    U_now = float(command @ z)
     for j in range(steps):
         if s.held and j % per == 0:
             held = s.W @ z
@@ -581,12 +580,19 @@ def simulate_loop(loop: LinearLoop, impl: Implementation, z0: np.ndarray, t_fina
             a, b = j - lag_y, j - lag_y + 1
             v0.append(hist_y[a] if a >= 0 else np.zeros(ny))
             v1.append(hist_y[b] if b >= 0 else np.zeros(ny))
-        U_now = v0[1][0] if lag_u else hist_u[j]
         if k:
             w0, w1 = np.concatenate(v0), np.concatenate(v1)
             z = Phi @ z + G0 @ w0 + G1 @ (w1 - w0)
         else:
             z = Phi @ z
+        # U at the step's end: the delayed input there, the held command (its value over the
+        # step), or the continuous law at the new state.
+        if lag_u:
+            U_now = v1[1][0]
+        elif "U_c" in s.held:
+            U_now = held[0]
+        else:
+            U_now = float(command @ z)
         if (j + 1) % every == 0 or j + 1 == steps:
             ts.append((j + 1) * step)
             zs.append(z.copy())

@@ -216,7 +216,12 @@ def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str,
     c, o, sp = des.controller, des.observer, des.spectrum
     ph, ph0 = of.physical, of0.physical
     V = {v.key: v for v in verdicts({k: r.metrics for k, r in R.items()})}
+    model = getattr(s, "model", None)  # FullPlantReproduceSummary: the runs on the full plant
     tu = ph.time_unit_s if ph is not None else None
+
+    def rightmost(run: Any) -> float:
+        """Of the loop as run: on the full plant, or the design's own."""
+        return (run.model if model is not None else run.design.spectrum).rightmost_eigenvalue
 
     def below(m: RunMetrics) -> str:
         """When |X| falls below the threshold for good (and in ms for the blade)."""
@@ -232,6 +237,25 @@ def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str,
         f"{datetime.date.today().isoformat()} (`thermobeam reproduce`). All numbers below are "
         "read from `summary.json` of this run; the data of every run are in "
         "`<run>/results.nc` (netCDF, xarray).\n")
+    if model is not None:
+        fm = OF.model
+        own = " (the blade's own rho I)" if fm.mu == fm.mu_physical else ""
+        source = ("the observer's estimate in the output-feedback runs and from the true "
+                  "state in the state-feedback run" if model.u1_source == "estimate"
+                  else "the true state")
+        add("## Model: the full Timoshenko plant\n")
+        add("Every run below is the slender design (Sec. III–IV, made with the rotary inertia "
+            f"mu = 0, as in the paper) on the full Timoshenko blade: mu = {fm.mu:.6g}{own}, "
+            f"root damping K = {fm.root_damping:g} (Phi_x(1) = u1 - K Phi_t(1)), the root moment "
+            f"u1 computed from {source} (thermobeam.full_plant, docs/timoshenko.md). The paper's "
+            "claims are made for the slender model: a claim NOT confirmed below is what the "
+            "slender design does on the fuller physics, not a failure of the run. xi, eta, u, z, "
+            "X, d are the slender model's variables of the full state; the energies are the "
+            "full model's, rotary kinetic included.\n")
+        for note in s.notes:
+            add(f"* Note: {note}.")
+        if s.notes:
+            add("")
     add("## Setting\n")
     add(f"* Grid: {OF.discretisation} collocation, nx = {OF.nx} (plant and observer); "
         f"controller kernels on nx = {c.kernel_nx} ({c.kernel_method}), observer kernels on "
@@ -264,6 +288,11 @@ def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str,
         f"{sp.observer_design_rate:+.4g} (max(c0 - L_z, eig(A - L_x C), eig(A_d - L_d q))) |")
     add(f"| plant + observer, error coordinates | {sp.rightmost_eigenvalue:+.6g} | separation: "
         "the slower of the two above |")
+    if model is not None:
+        for label, run in (("open loop", OL), ("state feedback", SF), ("output feedback", OF)):
+            if run is not None:
+                add(f"| {label} on the full plant (mu = {run.model.mu:.4g}) | "
+                    f"{run.model.rightmost_eigenvalue:+.6g} | the slender design's, above |")
     add("")
     if paper:
         add("(The same loop written in (S, S_hat) is badly conditioned on the blade: `eigvals` "
@@ -272,7 +301,7 @@ def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str,
     add("## Fig. 3 — open loop\n")
     add(f"*Paper:* {CLAIMS['fig3']}.\n")
     add(f"*Measured:* fitted rate of |X| {ol.X_rate_fit:+.4g} (rightmost eigenvalue "
-        f"{OL.design.spectrum.rightmost_eigenvalue:+.6g}); |X({_g(ol.t_final)})| = "
+        f"{rightmost(OL):+.6g}); |X({_g(ol.t_final)})| = "
         f"{_g(ol.X_final)}, state norm {_g(ol.state_norm_initial)} -> "
         f"{_g(ol.state_norm_final)}.\n")
     add(_verdict_line(V["fig3"]))
@@ -295,7 +324,10 @@ def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str,
     add(f"*Measured:* the norm of the whole observer error (xi, eta, u, z, X, d) goes from "
         f"{_g(ob.error_initial)} to {_g(ob.error_final)} (ratio {_g(ob.error_ratio)}), fitted "
         f"rate {ob.error_rate_fit:+.4g} against the error operator's rightmost eigenvalue "
-        f"{sp.observer_error_rightmost:+.4g}. The (xi, eta) part of the error goes from "
+        f"{sp.observer_error_rightmost:+.4g}"
+        + (" (on the full plant the error is also driven by the plant's difference from the "
+           "slender model the observer copies)" if model is not None else "")
+        + ". The (xi, eta) part of the error goes from "
         f"{_g(ob.xi_eta_error_initial)} (peak {_g(ob.xi_eta_error_peak)}) to "
         f"{_g(ob.xi_eta_error_final)}.\n")
     add(_verdict_line(V["fig5"]))
@@ -351,6 +383,8 @@ def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str,
     if ph is not None:
         add("## Fig. 9 — total energy\n")
         add(f"*Paper:* {CLAIMS['fig9']}.\n")
+        if model is not None:
+            add("(The full model's energy: transverse and rotary kinetic, bending, shear, disk.)\n")
         add(f"*Measured:* E(0) = {_g(ph.energy_initial_J)} J, peak {_g(ph.energy_peak_J)} J, "
             f"E({_g(of.t_final)}) = {_g(ph.energy_final_J)} J (E(T)/E(0) = "
             f"{_g(ph.energy_ratio)}); with d = 0, E(T)/E(0) = {_g(ph0.energy_ratio)} (fitted "
@@ -365,7 +399,7 @@ def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str,
         f"observer error changes by a factor {_g(ob0.error_ratio)} (rate "
         f"{ob0.error_rate_fit:+.4g}), "
         f"|U_of| to {_g(of0.U_final)}; the slowest mode of the loop is "
-        f"{OF0.design.spectrum.rightmost_eigenvalue:+.4g}.\n")
+        f"{rightmost(OF0):+.4g}.\n")
     add(_verdict_line(V["d0"]))
     add(_fig(figures, "fig10_d0_decay", "d = 0 decay"))
 

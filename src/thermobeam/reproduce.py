@@ -13,6 +13,17 @@ Written to ``DIR``: one sub-directory per run (``results.nc``, ``summary.json``)
 :class:`ReproduceSummary`: the settings, every run's :class:`~thermobeam.results.RunSummary`
 with its design, spectrum and figures of merit, the design study, the timings) and
 ``report.md``, published as a whole (``thermobeam.output``).
+
+**On the full Timoshenko plant** (the scenario's ``[model] kind = "timoshenko"``,
+``thermobeam reproduce --model timoshenko``): the same design (on the slender model, as the
+paper's) and the same four runs, each on the full plant
+(:func:`thermobeam.implemented.simulate_full_plant`, exact exponential steps) with the
+model's ``u1_source`` for the output-feedback runs (the state-feedback run has no estimate:
+u1 from the state).  The design study is not run: it varies the slender design on the slender
+plant, which the full model does not change (:attr:`FullPlantReproduceSummary.notes`).  The
+verdicts hold the paper's claims, made for the slender model, against these runs.  The loops
+grow: the command line's closed-loop horizon is :data:`FULL_PLANT_T_CLOSED` unless given, and
+figures whose energy would pass :data:`PLOTTABLE_ENERGY_J` are left out with a note.
 """
 
 from __future__ import annotations
@@ -34,7 +45,7 @@ from .output import RunDirectory, atomic_path, atomic_write_text, pause_point
 from .records import Record
 from .results import Results, RunSummary
 from .runs import LoopDesign, design_loop, simulate_scenario, state_feedback_design
-from .scenario import Scenario
+from .scenario import ModelSettings, Scenario
 from .study import StudyRow
 
 
@@ -125,6 +136,29 @@ class ReproduceSummary(Record):
         return tuple(sorted({w for r in self.runs.values() for w in r.grid_warnings}))
 
 
+@dataclass(frozen=True, kw_only=True)
+class FullPlantReproduceSummary(ReproduceSummary):
+    """:class:`ReproduceSummary` of the runs on the full Timoshenko plant: ``model`` the
+    ``[model]`` settings run (``mu`` the value used), ``notes`` what was left out and why."""
+
+    model: ModelSettings
+    notes: tuple[str, ...] = ()
+
+
+#: The closed-loop horizon of ``thermobeam reproduce --model timoshenko`` unless given: the
+#: paper's loops grow on the full blade at about +7.2, so by t = 10 by some 30 decades; at the
+#: paper's t = 40 the energy is past 1e265 J.
+FULL_PLANT_T_CLOSED = 10.0
+#: Above this energy (J) the figures are not drawn: matplotlib's log axis overflows when a
+#: series spans more than about 260 decades (the energy of a run near its blow-up does).
+PLOTTABLE_ENERGY_J = 1e250
+
+#: Why ``reproduce`` on the full plant leaves the design study out.
+STUDY_NOTE = ("design study not run on the full plant: it varies the slender design and "
+              "measures it on the slender plant, which --model timoshenko does not change; "
+              "run reproduce without --model for it")
+
+
 @dataclass
 class Reproduction:
     """What ``reproduce`` computed: the runs, the design, the summary and the files written."""
@@ -177,12 +211,36 @@ def reproduce(
         return _reproduce(scenario, out_dir, settings, log or (lambda msg: None), overwrite)
 
 
+def _simulate(scenario: Scenario, loop: str, t_final: float, design: LoopDesign,
+              full_cache: dict) -> Results:
+    """One run of ``reproduce``: on the slender plant, or on the full one (the scenario's
+    ``[model]``; exact exponential steps; the state feedback's u1 from the state)."""
+    if scenario.model.kind == "slender":
+        return simulate_scenario(scenario, loop, t_final=t_final, design=design)
+    from .implemented import simulate_full_plant
+
+    model = scenario.model if loop == "output-feedback" else replace(scenario.model,
+                                                                      u1_source="state")
+    run = replace(scenario, model=model, simulation=replace(
+        scenario.simulation, t_final=t_final, method="expm"))
+    return simulate_full_plant(run, loop, design=design, cache=full_cache)
+
+
 def _reproduce(scenario: Scenario, out_dir: str | Path, settings: ReproduceSettings,
                log: Callable[[str], None], overwrite: bool) -> Reproduction:
+    from .implemented import configuration_attributes, full_model
+
     sc = scenario
     if settings.nx is not None:
         sc = replace(sc, simulation=replace(sc.simulation, nx=settings.nx))
     sc = replace(sc, simulation=replace(sc.simulation, dt_out=settings.dt_out))
+    full = sc.model.kind != "slender"
+    notes: tuple[str, ...] = ()
+    if full:
+        sc.check_model("output-feedback")
+        if settings.study:
+            notes = (STUDY_NOTE,)
+            settings = replace(settings, study=False)
 
     with RunDirectory(out_dir, overwrite=overwrite) as run:
         stage = run.path
@@ -199,6 +257,7 @@ def _reproduce(scenario: Scenario, out_dir: str | Path, settings: ReproduceSetti
         write_s = 0.0  # the runs' files, written as each run finishes: output time
         files: list[Path] = []
         runs: dict[str, Results] = {}
+        full_cache: dict = {}  # the loops on the full plant, shared by the two d(0) runs
         plan = (("open-loop", sc, "open", settings.t_open, open_design),
                 ("output-feedback", sc, "output-feedback", settings.t_closed, of_design),
                 ("output-feedback-d0", d0_scenario(sc), "output-feedback", settings.t_closed,
@@ -206,9 +265,10 @@ def _reproduce(scenario: Scenario, out_dir: str | Path, settings: ReproduceSetti
                 ("state-feedback", sc, "state-feedback", settings.t_closed, sf_design))
         for name, scen, loop, t_final, design in plan:
             pause_point("simulate")
-            log(f"simulate: {name} to t = {t_final:g}")
+            log(f"simulate: {name} to t = {t_final:g}"
+                + (" on the full Timoshenko plant" if full else ""))
             try:
-                res = simulate_scenario(scen, loop, t_final=t_final, design=design)
+                res = _simulate(scen, loop, t_final, design, full_cache)
             except SimulationBlowUp as exc:
                 # Publish what was computed (the finished runs and the partial one), marked
                 # incomplete, then report.
@@ -247,21 +307,34 @@ def _reproduce(scenario: Scenario, out_dir: str | Path, settings: ReproduceSetti
         pause_point("write")
         log(f"write figures and report to {out_dir}")
         figures: dict[str, Path] = {}
+        if full and settings.figures:
+            peak = max(r.metrics.physical.energy_peak_J for r in runs.values())
+            if not peak <= PLOTTABLE_ENERGY_J:
+                notes += (f"figures not drawn: the energy reaches {peak:.3g} J, beyond "
+                          f"{PLOTTABLE_ENERGY_J:.0e} J, more decades than the figures' log "
+                          "axes can draw; rerun with a shorter --t-closed",)
+                settings = replace(settings, figures=False)
         if settings.figures:
             from .plots import reproduce_figures
 
             figures = reproduce_figures(runs, stage, study.rows if study else None)
             files += list(figures.values())
+        for note in notes:
+            log(f"note: {note}")
         # The report's copy of the timing: without the output step it is written in.
-        summary = ReproduceSummary(
+        common = dict(
             thermobeam_version=__version__, scenario=sc.name,
             machine=_machine(),
             settings=settings, runs={name: r.summary for name, r in runs.items()},
             study=study, timing=ReproduceTiming(design_s, simulation_s, study_s,
                                                 data_files_s=write_s),
             git_revision=provenance.git_revision(),
-            configuration_sha256=provenance.configuration_attributes(sc)[
-                "configuration_sha256"])
+            configuration_sha256=configuration_attributes(sc)["configuration_sha256"])
+        if full:
+            summary = FullPlantReproduceSummary(
+                **common, model=replace(sc.model, mu=float(full_model(sc).mu)), notes=notes)
+        else:
+            summary = ReproduceSummary(**common)
         from .report import write_report
 
         with atomic_path(stage / "report.md") as tmp:

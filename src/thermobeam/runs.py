@@ -372,6 +372,10 @@ def simulate_scenario(
     """
     if loop not in LOOPS:
         raise ParameterError("loop", f"must be one of {LOOPS}", loop)
+    if scenario.model.kind != "slender":  # never the slender run of a full-model scenario
+        raise ParameterError("[model] kind", f"'{scenario.model.kind}': simulate_scenario runs "
+                             "the slender model; the full plant runs by thermobeam.implemented"
+                             ".simulate_full_plant", scenario.model.kind)
     if loop != "open" and U is not None:
         raise ParameterError("U", "an input signal is only for the open loop")
     if measurement is not None and loop != "output-feedback":

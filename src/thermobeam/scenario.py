@@ -13,8 +13,19 @@ file, either a full description or a preset plus overrides::
     nx = 64
 
 Sections: ``blade`` (Table I, SI), ``scenario``, ``choices``, ``initial``, ``design``,
-``simulation``.  An unknown section or key is an error that names it (with the closest valid
-name), never silently ignored.
+``simulation``, ``model``.  An unknown section or key is an error that names it (with the
+closest valid name), never silently ignored.
+
+``[model]`` (:class:`ModelSettings`) says which plant a run simulates: the slender model the
+paper designs on (``kind = "slender"``, the default: rotary inertia mu = 0), or the full
+Timoshenko blade (``kind = "timoshenko"``, :mod:`thermobeam.timoshenko`) with the slender
+design on it (``mu``, ``root_damping``, ``u1_source``; blade scenarios only)::
+
+    [model]
+    kind = "timoshenko"
+    mu = 0.343          # rotary inertia rho I, dimensionless (default: the blade's own)
+    root_damping = 0.0  # K of the root damper, Phi_x(1) = u1 - K Phi_t(1)
+    u1_source = "state" # the root moment u1 from the state or (output feedback) the estimate
 
 Initial profiles may be given as expressions in ``x`` (the whitelist grammar of
 :mod:`thermobeam.expressions`: numbers, ``x``, arithmetic, comparisons, conditionals and a named
@@ -269,6 +280,50 @@ class SimulationSettings:
         check.one_of("[simulation] method", self.method, METHODS)
 
 
+#: The plants a run can simulate: the slender model of the paper (mu = 0) and the full
+#: Timoshenko blade (thermobeam.timoshenko).
+MODEL_KINDS = ("slender", "timoshenko")
+#: Where the full plant's root moment u1 is computed from (thermobeam.full_plant.U1_SOURCES).
+U1_SOURCES = ("state", "estimate")
+
+
+@dataclass(frozen=True)
+class ModelSettings:
+    """Which plant a run simulates (``[model]``); the design is always the slender one.
+
+    ``kind``: ``"slender"`` (the paper's model, mu = 0: the default, every run as before) or
+    ``"timoshenko"`` (the full blade, rotary inertia kept, the slender design on it:
+    :func:`thermobeam.full_plant.full_plant_loop`).  The other keys are the full model's and
+    refused with ``"slender"``: ``mu`` the dimensionless rotary inertia rho I (> 0, in the
+    scenario's time scale; None: the blade's own, ``Blade.mu_phys``, 0.343 for the paper's);
+    ``root_damping`` K >= 0 of a root damper, Phi_x(1) = u1 - K Phi_t(1) (it removes energy
+    for K > 0); ``u1_source``: the paper's root moment u1 computed from the true state
+    (``"state"``) or from the observer's estimate (``"estimate"``, output feedback only:
+    :meth:`Scenario.check_model`).
+    """
+
+    kind: str = "slender"
+    mu: float | None = None
+    root_damping: float = 0.0
+    u1_source: str = "state"
+
+    def __post_init__(self) -> None:
+        check.one_of("[model] kind", self.kind, MODEL_KINDS)
+        if self.mu is not None:
+            check.real("[model] mu", self.mu, positive=True)
+        check.real("[model] root_damping", self.root_damping, nonnegative=True)
+        check.one_of("[model] u1_source", self.u1_source, U1_SOURCES)
+        if self.kind == "slender":
+            # Keys of the full model that the slender one would silently ignore.
+            given = {"mu": self.mu is not None, "root_damping": self.root_damping != 0,
+                     "u1_source": self.u1_source != "state"}
+            for key, value in given.items():
+                if value:
+                    raise ParameterError(f"[model] {key}", "is a setting of the full "
+                                         'model: given with kind = "slender" (the full model '
+                                         'is kind = "timoshenko")', getattr(self, key))
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A complete, reproducible run description."""
@@ -279,12 +334,17 @@ class Scenario:
     initial: InitialData = field(default_factory=InitialData)
     design: DesignParameters = field(default_factory=DesignParameters)
     simulation: SimulationSettings = field(default_factory=SimulationSettings)
+    model: ModelSettings = field(default_factory=ModelSettings)
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str):
             raise ParameterError("name", "must be a string", self.name)
         if (self.blade is None) == (self.general is None):
             raise ParameterError("scenario", "needs exactly one of a blade and a general system")
+        if self.model.kind != "slender" and self.blade is None:
+            raise ParameterError("[model] kind", f'"{self.model.kind}" is the full Timoshenko '
+                                 "blade: it exists only for a blade scenario, not for a "
+                                 "[system] of your own")
         sy = self.system
         n, m = sy.n, sy.m
         ini, d = self.initial, self.design
@@ -375,6 +435,16 @@ class Scenario:
                 sy.require_observable()
                 place_gain("[design] L_x_poles", sy.A.T, sy.C.T, d.L_x_poles)
                 place_gain("[design] L_d_poles", sy.Ad.T, sy.q.T, d.L_d_poles)
+
+    def check_model(self, loop: str) -> None:
+        """Check, before any work, that ``[model]`` fits the ``loop`` run: the root moment
+        from the estimate (``u1_source = "estimate"``) needs the observer of the output
+        feedback."""
+        check.one_of("loop", loop, ("open", "state-feedback", "output-feedback"))
+        if self.model.u1_source == "estimate" and loop != "output-feedback":
+            raise ParameterError("[model] u1_source", "'estimate' is the observer's estimate: "
+                                 f"only with the output-feedback loop, not {loop}",
+                                 self.model.u1_source)
 
     def describe(self) -> list[str]:
         """A general scenario as readable lines (``thermobeam params``): the system's constants,
@@ -621,6 +691,7 @@ def load_preset(name: str, **overrides: dict[str, Any]) -> Scenario:
 _SECTIONS = {
     "blade": BladeParameters, "scenario": BladeScenario, "choices": OpenChoices,
     "initial": InitialData, "design": DesignParameters, "simulation": SimulationSettings,
+    "model": ModelSettings,
 }
 
 
@@ -666,6 +737,7 @@ def _apply(scenario: Scenario, overrides: dict[str, Any], source: str) -> Scenar
             initial=replace(scenario.initial, **groups.get("initial", {})),
             design=replace(scenario.design, **groups.get("design", {})),
             simulation=replace(scenario.simulation, **groups.get("simulation", {})),
+            model=replace(scenario.model, **groups.get("model", {})),
         )
     except TypeError as exc:
         raise ConfigError(f"{source}: {exc}") from None

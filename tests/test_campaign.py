@@ -914,3 +914,13 @@ values = ["timoshenko", "slender"]
     with pytest.raises(ParameterError, match=r"'\[run\] model': is not used by kind 'spectrum'"):
         parse_spec(PAPER + '[run]\nkind = "spectrum"\nloop = "state-feedback"\n'
                    'model = "timoshenko"\n')
+
+
+def test_a_full_model_base_is_refused_naming_the_key():
+    # Truth: the key the user wrote; the plant of the cases is [run] model.
+    from thermobeam.campaign import parse_spec
+
+    spec = ('[base]\npreset = "paper"\n[base.model]\nkind = "timoshenko"\n'
+            '[run]\nkind = "rate"\nloop = "state-feedback"\n')
+    with pytest.raises(ParameterError, match=r"\[base\] \[model\] kind"):
+        parse_spec(spec)

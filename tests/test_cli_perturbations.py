@@ -144,7 +144,7 @@ def test_no_perturbation_is_the_ideal_run(tmp_path, config):
 def test_u_max_limits_the_applied_input(tmp_path, config):
     """Truths: a limit far above the peak clips nothing, so the run is the unsaturated one bit
     for bit; a limit below it clips (saturated_fraction > 0) and |U| never exceeds it; the limit
-    in N m is the same run with u_max = NM / (J* omega0*^2), the atlas's scaling of u_max_Nm."""
+    in N m of disk torque is the same run with u_max = 2 NM / (J* omega0*^2) (U = 2 tau_m)."""
     common = ("--loop", "state-feedback", "--t-final", "2", "--dt-out", "0.05",
               "--control-period", "0.01")
     rc, free, _ = simulate(tmp_path, config, "free", *common)
@@ -165,7 +165,8 @@ def test_u_max_limits_the_applied_input(tmp_path, config):
         U = np.abs(ds["U"].values)
     assert U.max() == pytest.approx(u_max, rel=1e-12)
     sc = load_config(config)
-    torque = float(u_max * sc.blade.params.J * sc.blade.omega0**2)
+    # (st3): U = 2 (tau_m + c omega_d) = J U_g with omega_d = 0, J* omega0^2 per unit of U
+    torque = float(0.5 * u_max * sc.blade.params.J * sc.blade.omega0**2)
     assert imp["u_max_Nm"] == pytest.approx(torque, rel=1e-12)
     rc, nm, _ = simulate(tmp_path, config, "nm", *common, "--u-max-torque", repr(torque))
     assert rc == 0 and nm["implementation"]["u_max"] == pytest.approx(u_max, rel=1e-12)

@@ -22,6 +22,7 @@ from thermobeam.blade import BladeParameters, BladeScenario, OpenChoices
 from thermobeam.scenario import (
     DesignParameters,
     InitialData,
+    ModelSettings,
     SimulationSettings,
     load_preset,
 )
@@ -29,7 +30,8 @@ from thermobeam.scenario import (
 ROOT = Path(__file__).resolve().parents[1]
 CHOICES = ROOT / "docs" / "choices.md"
 SECTIONS = {"blade": BladeParameters, "scenario": BladeScenario, "choices": OpenChoices,
-            "initial": InitialData, "design": DesignParameters, "simulation": SimulationSettings}
+            "initial": InitialData, "design": DesignParameters, "simulation": SimulationSettings,
+            "model": ModelSettings}
 CODE = re.compile(r"`([^`]+)`")
 
 
@@ -79,7 +81,7 @@ def preset_values() -> dict[str, object]:
     sc = load_preset("paper")
     objects = {"blade": sc.blade.params, "scenario": sc.blade.scenario,
                "choices": sc.blade.choices, "initial": sc.initial, "design": sc.design,
-               "simulation": sc.simulation}
+               "simulation": sc.simulation, "model": sc.model}
     return {f"[{section}] {f.name}": getattr(objects[section], f.name)
             for section, cls in SECTIONS.items() for f in fields(cls)}
 

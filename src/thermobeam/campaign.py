@@ -458,6 +458,10 @@ def parse_spec(text: str, source: str = "<spec>") -> CampaignSpec:
     with _base_keys(source):
         from .scenario import scenario_from_document
         base = scenario_from_document(base_doc, f"{source} [base]", name)
+    if base.model.kind != "slender":  # the cases choose their plant by [run] model
+        raise ParameterError("[base] [model] kind", 'the plant of a campaign is set by [run] '
+                             'model = "timoshenko" (with run.mu, run.root_damping, '
+                             'run.u1_source), not in the base', base.model.kind)
     # [run] and [measurement]
     run_table = doc.get("run")
     if not isinstance(run_table, dict):

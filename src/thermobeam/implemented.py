@@ -128,13 +128,13 @@ class ImplementedResults(Results):
 
 
 def input_unit_Nm(scenario: Scenario) -> float | None:
-    """N m per unit of the general-form input U_g of the blade, ``J* omega0*^2`` (U_g =
-    torque / (J* omega0*^2), the atlas's ``u_max_Nm``); None for a system that is not the
-    blade."""
+    """Disk torque in N m per unit of the general-form input U_g of the blade,
+    ``J* omega0*^2 / 2``: U_g = U / J and U = 2 (tau_m + c omega_d) (st3), with omega_d = 0
+    (the atlas's ``u_max_Nm``); None for a system that is not the blade."""
     if scenario.blade is None:
         return None
     b = scenario.blade
-    return float(b.params.J * b.omega0**2)
+    return float(0.5 * b.params.J * b.omega0**2)
 
 
 def loop_implementation(loop: str, *, control_period: float | None = None,
@@ -462,20 +462,8 @@ class FullPlantResults(ImplementedResults):
                             f"root damping {m.root_damping:g}, u1 from the {m.u1_source}): "
                             + attrs["summary"])
         attrs["model_json"] = json.dumps(jsonable(m))
-        attrs.update(configuration_attributes(self.scenario))
+        attrs.update(provenance.configuration_attributes(self.scenario))
         return attrs
-
-
-def configuration_attributes(scenario: Scenario) -> dict[str, str]:
-    """:func:`thermobeam.provenance.configuration_attributes` with the ``[model]`` section
-    when the scenario is not the slender model (so that the configuration of a full-model
-    run loads back as that run; a slender one's is unchanged)."""
-    if scenario.model.kind == "slender":
-        return provenance.configuration_attributes(scenario)
-    config = provenance.scenario_configuration(scenario)
-    config["model"] = {k: v for k, v in jsonable(scenario.model).items() if v is not None}
-    text = provenance.canonical_json(config)
-    return {"configuration_json": text, "configuration_sha256": provenance.sha256(text)}
 
 
 def full_model(scenario: Scenario) -> TimoshenkoModel:

@@ -77,6 +77,9 @@ def lines(path: Path, t: np.ndarray, series: dict[str, np.ndarray], title: str, 
         ax.plot(t, np.abs(y) if use_log else y, label=f"|{label}|" if use_log else label)
     if use_log:
         ax.set_yscale("log")
+        # matplotlib's log locator fails on ~300 decades: show the top 250 (a run that
+        # grows like e^{7t} spans that by t ~ 80)
+        ax.set_ylim(bottom=max(ax.get_ylim()[0], positive.max() * 1e-250))
     ax.set_xlabel("t (dimensionless, t* omega0*)")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
@@ -105,7 +108,8 @@ def plot_results(results, out_dir: str | Path) -> list[Path]:
     written.append(lines(out / "U.png", t, {"U_g": ds["U"].values}, f"input U(t) [{tag}]", "U",
                          log_if_spread=False))
     if "energy" in ds:
-        names = [n for n in ("energy", "E_bending", "E_shear", "E_kinetic", "E_disk") if n in ds]
+        names = [n for n in ("energy", "E_bending", "E_shear", "E_kinetic", "E_rotary",
+                             "E_disk") if n in ds]
         written.append(lines(out / "energy.png", t, {n: ds[n].values for n in names},
                              f"energy of the physical model [{tag}]",
                              "energy (units of E* I*/L*)"))

@@ -179,8 +179,9 @@ def scenario_configuration(scenario: Scenario) -> dict[str, Any]:
     key given (``None``, i.e. not set, left out): for the blade ``blade``, ``scenario``,
     ``choices``, for a general system ``system`` (constants, matrices and the coefficient
     functions' sources, :meth:`~thermobeam.system.MixedSystem.summary`), then ``initial``,
-    ``design``, ``simulation``.  Written back as TOML it loads (:func:`thermobeam.scenario
-    .load_config`) as the same scenario, except for Python callables, which are only named."""
+    ``design``, ``simulation`` (and ``model`` for the full plant).  Written back as TOML it
+    loads (:func:`thermobeam.scenario.load_config`) as the same scenario, except for Python
+    callables, which are only named."""
     from .system import CONSTANT_FIELDS, MATRIX_FIELDS
 
     config: dict[str, Any] = {"name": scenario.name}
@@ -195,6 +196,8 @@ def scenario_configuration(scenario: Scenario) -> dict[str, Any]:
         config["system"] = system
     config.update(initial=_section(scenario.initial), design=_section(scenario.design),
                   simulation=_section(scenario.simulation))
+    if scenario.model.kind != "slender":  # a slender run's configuration is unchanged
+        config["model"] = _section(scenario.model)
     return config
 
 

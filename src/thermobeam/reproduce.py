@@ -228,7 +228,8 @@ def _simulate(scenario: Scenario, loop: str, t_final: float, design: LoopDesign,
 
 def _reproduce(scenario: Scenario, out_dir: str | Path, settings: ReproduceSettings,
                log: Callable[[str], None], overwrite: bool) -> Reproduction:
-    from .implemented import configuration_attributes, full_model
+    from .implemented import full_model
+    from .provenance import configuration_attributes
 
     sc = scenario
     if settings.nx is not None:

@@ -211,3 +211,22 @@ def test_parameter_margin_of_the_scalar_loop_is_the_closed_form():
     assert up.status == "found" and up.value == pytest.approx(B_ * K_ / A_ - 1, rel=2e-4)
     down = parameter_margin(loop_at, "a", -1)
     assert down.status == "stable-throughout" and down.lower == 0.9
+
+
+def test_simulated_input_is_the_one_the_plant_receives_at_each_output_time():
+    # Truth: U = -k x, so U(t) = -k x(t) without delay and -k x(t - tau) with an input delay
+    # (the stored states at every step); a held command is constant over each period.
+    lp = scalar_loop()
+    x0 = np.array([1.0])
+    tr = simulate_loop(lp, Implementation(), x0, 1.0, step=0.01, outputs=100)
+    assert np.allclose(tr.U, -K_ * tr.z[:, 0], rtol=1e-14)
+    tau, step = 0.2, 0.01
+    tr = simulate_loop(lp, Implementation(input_delay=tau), x0, 1.0, step=step, outputs=100)
+    lag = round(tau / step)
+    assert np.all(tr.U[:lag] == 0.0)  # U_c(t - tau) = 0 before t = tau
+    assert np.allclose(tr.U[lag:], -K_ * tr.z[:-lag, 0], rtol=1e-12)
+    tr = simulate_loop(lp, Implementation(control_period=0.1), x0, 1.0, step=0.01,
+                       outputs=100)
+    held = -K_ * tr.z[::10, 0]  # the state at each update t_k = 0, 0.1, ...
+    for j in range(1, tr.t.size):
+        assert tr.U[j] == pytest.approx(held[(j - 1) // 10], rel=1e-14)

@@ -335,9 +335,9 @@ def _design_trajectory(scenario: Scenario, design: LoopDesign, impl: Implementat
     traj = Trajectory(run.t, z, run.U, used, step,
                       info={"steps": round(float(run.t[-1]) / step)},
                       method_requested=sim.method)
-    # simulate_loop's U at t_i is the input over the step that ends there: the held command
-    # (its left limit at t_i), the delayed one at t_i - step; without either the input at t_i
-    # is the law's command F S_hat(t_i) itself (plant_trajectory's default).
+    # simulate_loop's U at t_i is the input the plant receives there: the held command (its
+    # left limit at t_i), the delayed command at t_i - tau; without either it is the law's
+    # command F S_hat(t_i) itself (plant_trajectory's default, the same numbers).
     held_or_delayed = impl.control_period is not None or impl.input_delay > 0
     traj, extra = plant_trajectory(scenario, design, traj, U=run.U if held_or_delayed else None)
     extra["loop_state_norm"] = (("t",), run.norm, {

@@ -534,6 +534,16 @@ def _fmt(v: Any) -> str:
     return f"{v:.4g}"
 
 
+def _cells(entry: dict[str, Any], keys: tuple[str, ...]) -> list[str]:
+    """A loop's margins ``keys`` as table cells, marked ✓ where the two grids agree."""
+    cells = []
+    for k in keys:
+        ag = entry.get("grid_agreement", {}).get(k)
+        converged = isinstance(ag, dict) and ag.get("converged")
+        cells.append(_fmt(entry.get(k)) + (" ✓" if converged else ""))
+    return cells
+
+
 def _report(atlas: dict[str, Any], figures: list[str]) -> str:
     nx = atlas["grids"]
     lines = [f"# Robustness atlas: {atlas['scenario']}", "",
@@ -546,14 +556,7 @@ def _report(atlas: dict[str, Any], figures: list[str]) -> str:
     lines.append("| loop | " + " | ".join(k.replace("_", " ") for k in keys) + " |")
     lines.append("|---" * (len(keys) + 1) + "|")
     for name, e in atlas["loops"].items():
-        cells = []
-        for k in keys:
-            cell = _fmt(e.get(k))
-            ag = e.get("grid_agreement", {}).get(k)
-            if isinstance(ag, dict) and ag.get("converged"):
-                cell += " ✓"
-            cells.append(cell)
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+        lines.append(f"| {name} | " + " | ".join(_cells(e, keys)) + " |")
     lines += ["", "## Parameter mismatch (largest relative error, each sign)", ""]
     params = sorted({p for e in atlas["loops"].values() for p in e.get("mismatch_margins", {})})
     lines.append("| loop | " + " | ".join(params) + " |")
@@ -585,14 +588,7 @@ def _report(atlas: dict[str, Any], figures: list[str]) -> str:
                   "plant, so a bound below that is not a converged number.", "",
                   "| loop | paper root | with the root damper |", "|---|---|---|"]
         for name, e in atlas["loops"].items():
-            cells = []
-            for k in SLENDERNESS:
-                cell = _fmt(e.get(k))
-                ag = e.get("grid_agreement", {}).get(k)
-                if isinstance(ag, dict) and ag.get("converged"):
-                    cell += " ✓"
-                cells.append(cell)
-            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+            lines.append(f"| {name} | " + " | ".join(_cells(e, tuple(SLENDERNESS))) + " |")
     lines += ["", "## Joint mismatch (Monte Carlo)", "",
               "| loop | spread | samples | fraction stable | rate (min / median / max) | "
               "peak abs(X) median | peak abs(U) median |", "|---|---|---|---|---|---|---|"]

@@ -353,11 +353,3 @@ def test_bad_model_values_are_usage_errors(tmp_path, config, capsys, flags, flag
     assert rc == 2 and err.count("\n") == 1
     assert err.startswith(f"thermobeam: error: argument {flag}:") and "Traceback" not in err
     assert not out.exists()
-
-
-def test_the_u1_sources_are_the_full_plants():
-    """Truth: thermobeam.full_plant's own list (the scenario layer cannot import it)."""
-    import thermobeam.full_plant
-    import thermobeam.scenario
-
-    assert thermobeam.scenario.U1_SOURCES == thermobeam.full_plant.U1_SOURCES

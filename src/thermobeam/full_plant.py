@@ -28,12 +28,10 @@ import numpy as np
 from .errors import ParameterError
 from .loops import LinearLoop, SimulatedPlant
 from .margins import Boundary, stability_boundary
+from .scenario import U1_SOURCES  # where the root moment u1 is computed from
 from .semidiscrete import SemiDiscretePlant
 from .timoshenko import TimoshenkoModel, TimoshenkoPlant, slender_u1_row
 from .validation import one_of, real
-
-#: Where the root moment u1 is computed from.
-U1_SOURCES = ("state", "estimate")
 
 
 def full_plant_loop(loop: LinearLoop, slender_plant: SemiDiscretePlant,

@@ -283,7 +283,7 @@ class SimulationSettings:
 #: The plants a run can simulate: the slender model of the paper (mu = 0) and the full
 #: Timoshenko blade (thermobeam.timoshenko).
 MODEL_KINDS = ("slender", "timoshenko")
-#: Where the full plant's root moment u1 is computed from (thermobeam.full_plant.U1_SOURCES).
+#: Where the full plant's root moment u1 is computed from (thermobeam.full_plant uses it).
 U1_SOURCES = ("state", "estimate")
 
 

@@ -12,9 +12,10 @@ For the paper's blade, on two grids:
 4. what sets it: the same with the heat coupling off and with the Hamilton tip sign;
 5. at the physical mu: the rightmost eigenvalues, and a simulation of the state-feedback loop
    from the paper's initial data (X(t), the energy), written as figures;
-6. an LQR designed on the full plant itself.
+6. an LQR designed on the full plant itself;
+7. the figure of part 2's rates against mu (from study.json, no computation).
 
-    python scripts/timoshenko_study.py [--nx 120 160] [--part 1 2 3 4 5 6] [--out DIR]
+    python scripts/timoshenko_study.py [--nx 120 160] [--part 1 2 3 4 5 6 7] [--out DIR]
 
 Prints markdown tables; ``--out`` (default docs/timoshenko) receives study.json and figures.
 """
@@ -241,10 +242,38 @@ def part6(scenario, nxs, out):
     out["full_plant_lqr"] = dict(nx=nx, rightmost=float(ev.real.max()))
 
 
+def part7(out, fig_dir: Path):
+    from thermobeam.output import atomic_savefig
+    from thermobeam.plots import _figure
+
+    fig = _figure(figsize=(7.5, 4.5))
+    ax = fig.subplots()
+    nx = max(r["nx"] for r in out["rates"])
+    for r in out["rates"]:
+        if r["nx"] != nx or r["loop"] not in ("state-feedback", "output-feedback"):
+            continue
+        mus = np.array([float(k) for k in r["rates"]])
+        rates = np.array(list(r["rates"].values()))
+        ax.plot(mus, np.sign(rates) * np.log10(1 + np.abs(rates)), "o-" if r["damped"] else
+                "s--", label=f"{r['loop']}, {'damped root' if r['damped'] else 'paper root'}")
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.axvspan(1e-12, 1e-4, color="0.9", zorder=0)
+    ax.set_xscale("log")
+    ax.set_xlabel("rotary inertia mu (physical: 0.343; grey: rotation branch unresolved "
+                  "without the damper)")
+    ax.set_ylabel("sign(rate) log10(1 + |rate|)")
+    ax.set_title(f"Slender designs on the full Timoshenko plant (nx {nx})")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    atomic_savefig(fig, fig_dir / "rate_vs_mu.png", dpi=110)
+    print("wrote", fig_dir / "rate_vs_mu.png")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nx", type=int, nargs=2, default=[120, 160])
-    ap.add_argument("--part", type=int, nargs="+", default=[1, 2, 3, 4, 5, 6])
+    ap.add_argument("--part", type=int, nargs="+", default=[1, 2, 3, 4, 5, 6, 7])
     ap.add_argument("--out", default="docs/timoshenko")
     args = ap.parse_args()
     out_dir = Path(args.out)
@@ -257,6 +286,8 @@ def main() -> None:
         t0 = time.perf_counter()
         if p == 5:
             part5(sc, args.nx, out, out_dir)
+        elif p == 7:
+            part7(out, out_dir)
         else:
             parts[p](sc, args.nx, out)
         print(f"[part {p}: {time.perf_counter() - t0:.0f} s]", flush=True)

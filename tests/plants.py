@@ -33,8 +33,21 @@ __all__ = [
     "generic_plant",
     "mu2_only_K",
     "mu2_only_plant",
+    "small_blade_config",
     "solved",
 ]
+
+#: The paper's blade on small grids (plant nx 24, kernels on 48, observer on 8): seconds per
+#: CLI run; its loops are unstable there (a grid mode), which tests of numbers do not mind.
+SMALL_BLADE_CONFIG = "[design]\nkernel_nx = 48\nobserver_nx = 8\n[simulation]\nnx = 24\n"
+
+
+def small_blade_config(tmp_path_factory):
+    """A config file of :data:`SMALL_BLADE_CONFIG` (for a module-scoped fixture)."""
+    path = tmp_path_factory.mktemp("config") / "small.toml"
+    path.write_text(SMALL_BLADE_CONFIG)
+    return path
+
 
 _CACHE: dict = {}
 

@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from plants import SMALL_BLADE_CONFIG, small_blade_config
 from thermobeam.cli import main
 from thermobeam.full_plant import full_plant_loop, full_state_from_slender
 from thermobeam.loops import Implementation, LinearLoop, simulate_loop
@@ -32,15 +33,12 @@ from thermobeam.scenario import load_config
 from thermobeam.timoshenko import TimoshenkoModel, TimoshenkoPlant
 from thermobeam.timoshenko_energy import TimoshenkoEnergy
 
-CONFIG = "[design]\nkernel_nx = 48\nobserver_nx = 8\n[simulation]\nnx = 24\n"
 EIGENVALUE = re.compile(r"([+-]\d+\.\d+)([+-]\d+\.\d+)i")
 
 
 @pytest.fixture(scope="module")
 def config(tmp_path_factory):
-    path = tmp_path_factory.mktemp("config") / "small.toml"
-    path.write_text(CONFIG)
-    return path
+    return small_blade_config(tmp_path_factory)
 
 
 @pytest.fixture(scope="module")
@@ -211,7 +209,8 @@ def test_model_slender_is_the_run_without_the_flag(tmp_path, config, capsys):
 def test_config_model_table_is_the_flags(tmp_path, config, capsys):
     """Truth: the same settings given as flags; a flag overrides the table's key."""
     path = tmp_path / "model.toml"
-    path.write_text(CONFIG + '[model]\nkind = "timoshenko"\nmu = 0.1\nroot_damping = 0.3\n')
+    path.write_text(SMALL_BLADE_CONFIG
+                    + '[model]\nkind = "timoshenko"\nmu = 0.1\nroot_damping = 0.3\n')
     out = []
     for argv in (["--config", str(path)],
                  ["--config", str(config), "--model", "timoshenko", "--mu", "0.1",
@@ -328,7 +327,7 @@ def test_bad_model_input_is_one_line_naming_it(tmp_path, config, monkeypatch, ca
     path = config
     if bad is not None:
         path = tmp_path / "bad.toml"
-        path.write_text(CONFIGS[bad] if bad == "system" else CONFIG + CONFIGS[bad])
+        path.write_text(CONFIGS[bad] if bad == "system" else SMALL_BLADE_CONFIG + CONFIGS[bad])
     out = tmp_path / "out"
     command, *rest = argv
     argv = [command, "--config", str(path), *rest]

@@ -20,20 +20,17 @@ import json
 import numpy as np
 import pytest
 
+from plants import small_blade_config
 from thermobeam.cli import main
 from thermobeam.loops import Implementation, LinearLoop
 from thermobeam.results import open_results
 from thermobeam.runs import design_loop
 from thermobeam.scenario import load_config
 
-CONFIG = "[design]\nkernel_nx = 48\nobserver_nx = 8\n[simulation]\nnx = 24\n"
-
 
 @pytest.fixture(scope="module")
 def config(tmp_path_factory):
-    path = tmp_path_factory.mktemp("config") / "small.toml"
-    path.write_text(CONFIG)
-    return path
+    return small_blade_config(tmp_path_factory)
 
 
 @pytest.fixture(scope="module")

@@ -30,7 +30,12 @@ from pathlib import Path
 import numpy as np
 
 from thermobeam.baselines import lqr_feedback, lqr_gain
-from thermobeam.full_plant import full_plant_loop, full_state_from_slender, slenderness_margin
+from thermobeam.full_plant import (
+    full_plant_loop,
+    full_state_from_slender,
+    model_at,
+    slenderness_margin,
+)
 from thermobeam.loops import Implementation, LinearLoop, simulate_loop
 from thermobeam.margins import cross_check, grid_agreement
 from thermobeam.observer import measurement_map
@@ -57,10 +62,6 @@ def loops(scenario, nx: int) -> tuple[dict[str, tuple[LinearLoop, str]], object]
     return {"state-feedback": (sf, "state"), "output-feedback": (ofl, "state"),
             "output-feedback, u1 from the estimate": (ofl, "estimate"),
             "state-feedback, c1bar = 2": (c2, "state"), "lqr": (lqr, "state")}, plant
-
-
-def model_at(base: TimoshenkoModel, mu: float, damped: bool) -> TimoshenkoModel:
-    return base.with_(mu=mu, root_damping=float(np.sqrt(mu)) if damped else 0.0)
 
 
 def part1(scenario, nxs, out):
@@ -94,8 +95,9 @@ def part2(scenario, nxs, out):
             for damped in (False, True):
                 row = dict(nx=nx, loop=name, damped=damped, slender=loop.rate(), rates={})
                 for mu in (*MUS, base.mu):
-                    row["rates"][f"{mu:.4g}"] = full_plant_loop(
-                        loop, plant, model_at(base, mu, damped), u1_source=src).rate()
+                    model = model_at(base, mu, matched_damper=damped)
+                    row["rates"][f"{mu:.4g}"] = full_plant_loop(loop, plant, model,
+                                                                u1_source=src).rate()
                 res.append(row)
                 print(nx, name, "damped" if damped else "undamped",
                       {k: round(v, 3) for k, v in row["rates"].items()}, flush=True)
@@ -126,10 +128,9 @@ def part3(scenario, nxs, out, overrides=None, label="paper", names=None):
         for name, (loop, src) in lp.items():
             for damped in (False, True):
                 t0 = time.perf_counter()
-                b = slenderness_margin(
-                    loop, plant, base.with_(root_damping=0.0), u1_source=src, start=1e-12,
-                    factor=10.0, rtol=0.05) if not damped else _damped_margin(loop, plant,
-                                                                           base, src)
+                b = slenderness_margin(loop, plant, base, u1_source=src,
+                                       matched_damper=damped, start=1e-12, factor=10.0,
+                                       rtol=0.05)
                 per_grid[(nx, name, damped)] = (b, loop, plant, src)
                 print(label, nx, name, "damped" if damped else "undamped", b.status, b.value,
                       b.lower, b.upper, f"{time.perf_counter() - t0:.0f} s", flush=True)
@@ -144,7 +145,7 @@ def part3(scenario, nxs, out, overrides=None, label="paper", names=None):
                        converged=agree.converged)
             if b2.status == "found" and label == "paper":
                 def loop_at(mu, loop=loop, plant=plant, src=src, damped=damped):
-                    return full_plant_loop(loop, plant, model_at(base, mu, damped),
+                    return full_plant_loop(loop, plant, model_at(base, mu, matched_damper=damped),
                                            u1_source=src)
 
                 lp_mid = loop_at(b2.value)
@@ -174,15 +175,6 @@ def part3(scenario, nxs, out, overrides=None, label="paper", names=None):
         print(f"| {r['loop']} | {'damped' if r['damped'] else 'paper'} | {fmt(0)} | {fmt(1)} | "
               f"{agr} | {ccs} |")
     out[f"margins_{label}"] = rows
-
-
-def _damped_margin(loop, plant, base, src):
-    """The margin with the matched damper k = sqrt(mu), which moves with mu."""
-    from thermobeam.margins import stability_boundary
-
-    return stability_boundary(
-        lambda mu: full_plant_loop(loop, plant, model_at(base, mu, True), u1_source=src).rate(),
-        "mu", start=1e-12, stop=base.mu, factor=10.0, rtol=0.05, nominal_rate=loop.rate())
 
 
 def part4(scenario, nxs, out):

@@ -148,3 +148,20 @@ def test_full_state_from_slender_keeps_the_physical_fields(blade_loops):
     assert np.allclose((fp.E_p - fp.E_q)[1:N] @ P0 / 2, rec.Phi_x(S0)[1:N], rtol=1e-12,
                        atol=1e-9)
     assert P0[fp.layout.X] == S0[plant.layout.X][0] and P0[fp.layout.Y] == 0.0
+
+
+def test_the_matched_damper_makes_the_root_non_reflecting(blade_loops):
+    # Truth: p(1) = ((1 - k/m) q(1) + 2 u1) / (1 + k/m) no longer depends on the incoming q(1)
+    # when k = m = sqrt(mu); a bad mu is refused naming it.
+    from thermobeam.full_plant import model_at
+
+    sc, plant, _, _ = blade_loops
+    base = TimoshenkoModel.from_blade(sc.blade)
+    mo = model_at(base, 0.01, matched_damper=True)
+    assert mo.root_damping == pytest.approx(0.1, rel=1e-15) and mo.mu == 0.01
+    fp = TimoshenkoPlant(mo.with_(root="free-moment"), plant.grid)
+    L, N = fp.layout, plant.grid.N
+    assert np.all(fp.E_p[N, L.q] == 0.0)
+    assert model_at(base, 0.01).root_damping == 0.0
+    with pytest.raises(ParameterError, match="mu"):
+        model_at(base, -1.0)

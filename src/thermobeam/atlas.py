@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from .full_plant import full_plant_loop, model_at, slenderness_margin
 from .loops import Implementation, LinearLoop
 from .margins import (
     SEARCH_FROM,
@@ -52,13 +53,13 @@ from .margins import (
     max_period,
     parameter_margin,
     period_implementation,
-    stability_boundary,
 )
 from .mismatch import mismatched_loop
 from .output import RunDirectory, atomic_write_text
 from .records import jsonable
 from .runs import build_plant, design_loop, state_feedback_design
 from .scenario import Scenario
+from .timoshenko import TimoshenkoModel
 
 
 @dataclass(frozen=True)
@@ -186,10 +187,10 @@ def _margins(scenario: Scenario, lp: LinearLoop, plant: Any, mismatch: tuple[str
         log(f"  mismatch {p}: {_value(pair[0])}, {_value(pair[1])}")
     out["mismatch_margins"] = mm
     if scenario.blade is not None:
+        model = TimoshenkoModel.from_blade(scenario.blade)
         for key, damped in SLENDERNESS.items():
-            out[key] = stability_boundary(lambda mu, d=damped: _on_full_plant(
-                scenario, lp, plant, mu, d).rate(), "mu", start=1e-12,
-                stop=scenario.blade.mu_phys, factor=10.0, rtol=0.05, nominal_rate=lp.rate())
+            out[key] = slenderness_margin(lp, plant, model, matched_damper=damped, start=1e-12,
+                                          factor=10.0, rtol=0.05)
             log(f"  {key}: {_value(out[key])}")
     return out
 
@@ -201,14 +202,9 @@ SLENDERNESS = {"slenderness_margin": False, "slenderness_margin_damped": True}
 def _on_full_plant(scenario: Scenario, lp: LinearLoop, plant: Any, mu: float,
                    damped: bool) -> LinearLoop:
     """``lp`` on the full Timoshenko plant with rotary inertia ``mu`` (u1 from the state;
-    ``damped``: the root damper sqrt(mu) Phi_t(1))."""
-    from .full_plant import full_plant_loop
-    from .timoshenko import TimoshenkoModel
-
-    model = TimoshenkoModel.from_blade(scenario.blade, mu=mu)
-    if damped:
-        model = model.with_(root_damping=float(np.sqrt(mu)))
-    return full_plant_loop(lp, plant, model)
+    ``damped``: the matched root damper sqrt(mu) Phi_t(1))."""
+    model = TimoshenkoModel.from_blade(scenario.blade)
+    return full_plant_loop(lp, plant, model_at(model, mu, matched_damper=damped))
 
 
 def _initial(lp: LinearLoop, seed: int = 0) -> np.ndarray:

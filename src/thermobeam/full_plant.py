@@ -61,15 +61,27 @@ def full_plant_loop(loop: LinearLoop, slender_plant: SemiDiscretePlant,
     return loop.on_plant(sim)
 
 
+def model_at(model: TimoshenkoModel, mu: float, *, matched_damper: bool = False
+             ) -> TimoshenkoModel:
+    """``model`` with rotary inertia ``mu``; ``matched_damper``: with the root damper
+    k = sqrt(mu), which makes the root non-reflecting for the rotation wave (its reflection
+    coefficient (1 - k/sqrt(mu)) / (1 + k/sqrt(mu)) is 0; docs/timoshenko.md §2)."""
+    mu = real("mu", mu, positive=True)
+    return model.with_(mu=mu, root_damping=float(np.sqrt(mu)) if matched_damper
+                       else model.root_damping)
+
+
 def slenderness_margin(loop: LinearLoop, slender_plant: SemiDiscretePlant,
                        model: TimoshenkoModel, *, u1_source: str = "state",
-                       start: float = 1e-6, stop: float | None = None, factor: float = 4.0,
+                       matched_damper: bool = False, start: float = 1e-6,
+                       stop: float | None = None, factor: float = 4.0,
                        rtol: float = 0.02) -> Boundary:
     """The largest mu (searched from ``start`` up to ``stop``, default the model's mu) with
-    ``loop`` on the full plant still stable."""
+    ``loop`` on the full plant still stable (``matched_damper``: :func:`model_at`)."""
     stop = model.mu if stop is None else real("stop", stop, positive=True)
     return stability_boundary(
-        lambda mu: full_plant_loop(loop, slender_plant, model.with_(mu=mu),
+        lambda mu: full_plant_loop(loop, slender_plant,
+                                   model_at(model, mu, matched_damper=matched_damper),
                                    u1_source=u1_source).rate(),
         "mu", start=start, stop=stop, factor=factor, rtol=rtol, nominal_rate=loop.rate())
 

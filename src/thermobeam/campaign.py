@@ -524,18 +524,10 @@ def parse_spec(text: str, source: str = "<spec>") -> CampaignSpec:
 
 def load_spec(path: str | Path) -> CampaignSpec:
     """Read and check the campaign spec at ``path`` (:func:`parse_spec`)."""
+    from .scenario import read_text_file
+
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"campaign spec '{path}' does not exist") from None
-    except IsADirectoryError:
-        raise ConfigError(f"campaign spec '{path}' is a directory, not a TOML file") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"campaign spec '{path}' is not text (binary or not UTF-8)") from None
-    except OSError as exc:
-        raise ConfigError(f"campaign spec '{path}' cannot be read: {exc.strerror or exc}") from None
-    return parse_spec(text, str(path))
+    return parse_spec(read_text_file(path, "campaign spec"), str(path))
 
 
 # --- cases ------------------------------------------------------------------------------------

@@ -750,24 +750,31 @@ def _freeze(v: Any) -> Any:
     return v
 
 
+def read_text_file(path: Path, what: str) -> str:
+    """The text of a file the user named (a config file, a campaign spec), UTF-8; every way
+    it cannot be read is a :class:`ConfigError` naming ``what`` and the path."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{what} '{path}' does not exist") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{what} '{path}' is a directory, not a TOML file") from None
+    except PermissionError:
+        raise ConfigError(f"{what} '{path}' is not readable (permission denied)") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{what} '{path}' is not text (binary or not UTF-8)") from None
+    except OSError as exc:
+        raise ConfigError(f"{what} '{path}' cannot be read: {exc.strerror or exc}") from None
+
+
 def load_config(path: str | Path) -> Scenario:
     """Read a scenario from a TOML file (``preset = "..."`` plus sections, see module doc)."""
     path = Path(path)
+    text = read_text_file(path, "config file")
     try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(f"config file '{path}' does not exist") from None
-    except IsADirectoryError:
-        raise ConfigError(f"config file '{path}' is a directory, not a TOML file") from None
-    except PermissionError:
-        raise ConfigError(f"config file '{path}' is not readable (permission denied)") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"config file '{path}' is not text (binary or not UTF-8)") from None
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"config file '{path}' is not valid TOML: {exc}") from None
-    except OSError as exc:
-        raise ConfigError(f"config file '{path}' cannot be read: {exc.strerror or exc}") from None
     return scenario_from_document(data, str(path), path.stem)
 
 

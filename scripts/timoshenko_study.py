@@ -2,6 +2,9 @@
 
 For the paper's blade, on two grids:
 
+0. the verification numbers of docs/timoshenko.md §4 from the tests' own oracles (the
+   manufactured solution of tests/test_timoshenko.py, the frequency equation of
+   tests/timoshenko_reference.py): errors against nx;
 1. the open-loop rightmost eigenvalue of the full plant as mu -> 0 against the slender one
    (+7.22629), with the observed rate in mu;
 2. the closed-loop rate of each slender design (state feedback, output feedback with u1 from
@@ -15,7 +18,7 @@ For the paper's blade, on two grids:
 6. an LQR designed on the full plant itself;
 7. the figure of part 2's rates against mu (from study.json, no computation).
 
-    python scripts/timoshenko_study.py [--nx 120 160] [--part 1 2 3 4 5 6 7] [--out DIR]
+    python scripts/timoshenko_study.py [--nx 120 160] [--part 0 1 2 3 4 5 6 7] [--out DIR]
 
 Prints markdown tables; ``--out`` (default docs/timoshenko) receives study.json and figures.
 """
@@ -23,6 +26,7 @@ Prints markdown tables; ``--out`` (default docs/timoshenko) receives study.json 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import time
 from pathlib import Path
@@ -62,6 +66,38 @@ def loops(scenario, nx: int) -> tuple[dict[str, tuple[LinearLoop, str]], object]
     return {"state-feedback": (sf, "state"), "output-feedback": (ofl, "state"),
             "output-feedback, u1 from the estimate": (ofl, "estimate"),
             "state-feedback, c1bar = 2": (c2, "state"), "lqr": (lqr, "state")}, plant
+
+
+def part0(scenario, nxs, out):
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from test_timoshenko import MODELS, Manufactured, _beam_frequencies, _uncoupled
+    from thermobeam.grid import make_grid
+    from timoshenko_reference import frequencies
+
+    mo = MODELS["paper-root"]
+    ms = Manufactured(mo, 0.7 + 2.0j)
+    rows = {}
+    for kind, nx_list in (("chebyshev", (6, 10, 16)), ("upwind", (100, 200, 400))):
+        errs = [ms.error(TimoshenkoPlant(mo, make_grid(kind, n))) for n in nx_list]
+        rows[kind] = dict(nx=list(nx_list), error=errs)
+        print(f"manufactured solution, {kind}: nx {nx_list}: " +
+              ", ".join(f"{e:.3g}" for e in errs), flush=True)
+    ups = rows["upwind"]["error"]
+    print("upwind observed orders:", [round(float(np.log2(a / b)), 3)
+                                      for a, b in itertools.pairwise(ups)])
+    for root, ref_root in (("clamped", "clamped"), ("free-moment", "hinged")):
+        m = _uncoupled(scenario.blade, root)
+        ref = frequencies(m.eps, m.mu, m.b2, root=ref_root, count=6)
+        errs = []
+        for nx in (30, 60):
+            om, _ = _beam_frequencies(m, nx, 6)
+            errs.append(float(np.abs(om - ref).max() / ref.max()))
+        rows[root] = dict(reference=ref.tolist(), error_nx30_60=errs)
+        print(f"frequencies, {root}: reference {np.round(ref, 6).tolist()}, max relative "
+              f"error nx 30 / 60: {errs[0]:.2g} / {errs[1]:.2g}", flush=True)
+    out["verification"] = rows
 
 
 def part1(scenario, nxs, out):
@@ -265,7 +301,7 @@ def part7(out, fig_dir: Path):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nx", type=int, nargs=2, default=[120, 160])
-    ap.add_argument("--part", type=int, nargs="+", default=[1, 2, 3, 4, 5, 6, 7])
+    ap.add_argument("--part", type=int, nargs="+", default=[0, 1, 2, 3, 4, 5, 6, 7])
     ap.add_argument("--out", default="docs/timoshenko")
     args = ap.parse_args()
     out_dir = Path(args.out)
@@ -273,7 +309,7 @@ def main() -> None:
     path = out_dir / "study.json"
     out = json.loads(path.read_text()) if path.exists() else {}
     sc = load_preset("paper")
-    parts = {1: part1, 2: part2, 3: part3, 4: part4, 6: part6}
+    parts = {0: part0, 1: part1, 2: part2, 3: part3, 4: part4, 6: part6}
     for p in args.part:
         t0 = time.perf_counter()
         if p == 5:

@@ -28,7 +28,7 @@ def atlas(tmp_path_factory):
     sc = generic_output_feedback_scenario()
     settings = AtlasSettings(nx=(20, 24), designs=("state-feedback", "output-feedback",
                                                    "output-feedback-applied-predictor", "lqg"),
-                             mismatch=("c0",), t_check=6.0)
+                             mismatch=("c0",), t_check=40.0)
     out = tmp_path_factory.mktemp("atlas") / "run"
     run_atlas(sc, out, settings)
     return sc, out, json.loads((out / "atlas.json").read_text())
@@ -93,3 +93,51 @@ def test_store_holds_the_margins_of_the_json(atlas):
                         else got == pytest.approx(v, rel=1e-15))
     sf = a["loops"]["state-feedback"]["monte_carlo"]["samples"]
     assert np.allclose(ds.monte_carlo_rate.sel(loop="state-feedback").values, sf["rates"])
+
+
+def test_atlas_on_a_dask_cluster_gives_the_margins_of_the_serial_run(atlas, tmp_path):
+    # Truth: the serial run of the module's fixture (its tasks one after the other, in this
+    # process); here a local cluster of two worker processes (one BLAS thread each, so the
+    # last digits may differ) runs the state feedback's two grids.
+    sc, _, a = atlas
+    settings = AtlasSettings(nx=(20, 24), designs=("state-feedback",), mismatch=("c0",),
+                             t_check=40.0)
+    b = run_atlas(sc, tmp_path / "dask", settings, workers=2)
+    assert b["workers"] == 2
+    serial, dask = a["loops"]["state-feedback"], b["loops"]["state-feedback"]
+    for key in ("nominal_rightmost_eigenvalue", "max_control_period", "input_delay_margin",
+                "input_delay_margin_spectrum", "saturation_amplitude"):
+        assert isinstance(serial[key], float)
+        assert dask[key] == pytest.approx(serial[key], rel=1e-6), key
+    for p, pair in serial["mismatch_margins"].items():  # a number or its bound (exact)
+        for x, y in zip(pair, dask["mismatch_margins"][p], strict=True):
+            assert y == (pytest.approx(x, rel=1e-6) if isinstance(x, float) else x)
+    assert dask["cross_checks"].keys() == serial["cross_checks"].keys()
+
+
+def test_one_pair_of_simulations_checks_both_input_delay_margins(atlas):
+    # The two methods' margins (loop transfer; transport-line spectrum) agree, so one pair of
+    # simulations at 0.8x the smaller and 1.25x the larger checks both.
+    _, _, a = atlas
+    e = a["loops"]["state-feedback"]
+    pair = [e["input_delay_margin"], e["input_delay_margin_spectrum"]]
+    assert max(pair) / min(pair) <= 1.05
+    c, s = e["cross_checks"]["input_delay_margin"], e["cross_checks"][
+        "input_delay_margin_spectrum"]
+    assert s["shared_with"] == "input_delay_margin" and s["below"] == c["below"]
+    assert c["below"] == pytest.approx(0.8 * min(pair)) and c["above"] == pytest.approx(
+        1.25 * max(pair))
+    assert c["passed"] and c["below_rate"] < 0 <= c["above_rate"]
+
+
+def test_every_simulated_cross_check_of_the_fixture_passes(atlas):
+    # Truth: simulations (thermobeam.loops.simulate_loop, not the spectra that found the
+    # margins) decaying at 0.8x and not decaying at 1.25x each margin, over 40 time units.
+    _, _, a = atlas
+    simulated = 0
+    for name, e in a["loops"].items():
+        for key, c in e["cross_checks"].items():
+            if "skipped" not in c:
+                simulated += 1
+                assert c["passed"], (name, key, c)
+    assert simulated >= 8

@@ -230,3 +230,43 @@ def test_simulated_input_is_the_one_the_plant_receives_at_each_output_time():
     held = -K_ * tr.z[::10, 0]  # the state at each update t_k = 0, 0.1, ...
     for j in range(1, tr.t.size):
         assert tr.U[j] == pytest.approx(held[(j - 1) // 10], rel=1e-14)
+
+
+def test_delayed_scalar_loop_follows_the_method_of_steps_closed_form():
+    # Truth: x' = a x + b U_c(t - tau), U_c = -k x, U_c = 0 before t = 0: x = e^{a t} x0 on
+    # [0, tau] and x = e^{a t} x0 - b k x0 (t - tau) e^{a (t - tau)} on [tau, 2 tau].  The
+    # simulation steps blocks of a lag each (two outputs); the linear interpolant of the
+    # history smears the jump of U_c(t - tau) at t = tau over one step: first order in it.
+    lp, tau, x0 = scalar_loop(), 0.5, 1.0
+    exact = np.array([np.exp(A_ * tau) * x0,
+                      np.exp(2 * A_ * tau) * x0 - B_ * K_ * x0 * tau * np.exp(A_ * tau)])
+    errors = []
+    for m in (8, 16, 32, 64):
+        tr = simulate_loop(lp, Implementation(input_delay=tau), [x0], 2 * tau, step=tau / m,
+                           outputs=2)
+        assert tr.t.tolist() == pytest.approx([0.0, tau, 2 * tau])
+        errors.append(np.abs(tr.z[1:, 0] - exact))
+    errors = np.array(errors)
+    orders = np.log2(errors[:-1] / errors[1:])
+    assert np.all(np.abs(orders[-1] - 1.0) < 0.05), orders
+    assert np.all(errors[-1] < 2e-2 * np.abs(exact))
+
+
+def test_blocks_of_steps_reproduce_one_step_at_a_time():
+    # Truth: the same recurrence stepped one step at a time (an output every step makes each
+    # block one step) on a loop with an observer, both delays and a held, clipped command.
+    from thermobeam.examples.plants import generic_output_feedback_scenario
+    from thermobeam.runs import build_plant, design_loop
+
+    sc = generic_output_feedback_scenario()
+    lp = LinearLoop.from_design(design_loop(sc, "output-feedback", build_plant(sc, nx=12)))
+    z0 = np.random.default_rng(3).standard_normal(lp.system().M.shape[0])
+    for impl, kw in ((Implementation(input_delay=0.06, measurement_delay=0.04), {}),
+                     (Implementation(control_period=0.05), {"u_max": 0.5})):
+        fine = simulate_loop(lp, impl, z0, 1.2, step=0.01, outputs=120, **kw)
+        blocks = simulate_loop(lp, impl, z0, 1.2, step=0.01, outputs=6, **kw)
+        idx = np.searchsorted(fine.t, blocks.t - 1e-12)
+        assert np.allclose(fine.t[idx], blocks.t, rtol=0, atol=1e-12) and blocks.t.size == 7
+        scale = np.abs(fine.z).max()
+        assert np.max(np.abs(fine.z[idx] - blocks.z)) < 1e-12 * scale
+        assert np.allclose(fine.U[idx], blocks.U, rtol=1e-12, atol=1e-12 * np.abs(fine.U).max())

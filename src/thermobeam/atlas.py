@@ -176,6 +176,8 @@ def _margins(scenario: Scenario, lp: LinearLoop, plant: Any, mismatch: tuple[str
         out["input_delay_margin_spectrum"] = delay_margin(lp, "input", rtol=0.02)
     if obs:
         out["measurement_delay_margin"] = delay_margin_nyquist(lp, "measurement", points=1500)
+    for key, v in out.items():
+        log(f"  {key}: {_value(v)}")
     mm = {}
     for p in mismatch:
         pair = []
@@ -217,28 +219,127 @@ def _initial(lp: LinearLoop, seed: int = 0) -> np.ndarray:
     return z
 
 
-def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings = AtlasSettings(),
-              *, log: Callable[[str], None] = lambda m: None, overwrite: bool = False
-              ) -> dict[str, Any]:
-    """Compute the atlas and write ``atlas.json``, ``report.md`` and figures (returns the
-    JSON content)."""
+@dataclass(frozen=True)
+class GridTask:
+    """One task of the atlas: the margins of loop ``name`` on grid ``nx`` and, on the finest
+    grid (``checks``), its simulation cross-checks, saturation and Monte Carlo."""
+
+    name: str
+    nx: int
+    checks: bool
+
+
+@dataclass(frozen=True)
+class GridResult:
+    """What a :class:`GridTask` found: the loop's ``rate``, its ``margins`` (key -> record;
+    empty when the ideal loop is unstable), ``saturation`` / ``cross_checks`` /
+    ``monte_carlo`` (the checks task only; None otherwise), its ``log`` lines and the
+    ``seconds`` it took."""
+
+    task: GridTask
+    rate: float
+    margins: dict[str, Any]
+    saturation: dict[str, Any] | None
+    cross_checks: dict[str, Any] | None
+    monte_carlo: dict[str, Any] | None
+    log: tuple[str, ...]
+    seconds: float
+
+
+def grid_task(scenario: Scenario, task: GridTask, settings: AtlasSettings) -> GridResult:
+    """Run one :class:`GridTask` (in this process or on a Dask worker: it depends only on its
+    arguments)."""
     start = time.perf_counter()
-    cache: dict = {}
+    lines: list[str] = []
+
+    def note(msg: str) -> None:  # the task's own clock: its log is printed when it is done
+        lines.append(f"{time.perf_counter() - start:6.1f} s {msg}")
+
+    lp, plant = _loop(scenario, task.name, task.nx, {})
+    r = lp.rate()
+    note(f"rate {r:.5f}")
+    margins = _margins(scenario, lp, plant, settings.mismatch, note) if r < 0 else {}
+    sat = checks = mc = None
+    if task.checks:
+        h = margins.get("max_control_period")
+        if (not lp.has_observer and isinstance(h, Boundary) and h.status == "found"
+                and not settings.quick):
+            sat = _saturation(scenario, lp, plant, h.value / 4, note)
+        checks = (_cross_checks(lp, margins, settings.t_check, note,
+                                full_plant=(scenario, plant)) if margins else {})
+        if margins and settings.mismatch:
+            mc = _monte_carlo(scenario, lp, plant, settings, note)
+    return GridResult(task, r, margins, sat, checks, mc, tuple(lines),
+                      time.perf_counter() - start)
+
+
+def _tasks(settings: AtlasSettings) -> list[GridTask]:
+    """The atlas's tasks, longest first (each loop's checks grid, then the others, finest
+    first): the order a cluster starts them in."""
+    fine = settings.nx[-1]
+    out = [GridTask(name, fine, True) for name in settings.designs]
+    out += [GridTask(name, nx, False) for nx in sorted(settings.nx[:-1], reverse=True)
+            for name in settings.designs]
+    return out
+
+
+def _results(scenario: Scenario, settings: AtlasSettings, tasks: list[GridTask],
+             scheduler: str | None, workers: int | None, log: Callable[[str], None]
+             ) -> list[GridResult]:
+    """Run ``tasks``: here, one after the other (one local worker, no scheduler), or on a
+    Dask cluster (:func:`thermobeam.campaign.dask_client`); each task's log is printed as it
+    finishes."""
+    from .campaign import dask_client
+
+    def report(res: GridResult) -> None:
+        where = f"{res.task.name} nx={res.task.nx}"
+        for line in res.log:
+            log(f"{where}: {line}")
+        log(f"{where}: done in {res.seconds:.1f} s")
+
+    done: list[GridResult] = []
+    if scheduler is None and workers == 1:
+        for t in tasks:
+            done.append(grid_task(scenario, t, settings))
+            report(done[-1])
+        return done
+    from distributed import as_completed
+
+    with dask_client(scheduler, workers or 1, scheduler_key="--scheduler") as client:
+        futures = [client.submit(grid_task, scenario, t, settings, pure=False,
+                                 priority=len(tasks) - i) for i, t in enumerate(tasks)]
+        try:
+            for f in as_completed(futures, loop=client.loop):
+                done.append(f.result())
+                report(done[-1])
+        finally:
+            client.cancel(futures)
+    return done
+
+
+def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings = AtlasSettings(),
+              *, log: Callable[[str], None] = lambda m: None, overwrite: bool = False,
+              scheduler: str | None = None, workers: int | None = 1) -> dict[str, Any]:
+    """Compute the atlas and write ``atlas.json``, ``report.md``, figures and ``store.zarr``
+    (returns the JSON content).  Its tasks (:class:`GridTask`, one per loop and grid) run
+    here one after the other (``workers=1``, the default), on a local Dask cluster of
+    ``workers`` processes, or on the cluster of ``scheduler``."""
+    from .campaign import cluster_size
+    from .output import prepare_output
+
+    start = time.perf_counter()
+    workers = cluster_size(scheduler, workers, scheduler_key="--scheduler",
+                           workers_key="--workers")
+    prepare_output(out_dir, overwrite=overwrite, key="--out")
+    tasks = _tasks(settings)
+    by_task = {r.task: r for r in _results(scenario, settings, tasks, scheduler, workers, log)}
     atlas: dict[str, Any] = {"scenario": scenario.name, "grids": list(settings.nx),
                              "quick": settings.quick, "loops": {}, "notes": []}
-    checks_for: dict[str, Any] = {}
     rates_for: dict[str, Any] = {}
     margins_for: dict[str, list[dict[str, Any]]] = {}
     for name in settings.designs:
-        per_grid, rates, last = [], [], None
-        for nx in settings.nx:
-            lp, plant = _loop(scenario, name, nx, cache)
-            r = lp.rate()
-            rates.append(r)
-            log(f"{name} nx={nx}: rate {r:.5f}")
-            per_grid.append(_margins(scenario, lp, plant, settings.mismatch, log)
-                            if r < 0 else {})
-            last = (lp, plant)
+        grids = [by_task[GridTask(name, nx, nx == settings.nx[-1])] for nx in settings.nx]
+        per_grid, rates, last = [g.margins for g in grids], [g.rate for g in grids], grids[-1]
         entry: dict[str, Any] = {"nominal_rightmost_eigenvalue": rates[-1],
                                  "nominal_rightmost_eigenvalue_per_grid": rates}
         fine = per_grid[-1]
@@ -257,26 +358,18 @@ def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings =
                                             v).to_dict()
         entry["saturation_amplitude"] = None
         entry["saturation"] = {"skipped": "no stable sampled implementation"}
-        h = fine.get("max_control_period")
-        if (not last[0].has_observer and isinstance(h, Boundary) and h.status == "found"
-                and not settings.quick):
-            sat = _saturation(scenario, last[0], last[1], h.value / 4, log)
-            entry["saturation_amplitude"] = sat["amplitude"]
-            entry["saturation"] = sat
+        if last.saturation is not None:
+            entry["saturation_amplitude"] = last.saturation["amplitude"]
+            entry["saturation"] = last.saturation
         entry["grid_agreement"] = agreement
         entry["details"] = {key: ([[jsonable(b.to_dict()) for b in pair]
                                    for pair in v.values()] if key == "mismatch_margins"
                                   else jsonable(v.to_dict()))
                             for key, v in fine.items()}
-        lp = last[0]
-        checks = {}
-        if fine:
-            checks = _cross_checks(lp, fine, settings.t_check, log,
-                                   full_plant=(scenario, last[1]))
-        entry["cross_checks"] = checks
-        if fine and settings.mismatch:
-            entry["monte_carlo"] = _monte_carlo(scenario, last[0], last[1], settings, log)
-        checks_for[name] = checks
+        entry["cross_checks"] = last.cross_checks
+        if last.monte_carlo is not None:
+            entry["monte_carlo"] = last.monte_carlo
+        entry["task_seconds"] = [g.seconds for g in grids]
         rates_for[name] = fine
         margins_for[name] = per_grid
         atlas["loops"][name] = entry
@@ -284,6 +377,8 @@ def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings =
         "saturation_amplitude needs a stable held implementation of the command: it is "
         "computed for the state-feedback loops (not with --quick); the output-feedback loop "
         "is unstable for every period tried.")
+    atlas["workers"] = workers
+    atlas["scheduler"] = scheduler
     atlas["wall_time_s"] = time.perf_counter() - start
     with RunDirectory(out_dir, overwrite=overwrite, key="--out") as run:
         atomic_write_text(run.path / "atlas.json", json.dumps(jsonable(atlas), indent=2))
@@ -425,17 +520,29 @@ def _cross_checks(lp: LinearLoop, fine: dict[str, Any], t_final: float,
                   log: Callable[[str], None], full_plant: tuple[Scenario, Any] | None = None
                   ) -> dict[str, Any]:
     """Simulations at 0.8x and 1.25x each found margin from a seeded random state, where the
-    work (steps x states^2) stays below 2e11 (the others are named with the reason); a
+    work (matrix-vector products x states^2: one per period or per delay, the blocks of
+    :func:`~thermobeam.loops.simulate_loop`) stays below 2e11 (the others are named with the
+    reason); a
     slenderness margin on the full plant at 0.8x and 1.25x its mu (``full_plant``: the
     scenario and the slender plant)."""
     z0 = _initial(lp)
     nz = lp.system().M.shape[0]
     out: dict[str, Any] = {}
+
+    def found(v: Any) -> float | None:
+        """The margin's value where bracketed (a Boundary found, a Nyquist crossing)."""
+        if isinstance(v, Boundary):
+            return v.value if v.status == "found" else None
+        return getattr(v, "value", None)
+
+    # The input delay margin by its two methods: one pair of simulations, at 0.8x the smaller
+    # and 1.25x the larger, checks both when they agree within 5 %.
+    pair = [found(fine.get(k)) for k in ("input_delay_margin", "input_delay_margin_spectrum")]
+    shared = (None not in pair and max(pair) / min(pair) <= 1.05)
     for key, v in fine.items():
-        if key == "mismatch_margins":
+        if key == "mismatch_margins" or (shared and key == "input_delay_margin_spectrum"):
             continue
-        value = v.value if isinstance(v, Boundary) and v.status == "found" else (
-            None if isinstance(v, Boundary) else v.value)
+        value = found(v)
         if value is None:
             out[key] = {"skipped": "no bracketed margin to check"}
             continue
@@ -457,16 +564,25 @@ def _cross_checks(lp: LinearLoop, fine: dict[str, Any], t_final: float,
 
             def impl_at(h, which=which) -> Implementation:
                 return period_implementation(which, h)
-            steps = t_final / (0.8 * value)
+            products = t_final / (0.8 * value)  # a step per period
         else:
             channel = "measurement" if key.startswith("measurement") else "input"
 
             def impl_at(tau, channel=channel) -> Implementation:
                 return delay_implementation(channel, tau, 24)
-            steps = t_final / (0.8 * value / 4)
-        if steps * nz**2 > 2e11:
-            out[key] = {"skipped": f"a simulation would need {steps:.2g} steps of the "
-                        f"{lp.system().M.shape[0]}-state loop"}
+            products = t_final / (0.8 * value)  # a block of steps per delay
+        if products * nz**2 > 2e11:
+            out[key] = {"skipped": f"a simulation would need {products:.2g} products with "
+                        f"the {nz}-state loop's matrix"}
+            continue
+        if shared and key == "input_delay_margin":
+            c = cross_check(lp, impl_at, min(pair), z0, t_final,
+                            factors=(0.8, 1.25 * max(pair) / min(pair)))
+            log(f"  check input delay margins (both methods): rates {c.below_rate:.3f} at "
+                f"{c.below:.4g}, {c.above_rate:.3f} at {c.above:.4g}")
+            out[key] = c.to_dict()
+            out["input_delay_margin_spectrum"] = {**c.to_dict(),
+                                                  "shared_with": "input_delay_margin"}
             continue
         c = cross_check(lp, impl_at, value, z0, t_final)
         log(f"  check {key}: rates {c.below_rate:.3f} at 0.8x, {c.above_rate:.3f} at 1.25x")
@@ -608,7 +724,10 @@ def _report(atlas: dict[str, Any], figures: list[str]) -> str:
                              f"{_fmt(c['above'])}: {verdict}.")
     lines += ["", "## Figures", ""] + [f"![{f}]({f})" for f in figures]
     lines += ["", "## Notes", ""] + [f"* {n}" for n in atlas["notes"]]
-    lines += ["", f"Wall time {atlas['wall_time_s']:.0f} s.", ""]
+    where = (f"the Dask cluster of {atlas['scheduler']}" if atlas.get("scheduler")
+             else f"{atlas.get('workers', 1)} worker process(es)")
+    lines += ["", f"Wall time {atlas['wall_time_s']:.0f} s on {where}; each loop's tasks "
+              "(seconds per grid) are in atlas.json, `task_seconds`.", ""]
     return "\n".join(lines)
 
 

@@ -802,11 +802,30 @@ def _worker_version() -> str:
     return version
 
 
+def cluster_size(scheduler: str | None, workers: int | None, *,
+                 scheduler_key: str = "scheduler", workers_key: str = "workers") -> int | None:
+    """Check the cluster's arguments before any work: a scheduler's address, or the number of
+    local worker processes (default :data:`DEFAULT_WORKERS`), not both; returns the workers
+    (None with a scheduler)."""
+    if scheduler is not None:
+        if workers is not None:
+            raise ParameterError(workers_key, "sizes the local cluster; with a scheduler, "
+                                 "its workers run the tasks", workers)
+        if not isinstance(scheduler, str) or not scheduler.strip():
+            raise ParameterError(scheduler_key, "must be the address of a Dask scheduler, "
+                                 "e.g. tcp://HOST:PORT", scheduler)
+        return None
+    return check.integer(workers_key, DEFAULT_WORKERS if workers is None else workers,
+                         minimum=1, maximum=1024)
+
+
 @contextmanager
-def _client(scheduler: str | None, workers: int, names: _Names) -> Iterator[Any]:
+def dask_client(scheduler: str | None, workers: int, *, scheduler_key: str = "scheduler"
+                ) -> Iterator[Any]:
     """A Dask client: of a new local cluster of ``workers`` processes (one thread and one
     BLAS thread each) or connected to ``scheduler``, whose workers must run this version of
-    thermobeam.  Closed (the local cluster shut down) on leaving."""
+    thermobeam (errors about the address name ``scheduler_key``).  Closed (the local cluster
+    shut down) on leaving."""
     import dask
     from distributed import Client, LocalCluster
 
@@ -828,22 +847,22 @@ def _client(scheduler: str | None, workers: int, names: _Names) -> Iterator[Any]
                 client = stack.enter_context(Client(scheduler, timeout=CONNECT_TIMEOUT_S,
                                                     set_as_default=False))
             except (OSError, TimeoutError, ValueError, TypeError) as exc:
-                raise ParameterError(names.scheduler, f"cannot be reached: {describe(exc)}",
+                raise ParameterError(scheduler_key, f"cannot be reached: {describe(exc)}",
                                      scheduler) from None
             try:
                 client.wait_for_workers(1, timeout=WORKER_WAIT_S)
             except TimeoutError:
-                raise ParameterError(names.scheduler, f"has no workers (waited "
+                raise ParameterError(scheduler_key, f"has no workers (waited "
                                      f"{WORKER_WAIT_S:g} s)", scheduler) from None
             try:
                 versions = client.run(_worker_version)
             except Exception as exc:  # a worker without thermobeam (or an older one)
-                raise ParameterError(names.scheduler, "has workers that cannot run thermobeam: "
+                raise ParameterError(scheduler_key, "has workers that cannot run thermobeam: "
                                      f"{describe(exc)}", scheduler) from None
             wrong = {w: v for w, v in versions.items() if v != __version__}
             if wrong:
                 w, v = next(iter(wrong.items()))
-                raise ParameterError(names.scheduler, f"has workers running another thermobeam "
+                raise ParameterError(scheduler_key, f"has workers running another thermobeam "
                                      f"({w}: {v}; this process: {__version__})", scheduler)
         yield client
 
@@ -979,16 +998,8 @@ def _run(spec: CampaignSpec | str | Path, store: str | Path, scheduler: str | No
     start = time.perf_counter()
     if not isinstance(spec, CampaignSpec):
         spec = load_spec(spec)
-    if scheduler is not None:
-        if workers is not None:
-            raise ParameterError(names.workers, "sizes the local cluster; with a scheduler, "
-                                 "its workers run the cases", workers)
-        if not isinstance(scheduler, str) or not scheduler.strip():
-            raise ParameterError(names.scheduler, "must be the address of a Dask scheduler, "
-                                 "e.g. tcp://HOST:PORT", scheduler)
-    else:
-        workers = check.integer(names.workers, DEFAULT_WORKERS if workers is None else workers,
-                                minimum=1, maximum=1024)
+    workers = cluster_size(scheduler, workers, scheduler_key=names.scheduler,
+                           workers_key=names.workers)
     built = build_cases(spec)
     layout = _layout(spec, built)
     mode = inspect_store(store, spec.content_sha256, overwrite=overwrite, key=names.store)
@@ -1001,7 +1012,9 @@ def _run(spec: CampaignSpec | str | Path, store: str | Path, scheduler: str | No
         done_before = int(np.count_nonzero(status == "done"))
         todo = [c for c in built.cases if status[c.index] != "done"]
         # The scheduler is checked (or the cluster started) before a new store is written.
-        client = stack.enter_context(_client(scheduler, workers, names)) if todo else None
+        client = (stack.enter_context(dask_client(scheduler, workers,
+                                                  scheduler_key=names.scheduler))
+                  if todo else None)
         if st is None:
             st = stack.enter_context(CampaignStore.create(
                 store, layout, overwrite=mode == "replace", key=names.store))

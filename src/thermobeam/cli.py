@@ -587,7 +587,8 @@ def cmd_atlas(args) -> int:
         if not args.quiet:
             print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr)
 
-    atlas = run_atlas(scenario, args.out, settings, log=log, overwrite=args.overwrite)
+    atlas = run_atlas(scenario, args.out, settings, log=log, overwrite=args.overwrite,
+                      scheduler=args.scheduler, workers=args.workers)
     keys = ("nominal_rightmost_eigenvalue", "max_control_period", "input_delay_margin",
             "measurement_delay_margin")
     print(json.dumps({name: {k: e.get(k) for k in keys} for name, e in atlas["loops"].items()},
@@ -690,6 +691,11 @@ def build_parser() -> argparse.ArgumentParser:
     _add_out_args(p)
     p.add_argument("--quick", action="store_true",
                    help="the state- and output-feedback loops and one mismatched parameter")
+    p.add_argument("--workers", type=_count(1),
+                   help="worker processes of the local Dask cluster that runs the loops and "
+                        "grids (default 2; 1 runs them in this process)")
+    p.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://HOST:PORT) "
+                                       "whose workers run them instead")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     p.set_defaults(func=cmd_atlas)
 

@@ -46,6 +46,7 @@ delay discretisation: the delayed signal is read from the stored history).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
@@ -295,6 +296,15 @@ class LinearLoop:
         s = self.system(impl)
         return s.M[np.ix_(s.keep, s.keep)]
 
+    def schur(self) -> tuple[np.ndarray, np.ndarray]:
+        """The complex Schur form ``(T, Z)``, ``M = Z T Z^H``, of the ideal loop's generator
+        on its d-off states (computed once per loop: the delay margins of every channel
+        evaluate their loop transfer from it)."""
+        if "schur" not in self._cache:
+            self._cache["schur"] = scipy.linalg.schur(
+                self.generator().astype(complex), output="complex")
+        return self._cache["schur"]
+
     def one_period_map(self, impl: Implementation) -> np.ndarray:
         """The sampled-data loop over one period h on the d-off states:
         ``z(t_k + h) = (Phi + Gamma W) z(t_k)`` with ``[Phi, Gamma]`` from the exponential of
@@ -500,6 +510,53 @@ class LoopTrajectory:
     saturated_fraction: float = 0.0
 
 
+@dataclass(frozen=True)
+class _BlockMap:
+    """``length`` = L steps of ``z_{i+1} = Phi z_i + G0 w_i + G1 (w_{i+1} - w_i)`` as one map:
+    ``z_L = P z_0 + Qh h + Qd a``, with ``w = [h, u, y]``: ``h`` the held inputs (constant),
+    ``a = [u_0..u_L, y_0..y_L]`` the delayed input and measurements at the step times 0..L
+    (``ku`` and ``ky`` entries each); the signals ``O z_m`` inside the block (m = 1..L-1) are
+    ``(R z_0 + S a + Sh h)``, m by m, ``O.shape[0]`` entries each."""
+
+    P: np.ndarray
+    Qh: np.ndarray
+    Qd: np.ndarray
+    R: np.ndarray
+    S: np.ndarray
+    Sh: np.ndarray
+
+    @classmethod
+    def build(cls, Phi: np.ndarray, G0: np.ndarray, G1: np.ndarray, sizes: tuple[int, int, int],
+              O: np.ndarray, length: int) -> _BlockMap:
+        kh, ku, ky = sizes
+        nz, L = Phi.shape[0], length
+        H0, H1 = G0 - G1, G1
+
+        def cols(m: int) -> tuple[slice, slice]:  # the entries of a at step time m
+            return slice(m * ku, (m + 1) * ku), slice((L + 1) * ku + m * ky,
+                                                       (L + 1) * ku + (m + 1) * ky)
+
+        Qh, Qd = np.zeros((nz, kh)), np.zeros((nz, (L + 1) * (ku + ky)))
+        rows, R, S, Sh = O, [], [], []
+        for m in range(L):
+            Qh = Phi @ Qh + G0[:, :kh]
+            Qd = Phi @ Qd
+            for H, t in ((H0, m), (H1, m + 1)):
+                cu, cy = cols(t)
+                Qd[:, cu] += H[:, kh:kh + ku]
+                Qd[:, cy] += H[:, kh + ku:]
+            if m + 1 < L:
+                rows = rows @ Phi
+                R.append(rows)
+                S.append(O @ Qd)
+                Sh.append(O @ Qh)
+        no = O.shape[0]
+        empty = np.zeros((0, nz)), np.zeros((0, Qd.shape[1])), np.zeros((0, kh))
+        R, S, Sh = (np.vstack(x) if x and no else e for x, e in zip((R, S, Sh), empty,
+                                                                      strict=True))
+        return cls(np.linalg.matrix_power(Phi, L), Qh, Qd, R, S, Sh)
+
+
 def simulate_loop(loop: LinearLoop, impl: Implementation, z0: np.ndarray, t_final: float, *,
                   step: float | None = None, u_max: float | None = None,
                   blow_up: float = 1e12, outputs: int = 400) -> LoopTrajectory:
@@ -509,11 +566,15 @@ def simulate_loop(loop: LinearLoop, impl: Implementation, z0: np.ndarray, t_fina
     Sampling: the held signals are updated every period (``step`` divides it; default: the
     period).  Delays: by the method of steps, not by the transport line of
     :meth:`LinearLoop.system`: the delayed signal over a step is the linear interpolant of its
-    stored history (first-order hold, second order in ``step``; default: a twentieth of the
-    smallest delay, which must be a multiple of ``step``).  ``u_max``: the actuator limit
-    ``|U| <= u_max``; the controller clips its held command and its observer sees the clipped
-    value (needs ``control_period``).  The run stops early once ``||z||`` exceeds ``blow_up``
-    times its start.  ``outputs``: about how many states are kept.
+    stored history (first-order hold, second order in ``step`` for a smooth history; the
+    history is zero before t = 0, and the jump of the delayed signal at t = tau is smeared
+    over one step, first order there; default step: a twentieth of the smallest delay, which
+    must be a multiple of ``step``).  Steps are taken in blocks whose inputs are known at
+    their start (a lag, a period, an output interval), each one matrix-vector product.
+    ``u_max``: the actuator limit ``|U| <= u_max``; the controller clips its held command and
+    its observer sees the clipped value (needs ``control_period``).  The run stops early once
+    ``||z||`` exceeds ``blow_up`` times its start.  ``outputs``: about how many states are
+    kept.
     """
     from .metrics import fitted_rate
 
@@ -554,54 +615,77 @@ def simulate_loop(loop: LinearLoop, impl: Implementation, z0: np.ndarray, t_fina
     Phi, G0, G1 = E[:nz, :nz], E[:nz, nz:nz + k], E[:nz, nz + k:]
     command = _command_row(loop, s)
     C_p = loop._plant_terms().C_p
-    ny = C_p.shape[0]
-    hist_u = np.zeros(steps + 1)
-    hist_y = np.zeros((steps + 1, ny))
+    ny, kh = C_p.shape[0], s.G.shape[1]
+    # One step, inputs w_i at the step times: z_{i+1} = Phi z_i + G0 w_i + G1 (w_{i+1} - w_i)
+    # (the held part of w constant).  A block of steps whose inputs are all known at its
+    # start (a period of a held signal; a delay's lag of a delayed one; the output interval of
+    # a continuous loop) is one linear map of its start state and inputs (_BlockMap).
     every = max(1, steps // outputs)
+    lags = [lag for lag in (lag_u, lag_y) if lag]
+    block = math.gcd(per, every) if s.held else min([*lags, every])
+    every = every // block * block
+    O = np.vstack([command[None, :], np.c_[C_p, np.zeros((ny, nz - n))]])
+    sizes = (kh, 1 if lag_u else 0, ny if lag_y else 0)
+    maps: dict[int, _BlockMap] = {}
+    # The histories of U_c and y, shifted by their lag (zeros before t = 0): entry i of
+    # hist_u is U_c at step time i - lag_u, the delayed input U_a at time i.
+    hist_u = np.zeros(steps + 1 + lag_u)
+    hist_y = np.zeros((steps + 1 + lag_y, ny))
     ts, zs, Us = [0.0], [z.copy()], []
-    held = np.zeros(s.G.shape[1])
+    held = np.zeros(kh)
     norm0 = max(float(np.linalg.norm(z[s.keep])), 1e-300)
     hits = updates = 0
-    for j in range(steps):
+    j = 0
+    while j < steps:
         if s.held and j % per == 0:
             held = s.W @ z
             if u_max is not None:
                 updates += 1
                 hits += abs(held[0]) > u_max
                 held[0] = np.clip(held[0], -u_max, u_max)
-        hist_u[j] = held[0] if "U_c" in s.held else command @ z
-        hist_y[j] = C_p @ z[:n]
-        v0, v1 = [held], [held]
-        if lag_u:  # U_a over the step: U_c at j - lag .. j - lag + 1 (zero before t = 0)
-            a, b = j - lag_u, j - lag_u + 1
-            v0.append([hist_u[a] if a >= 0 else 0.0])
-            v1.append([hist_u[b] if b >= 0 else 0.0])
+        U_j = held[0] if "U_c" in s.held else command @ z
+        if j == 0:
+            U_0 = U_j
+        length = min(block, steps - j)
+        if length not in maps:
+            maps[length] = _BlockMap.build(Phi, G0, G1, sizes, O if lags else O[:0], length)
+        bm = maps[length]
+        parts = []
+        if lag_u:
+            hist_u[j + lag_u] = U_j
+            parts.append(hist_u[j:j + length + 1])
         if lag_y:
-            a, b = j - lag_y, j - lag_y + 1
-            v0.append(hist_y[a] if a >= 0 else np.zeros(ny))
-            v1.append(hist_y[b] if b >= 0 else np.zeros(ny))
-        if k:
-            w0, w1 = np.concatenate(v0), np.concatenate(v1)
-            z = Phi @ z + G0 @ w0 + G1 @ (w1 - w0)
-        else:
-            z = Phi @ z
-        # U at the step's end: the delayed input there, the held command (its value over the
+            hist_y[j + lag_y] = C_p @ z[:n]
+            parts.append(hist_y[j:j + length + 1].ravel())
+        if parts:
+            a = np.concatenate(parts) if len(parts) > 1 else parts[0]
+            if length > 1:  # the signals inside the block, for later blocks' delays
+                inside = (bm.R @ z + bm.S @ a + bm.Sh @ held).reshape(length - 1, -1)
+                if lag_u:
+                    hist_u[j + 1 + lag_u:j + length + lag_u] = inside[:, 0]
+                if lag_y:
+                    hist_y[j + 1 + lag_y:j + length + lag_y] = inside[:, 1:]
+        z = bm.P @ z + bm.Qh @ held
+        if parts:
+            z += bm.Qd @ a
+        j += length
+        # U at the block's end: the delayed input there, the held command (its value over the
         # step), or the continuous law at the new state.
         if lag_u:
-            U_now = v1[1][0]
+            U_now = float(hist_u[j])
         elif "U_c" in s.held:
             U_now = held[0]
         else:
             U_now = float(command @ z)
-        if (j + 1) % every == 0 or j + 1 == steps:
-            ts.append((j + 1) * step)
+        if j % every == 0 or j == steps:
+            ts.append(j * step)
             zs.append(z.copy())
             Us.append(U_now)
             if not np.all(np.isfinite(z)) or np.linalg.norm(z[s.keep]) > blow_up * norm0:
                 break
     t, Z = np.asarray(ts), np.asarray(zs)
     norm = np.linalg.norm(Z[:, s.keep], axis=1)
-    U = np.r_[hist_u[0] if not lag_u else 0.0, Us]
+    U = np.r_[0.0 if lag_u else U_0, Us]
     if t[-1] < t_final * (1 - 1e-9):
         # Stopped by blow_up: the average growth rate up to the last finite state.
         ok = np.flatnonzero(np.isfinite(norm))

@@ -276,7 +276,7 @@ class NyquistDelayMargin(Record):
 
 
 def _channel(loop: LinearLoop, channel: str, measurements: tuple[int, ...] | None = None):
-    """``(M0, b, k)``: the ideal loop on its d-off states and the columns ``b`` where the
+    """``(b, k)`` on the ideal loop's d-off states: the columns ``b`` where the
     delayed signal enters and rows ``k`` that read the undelayed one: the input
     (``U_a``: ``b = [B_p; -B_p]``, ``k`` = the command) or the measurements (``y_u``:
     ``b = [0; L]``, ``k = [C_p, 0]``)."""
@@ -304,7 +304,7 @@ def _channel(loop: LinearLoop, channel: str, measurements: tuple[int, ...] | Non
                 raise ParameterError("measurements", f"must be indices of the {C_p.shape[0]} "
                                      "measurements", measurements)
             b, k = b[:, sel], k[sel]
-    return s.M[np.ix_(keep, keep)], b[keep], k[:, keep]
+    return b[keep], k[:, keep]
 
 
 def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
@@ -324,13 +324,16 @@ def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
     channel = one_of("channel", channel, CHANNELS)
     if not loop.rate() < 0:
         raise ParameterError("loop", "the ideal loop is not stable: no delay margin")
-    M0, b, k = _channel(loop, channel, measurements)
-    T, Z = scipy.linalg.schur(M0.astype(complex), output="complex")
+    b, k = _channel(loop, channel, measurements)
+    T, Z = loop.schur()
     Zb, kZ = Z.conj().T @ b, k @ Z
-    eye = np.eye(T.shape[0])
+    # i w I - T, its diagonal rewritten per frequency: no n x n matrix made per evaluation.
+    shifted, lam = -T, np.diag(T).copy()
+    diagonal = np.diag_indices(T.shape[0])
 
     def G(w: float) -> np.ndarray:
-        X = scipy.linalg.solve_triangular(1j * w * eye - T, Zb)
+        shifted[diagonal] = 1j * w - lam
+        X = scipy.linalg.solve_triangular(shifted, Zb, check_finite=False)
         return kZ @ X
 
     def inside(w: float) -> int:
@@ -350,9 +353,8 @@ def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
 
     # Crossings sit near lightly damped poles, narrower than any log grid: add points at
     # each pole's frequency and a few of its half-widths on either side.
-    lam = np.diag(T)
-    lam = lam[(lam.imag >= 0) & (np.abs(lam.real) < np.abs(lam.imag))]  # one of each pair
-    near = [abs(l.imag) + f * abs(l.real) for l in lam for f in (-2, -0.5, 0, 0.5, 2)]
+    poles = lam[(lam.imag >= 0) & (np.abs(lam.real) < np.abs(lam.imag))]  # one of each pair
+    near = [abs(l.imag) + f * abs(l.real) for l in poles for f in (-2, -0.5, 0, 0.5, 2)]
     ws = np.unique(np.r_[np.geomspace(w_min, w_max, points), near])
     ws = ws[(ws >= w_min) & (ws <= w_max)]
     counts = [inside(w) for w in ws]

@@ -1,0 +1,87 @@
+"""Wall time of ``thermobeam atlas`` on the paper's blade, against its targets (the default
+atlas within 15 minutes on 2 cores, ``--quick`` within 2), and of its two costliest kernels.
+
+Usage::
+
+    python benchmarks/bench_atlas.py [--runs quick default] [--workers 2] [--parts]
+
+Per run (``run_atlas`` into a fresh directory, the cluster's start-up included): the wall
+time, the target, the longest task (loop and grid) and the sum of the tasks' times over the
+wall time (the parallelism reached), and the peak resident memory of this process and of its
+largest child (a Dask worker).  ``--parts``: on the nx = 160 loops, the time of one delay
+margin from the loop transfer (``delay_margin_nyquist``, Schur form included) for the state
+and the output feedback, and of the state feedback's delay cross-check (two simulations to
+t = 30, ``cross_check``).  Timings depend on the machine and its load (the load average is
+printed); nothing is asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import tempfile
+import time
+from pathlib import Path
+
+TARGETS_S = {"quick": 120.0, "default": 900.0}
+
+
+def _atlas(run: str, workers: int) -> None:
+    from thermobeam.atlas import AtlasSettings, run_atlas
+    from thermobeam.scenario import load_preset
+
+    settings = AtlasSettings.quick_settings() if run == "quick" else AtlasSettings()
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        atlas = run_atlas(load_preset("paper"), Path(tmp) / "atlas", settings, workers=workers)
+        wall = time.perf_counter() - t0
+    tasks = {(name, nx): s for name, e in atlas["loops"].items()
+             for nx, s in zip(atlas["grids"], e["task_seconds"], strict=True)}
+    (name, nx), longest = max(tasks.items(), key=lambda kv: kv[1])
+    target = TARGETS_S[run]
+    print(f"atlas {run:7s} workers {workers}: {wall:7.1f} s (target {target:.0f} s: "
+          f"{'met' if wall <= target else 'NOT met'}); {len(tasks)} tasks, longest {name} "
+          f"nx {nx} {longest:.1f} s; parallelism {sum(tasks.values()) / wall:.2f}")
+
+
+def _parts() -> None:
+    from thermobeam.atlas import _initial, _loop
+    from thermobeam.margins import cross_check, delay_implementation, delay_margin_nyquist
+    from thermobeam.scenario import load_preset
+
+    sc = load_preset("paper")
+    for name in ("state-feedback", "output-feedback"):
+        lp, _ = _loop(sc, name, 160, {})
+        t0 = time.perf_counter()
+        m = delay_margin_nyquist(lp, "input", points=1500)
+        print(f"delay_margin_nyquist {name} nx 160 ({lp.generator().shape[0]} states): "
+              f"{time.perf_counter() - t0:.1f} s (tau* {m.value:.4g})")
+        if name == "state-feedback":
+            t0 = time.perf_counter()
+            c = cross_check(lp, lambda tau: delay_implementation("input", tau, 24), m.value,
+                            _initial(lp), 30.0)
+            print(f"cross_check input delay {name} nx 160 (two simulations to t = 30): "
+                  f"{time.perf_counter() - t0:.1f} s (rates {c.below_rate:.3f}, "
+                  f"{c.above_rate:.3f})")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", nargs="+", choices=tuple(TARGETS_S), default=["quick"])
+    ap.add_argument("--workers", type=int, nargs="+", default=[2])
+    ap.add_argument("--parts", action="store_true")
+    args = ap.parse_args()
+    print(f"load average at start: {os.getloadavg()[0]:.2f} ({os.cpu_count()} CPUs)")
+    if args.parts:
+        _parts()
+    for run in args.runs:
+        for w in args.workers:
+            _atlas(run, w)
+    me = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    print(f"peak resident memory: this process {me:.0f} MB, largest child {kids:.0f} MB")
+
+
+if __name__ == "__main__":
+    main()

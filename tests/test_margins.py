@@ -254,19 +254,22 @@ def test_delayed_scalar_loop_follows_the_method_of_steps_closed_form():
 
 def test_blocks_of_steps_reproduce_one_step_at_a_time():
     # Truth: the same recurrence stepped one step at a time (an output every step makes each
-    # block one step) on a loop with an observer, both delays and a held, clipped command.
+    # block one step) on a loop with an observer, both delays (lags 6 and 3 steps, neither
+    # dividing the output interval of 20) and a held, clipped command; the outputs keep the
+    # cadence asked for.
     from thermobeam.examples.plants import generic_output_feedback_scenario
     from thermobeam.runs import build_plant, design_loop
 
     sc = generic_output_feedback_scenario()
     lp = LinearLoop.from_design(design_loop(sc, "output-feedback", build_plant(sc, nx=12)))
     z0 = np.random.default_rng(3).standard_normal(lp.system().M.shape[0])
-    for impl, kw in ((Implementation(input_delay=0.06, measurement_delay=0.04), {}),
+    for impl, kw in ((Implementation(input_delay=0.06, measurement_delay=0.03), {}),
                      (Implementation(control_period=0.05), {"u_max": 0.5})):
         fine = simulate_loop(lp, impl, z0, 1.2, step=0.01, outputs=120, **kw)
         blocks = simulate_loop(lp, impl, z0, 1.2, step=0.01, outputs=6, **kw)
         idx = np.searchsorted(fine.t, blocks.t - 1e-12)
-        assert np.allclose(fine.t[idx], blocks.t, rtol=0, atol=1e-12) and blocks.t.size == 7
+        assert np.allclose(blocks.t, np.linspace(0.0, 1.2, 7), rtol=0, atol=1e-12)
+        assert np.allclose(fine.t[idx], blocks.t, rtol=0, atol=1e-12)
         scale = np.abs(fine.z).max()
         assert np.max(np.abs(fine.z[idx] - blocks.z)) < 1e-12 * scale
         assert np.allclose(fine.U[idx], blocks.U, rtol=1e-12, atol=1e-12 * np.abs(fine.U).max())

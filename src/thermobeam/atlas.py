@@ -574,6 +574,8 @@ def _cross_checks(lp: LinearLoop, fine: dict[str, Any], t_final: float,
         if products * nz**2 > 2e11:
             out[key] = {"skipped": f"a simulation would need {products:.2g} products with "
                         f"the {nz}-state loop's matrix"}
+            if shared and key == "input_delay_margin":
+                out["input_delay_margin_spectrum"] = out[key]
             continue
         if shared and key == "input_delay_margin":
             c = cross_check(lp, impl_at, min(pair), z0, t_final,

@@ -46,7 +46,6 @@ delay discretisation: the delayed signal is read from the stored history).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
@@ -284,7 +283,11 @@ class LinearLoop:
     def system(self, impl: Implementation = Implementation()) -> LoopSystem:
         """The loop under ``impl`` as ``z' = M z + G w`` with ``w = W z(t_k)`` the held signals
         (none for a continuous loop) and ``keep`` the d-off states of ``z``."""
-        key = ("system", impl)
+        # One system per structure: the period enters only the one-period map, so a search
+        # over periods does not keep a copy of M per period.
+        unit = {k: 1.0 for k in ("control_period", "measurement_period")
+                if getattr(impl, k) is not None}
+        key = ("system", replace(impl, **unit))
         if key not in self._cache:
             self._cache[key] = _assemble(self, impl)
         return self._cache[key]
@@ -324,6 +327,9 @@ class LinearLoop:
         """Exponential rate of the loop (1/time; negative: decaying): the refined rightmost real
         part of the generator, or ``log(rho) / h`` with rho the spectral radius of the one-period
         map (its largest eigenvalue in modulus refined by inverse iteration)."""
+        key = ("rate", impl)  # kept: every margin's search asks for the ideal loop's
+        if key in self._cache:
+            return self._cache[key]
         from .spectra import refine_eigenvalue, rightmost_eigenvalues
 
         if impl.sampled:
@@ -332,9 +338,12 @@ class LinearLoop:
             lam0 = lam[np.argmax(np.abs(lam))]
             ref = refine_eigenvalue(mono, lam0)
             rho = abs(ref.eigenvalue) if ref.residual < 1e-8 else abs(lam0)
-            return float(np.log(rho) / impl.period)
-        M = self.generator(impl)
-        return float(rightmost_eigenvalues(M, 1, dense_limit=M.shape[0]).eigenvalues[0].real)
+            r = float(np.log(rho) / impl.period)
+        else:
+            M = self.generator(impl)
+            r = float(rightmost_eigenvalues(M, 1, dense_limit=M.shape[0]).eigenvalues[0].real)
+        self._cache[key] = r
+        return r
 
 
 @dataclass(frozen=True, eq=False)
@@ -622,8 +631,7 @@ def simulate_loop(loop: LinearLoop, impl: Implementation, z0: np.ndarray, t_fina
     # a continuous loop) is one linear map of its start state and inputs (_BlockMap).
     every = max(1, steps // outputs)
     lags = [lag for lag in (lag_u, lag_y) if lag]
-    block = math.gcd(per, every) if s.held else min([*lags, every])
-    every = every // block * block
+    block = per if s.held else min([*lags, every])
     O = np.vstack([command[None, :], np.c_[C_p, np.zeros((ny, nz - n))]])
     sizes = (kh, 1 if lag_u else 0, ny if lag_y else 0)
     maps: dict[int, _BlockMap] = {}
@@ -646,7 +654,10 @@ def simulate_loop(loop: LinearLoop, impl: Implementation, z0: np.ndarray, t_fina
         U_j = held[0] if "U_c" in s.held else command @ z
         if j == 0:
             U_0 = U_j
-        length = min(block, steps - j)
+        # A block ends at the next output, and at the next update of a held signal.
+        length = min(block, steps - j, every - j % every)
+        if s.held:
+            length = min(length, per - j % per)
         if length not in maps:
             maps[length] = _BlockMap.build(Phi, G0, G1, sizes, O if lags else O[:0], length)
         bm = maps[length]

@@ -23,6 +23,9 @@ samples as one xarray Dataset, :func:`_store`).  Names (one per quantity, as in 
                                    searched from 1e-12; ``slenderness_margin_damped`` the same
                                    with the root damper Phi_x(1) = u1 - sqrt(mu) Phi_t(1)
 
+Per loop also ``task_seconds`` (the time of its task on each grid, :class:`GridTask`); the
+atlas's ``workers`` / ``scheduler`` say where the tasks ran and ``wall_time_s`` how long.
+
 A margin below the search floor (1e-5 for periods, ``margins.PERIOD_FROM``; 1e-6 for
 mismatch) is reported as its bound, ``{"below": 1e-5}``; one beyond the search range as
 ``{"above": ...}``.  Loops: the paper's state and output feedback

@@ -109,6 +109,18 @@ def test_input_delay_rate_is_the_delay_lines(tmp_path, config, loops):
     assert s["time_method"] == "expm-delay"
 
 
+def test_a_delay_that_does_not_divide_dt_out_keeps_the_output_grid(tmp_path, config):
+    """Truth: the dt_out grid, 0, 0.1, ..., 2 (a lag of 0.06 does not divide 0.1: the
+    simulation's blocks of a lag must still end at every output, or the states would be
+    paired with wrong times; the run checks the pairing and fails otherwise)."""
+    rc, s, out = simulate(tmp_path, config, "odd", "--loop", "state-feedback", "--t-final",
+                          "2", "--dt-out", "0.1", "--input-delay", "0.06")
+    assert rc == 0 and s["time_method"] == "expm-delay"
+    with open_results(out / "results.nc") as r:
+        assert np.allclose(r["t"].values, np.linspace(0.0, 2.0, 21), rtol=0, atol=1e-12)
+        assert r["X"].shape[0] == r["U"].shape[0] == 21
+
+
 def test_measurement_delay_rate_is_the_delay_lines(tmp_path, config, loops):
     """Truth: as above, the three measurement channels each a transport line."""
     tau = 0.01

@@ -309,7 +309,10 @@ def _run_loop(lp: LinearLoop, impl: Implementation, z0: np.ndarray, sim: Any, st
         blow_up = SimulationBlowUp(float(t[-1]), "the loop state's norm ||z|| (without d)",
                                    float(norm[-1]), threshold)
         t, Z, U, norm = t[:-1], Z[:-1], U[:-1], norm[:-1]
-    t = output_times(sim.t_final, sim.dt_out)[:t.size]  # the same times, exactly on the grid
+    grid = output_times(sim.t_final, sim.dt_out)[:t.size]  # the same times, exactly
+    if grid.size != t.size or not np.allclose(grid, t, rtol=0, atol=1e-9 * sim.t_final):
+        raise RuntimeError("the simulation's output times are not the dt_out grid")
+    t = grid
     return _LoopRun(t, Z, U, norm, float(tr.rate), float(tr.saturated_fraction), blow_up,
                     seconds)
 

@@ -25,11 +25,12 @@ from scipy.integrate import solve_ivp
 import thermobeam as tb
 import thermobeam.gym as tg
 from thermobeam import digital as dg
+from thermobeam import digital_robust as rb
 from thermobeam.cli import main
 from thermobeam.errors import ParameterError
 from thermobeam.gym.env import BladeEnv, StepInfo
 from thermobeam.gym.evaluate import evaluate
-from thermobeam.gym.policies import make_policy
+from thermobeam.gym.policies import make_policy, robust_digital
 from thermobeam.gym.search import ARSSettings, augmented_random_search
 from thermobeam.gym.vector import BladeVectorEnv
 from thermobeam.implemented import loop_implementation, simulate_implemented
@@ -339,6 +340,23 @@ def test_trajectory_equals_thermobeam_simulate(paper, loop):
     assert np.max(np.abs(us[9::10, 0] - res.trajectory.U[1:])) < 1e-10 * np.abs(us).max()
 
 
+def test_trajectory_equals_thermobeam_simulate_on_the_default_grid():
+    # the paper's preset on its own grid, nx 160 (the heat rows of the loop matrix reach
+    # 7e12 there: both propagators take the exponential of the balanced matrix)
+    sc = tb.load_preset("paper").with_overrides({"simulation": {
+        "t_final": STEPS * H_SLENDER, "dt_out": 10 * H_SLENDER, "method": "expm"}})
+    model = tg.build_model(tg.env_config(scenario=sc, control_period=H_SLENDER,
+                                         horizon=STEPS * H_SLENDER, observation="state",
+                                         blow_up=1e12))
+    assert model.config.nx == 160
+    res = simulate_implemented(sc, "state-feedback",
+                               loop_implementation("state-feedback", control_period=H_SLENDER))
+    z0 = initial_loop_state(sc, design_loop(sc, "state-feedback"))
+    xs, _ = run_policy(model, make_policy("state-feedback", model), z0[:model.n], STEPS,
+                       every=10)
+    assert relative_error(xs, res.trajectory.S) < 1e-10
+
+
 @pytest.mark.parametrize("kind", ["output-feedback-predictor", "lqr", "lqg"])
 def test_baseline_trajectories_equal_the_library_loop(paper, kind):
     # The same loops as thermobeam.loops.LinearLoop (the atlas's baselines; the predictor hold
@@ -386,6 +404,31 @@ def test_digital_lqg_trajectory_equals_digital_simulate(real):
     ref = tr.X[::2]
     assert np.abs(X - ref).max() < 1e-10 * np.abs(ref).max()
     assert np.abs(us - tr.u[2::2]).max() < 1e-10 * np.abs(us).max()
+
+
+def test_best_policy_on_the_real_blade_is_the_robust_controller_and_equals_digital_simulate(
+        real):
+    # independent truth: digital.simulate's loop (the plant between samples by sub-step
+    # exponentials, the measurement read from the simulated state) with the stored controller
+    m = replace(real, config=replace(real.config, noise_std=(0.0,) * 3))
+    policy = make_policy("best", m)
+    stored = rb.load_design(m.config.scenario).controller
+    np.testing.assert_array_equal(policy.ctrl.F, stored.F)
+    x0 = dg.low_mode_state(real.plant)
+    tr = dg.simulate(policy.ctrl, x0, 4.0, plant=real.plant, substeps=2)
+    xs, us = run_policy(m, policy, x0, 40)
+    X = xs @ real.nominal.readout[0]
+    ref = tr.X[::2]
+    assert np.abs(X - ref).max() < 1e-10 * np.abs(ref).max()
+    assert np.abs(us - tr.u[2::2]).max() < 1e-10 * np.abs(us).max()
+
+
+def test_best_policy_off_the_stored_clock_is_the_digital_lqg(real):
+    m = replace(real, config=replace(real.config, control_period=0.09, input_delay=0.04,
+                                     measurement_delay=0.04))
+    assert robust_digital(m) is None
+    policy = make_policy("best", m)
+    np.testing.assert_array_equal(policy.ctrl.F, make_policy("lqg", m).ctrl.F)
 
 
 # --- evaluation, learning, command line -------------------------------------------------------

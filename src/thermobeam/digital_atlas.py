@@ -7,8 +7,8 @@ value, one at a time, the rest nominal).  A range is found by scanning the point
 the nominal value to the search limit on each side (geometric near nominal; the first unstable
 point found from nominal bounds the range; a stable loop at every scanned point is reported as
 stable to the limit) and bisecting between the last stable and the first unstable point to
-:data:`TOL` (relative to the search span).  An unstable window narrower than the scan's
-spacing can be missed: the cross-checks and the fine scans of docs/real_blade.md §4 are the
+:data:`TOL` of the end's deviation from nominal.  An unstable window narrower than the scan's
+spacing can be missed: the cross-checks and the line scans of docs/real_blade.md §4 are the
 test of that.  Stability is the spectral radius of the sampled loop of the
 controller with the full plant (:func:`thermobeam.digital_reduced.reduced_closed_loop`):
 
@@ -32,14 +32,22 @@ covariance of a long noisy run of the same loop.
 limits (:data:`ACTUATOR_LIMITS_NM`, sources in docs/choices.md), the largest initial tip
 displacement (the low-mode initial data of :func:`thermobeam.digital.low_mode_state`) that the
 loop brings back: the energy at the end of the run below its start and below a tenth of the
-peak; bisected on a logarithmic scale.
+peak; bisected on a logarithmic scale.  Against it, a bound for every controller
+(:func:`recoverable_bound`): for an unstable mode lambda of the continuous plant with left
+eigenvector w, the modal amplitude a = w^H x obeys ``d|a|/dt >= Re(lambda) |a| - sum_j |w^H
+b_j| u_max_j`` whatever the inputs within the limits, so from ``|a(0)| > sum_j |w^H b_j|
+u_max_j / Re(lambda)`` it grows for ever: no controller, at any period or delay, brings such
+initial data back (the null-controllable region of a saturated unstable system; Hu & Lin,
+*Control Systems with Actuator Saturation*, Birkhauser 2001, ch. 2).
 
 **Cross-checks** (:func:`cross_check`).  Each bounded margin is simulated on a finer plant than
 the design's (:func:`thermobeam.digital.simulate`, the exact sampled loop from the 1 mm data)
 at 0.8 and 1.25 times its deviation from nominal (delays rounded to h/40 so that the run can
 time them), for 300 time units, long enough for a weak instability to outgrow the decaying
 modes: the energy's late growth (:func:`late_growth`, after the transient) must
-be below 1 at 0.8 and above 1 at 1.25 (the margin is where it says).
+be below 1 at 0.8 and above 1 at 1.25 (the margin is where it says).  Where the eigenvalues
+say the loop is stable again at 1.25 (an unstable window narrower than a quarter of the
+deviation), the outside run is taken at the least stable of :data:`WINDOW_FACTORS` instead.
 """
 
 from __future__ import annotations
@@ -58,6 +66,7 @@ import scipy.linalg
 from . import digital as dg
 from . import digital_reduced as dr
 from . import digital_robust as rb
+from . import validation as check
 from .digital_run import run_digital
 from .implemented import full_loop, full_model
 from .output import atomic_write_text
@@ -67,10 +76,15 @@ from .spectra import rightmost_eigenvalues
 
 #: Points scanned on each side before bisecting, as fractions of the way from nominal to the
 #: search limit: geometric close to nominal, so that an instability right next to the design
-#: point is found (a timing error of 2e-4 destabilised one design), then evenly spaced.
-SCAN = (1e-3, 3e-3, 1e-2, 0.03, 0.1, 0.25, 0.5, 0.75, 1.0)
-#: Bisection tolerance, relative to the search span.
-TOL = 5e-3
+#: point is found (a timing error of 2e-4 destabilised one design), then evenly spaced at
+#: 1/80 of the span (0.0025 in E below nominal): a scan with nine points missed unstable
+#: windows 0.005 wide in G and rho that a line scan at that step found (docs/real_blade.md §4).
+SCAN = (1e-3, 3e-3, *(k / 80 for k in range(1, 81)))
+#: Bisection tolerance, relative to the range end's deviation from nominal (so that the
+#: cross-checks at 1.25x lie beyond the bracket), with a floor of :data:`TOL_FLOOR` of the
+#: search span for an end right at nominal.
+TOL = 0.02
+TOL_FLOOR = 1e-4
 #: Search limits of each margin: (lowest, highest) value of the parameter.
 LIMITS: dict[str, tuple[float, float]] = {
     "clock": (0.5, 2.0), "E": (0.8, 1.25), "G": (0.8, 1.25), "rho": (0.8, 1.25),
@@ -111,7 +125,7 @@ def _side(stable: Callable[[float], bool], nominal: float, limit: float) -> tupl
     for p in pts:
         if not stable(float(p)):
             lo, hi = good, float(p)
-            while abs(hi - lo) > TOL * abs(limit - nominal):
+            while abs(hi - lo) > max(TOL * abs(lo - nominal), TOL_FLOOR * abs(limit - nominal)):
                 mid = 0.5 * (lo + hi)
                 lo, hi = (mid, hi) if stable(mid) else (lo, mid)
             return lo, True
@@ -160,34 +174,53 @@ class DigitalMargins(Record):
         return next(r for r in self.ranges if r.parameter == parameter)
 
 
-def margins(ctrl: dg.DigitalController, scenario: Any, nx: int) -> DigitalMargins:
-    """Every margin of the (reduced) controller ``ctrl`` on the full plant of ``scenario`` on
-    grid ``nx`` (module docstring)."""
+#: The parameters of the one-at-a-time ranges, in the atlas's order.
+PARAMETERS = ("input_delay", "measurement_delay", "clock", "E", "G", "rho", "flow_density")
+
+
+def rate_function(ctrl: dg.DigitalController, scenario: Any, parameter: str, nx: int
+                  ) -> tuple[Callable[[float], float], float, tuple[float, float]]:
+    """The loop's rate (log of the spectral radius / h) of the (reduced) controller ``ctrl``
+    with the full plant of ``scenario`` on grid ``nx`` as a function of one ``parameter`` of
+    :data:`PARAMETERS` (module docstring), the parameter's nominal value and its search
+    limits."""
     c = ctrl.model
     h, du, dy, inputs = c.period, c.input_delay, c.measurement_delay, c.plant.inputs
-    cp = dg.continuous_plant(full_model(scenario), nx, inputs=inputs)
 
     def rate(sampled: dg.SampledPlant) -> float:
         return math.log(_radius(ctrl, sampled)) / h
 
-    def at(p: rb.Perturbation) -> float:
-        return rate(rb.perturbed_plant(scenario, p, nx, period=h, input_delay=du,
-                                       measurement_delay=dy, inputs=inputs))
+    if parameter in ("input_delay", "measurement_delay", "clock"):
+        cp = dg.continuous_plant(full_model(scenario), nx, inputs=inputs)
+        if parameter == "input_delay":
+            return (lambda e: rate(dg.sample(cp, h, input_delay=du + e, measurement_delay=dy)),
+                    0.0, (-du, h - du))
+        if parameter == "measurement_delay":
+            return (lambda e: rate(dg.sample(cp, h, input_delay=du, measurement_delay=dy + e)),
+                    0.0, (-dy, h - dy))
+        return (lambda f: rate(dg.sample(cp, h * f, input_delay=du * f,
+                                         measurement_delay=dy * f)), 1.0, LIMITS["clock"])
+    check.one_of("parameter", parameter, PARAMETERS)
+    return (lambda f: rate(rb.perturbed_plant(
+        scenario, rb.Perturbation(**{parameter: f}), nx, period=h, input_delay=du,
+        measurement_delay=dy, inputs=inputs)), 1.0, LIMITS[parameter])
 
-    nominal = rate(dg.sample(cp, h, input_delay=du, measurement_delay=dy))
-    ranges = [
-        stable_range("input_delay", lambda e: rate(dg.sample(
-            cp, h, input_delay=du + e, measurement_delay=dy)) < 0, 0.0, (-du, h - du)),
-        stable_range("measurement_delay", lambda e: rate(dg.sample(
-            cp, h, input_delay=du, measurement_delay=dy + e)) < 0, 0.0, (-dy, h - dy)),
-        stable_range("clock", lambda f: rate(dg.sample(
-            cp, h * f, input_delay=du * f, measurement_delay=dy * f)) < 0,
-            1.0, LIMITS["clock"])]
-    for name in ("E", "G", "rho", "flow_density"):
-        ranges.append(stable_range(name, lambda f, name=name: at(rb.Perturbation(
-            **{name: f})) < 0, 1.0, LIMITS[name]))
-    corners = [at(p) for p in rb._corners()]
-    return DigitalMargins(nx, nominal, tuple(ranges), int(sum(r < 0 for r in corners)),
+
+def margins(ctrl: dg.DigitalController, scenario: Any, nx: int) -> DigitalMargins:
+    """Every margin of the (reduced) controller ``ctrl`` on the full plant of ``scenario`` on
+    grid ``nx`` (module docstring)."""
+    ranges, nominal_rate = [], math.nan
+    for name in PARAMETERS:
+        rate, nominal, limits = rate_function(ctrl, scenario, name, nx)
+        if not ranges:
+            nominal_rate = rate(nominal)
+        ranges.append(stable_range(name, lambda v, rate=rate: rate(v) < 0, nominal, limits))
+    c = ctrl.model
+    corners = [math.log(_radius(ctrl, rb.perturbed_plant(
+        scenario, p, nx, period=c.period, input_delay=c.input_delay,
+        measurement_delay=c.measurement_delay, inputs=c.plant.inputs))) / c.period
+        for p in rb._corners()]
+    return DigitalMargins(nx, nominal_rate, tuple(ranges), int(sum(r < 0 for r in corners)),
                           float(max(corners)))
 
 
@@ -243,13 +276,54 @@ def noise_response(ctrl: dg.DigitalController, scenario: Any, nx: int, *,
 @dataclass(frozen=True)
 class Saturation(Record):
     """The saturation margin (module docstring): the limits [N m] (and in the controller's
-    units), the largest initial tip displacement brought back [m], and the unsaturated peaks
-    per metre of initial tip displacement [N m / m] (the loop is linear without limits)."""
+    units), the largest initial tip displacement brought back [m], the unsaturated peaks
+    per metre of initial tip displacement [N m / m] (the loop is linear without limits), and
+    the largest any controller could bring back [m] (:func:`recoverable_bound`, on the same
+    grid) with the unstable eigenvalue that sets it."""
 
     limits_Nm: tuple[float, ...]
     limits: tuple[float, ...]
     largest_tip_m: float
     peak_per_metre_Nm: tuple[float, ...]
+    any_controller_m: float
+    binding_eigenvalue: complex
+
+
+def recoverable_bound(A: np.ndarray, B: np.ndarray, u_max: Sequence[float], x: np.ndarray
+                      ) -> tuple[float, complex]:
+    """The largest s for which the initial state ``s x`` of ``x' = A x + B u``,
+    ``|u_j| <= u_max_j``, may be brought back by some input (module docstring): ``min`` over
+    the unstable eigenvalues lambda (Re lambda > 0, left eigenvector w) of ``sum_j |w^H b_j|
+    u_max_j / (Re(lambda) |w^H x|)``; above it no input keeps that mode's amplitude bounded.
+    A necessary condition only: below it a controller may still fail.
+
+    Parameters
+    ----------
+    A : ndarray, (n, n)
+    B : ndarray, (n, m)
+    u_max : sequence of float, (m,)
+        The input limits (> 0).
+    x : ndarray, (n,)
+        The direction of the initial state.
+
+    Returns
+    -------
+    (float, complex)
+        The bound on s (inf without an unstable mode that x excites), and the eigenvalue that
+        sets it.
+    """
+    lim = np.asarray(u_max, dtype=float)
+    lam, W = scipy.linalg.eig(A, left=True, right=False)
+    best, which = math.inf, complex("nan")
+    for i in np.flatnonzero(lam.real > 0):
+        w = W[:, i]
+        a = abs(np.vdot(w, x))
+        if a == 0.0:
+            continue
+        s = float(np.abs(w.conj() @ B) @ lim / (lam[i].real * a))
+        if s < best:
+            best, which = s, complex(lam[i])
+    return best, which
 
 
 def _recovered(run: dg.Transient) -> bool:
@@ -286,23 +360,35 @@ def saturation_amplitude(ctrl: dg.DigitalController, scenario: Any, nx: int, *,
             mid = 0.5 * (lo + hi)
             lo, hi = (mid, hi) if ok(mid) else (lo, mid)
         best = 10.0 ** lo
+    bound, which = recoverable_bound(cp.A, cp.B, lim, unit)
     return Saturation(tuple(float(x) for x in lim_nm), tuple(float(x) for x in lim),
-                      float(best), tuple(float(x) for x in peak))
+                      float(best), tuple(float(x) for x in peak), bound, which)
 
 
 @dataclass(frozen=True)
 class CrossCheck(Record):
-    """A margin simulated on a finer plant (module docstring): the parameter, its values at
-    0.8 and 1.25 times the deviation, the late energy growth there (:func:`late_growth`), and
-    whether the run decayed at 0.8 and grew at 1.25 (``agrees``)."""
+    """A margin simulated on a finer plant (module docstring): the parameter and side, the
+    values inside (0.8 times the deviation) and outside (1.25 times, or the least stable
+    point between 1 and 1.25 times where the loop is stable again at 1.25: an unstable
+    window narrower than that), the outside factor, the eigenvalue rates there on the check
+    grid, the late energy growth of the simulations (:func:`late_growth`), and whether the
+    run decayed inside and grew outside (``agrees``)."""
 
     parameter: str
     side: str
     inside: float
     outside: float
+    outside_factor: float
+    rate_inside: float
+    rate_outside: float
     growth_inside: float
     growth_outside: float
     agrees: bool
+
+
+#: Factors of the deviation searched for an unstable window when the loop is stable again
+#: at 1.25 (:class:`CrossCheck`).
+WINDOW_FACTORS = tuple(1.0 + 0.025 * k for k in range(1, 10))
 
 
 def cross_check(ctrl: dg.DigitalController, scenario: Any, rng: StableRange, nx: int, *,
@@ -310,20 +396,25 @@ def cross_check(ctrl: dg.DigitalController, scenario: Any, rng: StableRange, nx:
     """Simulate each bounded side of ``rng`` on the grid ``nx`` (module docstring)."""
     c = ctrl.model
     h, du, dy, inputs = c.period, c.input_delay, c.measurement_delay, c.plant.inputs
+    name = rng.parameter
+    rate = rate_function(ctrl, scenario, name, nx)[0]
     out = []
     for side, end, bounded in (("lower", rng.lower, rng.lower_bounded),
                                ("upper", rng.upper, rng.upper_bounded)):
         if not bounded:
             continue
+
+        def value(f: float, end: float = end) -> float:
+            return _on_grid(name, rng.nominal + f * (end - rng.nominal), h, du)
+
+        factor = 1.25
+        if rate(value(factor)) < 0:  # stable again: simulate inside the unstable window
+            factor = max(WINDOW_FACTORS, key=lambda f: rate(value(f)))
+        values = (value(0.8), value(factor))
         ratios = []
-        values = [_on_grid(rng.parameter, rng.nominal + f * (end - rng.nominal), h, du)
-                  for f in (0.8, 1.25)]
         for v in values:
-            run_ctrl, plant = ctrl, None
-            name = rng.parameter
             if name in ("input_delay", "measurement_delay", "clock"):
-                model = dg.continuous_plant(full_model(scenario), nx, inputs=inputs)
-                plant = model
+                plant = dg.continuous_plant(full_model(scenario), nx, inputs=inputs)
                 h2, du2, dy2 = h, du, dy
                 if name == "input_delay":
                     du2 = du + v
@@ -340,7 +431,8 @@ def cross_check(ctrl: dg.DigitalController, scenario: Any, rng: StableRange, nx:
             run = dg.simulate(run_ctrl, dg.low_mode_state(plant, tip=1e-3), t_final,
                               plant=plant, substeps=_substeps(run_ctrl))
             ratios.append(late_growth(run))
-        out.append(CrossCheck(rng.parameter, side, values[0], values[1], ratios[0], ratios[1],
+        out.append(CrossCheck(name, side, values[0], values[1], factor, rate(values[0]),
+                              rate(values[1]), ratios[0], ratios[1],
                               bool(ratios[0] < 1.0 < ratios[1])))
     return out
 
@@ -543,8 +635,7 @@ def report(atlas: DigitalAtlas) -> str:
             continue
         for m in lp.margins:
             cells = [_fmt_range(m.range(p)) for p in
-                     ("input_delay", "measurement_delay", "clock", "E", "G", "rho",
-                      "flow_density")]
+                     PARAMETERS]
             lines.append(f"| {lp.name} | {m.nx} | {m.nominal_rate:+.5f} | " + " | ".join(cells)
                          + f" | {m.corners_stable}/8 (worst {m.corner_worst_rate:+.4f}) |")
     lines += ["", "Loops:"]
@@ -552,10 +643,15 @@ def report(atlas: DigitalAtlas) -> str:
     for lp in atlas.loops:
         if lp.cross_checks:
             lines += ["", f"## Cross-checks of `{lp.name}` (simulated on nx {atlas.check_nx})",
-                      "", "| parameter | side | at 0.8x | late growth | at 1.25x | late growth "
-                      "| agrees |", "|---|---|---|---|---|---|---|"]
-            lines += [f"| {c.parameter} | {c.side} | {c.inside:.5g} | {c.growth_inside:.4f} | "
-                      f"{c.outside:.5g} | {c.growth_outside:.4f} | {c.agrees} |"
+                      "", "Inside: 0.8x the deviation; outside: 1.25x, or, where the loop is "
+                      "stable again there (an unstable window), the least stable point between "
+                      "1x and 1.25x. Rates: eigenvalues on the same grid; late growth: the "
+                      "simulation's.", "",
+                      "| parameter | side | inside | rate | late growth | outside (factor) | "
+                      "rate | late growth | agrees |", "|---|---|---|---|---|---|---|---|---|"]
+            lines += [f"| {c.parameter} | {c.side} | {c.inside:.5g} | {c.rate_inside:+.4f} | "
+                      f"{c.growth_inside:.4f} | {c.outside:.5g} ({c.outside_factor:g}x) | "
+                      f"{c.rate_outside:+.4f} | {c.growth_outside:.4f} | {c.agrees} |"
                       for c in lp.cross_checks]
         if lp.noise is not None:
             n = lp.noise
@@ -570,7 +666,10 @@ def report(atlas: DigitalAtlas) -> str:
                       f"root moment): the largest initial tip displacement brought back is "
                       f"{s.largest_tip_m:.3g} m. Unsaturated peaks per metre of initial tip "
                       f"displacement: {', '.join(f'{x:.3g}' for x in s.peak_per_metre_Nm)} "
-                      "N m/m."]
+                      f"N m/m. No controller brings back more than {s.any_controller_m:.3g} m "
+                      "from the same initial data within these limits (the unstable mode "
+                      f"{s.binding_eigenvalue.real:.4g} {s.binding_eigenvalue.imag:+.4g}i "
+                      "outgrows them)."]
         if lp.transient is not None:
             t = lp.transient
             lines += ["", f"## Transient (`{lp.name}`, plant nx {t.plant_nx}, from "

@@ -115,10 +115,18 @@ def _corners() -> tuple[Perturbation, ...]:
                  for r in (0.95, 1.05))
 
 
+#: The plants added by the adaptive refinement (``scripts/robust_study.py --adapt``): each the
+#: least stable point of a line scan of E, G or rho alone over [0.95, 1.05] (step 0.0025)
+#: of the design of the time, added until every scanned point was stable (docs/real_blade.md
+#: §4).  Chosen to make the design work: the atlas's scans and the held-out points measure it.
+REFINEMENT_TRAINING: tuple[Perturbation, ...] = (
+    Perturbation(E=1.045), Perturbation(G=1.015), Perturbation(rho=0.965),
+    Perturbation(E=1.0425), Perturbation(rho=0.95), Perturbation(G=0.97))
+
 #: The default training set: nominal, the 8 corners of the +-5 % box in (E, G, rho), G alone
-#: at +-5 %, the delays around the design's, and the flow density at +-20 %.  A training set
-#: only samples the box: docs/real_blade.md §4 has where this one leaves unstable pockets.
-#: The delays
+#: at +-5 %, the delays around the design's, the flow density at +-20 %, and
+#: :data:`REFINEMENT_TRAINING`.  A training set only samples the box: the atlas measures what
+#: holds between its points.  The delays
 #: include samples taken after the command's update (measurement delay below, or input delay
 #: below, the design's 0.05 = h - delta_y): the root strain then already carries the new root
 #: moment (the Kelvin–Voigt strain follows a moment step within a few tau = 1e-4), a
@@ -131,7 +139,7 @@ DEFAULT_TRAINING: tuple[Perturbation, ...] = (
     Perturbation(measurement_delay=-1e-4), Perturbation(measurement_delay=-3e-4),
     Perturbation(measurement_delay=-1e-3), Perturbation(measurement_delay=-0.002),
     Perturbation(measurement_delay=-0.01), Perturbation(input_delay=-0.01),
-    Perturbation(flow_density=0.8), Perturbation(flow_density=1.2))
+    Perturbation(flow_density=0.8), Perturbation(flow_density=1.2), *REFINEMENT_TRAINING)
 
 
 @dataclass(frozen=True)
@@ -556,6 +564,7 @@ def rates_on(ctrl: dg.DigitalController, scenario: Any, perturbations: Sequence[
 
 __all__ = [
     "DEFAULT_TRAINING",
+    "REFINEMENT_TRAINING",
     "STORED_DESIGN",
     "Perturbation",
     "RateTable",

@@ -653,12 +653,16 @@ def simulate_loop(loop: LinearLoop, impl: Implementation, z0: np.ndarray, t_fina
     # The loop with the held signals, then the delayed U_a and y_u, as inputs (columns of G).
     M, G = _delay_inputs(loop, s, lag_u > 0, lag_y > 0)
     k = G.shape[1]
+    # The exponential of the balanced T^-1 M T (heat rows of M reach 1e12 against O(1) ones):
+    # more accurate, and the same step as the environments' (thermobeam.gym.model).
+    _, (t, _) = scipy.linalg.matrix_balance(M, permute=False, separate=True)
     aug = np.zeros((nz + 2 * k, nz + 2 * k))
-    aug[:nz, :nz] = M * step
-    aug[:nz, nz:nz + k] = G * step
+    aug[:nz, :nz] = M * (step / t[:, None]) * t[None, :]
+    aug[:nz, nz:nz + k] = G * (step / t[:, None])
     aug[nz:nz + k, nz + k:] = np.eye(k)
     E = scipy.linalg.expm(aug)
-    Phi, G0, G1 = E[:nz, :nz], E[:nz, nz:nz + k], E[:nz, nz + k:]
+    Phi = E[:nz, :nz] * t[:, None] / t[None, :]
+    G0, G1 = E[:nz, nz:nz + k] * t[:, None], E[:nz, nz + k:] * t[:, None]
     command = _command_row(loop, s)
     C_p = loop._plant_terms().C_p
     ny, kh = C_p.shape[0], s.G.shape[1]

@@ -20,10 +20,13 @@ Kinds (:class:`PolicyKind`):
   kalman_observer` (decay rate 2, V = diag(1, 1, p2^2), as the atlas) as an observer policy;
   full blade, :func:`thermobeam.digital.design_lqg` (the Kalman predictor and LQR on the
   exact sampled-data model with the environment's period and delays).
-* ``best``: the project's best design for the plant: on the full blade the digital LQG
-  (docs/digital_control.md); on the slender plant the paper's output feedback with the
-  inter-sample prediction (``hold="predictor"``), the implementation of docs/robustness.md §4
-  that keeps the state feedback's sampling margin.
+* ``best``: the project's best design for the plant: on the full blade the robust digital
+  controller of :mod:`thermobeam.digital_robust` where its stored design applies (the
+  ``real-blade`` scenario at its design clock, period 0.1 and delays 0.05, both inputs and all
+  three sensors: :func:`robust_digital`), else the digital LQG (docs/digital_control.md); on the
+  slender plant the paper's output feedback with the inter-sample prediction
+  (``hold="predictor"``), the implementation of docs/robustness.md §4 that keeps the state
+  feedback's sampling margin.
 
 **Observer policies on the sampled loop** (slender).  Between samples the observer sees the
 held command U_k and the held measurement y_k.  ``hold="zero-order"`` (what ``thermobeam
@@ -40,7 +43,8 @@ model the delay).
 **The digital LQG** (full blade) is :func:`thermobeam.digital.simulate`'s predictor: its state
 is ``(x_hat_k, m_k)``, both zero at the start, ``u_0 = 0``, and for k >= 1 ``x_hat_k`` is
 predicted from ``(x_hat_{k-1}, m_{k-1}, u_{k-1})`` and corrected by ``y_k``; ``u_k = F
-(x_hat_k, m_k)`` with ``m_k = u_{k-1}``.
+(x_hat_k, m_k)`` with ``m_k = u_{k-1}``.  The robust controller has the same predictor on its
+reduced (modal) model, so it is the same policy class.
 """
 
 from __future__ import annotations
@@ -54,6 +58,7 @@ from typing import Any
 import numpy as np
 
 from .. import digital as dg
+from .. import digital_robust as rb
 from ..baselines import kalman_observer, lqr_feedback
 from ..errors import ParameterError
 from ..observer import measurement_map
@@ -405,6 +410,30 @@ def digital_lqg(model: SampledModel, weights: dg.DigitalWeights | None = None,
     return _cached(model, key, design)
 
 
+def robust_digital(model: SampledModel) -> dg.DigitalController | None:
+    """The stored robust digital controller (:func:`thermobeam.digital_robust.load_design`)
+    when it applies to the environment: its scenario's reduced model, the control period,
+    delays and inputs of the stored design, and all three sensors; else None.
+
+    Parameters
+    ----------
+    model : SampledModel
+        A full-blade environment's model.
+
+    Returns
+    -------
+    DigitalController or None
+    """
+    cfg = model.config
+    stored = rb.RobustSettings()
+    if (cfg.plant is not PlantKind.TIMOSHENKO or tuple(cfg.sensors) != dg.SENSORS
+            or (cfg.control_period, cfg.input_delay, cfg.measurement_delay, cfg.inputs)
+            != (stored.period, stored.input_delay, stored.measurement_delay, stored.inputs)):
+        return None
+    design = _cached(model, ("robust-digital",), lambda: rb.load_design(cfg.scenario, stored))
+    return None if design is None else design.controller
+
+
 def make_policy(kind: PolicyKind | str, model: SampledModel, *, hold: str | None = None,
                 initial: np.ndarray | None = None) -> Policy:
     """A baseline policy (module docstring) designed on ``model``'s nominal plant.
@@ -444,6 +473,10 @@ def make_policy(kind: PolicyKind | str, model: SampledModel, *, hold: str | None
                              "design: on the full blade it is unstable at the physical mu "
                              "(docs/timoshenko.md) and acts on another state; use 'lqr', "
                              "'lqg' or 'best'", kind.value)
+    if kind is PolicyKind.BEST:
+        robust = robust_digital(model)
+        if robust is not None:
+            return DigitalLQGPolicy(robust, "best")
     ctrl = digital_lqg(model)
     if kind is PolicyKind.LQR:
         F = np.asarray(ctrl.F)
@@ -462,4 +495,5 @@ __all__ = [
     "ZeroPolicy",
     "digital_lqg",
     "make_policy",
+    "robust_digital",
 ]

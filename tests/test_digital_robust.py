@@ -118,6 +118,17 @@ def test_stored_design_holds_its_training_set(blade, stored):
     np.testing.assert_allclose(table.rates, stored.training_rates, rtol=1e-4, atol=1e-6)
 
 
+def test_stored_design_holds_held_out_points_of_the_five_percent_lines_on_a_finer_grid(
+        blade, stored):
+    # plants in no training set (midpoints of the adaptive refinement's line scans of E, G
+    # and rho alone over +-5 %), on nx 48, not the design's nx 32
+    held_out = [rb.Perturbation(**{k: v}) for k in ("E", "G", "rho")
+                for v in (0.95125, 0.97375, 0.99125, 1.00875, 1.02625, 1.04875)]
+    assert not set(held_out) & set(stored.settings.training)
+    table = rb.rates_on(stored.controller, blade, held_out, 48)
+    assert max(table.rates) < -0.002, dict(zip(table.labels, table.rates, strict=True))
+
+
 def test_stored_design_holds_a_finer_plant_and_decays_in_time(blade, stored):
     ctrl = stored.controller
     cp = dg.continuous_plant(full_model(blade), 48, inputs=ctrl.model.plant.inputs)

@@ -31,6 +31,7 @@ Timings depend on the machine and its load (the load average is printed); nothin
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import subprocess
 import sys
@@ -47,6 +48,18 @@ def _rate(fn, count: int) -> float:
     t0 = time.perf_counter()
     fn(count)
     return count / (time.perf_counter() - t0)
+
+
+def _dgemm_rate(n: int = 2000) -> float:
+    """Flop/s of a large square matrix product (the machine's BLAS ceiling), best of 3."""
+    rng = np.random.default_rng(0)
+    A, B = rng.standard_normal((n, n)), rng.standard_normal((n, n))
+    best = math.inf
+    for _ in range(3):
+        t = time.perf_counter()
+        A @ B
+        best = min(best, time.perf_counter() - t)
+    return 2 * n**3 / best
 
 
 def bench_id(env_id: str, steps: int, num_envs: int) -> None:
@@ -117,8 +130,11 @@ def bench_id(env_id: str, steps: int, num_envs: int) -> None:
               f"the {S.nbytes / 1e6:.2f} MB matrix read from memory) plus "
               f"{1e6 / single - 1e6 / floor_single:.0f} us of Python around it")
     if vec < TARGET_VECTOR:
+        flop = S.shape[0] * S.shape[1] * 2
         print(f"  why: the batched product alone gives {floor_vec:.3g} env-steps/s "
-              f"({S.shape[0] * S.shape[1] * 2 / 1e6:.2f} Mflop per env-step)")
+              f"({flop / 1e6:.2f} Mflop per env-step, {floor_vec * flop / 1e9:.1f} GFLOP/s); "
+              f"the target needs {TARGET_VECTOR * flop / 1e9:.0f} GFLOP/s, this machine's "
+              f"large DGEMM gives {_dgemm_rate() / 1e9:.1f} GFLOP/s")
 
 
 def main() -> None:

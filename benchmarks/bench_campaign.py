@@ -28,13 +28,22 @@ speed-up is the ratio of the span rates of N and 1 workers (of the first worker 
 given).  Timings depend on the machine and its load (the load average is printed); nothing
 is asserted.
 
-``--build N`` times instead what happens before any case runs, for a spec of N cases (default
-1,000,000, the most a campaign takes): a general two-state system (nx 12), ``simulate`` cases
-of its output feedback with sampled, noisy measurements, an axis of 100 ``design.c1bar``
-values times an axis of N/100 ``measurement.seed`` values (100 scenarios, N/100 run settings,
-N distinct cases); the seconds to parse the spec, to build the cases (``build_cases``) and
-the store's layout (``_layout``), and to refuse the same spec with a misspelt key in an axis
-after a ``scale`` axis of N/100 factors.
+``--build N`` times instead what happens before any case runs, for specs of N cases (default
+1,000,000, the most a campaign takes) on a general two-state system (nx 12), ``simulate`` cases
+of its output feedback with sampled, noisy measurements:
+
+* an axis of 100 ``design.c1bar`` values times an axis of N/100 ``measurement.seed`` values
+  (100 scenarios, N/100 run settings, N distinct cases): the seconds to parse the spec, to
+  build the cases (``build_cases``) and the store's layout (``_layout``), and to refuse the
+  same spec with a misspelt key in an axis after a ``scale`` axis of N/100 factors;
+* N distinct scenarios, a lazy build (more than ``LAZY_SCENARIOS``): three scenario axes of
+  N^(1/3) values each (``design.c1bar``, ``design.L_z_margin``, ``initial.z0``: each value is
+  checked alone in the driver), and one ``random`` axis of N ``design.c1bar`` draws (too many
+  values to check in the driver): parse, build and layout, and the milliseconds to build one
+  of the cases where it runs (``LazyCase.build``, a sample of 50 cases in this process);
+* for comparison, the eager build of the three axes at 10 values each (1,000 distinct
+  scenarios, each built in the driver): its seconds per scenario, and what N of them would
+  take.
 """
 
 from __future__ import annotations
@@ -48,6 +57,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from thermobeam import campaign
 from thermobeam.campaign import _layout, build_cases, parse_spec, run_campaign
 from thermobeam.errors import ThermobeamError
 
@@ -168,6 +178,43 @@ def build(n: int) -> None:
     print(f"{spec.n_cases} cases ({len(built.templates)} distinct): parse {t1 - t0:.1f} s, "
           f"build_cases {t2 - t1:.1f} s, layout {t3 - t2:.1f} s")
     print(f"misspelt axis key refused in {t5 - t4:.2f} s: {refused}...")
+    side = round(n ** (1 / 3))
+    grid = _scenario_axes(side)
+    draws = (f'[[axis]]\nkey = "design.c1bar"\nrandom = {{ distribution = "uniform", '
+             f'low = 2.0, high = 20.0, n = {n}, seed = 1 }}\n')
+    for label, axes in ((f"{side} x {side} x {side} scenario values", grid),
+                        (f"one random axis of {n} c1bar draws", draws)):
+        t0 = time.perf_counter()
+        spec = parse_spec(LARGE + axes)
+        t1 = time.perf_counter()
+        built = build_cases(spec)
+        t2 = time.perf_counter()
+        _layout(spec, built)
+        t3 = time.perf_counter()
+        sample = [built.lazy_case(i) for i in range(0, spec.n_cases, max(1, spec.n_cases // 50))]
+        t4 = time.perf_counter()
+        for case in sample:
+            case.build()
+        t5 = time.perf_counter()
+        print(f"{spec.n_cases} cases, {built.lazy.distinct} distinct scenarios ({label}, lazy): "
+              f"parse {t1 - t0:.1f} s, build_cases {t2 - t1:.1f} s, layout {t3 - t2:.1f} s; "
+              f"one case built where it runs {1e3 * (t5 - t4) / len(sample):.1f} ms")
+    spec = parse_spec(LARGE + _scenario_axes(10))
+    t0 = time.perf_counter()
+    built = build_cases(spec)
+    t1 = time.perf_counter()
+    each = (t1 - t0) / len(built.templates)
+    print(f"eager build of {len(built.templates)} distinct scenarios (10 x 10 x 10): "
+          f"{t1 - t0:.1f} s, {1e3 * each:.1f} ms each; {n} of them would take "
+          f"{n * each / 3600:.1f} h (LAZY_SCENARIOS = {campaign.LAZY_SCENARIOS})")
+
+
+def _scenario_axes(side: int) -> str:
+    """Three scenario axes of ``side`` values each (``side``^3 distinct scenarios)."""
+    values = {"design.c1bar": [round(2.0 + 0.01 * i, 4) for i in range(side)],
+              "design.L_z_margin": [round(1.0 + 0.05 * i, 4) for i in range(side)],
+              "initial.z0": [round(0.5 + 0.01 * i, 4) for i in range(side)]}
+    return "".join(f'[[axis]]\nkey = "{k}"\nvalues = {v}\n' for k, v in values.items())
 
 
 def main() -> None:

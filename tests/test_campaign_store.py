@@ -13,7 +13,8 @@ fraction of a second.  The independent truths:
 * signals: the wall clock from the signal to the exit of a real process, its stderr and the
   store opened afresh;
 * large specs: the library's per-case functions (scenario_from_document, run_settings,
-  make_case) applied to each case on its own.
+  make_case) applied to each case on its own; for a lazy build, the eager build of the same
+  spec (its cases and its store) and scenario_from_document on the values alone and together.
 """
 
 from __future__ import annotations
@@ -22,12 +23,14 @@ import copy
 import errno
 import fcntl
 import os
+import re
 import shutil
 import signal
 import subprocess
 import sys
 import time
 import tomllib
+from contextlib import suppress
 from pathlib import Path
 
 import numpy as np
@@ -483,9 +486,30 @@ def test_an_atlas_on_its_local_cluster_stops_within_2_s_without_tracebacks(tmp_p
     assert sorted(p.name for p in tmp_path.iterdir()) == []
 
 
+def test_an_interrupted_cluster_whose_quick_close_times_out_is_not_closed_again_at_exit(
+        monkeypatch):
+    # The 10.9 s exits: a stack dump of one showed the process in distributed's close of
+    # the clusters left at exit, with its default timeout, after the clean line; the quick
+    # close had timed out and left the cluster in that list.
+    from distributed.deploy.spec import SpecCluster
+
+    def timed_out(self, timeout=None):
+        raise TimeoutError
+
+    with pytest.raises(KeyboardInterrupt), campaign.dask_client(None, 1) as client:
+        cluster = client.cluster
+        monkeypatch.setattr(type(cluster), "close", timed_out)
+        raise KeyboardInterrupt
+    monkeypatch.undo()
+    assert cluster not in SpecCluster._instances
+    with suppress(TimeoutError):  # its workers are gone: the close may time out again
+        cluster.close(timeout=campaign.QUICK_CLOSE_S)
+
+
 # Not 3.0 s: in one full-suite run on a fresh clone that signal took 10.9 s to end the atlas
-# (0.72 s when the test runs alone), so some instant of the cluster's start still gets the
-# graceful close; an open item of the store-integrity work, not a passing case.
+# (0.72 s when the test runs alone); in another, under load, distributed logged a "Batched
+# Comm Closed" line after the clean one.  The 10.9 s was the close at exit (the test above);
+# the extra line is an open item of the store-integrity work.
 @pytest.mark.parametrize("after", [1.5, 2.0, 2.5])
 def test_an_atlas_terminated_while_its_cluster_starts_says_one_line(tmp_path, after):
     # Before: distributed closed the half-started cluster at exit, with an AssertionError
@@ -573,3 +597,175 @@ def test_a_large_campaign_says_that_it_builds_its_cases(monkeypatch):
     assert said[0] == "campaign six: building 6 cases"
     assert said[1].startswith("campaign six: 6 cases built in ") and said[1].endswith(
         "s (5 distinct, 1 refused)")
+
+
+#: Twelve cases, twelve distinct scenarios (three scenario factors of 3, 2 and 2 values):
+#: c1bar = -1 is refused alone (cases 4-7), t_final = 1.5 with dt_out = 0.4 only together
+#: (cases 3 and 11: 0.4 divides 2.0, and 0.05 divides 1.5).
+PAIRS = SPECTRUM + ('[[axis]]\nkey = "design.c1bar"\nvalues = [2.0, -1.0, 3.0]\n'
+                    '[[axis]]\nkey = "simulation.t_final"\nvalues = [2.0, 1.5]\n'
+                    '[[axis]]\nkey = "simulation.dt_out"\nvalues = [0.05, 0.4]\n')
+
+
+def _pairs_store(root: Path, scheduler: str, lazy: bool) -> Path:
+    """PAIRS run into ``root/store``, built lazily (the threshold below its 12 scenarios) or
+    as a small spec, with two cases per chunk."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(campaign_store, "CHUNK_BYTES", SMALL_CHUNKS)
+        if lazy:
+            mp.setattr(campaign, "LAZY_SCENARIOS", 4)
+        summary = run_campaign(spec_file(root, PAIRS), root / "store", scheduler=scheduler,
+                               progress=False)
+    assert (summary.done, summary.failed, summary.pending) == (6, 6, 0)
+    return root / "store"
+
+
+@pytest.fixture(scope="module")
+def eager_pairs(tmp_path_factory, scheduler) -> Path:
+    return _pairs_store(tmp_path_factory.mktemp("eager-pairs"), scheduler, lazy=False)
+
+
+@pytest.fixture(scope="module")
+def lazy_pairs(tmp_path_factory, scheduler) -> Path:
+    return _pairs_store(tmp_path_factory.mktemp("lazy-pairs"), scheduler, lazy=True)
+
+
+def _pairs_document(**simulation) -> dict:
+    doc = tomllib.loads(PAIRS)["base"]
+    doc["simulation"].update(simulation)
+    return doc
+
+
+def assert_same_as_eager(store: Path, eager: Path) -> None:
+    """The lazy store holds the eager one's values of every variable that does not depend on
+    where and when the cases ran, but the design groups (by scenario and loop in a lazy
+    build: a combination refused where it runs has one)."""
+    after, ref = opened(store), opened(eager)
+    assert set(after.variables) == set(ref.variables)
+    for name in set(ref.variables) - set(NONDETERMINISTIC) - {"design_group"}:
+        np.testing.assert_array_equal(after[name].values, ref[name].values, err_msg=name)
+
+
+def test_a_lazy_build_stores_what_the_eager_build_stores_and_resumes_the_same(
+        tmp_path, monkeypatch, scheduler, eager_pairs, lazy_pairs, small_chunks, capsys):
+    eager = build_cases(parse_spec(PAIRS))
+    assert eager.lazy is None and len(eager.templates) == 6
+    built: list[int] = []
+    real = campaign._scenario_of
+    monkeypatch.setattr(campaign, "_scenario_of",
+                        lambda *a: (built.append(1), real(*a))[1])
+    monkeypatch.setattr(campaign, "LAZY_SCENARIOS", 4)
+    lazy = build_cases(parse_spec(PAIRS))
+    # the driver builds each axis value once (3 + 2 + 2), not each of the 12 scenarios
+    assert len(built) == 7 and lazy.lazy is not None and not lazy.templates
+    assert_same_as_eager(lazy_pairs, eager_pairs)
+    groups = opened(lazy_pairs).design_group.values
+    assert list(np.flatnonzero(groups < 0)) == [4, 5, 6, 7]  # refused before any work
+    assert sorted(groups[groups >= 0]) == list(range(8))  # one scenario and loop each
+    # asked for, its cases are built in the driver: those of the eager build (the pairs
+    # refused together left out)
+    assert [(c.index, c.settings, c.design_key, c.parts_key) for c in lazy.cases] == [
+        (c.index, c.settings, c.design_key, c.parts_key) for c in eager.cases]
+    assert len(built) == 7 + 8
+    # resumed: the store verifies, and a damaged chunk recomputes its cases only (and the
+    # cases that failed, as in the eager build, where they are refused again)
+    store = tmp_path / "store"
+    shutil.copytree(lazy_pairs, store)
+    assert main(["campaign", "--verify", str(store)]) == 0
+    assert "whole: 6 of 12 cases done, 6 failed, 0 pending" in capsys.readouterr().out
+    (store / "rightmost_eigenvalue" / "0").unlink()  # cases 0 and 1
+    with pytest.warns(UserWarning, match="the damaged cases are marked pending"):
+        summary = run_campaign(spec_file(tmp_path, PAIRS), store, scheduler=scheduler,
+                               progress=False)
+    assert summary.skipped == 4 and summary.done == 6 and summary.failed == 6
+    session = opened(store).session.values
+    assert list(np.flatnonzero(session == 1)) == [0, 1, 3, 4, 5, 6, 7, 11]
+    assert_same_as_eager(store, eager_pairs)
+    assert main(["campaign", "--verify", str(store)]) == 0
+
+
+def test_a_value_refused_alone_is_refused_before_any_case_runs_as_in_the_eager_build(
+        tmp_path, monkeypatch, scheduler):
+    eager = build_cases(parse_spec(PAIRS))
+    doc = _pairs_document()
+    doc["design"]["c1bar"] = -1.0
+    with pytest.raises(ParameterError) as alone:  # truth: the library's error for the value
+        scenario_from_document(doc, "test", "small")
+    monkeypatch.setattr(campaign, "LAZY_SCENARIOS", 4)
+    lazy = build_cases(parse_spec(PAIRS))
+    assert lazy.refused == {i: eager.refused[i] for i in (4, 5, 6, 7)}
+    assert lazy.refused[5] == ("design.c1bar = -1.0, simulation.t_final = 2.0, "
+                               f"simulation.dt_out = 0.4: {alone.value}", "ParameterError")
+    # in a run, they are in the store before the first case is submitted
+    seen: dict[str, list] = {}
+    real = campaign._execute
+
+    def execute(client, todo, st, *rest):
+        seen["status"], seen["todo"] = list(st.status()), sorted(c.index for c in todo)
+        return real(client, todo, st, *rest)
+
+    monkeypatch.setattr(campaign, "_execute", execute)
+    run_campaign(spec_file(tmp_path, PAIRS), tmp_path / "store", scheduler=scheduler,
+                 progress=False)
+    assert seen["todo"] == [0, 1, 2, 3, 8, 9, 10, 11]
+    assert seen["status"] == ["pending"] * 4 + ["failed"] * 4 + ["pending"] * 4
+    ds = opened(tmp_path / "store")
+    assert [ds.error.values[i] for i in (4, 5, 6, 7)] == [eager.refused[i][0] for i in (4, 5, 6, 7)]
+
+
+def test_values_refused_only_together_fail_their_case_where_it_runs_with_the_eager_error(
+        lazy_pairs):
+    eager = build_cases(parse_spec(PAIRS))
+    # truth: the library refuses the pair, and neither value alone
+    for alone in ({"t_final": 1.5}, {"dt_out": 0.4}):
+        scenario_from_document(_pairs_document(**alone), "test", "small")
+    with pytest.raises(ParameterError, match=r"\[simulation\] dt_out.*must divide") as both:
+        scenario_from_document(_pairs_document(t_final=1.5, dt_out=0.4), "test", "small")
+    ds = opened(lazy_pairs)
+    for i in (3, 11):
+        assert ds.status.values[i] == "failed" and ds.worker.values[i] != ""  # on a worker
+        assert (ds.error.values[i], ds.error_type.values[i]) == eager.refused[i]
+        assert ds.error.values[i].endswith(f": {both.value}")
+
+
+def test_a_value_of_a_factor_too_large_to_check_fails_its_case_where_it_runs(monkeypatch):
+    spec = parse_spec(SPECTRUM + f'[[axis]]\nkey = "design.c1bar"\nvalues = {C1BARS}\n'
+                      '[[axis]]\nkey = "simulation.t_final"\nvalues = [2.0, 1.5]\n')
+    eager = build_cases(spec)
+    assert sorted(eager.refused) == [4, 5]  # c1bar = -1
+    monkeypatch.setattr(campaign, "LAZY_SCENARIOS", 4)
+    said: list[str] = []
+    lazy = build_cases(spec, said.append)
+    assert not lazy.refused  # six c1bar values: more than the driver checks alone
+    assert said[1] == ("campaign <spec>: axis[0] design.c1bar: 6 distinct values, each "
+                       "checked where its cases run")
+    for i in (4, 5):
+        result = campaign.evaluate_lazy_case(lazy.lazy_case(i))
+        assert result.outcome is None and (result.error, result.error_type) == eager.refused[i]
+
+
+def test_a_long_build_says_how_far_it_is(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(campaign, "BUILD_PROGRESS_S", 0.0)  # every step is "long"
+    spec = parse_spec('name = "pairs"\n' + PAIRS)
+    said: list[str] = []
+    build_cases(spec, said.append)
+    assert [int(re.fullmatch(r"campaign pairs: (\d+) of 12 distinct scenarios built "
+                             r"\(\d+ s\)", line)[1]) for line in said[:-1]] == list(range(1, 13))
+    assert re.fullmatch(r"campaign pairs: 12 cases built in \d+\.\d s \(6 distinct, "
+                        r"6 refused\)", said[-1])
+    monkeypatch.setattr(campaign, "LAZY_SCENARIOS", 4)
+    said.clear()
+    build_cases(spec, said.append)
+    assert said[0] == ("campaign pairs: 12 distinct scenarios: each axis value is checked alone "
+                       "now, each case's scenario is built where the case runs")
+    assert [int(re.fullmatch(r"campaign pairs: (\d+) of 7 axis values checked alone "
+                             r"\(\d+ s\)", line)[1]) for line in said[1:-1]] == list(range(1, 8))
+    assert re.fullmatch(r"campaign pairs: 12 cases built in \d+\.\d s \(12 distinct scenarios, "
+                        r"each built where its cases run, 4 refused\)", said[-1])
+    # a large campaign's store: said before it is written, and before it is verified
+    monkeypatch.setattr(campaign, "BUILD_NOTE_CASES", 4)
+    refused = spec_file(tmp_path, SPECTRUM + '[[axis]]\nkey = "design.c1bar"\n'
+                        'values = [-1.0, -2.0, -3.0, -4.0]\n')  # no case runs: no cluster
+    for line in ("writing a new store of 4 cases", "verifying the store's 4 cases"):
+        run_campaign(refused, tmp_path / "store", progress=True)
+        assert f"campaign six: {line}\n" in capsys.readouterr().err

@@ -9,9 +9,11 @@ product (an axis with ``zip = true`` varies together with the one before it).
 
 :func:`run_campaign` validates everything before any work (the spec, the store under its lock,
 every case's scenario and design assumptions, a resumed store's checksums, the free disk space,
-the scheduler), then evaluates the cases that are not done yet (:mod:`thermobeam.cases`) on a
-Dask cluster (a local one of ``workers`` processes, or the ``scheduler`` given) and writes
-each case's results into the store as it finishes (:mod:`thermobeam.campaign_store`).
+the scheduler; above :data:`LAZY_SCENARIOS` distinct scenarios, each axis value alone, and
+each case's scenario is built where it runs: :func:`build_cases`), then evaluates the cases
+that are not done yet (:mod:`thermobeam.cases`) on a Dask cluster (a local one of ``workers``
+processes, or the ``scheduler`` given) and writes each case's results into the store as it
+finishes (:mod:`thermobeam.campaign_store`).
 Rerunning the same spec on the same store resumes: cases already done are not recomputed;
 failed, interrupted, killed and damaged ones are.  ``thermobeam campaign --verify STORE``
 checks a store without computing (:func:`verify_command`).
@@ -29,6 +31,7 @@ import difflib
 import itertools
 import json
 import logging
+import math
 import multiprocessing
 import os
 import shlex
@@ -38,7 +41,7 @@ import sys
 import time
 import tomllib
 import warnings
-from collections import Counter, deque
+from collections import Counter
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import ExitStack, contextmanager, suppress
 from dataclasses import dataclass, fields
@@ -76,7 +79,7 @@ from .output import interrupt_handling, on_watchdog, pause_point, prepare_output
 from .records import Record
 
 if TYPE_CHECKING:  # the model is imported where it is used: the command line starts light
-    from .cases import Case, CaseKind, CaseResult
+    from .cases import Case, CaseKind, CaseResult, RunSettings, SharedDesign
     from .scenario import Scenario
 
 #: The sections of a blade preset (refused with a [system]).
@@ -600,6 +603,73 @@ def load_spec(path: str | Path) -> CampaignSpec:
 
 # --- cases ------------------------------------------------------------------------------------
 
+#: Campaigns of at least this many cases say so before they are built (the progress line).
+BUILD_NOTE_CASES = 10_000
+#: A build running longer than this (s) says how far it is, at most this often.
+BUILD_PROGRESS_S = 5.0
+#: Above this many distinct scenarios (combinations of the scenario axes' values) the build is
+#: lazy (:func:`build_cases`): each case's scenario is built where the case runs, and each
+#: factor of at most this many distinct values has each value checked alone in the driver.
+LAZY_SCENARIOS = 1_000
+
+
+@dataclass(frozen=True, eq=False)
+class _Lazy:
+    """What a lazy build keeps to make its cases: the distinct run settings (or their errors)
+    and each case's number among them, each case's group (the cases of one scenario and loop,
+    which share one design; -1: refused before any work), the number of distinct scenarios,
+    and the scenarios it built (the base and each value checked alone)."""
+
+    settings: tuple[Any, ...]
+    settings_of: np.ndarray
+    group_of: np.ndarray
+    distinct: int
+    scenarios: tuple[Scenario, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class LazyCase:
+    """A case of a lazy build, made in the driver without its scenario and built where it runs
+    (:meth:`build`): its ``index``, kind and run settings, its axis values (``point``: every
+    axis, in axis order; ``values``: the scenario axes'), the spec's ``[base]`` document
+    (canonical JSON), source and name, its ``group`` (:class:`CampaignCases`) and the store's
+    series layout (``series``: :func:`_series_of`; None: none, or several, which
+    :func:`_layout` refuses)."""
+
+    index: int
+    kind: CaseKind
+    settings: RunSettings
+    point: tuple[tuple[str, Any], ...]
+    values: tuple[tuple[str, Any], ...]
+    base_json: str
+    source: str
+    name: str
+    group: int
+    series: tuple | None
+
+    def build(self) -> Case:
+        """The case, built and checked as the build of a small spec builds it: the base with
+        the case's scenario-axis values, built like a config file; its design assumptions for
+        its loop; the kind's checks (:func:`thermobeam.cases.make_case`); and its series must
+        fit the store's.  Errors as those of the build (they name the key)."""
+        from .cases import make_case
+
+        scenario = _scenario_of(self.base_json, self.values, self.source, self.name)
+        scenario.check_design(self.settings.loop)
+        case = make_case(self.index, self.kind, scenario, self.settings)
+        layout = _series_of(self.kind, scenario, self.settings)
+        if self.series is not None and layout is not None and layout != self.series:
+            raise ParameterError("[run] series", "needs the same t_final, number of times and "
+                                 f"system size in every case (this case: "
+                                 f"{_show_series(layout)}; the store's: "
+                                 f"{_show_series(self.series)})")
+        return case
+
+    def refusal(self, exc: BaseException) -> tuple[str, str]:
+        """What the store records of this case refused with ``exc`` (:func:`_refusal`)."""
+        return _refusal(self.point, exc)
+
+
 @dataclass(frozen=True, eq=False)
 class CampaignCases:
     """The cases of a spec, built factor by factor (:func:`build_cases`): the ``spec``, each
@@ -607,17 +677,25 @@ class CampaignCases:
     scenario and run settings that can run (``templates``, index -1), each case's template
     (``template_of``; -1: refused) and, by index, the ``refused`` cases with their error and
     its type (a value the scenario or its design assumptions refuse: recorded as failed before
-    any work)."""
+    any work).  A lazy build (``lazy``: above :data:`LAZY_SCENARIOS` distinct scenarios) has
+    no templates (``template_of`` is -1 throughout): its cases are :class:`LazyCase`,
+    built where they run."""
 
     spec: CampaignSpec
     positions: tuple[np.ndarray, ...]
     templates: tuple[Case, ...]
     template_of: np.ndarray
     refused: Mapping[int, tuple[str, str]]
+    lazy: _Lazy | None = None
 
     @property
     def n_cases(self) -> int:
         return int(self.template_of.size)
+
+    @property
+    def runnable(self) -> np.ndarray:
+        """Whether each case is sent to run (it is not refused before any work)."""
+        return self.template_of >= 0 if self.lazy is None else self.lazy.group_of >= 0
 
     def point(self, index: int) -> tuple[tuple[str, Any], ...]:
         """The axis values of case ``index``: ``((axis key, value), ...)`` in axis order."""
@@ -627,10 +705,18 @@ class CampaignCases:
         return tuple((key, value) for _, key, value in sorted(out, key=lambda e: e[0]))
 
     def select(self, mask: np.ndarray | None = None) -> list[Case]:
-        """The cases that can run (``mask``: of those, where it is true), in index order."""
+        """The cases that can run (``mask``: of those, where it is true), in index order.  In
+        a lazy build each is built here (:meth:`LazyCase.build`), and a case whose values are
+        refused together is left out."""
         from .cases import Case
 
-        keep = self.template_of >= 0 if mask is None else (self.template_of >= 0) & mask
+        keep = self.runnable if mask is None else self.runnable & mask
+        if self.lazy is not None:
+            out = []
+            for i in np.flatnonzero(keep):
+                with suppress(ThermobeamError, ValueError, TypeError):
+                    out.append(self.lazy_case(int(i)).build())
+            return out
         templates, of = self.templates, self.template_of
         return [Case(int(i), t.kind, t.scenario, t.settings, t.design_key, t.parts_key)
                 for i in np.flatnonzero(keep) for t in (templates[of[i]],)]
@@ -640,11 +726,94 @@ class CampaignCases:
         """Every case that can run, in index order."""
         return tuple(self.select())
 
+    def lazy_case(self, index: int) -> LazyCase:
+        """Case ``index`` of a lazy build, not built (:class:`LazyCase`)."""
+        kind, scenario_keys, series = self._shared
+        lazy = self.lazy
+        point = self.point(index)
+        return LazyCase(index, kind, lazy.settings[lazy.settings_of[index]], point,
+                        tuple((k, v) for k, v in point if k in scenario_keys),
+                        self.spec.base_json, self.spec.source, self.spec.name,
+                        int(lazy.group_of[index]), series)
+
+    @cached_property
+    def _shared(self) -> tuple[CaseKind, frozenset[str], tuple | None]:
+        """What the cases of a lazy build share: the kind, the scenario axes' keys and the
+        store's series layout (None: none, or no single one, which the store refuses)."""
+        from .cases import KINDS
+
+        tables = run_tables()
+        layouts = _series_layouts(self)
+        return (KINDS[self.spec.kind],
+                frozenset(a.key for a in self.spec.axes if a.key.partition(".")[0] not in tables),
+                next(iter(layouts)) if len(layouts) == 1 else None)
+
+    def _todo(self, mask: np.ndarray) -> list[Case] | _LazyTodo:
+        """What a run submits of the cases that can run where ``mask`` is true: the cases, or
+        those of a lazy build in submission order, group by group."""
+        if self.lazy is None:
+            return self.select(mask)
+        indices = np.flatnonzero(self.runnable & mask)
+        return _LazyTodo(self, indices[np.argsort(self.lazy.group_of[indices], kind="stable")])
+
+
+@dataclass(frozen=True, eq=False)
+class _LazyTodo:
+    """The cases of a lazy build a run submits: their indices in submission ``order``, each
+    :class:`LazyCase` made as it is submitted (a million of them are not all held at once)."""
+
+    built: CampaignCases
+    order: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.order.size)
+
+    def __iter__(self) -> Iterator[LazyCase]:
+        return (self.built.lazy_case(i) for i in self.order.tolist())
+
+    def group_sizes(self) -> np.ndarray:
+        """How many of these cases each group has (by group number)."""
+        return np.bincount(self.built.lazy.group_of[self.order])
+
 
 def _label(point: Sequence[tuple[str, Any]]) -> str:
     from .errors import excerpt
 
     return ", ".join(f"{k} = {excerpt(v, 30)}" for k, v in point)
+
+
+def _refusal(point: Sequence[tuple[str, Any]], exc: BaseException) -> tuple[str, str]:
+    """What the store records of a case refused with ``exc``: the error as one line, after
+    the case's axis values ``point``, and its type."""
+    from .cases import describe
+
+    text = describe(exc)
+    return (f"{_label(point)}: {text}" if point else text), type(exc).__name__
+
+
+def _scenario_of(base_json: str, values: Sequence[tuple[str, Any]], source: str,
+                 name: str) -> Scenario:
+    """The ``[base]`` document (canonical JSON) with the scenario-axis ``values`` ((key,
+    value), ...), built and checked like a config file (errors name ``source [base]``)."""
+    from .scenario import scenario_from_document
+
+    doc = json.loads(base_json)
+    for key, value in values:
+        section, _, field = key.partition(".")
+        doc.setdefault(section, {})[field] = value
+    return scenario_from_document(doc, f"{source} [base]", name)
+
+
+def _series_of(kind: CaseKind, scenario: Scenario, settings: RunSettings) -> tuple | None:
+    """The series a case stores: (final time, number of times, ((name, components), ...)),
+    or None."""
+    components = tuple(kind.series_components(settings, scenario.system.n).items())
+    return (settings.horizon(scenario), settings.series, components) if components else None
+
+
+def _show_series(layout: tuple) -> str:
+    horizon, times, components = layout
+    return f"{times} times to t = {horizon:g}, " + ", ".join(f"{k} of {n}" for k, n in components)
 
 
 def _positions(spec: CampaignSpec) -> tuple[np.ndarray, ...]:
@@ -668,27 +837,48 @@ def _value_key(value: Any) -> Any:
     return provenance.canonical_json(value)
 
 
-def _combinations(spec: CampaignSpec, positions: Sequence[np.ndarray], part: Callable[[str], bool]
-                  ) -> tuple[np.ndarray, list[list[tuple[str, Any]]]]:
-    """Number the distinct combinations of the values of the axes whose key ``part`` selects:
-    ``(each case's number, each number's ((key, value), ...) in axis order)``, computed per
-    factor and combined as integer codes (no loop over the cases)."""
+#: What :func:`_distinct` tells of one factor: its axes of a part, each of its positions'
+#: number among their distinct value combinations, and how many there are.
+_Part = tuple[list[Axis], np.ndarray, int]
+
+
+def _distinct(factor: Sequence[Axis], part: Callable[[str], bool]) -> _Part:
+    """The axes of ``factor`` whose key ``part`` selects, the number of each of the factor's
+    positions among the distinct combinations of their values (numbered in order of first
+    appearance) and how many there are (1 if none of its axes is selected)."""
+    axes = [a for a in factor if part(a.key)]
+    size = len(factor[0].values)
+    if not axes:
+        return axes, np.zeros(size, dtype=np.int64), 1
+    names: dict[Any, int] = {}
+    ids = np.array([names.setdefault(tuple(_value_key(a.values[j]) for a in axes), len(names))
+                    for j in range(size)], dtype=np.int64)
+    return axes, ids, len(names)
+
+
+def _codes(positions: Sequence[np.ndarray], parts: Sequence[_Part]) -> np.ndarray:
+    """Each case's combination of the parts' values as one integer (mixed radix: no loop
+    over the cases); two cases have the same code where they have the same values."""
     code = np.zeros(positions[0].size if positions else 1, dtype=np.int64)
-    for factor, where in zip(spec.factors, positions, strict=True):
-        axes = [a for a in factor if part(a.key)]
-        if not axes:  # the factor does not vary this part
-            continue
-        names: dict[Any, int] = {}
-        ids = np.array([names.setdefault(tuple(_value_key(a.values[j]) for a in axes),
-                                         len(names))
-                        for j in range(len(factor[0].values))], dtype=np.int64)
-        code = code * len(names) + ids[where]
-    _, first, inverse = np.unique(code, return_index=True, return_inverse=True)
+    for (axes, ids, count), where in zip(parts, positions, strict=True):
+        if axes:  # a factor that does not vary the part adds nothing
+            code = code * count + ids[where]
+    return code
+
+
+def _combinations(positions: Sequence[np.ndarray], parts: Sequence[_Part]
+                  ) -> tuple[np.ndarray, list[list[tuple[str, Any]]]]:
+    """Number the distinct combinations of the values of the axes of ``parts`` (one
+    :func:`_distinct` per factor): ``(each case's number, each number's ((key, value), ...) in
+    axis order)``, computed per factor and combined as integer codes (no loop over the
+    cases)."""
+    _, first, inverse = np.unique(_codes(positions, parts), return_index=True,
+                                  return_inverse=True)
     combos = []
     for i in first:
         values = []
-        for factor, where in zip(spec.factors, positions, strict=True):
-            values += [(a.position, a.key, a.values[where[i]]) for a in factor if part(a.key)]
+        for (axes, _, _), where in zip(parts, positions, strict=True):
+            values += [(a.position, a.key, a.values[where[i]]) for a in axes]
         combos.append([(k, v) for _, k, v in sorted(values, key=lambda e: e[0])])
     return inverse.reshape(-1), combos
 
@@ -708,8 +898,29 @@ def _unread_setting(kind: CaseKind, settings: Any) -> ParameterError | None:
     return None
 
 
-#: Campaigns of at least this many cases say so before they are built (the progress line).
-BUILD_NOTE_CASES = 10_000
+class _Ticker:
+    """The progress lines of a build: once it has run :data:`BUILD_PROGRESS_S`, how far it
+    is, at most that often; ``said``: whether it has said anything."""
+
+    def __init__(self, log: Callable[[str], None] | None, name: str):
+        self._log, self._name = log, name
+        self._start = self._last = time.perf_counter()
+        self.said = False
+
+    def say(self, text: str) -> None:
+        if self._log is not None:
+            self._log(f"campaign {self._name}: {text}")
+            self.said = True
+
+    def __call__(self, done: int, total: int, what: str) -> None:
+        now = time.perf_counter()
+        if self._log is not None and now - self._last >= BUILD_PROGRESS_S:
+            self._last = now
+            self.say(f"{done} of {total} {what} ({now - self._start:.0f} s)")
+
+
+#: Steps of the build's loops over cases between two looks at the clock.
+_TICK_EVERY = 4096
 
 
 def build_cases(spec: CampaignSpec, log: Callable[[str], None] | None = None) -> CampaignCases:
@@ -718,48 +929,93 @@ def build_cases(spec: CampaignSpec, log: Callable[[str], None] | None = None) ->
     loop) and its run settings, each distinct scenario and run settings built once.  A case
     whose values are refused is recorded with the error, prefixed by its axis values.
 
+    Above :data:`LAZY_SCENARIOS` distinct scenarios the build is lazy: the scenarios are
+    built where the cases run (:class:`LazyCase`), and what needs no combination is checked
+    here: the run settings, and each value of each factor of at most
+    :data:`LAZY_SCENARIOS` distinct values, applied alone to the base (built, its design
+    assumptions checked for each loop of the run settings).  A case with a value refused
+    alone is refused with that value's error (the first such factor's); values refused only
+    together, a value of a larger factor, and the kind's own check of the scenario and its
+    run settings fail the case where it runs, with the error this build would record.
+
     Parameters
     ----------
     spec
         The campaign spec.
     log
         Called with a progress line before a large campaign (at least
-        :data:`BUILD_NOTE_CASES` cases) is built, and with its duration after.
+        :data:`BUILD_NOTE_CASES` cases) is built, with how far it is every
+        :data:`BUILD_PROGRESS_S` once a build takes longer, with what a lazy build leaves to
+        where the cases run, and with the duration after.
 
     Returns
     -------
     CampaignCases
     """
-    from .cases import KINDS, Case, describe, make_case, run_settings
-    from .scenario import scenario_from_document
-
     start = time.perf_counter()
     n = spec.n_cases
     if log is not None and n >= BUILD_NOTE_CASES:
         log(f"campaign {spec.name}: building {n} cases")
+    tick = _Ticker(log, spec.name)
     tables = run_tables()
-    kind = KINDS[spec.kind]
-    base_run = dict(spec.run)
-    positions = _positions(spec)
     in_run = lambda key: key.partition(".")[0] in tables
-    scenario_of, scenario_values = _combinations(spec, positions, lambda k: not in_run(k))
-    settings_of, run_values = _combinations(spec, positions, in_run)
-    scenarios: list[Scenario | Exception] = []
-    for values in scenario_values:
-        try:
-            doc = spec.base_document()
-            for key, value in values:
-                section, _, name = key.partition(".")
-                doc.setdefault(section, {})[name] = value
-            scenarios.append(scenario_from_document(doc, f"{spec.source} [base]", spec.name))
-        except (ThermobeamError, ValueError, TypeError) as exc:
-            scenarios.append(exc)
+    scenario_parts = [_distinct(f, lambda k: not in_run(k)) for f in spec.factors]
+    run_parts = [_distinct(f, in_run) for f in spec.factors]
+    distinct = math.prod(count for _, _, count in scenario_parts)
+    build = _build_lazy if distinct > LAZY_SCENARIOS else _build_eager
+    built = build(spec, scenario_parts, run_parts, tick)
+    if log is not None and (n >= BUILD_NOTE_CASES or tick.said):
+        what = (f"{len(built.templates)} distinct" if built.lazy is None else
+                f"{distinct} distinct scenarios, each built where its cases run")
+        log(f"campaign {spec.name}: {n} cases built in {time.perf_counter() - start:.1f} s "
+            f"({what}, {len(built.refused)} refused)")
+    return built
+
+
+def _settings(spec: CampaignSpec, run_values: Sequence[Sequence[tuple[str, Any]]]) -> list:
+    """The run settings of each distinct combination of the run axes' values, or its error."""
+    from .cases import run_settings
+
+    base_run = dict(spec.run)
     settings: list[Any] = []
     for values in run_values:
         try:
             settings.append(run_settings({**base_run, **dict(values)}))
         except (ThermobeamError, ValueError, TypeError) as exc:
             settings.append(exc)
+    return settings
+
+
+def _refused(built: CampaignCases, indices: np.ndarray,
+             error_of: Callable[[int], BaseException], tick: _Ticker) -> dict[int, tuple[str, str]]:
+    """The cases ``indices`` of ``built``, refused with ``error_of(index)``, as the store
+    records them (:func:`_refusal`)."""
+    out = {}
+    for k, i in enumerate(indices.tolist(), 1):
+        out[i] = _refusal(built.point(i), error_of(i))
+        if not k % _TICK_EVERY:
+            tick(k, indices.size, "refused cases recorded")
+    return out
+
+
+def _build_eager(spec: CampaignSpec, scenario_parts: Sequence[_Part],
+                 run_parts: Sequence[_Part], tick: _Ticker) -> CampaignCases:
+    """The cases of a spec of at most :data:`LAZY_SCENARIOS` distinct scenarios
+    (:func:`build_cases`): each distinct scenario built here, each case checked here."""
+    from .cases import KINDS, Case, make_case
+
+    kind = KINDS[spec.kind]
+    positions = _positions(spec)
+    scenario_of, scenario_values = _combinations(positions, scenario_parts)
+    settings_of, run_values = _combinations(positions, run_parts)
+    scenarios: list[Scenario | Exception] = []
+    for k, values in enumerate(scenario_values):
+        try:
+            scenarios.append(_scenario_of(spec.base_json, values, spec.source, spec.name))
+        except (ThermobeamError, ValueError, TypeError) as exc:
+            scenarios.append(exc)
+        tick(k + 1, len(scenario_values), "distinct scenarios built")
+    settings = _settings(spec, run_values)
     pair = scenario_of * len(run_values) + settings_of
     pairs, pair_of = np.unique(pair, return_inverse=True)
     checked: dict[tuple[int, str], Exception | None] = {}  # (scenario, loop) -> its error
@@ -769,6 +1025,8 @@ def build_cases(spec: CampaignSpec, log: Callable[[str], None] | None = None) ->
     template_id = np.full(pairs.size, -1, dtype=np.int64)
     errors: dict[int, Exception] = {}
     for p, code in enumerate(pairs.tolist()):
+        if p and not p % _TICK_EVERY:
+            tick(p, pairs.size, "distinct cases checked")
         si, ri = divmod(code, len(run_values))
         try:
             scenario, setting = scenarios[si], settings[ri]
@@ -801,18 +1059,91 @@ def build_cases(spec: CampaignSpec, log: Callable[[str], None] | None = None) ->
             template_id[p] = len(templates) - 1
         except (ThermobeamError, ValueError, TypeError) as exc:
             errors[p] = exc
-    template_of = template_id[pair_of.reshape(-1)]
+    pair_of = pair_of.reshape(-1)
+    template_of = template_id[pair_of]
     built = CampaignCases(spec, positions, tuple(templates), template_of, {})
-    refused = {}
-    for i in np.flatnonzero(template_of < 0):
-        exc = errors[int(pair_of.reshape(-1)[i])]
-        point = built.point(int(i)) if spec.axes else ()
-        refused[int(i)] = (f"{_label(point)}: {describe(exc)}" if point else describe(exc),
-                           type(exc).__name__)
-    if log is not None and n >= BUILD_NOTE_CASES:
-        log(f"campaign {spec.name}: {n} cases built in {time.perf_counter() - start:.1f} s "
-            f"({len(templates)} distinct, {len(refused)} refused)")
+    refused = _refused(built, np.flatnonzero(template_of < 0),
+                       lambda i: errors[int(pair_of[i])], tick)
     return CampaignCases(spec, positions, tuple(templates), template_of, refused)
+
+
+def _build_lazy(spec: CampaignSpec, scenario_parts: Sequence[_Part],
+                run_parts: Sequence[_Part], tick: _Ticker) -> CampaignCases:
+    """The cases of a spec of more than :data:`LAZY_SCENARIOS` distinct scenarios
+    (:func:`build_cases`): the run settings built here, the values of each factor small
+    enough checked alone, each case's scenario left to where it runs."""
+    from .cases import KINDS
+
+    kind = KINDS[spec.kind]
+    n = spec.n_cases
+    positions = _positions(spec)
+    distinct = math.prod(count for _, _, count in scenario_parts)
+    tick.say(f"{distinct} distinct scenarios: each axis value is checked alone now, each "
+             "case's scenario is built where the case runs")
+    settings_of, run_values = _combinations(positions, run_parts)
+    settings = _settings(spec, run_values)
+    loops = sorted({s.loop for s in settings if not isinstance(s, Exception)})
+    errors: list[BaseException] = []
+
+    def number(exc: BaseException | None) -> int:
+        if exc is None:
+            return -1
+        errors.append(exc)
+        return len(errors) - 1
+
+    setting_error = np.array([number(s if isinstance(s, Exception) else None)
+                              for s in settings], dtype=np.int64)
+    unread_error = np.array([-1 if isinstance(s, Exception) else number(_unread_setting(kind, s))
+                             for s in settings], dtype=np.int64)
+    loop_of = np.array([0 if isinstance(s, Exception) else loops.index(s.loop)
+                        for s in settings], dtype=np.int64)[settings_of]
+    checked_values = sum(count for axes, _, count in scenario_parts
+                         if axes and count <= LAZY_SCENARIOS)
+    scenarios, done = [spec.base], 0
+    checks = []  # (factor's positions, their value numbers, each value's errors)
+    for (axes, ids, count), where in zip(scenario_parts, positions, strict=True):
+        if not axes:
+            continue
+        if count > LAZY_SCENARIOS:
+            tick.say(", ".join(f"{a.label} {a.key}" for a in axes) + f": {count} distinct "
+                     "values, each checked where its cases run")
+            continue
+        scenario_error = np.full(count, -1, dtype=np.int64)
+        design_error = np.full((count, max(1, len(loops))), -1, dtype=np.int64)
+        for k, j in enumerate(np.unique(ids, return_index=True)[1].tolist()):
+            try:
+                scenario = _scenario_of(spec.base_json, [(a.key, a.values[j]) for a in axes],
+                                        spec.source, spec.name)
+            except (ThermobeamError, ValueError, TypeError) as exc:
+                scenario_error[k] = number(exc)
+            else:
+                scenarios.append(scenario)
+                for m, loop in enumerate(loops):
+                    try:
+                        scenario.check_design(loop)
+                    except (ThermobeamError, ValueError, TypeError) as exc:
+                        design_error[k, m] = number(exc)
+            done += 1
+            tick(done, checked_values, "axis values checked alone")
+        checks.append((where, ids, scenario_error, design_error))
+    # Each case's first error, in the order of the eager build's checks.
+    error_of = np.full(n, -1, dtype=np.int64)
+    for where, ids, scenario_error, _ in checks:
+        np.copyto(error_of, scenario_error[ids[where]], where=error_of < 0)
+    np.copyto(error_of, setting_error[settings_of], where=error_of < 0)
+    for where, ids, _, design_error in checks:
+        np.copyto(error_of, design_error[ids[where], loop_of], where=error_of < 0)
+    np.copyto(error_of, unread_error[settings_of], where=error_of < 0)
+    runnable = error_of < 0
+    group = _codes(positions, scenario_parts) * max(1, len(loops)) + loop_of
+    group_of = np.full(n, -1, dtype=np.int64)
+    group_of[runnable] = np.unique(group[runnable], return_inverse=True)[1].reshape(-1)
+    lazy = _Lazy(tuple(settings), settings_of, group_of, distinct, tuple(scenarios))
+    template_of = np.full(n, -1, dtype=np.int64)
+    built = CampaignCases(spec, positions, (), template_of, {}, lazy)
+    refused = _refused(built, np.flatnonzero(~runnable), lambda i: errors[int(error_of[i])],
+                       tick)
+    return CampaignCases(spec, positions, (), template_of, refused, lazy)
 
 
 # --- the store's layout -----------------------------------------------------------------------
@@ -857,16 +1188,26 @@ def _coordinate(values: Sequence[Any]) -> np.ndarray:
     return np.array([provenance.canonical_json(v) for v in values], dtype=object)
 
 
+def _series_layouts(built: CampaignCases) -> set[tuple]:
+    """The series layouts of the cases (:func:`_series_of`): of each template, or in a lazy
+    build of each scenario it built with each run settings (a case whose scenario differs
+    from them in its layout fails where it runs, :meth:`LazyCase.build`)."""
+    from .cases import KINDS
+
+    kind = KINDS[built.spec.kind]
+    if built.lazy is None:
+        pairs = [(c.scenario, c.settings) for c in built.templates if c.settings.series]
+    else:  # the layout reads t_final and series of the settings: one of each pair is enough
+        by_layout = {(s.t_final, s.series): s for s in built.lazy.settings
+                     if not isinstance(s, Exception) and s.series}
+        pairs = [(sc, s) for sc in built.lazy.scenarios for s in by_layout.values()]
+    return {lay for sc, s in pairs if (lay := _series_of(kind, sc, s)) is not None}
+
+
 def _series_layout(spec: CampaignSpec, built: CampaignCases) -> tuple[np.ndarray | None,
                                                                       dict[str, int]]:
     """The series' times and components, one for every case (else ParameterError)."""
-    from .cases import KINDS
-
-    kind = KINDS[spec.kind]
-    layouts = {(c.settings.horizon(c.scenario), c.settings.series,
-                tuple(kind.series_components(c.settings, c.scenario.system.n).items()))
-               for c in built.templates if c.settings.series}
-    layouts = {lay for lay in layouts if lay[2]}
+    layouts = _series_layouts(built)
     if not layouts:
         return None, {}
     if len(layouts) > 1:
@@ -912,12 +1253,16 @@ def _layout(spec: CampaignSpec, built: CampaignCases) -> StoreLayout:
     clash = sorted((set(names) & set(coords)) | {x for x in names if names.count(x) > 1})
     if clash:
         raise ParameterError("axis", f"names clash with the store's variables: {clash}")
-    # Groups of cases sharing one loop design, numbered in the order they are submitted.
-    keys = sorted({(c.parts_key, c.design_key) for c in built.templates})
-    number = {design: i for i, (_, design) in enumerate(keys)}
-    of_template = np.array([number[c.design_key] for c in built.templates] + [-1],
-                           dtype=np.int32)
-    group = of_template[built.template_of]  # -1 (refused) picks the last entry
+    # Groups of cases sharing one loop design, numbered in the order they are submitted (in
+    # a lazy build, the cases of one scenario and loop: the design keys are not known yet).
+    if built.lazy is None:
+        keys = sorted({(c.parts_key, c.design_key) for c in built.templates})
+        number = {design: i for i, (_, design) in enumerate(keys)}
+        of_template = np.array([number[c.design_key] for c in built.templates] + [-1],
+                               dtype=np.int32)
+        group = of_template[built.template_of]  # -1 (refused) picks the last entry
+    else:
+        group = built.lazy.group_of.astype(np.int32)
     static = {"design_group": (("case",), group, {
         "long_name": "group of cases sharing one loop design (-1: refused before any work)"})}
     seeds = {f"{a.label} {a.key}": a.random.seed for a in spec.axes if a.random is not None}
@@ -1125,6 +1470,8 @@ def _quick_stop(cluster: Any, client: Any, stack: ExitStack) -> Iterator[None]:
     close (which waits for the workers, seconds), so that the driver ends within the
     command line's 2 s; the watchdog (thermobeam.output) kills them as well if it has to
     end the process."""
+    from distributed.deploy.spec import SpecCluster
+
     with on_watchdog(lambda: _kill_workers(cluster)):
         try:
             yield
@@ -1135,6 +1482,11 @@ def _quick_stop(cluster: Any, client: Any, stack: ExitStack) -> Iterator[None]:
             for thing in (client, cluster):
                 with suppress(Exception):
                     thing.close(timeout=QUICK_CLOSE_S)
+            # A close that timed out leaves the cluster in distributed's list of those to
+            # close at exit, with the default timeout: 10 s more after the clean line.
+            instances = getattr(SpecCluster, "_instances", None)
+            if instances is not None:
+                instances.discard(cluster)
             raise
 
 
@@ -1193,7 +1545,38 @@ def dask_client(scheduler: str | None, workers: int, *, scheduler_key: str = "sc
         yield client
 
 
-def _execute(client: Any, todo: Sequence[Case], store: CampaignStore, session: int,
+def evaluate_lazy_case(case: LazyCase, shared: SharedDesign | None = None) -> CaseResult:
+    """Build ``case`` (:meth:`LazyCase.build`) and evaluate it
+    (:func:`thermobeam.cases.evaluate_case`, with its group's ``shared`` design if given); a
+    case refused as it is built is a failed case with the error the build of a small spec
+    records (its axis values first)."""
+    from .cases import CaseResult, _process, evaluate_case
+
+    started, t0, cpu0 = time.time(), time.perf_counter(), time.thread_time()
+    try:
+        built = case.build()
+    except (ThermobeamError, ValueError, TypeError) as exc:
+        error, error_type = case.refusal(exc)
+        return CaseResult(case.index, None, error, error_type, (), started, time.time(),
+                          time.perf_counter() - t0, time.thread_time() - cpu0, _process(), "",
+                          -1)
+    return evaluate_case(built, shared)
+
+
+def lazy_design_task(case: LazyCase) -> SharedDesign | None:
+    """The design of the group of ``case`` (:func:`thermobeam.cases.design_task`), or None
+    if the case is refused as it is built: each case of the group then records the refusal
+    with its own axis values (:func:`evaluate_lazy_case`)."""
+    from .cases import design_task
+
+    try:
+        built = case.build()
+    except (ThermobeamError, ValueError, TypeError):
+        return None
+    return design_task(built)
+
+
+def _execute(client: Any, todo: Sequence[Case] | _LazyTodo, store: CampaignStore, session: int,
              fill: Mapping[str, Any], progress: _Progress) -> tuple[int, int]:
     """Evaluate ``todo`` on ``client`` and write each case as it finishes; returns (cases
     written, designs computed for groups).
@@ -1203,31 +1586,41 @@ def _execute(client: Any, todo: Sequence[Case], store: CampaignStore, session: i
     thread are in flight, so that memory stays bounded and the workers are never idle while
     the driver writes.  The cases that finished are written together, at most every
     :data:`WRITE_INTERVAL_S` (each write of the store costs the driver about as much for one
-    case as for a hundred)."""
+    case as for a hundred).  The cases of a lazy build are grouped by scenario and loop, and
+    each is built on its worker (:func:`evaluate_lazy_case`)."""
     from distributed import as_completed
 
     from .cases import describe, design_task, evaluate_case
 
-    size = Counter(c.design_key for c in todo)
+    if isinstance(todo, _LazyTodo):
+        queue: Iterator[Any] = iter(todo)
+        group_of: Callable[[Any], Any] = lambda c: c.group
+        size: Any = todo.group_sizes()
+        design_of, evaluate = lazy_design_task, evaluate_lazy_case
+    else:
+        queue = iter(sorted(todo, key=lambda c: (c.parts_key, c.design_key, c.index)))
+        group_of = lambda c: c.design_key
+        size = Counter(c.design_key for c in todo)
+        design_of, evaluate = design_task, evaluate_case
+    left = len(todo)
     window = max(16, 8 * sum(client.nthreads().values()))
-    queue = deque(sorted(todo, key=lambda c: (c.parts_key, c.design_key, c.index)))
-    shared: dict[str, list] = {}  # design key -> [design future, cases not finished]
-    inflight: dict[str, tuple[Any, Case]] = {}
+    shared: dict[Any, list] = {}  # group -> [design future, cases not finished]
+    inflight: dict[str, tuple[Any, Any]] = {}
     running = as_completed(loop=client.loop)
     written = designs = 0
 
     def submit() -> None:
-        nonlocal designs
-        while queue and len(inflight) < window:
-            case = queue.popleft()
+        nonlocal designs, left
+        while left and len(inflight) < window:
+            case, left = next(queue), left - 1
+            group = group_of(case)
             dependency = None
-            if size[case.design_key] > 1:
-                if case.design_key not in shared:
-                    shared[case.design_key] = [client.submit(design_task, case, pure=False),
-                                               size[case.design_key]]
+            if size[group] > 1:
+                if group not in shared:
+                    shared[group] = [client.submit(design_of, case, pure=False), size[group]]
                     designs += 1
-                dependency = shared[case.design_key][0]
-            future = client.submit(evaluate_case, case, dependency, pure=False)
+                dependency = shared[group][0]
+            future = client.submit(evaluate, case, dependency, pure=False)
             inflight[future.key] = (future, case)
             running.add(future)
 
@@ -1248,11 +1641,11 @@ def _execute(client: Any, todo: Sequence[Case], store: CampaignStore, session: i
                     rows.append(_failed_row(case.index, describe(exc), type(exc).__name__,
                                             session, fill))
                 # cancelled (the scheduler or its workers went away): the case stays pending
-                entry = shared.get(case.design_key)
+                entry = shared.get(group_of(case))
                 if entry is not None:
                     entry[1] -= 1
                     if entry[1] == 0:  # the group is finished: its design can go
-                        del shared[case.design_key]
+                        del shared[group_of(case)]
             submit()
             now = time.monotonic()
             if rows and (not inflight or now - last_write >= WRITE_INTERVAL_S):
@@ -1312,8 +1705,10 @@ def run_campaign(spec: CampaignSpec | str | Path, store: str | Path, *,
     it as a whole) and the scheduler.  The cases not done yet run on a local cluster of
     ``workers`` processes (default 2, one thread each) or on the Dask scheduler at
     ``scheduler`` (``tcp://HOST:PORT``); each is written to the store as it finishes.  A case
-    that raises is recorded with its error and the others go on.  ``progress``: a progress
-    bar with ETA on stderr."""
+    that raises is recorded with its error and the others go on.  Above
+    :data:`LAZY_SCENARIOS` distinct scenarios, the values refused only together fail their
+    cases on the workers instead (:func:`build_cases`).  ``progress``: a progress bar with
+    ETA on stderr, and the build's progress lines."""
     return _run(spec, store, scheduler, workers, overwrite, progress, _Names())
 
 
@@ -1345,11 +1740,14 @@ def _run(spec: CampaignSpec | str | Path, store: str | Path, scheduler: str | No
         mode = inspect_store(store, spec.content_sha256, overwrite=overwrite, key=names.store)
         pause_point("campaign-locked")  # test hook: the store is locked, nothing written yet
         built = build_cases(spec, log)
+        note = log if log is not None and built.n_cases >= BUILD_NOTE_CASES else None
         layout = _layout(spec, built)
         fill = _outcome_fill(layout)
         per_case, once = layout_bytes(layout)
         st = None
         if mode == "resume":
+            if note is not None:  # verifying a million cases takes seconds
+                note(f"campaign {spec.name}: verifying the store's {layout.n_cases} cases")
             st, found = CampaignStore.open(store, layout, key=names.store)
             if not found.ok:
                 done = ("the damaged cases are marked pending and recomputed now"
@@ -1364,12 +1762,14 @@ def _run(spec: CampaignSpec | str | Path, store: str | Path, scheduler: str | No
         if warning is not None:
             say(f"{warning}: it may fill the disk")
         done_before = int(np.count_nonzero(status == "done"))
-        todo = built.select(status != "done")
+        todo = built._todo(status != "done")
         # The scheduler is checked (or the cluster started) before a new store is written.
         client = (stack.enter_context(dask_client(scheduler, workers,
                                                   scheduler_key=names.scheduler))
                   if todo else None)
         if st is None:
+            if note is not None:
+                note(f"campaign {spec.name}: writing a new store of {layout.n_cases} cases")
             st = CampaignStore.create(store, layout, overwrite=mode == "replace",
                                       key=names.store)
         session = st.add_session(_session_info(scheduler, client))

@@ -506,6 +506,41 @@ def test_an_interrupted_cluster_whose_quick_close_times_out_is_not_closed_again_
         cluster.close(timeout=campaign.QUICK_CLOSE_S)
 
 
+#: An interrupted local cluster, then the report distributed's batched sender makes of a
+#: connection to a killed worker, with its traceback, once the cluster's close has given
+#: distributed's handler its level back (run in a fresh process: its logging writes to the
+#: real stderr there).
+_COMM_CLOSED = """
+import logging
+from thermobeam import campaign
+try:
+    with campaign.dask_client(None, 1):
+        raise KeyboardInterrupt
+except KeyboardInterrupt:
+    pass
+for handler in logging.getLogger("distributed").handlers:
+    handler.setLevel(logging.INFO)
+try:
+    raise OSError("Stream is closed")
+except OSError:
+    logging.getLogger("distributed.batched").info("Batched Comm Closed %r", "<comm>",
+                                                   exc_info=True)
+"""
+
+
+def test_an_interrupted_cluster_leaves_no_report_of_its_killed_workers_connections():
+    # In a full run on a fresh clone an atlas's SIGTERM printed that report (INFO, with a
+    # CommClosedError traceback) before its clean line: the scheduler, in the driver, wrote
+    # to a worker the interrupt had killed
+    run = subprocess.run([sys.executable, "-c", _COMM_CLOSED], capture_output=True,
+                         text=True, timeout=120, env={**os.environ, **WORKER_ENV})
+    assert run.returncode == 0, run.stderr
+    # (with the handler at INFO the nanny of the worker still starting here reports too:
+    # not what the atlas printed)
+    assert "Batched Comm Closed" not in run.stderr and "CommClosedError" not in run.stderr, \
+        run.stderr
+
+
 # Not 3.0 s: in one full-suite run on a fresh clone that signal took 10.9 s to end the atlas
 # (0.72 s when the test runs alone); in another, under load, distributed logged a "Batched
 # Comm Closed" line after the clean one.  The 10.9 s was the close at exit (the test above);

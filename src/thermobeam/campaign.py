@@ -1439,6 +1439,18 @@ def _unretrieved(record: logging.LogRecord) -> bool:
     return not record.getMessage().startswith("Task exception was never retrieved")
 
 
+def _comm_closed(record: logging.LogRecord) -> bool:
+    """A logging filter: drop the scheduler's report, with a traceback, of a connection to a
+    worker that closed (a worker an interrupt killed, written to afterwards)."""
+    return not record.getMessage().startswith("Batched Comm Closed")
+
+
+def _quiet_after_kill() -> None:
+    """Drop what distributed and asyncio report of the workers an interrupt killed."""
+    logging.getLogger("asyncio").addFilter(_unretrieved)
+    logging.getLogger("distributed.batched").addFilter(_comm_closed)
+
+
 @contextmanager
 def _abandoned_on_error() -> Iterator[None]:
     """An interrupt (or an error) while a local cluster starts: kill the worker processes
@@ -1459,7 +1471,7 @@ def _abandoned_on_error() -> Iterator[None]:
             with suppress(OSError):
                 process.kill()
         # the nannies' start tasks fail with their workers, reported at garbage collection
-        logging.getLogger("asyncio").addFilter(_unretrieved)
+        _quiet_after_kill()
         raise
 
 
@@ -1477,7 +1489,7 @@ def _quick_stop(cluster: Any, client: Any, stack: ExitStack) -> Iterator[None]:
             yield
         except BaseException:
             _kill_workers(cluster)
-            logging.getLogger("asyncio").addFilter(_unretrieved)
+            _quiet_after_kill()
             stack.pop_all()  # the graceful closes are not run
             for thing in (client, cluster):
                 with suppress(Exception):

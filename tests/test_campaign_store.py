@@ -541,11 +541,10 @@ def test_an_interrupted_cluster_leaves_no_report_of_its_killed_workers_connectio
         run.stderr
 
 
-# Not 3.0 s: in one full-suite run on a fresh clone that signal took 10.9 s to end the atlas
-# (0.72 s when the test runs alone); in another, under load, distributed logged a "Batched
-# Comm Closed" line after the clean one.  The 10.9 s was the close at exit (the test above);
-# the extra line is an open item of the store-integrity work.
-@pytest.mark.parametrize("after", [1.5, 2.0, 2.5])
+# 3.0 s once took 10.9 s in a full-suite run on a fresh clone (0.72 s alone): the close at
+# exit (test_an_interrupted_cluster_whose_quick_close_times_out_...); in another run, under
+# load, distributed's "Batched Comm Closed" report came with it (the test above).
+@pytest.mark.parametrize("after", [1.5, 2.0, 2.5, 3.0])
 def test_an_atlas_terminated_while_its_cluster_starts_says_one_line(tmp_path, after):
     # Before: distributed closed the half-started cluster at exit, with an AssertionError
     # traceback after the clean line (or a nanny's "Task exception was never retrieved").

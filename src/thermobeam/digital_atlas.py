@@ -180,10 +180,26 @@ PARAMETERS = ("input_delay", "measurement_delay", "clock", "E", "G", "rho", "flo
 
 def rate_function(ctrl: dg.DigitalController, scenario: Any, parameter: str, nx: int
                   ) -> tuple[Callable[[float], float], float, tuple[float, float]]:
-    """The loop's rate (log of the spectral radius / h) of the (reduced) controller ``ctrl``
-    with the full plant of ``scenario`` on grid ``nx`` as a function of one ``parameter`` of
-    :data:`PARAMETERS` (module docstring), the parameter's nominal value and its search
-    limits."""
+    """The loop's rate as a function of one parameter (module docstring, "Margins").
+
+    Parameters
+    ----------
+    ctrl : DigitalController
+        The (reduced) controller; its period h, delays and inputs.
+    scenario : Scenario
+        The blade scenario of the full plant.
+    parameter : str
+        One of :data:`PARAMETERS`.
+    nx : int
+        The plant's grid.
+
+    Returns
+    -------
+    (callable, float, (float, float))
+        ``rate(value)``: log(spectral radius) / h of the sampled loop of ``ctrl`` with the
+        full plant at that value of the parameter (delays: extra time units; the others:
+        factors), the parameter's nominal value, and its search limits.
+    """
     c = ctrl.model
     h, du, dy, inputs = c.period, c.input_delay, c.measurement_delay, c.plant.inputs
 
@@ -393,7 +409,28 @@ WINDOW_FACTORS = tuple(1.0 + 0.025 * k for k in range(1, 10))
 
 def cross_check(ctrl: dg.DigitalController, scenario: Any, rng: StableRange, nx: int, *,
                 t_final: float = 300.0) -> list[CrossCheck]:
-    """Simulate each bounded side of ``rng`` on the grid ``nx`` (module docstring)."""
+    """Simulate each bounded side of ``rng`` on the grid ``nx`` (module docstring,
+    "Cross-checks").
+
+    Parameters
+    ----------
+    ctrl : DigitalController
+        The (reduced) controller whose margin ``rng`` is.
+    scenario : Scenario
+        The blade scenario of the full plant.
+    rng : StableRange
+        The range to check (its parameter, nominal value and ends).
+    nx : int
+        The plant's grid of the simulations and of the eigenvalue rates (finer than the
+        design's).
+    t_final : float
+        Length of each run (time units 1/omega0).
+
+    Returns
+    -------
+    list of CrossCheck
+        One per bounded side.
+    """
     c = ctrl.model
     h, du, dy, inputs = c.period, c.input_delay, c.measurement_delay, c.plant.inputs
     name = rng.parameter

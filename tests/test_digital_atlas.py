@@ -14,6 +14,7 @@ import pytest
 from thermobeam import digital as dg
 from thermobeam import digital_atlas as da
 from thermobeam import digital_robust as rb
+from thermobeam.errors import ParameterError
 from thermobeam.implemented import full_model
 from thermobeam.scenario import load_preset
 
@@ -101,6 +102,17 @@ def test_recoverable_bound_of_a_scalar_unstable_mode_is_the_closed_form():
         x0 = factor * s
         x = (x0 - b * u_max / sigma) * np.exp(sigma * t) + b * u_max / sigma
         assert (x > x0) == grows
+
+
+@pytest.mark.parametrize("A, B, u_max, x, key", [
+    (np.eye(2)[:1], np.ones((1, 1)), [1.0], [1.0], "'A'"),
+    (np.eye(2), np.ones((3, 1)), [1.0], [1.0, 0.0], "'B'"),
+    (np.eye(2), np.ones((2, 1)), [0.0], [1.0, 0.0], "'u_max'"),
+    (np.eye(2), np.ones((2, 1)), [1.0, 2.0], [1.0, 0.0], "'u_max'"),
+    (np.eye(2), np.ones((2, 1)), [1.0], [1.0, np.nan], "'x'")])
+def test_recoverable_bound_refuses_bad_input_naming_it(A, B, u_max, x, key):
+    with pytest.raises(ParameterError, match=key):
+        da.recoverable_bound(A, B, u_max, x)
 
 
 def test_recoverable_bound_of_an_oscillating_unstable_mode():

@@ -68,6 +68,7 @@ from . import digital_reduced as dr
 from . import digital_robust as rb
 from . import validation as check
 from .digital_run import run_digital
+from .errors import ParameterError
 from .implemented import full_loop, full_model
 from .output import atomic_write_text
 from .records import Record
@@ -328,7 +329,17 @@ def recoverable_bound(A: np.ndarray, B: np.ndarray, u_max: Sequence[float], x: n
         The bound on s (inf without an unstable mode that x excites), and the eigenvalue that
         sets it.
     """
-    lim = np.asarray(u_max, dtype=float)
+    A = check.real_array("A", A, ndim=2)
+    n = A.shape[0]
+    if A.shape != (n, n):
+        raise ParameterError("A", f"must be square, has shape {A.shape}", A.shape)
+    B = check.real_array("B", B, ndim=2)
+    if B.shape[0] != n:
+        raise ParameterError("B", f"must have {n} rows (A's), has {B.shape[0]}", B.shape)
+    lim = check.vector("u_max", u_max, B.shape[1])
+    if np.any(lim <= 0):
+        raise ParameterError("u_max", "must be > 0 for every input", u_max)
+    x = check.vector("x", x, n)
     lam, W = scipy.linalg.eig(A, left=True, right=False)
     best, which = math.inf, complex("nan")
     for i in np.flatnonzero(lam.real > 0):

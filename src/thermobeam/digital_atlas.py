@@ -446,6 +446,9 @@ def cross_check(ctrl: dg.DigitalController, scenario: Any, rng: StableRange, nx:
     h, du, dy, inputs = c.period, c.input_delay, c.measurement_delay, c.plant.inputs
     name = rng.parameter
     rate = rate_function(ctrl, scenario, name, nx)[0]
+    timing = name in ("input_delay", "measurement_delay", "clock")
+    # a timing error leaves the plant alone: one plant for every run
+    nominal = dg.continuous_plant(full_model(scenario), nx, inputs=inputs) if timing else None
     out = []
     for side, end, bounded in (("lower", rng.lower, rng.lower_bounded),
                                ("upper", rng.upper, rng.upper_bounded)):
@@ -455,14 +458,17 @@ def cross_check(ctrl: dg.DigitalController, scenario: Any, rng: StableRange, nx:
         def value(f: float, end: float = end) -> float:
             return _on_grid(name, rng.nominal + f * (end - rng.nominal), h, du)
 
+        rates = {f: rate(value(f)) for f in (0.8, 1.25)}
         factor = 1.25
-        if rate(value(factor)) < 0:  # stable again: simulate inside the unstable window
-            factor = max(WINDOW_FACTORS, key=lambda f: rate(value(f)))
+        if rates[factor] < 0:  # stable again: simulate inside the unstable window
+            window = {f: rate(value(f)) for f in WINDOW_FACTORS}
+            factor = max(window, key=window.get)
+            rates[factor] = window[factor]
         values = (value(0.8), value(factor))
         ratios = []
         for v in values:
-            if name in ("input_delay", "measurement_delay", "clock"):
-                plant = dg.continuous_plant(full_model(scenario), nx, inputs=inputs)
+            if timing:
+                plant = nominal
                 h2, du2, dy2 = h, du, dy
                 if name == "input_delay":
                     du2 = du + v
@@ -479,8 +485,8 @@ def cross_check(ctrl: dg.DigitalController, scenario: Any, rng: StableRange, nx:
             run = dg.simulate(run_ctrl, dg.low_mode_state(plant, tip=1e-3), t_final,
                               plant=plant, substeps=_substeps(run_ctrl))
             ratios.append(late_growth(run))
-        out.append(CrossCheck(name, side, values[0], values[1], factor, rate(values[0]),
-                              rate(values[1]), ratios[0], ratios[1],
+        out.append(CrossCheck(name, side, values[0], values[1], factor, rates[0.8],
+                              rates[factor], ratios[0], ratios[1],
                               bool(ratios[0] < 1.0 < ratios[1])))
     return out
 

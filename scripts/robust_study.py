@@ -4,6 +4,7 @@ its convergence in the grid.
     .venv/bin/python scripts/robust_study.py --design        # the stored design (nx 32)
     .venv/bin/python scripts/robust_study.py --grids 48 64   # continuation designs, compared
     .venv/bin/python scripts/robust_study.py --adapt         # grow the training set (below)
+    .venv/bin/python scripts/robust_study.py --checks        # the checks of docs/real_blade.md §4
 
 ``--design`` designs the ``real-blade`` preset's controller with the default settings and writes
 it to thermobeam.digital_robust.STORED_DESIGN (the package's data), which ``thermobeam simulate
@@ -23,6 +24,12 @@ continuation from the current gains; it stops when every scanned point is below
 from the last round's design, docs/real_blade/robust_adapt_design.json).  It prints the added
 plants: written into thermobeam.digital_robust.REFINEMENT_TRAINING (part of DEFAULT_TRAINING),
 ``--store-adapted`` stores that design as the preset's (it checks that the training sets agree).
+
+``--checks`` prints three checks of the stored design quoted in docs/real_blade.md §4: the bound
+on the initial tip displacement any controller can bring back within the actuator limits
+(thermobeam.digital_atlas.recoverable_bound) on nx 32, 48 and 72; the rates across the unstable
+window in G below its range (nx 64); and the change of F and L after 50 more BFGS iterations on
+the design grid itself, the control for the change between grids.
 """
 
 from __future__ import annotations
@@ -35,7 +42,10 @@ from pathlib import Path
 
 import numpy as np
 
+from thermobeam import digital as dg
+from thermobeam import digital_atlas as da
 from thermobeam import digital_robust as rb
+from thermobeam.implemented import full_model
 from thermobeam.records import jsonable
 from thermobeam.scenario import load_preset
 
@@ -145,18 +155,47 @@ def adapt(sc) -> None:
                                           if p not in rb.DEFAULT_TRAINING))
 
 
+def checks(sc) -> None:
+    """``--checks`` (module docstring)."""
+    d = rb.load_design(sc)
+    if d is None:
+        raise SystemExit("no stored design for the preset: run with --design first")
+    ctrl = d.controller
+    units = dg._units(sc)
+    lim = np.array(da.ACTUATOR_LIMITS_NM) / np.array([units["torque"], units["moment"]])
+    for nx in (32, 48, 72):
+        cp = dg.continuous_plant(full_model(sc), nx, inputs=ctrl.model.plant.inputs)
+        bound, lam = da.recoverable_bound(cp.A, cp.B, lim, dg.low_mode_state(cp, tip=1.0))
+        log(f"nx {nx}: no controller brings back more than {bound:.6e} m of tip "
+            f"displacement (unstable mode {lam:.4f})")
+    rate = da.rate_function(ctrl, sc, "G", 64)[0]
+    log("G on nx 64: " + ", ".join(f"{g:.3f}: {rate(g):+.5f}"
+                                   for g in np.linspace(0.90, 0.93, 16)))
+    again = rb.design_robust(sc, rb.RobustSettings(betas=(1e4,),
+                                                   iterations=CONTINUATION_ITERATIONS), initial=d)
+    c = again.controller
+    log(f"{CONTINUATION_ITERATIONS} more iterations on nx 32: F changes by "
+        f"{np.linalg.norm(c.F - ctrl.F) / np.linalg.norm(ctrl.F):.2e}, L by "
+        f"{np.linalg.norm(c.L - ctrl.L) / np.linalg.norm(ctrl.L):.2e}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--design", action="store_true", help="design and store the nx 32 design")
     ap.add_argument("--grids", type=int, nargs="*", default=[],
                     help="finer grids for the continuation study")
     ap.add_argument("--adapt", action="store_true", help="grow the training set (docstring)")
+    ap.add_argument("--checks", action="store_true",
+                    help="print the checks of the stored design (docstring)")
     ap.add_argument("--store-adapted", action="store_true",
                     help="store the adapted design as the preset's (docstring)")
     args = ap.parse_args()
     sc = load_preset("real-blade")
     if args.adapt:
         adapt(sc)
+        return
+    if args.checks:
+        checks(sc)
         return
     if args.store_adapted:
         d = rb.load_design(sc, path=OUT / "robust_adapt_design.json")

@@ -354,7 +354,9 @@ def test_trajectory_equals_thermobeam_simulate_on_the_default_grid():
     z0 = initial_loop_state(sc, design_loop(sc, "state-feedback"))
     xs, _ = run_policy(model, make_policy("state-feedback", model), z0[:model.n], STEPS,
                        every=10)
-    assert relative_error(xs, res.trajectory.S) < 1e-10
+    error = relative_error(xs, res.trajectory.S)
+    print(f"environment against simulate on nx 160: {error:.2e} relative")  # docs/gym.md
+    assert error < 1e-10
 
 
 @pytest.mark.parametrize("kind", ["output-feedback-predictor", "lqr", "lqg"])

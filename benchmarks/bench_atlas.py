@@ -28,8 +28,8 @@ TARGETS_S = {"quick": 120.0, "default": 900.0}
 
 
 def _atlas(run: str, workers: int) -> None:
-    from thermobeam.atlas import AtlasSettings, run_atlas
-    from thermobeam.scenario import load_preset
+    from thermobeam.runs.scenario import load_preset
+    from thermobeam.studies.atlas import AtlasSettings, run_atlas
 
     settings = AtlasSettings.quick_settings() if run == "quick" else AtlasSettings()
     with tempfile.TemporaryDirectory() as tmp:
@@ -46,9 +46,13 @@ def _atlas(run: str, workers: int) -> None:
 
 
 def _parts() -> None:
-    from thermobeam.atlas import _initial, _loop
-    from thermobeam.margins import cross_check, delay_implementation, delay_margin_nyquist
-    from thermobeam.scenario import load_preset
+    from thermobeam.robustness.margins import (
+        cross_check,
+        delay_implementation,
+        delay_margin_nyquist,
+    )
+    from thermobeam.runs.scenario import load_preset
+    from thermobeam.studies.atlas import _initial, _loop
 
     sc = load_preset("paper")
     for name in ("state-feedback", "output-feedback"):

@@ -57,8 +57,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from thermobeam import campaign
-from thermobeam.campaign import _layout, build_cases, parse_spec, run_campaign
+from thermobeam.campaigns import engine as campaign
+from thermobeam.campaigns.engine import _layout, build_cases, parse_spec, run_campaign
 from thermobeam.errors import ThermobeamError
 
 SPECTRUM = """name = "bench spectrum"

@@ -4,7 +4,7 @@
     python benchmarks/bench_kernels.py --nx 25 50 100  # a subset
 
 Accuracy: the closed-form case (constant c1, c2; exact Picard polynomials,
-thermobeam.kernels.references) against the exact solution; the blade against its finest nx
+thermobeam.design.kernels.references) against the exact solution; the blade against its finest nx
 (self-convergence).  Times: wall clock of `solve_controller_kernels` (+ `inverse_kernels`), cold
 (first call at this nx: per-grid tables built) and warm (tables cached), on this machine.
 """
@@ -16,9 +16,9 @@ import time
 
 import numpy as np
 
+from thermobeam.design.kernels import inverse_kernels, solve_controller_kernels
+from thermobeam.design.kernels.references import constant_case_picard
 from thermobeam.examples import CONSTANT_K, blade_plant, constant_plant
-from thermobeam.kernels import inverse_kernels, solve_controller_kernels
-from thermobeam.kernels.references import constant_case_picard
 
 
 def _timed(f, *a, **k):

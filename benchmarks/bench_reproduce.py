@@ -25,7 +25,7 @@ import time
 
 def import_time() -> float:
     code = ("import time; t = time.perf_counter(); import numpy, scipy.linalg, control, xarray, "
-            "matplotlib.pyplot, thermobeam.reproduce; print(time.perf_counter() - t)")
+            "matplotlib.pyplot, thermobeam.studies.reproduce; print(time.perf_counter() - t)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     return float(out.stdout.strip())
@@ -38,8 +38,8 @@ def main() -> int:
     ap.add_argument("--out", help="keep the output here (default: a temporary directory)")
     args = ap.parse_args()
 
-    from thermobeam.reproduce import ReproduceSettings, reproduce
-    from thermobeam.scenario import load_preset
+    from thermobeam.runs.scenario import load_preset
+    from thermobeam.studies.reproduce import ReproduceSettings, reproduce
 
     print(f"# bench_reproduce: {os.cpu_count()} CPUs, OPENBLAS_NUM_THREADS="
           f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")

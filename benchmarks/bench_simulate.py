@@ -45,12 +45,12 @@ import scipy
 import scipy.integrate
 import scipy.linalg
 
-from thermobeam.blade import Blade
 from thermobeam.errors import SimulationBlowUp
 from thermobeam.examples import blade_paper_initial_state
-from thermobeam.grid import make_grid
-from thermobeam.semidiscrete import SemiDiscretePlant
-from thermobeam.simulate import propagate
+from thermobeam.model.blade import Blade
+from thermobeam.numerics.grid import make_grid
+from thermobeam.numerics.simulate import propagate
+from thermobeam.plant.semidiscrete import SemiDiscretePlant
 
 RK45_STABILITY = 3.3  # |lambda h| on the negative real axis for Dormand–Prince 5(4)
 RTOLS = [10.0**-k for k in range(2, 13)]

@@ -19,7 +19,7 @@ with output step dt_out by ``propagate(method="radau")`` (internal step 0.005):
 Each case runs in a fresh interpreter; "peak RSS" is that process's maximum resident set size
 (``ru_maxrss``, which includes SuperLU's and LAPACK's own allocations), "over imports" the
 same minus the RSS after the imports, and "tracemalloc" the peak of numpy/Python allocations
-alone.  For the sparse case the shift-invert rightmost eigenvalue (thermobeam.spectra) is
+alone.  For the sparse case the shift-invert rightmost eigenvalue (thermobeam.numerics.spectra) is
 timed too.  ``rel. diff`` is max_t |X_sparse - X_dense| / max_t |X_dense| where both ran.
 """
 
@@ -38,13 +38,13 @@ def run_case(kind: str, nx: int, T: float, dt_out: float) -> dict:
     """One case in this process (called in a child interpreter)."""
     import numpy as np
 
-    from thermobeam.blade import Blade
     from thermobeam.errors import ResourceError
     from thermobeam.examples import blade_paper_initial_state
-    from thermobeam.grid import make_grid
-    from thermobeam.semidiscrete import SemiDiscretePlant
-    from thermobeam.simulate import propagate
-    from thermobeam.spectra import rightmost_eigenvalues
+    from thermobeam.model.blade import Blade
+    from thermobeam.numerics.grid import make_grid
+    from thermobeam.numerics.simulate import propagate
+    from thermobeam.numerics.spectra import rightmost_eigenvalues
+    from thermobeam.plant.semidiscrete import SemiDiscretePlant
 
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     tracemalloc.start()
@@ -99,7 +99,7 @@ def main() -> None:
         res = {}
         for kind in ("sparse", "dense"):
             if kind == "dense" and nx > args.dense_max:
-                from thermobeam.resources import format_bytes, radau_propagator_bytes
+                from thermobeam._core.resources import format_bytes, radau_propagator_bytes
 
                 need = format_bytes(radau_propagator_bytes(3 * nx + 3))
                 res[kind] = {"refused": f"skipped (nx > --dense-max {args.dense_max}; the dense "

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from thermobeam import SemiDiscretePlant, load_preset, make_grid
-from thermobeam.control import design_K, direct_state_feedback
-from thermobeam.kernels import solve_controller_kernels
+from thermobeam.design.control import design_K, direct_state_feedback
+from thermobeam.design.kernels import solve_controller_kernels
 
 OUT = Path(__file__).resolve().parents[1] / "docs" / "control_study.md"
 

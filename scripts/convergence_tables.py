@@ -76,8 +76,8 @@ these numbers are in `tests/test_convergence.py`.* Software: numpy {numpy}, scip
 ## The two spatial schemes and their boundary treatment
 
 Both schemes use one semi-discrete operator, `dS/dt = A S + B U`
-(`thermobeam.semidiscrete.SemiDiscretePlant`); only the grid matrices differ
-(`thermobeam.grid.make_grid`). The state holds xi at x_0..x_{{N-1}}, eta at x_1..x_N, u at
+(`thermobeam.plant.semidiscrete.SemiDiscretePlant`); only the grid matrices differ
+(`thermobeam.numerics.grid.make_grid`). The state holds xi at x_0..x_{{N-1}}, eta at x_1..x_N, u at
 x_1..x_{{N-1}}, then z, X, d. The **inflow boundary values are eliminated exactly**: the full nodal
 fields are linear maps of the state, with xi(1) = -q1 eta(1) + q0 z (gsxib) (xi travels towards
 x = 0, so x = 1 is its inflow end), eta(0) = xi(0) + C X (gsetab) (eta travels towards x = 1),

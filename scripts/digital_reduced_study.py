@@ -1,4 +1,4 @@
-"""The reduced-order digital LQG (thermobeam.digital_reduced) on the real blade, measured on
+"""The reduced-order digital LQG (thermobeam.digital.reduced) on the real blade, measured on
 the FULL plant: every number of step 4 of its brief.
 
     .venv/bin/python scripts/digital_reduced_study.py [--nx 48] [--check-nx 72] [--out PATH]
@@ -20,11 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
-from thermobeam import digital as dg
-from thermobeam import digital_reduced as dr
-from thermobeam.implemented import full_model
-from thermobeam.records import jsonable
-from thermobeam.scenario import load_preset
+from thermobeam.digital import lqg as dg
+from thermobeam.digital import reduced as dr
+from thermobeam.io.records import jsonable
+from thermobeam.robustness.implemented import full_model
+from thermobeam.runs.scenario import load_preset
 
 H, DU, DY = 0.1, 0.05, 0.05
 START = time.perf_counter()

@@ -18,10 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from thermobeam import digital as dg
-from thermobeam.implemented import full_model
-from thermobeam.records import jsonable
-from thermobeam.scenario import load_preset
+from thermobeam.digital import lqg as dg
+from thermobeam.io.records import jsonable
+from thermobeam.robustness.implemented import full_model
+from thermobeam.runs.scenario import load_preset
 
 H, DU, DY = 0.1, 0.05, 0.05
 T_FINAL = 40.0

@@ -20,9 +20,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import digital_study as study
 
-from thermobeam.implemented import full_model
-from thermobeam.records import jsonable
-from thermobeam.scenario import load_preset
+from thermobeam.io.records import jsonable
+from thermobeam.robustness.implemented import full_model
+from thermobeam.runs.scenario import load_preset
 
 VARIANTS = {
     "clamped root, Hamilton tip sign, disk torque": (

@@ -9,7 +9,8 @@ u(0) = q d + p2 X eliminated into the second-derivative matrix), and the closed 
 perturbations ~1e4-1e5 during its transient, so the round-off of scipy's scaling-and-squaring
 expm shows in X(t).  A diagonal balancing similarity (LAPACK gebal, powers of two: exact)
 before expm reduces it but does not remove it (expm still squares ~20 times); the rational
-propagator R(A h)^m (two backward-stable shifted LU solves, thermobeam.simulate.radau_propagator)
+propagator R(A h)^m (two backward-stable shifted LU solves,
+thermobeam.numerics.simulate.radau_propagator)
 does not amplify it.  Reference: solve_ivp(Radau, exact Jacobian, adaptive steps) at rtol = 1e-12
 and 1e-10 (their difference shows the reference's own error).  Case: the state-feedback loop
 (U = F S), Chebyshev nx = 128, kernels on 48, from the paper's initial data to t = 4.
@@ -26,9 +27,9 @@ import numpy as np
 import scipy.integrate
 import scipy.linalg
 
-from thermobeam.runs import build_plant, design_loop
-from thermobeam.scenario import load_preset
-from thermobeam.simulate import radau_propagator
+from thermobeam.numerics.simulate import radau_propagator
+from thermobeam.runs.run import build_plant, design_loop
+from thermobeam.runs.scenario import load_preset
 
 T = 4.0
 OUT = Path(__file__).parents[1] / "docs" / "expm_accuracy.md"

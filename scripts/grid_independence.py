@@ -9,7 +9,7 @@ d(0) = 0.  The default resolution (Chebyshev nx = 160, kernel nx = 96, observer 
 dt_out = 0.02) is compared with two finer grids (plant and kernel grids refined together) and
 with the output cadence halved; a second part refines one grid at a time to find where the
 differences come from (``--no-scan`` leaves it out).  One
-:func:`thermobeam.runs.design_loop` per resolution serves both initial data (and both
+:func:`thermobeam.runs.run.design_loop` per resolution serves both initial data (and both
 cadences).  Every number in the generated page is computed here; nothing is typed in.  Takes
 about 70 s on two idle cores (several minutes on a loaded machine).  The page is written and
 printed.
@@ -32,8 +32,8 @@ import numpy as np
 import scipy
 
 from thermobeam import load_preset
-from thermobeam.runs import design_loop, rightmost_eigenvalue, simulate_scenario
-from thermobeam.simulate import RADAU_DEFAULT_DT
+from thermobeam.numerics.simulate import RADAU_DEFAULT_DT
+from thermobeam.runs.run import design_loop, rightmost_eigenvalue, simulate_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 T_FINAL = 40.0
@@ -530,7 +530,7 @@ d(0) = [S0, S0], and the same with d(0) = 0
 (`with_overrides({{'initial': {{'d0': (0.0, 0.0)}}}})`; the observer still starts at d_hat(0) =
 d(0) + [S0, S0]). One `design_loop` per resolution serves both initial data (and, at the default
 grid, both cadences). The loop is simulated in the error coordinates (S, e = S_hat - S)
-(`thermobeam.runs.design_loop`). Every controller-kernel grid used admits the corner refinement
+(`thermobeam.runs.run.design_loop`). Every controller-kernel grid used admits the corner refinement
 (a divisor in [24, kernel nx/2]); the "warnings" column records every warning that
 `design_loop` (kernel solvers included) raised.
 

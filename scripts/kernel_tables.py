@@ -14,6 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
+from thermobeam.design.kernels import inverse_kernels, solve_controller_kernels
+from thermobeam.design.kernels.checks import definition_residual, round_trip
+from thermobeam.design.kernels.references import constant_case_picard, point_source_series
 from thermobeam.examples.plants import (
     CONSTANT_K,
     CONSTANT_REFERENCE,
@@ -24,9 +27,6 @@ from thermobeam.examples.plants import (
     mu2_only_plant,
 )
 from thermobeam.examples.plants import generic_test_plant as generic_plant
-from thermobeam.kernels import inverse_kernels, solve_controller_kernels
-from thermobeam.kernels.checks import definition_residual, round_trip
-from thermobeam.kernels.references import constant_case_picard, point_source_series
 
 ROOT = Path(__file__).resolve().parents[1]
 

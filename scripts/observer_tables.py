@@ -20,15 +20,15 @@ import numpy as np
 import scipy
 
 from thermobeam import propagate
-from thermobeam.blade import Blade
-from thermobeam.examples import generic_test_plant
-from thermobeam.examples.observer_checks import TargetCheck, compatible_state, kernel_residual
-from thermobeam.kernels.observer import (
+from thermobeam.design.kernels.observer import (
     design_observer,
     observer_gains,
     observer_target,
     solve_observer_kernels,
 )
+from thermobeam.examples import generic_test_plant
+from thermobeam.examples.observer_checks import TargetCheck, compatible_state, kernel_residual
+from thermobeam.model.blade import Blade
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -190,7 +190,7 @@ numbers are in `tests/test_kernels_observer.py`.* Software: numpy {np.__version_
 
 ## Equations and method
 
-`thermobeam.kernels.observer.solve_observer_kernels` solves the **corrected** kernel system
+`thermobeam.design.kernels.observer.solve_observer_kernels` solves the **corrected** kernel system
 (O1)–(O5) of docs/theory/observer.md §3 on D = {{0 <= y <= x <= 1}} (the paper prints x <= y and
 phi(x, x) = eps1 c1/(eps1 + eps2); the correct diagonal is **eps2** c1/(eps1 + eps2)). The gains are
 (Gamz)–(Gamxi): Gamma^z = M(0)/eps2, Gamma^eta = (eps1/eps2) phi(x, 0) + g1, \

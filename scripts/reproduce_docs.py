@@ -10,8 +10,8 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from thermobeam.reproduce import ReproduceSettings, reproduce
-from thermobeam.scenario import load_preset
+from thermobeam.runs.scenario import load_preset
+from thermobeam.studies.reproduce import ReproduceSettings, reproduce
 
 DOCS = Path(__file__).parents[1] / "docs" / "reproduce"
 

@@ -1,4 +1,4 @@
-"""The robust digital controller of the real blade (thermobeam.digital_robust): its design and
+"""The robust digital controller of the real blade (thermobeam.digital.robust): its design and
 its convergence in the grid.
 
     .venv/bin/python scripts/robust_study.py --design        # the stored design (nx 32)
@@ -7,7 +7,7 @@ its convergence in the grid.
     .venv/bin/python scripts/robust_study.py --checks        # the checks of docs/real_blade.md §4
 
 ``--design`` designs the ``real-blade`` preset's controller with the default settings and writes
-it to thermobeam.digital_robust.STORED_DESIGN (the package's data), which ``thermobeam simulate
+it to thermobeam.digital.robust.STORED_DESIGN (the package's data), which ``thermobeam simulate
 --preset real-blade --loop output-feedback`` and the atlas use.  ``--grids`` designs the same
 controller on finer grids, each started from the previous grid's gains (a continuation), and
 saves to docs/real_blade/robust_grid.json (a continuation runs the last smoothing stage only,
@@ -22,12 +22,12 @@ point of each line whose rate is above :data:`ADAPT_RATE` to the training set, a
 continuation from the current gains; it stops when every scanned point is below
 :data:`ADAPT_RATE`.  Each round is saved to docs/real_blade/robust_adapt.json (a rerun resumes
 from the last round's design, docs/real_blade/robust_adapt_design.json).  It prints the added
-plants: written into thermobeam.digital_robust.REFINEMENT_TRAINING (part of DEFAULT_TRAINING),
+plants: written into thermobeam.digital.robust.REFINEMENT_TRAINING (part of DEFAULT_TRAINING),
 ``--store-adapted`` stores that design as the preset's (it checks that the training sets agree).
 
 ``--checks`` prints three checks of the stored design quoted in docs/real_blade.md §4: the bound
 on the initial tip displacement any controller can bring back within the actuator limits
-(thermobeam.digital_atlas.recoverable_bound) on nx 32, 48 and 72; the rates across the unstable
+(thermobeam.digital.atlas.recoverable_bound) on nx 32, 48 and 72; the rates across the unstable
 window in G below its range (nx 64); and the change of F and L after 50 more BFGS iterations on
 the design grid itself, the control for the change between grids.
 """
@@ -42,12 +42,12 @@ from pathlib import Path
 
 import numpy as np
 
-from thermobeam import digital as dg
-from thermobeam import digital_atlas as da
-from thermobeam import digital_robust as rb
-from thermobeam.implemented import full_model
-from thermobeam.records import jsonable
-from thermobeam.scenario import load_preset
+from thermobeam.digital import atlas as da
+from thermobeam.digital import lqg as dg
+from thermobeam.digital import robust as rb
+from thermobeam.io.records import jsonable
+from thermobeam.robustness.implemented import full_model
+from thermobeam.runs.scenario import load_preset
 
 START = time.perf_counter()
 OUT = Path("docs/real_blade")

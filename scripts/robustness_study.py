@@ -1,7 +1,8 @@
 """What sets the blade's delay margins, and which design choices move them.
 
 For the paper's blade on one grid: the input and measurement delay margins (loop transfer,
-``thermobeam.margins.delay_margin_nyquist``) of the state- and output-feedback loops, each
+``thermobeam.robustness.margins.delay_margin_nyquist``) of the state- and output-feedback loops,
+each
 measurement delayed alone, the split of the output-feedback loop transfer at its crossing
 frequency into the part through the plant state and the part through the observer error,
 and the margins of design variants (c1bar, observer gains, K poles, a filtered command).
@@ -18,11 +19,11 @@ import time
 
 import numpy as np
 
-from thermobeam.loops import LinearLoop
-from thermobeam.margins import delay_margin_nyquist, max_period
-from thermobeam.observer import MEASUREMENTS
-from thermobeam.runs import build_plant, design_loop, state_feedback_design
-from thermobeam.scenario import load_preset
+from thermobeam.design.observer import MEASUREMENTS
+from thermobeam.robustness.loops import LinearLoop
+from thermobeam.robustness.margins import delay_margin_nyquist, max_period
+from thermobeam.runs.run import build_plant, design_loop, state_feedback_design
+from thermobeam.runs.scenario import load_preset
 
 VARIANTS = [
     ("paper (c1bar 10, L_z margin 5, L_x pole -5, K pole -1)", {}, None),

@@ -33,21 +33,21 @@ from pathlib import Path
 
 import numpy as np
 
-from thermobeam.baselines import lqr_feedback, lqr_gain
-from thermobeam.full_plant import (
+from thermobeam.design.observer import measurement_map
+from thermobeam.plant.timoshenko import TimoshenkoModel, TimoshenkoPlant
+from thermobeam.plant.timoshenko_energy import TimoshenkoEnergy
+from thermobeam.reports.plots import lines
+from thermobeam.robustness.baselines import lqr_feedback, lqr_gain
+from thermobeam.robustness.full_plant import (
     full_plant_loop,
     full_state_from_slender,
     model_at,
     slenderness_margin,
 )
-from thermobeam.loops import Implementation, LinearLoop, simulate_loop
-from thermobeam.margins import cross_check, grid_agreement
-from thermobeam.observer import measurement_map
-from thermobeam.plots import lines
-from thermobeam.runs import build_plant, design_loop, state_feedback_design
-from thermobeam.scenario import load_preset
-from thermobeam.timoshenko import TimoshenkoModel, TimoshenkoPlant
-from thermobeam.timoshenko_energy import TimoshenkoEnergy
+from thermobeam.robustness.loops import Implementation, LinearLoop, simulate_loop
+from thermobeam.robustness.margins import cross_check, grid_agreement
+from thermobeam.runs.run import build_plant, design_loop, state_feedback_design
+from thermobeam.runs.scenario import load_preset
 
 MUS = (1e-12, 1e-10, 1e-9, 1e-8, 1e-6, 1e-4, 1e-3, 1e-2, 0.1)
 
@@ -73,7 +73,7 @@ def part0(scenario, nxs, out):
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
     from test_timoshenko import MODELS, Manufactured, _beam_frequencies, _uncoupled
-    from thermobeam.grid import make_grid
+    from thermobeam.numerics.grid import make_grid
     from timoshenko_reference import frequencies
 
     mo = MODELS["paper-root"]
@@ -271,8 +271,8 @@ def part6(scenario, nxs, out):
 
 
 def part7(out, fig_dir: Path):
-    from thermobeam.output import atomic_savefig
-    from thermobeam.plots import _figure
+    from thermobeam.io.output import atomic_savefig
+    from thermobeam.reports.plots import _figure
 
     fig = _figure(figsize=(7.5, 4.5))
     ax = fig.subplots()

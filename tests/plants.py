@@ -55,7 +55,7 @@ _CACHE: dict = {}
 def solved(name: str, nx: int, **options):
     """Kernels of a named test plant, solved once per session (tests share the expensive solves;
     the kernels' arrays are read-only, so no test can change what another one sees)."""
-    from thermobeam.kernels import solve_controller_kernels
+    from thermobeam.design.kernels import solve_controller_kernels
 
     key = (name, nx, tuple(sorted(options.items())))
     if key not in _CACHE:

@@ -13,11 +13,11 @@ import json
 import numpy as np
 import pytest
 
-from thermobeam.atlas import AtlasSettings, run_atlas
 from thermobeam.examples.plants import generic_output_feedback_scenario
-from thermobeam.loops import LinearLoop
-from thermobeam.margins import period_implementation
-from thermobeam.runs import build_plant, design_loop, state_feedback_design
+from thermobeam.robustness.loops import LinearLoop
+from thermobeam.robustness.margins import period_implementation
+from thermobeam.runs.run import build_plant, design_loop, state_feedback_design
+from thermobeam.studies.atlas import AtlasSettings, run_atlas
 
 KEYS = ("max_control_period", "input_delay_margin", "mismatch_margins", "saturation_amplitude",
         "nominal_rightmost_eigenvalue")
@@ -138,7 +138,7 @@ def test_one_pair_of_simulations_checks_both_input_delay_margins(atlas):
 
 
 def test_every_simulated_cross_check_of_the_fixture_passes(atlas):
-    # Truth: simulations (thermobeam.loops.simulate_loop, not the spectra that found the
+    # Truth: simulations (thermobeam.robustness.loops.simulate_loop, not the spectra that found the
     # margins) decaying at 0.8x and not decaying at 1.25x each margin, over 40 time units.
     _, _, a = atlas
     simulated = 0

@@ -1,4 +1,4 @@
-"""LQR / Kalman baselines (thermobeam.baselines) against independent truths.
+"""LQR / Kalman baselines (thermobeam.robustness.baselines) against independent truths.
 
 Truths: the closed forms of the scalar shifted LQR and Kalman gain (derived in the tests);
 scipy.linalg.solve_continuous_are called here on the shifted pair; numpy's eigen-decomposition
@@ -6,7 +6,7 @@ of the open loop (the Schur method must leave the kept eigenvalues and annihilat
 eigenvectors); the coordinate invariance of LQR (a similarity S = T S' maps F to F T); the
 exact integral of smooth fields (the default weight is the state-space norm); the textbook
 plant + observer loop in (S, S_hat) coordinates; and the refined spectrum
-(thermobeam.spectra) of the closed loops built here from the returned gains.
+(thermobeam.numerics.spectra) of the closed loops built here from the returned gains.
 """
 
 from __future__ import annotations
@@ -18,7 +18,9 @@ from scipy.linalg import expm
 
 from mms import generic_test_plant
 from thermobeam import ParameterError, SemiDiscretePlant, make_grid
-from thermobeam.baselines import (
+from thermobeam.design.observer import measurement_map
+from thermobeam.numerics.spectra import rightmost_eigenvalues
+from thermobeam.robustness.baselines import (
     BaselineGain,
     energy_weights,
     kalman_gain,
@@ -27,10 +29,8 @@ from thermobeam.baselines import (
     lqr_feedback,
     lqr_gain,
 )
-from thermobeam.observer import measurement_map
-from thermobeam.runs import build_plant
-from thermobeam.scenario import load_preset
-from thermobeam.spectra import rightmost_eigenvalues
+from thermobeam.runs.run import build_plant
+from thermobeam.runs.scenario import load_preset
 
 
 def _rightmost(A: np.ndarray) -> complex:

@@ -24,7 +24,7 @@ import pytest
 import scipy.linalg
 from numpy.polynomial import Polynomial as Poly
 
-from thermobeam.blade import Blade
+from thermobeam.model.blade import Blade
 
 # Gauss–Legendre rule on [0, 1]; the integrands below are entire, so 48 points give the
 # integrals over [0, x] to rounding.

@@ -1,4 +1,5 @@
-"""Campaigns (thermobeam.campaign, thermobeam.cases, thermobeam.campaign_store; docs/campaigns.md).
+"""Campaigns (thermobeam.campaigns.engine, thermobeam.campaigns.cases, thermobeam.campaigns.store;
+docs/campaigns.md).
 
 Every case runs on a small general system (a [system] of the class (gsz)-(gxd) with n = 2,
 m = 2, kernels on 24 intervals, the observer on 8, the plant on 12), so that a case takes a
@@ -30,19 +31,20 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from thermobeam import __version__, campaign
-from thermobeam.campaign import (
+from thermobeam import __version__
+from thermobeam.campaigns import engine as campaign
+from thermobeam.campaigns.engine import (
     NONDETERMINISTIC,
     build_cases,
     load_spec,
     parse_spec,
     run_campaign,
 )
-from thermobeam.campaign_store import store_counts
+from thermobeam.campaigns.store import store_counts
+from thermobeam.design.observer import SampledMeasurement
 from thermobeam.errors import ConfigError, ParameterError
-from thermobeam.observer import SampledMeasurement
-from thermobeam.runs import design_loop, simulate_scenario
-from thermobeam.scenario import scenario_from_document
+from thermobeam.runs.run import design_loop, simulate_scenario
+from thermobeam.runs.scenario import scenario_from_document
 
 #: What the campaign's own local cluster gives its workers, for the ones started here.
 WORKER_ENV = campaign.WORKER_ENV
@@ -109,7 +111,7 @@ def spec_of(text: str, tmp_path: Path, name: str = "spec.toml") -> Path:
 
 def scenario_with(**sections):
     """The base scenario with ``{section: {key: value}}`` applied, built outside the campaign
-    (the config-file path: thermobeam.scenario)."""
+    (the config-file path: thermobeam.runs.scenario)."""
     import tomllib
 
     doc = tomllib.loads(BASE)["base"]
@@ -292,7 +294,7 @@ def test_run_and_base_errors_name_the_key(old, new, named):
 
 def test_nothing_in_a_spec_is_executed(tmp_path):
     # A Python expression is a string value: refused where a number is needed, and never
-    # evaluated where an expression is (the whitelist grammar of thermobeam.expressions).
+    # evaluated where an expression is (the whitelist grammar of thermobeam._core.expressions).
     witness = tmp_path / "witness"
     code = f"__import__('pathlib').Path('{witness}').touch()"
     spec = parse_spec(SPECTRUM + f'[[axis]]\nkey = "design.c1bar"\nvalues = ["{code}"]\n'
@@ -523,14 +525,14 @@ def group_members(group: int) -> list[int]:
 
 
 def test_resume_after_the_driver_is_killed(tmp_path, scheduler):
-    # The driver (python -m thermobeam.campaign, its own local cluster of one worker) is
+    # The driver (python -m thermobeam campaign, its own local cluster of one worker) is
     # killed with SIGKILL once its first batch of cases is in the store, while its worker is
     # computing more (the test hook THERMOBEAM_TEST_PAUSE_AT holds the driver there).
     poles = [[-1.0 - 0.05 * k, -3.0] for k in range(6)]
     spec = spec_of(SIMULATE + f'[[axis]]\nkey = "design.K_poles"\nvalues = {poles}\n', tmp_path)
     store = tmp_path / "store"
     env = {**os.environ, **WORKER_ENV, "THERMOBEAM_TEST_PAUSE_AT": "campaign-batch:60"}
-    proc = subprocess.Popen([sys.executable, "-m", "thermobeam.campaign", str(spec), "--store",
+    proc = subprocess.Popen([sys.executable, "-m", "thermobeam", "campaign", str(spec), "--store",
                              str(store), "--workers", "1", "--quiet"], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
@@ -581,7 +583,7 @@ def test_sigint_stops_the_driver_and_keeps_the_store(tmp_path, scheduler):
                    tmp_path)
     store = tmp_path / "store"
     env = {**os.environ, **WORKER_ENV, "THERMOBEAM_TEST_PAUSE_AT": "campaign-batch:60"}
-    proc = subprocess.Popen([sys.executable, "-m", "thermobeam.campaign", str(spec), "--store",
+    proc = subprocess.Popen([sys.executable, "-m", "thermobeam", "campaign", str(spec), "--store",
                              str(store), "--scheduler", scheduler, "--quiet"], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
@@ -660,7 +662,7 @@ def test_bad_input_on_the_command_line_is_one_line_and_status_2(tmp_path, capsys
     bad = spec_of(SPECTRUM + '[[axis]]\nkey = "design.c1bar"\nscale = "big"\n', tmp_path)
     store = str(tmp_path / "store")
     # In a process of its own: stderr is all there is.
-    done = subprocess.run([sys.executable, "-m", "thermobeam.campaign", str(bad), "--store",
+    done = subprocess.run([sys.executable, "-m", "thermobeam", "campaign", str(bad), "--store",
                            store], capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "Traceback" not in done.stderr
     assert done.stderr.splitlines() == [
@@ -687,7 +689,7 @@ def test_load_spec_reads_a_file(tmp_path):
 
 
 def test_the_docs_list_every_run_setting_and_kind():
-    from thermobeam.cases import KINDS, RUN_KEYS
+    from thermobeam.campaigns.cases import KINDS, RUN_KEYS
 
     page = (Path(__file__).resolve().parents[1] / "docs" / "campaigns.md").read_text()
     # The example spec of the page is a valid spec of the 3 x 3 x 4 cases it says it has.
@@ -703,10 +705,10 @@ def test_the_docs_list_every_run_setting_and_kind():
 
 
 def test_rate_and_margins_kinds_match_the_loop_computed_directly(scheduler, tmp_path):
-    """Kinds "rate" (a control_period axis) and "margins" against thermobeam.loops and
-    thermobeam.margins called here on the same design (the engine adds nothing)."""
-    from thermobeam.loops import Implementation, LinearLoop
-    from thermobeam.margins import delay_margin_nyquist, max_period
+    """Kinds "rate" (a control_period axis) and "margins" against thermobeam.robustness.loops and
+    thermobeam.robustness.margins called here on the same design (the engine adds nothing)."""
+    from thermobeam.robustness.loops import Implementation, LinearLoop
+    from thermobeam.robustness.margins import delay_margin_nyquist, max_period
 
     spec = spec_of(BASE + """
 [run]
@@ -740,9 +742,9 @@ loop = "output-feedback"
 
 def test_mismatch_axis_of_rate_cases_matches_the_mismatched_loop(scheduler, tmp_path):
     """A [mismatch] c0 axis of kind "rate": each case's rate against the loop with its plant
-    in error built here (thermobeam.mismatch), and a bad delta refused naming its key."""
-    from thermobeam.loops import LinearLoop
-    from thermobeam.mismatch import mismatched_loop
+    in error built here (thermobeam.robustness.mismatch), and a bad delta refused naming its key."""
+    from thermobeam.robustness.loops import LinearLoop
+    from thermobeam.robustness.mismatch import mismatched_loop
 
     spec = spec_of(BASE + """
 [run]
@@ -799,9 +801,9 @@ def paper_scenario():
 def test_mu_axis_of_rate_cases_matches_the_slender_design_on_the_full_plant(scheduler, tmp_path):
     """A run.mu axis of kind "rate" on the full plant: each case's rate against
     full_plant_loop built here on the same design, and one design for all the cases."""
-    from thermobeam.full_plant import full_plant_loop
-    from thermobeam.loops import LinearLoop
-    from thermobeam.timoshenko import TimoshenkoModel
+    from thermobeam.plant.timoshenko import TimoshenkoModel
+    from thermobeam.robustness.full_plant import full_plant_loop
+    from thermobeam.robustness.loops import LinearLoop
 
     mus = [1e-9, 1e-6, 1e-3, 0.343]
     spec = spec_of(PAPER + f"""
@@ -833,12 +835,12 @@ values = {mus}
 def test_full_plant_defaults_estimate_and_margins_match_the_library(tmp_path):
     """Output feedback on the full plant with mu left out (the blade's physical value), u1
     from the estimate and a root damping, evaluated in this process: kind "rate" against
-    full_plant_loop, kind "margins" against thermobeam.margins on the same loop."""
-    from thermobeam.cases import describe, evaluate_case
-    from thermobeam.full_plant import full_plant_loop
-    from thermobeam.loops import Implementation, LinearLoop
-    from thermobeam.margins import delay_margin_nyquist, max_period
-    from thermobeam.timoshenko import TimoshenkoModel
+    full_plant_loop, kind "margins" against thermobeam.robustness.margins on the same loop."""
+    from thermobeam.campaigns.cases import describe, evaluate_case
+    from thermobeam.plant.timoshenko import TimoshenkoModel
+    from thermobeam.robustness.full_plant import full_plant_loop
+    from thermobeam.robustness.loops import Implementation, LinearLoop
+    from thermobeam.robustness.margins import delay_margin_nyquist, max_period
 
     run = ('loop = "output-feedback"\nmodel = "timoshenko"\nu1_source = "estimate"\n'
            "root_damping = 0.5\n")
@@ -920,7 +922,7 @@ values = ["timoshenko", "slender"]
 
 def test_a_full_model_base_is_refused_naming_the_key():
     # Truth: the key the user wrote; the plant of the cases is [run] model.
-    from thermobeam.campaign import parse_spec
+    from thermobeam.campaigns.engine import parse_spec
 
     spec = ('[base]\npreset = "paper"\n[base.model]\nkind = "timoshenko"\n'
             '[run]\nkind = "rate"\nloop = "state-feedback"\n')
@@ -942,7 +944,7 @@ def test_a_bad_scheduler_fails_in_one_line_before_any_client(tmp_path, address, 
     spec = tmp_path / "s.toml"
     spec.write_text('name = "s"\n[base]\npreset = "paper"\n[run]\nkind = "spectrum"\n'
                     'loop = "open"\n')
-    run = subprocess.run([sys.executable, "-m", "thermobeam.cli", "campaign", str(spec),
+    run = subprocess.run([sys.executable, "-m", "thermobeam", "campaign", str(spec),
                           "--store", str(tmp_path / "s.zarr"), "--scheduler", address],
                          capture_output=True, text=True, timeout=60)
     assert run.returncode == 2

@@ -1,5 +1,5 @@
 """Campaign stores that are verified, have one driver, and survive full disks and signals
-(thermobeam.campaign_store, thermobeam.campaign; docs/campaigns.md, issue 18).
+(thermobeam.campaigns.store, thermobeam.campaigns.engine; docs/campaigns.md, issue 18).
 
 Every case runs on the small general system of tests/test_campaign.py, so that a case takes a
 fraction of a second.  The independent truths:
@@ -38,20 +38,21 @@ import pytest
 import xarray as xr
 
 from test_campaign import BASE  # the small general system both files run
-from thermobeam import campaign, campaign_store
-from thermobeam.atlas import AtlasSettings, run_atlas
-from thermobeam.campaign import NONDETERMINISTIC, build_cases, parse_spec, run_campaign
-from thermobeam.campaign_store import (
+from thermobeam.campaigns import engine as campaign
+from thermobeam.campaigns import store as campaign_store
+from thermobeam.campaigns.cases import KINDS, make_case, run_settings
+from thermobeam.campaigns.engine import NONDETERMINISTIC, build_cases, parse_spec, run_campaign
+from thermobeam.campaigns.store import (
     case_checksums,
     column_checksums,
     store_counts,
     verify_store,
 )
-from thermobeam.cases import KINDS, make_case, run_settings
 from thermobeam.cli import main
 from thermobeam.errors import ConfigError, ParameterError
 from thermobeam.examples.plants import generic_output_feedback_scenario
-from thermobeam.scenario import scenario_from_document
+from thermobeam.runs.scenario import scenario_from_document
+from thermobeam.studies.atlas import AtlasSettings, run_atlas
 
 SPECTRUM = BASE + '[run]\nkind = "spectrum"\nloop = "state-feedback"\n'
 #: Six cases, one refused (c1bar = -1 is recorded as failed before any work).
@@ -269,7 +270,7 @@ def _driver(cwd: Path, *extra: str, pause: str | None = None) -> subprocess.Pope
     env = {**os.environ, **WORKER_ENV, "PYTHONUNBUFFERED": "1"}
     if pause:
         env["THERMOBEAM_TEST_PAUSE_AT"] = pause
-    return subprocess.Popen([sys.executable, "-m", "thermobeam.campaign", "six.toml", "--store",
+    return subprocess.Popen([sys.executable, "-m", "thermobeam", "campaign", "six.toml", "--store",
                              "store", "--quiet", *extra], env=env, cwd=cwd,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 
@@ -293,7 +294,7 @@ def test_two_drivers_on_a_new_store_the_second_is_refused_until_the_first_is_kil
     try:
         _wait_for(first, "campaign-locked")
         assert not store.exists()
-        second = subprocess.run([sys.executable, "-m", "thermobeam.campaign", "six.toml",
+        second = subprocess.run([sys.executable, "-m", "thermobeam", "campaign", "six.toml",
                                  "--store", "store", "--scheduler", scheduler], cwd=tmp_path,
                                 capture_output=True, text=True, timeout=120)
         assert second.returncode == 2 and "Traceback" not in second.stderr
@@ -398,8 +399,8 @@ def test_a_driver_killed_inside_a_write_resumes_to_the_uninterrupted_store(
     store = tmp_path / "store"
     env_chunks = {"THERMOBEAM_TEST_PAUSE_AT": "campaign-write:60"}
     proc = subprocess.Popen(
-        [sys.executable, "-c", "import sys, thermobeam.campaign_store as s; "
-         f"s.CHUNK_BYTES = {SMALL_CHUNKS}; import thermobeam.campaign as c; "
+        [sys.executable, "-c", "import sys, thermobeam.campaigns.store as s; "
+         f"s.CHUNK_BYTES = {SMALL_CHUNKS}; import thermobeam.campaigns.engine as c; "
          "sys.exit(c.main(sys.argv[1:]))", str(spec), "--store", str(store), "--scheduler",
          scheduler, "--quiet"], env={**os.environ, **WORKER_ENV, **env_chunks},
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -427,7 +428,7 @@ def _stopped(argv, signum, cwd, ready, after: float = 0.0):
     signal, workers' lines included)."""
     env = {**os.environ, **WORKER_ENV, "PYTHONUNBUFFERED": "1",
            "THERMOBEAM_TEST_PAUSE_AT": "campaign-batch:0.01"}
-    proc = subprocess.Popen([sys.executable, "-m", "thermobeam.cli", *argv], cwd=cwd, env=env,
+    proc = subprocess.Popen([sys.executable, "-m", "thermobeam", *argv], cwd=cwd, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         before = ""
@@ -512,7 +513,7 @@ def test_an_interrupted_cluster_whose_quick_close_times_out_is_not_closed_again_
 #: real stderr there).
 _COMM_CLOSED = """
 import logging
-from thermobeam import campaign
+from thermobeam.campaigns import engine as campaign
 try:
     with campaign.dask_client(None, 1):
         raise KeyboardInterrupt

@@ -24,8 +24,8 @@ import numpy as np
 import pytest
 
 import thermobeam as tb
-import thermobeam.expressions
-import thermobeam.observer
+import thermobeam._core.expressions
+import thermobeam.design.observer
 from thermobeam.cli import main
 from thermobeam.errors import ConfigError, ParameterError, ThermobeamError
 
@@ -83,13 +83,13 @@ def _propagate(S0=None, U=None, method="expm", **options):
 
 
 def _design_K(poles, system=None):
-    from thermobeam.control import design_K
+    from thermobeam.design.control import design_K
 
     return design_K(system or _two_state_system(), poles=poles)
 
 
 def _kernels_not_hurwitz():
-    from thermobeam.kernels import solve_controller_kernels
+    from thermobeam.design.kernels import solve_controller_kernels
 
     sy = _sys(A=[[0.5]])
     return solve_controller_kernels(sy, np.array([[0.0]]), nx=24)  # A + B K = +0.5
@@ -109,7 +109,7 @@ def _spec(d: Path, name: str = "spec.toml", text: str = REFUSED_SPEC) -> Path:
 
 def _store(d: Path, name: str) -> Path:
     """A campaign store of REFUSED_SPEC (its one case failed) at ``d / name``."""
-    from thermobeam.campaign import run_campaign
+    from thermobeam.campaigns.engine import run_campaign
 
     run_campaign(_spec(d), d / name, progress=False)
     return d / name
@@ -135,7 +135,7 @@ def _locked(d: Path) -> object:
     """A campaign on a store whose lock another process (pid 4242) holds."""
     import fcntl
 
-    from thermobeam.campaign import run_campaign
+    from thermobeam.campaigns.engine import run_campaign
 
     with open(d / ".s.lock", "w") as held:
         held.write("4242\n")
@@ -148,7 +148,7 @@ def _small_disk(d: Path) -> object:
     import shutil
     from unittest import mock
 
-    from thermobeam.campaign import run_campaign
+    from thermobeam.campaigns.engine import run_campaign
 
     usage = shutil.disk_usage(d)
     with mock.patch("shutil.disk_usage", lambda p: usage._replace(free=1000)):
@@ -161,7 +161,7 @@ def _full_disk(d: Path) -> object:
 
     from zarr.storage import LocalStore
 
-    from thermobeam.campaign import run_campaign
+    from thermobeam.campaigns.engine import run_campaign
 
     async def full(self, key, value, *args, **kw):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(self.root))
@@ -355,13 +355,13 @@ CASES: list[Case] = [
     api("solve_controller_kernels(A = 0.5, K = 0)", "K", ParameterError,
         lambda d: _kernels_not_hurwitz()),
     api("SampledMeasurement(period=0)", "period", ParameterError,
-        lambda d: tb.observer.SampledMeasurement(period=0.0)),
+        lambda d: tb.design.observer.SampledMeasurement(period=0.0)),
     api("make_grid('chebyshev', 3)", "nx", ParameterError,
         lambda d: tb.make_grid("chebyshev", 3)),
     api("simulate_scenario(paper, loop='closed')", "loop", ParameterError,
         lambda d: tb.simulate_scenario(tb.load_preset("paper"), loop="closed")),
     api("compile_expression('x.__class__', 'xi0')", "xi0", ParameterError,
-        lambda d: tb.expressions.compile_expression("x.__class__", "xi0")),
+        lambda d: tb._core.expressions.compile_expression("x.__class__", "xi0")),
     api("simulate_scenario(load_preset('paper', model={'kind': 'timoshenko'}))",
         "[model] kind", ParameterError,
         lambda d: tb.simulate_scenario(tb.load_preset("paper", model={"kind": "timoshenko"}))),
@@ -485,7 +485,7 @@ Every input below is refused before any work with one line that names the key th
 the command line exits with status 2 and prints no traceback; the Python API raises
 `ParameterError` (a bad value), `ConfigError` (a malformed file or an unknown key) or
 `ResourceError` (more memory than the machine has), all subclasses of `ThermobeamError`.
-Expressions in a config are evaluated by the whitelist evaluator of `thermobeam.expressions`
+Expressions in a config are evaluated by the whitelist evaluator of `thermobeam._core.expressions`
 (nothing is executed; rows with `__import__`, `__class__`, lambdas and comprehensions). `DIR`
 stands for the test's temporary directory (the cases run inside it, so it is written `.`);
 `simulate …` for a small run,

@@ -7,7 +7,7 @@ import pytest
 import xarray as xr
 
 from thermobeam.cli import main
-from thermobeam.results import open_results
+from thermobeam.runs.results import open_results
 
 REQUIRED_SUMMARY = ("scenario", "loop", "completed", "error", "discretisation", "nx", "dt_out",
                     "t_final_requested", "time_method", "time_method_requested", "time_step",
@@ -194,7 +194,7 @@ def test_figures_leave_pyplot_and_the_backend_alone(tmp_path):
     code = (
         "import sys, numpy as np, matplotlib\n"
         "from pathlib import Path\n"
-        "from thermobeam import plots\n"
+        "from thermobeam.reports import plots\n"
         "out = Path(sys.argv[1])\n"
         "t = np.linspace(0, 1, 11); x = np.linspace(0, 1, 5)\n"
         "plots.lines(out / 'a.png', t, {'y': np.exp(-t)}, 'title', 'y')\n"

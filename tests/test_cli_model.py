@@ -4,8 +4,10 @@
 Each test names its independent truth: the eigenvalues of the full plant's matrix
 (``TimoshenkoPlant(...).A``, with the law ``U = F Pi P`` added by hand for state feedback)
 computed here with numpy; the matrix exponential of that matrix applied to the initial state
-(not thermobeam.loops.simulate_loop's stepping); simulate_loop run directly on the loop of
-thermobeam.full_plant (u1 from the estimate, where the loop has an observer block the test
+(not thermobeam.robustness.loops.simulate_loop's stepping); simulate_loop run directly on the loop
+of
+thermobeam.robustness.full_plant (u1 from the estimate, where the loop has an observer block the
+test
 does not rebuild); the model's energy of those states; the run without any model flag; and
 for bad inputs the flag or key the user wrote.
 
@@ -25,13 +27,13 @@ import scipy.linalg
 
 from plants import SMALL_BLADE_CONFIG, small_blade_config
 from thermobeam.cli import main
-from thermobeam.full_plant import full_plant_loop, full_state_from_slender
-from thermobeam.loops import Implementation, LinearLoop, simulate_loop
-from thermobeam.results import open_results
-from thermobeam.runs import design_loop, initial_loop_state
-from thermobeam.scenario import load_config
-from thermobeam.timoshenko import TimoshenkoModel, TimoshenkoPlant
-from thermobeam.timoshenko_energy import TimoshenkoEnergy
+from thermobeam.plant.timoshenko import TimoshenkoModel, TimoshenkoPlant
+from thermobeam.plant.timoshenko_energy import TimoshenkoEnergy
+from thermobeam.robustness.full_plant import full_plant_loop, full_state_from_slender
+from thermobeam.robustness.loops import Implementation, LinearLoop, simulate_loop
+from thermobeam.runs.results import open_results
+from thermobeam.runs.run import design_loop, initial_loop_state
+from thermobeam.runs.scenario import load_config
 
 EIGENVALUE = re.compile(r"([+-]\d+\.\d+)([+-]\d+\.\d+)i")
 
@@ -152,7 +154,7 @@ def test_simulate_is_the_exponential_of_the_full_loop(tmp_path, config, designs,
 
 
 def test_simulate_output_feedback_u1_from_the_estimate(tmp_path, config, designs):
-    """Truth: thermobeam.loops.simulate_loop run here on full_plant_loop of the slender
+    """Truth: thermobeam.robustness.loops.simulate_loop run here on full_plant_loop of the slender
     output-feedback design (u1 from the estimate, a damped root), from the full state of the
     slender initial data and the slender run's observer error: X(t) and the observer error
     of X (the error block e of the loop state) are the run's."""
@@ -316,14 +318,14 @@ def test_bad_model_input_is_one_line_naming_it(tmp_path, config, monkeypatch, ca
                                                 bad, name):
     """Truth: the flag or key the user wrote (``bad``: a config of :data:`CONFIGS`), named in
     one line, exit 2, before any design (the design would raise here), nothing written."""
-    import thermobeam.implemented
-    import thermobeam.runs
+    import thermobeam.robustness.implemented
+    import thermobeam.runs.run
 
     def no_design(*args, **kwargs):
         raise AssertionError("designed before the input was checked")
 
-    monkeypatch.setattr(thermobeam.implemented, "design_loop", no_design)
-    monkeypatch.setattr(thermobeam.runs, "design_loop", no_design)
+    monkeypatch.setattr(thermobeam.robustness.implemented, "design_loop", no_design)
+    monkeypatch.setattr(thermobeam.runs.run, "design_loop", no_design)
     path = config
     if bad is not None:
         path = tmp_path / "bad.toml"

@@ -1,5 +1,6 @@
 """``thermobeam simulate`` with the implementation perturbations: a held command, delays, an
-actuator limit (thermobeam.implemented through thermobeam.loops.simulate_loop).
+actuator limit (thermobeam.robustness.implemented through
+thermobeam.robustness.loops.simulate_loop).
 
 Each test names its independent truth: the rate of the one-period map of the sampled loop or
 the rightmost root of the delay-line discretisation (:meth:`LinearLoop.rate`, spectra, not
@@ -22,10 +23,10 @@ import pytest
 
 from plants import small_blade_config
 from thermobeam.cli import main
-from thermobeam.loops import Implementation, LinearLoop
-from thermobeam.results import open_results
-from thermobeam.runs import design_loop
-from thermobeam.scenario import load_config
+from thermobeam.robustness.loops import Implementation, LinearLoop
+from thermobeam.runs.results import open_results
+from thermobeam.runs.run import design_loop
+from thermobeam.runs.scenario import load_config
 
 
 @pytest.fixture(scope="module")
@@ -133,7 +134,7 @@ def test_measurement_delay_rate_is_the_delay_lines(tmp_path, config, loops):
 
 
 def test_no_perturbation_is_the_ideal_run(tmp_path, config):
-    """Truth: the ideal ``simulate`` (thermobeam.simulate's exponential propagator on the
+    """Truth: the ideal ``simulate`` (thermobeam.numerics.simulate's exponential propagator on the
     designed operator).  ``--input-delay 0`` takes the implemented path with nothing to
     implement: the reconstructed fields, input, energies and observer errors are the ideal
     run's, to 1e-6 of each series' peak (measured: up to 1.3e-7, the two exponentials of
@@ -219,14 +220,14 @@ def test_a_combination_the_model_does_not_cover_is_refused(tmp_path, config, mon
                                                             capsys, flags, flag):
     """Truth: the flag the user wrote, named in one line, exit 2, before any design (the
     design would raise here) and with nothing written."""
-    import thermobeam.implemented
-    import thermobeam.runs
+    import thermobeam.robustness.implemented
+    import thermobeam.runs.run
 
     def no_design(*args, **kwargs):
         raise AssertionError("designed before the flags were checked")
 
-    monkeypatch.setattr(thermobeam.implemented, "design_loop", no_design)
-    monkeypatch.setattr(thermobeam.runs, "design_loop", no_design)
+    monkeypatch.setattr(thermobeam.robustness.implemented, "design_loop", no_design)
+    monkeypatch.setattr(thermobeam.runs.run, "design_loop", no_design)
     rc, _, out = simulate(tmp_path, config, "o", *flags)
     err = capsys.readouterr().err
     assert rc == 2, err
@@ -259,8 +260,8 @@ def test_negative_values_are_refused(tmp_path, config, capsys, flags, flag):
 def test_periods_and_delays_beyond_t_final_are_refused_before_any_work(key, impl):
     # Before: an extreme period reached the step arithmetic as a ZeroDivisionError.
     from thermobeam.errors import ParameterError
-    from thermobeam.implemented import check_implemented
-    from thermobeam.scenario import load_preset
+    from thermobeam.robustness.implemented import check_implemented
+    from thermobeam.runs.scenario import load_preset
 
     sc = load_preset("paper", simulation={"t_final": 1.0})
     with pytest.raises(ParameterError, match="must not exceed t_final") as info:

@@ -11,9 +11,9 @@ import pytest
 
 from mms import generic_test_plant
 from thermobeam import SemiDiscretePlant, load_preset, make_grid, propagate
-from thermobeam.control import design_K, direct_state_feedback
-from thermobeam.kernels import solve_controller_kernels
-from thermobeam.runs import simulate_scenario
+from thermobeam.design.control import design_K, direct_state_feedback
+from thermobeam.design.kernels import solve_controller_kernels
+from thermobeam.runs.run import simulate_scenario
 
 PAPER = load_preset("paper")
 

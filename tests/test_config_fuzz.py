@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from thermobeam.errors import ConfigError, ParameterError
-from thermobeam.scenario import _SECTIONS, Scenario, load_config
+from thermobeam.runs.scenario import _SECTIONS, Scenario, load_config
 
 VALID_KEYS = {name: [f.name for f in fields(cls)] for name, cls in _SECTIONS.items()}
 

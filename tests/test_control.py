@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from thermobeam import MixedSystem, ParameterError, SemiDiscretePlant, make_grid
-from thermobeam.control import c1bar_sufficient_bound, design_K, direct_state_feedback
+from thermobeam.design.control import c1bar_sufficient_bound, design_K, direct_state_feedback
 
 E1, E2, A, B = 0.8, 1.25, 1.5, 0.7
 

@@ -28,9 +28,9 @@ from mms import (
     mms_error,
     observed_orders,
 )
-from thermobeam.grid import make_grid
-from thermobeam.semidiscrete import SemiDiscretePlant
-from thermobeam.simulate import propagate
+from thermobeam.numerics.grid import make_grid
+from thermobeam.numerics.simulate import propagate
+from thermobeam.plant.semidiscrete import SemiDiscretePlant
 
 # Rightmost open-loop eigenvalue of the blade (Chebyshev, nx = 24..128 agree to ~1e-8).
 BLADE_LAMBDA = 7.2262876

@@ -22,22 +22,22 @@ from plants import (
     generic_plant,
 )
 from thermobeam import MixedSystem, ParameterError, SemiDiscretePlant, make_grid
-from thermobeam.control import (
+from thermobeam.design.control import (
     c1bar_sufficient_bound,
     design_K,
     design_state_feedback,
     direct_state_feedback,
 )
-from thermobeam.gains import AppendixGains, State, u_direct
-from thermobeam.kernels import (
+from thermobeam.design.gains import AppendixGains, State, u_direct
+from thermobeam.design.kernels import (
     design_observer,
     inverse_kernels,
     observer_gains,
     solve_controller_kernels,
     solve_observer_kernels,
 )
-from thermobeam.kernels.observer import place_L_d, place_L_x
-from thermobeam.kernels.power_series import solve_power_series
+from thermobeam.design.kernels.observer import place_L_d, place_L_x
+from thermobeam.design.kernels.power_series import solve_power_series
 
 
 def refused(parameter: str, call, *args, match: str | None = None, **kwargs) -> ParameterError:
@@ -170,9 +170,9 @@ def test_law_refuses_kernels_of_another_system_or_K(const_kernels):
     ({"K_poles": [2.0]}, "K_poles"), ({"K": [[1.0]]}, "K"), ({"K_poles": None}, "K"),
 ])
 def test_design_state_feedback_checks_everything_before_solving(monkeypatch, kwargs, parameter):
-    import thermobeam.kernels
+    import thermobeam.design.kernels
 
-    monkeypatch.setattr(thermobeam.kernels, "solve_controller_kernels", _no_solve)
+    monkeypatch.setattr(thermobeam.design.kernels, "solve_controller_kernels", _no_solve)
     plant = SemiDiscretePlant(constant_plant(), make_grid("chebyshev", 16))
     kwargs = {"K_poles": [-1.0], **kwargs}
     refused(parameter, design_state_feedback, plant, **kwargs)
@@ -211,7 +211,7 @@ def test_appendix_gains_check_their_inputs(const_kernels):
     ({"solver": "lu"}, "solver", "option"),
 ])
 def test_design_observer_checks_everything_before_solving(monkeypatch, kwargs, parameter, match):
-    import thermobeam.kernels.observer as obs
+    import thermobeam.design.kernels.observer as obs
 
     sy = generic_plant()  # c0 = 0.6
     if parameter in ("max_iter", "method"):  # checked by the kernel solver itself, first thing
@@ -222,7 +222,7 @@ def test_design_observer_checks_everything_before_solving(monkeypatch, kwargs, p
 
 
 def test_observer_assumptions_are_checked_before_solving(monkeypatch):
-    import thermobeam.kernels.observer as obs
+    import thermobeam.design.kernels.observer as obs
 
     monkeypatch.setattr(obs, "solve_observer_kernels", _no_solve)
     coeffs = generic_test_plant_coefficients()
@@ -259,7 +259,7 @@ def _f22_scenarios():
 
 
 def test_study_design_key_follows_the_system_content():
-    from thermobeam.study import _design_key
+    from thermobeam.runs.study import _design_key
 
     a, b = _f22_scenarios()
     assert np.array_equal(design_K(a.system, poles=a.design.K_poles),
@@ -270,7 +270,7 @@ def test_study_design_key_follows_the_system_content():
 
 
 def test_design_loop_cache_does_not_share_kernels_between_systems():
-    from thermobeam.runs import design_loop
+    from thermobeam.runs.run import design_loop
 
     a, b = _f22_scenarios()
     cache: dict = {}

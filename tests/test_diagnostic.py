@@ -1,4 +1,5 @@
-"""thermobeam.diagnostic: the chains' closed forms against the semi-discrete spectra, exact
+"""thermobeam.robustness.diagnostic: the chains' closed forms against the semi-discrete spectra,
+exact
 transport eigenvalues and a recomputation from Table I; the verdicts' logic; the command line.
 
 Independent truths: (1) a pure transport loop of the general class has the exact eigenvalues
@@ -14,20 +15,20 @@ import numpy as np
 import pytest
 
 import thermobeam as tb
-from thermobeam.blade import EB_CANTILEVER_ROOT, Blade
 from thermobeam.cli import main
-from thermobeam.diagnostic import (
+from thermobeam.errors import ParameterError
+from thermobeam.model.blade import EB_CANTILEVER_ROOT, Blade
+from thermobeam.numerics.grid import make_grid
+from thermobeam.plant.timoshenko import TimoshenkoModel, full_timoshenko_plant
+from thermobeam.robustness.diagnostic import (
     Actuation,
     diagnose,
     full_chains,
     slender_chain,
     unstable_spectrum,
 )
-from thermobeam.errors import ParameterError
-from thermobeam.grid import make_grid
-from thermobeam.runs import build_plant
-from thermobeam.scenario import general_scenario
-from thermobeam.timoshenko import TimoshenkoModel, full_timoshenko_plant
+from thermobeam.runs.run import build_plant
+from thermobeam.runs.scenario import general_scenario
 
 
 def _transport(q1: float) -> tb.MixedSystem:
@@ -168,7 +169,7 @@ def test_params_names_a_bad_grid_flag(capsys):
 
 def test_real_blade_preset_is_the_sourced_blade():
     # The preset's numbers are the flow module's (piston theory) and the documented choices.
-    from thermobeam.flow import piston_coefficients, real_blade_flow
+    from thermobeam.model.flow import piston_coefficients, real_blade_flow
 
     sc = tb.load_preset("real-blade")
     assert sc.model.kind == "timoshenko" and sc.model.mu is None
@@ -194,7 +195,7 @@ def test_flow_table_sets_the_coefficients_and_excludes_them():
 
 def test_kelvin_voigt_is_refused_on_the_slender_plant():
     # The slender plant would drop it silently: every way to run it refuses, naming the key.
-    from thermobeam.runs import simulate_scenario
+    from thermobeam.runs.run import simulate_scenario
 
     sc = tb.load_preset("real-blade").with_overrides({"model": {"kind": "slender"}})
     with pytest.raises(ParameterError, match=r"\[damping\] loss_factor"):
@@ -247,7 +248,7 @@ def test_envelope_is_a_campaign(tmp_path, capsys):
     # the values are checked against the closed forms and against diagnose() directly.
     import xarray as xr
 
-    from thermobeam.diagnostic import envelope_grid
+    from thermobeam.robustness.diagnostic import envelope_grid
 
     spec = tmp_path / "env.toml"
     spec.write_text(ENVELOPE_SPEC)
@@ -278,7 +279,7 @@ def test_envelope_is_a_campaign(tmp_path, capsys):
 def test_envelope_grid_refuses_another_store():
     import xarray as xr
 
-    from thermobeam.diagnostic import envelope_grid
+    from thermobeam.robustness.diagnostic import envelope_grid
 
     with pytest.raises(ParameterError, match="not an envelope campaign"):
         envelope_grid(xr.Dataset({"x": ("case", [1.0])}))

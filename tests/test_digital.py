@@ -1,4 +1,4 @@
-"""The digital LQG of thermobeam.digital, each check against an independent truth.
+"""The digital LQG of thermobeam.digital.lqg, each check against an independent truth.
 
 * the sampled-data model against a Radau integration of the continuous plant (scipy's
   solve_ivp, tight tolerances), input switched at t_k + delta_u, the measurement read at
@@ -21,10 +21,10 @@ import numpy as np
 import pytest
 import scipy.integrate
 
-from thermobeam import digital as dg
+from thermobeam.digital import lqg as dg
 from thermobeam.errors import ParameterError
-from thermobeam.implemented import full_model
-from thermobeam.scenario import load_preset
+from thermobeam.robustness.implemented import full_model
+from thermobeam.runs.scenario import load_preset
 
 
 @pytest.fixture(scope="module")

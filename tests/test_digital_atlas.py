@@ -1,4 +1,4 @@
-"""The margins of a digital controller (thermobeam.digital_atlas).
+"""The margins of a digital controller (thermobeam.digital.atlas).
 
 Independent truths: the stable-range search against stability tests with known boundaries;
 the late-growth measure against exponential energies (closed form); the stationary noise
@@ -11,12 +11,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from thermobeam import digital as dg
-from thermobeam import digital_atlas as da
-from thermobeam import digital_robust as rb
+from thermobeam.digital import atlas as da
+from thermobeam.digital import lqg as dg
+from thermobeam.digital import robust as rb
 from thermobeam.errors import ParameterError
-from thermobeam.implemented import full_model
-from thermobeam.scenario import load_preset
+from thermobeam.robustness.implemented import full_model
+from thermobeam.runs.scenario import load_preset
 
 
 @pytest.mark.parametrize("lo, hi", [(0.93, 1.04), (0.8, 1.25), (0.999, 1.2)])

@@ -1,4 +1,4 @@
-"""The reduced-order digital LQG of thermobeam.digital_reduced, each check against a truth.
+"""The reduced-order digital LQG of thermobeam.digital.reduced, each check against a truth.
 
 * the reduced model's eigenvalues are the kept eigenvalues of the full plant (numpy's eig of
   the full A), to 1e-9 relative;
@@ -18,10 +18,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from thermobeam import digital as dg
-from thermobeam import digital_reduced as dr
-from thermobeam.implemented import full_model
-from thermobeam.scenario import load_preset
+from thermobeam.digital import lqg as dg
+from thermobeam.digital import reduced as dr
+from thermobeam.robustness.implemented import full_model
+from thermobeam.runs.scenario import load_preset
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,7 @@
-"""The robust digital controller (thermobeam.digital_robust, thermobeam.digital_run).
+"""The robust digital controller (thermobeam.digital.robust, thermobeam.digital.run).
 
 Independent truths: the smoothed radius's gradient against central finite differences; its
-per-loop radii against the loop assembled by thermobeam.digital_reduced.reduced_closed_loop
+per-loop radii against the loop assembled by thermobeam.digital.reduced.reduced_closed_loop
 (a second assembly); the canonical modal basis against an orthogonal change of the design
 coordinates (the reduced model must not move); the stored design against the eigenvalues of
 its loops on plants it was not designed on (a finer grid) and against a time simulation of
@@ -16,13 +16,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from thermobeam import digital as dg
-from thermobeam import digital_reduced as dr
-from thermobeam import digital_robust as rb
 from thermobeam.cli import main
+from thermobeam.digital import lqg as dg
+from thermobeam.digital import reduced as dr
+from thermobeam.digital import robust as rb
 from thermobeam.errors import ParameterError
-from thermobeam.implemented import full_model
-from thermobeam.scenario import load_preset
+from thermobeam.robustness.implemented import full_model
+from thermobeam.runs.scenario import load_preset
 
 SMALL = rb.RobustSettings(nx=16, training=(rb.Perturbation(), rb.Perturbation(E=1.05)),
                           betas=(1e3,), iterations=4)

@@ -1,8 +1,8 @@
 """The documentation states what the code does.
 
 * docs/choices.md: the table "All defaults" lists every key of the config sections exactly once
-  with the default of its dataclass (``thermobeam.blade``: BladeParameters, BladeScenario,
-  OpenChoices; ``thermobeam.scenario``: InitialData, DesignParameters, SimulationSettings) and
+  with the default of its dataclass (``thermobeam.model.blade``: BladeParameters, BladeScenario,
+  OpenChoices; ``thermobeam.runs.scenario``: InitialData, DesignParameters, SimulationSettings) and
   the value of the ``paper`` preset; the defaults quoted in the table of open choices agree.
 * No page says "next issue", "next session" or names an issue by number: the docs describe the
   code as it is.
@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from thermobeam.blade import BladeParameters, BladeScenario, OpenChoices, StructuralDamping
-from thermobeam.scenario import (
+from thermobeam.model.blade import BladeParameters, BladeScenario, OpenChoices, StructuralDamping
+from thermobeam.runs.scenario import (
     DesignParameters,
     InitialData,
     ModelSettings,

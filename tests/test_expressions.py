@@ -10,14 +10,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from thermobeam.errors import ParameterError
-from thermobeam.expressions import (
+from thermobeam._core.expressions import (
     ALLOWED_CONSTANTS,
     ALLOWED_FUNCTIONS,
     MAX_LENGTH,
     Expression,
     compile_expression,
 )
+from thermobeam.errors import ParameterError
 
 X = np.linspace(0.0, 1.0, 11)
 KEY = "initial.xi0"

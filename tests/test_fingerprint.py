@@ -15,9 +15,9 @@ import pytest
 
 from mms import generic_test_plant_coefficients
 from thermobeam import MixedSystem, ParameterError
-from thermobeam.control import design_K
-from thermobeam.fingerprint import design_key
-from thermobeam.system import FINGERPRINT_X
+from thermobeam.design.control import design_K
+from thermobeam.model.fingerprint import design_key
+from thermobeam.model.system import FINGERPRINT_X
 
 
 def generic(**changes) -> MixedSystem:
@@ -81,9 +81,9 @@ def test_fingerprint_is_stable_across_pickling_and_processes():
     t = pickle.loads(pickle.dumps(s))
     assert t is not s and t.fingerprint() == s.fingerprint()
     # another interpreter, another hash seed, other object ids: the blade of the paper
-    from thermobeam.blade import Blade
+    from thermobeam.model.blade import Blade
 
-    code = "from thermobeam.blade import Blade; print(Blade().mixed_system().fingerprint())"
+    code = "from thermobeam.model.blade import Blade; print(Blade().mixed_system().fingerprint())"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, env={**os.environ, "PYTHONHASHSEED": "12345"}).stdout
     assert out.strip() == Blade().mixed_system().fingerprint()

@@ -1,4 +1,4 @@
-"""Piston-theory flow coefficients (thermobeam.flow; docs/theory/flow.md), against truths
+"""Piston-theory flow coefficients (thermobeam.model.flow; docs/theory/flow.md), against truths
 computed here independently of the module:
 
 * the dimensional force per length by hand from the SI numbers, with omega0, E I and k'GA
@@ -21,11 +21,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from thermobeam.blade import Blade
 from thermobeam.errors import ParameterError
-from thermobeam.flow import FlowConditions, piston_coefficients, real_blade_flow
+from thermobeam.model.blade import Blade
+from thermobeam.model.flow import FlowConditions, piston_coefficients, real_blade_flow
 
-# Table I, SI, written out again (not read from thermobeam.blade)
+# Table I, SI, written out again (not read from thermobeam.model.blade)
 E, G, RHO_S, A, I, K_SHEAR, L = 200e9, 77.5e9, 7833.0, 0.005, 0.00013876, 0.53066, 1.0
 EI = E * I
 OMEGA0 = 1.8751040687119611**2 * math.sqrt(EI / (RHO_S * A * L**4))  # rad/s

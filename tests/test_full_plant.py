@@ -1,5 +1,5 @@
 """A design on a plant with its own state (LinearLoop.on_plant) and the slender design on the
-full Timoshenko plant (thermobeam.full_plant).
+full Timoshenko plant (thermobeam.robustness.full_plant).
 
 Truths: a change of coordinates of the plant (P = T S) changes no rate, margin or trajectory
 of any implementation, so every number must equal the nominal loop's; the loop matrix of a
@@ -14,12 +14,12 @@ import pytest
 import scipy.signal
 
 from thermobeam.errors import ParameterError
-from thermobeam.full_plant import full_plant_loop, full_state_from_slender
-from thermobeam.loops import Implementation, LinearLoop, SimulatedPlant, simulate_loop
-from thermobeam.margins import delay_margin_nyquist
-from thermobeam.runs import build_plant, design_loop, state_feedback_design
-from thermobeam.scenario import paper_scenario
-from thermobeam.timoshenko import TimoshenkoModel, TimoshenkoPlant
+from thermobeam.plant.timoshenko import TimoshenkoModel, TimoshenkoPlant
+from thermobeam.robustness.full_plant import full_plant_loop, full_state_from_slender
+from thermobeam.robustness.loops import Implementation, LinearLoop, SimulatedPlant, simulate_loop
+from thermobeam.robustness.margins import delay_margin_nyquist
+from thermobeam.runs.run import build_plant, design_loop, state_feedback_design
+from thermobeam.runs.scenario import paper_scenario
 
 
 def _small_loop() -> LinearLoop:
@@ -130,9 +130,9 @@ def test_slender_design_on_the_full_plant_converges_as_mu_tends_to_zero(blade_lo
 
 
 def test_full_state_from_slender_keeps_the_physical_fields(blade_loops):
-    # Truth: the slender state's own physical reconstruction (thermobeam.physics) and the
+    # Truth: the slender state's own physical reconstruction (thermobeam.plant.physics) and the
     # full plant's Riemann variables read back with varpi_t = (r + l)/(2 s) etc.
-    from thermobeam.physics import Reconstruction
+    from thermobeam.plant.physics import Reconstruction
 
     sc, plant, _, _ = blade_loops
     ini = sc.initial_values()
@@ -153,7 +153,7 @@ def test_full_state_from_slender_keeps_the_physical_fields(blade_loops):
 def test_the_matched_damper_makes_the_root_non_reflecting(blade_loops):
     # Truth: p(1) = ((1 - k/m) q(1) + 2 u1) / (1 + k/m) no longer depends on the incoming q(1)
     # when k = m = sqrt(mu); a bad mu is refused naming it.
-    from thermobeam.full_plant import model_at
+    from thermobeam.robustness.full_plant import model_at
 
     sc, plant, _, _ = blade_loops
     base = TimoshenkoModel.from_blade(sc.blade)

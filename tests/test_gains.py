@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 
 from plants import GENERIC_K, generic_plant
-from thermobeam.gains import AppendixGains, State, u_direct
-from thermobeam.kernels import inverse_kernels, solve_controller_kernels
-from thermobeam.kernels.checks import ProbeState, plant_rates
+from thermobeam.design.gains import AppendixGains, State, u_direct
+from thermobeam.design.kernels import inverse_kernels, solve_controller_kernels
+from thermobeam.design.kernels.checks import ProbeState, plant_rates
 
 
 def probe(sy):

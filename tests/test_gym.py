@@ -3,8 +3,9 @@
 * The exact step against a Radau solve of the continuous plant with the delayed, held input.
 * The trajectories under the baseline policies against the library's simulation of the same
   loop with the same sampling: ``thermobeam simulate --control-period`` (its entry
-  ``thermobeam.implemented.simulate_implemented``, through ``thermobeam.loops.simulate_loop``)
-  and ``thermobeam.digital.simulate`` for the digital LQG, to 1e-10 relative.
+  ``thermobeam.robustness.implemented.simulate_implemented``, through
+  ``thermobeam.robustness.loops.simulate_loop``)
+  and ``thermobeam.digital.lqg.simulate`` for the digital LQG, to 1e-10 relative.
 * Gymnasium's ``check_env`` on every registered id; seeding; fresh arrays; the vector
   environment against single environments; option errors naming the option; ``gym-eval``.
 """
@@ -24,20 +25,20 @@ from scipy.integrate import solve_ivp
 
 import thermobeam as tb
 import thermobeam.gym as tg
-from thermobeam import digital as dg
-from thermobeam import digital_robust as rb
 from thermobeam.cli import main
+from thermobeam.design.observer import measurement_map
+from thermobeam.digital import lqg as dg
+from thermobeam.digital import robust as rb
 from thermobeam.errors import ParameterError
 from thermobeam.gym.env import BladeEnv, StepInfo
 from thermobeam.gym.evaluate import evaluate
 from thermobeam.gym.policies import make_policy, robust_digital
 from thermobeam.gym.search import ARSSettings, augmented_random_search
 from thermobeam.gym.vector import BladeVectorEnv
-from thermobeam.implemented import loop_implementation, simulate_implemented
-from thermobeam.loops import Implementation, LinearLoop, simulate_loop
-from thermobeam.observer import measurement_map
-from thermobeam.physics import Reconstruction
-from thermobeam.runs import design_loop, initial_loop_state
+from thermobeam.plant.physics import Reconstruction
+from thermobeam.robustness.implemented import loop_implementation, simulate_implemented
+from thermobeam.robustness.loops import Implementation, LinearLoop, simulate_loop
+from thermobeam.runs.run import design_loop, initial_loop_state
 
 H_SLENDER = 1e-4
 STEPS = 200
@@ -361,9 +362,10 @@ def test_trajectory_equals_thermobeam_simulate_on_the_default_grid():
 
 @pytest.mark.parametrize("kind", ["output-feedback-predictor", "lqr", "lqg"])
 def test_baseline_trajectories_equal_the_library_loop(paper, kind):
-    # The same loops as thermobeam.loops.LinearLoop (the atlas's baselines; the predictor hold
+    # The same loops as thermobeam.robustness.loops.LinearLoop (the atlas's baselines; the
+    # predictor hold
     # of docs/robustness.md §4) through simulate_loop, the engine of thermobeam simulate.
-    from thermobeam.baselines import kalman_observer, lqr_feedback
+    from thermobeam.robustness.baselines import kalman_observer, lqr_feedback
 
     sc, model = paper
     plant = model.plant

@@ -1,7 +1,7 @@
 """SIGINT and SIGTERM in every phase of a real ``thermobeam`` process, and internal errors.
 
 The command line runs as a subprocess; the test hook ``THERMOBEAM_TEST_PAUSE_AT=<point>[:<s>]``
-(thermobeam.output.pause_point) makes it announce a named point on stderr and sleep there, and
+(thermobeam.io.output.pause_point) makes it announce a named point on stderr and sleep there, and
 the signal is sent on the announcement.  Independent truths: the wall clock from the signal to
 the exit, the exit status, stderr, and the files on disk, opened afresh (every results.nc must
 open with all its variables and its full time axis; an earlier run must keep its bytes).
@@ -34,7 +34,7 @@ def interrupt(argv, point, signum, cwd):
     """Run the command line, send ``signum`` when it announces ``point``; (status, seconds
     from the signal to the exit, stderr without the hook's lines)."""
     env = dict(os.environ, THERMOBEAM_TEST_PAUSE_AT=point, PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen([sys.executable, "-m", "thermobeam.cli", *argv], cwd=cwd, env=env,
+    proc = subprocess.Popen([sys.executable, "-m", "thermobeam", *argv], cwd=cwd, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     before = ""
     while not (line := proc.stderr.readline()).startswith("thermobeam: test pause at"):
@@ -76,7 +76,7 @@ def snapshot(root: Path):
 def earlier(tmp_path_factory) -> Path:
     """A complete earlier run (simulate) to be protected by the interrupted ones."""
     out = tmp_path_factory.mktemp("earlier") / "run"
-    subprocess.run([sys.executable, "-m", "thermobeam.cli", *SIM, "--out", str(out)],
+    subprocess.run([sys.executable, "-m", "thermobeam", *SIM, "--out", str(out)],
                    check=True, capture_output=True)
     return out
 
@@ -172,12 +172,12 @@ def test_reproduce_interrupted_over_an_earlier_run_keeps_it(tmp_path, earlier):
 
 
 def test_an_internal_error_is_one_line_and_a_traceback_file(tmp_path, capsys, monkeypatch):
-    import thermobeam.runs
+    import thermobeam.runs.run
 
     def broken(*args, **kw):
         raise RuntimeError("a bug deep inside")
 
-    monkeypatch.setattr(thermobeam.runs, "simulate_scenario", broken)
+    monkeypatch.setattr(thermobeam.runs.run, "simulate_scenario", broken)
     assert main([*SIM, "--out", str(tmp_path / "run")]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err

@@ -4,12 +4,14 @@ Independent truths used (each test names its own):
 
 * Definition-based residual (docs/theory/controller_kernels.md §7): beta and beta_t from the
   definition (cxi2bt) with the plant right-hand sides, by Gauss quadrature of the kernel callables
-  (:mod:`thermobeam.kernels.checks`); no kernel equation is used.
+  (:mod:`thermobeam.design.kernels.checks`); no kernel equation is used.
 * Constant c1, c2: exact successive approximations in polynomial arithmetic
-  (:func:`thermobeam.kernels.references.constant_case_picard`, our own derivation) and the exact
+  (:func:`thermobeam.design.kernels.references.constant_case_picard`, our own derivation) and the
+  exact
   rational values of ``scripts/constant_case_exact.py`` (docs/theory/controller_kernels.md §7).
 * Point source alone / step source alone: closed-form sine modes with the quasi-static part
-  subtracted, 2e5 modes (:mod:`thermobeam.kernels.references`, docs/theory/controller_kernels.md
+  subtracted, 2e5 modes (:mod:`thermobeam.design.kernels.references`,
+  docs/theory/controller_kernels.md
   §7).
 * Blade: self-convergence between grids and the magnitudes from an independent second-order
   solver (``python scripts/independent_controller.py --blade``).
@@ -21,14 +23,14 @@ import numpy as np
 import pytest
 
 from plants import CONSTANT_REFERENCE, GENERIC_K, blade_plant, generic_plant, solved
-from thermobeam.errors import ParameterError
-from thermobeam.kernels import KernelConvergenceError, solve_controller_kernels
-from thermobeam.kernels.checks import definition_residual
-from thermobeam.kernels.references import (
+from thermobeam.design.kernels import KernelConvergenceError, solve_controller_kernels
+from thermobeam.design.kernels.checks import definition_residual
+from thermobeam.design.kernels.references import (
     constant_case_picard,
     point_source_series,
     step_source_series,
 )
+from thermobeam.errors import ParameterError
 
 
 # ------------------------------------------------------------------ definition-based residual

@@ -25,10 +25,7 @@ import numpy as np
 import pytest
 
 from thermobeam import ParameterError, ThermobeamError, propagate
-from thermobeam.blade import Blade
-from thermobeam.examples import generic_test_plant
-from thermobeam.examples.observer_checks import TargetCheck, compatible_state, kernel_residual
-from thermobeam.kernels.observer import (
+from thermobeam.design.kernels.observer import (
     ObserverKernelConvergenceError,
     design_observer,
     observer_gains,
@@ -37,7 +34,10 @@ from thermobeam.kernels.observer import (
     place_L_x,
     solve_observer_kernels,
 )
-from thermobeam.system import MixedSystem
+from thermobeam.examples import generic_test_plant
+from thermobeam.examples.observer_checks import TargetCheck, compatible_state, kernel_residual
+from thermobeam.model.blade import Blade
+from thermobeam.model.system import MixedSystem
 
 L_Z_TEST = 2.0  # the reference value of docs/theory/numerical_methods.md §5
 
@@ -399,7 +399,7 @@ def test_docstring_examples_run():
     """The module's docstring examples are machine-checked."""
     import doctest
 
-    import thermobeam.kernels.observer as mod
+    import thermobeam.design.kernels.observer as mod
 
     failed, attempted = doctest.testmod(mod, optionflags=doctest.ELLIPSIS)
     assert attempted > 0 and failed == 0

@@ -21,8 +21,8 @@ from plants import (
     generic_plant,
     solved,
 )
-from thermobeam.kernels import solve_controller_kernels
-from thermobeam.kernels.references import constant_case_picard
+from thermobeam.design.kernels import solve_controller_kernels
+from thermobeam.design.kernels.references import constant_case_picard
 
 _PTS = np.linspace(0.0, 1.0, 11)
 _X, _Y = np.meshgrid(_PTS, _PTS, indexing="ij")

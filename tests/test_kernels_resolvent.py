@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from plants import GENERIC_K, solved
-from thermobeam.kernels import inverse_kernels
-from thermobeam.kernels.checks import round_trip
+from thermobeam.design.kernels import inverse_kernels
+from thermobeam.design.kernels.checks import round_trip
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,5 @@
-"""Margins of small loops with closed-form answers (thermobeam.margins, thermobeam.loops).
+"""Margins of small loops with closed-form answers (thermobeam.robustness.margins,
+thermobeam.robustness.loops).
 
 Independent truths: the scalar loop x' = a x + b U(t - tau), U = -k x, is stable iff
 tau < arccos(a / (b k)) / sqrt((b k)^2 - a^2) (the root crosses at s = i w with
@@ -15,8 +16,8 @@ import numpy as np
 import pytest
 
 from thermobeam.errors import ParameterError
-from thermobeam.loops import Implementation, LinearLoop, simulate_loop
-from thermobeam.margins import (
+from thermobeam.robustness.loops import Implementation, LinearLoop, simulate_loop
+from thermobeam.robustness.margins import (
     cross_check,
     delay_implementation,
     delay_margin,
@@ -173,7 +174,7 @@ def test_joint_mismatch_monte_carlo_matches_the_scalar_closed_form():
     """x' = a(1 + delta) x + b U, U = -k x (a = 1.5, b k = 2): the rate is a(1 + delta) - bk
     exactly, stable iff delta < bk/a - 1 = 1/3, so with delta uniform on [-0.9, 0.9] the
     stable fraction is (1/3 + 0.9)/1.8 = 0.685 (binomial scatter for 400 samples)."""
-    from thermobeam.margins import joint_mismatch
+    from thermobeam.robustness.margins import joint_mismatch
 
     a = 1.5
 
@@ -199,7 +200,7 @@ def test_joint_mismatch_monte_carlo_matches_the_scalar_closed_form():
 def test_parameter_margin_of_the_scalar_loop_is_the_closed_form():
     """x' = a (1 + delta) x + b U, U = -k x is stable iff delta < bk/a - 1 = 1 (a = 1,
     bk = 2); on the negative side it stays stable up to the search's end (0.9)."""
-    from thermobeam.margins import parameter_margin
+    from thermobeam.robustness.margins import parameter_margin
 
     one = np.array([[1.0]])
     base = scalar_loop()
@@ -258,7 +259,7 @@ def test_blocks_of_steps_reproduce_one_step_at_a_time():
     # dividing the output interval of 20) and a held, clipped command; the outputs keep the
     # cadence asked for.
     from thermobeam.examples.plants import generic_output_feedback_scenario
-    from thermobeam.runs import build_plant, design_loop
+    from thermobeam.runs.run import build_plant, design_loop
 
     sc = generic_output_feedback_scenario()
     lp = LinearLoop.from_design(design_loop(sc, "output-feedback", build_plant(sc, nx=12)))

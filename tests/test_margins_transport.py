@@ -58,7 +58,7 @@ the right of the exact line (5.4e-3, 7.3e-3, 3.9e-3 at N = 16, 24, 32; CUTOFF_SL
 
 Independent truths: the closed forms above (polynomial roots for tau = T/m, the rate bound
 sigma_b, the crossings tau_k), the resolvent-based Nyquist margin against the Chebyshev
-delay-line spectrum, and the method-of-steps simulation (thermobeam.loops.simulate_loop,
+delay-line spectrum, and the method-of-steps simulation (thermobeam.robustness.loops.simulate_loop,
 which does not use the delay line).
 """
 
@@ -70,8 +70,8 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from thermobeam.loops import Implementation, LinearLoop, simulate_loop
-from thermobeam.margins import (
+from thermobeam.robustness.loops import Implementation, LinearLoop, simulate_loop
+from thermobeam.robustness.margins import (
     SEARCH_TO,
     cross_check,
     delay_implementation,

@@ -1,5 +1,5 @@
 """Measurement model of the output-feedback loop: the sampled (zero-order-hold) propagator and
-:class:`~thermobeam.observer.SampledMeasurement` (sampling, additive noise).
+:class:`~thermobeam.design.observer.SampledMeasurement` (sampling, additive noise).
 
 Independent truths used here: a piecewise ``scipy.integrate.solve_ivp`` integration of a tiny
 LTI system with the held sample (for :func:`propagate_sampled`); the ideal
@@ -17,9 +17,9 @@ import scipy.integrate
 
 from plants import generic_output_feedback_scenario
 from thermobeam import ParameterError
-from thermobeam.observer import MeasurementModel, SampledMeasurement
-from thermobeam.runs import design_loop, simulate_scenario
-from thermobeam.simulate import MethodSwitchWarning, propagate_sampled
+from thermobeam.design.observer import MeasurementModel, SampledMeasurement
+from thermobeam.numerics.simulate import MethodSwitchWarning, propagate_sampled
+from thermobeam.runs.run import design_loop, simulate_scenario
 
 # --- a tiny LTI system: x' = A x + G y_k, y_k = C x(t_k) + w(t_k) held on [t_k, t_k + p) ------
 A3 = np.array([[-0.3, 1.0, 0.0], [-1.0, -0.2, 0.5], [0.2, 0.0, -1.5]])

@@ -1,4 +1,4 @@
-"""Figures of merit (thermobeam.metrics) and the run summary they go into.
+"""Figures of merit (thermobeam.runs.metrics) and the run summary they go into.
 
 Independent truths: closed forms for the rate fit and the threshold time; every metric of a
 run recomputed here by hand from the dataset's arrays (Clenshaw–Curtis weights taken from the
@@ -16,10 +16,10 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
-import thermobeam.metrics as M
+import thermobeam.runs.metrics as M
 from plants import generic_output_feedback_scenario
 from thermobeam import load_preset
-from thermobeam.metrics import (
+from thermobeam.runs.metrics import (
     ObserverErrorMetrics,
     PhysicalMetrics,
     RunMetrics,
@@ -27,8 +27,8 @@ from thermobeam.metrics import (
     run_metrics,
     time_below,
 )
-from thermobeam.results import RunSummary
-from thermobeam.runs import simulate_scenario
+from thermobeam.runs.results import RunSummary
+from thermobeam.runs.run import simulate_scenario
 
 
 def test_fitted_rate_of_exact_exponentials():

@@ -1,4 +1,4 @@
-"""The mismatched plant (thermobeam.mismatch).
+"""The mismatched plant (thermobeam.robustness.mismatch).
 
 Independent truths: the Euler–Bernoulli time scale omega0 = 1.8751^2 sqrt(E I/(rho A L^4))
 gives theta = sqrt(1 + delta) for E and 1/sqrt(1 + delta) for rho; U_g = torque/(J* omega0^2)
@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from thermobeam.errors import ParameterError
-from thermobeam.loops import LinearLoop
-from thermobeam.mismatch import blade_plant, general_plant, mismatched_loop
-from thermobeam.runs import build_plant, design_loop
-from thermobeam.scenario import load_preset
+from thermobeam.robustness.loops import LinearLoop
+from thermobeam.robustness.mismatch import blade_plant, general_plant, mismatched_loop
+from thermobeam.runs.run import build_plant, design_loop
+from thermobeam.runs.scenario import load_preset
 
 
 @pytest.fixture(scope="module")

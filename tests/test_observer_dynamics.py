@@ -9,8 +9,8 @@ import pytest
 
 from mms import generic_test_plant
 from thermobeam import ParameterError, SemiDiscretePlant, make_grid
-from thermobeam.observer import ObserverDynamics, ObserverGains, measurement_map
-from thermobeam.semidiscrete import pde_right_hand_sides
+from thermobeam.design.observer import ObserverDynamics, ObserverGains, measurement_map
+from thermobeam.plant.semidiscrete import pde_right_hand_sides
 
 GAINS = ObserverGains(Gamma_z=1.7, Gamma_eta=lambda x: 0.3 + x, Gamma_xi=lambda x: np.cos(x),
                       L_x=[[2.0], [1.0]], L_d=[[1.5], [0.5]])

@@ -1,5 +1,5 @@
 """Atomic files, runs published whole, signals deferred in critical sections, and ``--out``
-checked before any work (thermobeam.output and the command line's use of it).
+checked before any work (thermobeam.io.output and the command line's use of it).
 
 Independent truths: the bytes of the earlier file or run, compared before and after; the
 directory listings themselves (no temporary or staging name may survive); the exit status and
@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from thermobeam import output
 from thermobeam.cli import main
 from thermobeam.errors import Interrupted, ParameterError
-from thermobeam.output import (
+from thermobeam.io import output
+from thermobeam.io.output import (
     STATUS,
     RunDirectory,
     atomic_path,
@@ -185,13 +185,13 @@ def _refusals(tmp_path):
     ["kernels", "--preset", "paper", "--nx", "48"],
 ])
 def test_cli_refuses_an_unusable_out_before_any_work(tmp_path, capsys, monkeypatch, command):
-    import thermobeam.control
-    import thermobeam.reproduce
-    import thermobeam.runs
+    import thermobeam.design.control
+    import thermobeam.runs.run
+    import thermobeam.studies.reproduce
 
-    monkeypatch.setattr(thermobeam.runs, "simulate_scenario", _no_work)
-    monkeypatch.setattr(thermobeam.reproduce, "design_loop", _no_work)
-    monkeypatch.setattr(thermobeam.control, "design_K", _no_work)
+    monkeypatch.setattr(thermobeam.runs.run, "simulate_scenario", _no_work)
+    monkeypatch.setattr(thermobeam.studies.reproduce, "design_loop", _no_work)
+    monkeypatch.setattr(thermobeam.design.control, "design_K", _no_work)
     for out, says in _refusals(tmp_path):
         before = listing(tmp_path)
         assert main([*command, "--out", out]) == 2
@@ -202,9 +202,9 @@ def test_cli_refuses_an_unusable_out_before_any_work(tmp_path, capsys, monkeypat
 
 
 def test_cli_refuses_an_unwritable_parent(tmp_path, capsys, monkeypatch):
-    import thermobeam.runs
+    import thermobeam.runs.run
 
-    monkeypatch.setattr(thermobeam.runs, "simulate_scenario", _no_work)
+    monkeypatch.setattr(thermobeam.runs.run, "simulate_scenario", _no_work)
     locked = tmp_path / "locked"
     locked.mkdir()
     locked.chmod(0o500)
@@ -234,7 +234,7 @@ def test_an_out_that_cannot_be_created_is_refused_before_any_work(tmp_path, caps
                                                                   monkeypatch):
     # /proc takes no new directory whatever the permission bits say (root passes os.access):
     # the probe finds it at once, before the run, naming --out.
-    import thermobeam.runs
+    import thermobeam.runs.run
 
     with pytest.raises(ParameterError, match="cannot be created in /proc") as info:
         output.prepare_output("/proc/thermobeam-test/run", key="--out")
@@ -243,7 +243,7 @@ def test_an_out_that_cannot_be_created_is_refused_before_any_work(tmp_path, caps
     def no_run(*args, **kwargs):
         raise AssertionError("the simulation ran before --out was checked")
 
-    monkeypatch.setattr(thermobeam.runs, "simulate_scenario", no_run)
+    monkeypatch.setattr(thermobeam.runs.run, "simulate_scenario", no_run)
     assert main(["simulate", "--out", "/proc/thermobeam-test/run", "--t-final", "1",
                  "--nx", "16", "--no-figures", "--quiet"]) == 2
     err = capsys.readouterr().err

@@ -22,8 +22,8 @@ import scipy.linalg
 
 from plants import generic_output_feedback_scenario
 from thermobeam import ParameterError, load_preset
-from thermobeam.metrics import fitted_rate
-from thermobeam.runs import design_loop, simulate_scenario
+from thermobeam.runs.metrics import fitted_rate
+from thermobeam.runs.run import design_loop, simulate_scenario
 
 PLANT = ("xi", "eta", "u", "z", "X")
 ERRORS = ("xi_err", "eta_err", "u_err", "z_err", "X_err", "d_err")

@@ -1,4 +1,4 @@
-"""The rate of a sampled loop for small periods (thermobeam.loops.LinearLoop.rate).
+"""The rate of a sampled loop for small periods (thermobeam.robustness.loops.LinearLoop.rate).
 
 With the command and/or the measurements held over a period h the loop maps
 z(t_k + h) = Phi_h z(t_k), Phi_h = I + h W_h, and its rate is log(rho(Phi_h)) / h; the library
@@ -35,8 +35,8 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from thermobeam.loops import Implementation, LinearLoop
-from thermobeam.margins import PERIOD_FROM, delay_margin_nyquist, max_period
+from thermobeam.robustness.loops import Implementation, LinearLoop
+from thermobeam.robustness.margins import PERIOD_FROM, delay_margin_nyquist, max_period
 
 A_, B_, K_, L_ = 1.0, 1.0, 2.0, 3.0
 PERIODS = np.geomspace(1e-8, 1.0, 9)
@@ -155,7 +155,7 @@ def test_the_one_period_map_is_the_closed_form():
 def generic() -> dict[str, tuple[LinearLoop, str]]:
     """The generic plant's loops on nx = 12 (40 design states) and the signals they hold."""
     from thermobeam.examples.plants import generic_output_feedback_scenario
-    from thermobeam.runs import build_plant, design_loop, state_feedback_design
+    from thermobeam.runs.run import build_plant, design_loop, state_feedback_design
 
     sc = generic_output_feedback_scenario()
     d = design_loop(sc, "output-feedback", build_plant(sc, nx=12))
@@ -181,7 +181,7 @@ def test_rate_tends_to_the_continuous_rate_at_first_order(generic):
     term c h is below 6e-2 at h = 1e-4 (output feedback; 10 times less per decade), so the
     observed orders lie within 0.05 of 1 and approach it, and s h matches to 1e-3 from
     h = 1e-6 on."""
-    from thermobeam.margins import period_implementation
+    from thermobeam.robustness.margins import period_implementation
 
     hs = np.geomspace(1e-4, 1e-8, 5)
     for name, (lp, which) in generic.items():
@@ -199,7 +199,7 @@ def test_rates_at_periods_the_old_formula_resolved_are_unchanged(generic):
     """h = 1e-2 on the generic plant's loops: the earlier formula's rounding costs about
     eps kappa / h there (kappa the eigenvalue condition number, small on these loops), so
     the two must agree to 1e-10."""
-    from thermobeam.margins import period_implementation
+    from thermobeam.robustness.margins import period_implementation
 
     for name, (lp, which) in generic.items():
         impl = period_implementation(which, 1e-2)
@@ -236,8 +236,8 @@ def test_blade_output_feedback_rate_is_first_order_down_to_1e_8():
     of relative size ~h |lam| (2e-5 at h = 1e-7, lam = -0.78 + 184i), and the continuous
     eigenvalue's own rounding (~1e-9) is 4e-5 of s h at h = 1e-8.  The earlier formula missed
     s h at h = 1e-7 by more than s h itself."""
-    from thermobeam.runs import build_plant, design_loop
-    from thermobeam.scenario import load_preset
+    from thermobeam.runs.run import build_plant, design_loop
+    from thermobeam.runs.scenario import load_preset
 
     sc = load_preset("paper")
     lp = LinearLoop.from_design(design_loop(sc, "output-feedback", build_plant(sc, nx=120)))

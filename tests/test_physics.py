@@ -1,4 +1,4 @@
-"""Physical reconstruction, energy and power balance (thermobeam.physics;
+"""Physical reconstruction, energy and power balance (thermobeam.plant.physics;
 docs/theory/blade_model.md §7-§8).
 
 * (i)   Phi, Phi_x and u1 = Phi_x(1) against an independent high-accuracy solution of the mu = 0
@@ -29,12 +29,12 @@ import pytest
 import scipy.integrate
 from numpy.polynomial import Polynomial as Poly
 
-from thermobeam.blade import Blade
 from thermobeam.errors import ParameterError
-from thermobeam.grid import make_grid
-from thermobeam.physics import PhysicalScales, Reconstruction
-from thermobeam.semidiscrete import SemiDiscretePlant
-from thermobeam.simulate import propagate
+from thermobeam.model.blade import Blade
+from thermobeam.numerics.grid import make_grid
+from thermobeam.numerics.simulate import propagate
+from thermobeam.plant.physics import PhysicalScales, Reconstruction
+from thermobeam.plant.semidiscrete import SemiDiscretePlant
 
 _GX, _GW = np.polynomial.legendre.leggauss(48)
 _Y01, _W01 = 0.5 * (_GX + 1.0), 0.5 * _GW
@@ -349,7 +349,7 @@ def test_physical_units():
 
 def test_series_for_results_dataset():
     # Interface check (no numerical truth): the {name: (dims, values, attrs)} layout that
-    # thermobeam.results puts into its xarray Dataset.
+    # thermobeam.runs.results puts into its xarray Dataset.
     plant, rec, _, S0 = setup(PAPER, 12, order=0)
     traj = np.stack([S0, S0])
     U = np.zeros(2)

@@ -1,4 +1,4 @@
-"""thermobeam.provenance: the git revision (never failing, never hanging), the command recorded
+"""thermobeam.runs.provenance: the git revision (never failing, never hanging), the command recorded
 in ``history``, the canonical configuration JSON and its hash.
 
 Independent truths: ``git rev-parse HEAD`` run here in the package's directory, a git that is
@@ -17,9 +17,10 @@ from pathlib import Path
 
 import pytest
 
-from thermobeam import __version__, provenance
+from thermobeam import __version__
+from thermobeam.runs import provenance
 
-PACKAGE = Path(provenance.__file__).resolve().parent
+PACKAGE = Path(provenance.__file__).resolve().parents[1]  # thermobeam/
 
 
 @pytest.fixture

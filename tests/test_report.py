@@ -1,4 +1,4 @@
-"""The verdicts of ``report.md`` (thermobeam.report.verdicts) and the report's formatting.
+"""The verdicts of ``report.md`` (thermobeam.reports.report.verdicts) and the report's formatting.
 
 Independent truth: synthetic figures of merit built here, on both sides of each threshold
 (the criteria documented in report.verdicts), and the report text written from a synthetic
@@ -12,11 +12,11 @@ from dataclasses import replace
 
 import pytest
 
-from thermobeam.metrics import ObserverErrorMetrics, PhysicalMetrics, RunMetrics
-from thermobeam.report import DECAY_FACTOR, FLOOR_FACTOR, verdicts, write_report
-from thermobeam.reproduce import ReproduceSettings, ReproduceSummary, ReproduceTiming
-from thermobeam.results import RunSummary
-from thermobeam.runs import ControllerRecord, DesignRecord, LoopSpectrum, ObserverRecord
+from thermobeam.reports.report import DECAY_FACTOR, FLOOR_FACTOR, verdicts, write_report
+from thermobeam.runs.metrics import ObserverErrorMetrics, PhysicalMetrics, RunMetrics
+from thermobeam.runs.results import RunSummary
+from thermobeam.runs.run import ControllerRecord, DesignRecord, LoopSpectrum, ObserverRecord
+from thermobeam.studies.reproduce import ReproduceSettings, ReproduceSummary, ReproduceTiming
 
 BELOW, ABOVE = 0.5 * DECAY_FACTOR, 2.0 * DECAY_FACTOR  # either side of the decay criterion
 

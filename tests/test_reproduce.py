@@ -19,13 +19,13 @@ import xarray as xr
 
 from thermobeam.cli import main
 from thermobeam.errors import ParameterError
-from thermobeam.metrics import time_below
-from thermobeam.provenance import TIME_ATTRIBUTES
-from thermobeam.reproduce import RUN_NAMES, ReproduceSettings, d0_scenario, reproduce
-from thermobeam.runs import build_plant, design_loop, simulate_scenario
-from thermobeam.scenario import load_preset
-from thermobeam.spectra import rightmost_eigenvalues
-from thermobeam.study import OK, StudyCase, _scaled_offsets, run_study
+from thermobeam.numerics.spectra import rightmost_eigenvalues
+from thermobeam.runs.metrics import time_below
+from thermobeam.runs.provenance import TIME_ATTRIBUTES
+from thermobeam.runs.run import build_plant, design_loop, simulate_scenario
+from thermobeam.runs.scenario import load_preset
+from thermobeam.runs.study import OK, StudyCase, _scaled_offsets, run_study
+from thermobeam.studies.reproduce import RUN_NAMES, ReproduceSettings, d0_scenario, reproduce
 
 PAPER = load_preset("paper")
 FIGURES = ("fig3_open_loop_xi_eta", "fig4_output_feedback_xi_eta", "fig5_observer_errors",
@@ -93,7 +93,7 @@ def test_quick_reproduce_summary_matches_the_data_files(quick_run):
     # Provenance: the same scenario hash and code revision in the file and the summaries.
     assert ds.attrs["configuration_sha256"] == run["configuration_sha256"]
     assert ds.attrs["git_revision"] == run["git_revision"] == s["git_revision"]
-    # The command line's words, or the API call (thermobeam.reproduce.reproduce).
+    # The command line's words, or the API call (thermobeam.studies.reproduce.reproduce).
     assert ds.attrs["history"].startswith(ds.attrs["date_created"] + ": ")
     assert "reproduce" in ds.attrs["history"]
     # The observer error starts at the printed offsets: X_hat(0) - X(0) = 1.

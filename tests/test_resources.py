@@ -1,4 +1,4 @@
-"""Memory guards (thermobeam.resources): the limit, the refusal, and the estimates against
+"""Memory guards (thermobeam._core.resources): the limit, the refusal, and the estimates against
 tracemalloc.
 
 Truths: /proc/meminfo read here independently; the peak of numpy's allocations measured by
@@ -17,14 +17,14 @@ import numpy as np
 import pytest
 
 import thermobeam as tb
-from thermobeam import resources as R
-from thermobeam.blade import Blade
+from thermobeam._core import resources as R
 from thermobeam.errors import ParameterError, ResourceError
-from thermobeam.grid import make_grid
-from thermobeam.physics import Reconstruction
-from thermobeam.runs import design_loop, simulate_scenario
-from thermobeam.semidiscrete import SemiDiscretePlant
-from thermobeam.simulate import expm_propagator, propagate, radau_propagator
+from thermobeam.model.blade import Blade
+from thermobeam.numerics.grid import make_grid
+from thermobeam.numerics.simulate import expm_propagator, propagate, radau_propagator
+from thermobeam.plant.physics import Reconstruction
+from thermobeam.plant.semidiscrete import SemiDiscretePlant
+from thermobeam.runs.run import design_loop, simulate_scenario
 
 BLADE = Blade()
 
@@ -165,8 +165,8 @@ def test_closed_loop_estimate_matches_the_traced_design():
 
 
 def test_a_memory_limit_that_overflows_float_is_a_named_error():
+    from thermobeam._core.resources import parse_bytes
     from thermobeam.errors import ParameterError
-    from thermobeam.resources import parse_bytes
 
     with pytest.raises(ParameterError, match="THERMOBEAM_MEMORY_LIMIT"):
         parse_bytes("THERMOBEAM_MEMORY_LIMIT", "1e400")

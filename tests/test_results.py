@@ -18,11 +18,11 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from thermobeam.provenance import CONVENTIONS, REFERENCES, scenario_configuration
-from thermobeam.records import jsonable
-from thermobeam.results import COMPLEVEL, ESTIMATES, file_form, open_results, with_estimates
-from thermobeam.runs import simulate_scenario
-from thermobeam.scenario import general_scenario, load_config, load_preset, system_from_table
+from thermobeam.io.records import jsonable
+from thermobeam.runs.provenance import CONVENTIONS, REFERENCES, scenario_configuration
+from thermobeam.runs.results import COMPLEVEL, ESTIMATES, file_form, open_results, with_estimates
+from thermobeam.runs.run import simulate_scenario
+from thermobeam.runs.scenario import general_scenario, load_config, load_preset, system_from_table
 
 # Units a CF reader (udunits) understands; the energies' unit E* I*/L* as a number of J, the
 # power terms' as a number of W.
@@ -186,7 +186,7 @@ def test_summary_json_has_no_nan_or_infinity():
     import json
     import math
 
-    from thermobeam.records import jsonable
+    from thermobeam.io.records import jsonable
 
     data = {"X_rate_fit": math.nan, "peak": [1.0, math.inf], "z": complex(1.0, -math.inf)}
     text = json.dumps(jsonable(data), allow_nan=False)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from thermobeam import ConfigError, ParameterError, load_config, load_preset
-from thermobeam.blade import Blade
+from thermobeam.model.blade import Blade
 
 
 def test_paper_preset_contents():
@@ -132,7 +132,7 @@ def test_check_design_on_the_blade_and_its_keys():
 
 def test_general_system_with_the_blade_defaults_says_where_sized_ones_are():
     from mms import generic_test_plant
-    from thermobeam.scenario import Scenario, general_scenario
+    from thermobeam.runs.scenario import Scenario, general_scenario
 
     with pytest.raises(ParameterError, match=r"\[initial\] X0.*the blade's default.*"
                                              r"general_scenario\(system\)"):

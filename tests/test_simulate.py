@@ -5,10 +5,10 @@ import pytest
 import scipy.integrate
 
 from thermobeam import ParameterError, SimulationBlowUp, TimeStepError, propagate
-from thermobeam.blade import Blade
-from thermobeam.grid import make_grid
-from thermobeam.semidiscrete import SemiDiscretePlant
-from thermobeam.simulate import DEFAULT_METHOD, METHOD_OPTIONS, MethodSwitchWarning
+from thermobeam.model.blade import Blade
+from thermobeam.numerics.grid import make_grid
+from thermobeam.numerics.simulate import DEFAULT_METHOD, METHOD_OPTIONS, MethodSwitchWarning
+from thermobeam.plant.semidiscrete import SemiDiscretePlant
 
 A2 = np.array([[-0.3, 2.0], [-2.0, -0.1]])
 B2 = np.array([[0.0], [1.0]])
@@ -113,7 +113,7 @@ def test_radau_propagator_is_the_radau_iia_stability_function():
     similarity invariance (a non-diagonal matrix with known eigenvectors), L-stability
     (R(z) -> 0 as z -> -inf) and order 5 (global error of e^{lambda t} falls by ~2^5 per
     halving of the internal step)."""
-    from thermobeam.simulate import radau_propagator
+    from thermobeam.numerics.simulate import radau_propagator
 
     lam = np.array([-0.3, -2.0, -50.0, -1e9])
     V = np.array([[1.0, 0.2, 0.0, 0.1], [0.0, 1.0, 0.3, 0.0], [0.5, 0.0, 1.0, 0.2],
@@ -137,7 +137,7 @@ def test_radau_propagator_is_the_radau_iia_stability_function():
 def test_radau_with_an_input_signal_on_a_dense_operator_warns_and_records_expm():
     """Truth: the explicit expm run (first-order hold) of the same problem, and the documented
     contract (a warning; the method used and the one requested both recorded)."""
-    from thermobeam.simulate import radau_propagator
+    from thermobeam.numerics.simulate import radau_propagator
 
     A = -np.eye(2)
     with pytest.warns(MethodSwitchWarning, match="'radau' takes an input signal"):

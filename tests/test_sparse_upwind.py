@@ -18,16 +18,17 @@ import pytest
 import scipy.sparse as sp
 
 import thermobeam as tb
-from thermobeam import semidiscrete
-from thermobeam._gridops import cumulative_trapezoid_transpose
-from thermobeam.blade import Blade
+from thermobeam._core.gridops import cumulative_trapezoid_transpose
 from thermobeam.examples import blade_paper_initial_state, generic_test_plant
-from thermobeam.grid import make_grid
-from thermobeam.physics import FIELD_MAPS, SCALAR_MAPS, Reconstruction
-from thermobeam.runs import simulate_scenario
-from thermobeam.semidiscrete import SemiDiscretePlant, SparseOperator
-from thermobeam.simulate import RADAU_A, RADAU_C, SparseRadau, propagate
-from thermobeam.spectra import rightmost_eigenvalues
+from thermobeam.model.blade import Blade
+from thermobeam.numerics.grid import make_grid
+from thermobeam.numerics.operator import SparseOperator
+from thermobeam.numerics.simulate import RADAU_A, RADAU_C, SparseRadau, propagate
+from thermobeam.numerics.spectra import rightmost_eigenvalues
+from thermobeam.plant import semidiscrete
+from thermobeam.plant.physics import FIELD_MAPS, SCALAR_MAPS, Reconstruction
+from thermobeam.plant.semidiscrete import SemiDiscretePlant
+from thermobeam.runs.run import simulate_scenario
 
 BLADE = Blade()
 

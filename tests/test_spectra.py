@@ -1,4 +1,5 @@
-"""Rightmost eigenvalues (thermobeam.spectra) against closed forms and against dense LAPACK.
+"""Rightmost eigenvalues (thermobeam.numerics.spectra) against closed forms and against dense
+LAPACK.
 
 Truths: the eigenvalues of a non-symmetric tridiagonal Toeplitz matrix,
 ``a + 2 sqrt(b c) cos(k pi / (n + 1))``, and of a similarity transform of 2x2 rotation blocks
@@ -13,11 +14,11 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from thermobeam.blade import Blade
 from thermobeam.errors import ParameterError
-from thermobeam.grid import make_grid
-from thermobeam.semidiscrete import SemiDiscretePlant
-from thermobeam.spectra import refine_eigenvalue, rightmost_eigenvalues
+from thermobeam.model.blade import Blade
+from thermobeam.numerics.grid import make_grid
+from thermobeam.numerics.spectra import refine_eigenvalue, rightmost_eigenvalues
+from thermobeam.plant.semidiscrete import SemiDiscretePlant
 
 
 def test_tridiagonal_toeplitz_closed_form_sparse():

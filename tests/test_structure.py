@@ -1,36 +1,13 @@
-"""The package's import structure: no cycles, and every import points down the layers.
+"""The package's import structure: no cycles, and every import points down the packages.
 
 The graph is read from the source with ``ast`` (every ``import`` and ``from ... import`` of a
 thermobeam module, at module level or inside a function; imports under ``if TYPE_CHECKING:``
 are annotations only and not counted), so a lazy import inside a function cannot hide a cycle.
 
-Layers, lowest first (a module may import its own layer and the layers below; README.md,
-"Layout"):
-
-foundations  errors, validation, resources, output, expressions, the private helpers
-model        system, blade, fingerprint, flow (piston theory: the flow coefficients)
-grid         grid, resolution
-kernels      kernels/* (controller, power series, resolvent, observer kernels)
-operators    semidiscrete (the plant's operator), timoshenko (the full plant)
-laws         control, gains, observer (controller and observer dynamics)
-simulation   simulate, spectra
-physics      physics, timoshenko_energy
-scenarios    scenario
-results      results, records, metrics, provenance
-runs         runs, study
-robustness   loops, margins, mismatch, baselines, designs, implemented (perturbed and robustified
-             loops), full_plant (the slender design on the full Timoshenko plant), diagnostic
-             (can a delay-robust design exist: the chains, the unstable spectrum), digital
-             (the digital output-feedback LQG of the full plant), digital_reduced (its
-             modal reduction), digital_robust (the robust digital controller), digital_run
-             (its run on the full blade), digital_atlas (its margins)
-reports      report, plots
-campaigns    reproduce, examples, cases, campaign, campaign_store, atlas
-gym          gym/* (the Gymnasium environments, their policies and evaluation)
-cli          cli
-
-The facade ``thermobeam/__init__.py`` imports its public names lazily and is not part of the
-graph.
+The packages, lowest first, are ``LAYERS`` below (a module may import its own package and the
+packages below it); README.md's "Layout" table lists the same packages in the same order
+(checked here).  The facade ``thermobeam/__init__.py`` imports its public names lazily and is
+not part of the graph.
 """
 
 from __future__ import annotations
@@ -45,34 +22,28 @@ PACKAGE = Path(__file__).resolve().parents[1] / "src" / "thermobeam"
 ROOT = "thermobeam"
 
 LAYERS = [
-    ("foundations", {"errors", "validation", "resources", "output", "expressions", "_gridops",
-                     "_readonly"}),
-    ("model", {"system", "blade", "fingerprint", "flow"}),
-    ("grid", {"grid", "resolution"}),
-    ("kernels", {"kernels"}),
-    ("operators", {"semidiscrete", "timoshenko"}),
-    ("laws", {"control", "gains", "observer"}),
-    ("simulation", {"simulate", "spectra"}),
-    ("physics", {"physics", "timoshenko_energy"}),
-    ("scenarios", {"scenario"}),
-    ("results", {"results", "records", "metrics", "provenance"}),
-    ("runs", {"runs", "study"}),
-    ("robustness", {"loops", "margins", "mismatch", "baselines", "designs", "implemented",
-                    "full_plant", "diagnostic", "digital", "digital_reduced",
-                    "digital_robust", "digital_run", "digital_atlas"}),
-    ("reports", {"report", "plots"}),
-    ("campaigns", {"reproduce", "examples", "cases", "campaign", "campaign_store", "atlas"}),
+    ("errors", {"errors"}),
+    ("_core", {"_core"}),
+    ("io", {"io"}),
+    ("model", {"model"}),
+    ("numerics", {"numerics"}),
+    ("plant", {"plant"}),
+    ("design", {"design"}),
+    ("runs", {"runs"}),
+    ("examples", {"examples"}),
+    ("robustness", {"robustness"}),
+    ("digital", {"digital"}),
+    ("reports", {"reports"}),
+    ("campaigns", {"campaigns"}),
+    ("studies", {"studies"}),
     ("gym", {"gym"}),
-    ("cli", {"cli"}),
+    ("cli", {"cli", "__main__"}),
 ]
 
 #: Known exceptions, each in a file its owner is changing; remove an entry when it is fixed
 #: (the tests fail on a new exception and on an entry that no longer applies).
 KNOWN_CYCLES: set[frozenset[str]] = set()
-KNOWN_UPWARD: set[tuple[str, str]] = {
-    # design_observer builds the ObserverGains of the observer dynamics (kernels -> laws)
-    ("kernels.observer", "observer"),
-}
+KNOWN_UPWARD: set[tuple[str, str]] = set()
 
 
 def module_name(path: Path) -> str:
@@ -125,7 +96,7 @@ def import_graph() -> dict[str, set[str]]:
                 if len(candidates) < len(node.names):
                     candidates.append(mod)
             for c in candidates:
-                while c and c not in mods:  # "import thermobeam.kernels.x as y" etc.
+                while c and c not in mods:  # "import thermobeam.design.kernels.x as y" etc.
                     c = c.rpartition(".")[0]
                 if c and c != name and c != ROOT:
                     targets.add(c)
@@ -186,8 +157,8 @@ def graph():
 
 def test_the_graph_sees_lazy_imports(graph):
     # control imports the kernel solver inside design_state_feedback: still an edge
-    assert "thermobeam.kernels" in graph["thermobeam.control"]
-    assert "thermobeam.kernels.controller" in graph["thermobeam.kernels.power_series"]
+    assert "thermobeam.design.kernels" in graph["thermobeam.design.control"]
+    assert "thermobeam.design.kernels.controller" in graph["thermobeam.design.kernels.power_series"]
 
 
 def test_there_are_no_import_cycles(graph):
@@ -218,9 +189,11 @@ def test_imports_point_down_the_layers(graph):
 def test_only_the_cli_and_the_campaigns_reach_the_top(graph):
     # nothing imports the command line; plotting only from the report layer up
     for module, targets in graph.items():
-        assert "thermobeam.cli" not in targets, f"{module} imports the CLI"
-        if "thermobeam.plots" in targets:
-            assert layer_of(module) >= layer_of("thermobeam.plots"), (
+        if not module.startswith(("thermobeam.cli", "thermobeam.__main__")):
+            assert not any(t.startswith("thermobeam.cli") for t in targets), (
+                f"{module} imports the CLI")
+        if "thermobeam.reports.plots" in targets:
+            assert layer_of(module) >= layer_of("thermobeam.reports.plots"), (
                 f"{module} imports plotting ({LAYERS[layer_of(module)][0]} layer)")
 
 
@@ -231,11 +204,55 @@ def test_nothing_in_the_library_imports_the_examples(graph):
     assert not users, f"library modules importing thermobeam.examples: {users}"
 
 
+README = PACKAGE.parents[1] / "README.md"
+#: Modules loose at the top of the package besides the facade (at most eight).
+LOOSE_MAX = 8
+
+
+def _tree_entries() -> list[str]:
+    """The package's top level as README names it: ``pkg/`` for a subpackage, ``mod.py``."""
+    out = []
+    for p in sorted(PACKAGE.iterdir()):
+        if p.is_dir() and (p / "__init__.py").exists():
+            out.append(p.name + "/")
+        elif p.suffix == ".py" and not p.name.startswith("__"):  # not the facade, __main__
+            out.append(p.name)
+    return out
+
+
+def _readme_layout() -> list[str]:
+    text = README.read_text(encoding="utf-8")
+    section = text.split("## Layout", 1)[1].split("\n## ", 1)[0]
+    rows = [line for line in section.splitlines() if line.startswith("| `")]
+    return [row.split("`")[1] for row in rows]
+
+
+def test_the_readme_layout_table_lists_the_layers_in_order_and_matches_the_tree():
+    listed = _readme_layout()
+    order = [LAYERS[layer_of(f"{ROOT}.{e.removesuffix('/').removesuffix('.py')}")][0]
+             for e in listed]
+    assert order == sorted(order, key=[name for name, _ in LAYERS].index), (
+        f"README's Layout table is not in the order of LAYERS: {listed}")
+    assert sorted(listed) == sorted(_tree_entries()), (
+        "README's Layout table and src/thermobeam/ differ: only in README "
+        f"{sorted(set(listed) - set(_tree_entries()))}, only in the tree "
+        f"{sorted(set(_tree_entries()) - set(listed))}")
+
+
+def test_few_modules_are_loose_at_the_top_and_every_package_says_what_it_holds():
+    loose = [e for e in _tree_entries() if e.endswith(".py")]
+    assert len(loose) <= LOOSE_MAX, f"{len(loose)} modules loose at the top: {loose}"
+    for entry in _tree_entries():
+        if entry.endswith("/"):
+            doc = ast.get_docstring(ast.parse((PACKAGE / entry / "__init__.py").read_text()))
+            assert doc and len(doc) > 40, f"{entry}__init__.py: no docstring saying what it holds"
+
+
 # --- no process-wide side effects -----------------------------------------------------------------
 def test_the_decimal_tables_leave_the_callers_context_alone():
     import decimal
 
-    from thermobeam.kernels import resolvent, singular
+    from thermobeam.design.kernels import resolvent, singular
 
     saved = decimal.getcontext().copy()
     try:
@@ -275,7 +292,14 @@ def _writable(obj) -> list[str]:
 
 
 def test_cached_tables_and_operators_are_read_only():
-    from thermobeam.kernels import characteristics, heat, quadrature, resolvent, singular, stencils
+    from thermobeam.design.kernels import (
+        characteristics,
+        heat,
+        quadrature,
+        resolvent,
+        singular,
+        stencils,
+    )
 
     cached = {
         "composite_weights (short)": stencils.composite_weights(3, 5),
@@ -300,7 +324,7 @@ def test_cached_tables_and_operators_are_read_only():
 
 
 def test_grids_and_their_rules_are_read_only():
-    from thermobeam.grid import make_grid
+    from thermobeam.numerics.grid import make_grid
 
     for kind in ("chebyshev", "upwind"):
         g = make_grid(kind, 16)
@@ -314,8 +338,8 @@ def test_grids_and_their_rules_are_read_only():
 
 
 def test_solved_kernels_are_read_only():
+    from thermobeam.design.kernels import inverse_kernels, solve_controller_kernels
     from thermobeam.examples import CONSTANT_K, constant_plant
-    from thermobeam.kernels import inverse_kernels, solve_controller_kernels
 
     ck = solve_controller_kernels(constant_plant(), CONSTANT_K, nx=24, corner_levels=0)
     ik = inverse_kernels(ck)
@@ -327,8 +351,8 @@ def test_solved_kernels_are_read_only():
 
 def test_plant_operators_are_read_only():
     from thermobeam.examples import generic_test_plant
-    from thermobeam.grid import make_grid
-    from thermobeam.semidiscrete import SemiDiscretePlant
+    from thermobeam.numerics.grid import make_grid
+    from thermobeam.plant.semidiscrete import SemiDiscretePlant
 
     for kind, nx in (("chebyshev", 8), ("upwind", 40)):
         plant = SemiDiscretePlant(generic_test_plant(), make_grid(kind, nx))

@@ -1,4 +1,4 @@
-"""Your own system from a TOML ``[system]`` section, no Python needed (thermobeam.scenario).
+"""Your own system from a TOML ``[system]`` section, no Python needed (thermobeam.runs.scenario).
 
 Independent truths: the generic test plant of tests/mms.py, built in Python from its own
 callables (same MixedSystem.fingerprint, same open-loop spectrum as computed from that
@@ -23,8 +23,10 @@ from hypothesis import strategies as st
 from mms import generic_test_plant
 from thermobeam.cli import main
 from thermobeam.errors import ConfigError, ParameterError
-from thermobeam.grid import make_grid
-from thermobeam.scenario import (
+from thermobeam.model.system import MixedSystem
+from thermobeam.numerics.grid import make_grid
+from thermobeam.plant.semidiscrete import SemiDiscretePlant
+from thermobeam.runs.scenario import (
     SYSTEM_KEYS,
     DesignParameters,
     InitialData,
@@ -34,8 +36,6 @@ from thermobeam.scenario import (
     general_scenario,
     load_config,
 )
-from thermobeam.semidiscrete import SemiDiscretePlant
-from thermobeam.system import MixedSystem
 
 # The generic plant of tests/mms.py (generic_test_plant_coefficients), written out by hand.
 REQUIRED = """\

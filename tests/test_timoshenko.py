@@ -1,10 +1,10 @@
-"""The full Timoshenko plant (thermobeam.timoshenko).
+"""The full Timoshenko plant (thermobeam.plant.timoshenko).
 
 Truths: a manufactured solution of the second-order equations (st0), (st1) and the boundary
 conditions in the original variables (varpi, Phi, DeltaT), with hand-coded derivatives and
 integrals by scipy quad (no grid matrix, no Riemann variable); the classical frequency
 equation of the Timoshenko beam (tests/timoshenko_reference.py, independent of the package);
-the slender plant (thermobeam.semidiscrete) as mu -> 0.
+the slender plant (thermobeam.plant.semidiscrete) as mu -> 0.
 """
 
 from __future__ import annotations
@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 import scipy.integrate
 
-from thermobeam.blade import Blade
 from thermobeam.errors import ParameterError
-from thermobeam.grid import make_grid
-from thermobeam.semidiscrete import SemiDiscretePlant
-from thermobeam.timoshenko import KelvinVoigtPlant, TimoshenkoModel, TimoshenkoPlant
+from thermobeam.model.blade import Blade
+from thermobeam.numerics.grid import make_grid
+from thermobeam.plant.semidiscrete import SemiDiscretePlant
+from thermobeam.plant.timoshenko import KelvinVoigtPlant, TimoshenkoModel, TimoshenkoPlant
 from timoshenko_reference import frequencies
 
 #: O(1) coefficients with every term switched on (the blade's Gamma = 8e4 would hide terms).
@@ -285,8 +285,8 @@ def test_model_validation_names_the_key():
 def test_a_rotary_inertia_below_the_grids_is_refused_with_its_key():
     # mu = 1e-300 ran into a NaN operator (1/sqrt(mu) = 1e150): refused, naming the key, in the
     # model and in the scenario alike; MU_MIN itself (the slenderness searches' start) is taken.
-    from thermobeam.scenario import load_preset
-    from thermobeam.timoshenko import MU_MIN
+    from thermobeam.plant.timoshenko import MU_MIN
+    from thermobeam.runs.scenario import load_preset
 
     with pytest.raises(ParameterError, match=r"\[model\] mu"):
         TimoshenkoModel.from_blade(Blade(), mu=1e-300)

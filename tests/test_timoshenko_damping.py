@@ -1,4 +1,4 @@
-"""Structural damping of the full Timoshenko plant (thermobeam.timoshenko).
+"""Structural damping of the full Timoshenko plant (thermobeam.plant.timoshenko).
 
 Truths:
 
@@ -21,10 +21,10 @@ import numpy as np
 import pytest
 
 from test_timoshenko import GENERIC, Manufactured, _uncoupled
-from thermobeam.blade import Blade
 from thermobeam.errors import ParameterError
-from thermobeam.grid import make_grid
-from thermobeam.timoshenko import (
+from thermobeam.model.blade import Blade
+from thermobeam.numerics.grid import make_grid
+from thermobeam.plant.timoshenko import (
     KelvinVoigtPlant,
     TimoshenkoModel,
     TimoshenkoPlant,
@@ -184,11 +184,11 @@ def test_kelvin_voigt_slender_limit_is_regular_and_matches_the_slender_plant():
     # (the damping makes the fast rotation subsystem parabolic and stable, so the limit is
     # regular, unlike the undamped one: docs/timoshenko.md). Independent truths: (a) the low
     # eigenvalues converge as mu falls (a factor 10 in mu changes them less each time); (b) they
-    # equal the slender plant's (no Kelvin-Voigt; thermobeam.semidiscrete, another
+    # equal the slender plant's (no Kelvin-Voigt; thermobeam.plant.semidiscrete, another
     # discretisation) shifted by the Rayleigh damping -tau w^2 / 2 of a mode of frequency w.
     import thermobeam as tb
-    from thermobeam.implemented import full_model
-    from thermobeam.runs import build_plant
+    from thermobeam.robustness.implemented import full_model
+    from thermobeam.runs.run import build_plant
 
     tau = 1e-3
     sc = tb.load_preset("real-blade").with_overrides({"damping": {"loss_factor": tau}})

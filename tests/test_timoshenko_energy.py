@@ -1,4 +1,4 @@
-"""Energy and power of the full Timoshenko plant (thermobeam.timoshenko_energy).
+"""Energy and power of the full Timoshenko plant (thermobeam.plant.timoshenko_energy).
 
 Truths: the power balance dE/dt = boundary + flow + thermal + disk + dissipated power of the
 continuous model (derived in docs/timoshenko.md §3 by integration by parts), which the discrete
@@ -16,15 +16,15 @@ import pytest
 import scipy.linalg
 
 from test_timoshenko import GENERIC, Manufactured, _uncoupled
-from thermobeam.blade import Blade
-from thermobeam.grid import make_grid
-from thermobeam.timoshenko import (
+from thermobeam.model.blade import Blade
+from thermobeam.numerics.grid import make_grid
+from thermobeam.plant.timoshenko import (
     KelvinVoigtPlant,
     TimoshenkoModel,
     TimoshenkoPlant,
     full_timoshenko_plant,
 )
-from thermobeam.timoshenko_energy import TimoshenkoEnergy
+from thermobeam.plant.timoshenko_energy import TimoshenkoEnergy
 from timoshenko_reference import frequencies
 
 #: The undamped model, with the root damper, and with each structural damping.

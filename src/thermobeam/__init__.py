@@ -2,10 +2,10 @@
 vibrations in slender Timoshenko beams (Wang & Wang), on any member of the general class of
 mixed hyperbolic–parabolic–ODE systems (gsz)–(gxd).
 
-Layout (data flows one way): ``blade`` (Table I, scaling, Riemann form) -> ``system``
-(MixedSystem) -> ``grid`` (nodes, differentiation, quadrature) -> ``semidiscrete`` (the
-plant's operator) -> ``simulate`` (time integration) -> ``physics`` (reconstruction, energy)
--> ``results`` / ``plots`` -> ``cli``.
+The package is a stack of subpackages, each importing only those before it: ``_core`` ->
+``io`` -> ``model`` -> ``numerics`` -> ``plant`` -> ``design`` -> ``runs`` -> ``examples`` ->
+``robustness`` -> ``digital`` -> ``reports`` -> ``campaigns`` -> ``studies`` -> ``gym`` ->
+``cli`` (README.md, "Layout").  The names below are importable from here directly.
 """
 
 __version__ = "0.1.0"
@@ -16,16 +16,16 @@ import importlib
 # thermobeam.cli`` stays light, so the command line installs its signal handlers before scipy
 # and xarray are loaded.
 _EXPORTS = {
-    "Blade": "blade", "BladeParameters": "blade", "BladeScenario": "blade",
-    "OpenChoices": "blade",
+    "Blade": "model.blade", "BladeParameters": "model.blade", "BladeScenario": "model.blade",
+    "OpenChoices": "model.blade",
     "ConfigError": "errors", "ParameterError": "errors", "ResourceError": "errors",
     "SimulationBlowUp": "errors", "ThermobeamError": "errors", "TimeStepError": "errors",
-    "Grid": "grid", "make_grid": "grid",
-    "Scenario": "scenario", "load_config": "scenario", "load_preset": "scenario",
-    "SemiDiscretePlant": "semidiscrete",
-    "propagate": "simulate",
-    "MixedSystem": "system",
-    "simulate_scenario": "runs",
+    "Grid": "numerics.grid", "make_grid": "numerics.grid",
+    "Scenario": "runs.scenario", "load_config": "runs.scenario", "load_preset": "runs.scenario",
+    "SemiDiscretePlant": "plant.semidiscrete",
+    "propagate": "numerics.simulate",
+    "MixedSystem": "model.system",
+    "simulate_scenario": "runs.run",
 }
 
 __all__ = sorted(_EXPORTS)

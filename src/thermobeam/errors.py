@@ -9,8 +9,8 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # annotations only: errors.py imports nothing of thermobeam at run time
-    from .results import Results
-    from .simulate import Trajectory
+    from thermobeam.numerics.simulate import Trajectory
+    from thermobeam.runs.results import Results
 
 #: Longest excerpt of a user's value echoed in an error message.
 EXCERPT_LIMIT = 60
@@ -79,9 +79,10 @@ class SimulationBlowUp(ThermobeamError, FloatingPointError):
     ``time`` is the first output time at which it happened, ``state`` names the component,
     ``value`` is its value there and ``threshold`` the bound it passed.  What was computed
     before is kept: ``partial``, the trajectory recorded up to the last good output time (set
-    by :func:`thermobeam.simulate.propagate` and :func:`~thermobeam.simulate.propagate_sampled`),
-    and ``results``, the same run as :class:`thermobeam.results.Results` marked with the error
-    (set by :func:`thermobeam.runs.simulate_scenario`), so a caller can save it.  Either is
+    by :func:`thermobeam.numerics.simulate.propagate` and
+    :func:`~thermobeam.numerics.simulate.propagate_sampled`),
+    and ``results``, the same run as :class:`thermobeam.runs.results.Results` marked with the error
+    (set by :func:`thermobeam.runs.run.simulate_scenario`), so a caller can save it.  Either is
     None where nothing had been recorded.
     """
 

@@ -19,7 +19,7 @@ from, are defined (docs/theory/numerical_methods.md §5, "Reference problems"):
 The names of :mod:`.plants` are importable from here directly.
 """
 
-from .plants import (
+from thermobeam.examples.plants import (
     CONSTANT_K,
     CONSTANT_REFERENCE,
     GENERIC_C1BAR,

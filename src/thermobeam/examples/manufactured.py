@@ -19,13 +19,13 @@ it an exact solution of the forced plant
 
 Independence from the library: the residual uses the analytic derivatives, the coefficient
 callables of :func:`~thermobeam.examples.plants.generic_test_plant_coefficients` (not the
-:class:`~thermobeam.system.MixedSystem` wrappers) and Volterra integrals
+:class:`~thermobeam.model.system.MixedSystem` wrappers) and Volterra integrals
 ``int_0^{x_i} f(x_i, y) phi_k(y) dy`` computed by Gauss–Legendre quadrature of high order on
 ``[0, x_i]`` (cross-checked with ``scipy.integrate.quad`` in the tests); none of thermobeam's grid
 matrices (``D_left``, ``D_right``, ``D2``, ``Q``) is used.  Because the integrands are entire, 40
 Gauss points give the integrals to rounding.
 
-The layout of the forcing vector is the one of :class:`thermobeam.semidiscrete.StateLayout`
+The layout of the forcing vector is the one of :class:`thermobeam.plant.semidiscrete.StateLayout`
 (xi at x_0..x_{N-1}, eta at x_1..x_N, u at x_1..x_{N-1}, z, X, d).
 """
 
@@ -37,8 +37,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from ..system import MixedSystem
-from .plants import generic_test_plant_coefficients
+from thermobeam.examples.plants import generic_test_plant_coefficients
+from thermobeam.model.system import MixedSystem
 
 Fn = Callable[[np.ndarray], np.ndarray]
 
@@ -301,9 +301,9 @@ def mms_error(kind: str, nx: int, *, T: float = 1.0, with_U: bool = True, rtol: 
     Returns the max-norm error at t = T against the manufactured solution at the nodes, over all
     full nodal fields (boundary nodes included) and the ODE states, and per field.
     """
-    from ..grid import make_grid
-    from ..semidiscrete import SemiDiscretePlant
-    from ..simulate import propagate
+    from thermobeam.numerics.grid import make_grid
+    from thermobeam.numerics.simulate import propagate
+    from thermobeam.plant.semidiscrete import SemiDiscretePlant
 
     coeffs = coeffs or generic_test_plant_coefficients()
     system = system or MixedSystem(**coeffs)

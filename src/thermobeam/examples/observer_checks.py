@@ -7,7 +7,7 @@ The oracles of tests/test_kernels_observer.py and of the tables of docs/observer
   of the returned callables by 6th-order central differences, Volterra integrals by 40-point
   Gauss–Legendre, at random points of D;
 * :class:`TargetCheck` — the error system of the library's own semi-discrete observer
-  (:class:`~thermobeam.observer.ObserverDynamics`), transformed by (z2Y)–(ettoa), against the
+  (:class:`~thermobeam.design.observer.ObserverDynamics`), transformed by (z2Y)–(ettoa), against the
   target equations (tgY)–(tgalbtb) with Appendix G (docs/theory/observer.md §3);
 * :func:`compatible_state` — a smooth error state that satisfies the boundary conditions and
   first-order compatibility at both inflow ends, so that the error solution is smooth at t = 0.
@@ -17,9 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..grid import make_grid
-from ..observer import ObserverDynamics
-from ..semidiscrete import SemiDiscretePlant
+from thermobeam.design.observer import ObserverDynamics
+from thermobeam.numerics.grid import make_grid
+from thermobeam.plant.semidiscrete import SemiDiscretePlant
 
 _FD = np.array([-1.0, 9.0, -45.0, 0.0, 45.0, -9.0, 1.0]) / 60.0  # 6th order, offsets -3..3
 _OFF = np.arange(-3, 4)
@@ -40,7 +40,8 @@ def _volterra(f, k, x, y, order=40):
 
 def kernel_residual(sy, k, L_z, n=200, h=2e-3, seed=1):
     """Max residual of each of (O1)–(O5) at ``n`` random points of D, relative to the kernels'
-    size: derivatives of the callables of ``k`` (:class:`~thermobeam.kernels.ObserverKernels`)
+    size: derivatives of the callables of ``k``
+    (:class:`~thermobeam.design.kernels.ObserverKernels`)
     by 6th-order central differences of step ``h``, Volterra integrals by 40-point
     Gauss–Legendre (the definition, not the solver's discretisation)."""
     rng = np.random.default_rng(seed)

@@ -25,8 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..blade import Blade
-from ..system import MixedSystem
+from thermobeam.model.blade import Blade
+from thermobeam.model.system import MixedSystem
 
 #: Gain of the generic test plant, eig(A + B K) = -1, -2 (docs/theory/numerical_methods.md §5).
 GENERIC_K = np.array([[-3.0, -2.5]])
@@ -82,13 +82,13 @@ def generic_test_plant() -> MixedSystem:
 
 
 def generic_output_feedback_scenario(t_final: float = 24.0, dt_out: float = 0.05, **initial):
-    """The generic test plant as an output-feedback :class:`~thermobeam.scenario.Scenario`
+    """The generic test plant as an output-feedback :class:`~thermobeam.runs.scenario.Scenario`
     (Sec. IV-V on a plant where every term is active; docs/theory/observer.md): plant grid
     nx = 24, kernels on 48, eig(A + B K) = -1, -2, c1bar = 3; Y~ at c0 - L_z = -3;
     eig(A - L_x C) = -3, -4; eig(A_d - L_d q) = -2, -3.  ``initial`` overrides
-    :class:`~thermobeam.scenario.InitialData` (default: d(0) = 0, observer offsets on X and
+    :class:`~thermobeam.runs.scenario.InitialData` (default: d(0) = 0, observer offsets on X and
     d)."""
-    from ..scenario import DesignParameters, InitialData, Scenario, SimulationSettings
+    from thermobeam.runs.scenario import DesignParameters, InitialData, Scenario, SimulationSettings
 
     ini = dict(X0=(1.0, -0.5), d0=(0.0, 0.0), X_hat_offset=(0.5, 0.2),
                d_hat_offset=(0.3, -0.2))

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from .ids import ENTRY_POINT, ENV_IDS, VECTOR_ENTRY_POINT
+from thermobeam.gym.ids import ENTRY_POINT, ENV_IDS, VECTOR_ENTRY_POINT
 
 _PUBLIC = {
     "BladeEnv": "env", "StepInfo": "env", "Episode": "env", "draw_episode": "env",
@@ -45,7 +45,7 @@ _PUBLIC = {
 
 def __getattr__(name: str) -> Any:
     """The public names, imported on first use (so that the command line can import
-    :mod:`thermobeam.gym.command` without Gymnasium)."""
+    :mod:`thermobeam.cli.gym_eval` without Gymnasium)."""
     if name not in _PUBLIC:
         raise AttributeError(f"module 'thermobeam.gym' has no attribute '{name}'")
     import importlib

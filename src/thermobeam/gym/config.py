@@ -18,21 +18,21 @@ from typing import Any
 
 import numpy as np
 
-from .. import validation as check
-from ..digital import INPUTS, SENSORS
-from ..errors import ParameterError
-from ..mismatch import BLADE_PARAMETERS, GENERAL_COEFFICIENTS
-from ..scenario import Scenario, load_config, load_preset
+from thermobeam._core import validation as check
+from thermobeam.digital.lqg import INPUTS, SENSORS
+from thermobeam.errors import ParameterError
+from thermobeam.robustness.mismatch import BLADE_PARAMETERS, GENERAL_COEFFICIENTS
+from thermobeam.runs.scenario import Scenario, load_config, load_preset
 
 
 class PlantKind(enum.Enum):
     """The plant an environment simulates."""
 
-    #: The paper's slender plant (rotary inertia neglected), :class:`~thermobeam.semidiscrete.
+    #: The paper's slender plant (rotary inertia neglected), :class:`~thermobeam.plant.semidiscrete.
     #: SemiDiscretePlant`: state S (xi, eta, u, z, X, d), input U_g, measurements xi(0), C X,
     #: u(0).
     SLENDER = "slender"
-    #: The full Timoshenko blade (Kelvin–Voigt damping), :func:`thermobeam.digital.
+    #: The full Timoshenko blade (Kelvin–Voigt damping), :func:`thermobeam.digital.lqg.
     #: continuous_plant`: the design state zeta, inputs U_g (and u1), sensors tip, speed, root.
     TIMOSHENKO = "timoshenko"
 
@@ -112,9 +112,9 @@ class EnvConfig:
     observation : ObservationKind
         Measurements or full state.
     inputs : str
-        Full plant: one of :data:`thermobeam.digital.INPUTS`; slender: ``"disk-torque"``.
+        Full plant: one of :data:`thermobeam.digital.lqg.INPUTS`; slender: ``"disk-torque"``.
     sensors : tuple of str
-        Full plant: a subset of :data:`thermobeam.digital.SENSORS`; slender: ``("xi0",
+        Full plant: a subset of :data:`thermobeam.digital.lqg.SENSORS`; slender: ``("xi0",
         "CX", "u0")``.
     noise_std : tuple of float
         Standard deviation of the Gaussian noise on each measurement (its unit), >= 0.
@@ -178,7 +178,7 @@ class EnvConfig:
         return len(self.sensors)
 
 
-#: The slender plant's measurement names (thermobeam.observer.measurement_map).
+#: The slender plant's measurement names (thermobeam.design.observer.measurement_map).
 SLENDER_SENSORS = ("xi0", "CX", "u0")
 
 #: Every option :func:`env_config` accepts (gymnasium.make keyword arguments).
@@ -231,7 +231,7 @@ def env_config(**options: Any) -> EnvConfig:
         units; default the scenario's ``t_final`` slender (10 for ``paper``), 40 full; rounded
         to whole steps), ``observation``
         (``"measurements"`` or ``"state"``), ``inputs`` and ``sensors`` (full plant: as
-        :func:`thermobeam.digital.continuous_plant`; default ``"disk-torque+root-moment"`` and
+        :func:`thermobeam.digital.lqg.continuous_plant`; default ``"disk-torque+root-moment"`` and
         all three sensors), ``noise_std`` (one number or one per measurement, >= 0; default
         0), ``u_max`` (one or one per input, > 0; default 1e9 slender, 1 full),
         ``energy_weight`` and ``effort_weight`` (>= 0; default 1 / E0 and 5e-3 / E0 with E0

@@ -44,10 +44,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ..errors import ParameterError
-from ._gymnasium import gymnasium, spaces
-from .config import EnvConfig, InitialKind, ObservationKind
-from .model import SampledModel, cached_model
+from thermobeam.errors import ParameterError
+from thermobeam.gym._gymnasium import gymnasium, spaces
+from thermobeam.gym.config import EnvConfig, InitialKind, ObservationKind
+from thermobeam.gym.model import SampledModel, cached_model
 
 
 @dataclass(frozen=True)

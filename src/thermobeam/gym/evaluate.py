@@ -21,12 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ParameterError
-from ..records import Record
-from ..validation import integer
-from .model import SampledModel
-from .policies import Policy
-from .vector import BladeVectorEnv
+from thermobeam._core.validation import integer
+from thermobeam.errors import ParameterError
+from thermobeam.gym.model import SampledModel
+from thermobeam.gym.policies import Policy
+from thermobeam.gym.vector import BladeVectorEnv
+from thermobeam.io.records import Record
 
 
 @dataclass(frozen=True)

@@ -1,10 +1,10 @@
 """The sampled plant an environment steps: one precomputed matrix per plant, one product per step.
 
 **The exact step.**  The continuous plant ``x' = A x + B u`` (slender: the semi-discrete
-plant of :class:`~thermobeam.semidiscrete.SemiDiscretePlant` on the scenario's grid; full: the
-Kelvin–Voigt blade of :func:`thermobeam.digital.continuous_plant` on its design state zeta)
+plant of :class:`~thermobeam.plant.semidiscrete.SemiDiscretePlant` on the scenario's grid; full: the
+Kelvin–Voigt blade of :func:`thermobeam.digital.lqg.continuous_plant` on its design state zeta)
 is sampled at the control period h with a zero-order hold, an input delay delta_u and a
-measurement delay delta_y by :func:`thermobeam.digital.sampled_matrices` (the modified
+measurement delay delta_y by :func:`thermobeam.digital.lqg.sampled_matrices` (the modified
 z-transform, exponentials of the balanced matrices)::
 
     x_{k+1} = Phi x_k + Gamma1 m_k + Gamma0 u_k,   m_{k+1} = u_k      (m_k = u_{k-1})
@@ -17,18 +17,19 @@ the weighted field maps of the energy's integrand, so ``E = |r|^2``) are stacked
 :attr:`PlantSample.step`, applied to ``v_k = (x_k, m_k, u_k)``: one step is one
 matrix-vector product (one matrix-matrix product for a batch of environments).
 
-**The energy** Q: slender blade, ``E_model = S^T M S`` of :class:`thermobeam.physics.
+**The energy** Q: slender blade, ``E_model = S^T M S`` of :class:`thermobeam.plant.physics.
 Reconstruction` (transverse kinetic, bending, shear and disk energy); a general system
-(no blade), half the state-space norm ``S^T diag(w) S / 2`` (:func:`thermobeam.baselines.
-energy_weights`); full blade, ``x^T Q_E x / 2`` of :class:`thermobeam.digital.ContinuousPlant`
+(no blade), half the state-space norm ``S^T diag(w) S / 2`` (:func:`thermobeam.robustness.baselines.
+energy_weights`); full blade, ``x^T Q_E x / 2`` of :class:`thermobeam.digital.lqg.ContinuousPlant`
 (rotary kinetic energy included).  Units E I/L (multiply by :attr:`Units.energy_J` for J).
 
 **Mismatch** (domain randomisation): a set of ``mismatch_samples`` plants, each with every
 parameter of ``mismatch`` scaled by ``1 + delta``, ``delta ~ U(-w, w)`` (independent, drawn
 once from ``mismatch_seed``), each sampled once when the environment is built; an episode
-draws one of them uniformly.  Slender: :func:`thermobeam.mismatch.blade_plant` (the blade's
+draws one of them uniformly.  Slender: :func:`thermobeam.robustness.mismatch.blade_plant` (the
+blade's
 time and input units converted to the nominal's; the nominal energy and measurement rows);
-full: :func:`thermobeam.digital.plant_in_units_of` (the period and delays converted to the
+full: :func:`thermobeam.digital.lqg.plant_in_units_of` (the period and delays converted to the
 changed blade's time, inputs and measurements to the nominal's units, its own energy in the
 nominal E I/L).  Without ``mismatch`` the one plant is the nominal one.
 
@@ -37,7 +38,7 @@ nominal E I/L).  Without ``mismatch`` the one plant is the nominal one.
 parts of the open-loop eigenvectors of smallest ``|lambda|`` (``Im lambda >= 0``,
 ``|lambda| > 1e-8``, on the d-off states), each of unit energy, K = ``initial_modes`` of them.
 ``scenario``: the scenario's initial data (slender: ``[initial]`` with its d0; full:
-:func:`thermobeam.digital.low_mode_state`, 1 mm of tip displacement) scaled to ``E0``.
+:func:`thermobeam.digital.lqg.low_mode_state`, 1 mm of tip displacement) scaled to ``E0``.
 ``E0`` is ``initial_energy``, default the energy of the scenario's initial data.  The delayed
 input starts at m_0 = 0.
 """
@@ -51,19 +52,11 @@ from typing import Any
 
 import numpy as np
 
-from .. import digital as dg
-from .._readonly import readonly
-from ..baselines import energy_weights
-from ..errors import ParameterError
-from ..grid import make_grid
-from ..implemented import full_model, input_unit_Nm
-from ..mismatch import blade_plant, general_plant
-from ..observer import measurement_map
-from ..physics import Reconstruction
-from ..runs import build_plant
-from ..simulate import dense_operator
-from ..timoshenko import KelvinVoigtPlant
-from .config import (
+from thermobeam._core.readonly import readonly
+from thermobeam.design.observer import measurement_map
+from thermobeam.digital import lqg as dg
+from thermobeam.errors import ParameterError
+from thermobeam.gym.config import (
     EnvConfig,
     InitialKind,
     ObservationKind,
@@ -71,6 +64,14 @@ from .config import (
     RewardWeights,
     env_config,
 )
+from thermobeam.numerics.grid import make_grid
+from thermobeam.numerics.simulate import dense_operator
+from thermobeam.plant.physics import Reconstruction
+from thermobeam.plant.timoshenko import KelvinVoigtPlant
+from thermobeam.robustness.baselines import energy_weights
+from thermobeam.robustness.implemented import full_model, input_unit_Nm
+from thermobeam.robustness.mismatch import blade_plant, general_plant
+from thermobeam.runs.run import build_plant
 
 #: Eigenvalues of the energy matrix below this fraction of its largest are dropped from R.
 ENERGY_RANK_TOL = 1e-13
@@ -360,7 +361,7 @@ def _slender(cfg: EnvConfig) -> SampledModel:
 def _slender_factor(recon: Reconstruction | None, plant: Any) -> np.ndarray:
     """The exact energy factor of the slender plant: the weighted field maps of
     ``E_model = 1/2 int [a varpi_t^2 + Phi_x^2 + b^2 (varpi_x - Phi)^2] dx + 1/2 J z^2``
-    (:class:`thermobeam.physics.Reconstruction`, the grid's weights), or half the
+    (:class:`thermobeam.plant.physics.Reconstruction`, the grid's weights), or half the
     state-space norm for a general system."""
     if recon is None:
         return _diagonal_factor(0.5 * energy_weights(plant), np.eye(plant.layout.size))

@@ -9,19 +9,20 @@ Kinds (:class:`PolicyKind`):
 
 * ``zero``: u = 0 (the open loop).
 * ``state-feedback``: the backstepping law of Sec. III, ``U = F S`` on the true state
-  (:func:`thermobeam.runs.design_loop`), held over the period; slender plant only.
+  (:func:`thermobeam.runs.run.design_loop`), held over the period; slender plant only.
 * ``output-feedback``: the paper's observer (Sec. IV-V) as the policy's state, ``U = F S_hat``,
   the observer run between samples on the held command and measurements (``hold``, below);
   slender plant only.
-* ``lqr``: LQR state feedback: slender, :func:`thermobeam.baselines.lqr_feedback` (decay rate
-  1, as the atlas); full blade, the discrete LQR of :func:`thermobeam.digital.design_lqg` on
+* ``lqr``: LQR state feedback: slender, :func:`thermobeam.robustness.baselines.lqr_feedback` (decay
+  rate
+  1, as the atlas); full blade, the discrete LQR of :func:`thermobeam.digital.lqg.design_lqg` on
   the true state (and the delayed input).
-* ``lqg``: slender, the LQR with the Kalman observer of :func:`thermobeam.baselines.
+* ``lqg``: slender, the LQR with the Kalman observer of :func:`thermobeam.robustness.baselines.
   kalman_observer` (decay rate 2, V = diag(1, 1, p2^2), as the atlas) as an observer policy;
-  full blade, :func:`thermobeam.digital.design_lqg` (the Kalman predictor and LQR on the
+  full blade, :func:`thermobeam.digital.lqg.design_lqg` (the Kalman predictor and LQR on the
   exact sampled-data model with the environment's period and delays).
 * ``best``: the project's best design for the plant: on the full blade the robust digital
-  controller of :mod:`thermobeam.digital_robust` where its stored design applies (the
+  controller of :mod:`thermobeam.digital.robust` where its stored design applies (the
   ``real-blade`` scenario at its design clock, period 0.1 and delays 0.05, both inputs and all
   three sensors: :func:`robust_digital`), else the digital LQG (docs/digital_control.md); on the
   slender plant the paper's output feedback with the inter-sample prediction
@@ -35,12 +36,12 @@ simulate --control-period`` runs): ``S_hat' = A_o S_hat + B U_k + L y_k``, so
 (``LinearLoop.measurement_hold = "predictor"``): the held innovation,
 ``S_hat' = A S_hat + B U_k + L (y_k - C S_hat_k)``, so ``S_hat_{k+1} = e^{A h} S_hat_k +
 Gamma(h) [B U_k + L (y_k - C S_hat_k)]``.  Both exact (the exponentials of the balanced
-matrices, :func:`thermobeam.digital.hold_response`).  ``U_k = F S_hat_k`` is computed from the
+matrices, :func:`thermobeam.digital.lqg.hold_response`).  ``U_k = F S_hat_k`` is computed from the
 estimate before the measurement y_k is used, as in the continuous loop.  The estimate starts
 at ``S_hat_0`` (default 0).  With an input delay the observer is fed the command (it does not
 model the delay).
 
-**The digital LQG** (full blade) is :func:`thermobeam.digital.simulate`'s predictor: its state
+**The digital LQG** (full blade) is :func:`thermobeam.digital.lqg.simulate`'s predictor: its state
 is ``(x_hat_k, m_k)``, both zero at the start, ``u_0 = 0``, and for k >= 1 ``x_hat_k`` is
 predicted from ``(x_hat_{k-1}, m_{k-1}, u_{k-1})`` and corrected by ``y_k``; ``u_k = F
 (x_hat_k, m_k)`` with ``m_k = u_{k-1}``.  The robust controller has the same predictor on its
@@ -57,15 +58,15 @@ from typing import Any
 
 import numpy as np
 
-from .. import digital as dg
-from .. import digital_robust as rb
-from ..baselines import kalman_observer, lqr_feedback
-from ..errors import ParameterError
-from ..observer import measurement_map
-from ..runs import design_loop
-from ..validation import one_of
-from .config import ObservationKind, PlantKind
-from .model import SampledModel
+from thermobeam._core.validation import one_of
+from thermobeam.design.observer import measurement_map
+from thermobeam.digital import lqg as dg
+from thermobeam.digital import robust as rb
+from thermobeam.errors import ParameterError
+from thermobeam.gym.config import ObservationKind, PlantKind
+from thermobeam.gym.model import SampledModel
+from thermobeam.robustness.baselines import kalman_observer, lqr_feedback
+from thermobeam.runs.run import design_loop
 
 
 class PolicyKind(enum.Enum):
@@ -252,7 +253,7 @@ class ObserverPolicy(Policy):
 
 
 class DigitalLQGPolicy(Policy):
-    """:func:`thermobeam.digital.design_lqg`'s controller as a policy (module docstring).
+    """:func:`thermobeam.digital.lqg.design_lqg`'s controller as a policy (module docstring).
 
     Parameters
     ----------
@@ -411,7 +412,7 @@ def digital_lqg(model: SampledModel, weights: dg.DigitalWeights | None = None,
 
 
 def robust_digital(model: SampledModel) -> dg.DigitalController | None:
-    """The stored robust digital controller (:func:`thermobeam.digital_robust.load_design`)
+    """The stored robust digital controller (:func:`thermobeam.digital.robust.load_design`)
     when it applies to the environment: its scenario's reduced model, the control period,
     delays and inputs of the stored design, and all three sensors; else None.
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..errors import ParameterError
-from .env import BladeEnv
-from .ids import ENV_IDS
-from .model import SampledModel, cached_model
+from thermobeam.errors import ParameterError
+from thermobeam.gym.env import BladeEnv
+from thermobeam.gym.ids import ENV_IDS
+from thermobeam.gym.model import SampledModel, cached_model
 
 
 def id_options(env_id: str, **options: Any) -> dict[str, Any]:

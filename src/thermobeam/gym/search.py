@@ -27,12 +27,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ParameterError
-from ..records import Record
-from ..validation import integer, real
-from .model import SampledModel
-from .policies import LinearPolicy
-from .vector import BladeVectorEnv
+from thermobeam._core.validation import integer, real
+from thermobeam.errors import ParameterError
+from thermobeam.gym.model import SampledModel
+from thermobeam.gym.policies import LinearPolicy
+from thermobeam.gym.vector import BladeVectorEnv
+from thermobeam.io.records import Record
 
 
 @dataclass(frozen=True)

@@ -23,11 +23,11 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ..errors import ParameterError
-from ..validation import integer
-from ._gymnasium import AutoresetMode, VectorEnv, batch_space, seeding
-from .config import ObservationKind
-from .env import (
+from thermobeam._core.validation import integer
+from thermobeam.errors import ParameterError
+from thermobeam.gym._gymnasium import AutoresetMode, VectorEnv, batch_space, seeding
+from thermobeam.gym.config import ObservationKind
+from thermobeam.gym.env import (
     NOISE_BLOCK,
     Episode,
     action_space,
@@ -36,7 +36,7 @@ from .env import (
     noise_block,
     observation_space,
 )
-from .model import SampledModel, cached_model
+from thermobeam.gym.model import SampledModel, cached_model
 
 
 class BladeVectorEnv(VectorEnv):

@@ -1,0 +1,180 @@
+"""The observer (obz)–(obd) of Sec. IV as a semi-discrete linear system driven by measurements.
+
+The observer is a copy of the plant on the same grid (same state layout, same discrete
+operators) with output injections only where the paper puts them:
+
+* ``z_hat' = c0 z_hat + cz xi_hat(1) - Gamma^z (xi_hat(0) - xi(0)) + U``          (obz)
+* ``eps1 eta_hat_t = ... - Gamma^eta(x) (xi_hat(0) - xi(0))``                       (obeta)
+* ``eps2 xi_hat_t  = ... - Gamma^xi(x) (xi_hat(0) - xi(0))``                        (obxi)
+* ``xi_hat(1) = -q1 eta_hat(1) + q0 z_hat``,  ``eta_hat(0) = xi(0) + C X`` (measured)
+                                                                                   (obxib, obetab)
+* ``X_hat' = A X_hat + B xi(0) - L_x (C X_hat - C X)``                                (obx)
+* ``u_hat_t = kappa0 u_hat_xx``, ``u_hat(0) = q d_hat + p2 X_hat``, ``u_hat(1) = 0``     (obu)
+* ``d_hat' = A_d d_hat - L_d (u_hat(0) - u(0))``                                       (obd)
+
+It is fed only by the measurements ``y = (xi(0,t), C X(t), u(0,t))`` (the Remark's u(1,t) is
+identically zero; docs/theory/observer.md §1) and the input U(t):
+
+    dS_hat/dt = A_o S_hat + B_y y + B_U U.
+
+``measurement_map(plant)`` gives the ideal measurement ``y = C_y S``.  A user replaces it by
+any other model without touching the observer: a linear one by passing another ``C_y`` to
+:meth:`ObserverDynamics.composite`, a sampled / noisy one by a :class:`MeasurementModel` (an
+object with a ``period`` and ``__call__(t, y_ideal) -> y``; :class:`SampledMeasurement` is the
+zero-order-hold sampler with additive Gaussian noise), which ``simulate_scenario(...,
+measurement=...)`` feeds to the observer held constant over each sampling period.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from thermobeam._core.readonly import readonly
+from thermobeam.errors import ParameterError
+from thermobeam.plant.semidiscrete import SemiDiscretePlant, pde_right_hand_sides
+
+#: Names of the measured signals, in the order of ``y``.
+MEASUREMENTS = ("xi(0)", "C X", "u(0)")
+
+
+@dataclass(frozen=True)
+class ObserverGains:
+    """Gamma^z (scalar), Gamma^eta(x), Gamma^xi(x) (callables or nodal arrays), L_x (n, 1),
+    L_d (m, 1) (Gamz–Gamxi, obx, obd)."""
+
+    Gamma_z: float
+    Gamma_eta: Callable | np.ndarray
+    Gamma_xi: Callable | np.ndarray
+    L_x: np.ndarray
+    L_d: np.ndarray
+
+
+def measurement_map(plant: SemiDiscretePlant) -> np.ndarray:
+    """C_y (3, size): the ideal measurements xi(0), C X, u(0) of the plant state."""
+    sy = plant.system
+    return np.vstack([plant.E_xi[0], sy.C[0] @ plant.E_X, plant.E_u[0]])
+
+
+@runtime_checkable
+class MeasurementModel(Protocol):
+    """What the observer is fed: ``y_k = model(t_k, y_ideal(t_k))`` at ``t_k = k * period``,
+    held constant until the next sample (zero-order hold)."""
+
+    period: float
+
+    def __call__(self, t: float, y_ideal: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass
+class SampledMeasurement:
+    """Sampling with period ``period`` and additive white Gaussian noise of standard deviation
+    ``noise_std`` (one value per measured signal, in the order of :data:`MEASUREMENTS`, or one
+    value for all).  The noise sequence restarts from ``seed`` at the start of every run
+    (:meth:`reset`, called by the simulator), so a run is reproducible and reusing the object
+    repeats it."""
+
+    period: float
+    noise_std: float | tuple[float, ...] = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.period) and self.period > 0):
+            raise ParameterError("measurement.period", "must be finite and > 0", self.period)
+        try:
+            std = np.atleast_1d(np.asarray(self.noise_std, dtype=float)).ravel()
+        except (TypeError, ValueError):
+            raise ParameterError("measurement.noise_std", "must be numbers",
+                                 self.noise_std) from None
+        if std.size == 1:
+            std = np.full(len(MEASUREMENTS), std[0])
+        if std.size != len(MEASUREMENTS) or not np.all(np.isfinite(std) & (std >= 0)):
+            raise ParameterError("measurement.noise_std",
+                                 f"must be one or {len(MEASUREMENTS)} finite values >= 0 (one per "
+                                 f"signal {MEASUREMENTS})", self.noise_std)
+        self._std = std
+        self.reset()
+
+    def reset(self) -> None:
+        """Restart the noise sequence from ``seed``."""
+        self._rng = np.random.default_rng(self.seed)
+
+    def __call__(self, t: float, y_ideal: np.ndarray) -> np.ndarray:
+        y = np.asarray(y_ideal, dtype=float)
+        if not np.any(self._std):
+            return y.copy()
+        return y + self._std * self._rng.standard_normal(y.shape)
+
+
+def _nodal(name: str, g, x: np.ndarray) -> np.ndarray:
+    v = np.asarray(g(x) if callable(g) else g, dtype=float)
+    v = np.broadcast_to(v, x.shape).copy() if v.ndim <= 1 and v.size in (1, x.size) else v
+    if v.shape != x.shape or not np.all(np.isfinite(v)):
+        raise ParameterError(name, f"must be finite on the {x.size} nodes")
+    return v
+
+
+class ObserverDynamics:
+    """Matrices ``A_o`` (size, size), ``B_y`` (size, 3), ``B_U`` (size, 1) of the observer on
+    ``plant``'s grid, in ``plant``'s state layout.  ``E_*`` are the observer's full nodal fields
+    as maps of ``(S_hat, y)`` stacked as ``[S_hat; y]``."""
+
+    def __init__(self, plant: SemiDiscretePlant, gains: ObserverGains):
+        sy, g, L = plant.system, plant.grid, plant.layout
+        N, S = g.N, L.size
+        x = g.x
+        Lx = np.asarray(gains.L_x, dtype=float).reshape(-1, 1)
+        Ld = np.asarray(gains.L_d, dtype=float).reshape(-1, 1)
+        if Lx.shape != (sy.n, 1) or not np.all(np.isfinite(Lx)):
+            raise ParameterError("L_x", f"must be a finite ({sy.n}, 1) column")
+        if Ld.shape != (sy.m, 1) or not np.all(np.isfinite(Ld)):
+            raise ParameterError("L_d", f"must be a finite ({sy.m}, 1) column")
+        Gz = float(gains.Gamma_z)
+        Geta = _nodal("Gamma_eta", gains.Gamma_eta, x)
+        Gxi = _nodal("Gamma_xi", gains.Gamma_xi, x)
+        # Extended coordinates [S_hat (size); y (3)].
+        ext = np.eye(S + 3)
+        y_xi0, y_CX, y_u0 = ext[S], ext[S + 1], ext[S + 2]
+        Ez = ext[[L.z]]
+        EX = ext[L.X]
+        Ed = ext[L.d]
+        Exi = np.zeros((N + 1, S + 3))
+        Exi[:N] = ext[L.xi]
+        Eeta = np.zeros((N + 1, S + 3))
+        Eeta[1:] = ext[L.eta]
+        Exi[N] = -sy.q1 * Eeta[N] + sy.q0 * Ez[0]  # (obxib)
+        Eeta[0] = y_xi0 + y_CX  # (obetab): the measured eta(0) = xi(0) + C X
+        Eu = np.zeros((N + 1, S + 3))
+        Eu[1:N] = ext[L.u]
+        Eu[0] = sy.q[0] @ Ed + sy.p2[0] @ EX  # (obu)
+        innov = Exi[0] - y_xi0  # xi_hat(0) - xi(0)
+        rhs_xi, rhs_eta = pde_right_hand_sides(sy, g, Exi, Eeta, Eu, EX, Ed)
+        rhs_xi = rhs_xi - np.outer(Gxi, innov) / sy.eps2
+        rhs_eta = rhs_eta - np.outer(Geta, innov) / sy.eps1
+        M = np.zeros((S, S + 3))
+        M[L.xi] = rhs_xi[:N]
+        M[L.eta] = rhs_eta[1:]
+        M[L.u] = sy.kappa0 * (g.D2 @ Eu)[1:N]
+        M[L.z] = sy.c0 * Ez[0] + sy.cz * Exi[N] - Gz * innov
+        M[L.X] = sy.A @ EX + sy.B @ y_xi0[None, :] - Lx @ (sy.C @ EX - y_CX[None, :])
+        M[L.d] = sy.Ad @ Ed - Ld @ (Eu[[0]] - y_u0[None, :])
+        self.plant, self.gains = plant, gains
+        self.A_o, self.B_y = M[:, :S], M[:, S:]
+        self.B_U = plant.B.copy()
+        self.E_xi, self.E_eta, self.E_u = Exi, Eeta, Eu
+        self.R_xi, self.R_eta = rhs_xi, rhs_eta
+        # shared through the design caches: read-only
+        readonly((self.A_o, self.B_y, self.B_U, Exi, Eeta, Eu, rhs_xi, rhs_eta))
+
+    def composite(self, C_y: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Plant + observer with measurements ``y = C_y S`` (ideal by default):
+        ``d/dt [S; S_hat] = A_c [S; S_hat] + B_c U``."""
+        A, B = self.plant.A, self.plant.B
+        C_y = measurement_map(self.plant) if C_y is None else C_y
+        S = A.shape[0]
+        A_c = np.block([[A, np.zeros((S, S))], [self.B_y @ C_y, self.A_o]])
+        B_c = np.vstack([B, self.B_U])
+        return A_c, B_c

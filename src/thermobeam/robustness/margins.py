@@ -1,0 +1,433 @@
+"""Stability margins of a :class:`~thermobeam.robustness.loops.LinearLoop`: how much sampling,
+delay,
+parameter error and actuator limit it survives.
+
+Every margin is a :class:`Boundary`: the parameter value where the loop's exponential rate
+(:meth:`LinearLoop.rate`: the refined rightmost real part, or ``log(spectral radius) / h`` of
+the one-period map) first reaches 0 when the parameter grows from its ideal value, found by a
+geometric scan (``factor`` per step) and bisection to a relative width ``rtol``.  Only the
+first crossing is reported: the loop may become stable again further on (a window), which the
+``rates`` list shows.
+
+* :func:`max_period` — the largest sampling period h* (control and measurements, or one alone).
+* :func:`delay_margin` — the largest input or measurement delay.
+* :func:`parameter_margin` — the largest relative error |delta| of one parameter (one sign).
+* :func:`saturation_amplitude` — the largest multiple of the initial data that the loop with
+  ``|U| <= u_max`` still brings to rest, by bisection on simulations.
+
+:func:`cross_check` simulates the loop at 0.8x and 1.25x a margin (decaying below, not
+decaying above) with :func:`~thermobeam.robustness.loops.simulate_loop`, which does not use the
+delay
+discretisation; :func:`grid_agreement` compares a margin on two grids (5 % by default).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from thermobeam._core.validation import one_of, real
+from thermobeam.errors import ParameterError
+from thermobeam.io.records import Record
+from thermobeam.robustness.loops import Implementation, LinearLoop, simulate_loop
+
+#: Search range of periods and delays (time units).
+SEARCH_FROM, SEARCH_TO = 1e-6, 1.0
+#: Smallest sampling period searched (time units).  :meth:`LinearLoop.rate` takes the rate of
+#: the one-period map I + h W_h from the eigenvalues of W_h, formed without subtracting I, so
+#: it stays resolved as h -> 0; a rate taken from the map itself, log(rho)/h, carries the
+#: map's rounding next to 1 times the eigenvalue condition number over h, which left it
+#: unresolved below the earlier floor of 1e-5 on the blade (docs/robustness.md, "Sampling
+#: margins below 1e-5").  The floor only bounds the search (a loop unstable at it
+#: is reported as below it); 1e-5 / 2^10, about 1e-8, so that the geometric scan (factor 2)
+#: passes through 1e-5 and meets the same periods above it as a scan started there.
+PERIOD_FROM = 1e-5 / 2**10
+
+
+@dataclass(frozen=True)
+class Boundary(Record):
+    """A stability boundary in ``parameter``.
+
+    ``value``: the margin (the geometric mean of ``lower`` and ``upper``) when ``status`` is
+    ``"found"``; ``lower``: the largest value found stable (None if none); ``upper``: the
+    smallest value found unstable (None if none); ``status``: ``"found"``,
+    ``"stable-throughout"`` (no crossing up to ``lower``: the margin exceeds it),
+    ``"unstable-at-start"`` (unstable already at the first value tried, ``upper``) or
+    ``"unstable-nominal"`` (the ideal loop itself is not stable); ``rates``: every
+    ``(value, rate)`` evaluated, in order.
+    """
+
+    parameter: str
+    value: float | None
+    lower: float | None
+    upper: float | None
+    status: str
+    rates: tuple[tuple[float, float], ...]
+
+
+def stability_boundary(rate: Callable[[float], float], parameter: str, *,
+                       start: float = SEARCH_FROM, stop: float = SEARCH_TO,
+                       factor: float = 2.0, rtol: float = 0.01,
+                       nominal_rate: float | None = None) -> Boundary:
+    """First value in ``[start, stop]`` where ``rate(value) >= 0``: scan ``start * factor^k``
+    and bisect geometrically to ``upper / lower <= 1 + rtol``."""
+    start, stop = real("start", start, positive=True), real("stop", stop, positive=True)
+    rates: list[tuple[float, float]] = []
+    if nominal_rate is not None and not nominal_rate < 0:
+        return Boundary(parameter, None, None, None, "unstable-nominal", ())
+
+    def ev(v: float) -> float:
+        r = float(rate(v))
+        rates.append((v, r))
+        return r
+
+    lower, v = None, start
+    while True:
+        if not ev(v) < 0:
+            upper = v
+            break
+        lower = v
+        if v >= stop:
+            return Boundary(parameter, None, lower, None, "stable-throughout", tuple(rates))
+        v = min(v * factor, stop)
+    if lower is None:
+        return Boundary(parameter, None, None, upper, "unstable-at-start", tuple(rates))
+    while upper / lower > 1 + rtol:
+        mid = float(np.sqrt(lower * upper))
+        if ev(mid) < 0:
+            lower = mid
+        else:
+            upper = mid
+    return Boundary(parameter, float(np.sqrt(lower * upper)), lower, upper, "found",
+                    tuple(rates))
+
+
+PERIODS = ("both", "control", "measurement")
+
+
+def period_implementation(which: str, h: float) -> Implementation:
+    """The digital implementation with period ``h``: both the command and the measurements
+    held (``"both"``), or only one of them."""
+    which = one_of("which", which, PERIODS)
+    return Implementation(control_period=h if which in ("both", "control") else None,
+                          measurement_period=h if which in ("both", "measurement") else None)
+
+
+def max_period(loop: LinearLoop, which: str = "both", **search) -> Boundary:
+    """h*: the largest period of zero-order hold (``which``: ``"both"``, ``"control"``,
+    ``"measurement"``) below which the sampled loop is stable (state feedback: only
+    ``"control"``, the state being measured); searched from :data:`PERIOD_FROM`."""
+    which = one_of("which", which, PERIODS)
+    if not loop.has_observer and which != "control":
+        raise ParameterError("which", "state feedback samples only its command: 'control'",
+                             which)
+    name = {"both": "control_period", "control": "control_only_period",
+            "measurement": "measurement_period"}[which]
+    search.setdefault("start", PERIOD_FROM)
+    return stability_boundary(lambda h: loop.rate(period_implementation(which, h)), name,
+                              nominal_rate=loop.rate(), **search)
+
+
+CHANNELS = ("input", "measurement")
+
+
+def delay_implementation(channel: str, tau: float, delay_nodes: int) -> Implementation:
+    channel = one_of("channel", channel, CHANNELS)
+    key = "input_delay" if channel == "input" else "measurement_delay"
+    return Implementation(delay_nodes=delay_nodes, **{key: tau})
+
+
+def delay_margin(loop: LinearLoop, channel: str = "input", *, delay_nodes: int = 24,
+                 **search) -> Boundary:
+    """The largest delay of the input or of the measurements (each channel by the same tau)
+    below which the loop is stable, with the delay as a Chebyshev transport line of
+    ``delay_nodes`` intervals (:mod:`thermobeam.robustness.loops`)."""
+    channel = one_of("channel", channel, CHANNELS)
+    return stability_boundary(
+        lambda tau: loop.rate(delay_implementation(channel, tau, delay_nodes)),
+        f"{channel}_delay", nominal_rate=loop.rate(), **search)
+
+
+def parameter_margin(loop_at: Callable[[float], LinearLoop], parameter: str, sign: int, *,
+                     start: float = 1e-3, stop: float = 0.9, **search) -> Boundary:
+    """The largest relative error ``|delta|`` of one sign (``sign`` = +1 or -1) with the loop
+    still stable, ``loop_at(delta)`` the loop whose plant has the parameter scaled by
+    ``1 + delta`` (the design nominal).  ``stop`` bounds the search (0.9: the parameter
+    stays positive)."""
+    if sign not in (1, -1):
+        raise ParameterError("sign", "must be +1 or -1", sign)
+    return stability_boundary(lambda a: loop_at(sign * a).rate(), f"{parameter}:{sign:+d}",
+                              start=start, stop=stop, nominal_rate=loop_at(0.0).rate(),
+                              **search)
+
+
+@dataclass(frozen=True)
+class SaturationResult(Record):
+    """The largest multiple ``amplitude`` of the initial data for which the loop with
+    ``|U| <= u_max`` decays (``status`` as for :class:`Boundary`; ``amplitudes``: each
+    amplitude tried with its fitted rate and final/peak norm ratio)."""
+
+    u_max: float
+    amplitude: float | None
+    lower: float | None
+    upper: float | None
+    status: str
+    amplitudes: tuple[tuple[float, float, float], ...]
+
+
+def saturation_amplitude(loop: LinearLoop, impl: Implementation, z0: np.ndarray, u_max: float,
+                         t_final: float, *, start: float = 1.0, stop: float = 1e4,
+                         factor: float = 2.0, rtol: float = 0.02) -> SaturationResult:
+    """Bisection on simulations (:func:`~thermobeam.robustness.loops.simulate_loop`, exact between
+    control updates, period ``impl.control_period``): an amplitude converges when the final
+    norm is below 1e-2 of the run's peak norm and the fitted rate is negative; the loop is linear
+    below saturation, so amplitude 1 with ``u_max`` above its peak input is the unsaturated
+    loop."""
+    u_max = real("u_max", u_max, positive=True)
+    tried: list[tuple[float, float, float]] = []
+
+    def rate(a: float) -> float:
+        tr = simulate_loop(loop, impl, a * np.asarray(z0, dtype=float), t_final, u_max=u_max)
+        # From its peak, not its start: the blade's loops amplify their data ~1e5 first.
+        ratio = float(tr.norm[-1] / tr.norm.max()) if tr.t[-1] >= t_final * (1 - 1e-9) \
+            else float("inf")
+        tried.append((a, tr.rate, ratio))
+        return -1.0 if (ratio < 1e-2 and tr.rate < 0) else 1.0
+
+    b = stability_boundary(rate, "amplitude", start=start, stop=stop, factor=factor, rtol=rtol)
+    return SaturationResult(u_max, b.value, b.lower, b.upper, b.status, tuple(tried))
+
+
+@dataclass(frozen=True)
+class CrossCheck(Record):
+    """Simulations at ``below`` (0.8x the margin) and ``above`` (1.25x): their fitted rates
+    of the loop state's norm, and ``passed`` (decaying below, not decaying above)."""
+
+    below: float
+    below_rate: float
+    above: float
+    above_rate: float
+    passed: bool
+
+
+def cross_check(loop: LinearLoop, impl_at: Callable[[float], Implementation],
+                margin: float, z0: np.ndarray, t_final: float, *,
+                factors: tuple[float, float] = (0.8, 1.25), substeps: int = 4,
+                loop_at: Callable[[float], LinearLoop] | None = None) -> CrossCheck:
+    """Simulate at ``factors[0] * margin`` and ``factors[1] * margin`` (``impl_at(value)``
+    the implementation, or ``loop_at(value)`` the loop for a parameter margin); a delay is
+    stepped with ``substeps`` steps per delay (first-order hold of the history), a sampled
+    loop with one step per period.  ``t_final`` must be long enough for a growing mode to
+    outgrow the decaying ones from ``z0``: on non-normal loops a mode's share of generic data
+    can be 1e-10 (about 25 / (1 + rate) time units)."""
+    rates = []
+    for f in factors:
+        v = f * margin
+        lp = loop_at(v) if loop_at is not None else loop
+        impl = impl_at(v) if loop_at is None else Implementation()
+        delays = [d for d in (impl.input_delay, impl.measurement_delay) if d > 0]
+        step = None
+        if delays:
+            step = min(delays) / substeps
+        elif not impl.sampled:
+            step = t_final / 2000
+        tr = simulate_loop(lp, impl, z0, t_final, step=step)
+        rates.append(tr.rate)
+    return CrossCheck(factors[0] * margin, rates[0], factors[1] * margin, rates[1],
+                      bool(rates[0] < 0 <= rates[1]))
+
+
+@dataclass(frozen=True)
+class GridAgreement(Record):
+    """A margin on two grids (``nx``, ``values``) and whether they agree within ``rtol``
+    (``relative_difference``; None when either is not a found margin)."""
+
+    nx: tuple[int, int]
+    values: tuple[float | None, float | None]
+    relative_difference: float | None
+    converged: bool
+
+
+def grid_agreement(nx: tuple[int, int], a: Any, b: Any, rtol: float = 0.05) -> GridAgreement:
+    """Compare two margins (any records with a ``value``, None where not found, or None)."""
+    va, vb = getattr(a, "value", None), getattr(b, "value", None)
+    if va is None or vb is None:
+        return GridAgreement(nx, (va, vb), None, False)
+    rel = abs(va - vb) / max(abs(va), abs(vb))
+    return GridAgreement(nx, (va, vb), float(rel), bool(rel <= rtol))
+
+
+
+# --- delay margins from the loop transfer (Nyquist), robust to ill-conditioned spectra --------
+
+@dataclass(frozen=True)
+class NyquistDelayMargin(Record):
+    """The delay margin of a channel from its loop transfer ``G(s)`` (1x1 for the input, 3x3
+    for the measurements): the smallest ``tau > 0`` with ``det(I - (e^{-i w tau} - 1)
+    G(i w)) = 0`` for some ``w``, i.e. an eigenvalue ``mu`` of ``G(i w)`` with
+    ``|1 + 1/mu| = 1`` and ``tau = -arg(1 + 1/mu) / w`` (mod ``2 pi / w``).
+
+    ``value``: tau* (None: no crossing in ``[w_min, w_max]``); ``frequency``: its w;
+    ``crossings``: every ``(w, tau)`` found, each refined to a relative width 1e-9 in w (two
+    crossings closer than the scan's spacing are missed); ``w_range``: the frequencies scanned."""
+
+    channel: str
+    value: float | None
+    frequency: float | None
+    crossings: tuple[tuple[float, float], ...]
+    w_range: tuple[float, float]
+
+
+def _channel(loop: LinearLoop, channel: str, measurements: tuple[int, ...] | None = None):
+    """``(b, k)`` on the ideal loop's d-off states: the columns ``b`` where the
+    delayed signal enters and rows ``k`` that read the undelayed one: the input
+    (``U_a``: ``b = [B_p; -B_p]``, ``k`` = the command) or the measurements (``y_u``:
+    ``b = [0; L]``, ``k = [C_p, 0]``)."""
+    from thermobeam.robustness.loops import _command_row
+
+    s = loop.system(Implementation())
+    keep, nz, pt = s.keep, s.M.shape[0], loop._plant_terms()
+    Sb, eb, C_p = s.blocks["S"], s.blocks["e"], pt.C_p
+    if channel == "input":
+        b = np.zeros((nz, 1))
+        b[Sb] = pt.B_p
+        if loop.has_observer:
+            b[eb] = pt.dB if loop.observer_input == "applied" else -pt.PB
+        k = _command_row(loop, s)[None, :]
+    else:
+        if not loop.has_observer:
+            raise ParameterError("channel", "state feedback has no measurement channel")
+        b = np.zeros((nz, C_p.shape[0]))
+        b[eb] = loop.L
+        k = np.zeros((C_p.shape[0], nz))
+        k[:, Sb] = C_p
+        if measurements is not None:
+            sel = list(measurements)
+            if not sel or any(not 0 <= i < C_p.shape[0] for i in sel):
+                raise ParameterError("measurements", f"must be indices of the {C_p.shape[0]} "
+                                     "measurements", measurements)
+            b, k = b[:, sel], k[sel]
+    return b[keep], k[:, keep]
+
+
+def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
+                         measurements: tuple[int, ...] | None = None,
+                         w_min: float = 1e-3, w_max: float = 1e9, points: int = 4000,
+                         ) -> NyquistDelayMargin:
+    """tau* of ``channel`` by scanning ``G(i w)`` on a log grid (``points``) densified around
+    every pole's frequency, and refining each crossing by bisection.  ``G`` is evaluated
+    from the complex Schur form of the ideal loop (one O(n^3) factorisation, then a
+    triangular solve per frequency): a resolvent,
+    whose accuracy does not suffer from the eigenvalue condition numbers (~1e10) that make
+    dense eigenvalues of the blade's perturbed loops unreliable.  The ideal loop must be
+    stable (checked on its spectrum).  ``measurements``: the indices of the delayed
+    measurements (default: all; ``thermobeam.design.observer.MEASUREMENTS`` names them)."""
+    import scipy.linalg
+
+    channel = one_of("channel", channel, CHANNELS)
+    if not loop.rate() < 0:
+        raise ParameterError("loop", "the ideal loop is not stable: no delay margin")
+    b, k = _channel(loop, channel, measurements)
+    T, Z = loop.schur()
+    Zb, kZ = Z.conj().T @ b, k @ Z
+    # i w I - T, its diagonal rewritten per frequency: no n x n matrix made per evaluation.
+    shifted, lam = -T, np.diag(T).copy()
+    diagonal = np.diag_indices(T.shape[0])
+
+    def G(w: float) -> np.ndarray:
+        shifted[diagonal] = 1j * w - lam
+        X = scipy.linalg.solve_triangular(shifted, Zb, check_finite=False)
+        return kZ @ X
+
+    def inside(w: float) -> int:
+        """How many eigenvalues mu of G(i w) have |1 + 1/mu| < 1."""
+        mu = np.linalg.eigvals(G(w))
+        with np.errstate(divide="ignore"):
+            return int(np.sum(np.abs(1.0 + 1.0 / mu) < 1.0))
+
+    def taus(w: float) -> list[float]:
+        mu = np.linalg.eigvals(G(w))
+        with np.errstate(divide="ignore"):
+            z = 1.0 + 1.0 / mu
+        j = int(np.argmin(np.abs(np.abs(z) - 1.0)))
+        phase = -np.angle(z[j])  # e^{-i w tau} = z
+        phase = phase if phase > 0 else phase + 2 * np.pi
+        return [float(phase / w)]
+
+    # Crossings sit near lightly damped poles, narrower than any log grid: add points at
+    # each pole's frequency and a few of its half-widths on either side.
+    poles = lam[(lam.imag >= 0) & (np.abs(lam.real) < np.abs(lam.imag))]  # one of each pair
+    near = [abs(l.imag) + f * abs(l.real) for l in poles for f in (-2, -0.5, 0, 0.5, 2)]
+    ws = np.unique(np.r_[np.geomspace(w_min, w_max, points), near])
+    ws = ws[(ws >= w_min) & (ws <= w_max)]
+    counts = [inside(w) for w in ws]
+    brackets = [(ws[j], ws[j + 1], counts[j]) for j in range(ws.size - 1)
+                if counts[j] != counts[j + 1]]
+    crossings = []
+    for lo, hi, c_lo in brackets:
+        while hi / lo > 1 + 1e-9:
+            mid = np.sqrt(lo * hi)
+            if inside(mid) == c_lo:
+                lo = mid
+            else:
+                hi = mid
+        w = float(np.sqrt(lo * hi))
+        crossings.extend((w, t) for t in taus(w))
+    if not crossings:
+        return NyquistDelayMargin(channel, None, None, (), (w_min, w_max))
+    w, t = min(crossings, key=lambda c: c[1])
+    return NyquistDelayMargin(channel, t, w, tuple(crossings), (w_min, w_max))
+
+
+@dataclass(frozen=True)
+class JointMismatch(Record):
+    """A seeded Monte Carlo of joint parameter errors: every parameter of ``parameters``
+    scaled by ``1 + delta``, ``delta`` uniform in ``[-spread, spread]``, independently, for
+    ``n`` samples (``seed``).  Per sample: ``deltas`` (n x parameters), ``rates`` (the loop's
+    rate), ``X_peaks`` and ``U_peaks`` (of a simulation from ``z0`` over ``t_final``; NaN
+    when not simulated); ``fraction_stable`` of the samples with a negative rate."""
+
+    parameters: tuple[str, ...]
+    spread: float
+    n: int
+    seed: int
+    fraction_stable: float
+    deltas: tuple[tuple[float, ...], ...]
+    rates: tuple[float, ...]
+    X_peaks: tuple[float, ...]
+    U_peaks: tuple[float, ...]
+
+
+def joint_mismatch(loop_at: Callable[[dict[str, float]], LinearLoop],
+                   parameters: tuple[str, ...], spread: float, n: int, seed: int, *,
+                   z0: np.ndarray | None = None, t_final: float = 10.0,
+                   X_index: np.ndarray | None = None) -> JointMismatch:
+    """The Monte Carlo of :class:`JointMismatch`; ``loop_at(deltas)`` the loop with its plant
+    in error by ``{parameter: delta}`` (e.g.
+    :func:`thermobeam.robustness.mismatch.mismatched_loop`).
+    With ``z0``, each sample is also simulated (exact exponential steps of the continuous
+    loop) for its peaks: ``X_index`` the plant states whose norm is |X|, the input U."""
+    spread = real("spread", spread, positive=True)
+    if not spread < 1:
+        raise ParameterError("spread", "must be < 1 (a parameter keeps its sign)", spread)
+    rng = np.random.default_rng(seed)
+    D = rng.uniform(-spread, spread, size=(n, len(parameters)))
+    rates, xs, us = [], [], []
+    for row in D:
+        lp = loop_at(dict(zip(parameters, row.tolist(), strict=True)))
+        rates.append(lp.rate())
+        if z0 is None:
+            xs.append(np.nan)
+            us.append(np.nan)
+            continue
+        tr = simulate_loop(lp, Implementation(), z0, t_final, step=t_final / 400)
+        X = tr.z[:, X_index] if X_index is not None else tr.z[:, :0]
+        xs.append(float(np.linalg.norm(X, axis=1).max()) if X.size else np.nan)
+        us.append(float(np.abs(tr.U).max()))
+    r = np.asarray(rates)
+    return JointMismatch(tuple(parameters), spread, n, seed, float(np.mean(r < 0)),
+                         tuple(map(tuple, D.tolist())), tuple(r.tolist()), tuple(xs),
+                         tuple(us))

@@ -41,6 +41,7 @@ from thermobeam.campaigns.engine import (
     run_campaign,
 )
 from thermobeam.campaigns.store import store_counts
+from thermobeam.cli import main
 from thermobeam.design.observer import SampledMeasurement
 from thermobeam.errors import ConfigError, ParameterError
 from thermobeam.runs.run import design_loop, simulate_scenario
@@ -673,7 +674,7 @@ def test_bad_input_on_the_command_line_is_one_line_and_status_2(tmp_path, capsys
                         ([str(bad), "--workers", "0"], "argument --workers: must be >= 1"),
                         ([str(good), "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"],
                          "parameter '--workers': sizes the local cluster")):
-        assert campaign.main([*argv, "--store", store]) == 2
+        assert main(["campaign", *argv, "--store", store]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("thermobeam: error:") and named in err[0], err
     assert not (tmp_path / "store").exists()
@@ -889,7 +890,7 @@ def test_full_plant_settings_are_refused_naming_the_key(tmp_path, capsys, base, 
     """Refused before any work: status 2, one line naming the key as written."""
     base = {"paper": PAPER, "system": BASE}[base]
     bad = spec_of(base + f'[run]\nkind = "rate"\nloop = "state-feedback"\n{run}\n', tmp_path)
-    assert campaign.main([str(bad), "--store", str(tmp_path / "store")]) == 2
+    assert main(["campaign", str(bad), "--store", str(tmp_path / "store")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("thermobeam: error:") and named in err[0], err
     assert not (tmp_path / "store").exists()

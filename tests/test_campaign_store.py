@@ -361,7 +361,7 @@ def test_a_full_disk_at_creation_leaves_nothing(tmp_path, monkeypatch, capsys):
     # every case refused: no cluster is started, the store is written at once
     spec = spec_file(tmp_path, SPECTRUM + '[[axis]]\nkey = "design.c1bar"\nvalues = [-1.0]\n')
     refused = _full_disk(monkeypatch, lambda root, key: key.startswith("status"))
-    assert campaign.main([str(spec), "--store", str(tmp_path / "store"), "--quiet"]) == 2
+    assert main(["campaign", str(spec), "--store", str(tmp_path / "store"), "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert refused and len(err) == 1 and "Traceback" not in err[0], err
     assert err[0].startswith(f"thermobeam: error: parameter '--store': cannot be written: the "
@@ -376,7 +376,7 @@ def test_a_full_disk_during_a_write_keeps_whole_cases(tmp_path, monkeypatch, sch
     store = tmp_path / "store"
     refused = _full_disk(monkeypatch, lambda root, key: root.name == "store"
                          and key.startswith("rightmost_eigenvalue/"))
-    assert campaign.main([str(spec), "--store", str(store), "--scheduler", scheduler,
+    assert main(["campaign", str(spec), "--store", str(store), "--scheduler", scheduler,
                           "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert refused and len(err) == 1, err

@@ -146,11 +146,11 @@ def main(argv=None) -> int:
     res_tp = residual_table(tp, L_Z_TEST)
     res_bl = residual_table(blade, Lz_blade)
 
-    dc = design_observer(tp, L_z=L_Z_TEST, nx=24)
+    dc = design_observer(tp, L_z=L_Z_TEST, nx=24, L_x_poles=(-3.0, -4.0))
     kc, gc = dc.kernels, dc.gains
     kp = solve_observer_kernels(tp, L_Z_TEST, 24, _diagonal="printed")
     gp = observer_gains(tp, kp, gc.L_x, gc.L_d)
-    db = design_observer(blade, nx=24)
+    db = design_observer(blade, nx=24, L_x_poles=(-3.0,))
     kb, gb = db.kernels, db.gains
     kd = solve_observer_kernels(blade, Lz_blade, 24, method="direct")
     gains = "\n".join([
@@ -237,10 +237,10 @@ plant Gamma^z = 6.905808, Gamma^eta(0) = 0.612195, Gamma^xi(1) = 6.205463 (corre
 0.499805, 6.431693 (printed diagonal); Gamma^eta(0) = eps1 c1(0)/(eps1 + eps2) + g1(0) in closed
 form (docs/theory/observer.md §5).
 L_x, L_d by `place_L_x`, `place_L_d` (python-control `place` on the dual pair); on the blade \
-the defaults of `design_observer` give L_x = {gb.L_x.ravel().round(6).tolist()} (pole -3) and
+the pole -3 gives L_x = {gb.L_x.ravel().round(6).tolist()} and
 L_d = {gb.L_d.ravel().round(6).tolist()} (poles -2, -3; closed form \
 [(5 + pi - 6/pi)/2, (5 - pi + 6/pi)/2], docs/theory/observer.md §5). A scenario's own defaults \
-(`[design]`, docs/choices.md) place L_x at -5.
+(`[design]`, docs/choices.md) and `design_observer`'s place L_x at -5.
 
 ## 3. Target error system (tgY)–(tgalbtb) with Appendix G
 
@@ -277,7 +277,7 @@ Test plant (L_z = 2, L_x poles -3, -4, L_d poles -2, -3): {modes(tp, kc, gc)}.
 
 {spec_tp}
 
-Blade (defaults of `design_observer`): {modes(blade, kb, gb)}.
+Blade (L_x pole -3, L_z = c0 + 5, L_d poles -2, -3): {modes(blade, kb, gb)}.
 
 {spec_bl}
 

@@ -401,8 +401,8 @@ def test_a_driver_killed_inside_a_write_resumes_to_the_uninterrupted_store(
     proc = subprocess.Popen(
         [sys.executable, "-c", "import sys, thermobeam.campaigns.store as s; "
          f"s.CHUNK_BYTES = {SMALL_CHUNKS}; from thermobeam.cli import main; "
-         "sys.exit(main(['campaign', *sys.argv[1:]]))", str(spec), "--store", str(store), "--scheduler",
-         scheduler, "--quiet"], env={**os.environ, **WORKER_ENV, **env_chunks},
+         "sys.exit(main(['campaign', *sys.argv[1:]]))", str(spec), "--store", str(store),
+         "--scheduler", scheduler, "--quiet"], env={**os.environ, **WORKER_ENV, **env_chunks},
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         # Killed between a batch's values (and checksums) and its status: the values of

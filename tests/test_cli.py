@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
+from references import BLADE_LAMBDA
 from thermobeam.cli import main
 from thermobeam.runs.results import open_results
 
@@ -25,8 +26,8 @@ def test_simulate_writes_results_summary_and_figures(tmp_path, capsys):
     m = summary["metrics"]
     assert summary["nx"] == 16 and summary["loop"] == "open" and m["X_initial"] == 2.0
     assert summary["time_method"] == summary["time_method_requested"] == "radau"
-    # The open loop's rightmost eigenvalue (~7.2263, docs/convergence.md) and growth.
-    assert summary["design"]["spectrum"]["rightmost_eigenvalue"] == pytest.approx(7.2263,
+    # The open loop's rightmost eigenvalue (at nx 16: 1e-3) and growth.
+    assert summary["design"]["spectrum"]["rightmost_eigenvalue"] == pytest.approx(BLADE_LAMBDA,
                                                                                   abs=1e-3)
     assert summary["design"]["controller"] is None and m["observer"] is None
     # What simulate prints: a digest of the summary under the same names.
@@ -62,7 +63,7 @@ def test_params_and_spectrum(capsys):
     assert "q1" in text and "17.0403" in text and "2959.71" in text and "rad/s" in text
     assert main(["spectrum", "--preset", "paper", "--nx", "16", "24", "--count", "2"]) == 0
     text = capsys.readouterr().out
-    assert text.count("+7.226288") == 2
+    assert text.count(f"{BLADE_LAMBDA:+.6f}") == 2
 
 
 def test_bad_input_is_one_clear_line(tmp_path, capsys):
@@ -120,7 +121,7 @@ def test_kernels_command_writes_kernels_and_residual_report(tmp_path, capsys):
     out = tmp_path / "kern"
     assert main(["kernels", "--preset", "paper", "--nx", "96", "--out", str(out)]) == 0
     report = json.loads((out / "kernels_report.json").read_text())
-    assert report["converged"] and report["kernel_nx"] == 96
+    assert report["final_change"] <= report["tol"] and report["kernel_nx"] == 96
     # The definition-based residual (no kernel equation used) is small relative to beta.
     assert report["definition_residual_relative"] < 1e-5  # measured 1.7e-6 at nx = 96
     ds = xr.open_dataset(out / "kernels.nc")

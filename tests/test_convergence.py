@@ -28,12 +28,10 @@ from mms import (
     mms_error,
     observed_orders,
 )
+from references import BLADE_LAMBDA
 from thermobeam.numerics.grid import make_grid
 from thermobeam.numerics.simulate import propagate
 from thermobeam.plant.semidiscrete import SemiDiscretePlant
-
-# Rightmost open-loop eigenvalue of the blade (Chebyshev, nx = 24..128 agree to ~1e-8).
-BLADE_LAMBDA = 7.2262876
 
 
 @pytest.fixture(scope="module")

@@ -100,3 +100,17 @@ def test_large_upwind_grid_is_sparse_and_its_dense_matrices_are_guarded(monkeypa
         g.Q  # noqa: B018
     with pytest.raises(ResourceError, match="volterra_lower"):
         g.volterra_lower(lambda x, y: x + y)
+
+
+def test_chebyshev_lobatto_nodes_are_numpys_chebyshev_points_of_the_second_kind():
+    """The one construction of the Chebyshev–Lobatto nodes (grids, fingerprint probes, the
+    observer kernels' tensor grid) against numpy.polynomial.chebyshev.chebpts2 on [-1, 1]."""
+    from numpy.polynomial.chebyshev import chebpts2
+
+    from thermobeam._core.gridops import chebyshev_lobatto
+
+    for N in (4, 7, 24, 128):
+        x = chebyshev_lobatto(N)
+        assert x[0] == 0.0 and x[-1] == 1.0 and np.all(np.diff(x) > 0)
+        assert np.allclose(x, 0.5 * (chebpts2(N + 1) + 1.0), rtol=0, atol=1e-15)
+        assert np.array_equal(make_grid("chebyshev", N).x, x)

@@ -265,7 +265,7 @@ def test_exact_picard_polynomials():
 # --- the target error system (TargetCheck, compatible_state: thermobeam.examples) -----------------
 @pytest.fixture(scope="module")
 def test_plant_design(plant_sys):
-    design = design_observer(plant_sys, L_z=L_Z_TEST, nx=20)
+    design = design_observer(plant_sys, L_z=L_Z_TEST, nx=20, L_x_poles=(-3.0, -4.0))
     return design.kernels, design.gains, observer_target(plant_sys, design.kernels)
 
 
@@ -291,7 +291,8 @@ def test_target_system_instantaneous(plant_sys, test_plant_design):
 def test_target_system_printed_diagonal_fails(plant_sys):
     """With the printed (phib) diagonal value the alpha~ equation (tgal) is missed by O(0.5)
     under refinement (docs/theory/observer.md §3); the beta~, Y~ equations still hold."""
-    design = design_observer(plant_sys, L_z=L_Z_TEST, nx=16, _diagonal="printed")
+    design = design_observer(plant_sys, L_z=L_Z_TEST, nx=16, _diagonal="printed",
+                             L_x_poles=(-3.0, -4.0))
     kernels, gains = design.kernels, design.gains
     tg = observer_target(plant_sys, kernels)
     for N in (12, 20):
@@ -329,7 +330,7 @@ def test_error_trajectory_and_decay(plant_sys, test_plant_design):
 
 
 def test_blade_design_and_spectrum(blade_sys):
-    """The blade with the documented defaults (L_z = c0 + 5, L_x pole -3, L_d poles {-2, -3}):
+    """The blade with the documented defaults (L_z = c0 + 5, L_x pole -5, L_d poles {-2, -3}):
     L_d = [3.1159, 1.8841] = [(5 + pi - 6/pi)/2, (5 - pi + 6/pi)/2] (q = [1 1],
     A_d = [[0, pi], [-pi, 0]]; closed form in docs/theory/observer.md §5); the error
     operator's spectral abscissa is -2 = max eig(A_d - L_d q), and the target equations hold."""
@@ -338,12 +339,12 @@ def test_blade_design_and_spectrum(blade_sys):
     L_d = [(5 + np.pi - 6 / np.pi) / 2, (5 - np.pi + 6 / np.pi) / 2]  # = [3.1159, 1.8841]
     assert np.allclose(gains.L_d.ravel(), L_d, atol=5e-5)
     # The ObserverDesign record: its gains are the ObserverGains', its rate the slowest target
-    # max(c0 - L_z, L_x pole -3, L_d poles {-2, -3}) = -2 (L_z = c0 + 5), its grid nx.
+    # max(c0 - L_z, L_x pole -5, L_d poles {-2, -3}) = -2 (L_z = c0 + 5), its grid nx.
     assert design.L_z == pytest.approx(blade_sys.c0 + 5.0) and design.nx == 20
     assert np.array_equal(design.L_d, gains.L_d) and np.array_equal(design.L_x, gains.L_x)
     assert design.Gamma_z == gains.Gamma_z == pytest.approx(kernels.M(0.0) / blade_sys.eps2)
     assert design.design_rate == pytest.approx(-2.0, abs=1e-9)
-    assert np.allclose(np.linalg.eigvals(blade_sys.A - gains.L_x @ blade_sys.C), -3.0)
+    assert np.allclose(np.linalg.eigvals(blade_sys.A - gains.L_x @ blade_sys.C), -5.0)
     tg = observer_target(blade_sys, kernels)
     chk = TargetCheck(blade_sys, kernels, gains, tg, 24)
     lam = np.linalg.eigvals(chk.obs.A_o)
@@ -403,3 +404,20 @@ def test_docstring_examples_run():
 
     failed, attempted = doctest.testmod(mod, optionflags=doctest.ELLIPSIS)
     assert attempted > 0 and failed == 0
+
+
+def test_the_observer_default_poles_are_the_scenarios(blade_sys, plant_sys):
+    """One default for the X- and d-observer poles: design_observer without poles places them
+    where a scenario's [design] defaults do (the paper preset; a general system's defaults)."""
+    from thermobeam.runs.scenario import general_design, load_preset
+
+    paper = load_preset("paper").design
+    design = design_observer(blade_sys, nx=12)
+    assert np.allclose(np.sort(np.linalg.eigvals(blade_sys.A - design.L_x @ blade_sys.C).real),
+                       np.sort(paper.L_x_poles))
+    general = general_design(plant_sys.n, plant_sys.m)
+    design = design_observer(plant_sys, L_z=L_Z_TEST, nx=12)
+    assert np.allclose(np.sort(np.linalg.eigvals(plant_sys.A - design.L_x @ plant_sys.C).real),
+                       np.sort(general.L_x_poles))
+    assert np.allclose(np.sort(np.linalg.eigvals(plant_sys.Ad - design.L_d @ plant_sys.q).real),
+                       np.sort(general.L_d_poles))

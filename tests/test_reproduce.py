@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
+from references import BLADE_LAMBDA
 from thermobeam.cli import main
 from thermobeam.errors import ParameterError
 from thermobeam.numerics.spectra import rightmost_eigenvalues
@@ -118,7 +119,7 @@ def test_quick_reproduce_spectrum_is_the_operators(quick_run):
     assert ol == pytest.approx(arpack.real, abs=1e-9)
     assert ol == pytest.approx(np.linalg.eigvals(plant.A[np.ix_(keep, keep)]).real.max(),
                                abs=1e-7)
-    assert ol == pytest.approx(7.2263, abs=1e-3)
+    assert ol == pytest.approx(BLADE_LAMBDA, abs=1e-3)
     des = design_loop(sc, "state-feedback", plant=plant)
     sf = np.linalg.eigvals(des.operator[np.ix_(keep, keep)]).real.max()
     of = spectra["output-feedback"]

@@ -1,8 +1,9 @@
-"""Array operations of the uniform (upwind) grid that several modules share.
+"""Grid arrays that several layers share: the Chebyshev–Lobatto nodes, and the cumulative
+trapezoids of the uniform (upwind) grid.
 
-Private: :mod:`thermobeam.numerics.grid` applies them for :meth:`Grid.cumulative`, and
-:mod:`thermobeam.plant.semidiscrete` and :mod:`thermobeam.plant.physics` use them on the same
-nodes, without
+Private: :mod:`thermobeam.numerics.grid` builds its grids from them, and
+:mod:`thermobeam.model.system` (fingerprint probes), the observer kernels' tensor grid,
+:mod:`thermobeam.plant.semidiscrete` and :mod:`thermobeam.plant.physics` use them without
 needing a :class:`~thermobeam.numerics.grid.Grid` (pure functions of arrays, no imports of
 thermobeam).
 """
@@ -10,6 +11,12 @@ thermobeam).
 from __future__ import annotations
 
 import numpy as np
+
+
+def chebyshev_lobatto(N: int) -> np.ndarray:
+    """The N + 1 Chebyshev–Lobatto nodes of [0, 1], ascending: ``x_j = (1 - cos(pi j / N)) / 2``,
+    ``j = 0, ..., N`` (``x_0 = 0`` and ``x_N = 1`` exactly)."""
+    return 0.5 * (1.0 - np.cos(np.pi * np.arange(N + 1) / N))
 
 
 def cumulative_trapezoid(v: np.ndarray, h: float, axis: int = -1) -> np.ndarray:

@@ -80,7 +80,7 @@ def run(args) -> int:
     report = {
         "scenario": scenario.name, "K": K.tolist(), "kernel_nx": nx, "method": ker.method,
         "iterations": int(ker.iterations), "final_change": float(ker.change),
-        "converged": bool(ker.converged), "solve_time_s": wall,
+        "tol": ker.tol, "solve_time_s": wall,
         "gamma(1)": ker.gamma(np.array([1.0]))[0].tolist(),
         "k(1,0)": float(ker.k(np.array(1.0), np.array(0.0))),
         "l(1,0)": float(ker.l(np.array(1.0), np.array(0.0))),

@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from thermobeam._core.gridops import chebyshev_lobatto
 from thermobeam._core.validation import COEFFICIENT_MAX, real, real_array
 from thermobeam._core.validation import poles as valid_poles
 from thermobeam.errors import ParameterError
@@ -55,17 +56,10 @@ MATRIX_FIELDS = ("A", "B", "C", "p2", "q", "Ad")
 _PROBE_X = np.linspace(0.0, 1.0, 17)
 
 
-def _lobatto(k: int) -> np.ndarray:
-    """k Chebyshev–Lobatto points on [0, 1] (both ends exact)."""
-    t = 0.5 * (1.0 - np.cos(np.pi * np.arange(k) / (k - 1)))
-    t[0], t[-1] = 0.0, 1.0
-    return t
-
-
 #: Probe set of :meth:`MixedSystem.fingerprint`: Chebyshev–Lobatto points, which contain both
 #: ends (where the boundary conditions act) and cluster there; the f_ij on the tensor set.
-FINGERPRINT_X = _lobatto(129)
-FINGERPRINT_XY = tuple(np.meshgrid(_lobatto(33), _lobatto(33), indexing="ij"))
+FINGERPRINT_X = chebyshev_lobatto(128)
+FINGERPRINT_XY = tuple(np.meshgrid(chebyshev_lobatto(32), chebyshev_lobatto(32), indexing="ij"))
 
 _KIND_NAMES = {"c": "complex values", "b": "booleans", "U": "strings", "S": "strings",
                "O": "non-numeric objects"}

@@ -45,7 +45,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.polynomial import chebyshev as npcheb
 
-from thermobeam._core.gridops import cumulative_trapezoid
+from thermobeam._core.gridops import chebyshev_lobatto, cumulative_trapezoid
 from thermobeam._core.readonly import readonly
 from thermobeam._core.resources import grid_volterra_bytes, require_memory
 from thermobeam.errors import ParameterError
@@ -335,8 +335,8 @@ def _barycentric_matrix(nodes: np.ndarray, xq: np.ndarray) -> np.ndarray:
 
 def _chebyshev(N: int) -> Grid:
     j = np.arange(N + 1)
-    t = -np.cos(np.pi * j / N)  # ascending on [-1, 1]
-    x = 0.5 * (t + 1.0)
+    t = -np.cos(np.pi * j / N)  # ascending on [-1, 1], for the differentiation matrix
+    x = chebyshev_lobatto(N)  # = (t + 1) / 2
     # Collocation differentiation (Trefethen, Spectral Methods in MATLAB, cheb.m), negative-sum
     # diagonal for accuracy; d/dx = 2 d/dt on [0, 1].
     c = np.ones(N + 1)

@@ -83,6 +83,7 @@ import numpy as np
 
 from thermobeam._core import validation as check
 from thermobeam._core.expressions import Expression, compile_expression
+from thermobeam.design.kernels.observer import default_L_d_poles, default_L_x_poles
 from thermobeam.errors import ConfigError, ParameterError
 from thermobeam.model.blade import (
     Blade,
@@ -248,8 +249,8 @@ class DesignParameters:
     kernel_nx: int = 96
     kernel_method: str = "grid"
     law_route: str = "pde"
-    L_x_poles: tuple = (-5.0,)
-    L_d_poles: tuple = (-2.0, -3.0)
+    L_x_poles: tuple = tuple(default_L_x_poles(1).tolist())
+    L_d_poles: tuple = tuple(default_L_d_poles(2).tolist())
     L_z_margin: float = 5.0
     observer_nx: int = 24
 
@@ -721,12 +722,13 @@ def general_initial(n: int, m: int) -> InitialData:
 
 def general_design(n: int, m: int) -> DesignParameters:
     """Default design of a general system: K_poles = (-1, -2, ..., -n), L_x_poles = (-5, -6,
-    ..., -(n + 4)), L_d_poles = (-2, -3, ..., -(m + 1)); c1bar = 10, kernel_nx = 96,
+    ..., -(n + 4)) and L_d_poles = (-2, -3, ..., -(m + 1)) (those of
+    :func:`~thermobeam.design.kernels.observer.design_observer`); c1bar = 10, kernel_nx = 96,
     observer_nx = 24, L_z_margin = 5 as :class:`DesignParameters`.  (For n = 1, m = 2 this is
     DesignParameters() itself, the blade's design.)"""
     return DesignParameters(K_poles=tuple(-1.0 - k for k in range(n)),
-                            L_x_poles=tuple(-5.0 - k for k in range(n)),
-                            L_d_poles=tuple(-2.0 - k for k in range(m)))
+                            L_x_poles=tuple(default_L_x_poles(n).tolist()),
+                            L_d_poles=tuple(default_L_d_poles(m).tolist()))
 
 
 def general_scenario(system: MixedSystem, name: str | None = None,

@@ -106,6 +106,10 @@ class ControllerKernels:
     with the solver's polynomial degree: ``k(x, y)``, ``l(x, y)`` on 0 <= y <= x <= 1;
     ``p(x, y)``, ``p_y(x, y)`` on [0, 1]^2; ``gamma(x)`` -> (..., n), ``Upsilon(x)`` -> (..., m),
     ``p_y0(x)``.
+
+    A solution is returned only when its fixed point has converged (``change <= tol``; the
+    solver raises :class:`KernelConvergenceError` otherwise); ``tol`` is None for a direct
+    solve without iteration (the power series).
     """
 
     system: MixedSystem
@@ -123,7 +127,7 @@ class ControllerKernels:
     M_grid: np.ndarray
     iterations: int
     change: float
-    converged: bool
+    tol: float | None
     variant: str = "corrected"
     info: dict = field(default_factory=dict)
 
@@ -568,7 +572,7 @@ def _solve_grid(system: MixedSystem, K: np.ndarray, nx: int, *, order: int, tol:
     return ControllerKernels(
         system=system, K=K, nx=S.N, method="grid", order=order, x=S.x, k_grid=lev.k,
         l_grid=lev.l, gamma_grid=lev.gamma, p_grid=field, Upsilon_grid=lev.Ups, p_y0_grid=flux,
-        M_grid=lev.loop["M"], iterations=lev.iterations, change=lev.change, converged=True,
+        M_grid=lev.loop["M"], iterations=lev.iterations, change=lev.change, tol=tol,
         variant=_variant,
         info={"H": lev.loop["H"], "Q": lev.loop["Q"], "n_modes": S.heat.Nm,
               "n_modes_delta": S.heat.Nmd, "corner_levels": depth,

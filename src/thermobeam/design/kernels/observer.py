@@ -68,6 +68,7 @@ import numpy as np
 import scipy.linalg
 from numpy.polynomial import chebyshev as npcheb
 
+from thermobeam._core.gridops import chebyshev_lobatto
 from thermobeam._core.readonly import readonly
 from thermobeam._core.validation import instance, integer, one_of, real, real_array
 from thermobeam.errors import ParameterError, ThermobeamError
@@ -104,8 +105,7 @@ class _ChebLine:
 
     def __init__(self, N: int):
         self.N = N
-        self.t = 0.5 * (1.0 - np.cos(np.pi * np.arange(N + 1) / N))
-        self.t[0], self.t[-1] = 0.0, 1.0
+        self.t = chebyshev_lobatto(N)
         V = npcheb.chebvander(2.0 * self.t - 1.0, N)
         self.to_coef = np.linalg.solve(V, np.eye(N + 1))  # values -> Chebyshev coefficients
 
@@ -462,8 +462,9 @@ DEFAULT_L_Z_MARGIN = 5.0
 
 
 def default_L_x_poles(n: int) -> np.ndarray:
-    """-3, -4, ..., -(n + 2): an X-observer about three times faster than a unit-rate loop."""
-    return -3.0 - np.arange(n, dtype=float)
+    """-5, -6, ..., -(n + 4): the X-observer's poles when none are given, here and in a
+    scenario's ``[design] L_x_poles`` (docs/choices.md): five times a unit-rate loop."""
+    return -5.0 - np.arange(n, dtype=float)
 
 
 def default_L_d_poles(m: int) -> np.ndarray:
@@ -514,7 +515,7 @@ def design_observer(system: MixedSystem, L_z: float | None = None,
     """Kernels and gains of the observer (obz)–(obd) in one call: an :class:`ObserverDesign`.
 
     Defaults (documented design choices, docs/theory/observer.md §5): ``L_z = c0 + 5`` (the
-    target Y~ decays at rate 5), ``L_x_poles`` = :func:`default_L_x_poles` (-3, -4, ...),
+    target Y~ decays at rate 5), ``L_x_poles`` = :func:`default_L_x_poles` (-5, -6, ...),
     ``L_d_poles`` = :func:`default_L_d_poles` (-2, -3, ...).  ``options`` (:data:`KERNEL_OPTIONS`)
     go to :func:`solve_observer_kernels`.
 

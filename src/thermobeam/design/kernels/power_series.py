@@ -267,4 +267,4 @@ def solve_power_series(system: MixedSystem, K: np.ndarray, nx: int = 96, *, degr
     return PowerSeriesKernels(
         system=system, K=K, nx=nx, method="power-series", order=order, x=Sg.x, k_grid=kg,
         l_grid=lg, gamma_grid=gam_grid, p_grid=field, Upsilon_grid=Ups, p_y0_grid=flux,
-        M_grid=M, iterations=it, change=float(change), converged=True, info=info)
+        M_grid=M, iterations=it, change=float(change), tol=None, info=info)

@@ -248,6 +248,49 @@ def test_few_modules_are_loose_at_the_top_and_every_package_says_what_it_holds()
             assert doc and len(doc) > 40, f"{entry}__init__.py: no docstring saying what it holds"
 
 
+#: Third-party packages a library function may import where it uses them, and why: each is
+#: slow to import or has an import-time effect that a module of thermobeam must not impose
+#: on whoever imports it.
+LAZY_THIRD_PARTY = {
+    "matplotlib": "importing pyplot selects a backend (a process-wide effect); only to draw",
+    "xarray": "a second of import (pandas) that a design or a simulation does not need",
+    "zarr": "only to read or write a store",
+    "dask": "the scheduler, only to run a campaign",
+    "distributed": "the cluster, only to run a campaign",
+    "control": "python-control, only to design (place, lqr, lqe)",
+    "tqdm": "only to show a progress bar",
+    "gymnasium": "an optional extra",
+}
+
+
+def _function_imports(path: Path):
+    """``(line, top-level module)`` of every import inside a function body of ``path``."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    for fn in ast.walk(tree):
+        if isinstance(fn, ast.FunctionDef | ast.AsyncFunctionDef):
+            for node in ast.walk(fn):
+                if isinstance(node, ast.Import):
+                    yield from ((node.lineno, a.name.split(".")[0]) for a in node.names)
+                elif isinstance(node, ast.ImportFrom):
+                    yield node.lineno, "thermobeam" if node.level else node.module.split(".")[0]
+
+
+def test_the_library_imports_at_module_level():
+    # Outside the command line (whose commands import their library calls when they run, so
+    # that the parser and the signal handlers come first) and the lazy facades, a module's
+    # dependencies are its module-level imports: no thermobeam or standard-library import
+    # inside a function, third-party ones only as LAZY_THIRD_PARTY allows.
+    found = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        rel = path.relative_to(PACKAGE)
+        if rel.parts[0] == "cli" or path.name in ("__init__.py", "__main__.py"):
+            continue
+        for line, top in _function_imports(path):
+            if top not in LAZY_THIRD_PARTY:
+                found.append(f"{rel}:{line} imports {top} inside a function")
+    assert not found, "\n".join(found)
+
+
 # --- no process-wide side effects -----------------------------------------------------------------
 def test_the_decimal_tables_leave_the_callers_context_alone():
     import decimal

@@ -6,6 +6,7 @@ user never has to read a traceback from inside numpy to learn what went wrong.
 
 from __future__ import annotations
 
+import signal
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # annotations only: errors.py imports nothing of thermobeam at run time
@@ -63,8 +64,6 @@ class Interrupted(KeyboardInterrupt):
     a ThermobeamError), so that no ``except Exception`` swallows it."""
 
     def __init__(self, signum: int):
-        import signal
-
         self.signum = signum
         super().__init__(f"interrupted by {signal.Signals(signum).name}")
 

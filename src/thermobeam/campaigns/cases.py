@@ -60,8 +60,12 @@ from thermobeam.design.observer import MEASUREMENTS, SampledMeasurement
 from thermobeam.errors import ParameterError, ThermobeamError
 from thermobeam.io.records import Record
 from thermobeam.model.fingerprint import design_key
+from thermobeam.plant.timoshenko import TimoshenkoModel
 from thermobeam.robustness.diagnostic import DiagnosticSummary, diagnose
-from thermobeam.robustness.full_plant import U1_SOURCES
+from thermobeam.robustness.full_plant import U1_SOURCES, full_plant_loop
+from thermobeam.robustness.loops import Implementation, LinearLoop
+from thermobeam.robustness.margins import delay_margin_nyquist, max_period
+from thermobeam.robustness.mismatch import BLADE_PARAMETERS, GENERAL_COEFFICIENTS, mismatched_loop
 from thermobeam.runs.metrics import RunMetrics
 from thermobeam.runs.run import LOOPS, LoopDesign, LoopSpectrum, design_loop, simulate_scenario
 from thermobeam.runs.scenario import Scenario
@@ -77,8 +81,6 @@ def _key(spec_key: str, doc: str) -> dict[str, str]:
 def _mismatch_fields():
     """``mismatch_<name>``: the relative error delta of one parameter of the simulated plant
     (``[mismatch] <name>``; the blade's parameters, or a general system's coefficients)."""
-    from thermobeam.robustness.mismatch import BLADE_PARAMETERS, GENERAL_COEFFICIENTS
-
     return [(f"mismatch_{name}", float, field(default=0.0, metadata=_key(
         f"mismatch.{name}", f"rate: the simulated plant's {name} scaled by 1 + delta "
         f"({'blade' if name in BLADE_PARAMETERS else 'general system'}; the design "
@@ -532,8 +534,6 @@ def full_plant_model(scenario: Scenario, settings: RunSettings):
     """The :class:`~thermobeam.plant.timoshenko.TimoshenkoModel` of a case with run.model =
     'timoshenko': the scenario's blade with the case's mu (default: the blade's physical
     value) and root damping."""
-    from thermobeam.plant.timoshenko import TimoshenkoModel
-
     _check_plant(scenario, settings)
     model = TimoshenkoModel.from_blade(scenario.blade, mu=settings.mu)
     return model.with_(root_damping=settings.root_damping) if settings.root_damping else model
@@ -542,10 +542,6 @@ def full_plant_model(scenario: Scenario, settings: RunSettings):
 def _linear_loop(case: Case, design: LoopDesign):
     """The designed loop on the case's plant: the slender model in error by the case's
     mismatch settings, or the full Timoshenko plant (run.model = 'timoshenko')."""
-    from thermobeam.robustness.full_plant import full_plant_loop
-    from thermobeam.robustness.loops import LinearLoop
-    from thermobeam.robustness.mismatch import mismatched_loop
-
     s = case.settings
     if s.loop == "open":
         raise ParameterError("run.loop", "rates and margins are of a closed loop", "open")
@@ -558,8 +554,6 @@ def _linear_loop(case: Case, design: LoopDesign):
 
 def _rate(case: Case, design: LoopDesign) -> RateOutcome:
     """The loop's rate under the case's hold or delays (one perturbation at a time)."""
-    from thermobeam.robustness.loops import Implementation
-
     s, lp = case.settings, _linear_loop(case, design)
     h = s.control_period
     impl = Implementation(control_period=h,
@@ -570,8 +564,6 @@ def _rate(case: Case, design: LoopDesign) -> RateOutcome:
 
 def _margins(case: Case, design: LoopDesign) -> MarginsOutcome:
     """Sampling and delay margins of the designed loop."""
-    from thermobeam.robustness.margins import delay_margin_nyquist, max_period
-
     lp = _linear_loop(case, design)
     obs = lp.has_observer
 

@@ -54,6 +54,24 @@ import numpy as np
 
 from thermobeam import __version__
 from thermobeam._core import validation as check
+from thermobeam.campaigns import DEFAULT_WORKERS
+from thermobeam.campaigns.cases import (
+    KINDS,
+    RUN_KEYS,
+    Case,
+    CaseResult,
+    RunSettings,
+    _process,
+    _spec_keys,
+    describe,
+    design_task,
+    evaluate_case,
+    make_case,
+    run_setting_default,
+    run_setting_is_integer,
+    run_setting_is_real,
+    run_settings,
+)
 from thermobeam.campaigns.store import (
     FORMAT,
     FORMAT_ATTRIBUTE,
@@ -67,10 +85,20 @@ from thermobeam.campaigns.store import (
     layout_bytes,
     store_lock,
 )
-from thermobeam.errors import ConfigError, ParameterError, ThermobeamError
+from thermobeam.errors import ConfigError, ParameterError, ThermobeamError, excerpt
 from thermobeam.io.output import on_watchdog, pause_point, prepare_output
 from thermobeam.io.records import Record
+from thermobeam.model.blade import BladeParameters, BladeScenario, OpenChoices, StructuralDamping
+from thermobeam.model.system import CONSTANT_FIELDS
 from thermobeam.runs import provenance
+from thermobeam.runs.scenario import (
+    SYSTEM_KEYS,
+    DesignParameters,
+    InitialData,
+    SimulationSettings,
+    read_text_file,
+    scenario_from_document,
+)
 
 if TYPE_CHECKING:  # the model is imported where it is used: the command line starts light
     from thermobeam.campaigns.cases import Case, CaseKind, CaseResult, RunSettings, SharedDesign
@@ -84,8 +112,6 @@ DISTRIBUTIONS = {"uniform": ("low", "high"), "loguniform": ("low", "high"),
                  "normal": ("mean", "std")}
 #: Most cases of one campaign (the store preallocates every variable for every case).
 MAX_CASES = 1_000_000
-#: Workers of the local cluster when none are asked for.
-DEFAULT_WORKERS = 2
 #: The environment of the local cluster's worker processes, set before they start: one
 #: BLAS/OpenMP thread each (the workers are the parallelism, and the spectra of the blade's
 #: closed loops vary with the BLAS thread count, thermobeam.runs.run), and glibc's malloc keeping
@@ -126,14 +152,6 @@ WORKER_WAIT_S = 30.0
 
 def scenario_sections() -> dict[str, type]:
     """The scenario sections an axis key may name, by their dataclass."""
-    from thermobeam.model.blade import (
-        BladeParameters,
-        BladeScenario,
-        OpenChoices,
-        StructuralDamping,
-    )
-    from thermobeam.runs.scenario import DesignParameters, InitialData, SimulationSettings
-
     return {"blade": BladeParameters, "scenario": BladeScenario, "choices": OpenChoices,
             "damping": StructuralDamping, "initial": InitialData, "design": DesignParameters,
             "simulation": SimulationSettings}
@@ -142,8 +160,6 @@ def scenario_sections() -> dict[str, type]:
 def run_tables() -> tuple[str, ...]:
     """The spec's tables of run settings (``run``, ``measurement``): the namespaces of
     :data:`thermobeam.campaigns.cases.RUN_KEYS`."""
-    from thermobeam.campaigns.cases import RUN_KEYS
-
     return tuple(sorted({key.partition(".")[0] for key in RUN_KEYS}))
 
 
@@ -301,8 +317,6 @@ def _numeric(value: Any) -> np.ndarray | None:
 def _scaled(label: str, target: _Target, factors: Sequence[float]) -> tuple:
     """The base value times each factor: an integer key stays integral (refused otherwise),
     an array is scaled entry by entry (as nested lists)."""
-    from thermobeam.errors import excerpt
-
     a = _numeric(target.base)
     if a is None:
         raise ParameterError(f"{label}.scale", f"needs a number (or numbers) as the base value "
@@ -369,15 +383,6 @@ def _axis_base(label: str, key: str, base: Scenario, run: Mapping[str, Any], kin
     """What the axis key ``key`` names: a scenario key (``design.c1bar``, ``system.eps1`` for
     a [system] base) or a run setting the kind reads; anything else is a ConfigError naming
     ``label.key`` with the closest valid name."""
-    from thermobeam.campaigns.cases import (
-        RUN_KEYS,
-        run_setting_default,
-        run_setting_is_integer,
-        run_setting_is_real,
-    )
-    from thermobeam.model.system import CONSTANT_FIELDS
-    from thermobeam.runs.scenario import SYSTEM_KEYS
-
     sections, tables = scenario_sections(), run_tables()
     section, dot, name = key.partition(".")
     where = f"{source}: {label}.key"
@@ -489,8 +494,6 @@ def parse_spec(text: str, source: str = "<spec>") -> CampaignSpec:
     error names the key as written (``axis[2].scale``, ``[run] kind``, ``[base.design]
     c1bar``) and, for an unknown key, the closest valid one.  ``source`` names the spec in
     errors (its path)."""
-    from thermobeam.campaigns.cases import KINDS, RUN_KEYS, make_case, run_settings
-
     tables = run_tables()
     top_level = ("name", "base", "axis", *tables)
     try:
@@ -510,7 +513,6 @@ def parse_spec(text: str, source: str = "<spec>") -> CampaignSpec:
         raise ConfigError(f"{source}: [base] is required: a table with the schema of a --config "
                           "file (preset = ..., [base.design], ... or [base.system])")
     with _base_keys(source):
-        from thermobeam.runs.scenario import scenario_from_document
         base = scenario_from_document(base_doc, f"{source} [base]", name)
     if base.model.kind != "slender":  # the cases choose their plant by [run] model
         raise ParameterError("[base] [model] kind", 'the plant of a campaign is set by [run] '
@@ -599,8 +601,6 @@ def _check_product(tables: Sequence[Mapping[str, Any]],
 
 def load_spec(path: str | Path) -> CampaignSpec:
     """Read and check the campaign spec at ``path`` (:func:`parse_spec`)."""
-    from thermobeam.runs.scenario import read_text_file
-
     path = Path(path)
     return parse_spec(read_text_file(path, "campaign spec"), str(path))
 
@@ -657,8 +657,6 @@ class LazyCase:
         its loop; the kind's checks (:func:`thermobeam.campaigns.cases.make_case`); and its series
         must
         fit the store's.  Errors as those of the build (they name the key)."""
-        from thermobeam.campaigns.cases import make_case
-
         scenario = _scenario_of(self.base_json, self.values, self.source, self.name)
         scenario.check_design(self.settings.loop)
         case = make_case(self.index, self.kind, scenario, self.settings)
@@ -713,8 +711,6 @@ class CampaignCases:
         """The cases that can run (``mask``: of those, where it is true), in index order.  In
         a lazy build each is built here (:meth:`LazyCase.build`), and a case whose values are
         refused together is left out."""
-        from thermobeam.campaigns.cases import Case
-
         keep = self.runnable if mask is None else self.runnable & mask
         if self.lazy is not None:
             out = []
@@ -745,8 +741,6 @@ class CampaignCases:
     def _shared(self) -> tuple[CaseKind, frozenset[str], tuple | None]:
         """What the cases of a lazy build share: the kind, the scenario axes' keys and the
         store's series layout (None: none, or no single one, which the store refuses)."""
-        from thermobeam.campaigns.cases import KINDS
-
         tables = run_tables()
         layouts = _series_layouts(self)
         return (KINDS[self.spec.kind],
@@ -782,16 +776,12 @@ class _LazyTodo:
 
 
 def _label(point: Sequence[tuple[str, Any]]) -> str:
-    from thermobeam.errors import excerpt
-
     return ", ".join(f"{k} = {excerpt(v, 30)}" for k, v in point)
 
 
 def _refusal(point: Sequence[tuple[str, Any]], exc: BaseException) -> tuple[str, str]:
     """What the store records of a case refused with ``exc``: the error as one line, after
     the case's axis values ``point``, and its type."""
-    from thermobeam.campaigns.cases import describe
-
     text = describe(exc)
     return (f"{_label(point)}: {text}" if point else text), type(exc).__name__
 
@@ -800,8 +790,6 @@ def _scenario_of(base_json: str, values: Sequence[tuple[str, Any]], source: str,
                  name: str) -> Scenario:
     """The ``[base]`` document (canonical JSON) with the scenario-axis ``values`` ((key,
     value), ...), built and checked like a config file (errors name ``source [base]``)."""
-    from thermobeam.runs.scenario import scenario_from_document
-
     doc = json.loads(base_json)
     for key, value in values:
         section, _, field = key.partition(".")
@@ -893,8 +881,6 @@ def _unread_setting(kind: CaseKind, settings: Any) -> ParameterError | None:
     does not read and that does not keep its default, or None (checked here once per
     distinct settings, so that make_case, which also fingerprints the system, about a
     millisecond, runs once per scenario and loop)."""
-    from thermobeam.campaigns.cases import RunSettings, _spec_keys
-
     for f in fields(RunSettings):
         if f.name != "loop" and f.name not in kind.uses and getattr(settings, f.name) != f.default:
             return ParameterError(f.metadata["key"], f"is not used by kind '{kind.name}' (it "
@@ -979,8 +965,6 @@ def build_cases(spec: CampaignSpec, log: Callable[[str], None] | None = None) ->
 
 def _settings(spec: CampaignSpec, run_values: Sequence[Sequence[tuple[str, Any]]]) -> list:
     """The run settings of each distinct combination of the run axes' values, or its error."""
-    from thermobeam.campaigns.cases import run_settings
-
     base_run = dict(spec.run)
     settings: list[Any] = []
     for values in run_values:
@@ -1007,8 +991,6 @@ def _build_eager(spec: CampaignSpec, scenario_parts: Sequence[_Part],
                  run_parts: Sequence[_Part], tick: _Ticker) -> CampaignCases:
     """The cases of a spec of at most :data:`LAZY_SCENARIOS` distinct scenarios
     (:func:`build_cases`): each distinct scenario built here, each case checked here."""
-    from thermobeam.campaigns.cases import KINDS, Case, make_case
-
     kind = KINDS[spec.kind]
     positions = _positions(spec)
     scenario_of, scenario_values = _combinations(positions, scenario_parts)
@@ -1077,8 +1059,6 @@ def _build_lazy(spec: CampaignSpec, scenario_parts: Sequence[_Part],
     """The cases of a spec of more than :data:`LAZY_SCENARIOS` distinct scenarios
     (:func:`build_cases`): the run settings built here, the values of each factor small
     enough checked alone, each case's scenario left to where it runs."""
-    from thermobeam.campaigns.cases import KINDS
-
     kind = KINDS[spec.kind]
     n = spec.n_cases
     positions = _positions(spec)
@@ -1197,8 +1177,6 @@ def _series_layouts(built: CampaignCases) -> set[tuple]:
     """The series layouts of the cases (:func:`_series_of`): of each template, or in a lazy
     build of each scenario it built with each run settings (a case whose scenario differs
     from them in its layout fails where it runs, :meth:`LazyCase.build`)."""
-    from thermobeam.campaigns.cases import KINDS
-
     kind = KINDS[built.spec.kind]
     if built.lazy is None:
         pairs = [(c.scenario, c.settings) for c in built.templates if c.settings.series]
@@ -1225,8 +1203,6 @@ def _series_layout(spec: CampaignSpec, built: CampaignCases) -> tuple[np.ndarray
 
 def _layout(spec: CampaignSpec, built: CampaignCases) -> StoreLayout:
     """The store of ``spec`` before its first case (:class:`StoreLayout`)."""
-    from thermobeam.campaigns.cases import KINDS
-
     kind = KINDS[spec.kind]
     n = built.n_cases
     times, components = _series_layout(spec, built)
@@ -1363,10 +1339,9 @@ class ArgumentNames:
 
 
 def _worker_version() -> str:
-    """The thermobeam version of the process this runs in (on a worker)."""
-    from thermobeam import __version__ as version
-
-    return version
+    """The thermobeam version of the process this runs in (on a worker, the version that
+    process imported)."""
+    return __version__
 
 
 def cluster_size(scheduler: str | None, workers: int | None, *,
@@ -1515,8 +1490,6 @@ def dask_client(scheduler: str | None, workers: int, *, scheduler_key: str = "sc
     import dask
     from distributed import Client, LocalCluster
 
-    from thermobeam.campaigns.cases import describe
-
     spawn = {**dask.config.get("distributed.nanny.pre-spawn-environ"), **WORKER_ENV}
     with preserved_environment(spawn), ExitStack() as stack:
         if scheduler is None:
@@ -1566,8 +1539,6 @@ def evaluate_lazy_case(case: LazyCase, shared: SharedDesign | None = None) -> Ca
     given); a
     case refused as it is built is a failed case with the error the build of a small spec
     records (its axis values first)."""
-    from thermobeam.campaigns.cases import CaseResult, _process, evaluate_case
-
     started, t0, cpu0 = time.time(), time.perf_counter(), time.thread_time()
     try:
         built = case.build()
@@ -1583,8 +1554,6 @@ def lazy_design_task(case: LazyCase) -> SharedDesign | None:
     """The design of the group of ``case`` (:func:`thermobeam.campaigns.cases.design_task`), or None
     if the case is refused as it is built: each case of the group then records the refusal
     with its own axis values (:func:`evaluate_lazy_case`)."""
-    from thermobeam.campaigns.cases import design_task
-
     try:
         built = case.build()
     except (ThermobeamError, ValueError, TypeError):
@@ -1605,8 +1574,6 @@ def _execute(client: Any, todo: Sequence[Case] | _LazyTodo, store: CampaignStore
     case as for a hundred).  The cases of a lazy build are grouped by scenario and loop, and
     each is built on its worker (:func:`evaluate_lazy_case`)."""
     from distributed import as_completed
-
-    from thermobeam.campaigns.cases import describe, design_task, evaluate_case
 
     if isinstance(todo, _LazyTodo):
         queue: Iterator[Any] = iter(todo)

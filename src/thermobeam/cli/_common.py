@@ -18,9 +18,6 @@ if TYPE_CHECKING:
     from thermobeam.runs.scenario import Scenario
 
 # The scenario's key for each value a flag overrides (``[simulation] nx`` for ``--nx``).
-
-
-# The scenario's key for each value a flag overrides (``[simulation] nx`` for ``--nx``).
 SIMULATION_FLAGS = {"nx": "--nx", "discretisation": "--discretisation", "t_final": "--t-final",
                     "dt_out": "--dt-out", "method": "--method"}
 

@@ -17,7 +17,6 @@ from thermobeam.io.output import RunDirectory, prepare_output
 if TYPE_CHECKING:
     from thermobeam.runs.scenario import Scenario
 
-# The scenario's key for each value a flag overrides (``[simulation] nx`` for ``--nx``).
 from thermobeam.cli._common import (
     add_out_args,
     add_scenario_args,

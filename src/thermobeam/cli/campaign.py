@@ -10,23 +10,12 @@ from pathlib import Path
 from typing import Any
 
 from thermobeam._core.validation import count_type
-from thermobeam.campaigns.engine import DEFAULT_WORKERS, ArgumentNames, run_campaign
-from thermobeam.campaigns.store import (
-    DIGEST_ATTRIBUTE,
-    is_campaign_store,
-    read_attrs,
-    store_counts,
-    store_lock,
-    verify_arrays,
-    verify_store,
-)
+from thermobeam.campaigns import DEFAULT_WORKERS
 from thermobeam.errors import ParameterError
 from thermobeam.io.output import interrupt_handling, on_watchdog
 
 #: An argparse type: an integer >= 1.
 _positive_int = count_type(1)
-#: How the campaign's errors name its arguments: by the command's flags.
-FLAGS = ArgumentNames("--store", "--scheduler", "--workers")
 
 
 def _arguments(p: argparse.ArgumentParser) -> None:
@@ -60,6 +49,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 def _kept(store: str) -> str:
     """What an interrupted campaign kept, for the command line's last line."""
+    from thermobeam.campaigns.store import store_counts
+
     counts = store_counts(store)
     if counts is None:
         return f"nothing written to {store}"
@@ -91,6 +82,15 @@ def verify_command(path: str, key: str = "--verify") -> int:
     int
         The exit status.
     """
+    from thermobeam.campaigns.store import (
+        DIGEST_ATTRIBUTE,
+        is_campaign_store,
+        read_attrs,
+        store_lock,
+        verify_arrays,
+        verify_store,
+    )
+
     target = Path(path).expanduser()
     if not target.is_dir():
         raise ParameterError(key, "is not a directory (a Zarr store)", path)
@@ -142,12 +142,15 @@ def run(args: argparse.Namespace) -> int:
                              "--verify STORE to check a store)")
     if args.store is None:
         raise ParameterError("--store", "is required: the Zarr store of the results")
+    from thermobeam.campaigns.engine import ArgumentNames, run_campaign
+
+    flags = ArgumentNames("--store", "--scheduler", "--workers")
     with interrupt_handling() as journal, on_watchdog(lambda: _kept(args.store)):
         start = len(journal)
         try:
             summary = run_campaign(args.spec, args.store, scheduler=args.scheduler,
                                    workers=args.workers, overwrite=args.overwrite,
-                                   progress=not args.quiet, names=FLAGS, warn=_say)
+                                   progress=not args.quiet, names=flags, warn=_say)
         except BaseException as exc:
             del journal[start:]  # the new store's publication is not what counts here
             if isinstance(exc, KeyboardInterrupt):

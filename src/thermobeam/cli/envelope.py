@@ -13,8 +13,6 @@ from thermobeam.errors import ParameterError
 if TYPE_CHECKING:
     pass
 
-# The scenario's key for each value a flag overrides (``[simulation] nx`` for ``--nx``).
-
 
 def run(args) -> int:
     import xarray as xr

@@ -29,10 +29,6 @@ OPTION_FLAGS = {"horizon": "--horizon", "nx": "--nx", "control_period": "--contr
                 "noise_std": "--noise-std", "u_max": "--u-max"}
 
 
-
-
-
-
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``gym-eval`` subcommand to the command line's ``subparsers``.
 

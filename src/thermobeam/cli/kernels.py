@@ -16,7 +16,6 @@ from thermobeam.runs import provenance
 if TYPE_CHECKING:
     pass
 
-# The scenario's key for each value a flag overrides (``[simulation] nx`` for ``--nx``).
 from thermobeam.cli._common import (
     add_out_args,
     add_scenario_args,

@@ -28,7 +28,6 @@ from thermobeam.runs import provenance
 if TYPE_CHECKING:
     pass
 
-# The scenario's key for each value a flag overrides (``[simulation] nx`` for ``--nx``).
 from thermobeam.cli import (
     atlas,
     campaign,

@@ -14,7 +14,6 @@ from thermobeam.io.output import prepare_output
 if TYPE_CHECKING:
     pass
 
-# The scenario's key for each value a flag overrides (``[simulation] nx`` for ``--nx``).
 from thermobeam.cli._common import (
     add_model_args,
     add_out_args,

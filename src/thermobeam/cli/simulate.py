@@ -19,7 +19,6 @@ if TYPE_CHECKING:
     from thermobeam.runs.results import Results
     from thermobeam.runs.scenario import Scenario
 
-# The scenario's key for each value a flag overrides (``[simulation] nx`` for ``--nx``).
 from thermobeam.cli._common import (
     SIMULATION_FLAGS,
     add_model_args,
@@ -60,8 +59,7 @@ def _measurement(args, dt_out: float):
 
 
 #: The flags of an implemented loop (thermobeam.robustness.implemented) by their argparse
-# destination,
-#: which is the library's key where the library has one.
+#: destination, which is the library's key where the library has one.
 IMPLEMENTATION_FLAGS = {"control_period": "--control-period", "input_delay": "--input-delay",
                         "measurement_delay": "--measurement-delay", "u_max": "--u-max",
                         "u_max_torque": "--u-max-torque"}

@@ -13,7 +13,6 @@ from thermobeam._core.validation import count_type
 if TYPE_CHECKING:
     pass
 
-# The scenario's key for each value a flag overrides (``[simulation] nx`` for ``--nx``).
 from thermobeam.cli._common import (
     add_model_args,
     add_scenario_args,

@@ -37,6 +37,9 @@ import numpy as np
 
 from thermobeam._core.readonly import readonly
 from thermobeam._core.validation import instance, integer, one_of, real, real_array
+from thermobeam.design.kernels import solve_controller_kernels
+from thermobeam.design.kernels.controller import DEFAULT_ORDER, NX_MAX, nx_minimum
+from thermobeam.design.kernels.solve import METHODS
 from thermobeam.errors import ParameterError
 from thermobeam.model.system import MixedSystem, place_gain
 from thermobeam.plant.semidiscrete import SemiDiscretePlant
@@ -220,10 +223,6 @@ def design_state_feedback(plant: SemiDiscretePlant, *, K: Any = None, K_poles=No
     """The whole state-feedback design on ``plant``: K (given, or by pole placement of
     ``K_poles``; A + B K Hurwitz, (gstx)), the controller kernels (kerK)–(kerPUpb) and the law
     (U-dir) with c1bar > 0 (eq:beta1).  Every parameter is checked before the kernel solve."""
-    from thermobeam.design.kernels import solve_controller_kernels
-    from thermobeam.design.kernels.controller import DEFAULT_ORDER, NX_MAX, nx_minimum
-    from thermobeam.design.kernels.solve import METHODS
-
     sy = _plant(plant).system
     real("c1bar", c1bar, positive=True)
     one_of("route", route, ROUTES)

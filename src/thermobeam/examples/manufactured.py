@@ -39,6 +39,9 @@ import scipy.linalg
 
 from thermobeam.examples.plants import generic_test_plant_coefficients
 from thermobeam.model.system import MixedSystem
+from thermobeam.numerics.grid import make_grid
+from thermobeam.numerics.simulate import propagate
+from thermobeam.plant.semidiscrete import SemiDiscretePlant
 
 Fn = Callable[[np.ndarray], np.ndarray]
 
@@ -301,10 +304,6 @@ def mms_error(kind: str, nx: int, *, T: float = 1.0, with_U: bool = True, rtol: 
     Returns the max-norm error at t = T against the manufactured solution at the nodes, over all
     full nodal fields (boundary nodes included) and the ODE states, and per field.
     """
-    from thermobeam.numerics.grid import make_grid
-    from thermobeam.numerics.simulate import propagate
-    from thermobeam.plant.semidiscrete import SemiDiscretePlant
-
     coeffs = coeffs or generic_test_plant_coefficients()
     system = system or MixedSystem(**coeffs)
     grid = make_grid(kind, nx)

@@ -12,14 +12,14 @@ import numpy as np
 
 from thermobeam.examples.plants import blade_paper_initial_state
 from thermobeam.model.blade import Blade
+from thermobeam.numerics.grid import make_grid
+from thermobeam.numerics.simulate import propagate
+from thermobeam.plant.semidiscrete import SemiDiscretePlant
 
 
 def blade_rightmost(kind: str, nx: int, k: int = 3) -> np.ndarray:
     """The k rightmost eigenvalues of the blade's open loop without d (upper half-plane members
     of complex pairs only), sorted by decreasing real part."""
-    from thermobeam.numerics.grid import make_grid
-    from thermobeam.plant.semidiscrete import SemiDiscretePlant
-
     plant = SemiDiscretePlant(Blade().mixed_system(), make_grid(kind, nx))
     ev = np.linalg.eigvals(plant.without_d())
     ev = ev[ev.imag >= -1e-9 * np.abs(ev).max()]
@@ -29,10 +29,6 @@ def blade_rightmost(kind: str, nx: int, k: int = 3) -> np.ndarray:
 def blade_open_loop_growth(kind: str, nx: int, T: float = 10.0, dt_out: float = 0.05) -> dict:
     """Simulate the blade's open loop from the paper's data with the exact propagator and fit
     log|X(t)| on [T/2, T]; compare with the rightmost eigenvalue of the full operator."""
-    from thermobeam.numerics.grid import make_grid
-    from thermobeam.numerics.simulate import propagate
-    from thermobeam.plant.semidiscrete import SemiDiscretePlant
-
     blade = Blade()
     plant = SemiDiscretePlant(blade.mixed_system(), make_grid(kind, nx))
     S0 = blade_paper_initial_state(plant, blade)

@@ -27,6 +27,7 @@ import numpy as np
 
 from thermobeam.model.blade import Blade
 from thermobeam.model.system import MixedSystem
+from thermobeam.runs.scenario import DesignParameters, InitialData, Scenario, SimulationSettings
 
 #: Gain of the generic test plant, eig(A + B K) = -1, -2 (docs/theory/numerical_methods.md §5).
 GENERIC_K = np.array([[-3.0, -2.5]])
@@ -88,8 +89,6 @@ def generic_output_feedback_scenario(t_final: float = 24.0, dt_out: float = 0.05
     eig(A - L_x C) = -3, -4; eig(A_d - L_d q) = -2, -3.  ``initial`` overrides
     :class:`~thermobeam.runs.scenario.InitialData` (default: d(0) = 0, observer offsets on X and
     d)."""
-    from thermobeam.runs.scenario import DesignParameters, InitialData, Scenario, SimulationSettings
-
     ini = dict(X0=(1.0, -0.5), d0=(0.0, 0.0), X_hat_offset=(0.5, 0.2),
                d_hat_offset=(0.3, -0.2))
     ini.update(initial)

@@ -10,6 +10,7 @@ for both presets), the disk-torque input U_g in the general form's unit (disk to
 
 from __future__ import annotations
 
+import difflib
 import enum
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -252,7 +253,6 @@ def env_config(**options: Any) -> EnvConfig:
     """
     unknown = [k for k in options if k not in OPTIONS]
     if unknown:
-        import difflib
 
         close = difflib.get_close_matches(unknown[0], OPTIONS, n=1)
         hint = f"; did you mean '{close[0]}'?" if close else f"; valid: {', '.join(OPTIONS)}"

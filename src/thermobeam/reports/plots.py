@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from thermobeam.io.output import atomic_savefig
+from thermobeam.runs.metrics import state_norm
+from thermobeam.runs.study import OK
 
 
 def _figure(**kwargs):
@@ -275,8 +277,6 @@ def reproduce_figures(runs: dict, out_dir: str | Path, study_rows: list | None =
              "title": "bending + shear + transverse kinetic + disk energy"}],
             "Fig. 9: total energy of the physical model" + tnote)
 
-    from thermobeam.runs.metrics import state_norm
-
     t0 = d_of0["t"].values
     decay = {"plant state": (t0, state_norm(of0)), "observer error":
              (t0, state_norm(of0, suffix="_err")), "|X|": series(d_of0, "X"),
@@ -310,8 +310,6 @@ def reproduce_figures(runs: dict, out_dir: str | Path, study_rows: list | None =
 def study_figure(path: Path, rows: list) -> Path:
     """Horizontal bars per case (:class:`~thermobeam.runs.study.StudyRow`): peak |X|, peak |U_of|
     and the time to |X| < threshold."""
-    from thermobeam.runs.study import OK
-
     labels = [f"{r.parameter} = {r.value}" + (" *" if r.default else "") for r in rows]
     metrics = [("X_peak", "peak |X|", True), ("U_peak", "peak |U_of| (U_g)", True),
                ("time_to_X_below_threshold", "time to |X| < threshold", False)]

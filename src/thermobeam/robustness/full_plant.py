@@ -28,6 +28,7 @@ import numpy as np
 
 from thermobeam._core.validation import one_of, real
 from thermobeam.errors import ParameterError
+from thermobeam.plant.physics import Reconstruction
 from thermobeam.plant.semidiscrete import SemiDiscretePlant
 from thermobeam.plant.timoshenko import (
     KelvinVoigtPlant,
@@ -99,8 +100,6 @@ def full_state_from_slender(S: np.ndarray, slender_plant: SemiDiscretePlant, bla
     varpi_t, varpi_x and DeltaT as they are, Phi_x the slender model's quasi-static
     curvature (docs/theory/blade_model.md §3), Phi_t = 0 and Y = Phi(0) = 0 (what the
     slender u1 enforces)."""
-    from thermobeam.plant.physics import Reconstruction
-
     rec = Reconstruction(blade, slender_plant)
     L = slender_plant.layout
     return plant.initial_state(rec.varpi_t(S), rec.varpi_x(S), 0.0, rec.Phi_x(S),

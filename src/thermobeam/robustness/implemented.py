@@ -62,6 +62,7 @@ from thermobeam.numerics.simulate import (
     Trajectory,
     output_times,
 )
+from thermobeam.plant.physics import Reconstruction
 from thermobeam.plant.timoshenko import (
     KelvinVoigtPlant,
     TimoshenkoModel,
@@ -446,8 +447,6 @@ class FullPlantResults(ImplementedResults):
 
     @cached_property
     def physical(self) -> dict[str, Any]:
-        from thermobeam.plant.physics import Reconstruction
-
         fp, P, dP = self.full_plant, self.full_states, self.full_rates
         Pi = fp.slender_projection(self.plant.system.n)
         rec = Reconstruction(self.scenario.blade, self.plant)

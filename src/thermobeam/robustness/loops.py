@@ -53,8 +53,11 @@ import numpy as np
 import scipy.linalg
 
 from thermobeam._core.validation import integer, one_of, real
+from thermobeam.design.observer import measurement_map
 from thermobeam.errors import ParameterError
 from thermobeam.numerics.grid import make_grid
+from thermobeam.numerics.spectra import refine_eigenvalue, rightmost_eigenvalues
+from thermobeam.runs.metrics import fitted_rate
 
 if TYPE_CHECKING:
     from thermobeam.runs.run import LoopDesign
@@ -201,8 +204,6 @@ class LinearLoop:
     def from_design(cls, design: LoopDesign, *, name: str | None = None,
                     filter_bandwidth: float | None = None) -> LinearLoop:
         """The loop of a state- or output-feedback :class:`~thermobeam.runs.run.LoopDesign`."""
-        from thermobeam.design.observer import measurement_map
-
         if design.controller is None:
             raise ParameterError("design", f"the {design.loop} loop has no controller")
         p = design.plant
@@ -357,7 +358,6 @@ class LinearLoop:
         key = ("rate", impl)  # kept: every margin's search asks for the ideal loop's
         if key in self._cache:
             return self._cache[key]
-        from thermobeam.numerics.spectra import refine_eigenvalue, rightmost_eigenvalues
 
         if impl.sampled:
             h = impl.period
@@ -622,8 +622,6 @@ def simulate_loop(loop: LinearLoop, impl: Implementation, z0: np.ndarray, t_fina
     ``||z||`` exceeds ``blow_up`` times its start.  ``outputs``: about how many states are
     kept.
     """
-    from thermobeam.runs.metrics import fitted_rate
-
     t_final = real("t_final", t_final, positive=True)
     if u_max is not None:
         u_max = real("u_max", u_max, positive=True)

@@ -28,11 +28,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 
 from thermobeam._core.validation import one_of, real
 from thermobeam.errors import ParameterError
 from thermobeam.io.records import Record
-from thermobeam.robustness.loops import Implementation, LinearLoop, simulate_loop
+from thermobeam.robustness.loops import Implementation, LinearLoop, _command_row, simulate_loop
 
 #: Search range of periods and delays (time units).
 SEARCH_FROM, SEARCH_TO = 1e-6, 1.0
@@ -286,8 +287,6 @@ def _channel(loop: LinearLoop, channel: str, measurements: tuple[int, ...] | Non
     delayed signal enters and rows ``k`` that read the undelayed one: the input
     (``U_a``: ``b = [B_p; -B_p]``, ``k`` = the command) or the measurements (``y_u``:
     ``b = [0; L]``, ``k = [C_p, 0]``)."""
-    from thermobeam.robustness.loops import _command_row
-
     s = loop.system(Implementation())
     keep, nz, pt = s.keep, s.M.shape[0], loop._plant_terms()
     Sb, eb, C_p = s.blocks["S"], s.blocks["e"], pt.C_p
@@ -325,8 +324,6 @@ def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
     dense eigenvalues of the blade's perturbed loops unreliable.  The ideal loop must be
     stable (checked on its spectrum).  ``measurements``: the indices of the delayed
     measurements (default: all; ``thermobeam.design.observer.MEASUREMENTS`` names them)."""
-    import scipy.linalg
-
     channel = one_of("channel", channel, CHANNELS)
     if not loop.rate() < 0:
         raise ParameterError("loop", "the ideal loop is not stable: no delay margin")

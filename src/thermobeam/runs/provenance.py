@@ -25,12 +25,15 @@ import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from contextvars import ContextVar
+from dataclasses import fields
 from datetime import UTC, datetime
 from functools import cache
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from thermobeam import __version__
+from thermobeam.io.records import jsonable
+from thermobeam.model.system import CONSTANT_FIELDS, MATRIX_FIELDS
 
 if TYPE_CHECKING:
     from thermobeam.runs.scenario import Scenario
@@ -144,8 +147,6 @@ def global_attributes(title: str, summary: str) -> dict[str, str]:
 def canonical_json(obj: Any) -> str:
     """``obj`` as canonical JSON text: plain data (:func:`thermobeam.io.records.jsonable`), keys
     sorted, no whitespace, floats in their shortest round-trip form."""
-    from thermobeam.io.records import jsonable
-
     return json.dumps(jsonable(obj), sort_keys=True, separators=(",", ":"), ensure_ascii=False)
 
 
@@ -158,8 +159,6 @@ def _toml_value(value: Any) -> Any:
     """A scenario value as a user writes it in TOML: expressions as their text, other Python
     callables named (they cannot be written in a file), tuples as lists; None (TOML has no
     null: the key is left out) is dropped by the caller."""
-    from thermobeam.io.records import jsonable
-
     if isinstance(value, str):
         return value
     text = getattr(value, "source", None)
@@ -171,8 +170,6 @@ def _toml_value(value: Any) -> Any:
 
 
 def _section(part: Any) -> dict[str, Any]:
-    from dataclasses import fields
-
     return {f.name: _toml_value(getattr(part, f.name)) for f in fields(part)
             if getattr(part, f.name) is not None}
 
@@ -185,8 +182,6 @@ def scenario_configuration(scenario: Scenario) -> dict[str, Any]:
     ``design``, ``simulation`` (and ``model`` for the full plant).  Written back as TOML it
     loads (:func:`thermobeam.runs.scenario.load_config`) as the same scenario, except for Python
     callables, which are only named."""
-    from thermobeam.model.system import CONSTANT_FIELDS, MATRIX_FIELDS
-
     config: dict[str, Any] = {"name": scenario.name}
     if scenario.blade is not None:
         b = scenario.blade

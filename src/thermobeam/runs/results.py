@@ -40,8 +40,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from thermobeam import __version__
+from thermobeam.io.output import RunDirectory, atomic_write_netcdf, atomic_write_text
 from thermobeam.io.records import Record, jsonable
 from thermobeam.numerics.simulate import Trajectory
+from thermobeam.plant.physics import Reconstruction
 from thermobeam.plant.semidiscrete import SemiDiscretePlant
 from thermobeam.runs import provenance
 from thermobeam.runs.metrics import DEFAULT_X_THRESHOLD, RunMetrics, run_metrics
@@ -189,7 +191,6 @@ class Results:
         """Physical quantities and energy series (blade scenarios only)."""
         if self.scenario.blade is None:
             return None
-        from thermobeam.plant.physics import Reconstruction
 
         rec = Reconstruction(self.scenario.blade, self.plant)
         S = self.trajectory.S
@@ -313,8 +314,6 @@ class Results:
         estimates, stamped) then ``summary.json`` into the existing ``directory`` (each
         atomically); the files written.  Figures are the caller's
         (:func:`thermobeam.reports.plots.plot_results`)."""
-        from thermobeam.io.output import atomic_write_netcdf, atomic_write_text
-
         directory = Path(directory)
         # Computed before the writes: interruptible.
         ds = file_form(self.dataset, api="thermobeam.runs.results.Results.write")
@@ -333,8 +332,6 @@ class Results:
             with RunDirectory(out_dir) as run:
                 files = results.write(run.path) + plot_results(results, run.path)
         """
-        from thermobeam.io.output import RunDirectory
-
         with RunDirectory(out_dir, overwrite=overwrite) as run:
             written = self.write(run.path)
             if not self.completed:

@@ -48,9 +48,10 @@ from thermobeam.numerics.simulate import (
     propagate_sampled,
     radau_propagator,
 )
+from thermobeam.numerics.spectra import rightmost_eigenvalues
 from thermobeam.plant.semidiscrete import SemiDiscretePlant
 from thermobeam.runs.results import MeasurementRecord, Results
-from thermobeam.runs.scenario import DesignParameters, Scenario
+from thermobeam.runs.scenario import DesignParameters, Scenario, _vector_or_S0, profile
 
 LOOPS = ("open", "state-feedback", "output-feedback")
 
@@ -71,8 +72,6 @@ def rightmost_eigenvalue(A: np.ndarray | SparseOperator) -> float:
     inverse iteration, because the blade's closed loops are so non-normal (eigenvalue
     condition numbers ~1e10) that eigvals alone is off by ~5e-4 at nx = 160, more on finer
     grids, and varies with the BLAS thread count; shift-invert ARPACK for a sparse one."""
-    from thermobeam.numerics.spectra import rightmost_eigenvalues
-
     dense = as_sparse_operator(A) is None
     limit = A.shape[0] if dense else 0
     return float(rightmost_eigenvalues(A, 1, dense_limit=limit).eigenvalues[0].real)
@@ -528,8 +527,6 @@ def _observer(scenario: Scenario, plant: SemiDiscretePlant
 
 def _observer_initial_state(scenario: Scenario, plant: SemiDiscretePlant, ini: dict) -> np.ndarray:
     """Observer initial data: the plant's plus the offsets of Sec. VI (InitialData)."""
-    from thermobeam.runs.scenario import _vector_or_S0, profile
-
     i, sy = scenario.initial, plant.system
     S0 = scenario.blade.params.S0 if scenario.blade is not None else 1.0
     dxi = profile("initial.xi_hat_offset", i.xi_hat_offset)

@@ -43,13 +43,17 @@ from typing import Any
 
 import numpy as np
 
+from thermobeam.campaigns.engine import cluster_size, dask_client
 from thermobeam.campaigns.store import seal_arrays
-from thermobeam.io.output import RunDirectory, atomic_write_text
+from thermobeam.design.observer import measurement_map
+from thermobeam.io.output import RunDirectory, atomic_savefig, atomic_write_text, prepare_output
 from thermobeam.io.records import jsonable
 from thermobeam.plant.timoshenko import TimoshenkoModel
+from thermobeam.reports.plots import _figure
+from thermobeam.robustness.baselines import kalman_observer, lqr_feedback
 from thermobeam.robustness.diagnostic import Diagnostic, diagnose
 from thermobeam.robustness.full_plant import full_plant_loop, model_at, slenderness_margin
-from thermobeam.robustness.loops import Implementation, LinearLoop
+from thermobeam.robustness.loops import Implementation, LinearLoop, simulate_loop
 from thermobeam.robustness.margins import (
     SEARCH_FROM,
     Boundary,
@@ -58,9 +62,11 @@ from thermobeam.robustness.margins import (
     delay_margin,
     delay_margin_nyquist,
     grid_agreement,
+    joint_mismatch,
     max_period,
     parameter_margin,
     period_implementation,
+    saturation_amplitude,
 )
 from thermobeam.robustness.mismatch import mismatched_loop
 from thermobeam.runs.run import build_plant, design_loop, state_feedback_design
@@ -150,9 +156,6 @@ def _baseline(kind: str, plant: Any, name: str, cache: dict) -> LinearLoop:
     """LQR (``"lqr"``) or LQR + Kalman (``"lqg"``) on the same plant and measurements, tuned
     to the backstepping design's rates (:data:`BASELINE_RATES`); the Kalman filter weighs the
     u(0) channel by p2^2 (u(0) = q d + p2 X is p2 times larger than the other channels)."""
-    from thermobeam.design.observer import measurement_map
-    from thermobeam.robustness.baselines import kalman_observer, lqr_feedback
-
     key = ("baseline-law", plant.grid.N, plant.system.fingerprint())
     if key not in cache:
         cache[key] = lqr_feedback(plant, decay_rate=BASELINE_RATES[0])
@@ -294,8 +297,6 @@ def _results(scenario: Scenario, settings: AtlasSettings, tasks: list[GridTask],
     """Run ``tasks``: here, one after the other (one local worker, no scheduler), or on a
     Dask cluster (:func:`thermobeam.campaigns.engine.dask_client`); each task's log is printed as it
     finishes."""
-    from thermobeam.campaigns.engine import dask_client
-
     def report(res: GridResult) -> None:
         where = f"{res.task.name} nx={res.task.nx}"
         for line in res.log:
@@ -329,9 +330,6 @@ def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings =
     (returns the JSON content).  Its tasks (:class:`GridTask`, one per loop and grid) run
     here one after the other (``workers=1``, the default), on a local Dask cluster of
     ``workers`` processes, or on the cluster of ``scheduler``."""
-    from thermobeam.campaigns.engine import cluster_size
-    from thermobeam.io.output import prepare_output
-
     start = time.perf_counter()
     workers = cluster_size(scheduler, workers, scheduler_key="--scheduler",
                            workers_key="--workers")
@@ -493,9 +491,6 @@ def _saturation(scenario: Scenario, lp: LinearLoop, plant: Any, period: float,
     """The largest multiple of the scenario's initial data (d = 0) that the state feedback,
     its command held at ``period`` (h*/4) and limited to half the unsaturated peak |U|,
     brings to rest within ``t_final``; the limit also as a disk torque in N m."""
-    from thermobeam.robustness.loops import simulate_loop
-    from thermobeam.robustness.margins import saturation_amplitude
-
     z0 = _initial_state(scenario, plant)
     impl = Implementation(control_period=period)
     peak = float(np.abs(simulate_loop(lp, impl, z0, t_final).U).max())
@@ -517,8 +512,6 @@ def _monte_carlo(scenario: Scenario, lp: LinearLoop, plant: Any, settings: Atlas
                  log: Callable[[str], None]) -> dict[str, Any]:
     """Joint mismatch of the atlas's parameters (seeded, uniform in +-spread): the fraction
     stable and the quartiles of the rate, peak |X| and peak |U| from the scenario's data."""
-    from thermobeam.robustness.margins import joint_mismatch
-
     spread, n, seed = settings.monte_carlo
     S0 = _initial_state(scenario, plant)
     z0 = np.zeros(lp.system().M.shape[0])
@@ -618,9 +611,6 @@ def _cross_checks(lp: LinearLoop, fine: dict[str, Any], t_final: float,
 
 
 def _figures(out: Path, atlas: dict[str, Any], fine: dict[str, Any]) -> list[str]:
-    from thermobeam.io.output import atomic_savefig
-    from thermobeam.reports.plots import _figure
-
     names = []
     keys = ("max_control_period", "max_measurement_period", "max_control_only_period",
             "input_delay_margin", "measurement_delay_margin")

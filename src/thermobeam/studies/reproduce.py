@@ -42,13 +42,17 @@ from thermobeam import __version__
 from thermobeam.errors import ParameterError, SimulationBlowUp
 from thermobeam.io.output import RunDirectory, atomic_path, atomic_write_text, pause_point
 from thermobeam.io.records import Record
+from thermobeam.reports.plots import reproduce_figures
+from thermobeam.reports.report import write_report
 from thermobeam.robustness.diagnostic import Diagnostic, diagnose
+from thermobeam.robustness.implemented import full_model, simulate_full_plant
 from thermobeam.runs import provenance
 from thermobeam.runs.metrics import DEFAULT_X_THRESHOLD
+from thermobeam.runs.provenance import configuration_attributes
 from thermobeam.runs.results import Results, RunSummary
 from thermobeam.runs.run import LoopDesign, design_loop, simulate_scenario, state_feedback_design
 from thermobeam.runs.scenario import ModelSettings, Scenario
-from thermobeam.runs.study import StudyRow
+from thermobeam.runs.study import StudyRow, _design_key, run_study
 
 
 @dataclass(frozen=True)
@@ -221,7 +225,6 @@ def _simulate(scenario: Scenario, loop: str, t_final: float, design: LoopDesign,
     ``[model]``; exact exponential steps; the state feedback's u1 from the state)."""
     if scenario.model.kind == "slender":
         return simulate_scenario(scenario, loop, t_final=t_final, design=design)
-    from thermobeam.robustness.implemented import simulate_full_plant
 
     model = scenario.model if loop == "output-feedback" else replace(scenario.model,
                                                                       u1_source="state")
@@ -232,9 +235,6 @@ def _simulate(scenario: Scenario, loop: str, t_final: float, design: LoopDesign,
 
 def _reproduce(scenario: Scenario, out_dir: str | Path, settings: ReproduceSettings,
                log: Callable[[str], None], overwrite: bool) -> Reproduction:
-    from thermobeam.robustness.implemented import full_model
-    from thermobeam.runs.provenance import configuration_attributes
-
     sc = scenario
     if settings.nx is not None:
         sc = replace(sc, simulation=replace(sc.simulation, nx=settings.nx))
@@ -296,7 +296,6 @@ def _reproduce(scenario: Scenario, out_dir: str | Path, settings: ReproduceSetti
         study, study_s = None, None
         if settings.study:
             t0 = time.perf_counter()
-            from thermobeam.runs.study import _design_key, run_study
 
             log("design study (one parameter at a time)")
             rows = run_study(sc, t_final=settings.study_t_final, dt_out=settings.study_dt_out,
@@ -320,7 +319,6 @@ def _reproduce(scenario: Scenario, out_dir: str | Path, settings: ReproduceSetti
                           "axes can draw; rerun with a shorter --t-closed",)
                 settings = replace(settings, figures=False)
         if settings.figures:
-            from thermobeam.reports.plots import reproduce_figures
 
             figures = reproduce_figures(runs, stage, study.rows if study else None)
             files += list(figures.values())
@@ -341,7 +339,6 @@ def _reproduce(scenario: Scenario, out_dir: str | Path, settings: ReproduceSetti
                 **common, model=replace(sc.model, mu=float(full_model(sc).mu)), notes=notes)
         else:
             summary = ReproduceSummary(**common)
-        from thermobeam.reports.report import write_report
 
         with atomic_path(stage / "report.md") as tmp:
             write_report(tmp, summary, figures)

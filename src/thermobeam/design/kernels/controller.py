@@ -77,6 +77,8 @@ from thermobeam.design.kernels.interpolate import (
     TriangleInterpolant,
 )
 from thermobeam.design.kernels.quadrature import VolterraOperator, singular_line_weights
+from thermobeam.design.kernels.singular import K_FIT, muntz_fit_weights
+from thermobeam.design.kernels.stencils import centre, omega_table, uniform_interp_stencil
 from thermobeam.errors import ParameterError, ThermobeamError
 from thermobeam.model.system import MixedSystem
 
@@ -404,8 +406,6 @@ def _istar_for(N: int) -> int | None:
 def _restart_line_weights(N: int, p: int, istar: int, h: float) -> np.ndarray:
     """``W[i, m]`` of ``int_{x_istar}^{x_i}`` for functions known on all nodes (centred
     stencils clipped to [0, N]), rows i > istar; times h."""
-    from thermobeam.design.kernels.stencils import centre, omega_table
-
     om = omega_table(p)
     q = np.arange(N)
     st = np.clip(q - centre(p), 0, N - p)
@@ -420,9 +420,6 @@ def _restart_line_weights(N: int, p: int, istar: int, h: float) -> np.ndarray:
 def _column_interpolate(values: np.ndarray, pos: np.ndarray, p: int) -> np.ndarray:
     """Values of a column (nodes 0..len-1, the top one on the diagonal of D) at positions pos
     (index units): polynomial stencils, the mixed-power fit within 4 nodes of the top."""
-    from thermobeam.design.kernels.singular import K_FIT, muntz_fit_weights
-    from thermobeam.design.kernels.stencils import uniform_interp_stencil
-
     top = values.size - 1
     idx, w, _ = uniform_interp_stencil(pos, 0, top, p)
     out = np.sum(w * values[idx], axis=-1)

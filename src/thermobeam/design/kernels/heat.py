@@ -39,13 +39,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from math import comb, factorial
 
 import numpy as np
+from scipy.special import zeta
 
 from thermobeam._core.readonly import readonly
 from thermobeam.design.kernels.quadrature import VolterraOperator, row_cumulative
 from thermobeam.design.kernels.singular import EXPONENTS, K_FIT, muntz_inverse, muntz_pinv
-from thermobeam.design.kernels.stencils import centre
+from thermobeam.design.kernels.stencils import centre, lagrange_derivative_weights
 
 _GL64_U, _GL64_W = np.polynomial.legendre.leggauss(80)
 
@@ -64,7 +66,6 @@ def _local_basis_coefficients(p: int) -> np.ndarray:
     V = np.vander(nodes, p + 1, increasing=True)  # rows: nodes, cols: powers
     Cinv = np.linalg.inv(V)  # l_s(x) = sum_k Cinv[k, s] x^k
     coef = np.zeros((p, p + 1, p + 1))
-    from math import comb
 
     for t in range(p):
         # x = t + u: x^k = sum_j comb(k, j) t^(k-j) u^j
@@ -90,7 +91,6 @@ def psi_moments(z: np.ndarray, kmax: int) -> np.ndarray:
     small = az <= 1.0
     mid = (az > 1.0) & (az <= 40.0)
     big = az > 40.0
-    from math import factorial
 
     if np.any(small):
         zs = z[small]
@@ -165,8 +165,6 @@ def _tail_by_residue(n_max: int, P: int, k: int) -> np.ndarray:
     integer depend on n only through n mod P, so a tail sum over all n > n_max folds onto P
     residues exactly.
     """
-    from scipy.special import zeta
-
     r = np.arange(P)
     n0 = r + P * ((n_max - r) // P + 1)  # smallest n > n_max with n = r (mod P)
     return readonly(zeta(float(k), n0 / P) / float(P) ** k)
@@ -187,8 +185,6 @@ def _trig_tail(theta: np.ndarray, k: int, n_max: int) -> np.ndarray:
     Closed forms by Bernoulli polynomials (theta reduced to [0, 2 pi), sine odd) minus the
     partial sums up to n_max.
     """
-    from math import factorial
-
     theta = np.asarray(theta, dtype=float)
     t = np.mod(theta, 2 * np.pi) / (2 * np.pi)
     half = (k - 1) // 2 if k % 2 else k // 2
@@ -284,7 +280,6 @@ class HeatKernelSolver:
         self.omega = n * np.pi
         self.Ew = self._ei_weights(self.lam * self.h)
         self.Ewc = self._ei_weights((self.lam + 1j * self.omega) * self.h)
-        from thermobeam.design.kernels.stencils import lagrange_derivative_weights
 
         nodes = self.N - np.arange(self.p + 1, dtype=float)  # backward stencil i, i-1, ..., i-p
         self._dback = lagrange_derivative_weights(nodes, np.float64(self.N))

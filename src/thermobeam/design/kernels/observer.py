@@ -71,6 +71,7 @@ from numpy.polynomial import chebyshev as npcheb
 from thermobeam._core.gridops import chebyshev_lobatto
 from thermobeam._core.readonly import readonly
 from thermobeam._core.validation import instance, integer, one_of, real, real_array
+from thermobeam.design.observer import ObserverGains
 from thermobeam.errors import ParameterError, ThermobeamError
 from thermobeam.model.system import MixedSystem, format_eigenvalues, place_gain
 
@@ -410,8 +411,6 @@ def observer_gains(system: MixedSystem, kernels: ObserverKernels, L_x: Any, L_d:
     callables of x.  Sign convention (obz)–(obxi): each injection is
     ``-Gamma (xi_hat(0) - xi(0))``.
     """
-    from thermobeam.design.observer import ObserverGains
-
     _check_kernels(_check_system(system), kernels)
     Lx = real_array("L_x", L_x, (system.n, 1))
     Ld = real_array("L_d", L_d, (system.m, 1))

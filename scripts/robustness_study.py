@@ -2,10 +2,9 @@
 
 For the paper's blade on one grid: the input and measurement delay margins (loop transfer,
 ``thermobeam.robustness.margins.delay_margin_nyquist``) of the state- and output-feedback loops,
-each
-measurement delayed alone, the split of the output-feedback loop transfer at its crossing
-frequency into the part through the plant state and the part through the observer error,
-and the margins of design variants (c1bar, observer gains, K poles, a filtered command).
+each measurement delayed alone, the split of the output-feedback loop transfer at its crossing
+frequency into the part through the plant state and the part through the observer error, and the
+margins of design variants (c1bar, observer gains, K poles, a filtered command).
 
     python scripts/robustness_study.py [--nx 120]
 

@@ -5,11 +5,9 @@ Each test names its independent truth: the eigenvalues of the full plant's matri
 (``TimoshenkoPlant(...).A``, with the law ``U = F Pi P`` added by hand for state feedback)
 computed here with numpy; the matrix exponential of that matrix applied to the initial state
 (not thermobeam.robustness.loops.simulate_loop's stepping); simulate_loop run directly on the loop
-of
-thermobeam.robustness.full_plant (u1 from the estimate, where the loop has an observer block the
-test
-does not rebuild); the model's energy of those states; the run without any model flag; and
-for bad inputs the flag or key the user wrote.
+of thermobeam.robustness.full_plant (u1 from the estimate, where the loop has an observer block the
+test does not rebuild); the model's energy of those states; the run without any model flag; and for
+bad inputs the flag or key the user wrote.
 
 Small grids (plant nx 24, kernels on 48, observer on 8): seconds per run.  On this grid the
 slender loops are already unstable (a grid mode, docs/convergence.md), the full plant's loops

@@ -362,9 +362,8 @@ def test_trajectory_equals_thermobeam_simulate_on_the_default_grid():
 
 @pytest.mark.parametrize("kind", ["output-feedback-predictor", "lqr", "lqg"])
 def test_baseline_trajectories_equal_the_library_loop(paper, kind):
-    # The same loops as thermobeam.robustness.loops.LinearLoop (the atlas's baselines; the
-    # predictor hold
-    # of docs/robustness.md §4) through simulate_loop, the engine of thermobeam simulate.
+    # The same loops as thermobeam.robustness.loops.LinearLoop (the atlas's baselines; the predictor
+    # hold of docs/robustness.md §4) through simulate_loop, the engine of thermobeam simulate.
     from thermobeam.robustness.baselines import kalman_observer, lqr_feedback
 
     sc, model = paper

@@ -7,8 +7,8 @@ Independent truths used (each test names its own):
   (:mod:`thermobeam.design.kernels.checks`); no kernel equation is used.
 * Constant c1, c2: exact successive approximations in polynomial arithmetic
   (:func:`thermobeam.design.kernels.references.constant_case_picard`, our own derivation) and the
-  exact
-  rational values of ``scripts/constant_case_exact.py`` (docs/theory/controller_kernels.md §7).
+  exact rational values of ``scripts/constant_case_exact.py`` (docs/theory/controller_kernels.md
+  §7).
 * Point source alone / step source alone: closed-form sine modes with the quasi-static part
   subtracted, 2e5 modes (:mod:`thermobeam.design.kernels.references`,
   docs/theory/controller_kernels.md

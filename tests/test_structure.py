@@ -6,8 +6,8 @@ are annotations only and not counted), so a lazy import inside a function cannot
 
 The packages, lowest first, are ``LAYERS`` below (a module may import its own package and the
 packages below it); README.md's "Layout" table lists the same packages in the same order
-(checked here).  The facade ``thermobeam/__init__.py`` imports its public names lazily and is
-not part of the graph.
+(checked here).  The facade ``thermobeam/__init__.py`` imports its public names lazily and is not
+part of the graph.
 """
 
 from __future__ import annotations

@@ -3,9 +3,8 @@ trapezoids of the uniform (upwind) grid.
 
 Private: :mod:`thermobeam.numerics.grid` builds its grids from them, and
 :mod:`thermobeam.model.system` (fingerprint probes), the observer kernels' tensor grid,
-:mod:`thermobeam.plant.semidiscrete` and :mod:`thermobeam.plant.physics` use them without
-needing a :class:`~thermobeam.numerics.grid.Grid` (pure functions of arrays, no imports of
-thermobeam).
+:mod:`thermobeam.plant.semidiscrete` and :mod:`thermobeam.plant.physics` use them without needing a
+:class:`~thermobeam.numerics.grid.Grid` (pure functions of arrays, no imports of thermobeam).
 """
 
 from __future__ import annotations

@@ -1,12 +1,11 @@
 """Read-only views of cached arrays and operators (private).
 
 A cache (``functools.lru_cache`` tables of the kernel solvers, the rules a
-:class:`~thermobeam.numerics.grid.Grid` builds on request) hands the same object to every caller,
-so a
-caller that wrote into it would silently change every later result.  :func:`readonly` marks
-such objects read-only in place: NumPy arrays by ``setflags(write=False)``, SciPy sparse
-matrices through their data and index arrays, containers element by element (a dict becomes a
-read-only mapping, a list a tuple).  An attempt to write then raises ``ValueError``.
+:class:`~thermobeam.numerics.grid.Grid` builds on request) hands the same object to every caller, so
+a caller that wrote into it would silently change every later result.  :func:`readonly` marks such
+objects read-only in place: NumPy arrays by ``setflags(write=False)``, SciPy sparse matrices through
+their data and index arrays, containers element by element (a dict becomes a read-only mapping, a
+list a tuple).  An attempt to write then raises ``ValueError``.
 """
 
 from __future__ import annotations

@@ -12,12 +12,11 @@ every case's scenario and design assumptions, a resumed store's checksums, the f
 the scheduler; above :data:`LAZY_SCENARIOS` distinct scenarios, each axis value alone, and
 each case's scenario is built where it runs: :func:`build_cases`), then evaluates the cases
 that are not done yet (:mod:`thermobeam.campaigns.cases`) on a Dask cluster (a local one of
-``workers``
-processes, or the ``scheduler`` given) and writes each case's results into the store as it
-finishes (:mod:`thermobeam.campaigns.store`).
-Rerunning the same spec on the same store resumes: cases already done are not recomputed;
-failed, interrupted, killed and damaged ones are.  ``thermobeam campaign --verify STORE``
-checks a store without computing (:func:`thermobeam.cli.campaign.verify_command`).
+``workers`` processes, or the ``scheduler`` given) and writes each case's results into the store as
+it finishes (:mod:`thermobeam.campaigns.store`). Rerunning the same spec on the same store resumes:
+cases already done are not recomputed; failed, interrupted, killed and damaged ones are.
+``thermobeam campaign --verify STORE`` checks a store without computing
+(:func:`thermobeam.cli.campaign.verify_command`).
 
 Cases with the same loop design (the same system, grid and design parameters) form a group:
 its design is computed once (one Dask task) and handed to the group's cases, and each worker

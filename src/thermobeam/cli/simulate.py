@@ -118,8 +118,8 @@ def _implementation(args, scenario: Scenario) -> tuple[Implementation, float | N
 def _simulate_implemented(args, run: Callable[[], Results]) -> int:
     """``simulate`` of a loop through thermobeam.robustness.loops.simulate_loop (``run``: the loop
     as
-    implemented, or on the full plant, thermobeam.robustness.implemented): the same run directory
-    as an
+    implemented, or on the full plant, thermobeam.robustness.implemented): the same run directory as
+    an
     ideal run, its summary with the implementation (and the model)."""
     from thermobeam.numerics.simulate import MethodSwitchWarning
 

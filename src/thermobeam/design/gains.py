@@ -10,8 +10,7 @@ bracket; n5 = ((q1/eps1) g1(1) - h2 - h4)/q0 (printed q1/(eps1 q0)(g1(1) - h2 - 
 
 These routes act on continuous fields (callables of y) with Gauss–Legendre quadrature; they
 serve as the cross-check of the direct law (U-dir) of :mod:`thermobeam.design.control`, which is
-what
-the simulator uses.  The scalar c_1 of (gsz) is ``cz`` (the paper's ``q0 c1 + c0`` is
+what the simulator uses.  The scalar c_1 of (gsz) is ``cz`` (the paper's ``q0 c1 + c0`` is
 ``q0 cz + c0``).
 """
 

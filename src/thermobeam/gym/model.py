@@ -27,11 +27,10 @@ energy_weights`); full blade, ``x^T Q_E x / 2`` of :class:`thermobeam.digital.lq
 parameter of ``mismatch`` scaled by ``1 + delta``, ``delta ~ U(-w, w)`` (independent, drawn
 once from ``mismatch_seed``), each sampled once when the environment is built; an episode
 draws one of them uniformly.  Slender: :func:`thermobeam.robustness.mismatch.blade_plant` (the
-blade's
-time and input units converted to the nominal's; the nominal energy and measurement rows);
+blade's time and input units converted to the nominal's; the nominal energy and measurement rows);
 full: :func:`thermobeam.digital.lqg.plant_in_units_of` (the period and delays converted to the
-changed blade's time, inputs and measurements to the nominal's units, its own energy in the
-nominal E I/L).  Without ``mismatch`` the one plant is the nominal one.
+changed blade's time, inputs and measurements to the nominal's units, its own energy in the nominal
+E I/L).  Without ``mismatch`` the one plant is the nominal one.
 
 **Initial data** (:class:`~thermobeam.gym.config.InitialKind`).  ``modes``: ``x0 = V c``,
 ``c ~ N(0, I_K)``, scaled so that ``E(x0) = E0``; ``V``'s columns are the real and imaginary

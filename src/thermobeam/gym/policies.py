@@ -14,9 +14,8 @@ Kinds (:class:`PolicyKind`):
   the observer run between samples on the held command and measurements (``hold``, below);
   slender plant only.
 * ``lqr``: LQR state feedback: slender, :func:`thermobeam.robustness.baselines.lqr_feedback` (decay
-  rate
-  1, as the atlas); full blade, the discrete LQR of :func:`thermobeam.digital.lqg.design_lqg` on
-  the true state (and the delayed input).
+  rate 1, as the atlas); full blade, the discrete LQR of :func:`thermobeam.digital.lqg.design_lqg`
+  on the true state (and the delayed input).
 * ``lqg``: slender, the LQR with the Kalman observer of :func:`thermobeam.robustness.baselines.
   kalman_observer` (decay rate 2, V = diag(1, 1, p2^2), as the atlas) as an observer policy;
   full blade, :func:`thermobeam.digital.lqg.design_lqg` (the Kalman predictor and LQR on the

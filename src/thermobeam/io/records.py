@@ -2,11 +2,10 @@
 
 Every record of a run (:class:`~thermobeam.runs.metrics.RunMetrics`,
 :class:`~thermobeam.runs.results.RunSummary`, :class:`~thermobeam.runs.run.DesignRecord`, the
-study's
-rows, the reproduce summary) is a frozen dataclass deriving from :class:`Record`; its
-``to_dict()`` is :func:`jsonable` of it, the one path from a record to JSON: dataclasses by
-field name (nested records nested), numpy arrays as lists, numpy scalars as Python numbers,
-complex numbers (complex poles given from Python) as ``{"real": ..., "imag": ...}``.
+study's rows, the reproduce summary) is a frozen dataclass deriving from :class:`Record`; its
+``to_dict()`` is :func:`jsonable` of it, the one path from a record to JSON: dataclasses by field
+name (nested records nested), numpy arrays as lists, numpy scalars as Python numbers, complex
+numbers (complex poles given from Python) as ``{"real": ..., "imag": ...}``.
 """
 
 from __future__ import annotations

@@ -24,8 +24,8 @@ class SparseOperator:
     ``local`` (S, S), ``left`` (S, k (N+1)) and ``right`` (k (N+1), S) are CSR arrays and ``Q`` is
     the upwind grid's cumulative trapezoid (spacing ``h``, N + 1 nodes), applied in O(N) and never
     formed: block r of ``right`` gives the integrand ``b_r * field`` at the nodes, block r of
-    ``left`` puts ``a_r(x_i) / eps`` into the rows of the equations at node i.  With no blocks
-    it is just the sparse matrix ``local``.
+    ``left`` puts ``a_r(x_i) / eps`` into the rows of the equations at node i.  With no blocks it is
+    just the sparse matrix ``local``.
 
     Products: ``op @ v`` (v of shape (S,) or (S, k)), :meth:`apply_rows` (``S @ A.T`` for a batch
     of states), :meth:`rmatvec`.  Shifted solves ``(alpha A - shift I)^-1`` go through one sparse

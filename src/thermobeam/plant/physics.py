@@ -7,8 +7,8 @@ Everything here is the map back of docs/theory/blade_model.md §7 under scaling 
 so :class:`Reconstruction` precomputes one matrix per field (``maps[name] @ S``) from the plant's
 field maps ``E_xi``, ``E_eta``, ``E_u``, ``E_X``, ``E_z`` and the grid's matrices only: every
 ``int_0^x`` is ``grid.Q`` (through :meth:`~thermobeam.numerics.grid.Grid.volterra`), every
-``int_0^1`` is
-``grid.w`` and every ``d/dx`` is ``grid.D``, the same discrete operators the plant integrates.
+``int_0^1`` is ``grid.w`` and every ``d/dx`` is ``grid.D``, the same discrete operators the plant
+integrates.
 
 Reconstruction (docs/theory/blade_model.md §7; zeta := phi2 xi - r0 phi1 eta_g = 2 varpi_x)
 -------------------------------------------------------------------------------------------

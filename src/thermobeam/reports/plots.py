@@ -342,9 +342,9 @@ def plot_envelope(ds, path: str | Path) -> Path:
     """The envelope (:func:`thermobeam.robustness.diagnostic.envelope_grid` of a ``diagnostic``
     campaign
     store) at a glance: one panel per mu, flow scale across, loss factor up; a cell where a
-    delay-robust design can exist is coloured by log10 of the bandwidth its unstable part needs
-    and labelled with it ("none": no unstable mode); the others are blank, labelled "no" (a
-    chain's gain >= 1) or "n.c." (every chain strongly stable, the unstable spectrum not
+    delay-robust design can exist is coloured by log10 of the bandwidth its unstable part needs and
+    labelled with it ("none": no unstable mode); the others are blank, labelled "no" (a chain's gain
+    >= 1) or "n.c." (every chain strongly stable, the unstable spectrum not
     converged on the grids used)."""
     mus = ds["mu"].values
     fig = _figure(figsize=(4.2 * len(mus) + 1.0, 3.6), layout="constrained")

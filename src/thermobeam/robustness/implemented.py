@@ -4,18 +4,16 @@ an actuator limit (``thermobeam simulate --control-period / --input-delay /
 
 :func:`simulate_implemented` designs the loop as :func:`thermobeam.runs.run.simulate_scenario`
 does, then runs it through :func:`thermobeam.robustness.loops.simulate_loop` (exact exponential
-steps;
-the held command and samples updated every period; delays by the method of steps, the delayed
-signal interpolated linearly in its stored history; ``|U| <= u_max`` by clipping the held
-command, which the observer sees) from the scenario's initial data, d included.  The loop
-state ``z = [S; e]`` (``e = S_hat - S``, output feedback) becomes the usual
+steps; the held command and samples updated every period; delays by the method of steps, the delayed
+signal interpolated linearly in its stored history; ``|U| <= u_max`` by clipping the held command,
+which the observer sees) from the scenario's initial data, d included.  The loop state
+``z = [S; e]`` (``e = S_hat - S``, output feedback) becomes the usual
 :class:`~thermobeam.runs.results.Results`: the plant's fields, the observer's estimates and errors
 (:func:`thermobeam.runs.run.plant_trajectory`), the input the plant *received* (held, clipped,
-delayed), the energies and the physical-unit series, written and summarised like any run.
-What the implementation adds is :class:`ImplementationRecord` (``summary.json``'s
-``"implementation"``, results.nc's ``implementation_json``) and the series
-``loop_state_norm``.  Units: dimensionless (time t = omega0* t*, input U_g), except
-``u_max_Nm``.
+delayed), the energies and the physical-unit series, written and summarised like any run. What the
+implementation adds is :class:`ImplementationRecord` (``summary.json``'s ``"implementation"``,
+results.nc's ``implementation_json``) and the series ``loop_state_norm``.  Units: dimensionless
+(time t = omega0* t*, input U_g), except ``u_max_Nm``.
 
 The outputs come every ``dt_out`` like an ideal run's, so the propagator's step divides both
 ``dt_out`` and the implementation's times (:func:`exact_step`).
@@ -23,13 +21,12 @@ The outputs come every ``dt_out`` like an ideal run's, so the propagator's step 
 **The full Timoshenko plant** (``thermobeam simulate --model timoshenko``,
 :func:`simulate_full_plant`): the same path with the slender design's loop put on the full
 plant of the scenario's ``[model]`` (:func:`thermobeam.robustness.full_plant.full_plant_loop`; the
-open
-loop is the full plant alone, U = 0), ideal or implemented.  Its loop state is ``z = [P; e]``
-with P the full state; :class:`FullPlantResults` holds the slender variables of P
-(``Pi P``: xi, eta, u, z, X, d under their usual names), the full model's energies (rotary
-kinetic included, :class:`~thermobeam.plant.timoshenko_energy.TimoshenkoEnergy`) and
-:class:`ModelRecord` (``summary.json``'s ``"model"``: mu, root damping, u1 source, the
-rightmost eigenvalue of the loop on the full plant).
+open loop is the full plant alone, U = 0), ideal or implemented.  Its loop state is ``z = [P; e]``
+with P the full state; :class:`FullPlantResults` holds the slender variables of P (``Pi P``: xi,
+eta, u, z, X, d under their usual names), the full model's energies (rotary kinetic included,
+:class:`~thermobeam.plant.timoshenko_energy.TimoshenkoEnergy`) and :class:`ModelRecord`
+(``summary.json``'s ``"model"``: mu, root damping, u1 source, the rightmost eigenvalue of the loop
+on the full plant).
 """
 
 from __future__ import annotations
@@ -103,8 +100,7 @@ class ImplementationRecord(Record):
     blow-up: the mean growth rate up to it); ``loop_rate``: the exponential rate of the
     linear loop under this implementation, without the limit
     (:meth:`thermobeam.robustness.loops.LinearLoop.rate`: log(spectral radius)/h of the one-period
-    map,
-    or the rightmost root of the delay-line discretisation), a computation independent of the
+    map, or the rightmost root of the delay-line discretisation), a computation independent of the
     time stepping; ``blew_up``: the run stopped at the blow-up threshold.
     """
 
@@ -546,12 +542,11 @@ def simulate_full_plant(scenario: Scenario, loop: str, impl: Implementation | No
 
     Initial data: the full state with the physical fields of the scenario's slender initial
     state (:func:`~thermobeam.robustness.full_plant.full_state_from_slender`: Phi_t = 0, Phi(0) =
-    0, the
-    slender model's quasi-static curvature), and the observer error of the slender run.  The
-    loop state ``z = [P; e]`` becomes :class:`FullPlantResults` (the slender variables
-    ``Pi P``, the full model's energies).  Checked before any work; a blow-up (||z|| past 1e150
-    times its start) stops the run and raises :class:`~thermobeam.errors.SimulationBlowUp`
-    with the part computed as ``exc.results``, for the caller to save.
+    0, the slender model's quasi-static curvature), and the observer error of the slender run.  The
+    loop state ``z = [P; e]`` becomes :class:`FullPlantResults` (the slender variables ``Pi P``, the
+    full model's energies).  Checked before any work; a blow-up (||z|| past 1e150 times its start)
+    stops the run and raises :class:`~thermobeam.errors.SimulationBlowUp` with the part computed as
+    ``exc.results``, for the caller to save.
 
     ``cache``: a dict shared between runs of one ``design`` (reproduce's d = 0 run), in which
     the loop on the full plant and its rightmost eigenvalue are kept."""

@@ -17,8 +17,7 @@ first crossing is reported: the loop may become stable again further on (a windo
 
 :func:`cross_check` simulates the loop at 0.8x and 1.25x a margin (decaying below, not
 decaying above) with :func:`~thermobeam.robustness.loops.simulate_loop`, which does not use the
-delay
-discretisation; :func:`grid_agreement` compares a margin on two grids (5 % by default).
+delay discretisation; :func:`grid_agreement` compares a margin on two grids (5 % by default).
 """
 
 from __future__ import annotations

@@ -94,11 +94,10 @@ class RunSummary(Record):
     one asked for, ``time_step`` its internal step, NaN for an adaptive one), ``measurement``
     (None: the ideal continuous measurement), wall times in s (``simulation_time_s`` the time
     integration, ``total_time_s`` the whole call, with the design when it was made there).
-    ``design``: the loop's design record; ``metrics``: the run's figures of merit;
-    ``diagnostic``: whether a delay-robust design can exist for the scenario's plant
+    ``design``: the loop's design record; ``metrics``: the run's figures of merit; ``diagnostic``:
+    whether a delay-robust design can exist for the scenario's plant
     (:class:`thermobeam.robustness.diagnostic.Diagnostic`; None unless the caller attached it, as
-    the
-    command line does).  Provenance: ``configuration_sha256`` (of the scenario, as in
+    the command line does).  Provenance: ``configuration_sha256`` (of the scenario, as in
     results.nc) and the code's ``git_revision`` (:mod:`thermobeam.runs.provenance`).
     """
 

@@ -32,10 +32,9 @@ design on it (``mu``, ``root_damping``, ``u1_source``; blade scenarios only)::
 
 Initial profiles may be given as expressions in ``x`` (the whitelist grammar of
 :mod:`thermobeam._core.expressions`: numbers, ``x``, arithmetic, comparisons, conditionals and a
-named
-set of numpy functions; nothing is executed), e.g. ``xi0 = "2*sin(2*pi*x)"``, or, from Python,
-as callables.  For the blade, ``xi0`` and ``eta0`` are in the beam's Riemann variables (eta,
-not eta_g = eta/r0).
+named set of numpy functions; nothing is executed), e.g. ``xi0 = "2*sin(2*pi*x)"``, or, from Python,
+as callables.  For the blade, ``xi0`` and ``eta0`` are in the beam's Riemann variables (eta, not
+eta_g = eta/r0).
 
 Every value is checked when the scenario is built, before any work, and an error names the key
 as the user wrote it: ``[initial] X0``, ``[design] observer_nx``, ``[blade] E``.
@@ -43,8 +42,8 @@ as the user wrote it: ``[initial] X0``, ``[design] observer_nx``, ``[blade] E``.
 **Your own system.**  Instead of a preset, a ``[system]`` section describes any member of the
 general class (gsz)–(gxd) by the paper's names (the fields of
 :class:`~thermobeam.model.system.MixedSystem`); ``[initial]``, ``[design]`` and ``[simulation]``
-work
-as for a preset, ``preset``, ``[blade]``, ``[scenario]`` and ``[choices]`` are refused with it::
+work as for a preset, ``preset``, ``[blade]``, ``[scenario]`` and ``[choices]`` are refused with
+it::
 
     [system]
     eps1 = 0.8                  # constants: eps1, eps2, kappa0, q0, q1 (required), c0, cz
@@ -331,20 +330,18 @@ class ModelSettings:
     ``kind``: ``"slender"`` (the paper's model, mu = 0: the default, every run as before) or
     ``"timoshenko"`` (the full blade, rotary inertia kept, the slender design on it:
     :func:`thermobeam.robustness.full_plant.full_plant_loop`).  The other keys are the full model's
-    and
-    refused with ``"slender"``: ``mu`` the dimensionless rotary inertia rho I (> 0, in the
+    and refused with ``"slender"``: ``mu`` the dimensionless rotary inertia rho I (> 0, in the
     scenario's time scale; None: the blade's own, ``Blade.mu_phys``, 0.343 for the paper's);
-    ``root_damping`` K >= 0 of a root damper, Phi_x(1) = u1 - K Phi_t(1) (it removes energy
-    for K > 0); ``root``: the root moment's law, :data:`thermobeam.plant.timoshenko.ROOTS`
-    (``"paper"``: the paper's u1 functional of the state, the default; ``"free-moment"``:
-    u1 = 0; ``"clamped"``: Phi(1) = 0, a blade held in its disk slot); ``u1_source``: the
-    paper's root moment u1 computed from the true state (``"state"``) or from the observer's
-    estimate (``"estimate"``, output feedback only: :meth:`Scenario.check_model`);
-    ``output_feedback``: what ``--loop output-feedback`` runs on the full plant,
-    :data:`OUTPUT_FEEDBACKS` (``"slender-design"``: the paper's observer-based design, the
-    default; ``"robust-digital"``: the digital controller of :mod:`thermobeam.digital.robust`,
-    sampled with its own period and delays, the ``real-blade`` preset's; ignored by the
-    slender model, whose output feedback is the paper's).
+    ``root_damping`` K >= 0 of a root damper, Phi_x(1) = u1 - K Phi_t(1) (it removes energy for K >
+    0); ``root``: the root moment's law, :data:`thermobeam.plant.timoshenko.ROOTS` (``"paper"``: the
+    paper's u1 functional of the state, the default; ``"free-moment"``: u1 = 0; ``"clamped"``:
+    Phi(1) = 0, a blade held in its disk slot); ``u1_source``: the paper's root moment u1 computed
+    from the true state (``"state"``) or from the observer's estimate (``"estimate"``, output
+    feedback only: :meth:`Scenario.check_model`); ``output_feedback``: what ``--loop
+    output-feedback`` runs on the full plant, :data:`OUTPUT_FEEDBACKS` (``"slender-design"``: the
+    paper's observer-based design, the default; ``"robust-digital"``: the digital controller of
+    :mod:`thermobeam.digital.robust`, sampled with its own period and delays, the ``real-blade``
+    preset's; ignored by the slender model, whose output feedback is the paper's).
     """
 
     kind: str = "slender"

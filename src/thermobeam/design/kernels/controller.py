@@ -30,8 +30,7 @@ see docs/theory/controller_kernels.md §4).  Sign convention: U enters (gsz) wit
 
 Method ``"grid"`` (:func:`solve_grid`, through
 :func:`thermobeam.design.kernels.solve_controller_kernels`): uniform grid x_i = y_i = i/nx on [0,
-1]^2,
-fixed point (successive approximations, Appendix D) of the whole loop (k, l, gamma, p):
+1]^2, fixed point (successive approximations, Appendix D) of the whole loop (k, l, gamma, p):
 
 1. integrals on D by the composite degree-p rule (:mod:`.quadrature`, order p + 1), with the
    end corrections of :mod:`.singular` where integrands have half-integer power expansions;

@@ -312,8 +312,8 @@ CONFIGS = {
     (["simulate"], "system", "[model] kind"),
     (["atlas"], "estimate", "[model] kind"),
 ])
-def test_bad_model_input_is_one_line_naming_it(tmp_path, config, monkeypatch, capsys, argv,
-                                                bad, name):
+def test_bad_model_input_is_one_line_naming_it(tmp_path, config, patch_everywhere, capsys,
+                                                argv, bad, name):
     """Truth: the flag or key the user wrote (``bad``: a config of :data:`CONFIGS`), named in
     one line, exit 2, before any design (the design would raise here), nothing written."""
     import thermobeam.robustness.implemented
@@ -322,8 +322,8 @@ def test_bad_model_input_is_one_line_naming_it(tmp_path, config, monkeypatch, ca
     def no_design(*args, **kwargs):
         raise AssertionError("designed before the input was checked")
 
-    monkeypatch.setattr(thermobeam.robustness.implemented, "design_loop", no_design)
-    monkeypatch.setattr(thermobeam.runs.run, "design_loop", no_design)
+    patch_everywhere(thermobeam.robustness.implemented, "design_loop", no_design)
+    patch_everywhere(thermobeam.runs.run, "design_loop", no_design)
     path = config
     if bad is not None:
         path = tmp_path / "bad.toml"

@@ -216,7 +216,7 @@ def test_blow_up_is_saved_marked_incomplete(tmp_path, config):
      "--control-period"),
     (["--loop", "state-feedback", "--input-delay", "1e-9"], "--input-delay"),
 ])
-def test_a_combination_the_model_does_not_cover_is_refused(tmp_path, config, monkeypatch,
+def test_a_combination_the_model_does_not_cover_is_refused(tmp_path, config, patch_everywhere,
                                                             capsys, flags, flag):
     """Truth: the flag the user wrote, named in one line, exit 2, before any design (the
     design would raise here) and with nothing written."""
@@ -226,8 +226,8 @@ def test_a_combination_the_model_does_not_cover_is_refused(tmp_path, config, mon
     def no_design(*args, **kwargs):
         raise AssertionError("designed before the flags were checked")
 
-    monkeypatch.setattr(thermobeam.robustness.implemented, "design_loop", no_design)
-    monkeypatch.setattr(thermobeam.runs.run, "design_loop", no_design)
+    patch_everywhere(thermobeam.robustness.implemented, "design_loop", no_design)
+    patch_everywhere(thermobeam.runs.run, "design_loop", no_design)
     rc, _, out = simulate(tmp_path, config, "o", *flags)
     err = capsys.readouterr().err
     assert rc == 2, err

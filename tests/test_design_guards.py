@@ -169,10 +169,11 @@ def test_law_refuses_kernels_of_another_system_or_K(const_kernels):
     ({"kernel_method": "fem"}, "kernel_method"), ({"K_poles": [-1.0, -2.0]}, "K_poles"),
     ({"K_poles": [2.0]}, "K_poles"), ({"K": [[1.0]]}, "K"), ({"K_poles": None}, "K"),
 ])
-def test_design_state_feedback_checks_everything_before_solving(monkeypatch, kwargs, parameter):
+def test_design_state_feedback_checks_everything_before_solving(patch_everywhere, kwargs,
+                                                                 parameter):
     import thermobeam.design.kernels
 
-    monkeypatch.setattr(thermobeam.design.kernels, "solve_controller_kernels", _no_solve)
+    patch_everywhere(thermobeam.design.kernels, "solve_controller_kernels", _no_solve)
     plant = SemiDiscretePlant(constant_plant(), make_grid("chebyshev", 16))
     kwargs = {"K_poles": [-1.0], **kwargs}
     refused(parameter, design_state_feedback, plant, **kwargs)

@@ -171,13 +171,13 @@ def test_reproduce_interrupted_over_an_earlier_run_keeps_it(tmp_path, earlier):
     assert_whole(earlier, {"run": 21})
 
 
-def test_an_internal_error_is_one_line_and_a_traceback_file(tmp_path, capsys, monkeypatch):
+def test_an_internal_error_is_one_line_and_a_traceback_file(tmp_path, capsys, patch_everywhere):
     import thermobeam.runs.run
 
     def broken(*args, **kw):
         raise RuntimeError("a bug deep inside")
 
-    monkeypatch.setattr(thermobeam.runs.run, "simulate_scenario", broken)
+    patch_everywhere(thermobeam.runs.run, "simulate_scenario", broken)
     assert main([*SIM, "--out", str(tmp_path / "run")]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err

@@ -184,14 +184,15 @@ def _refusals(tmp_path):
     ["reproduce", "--quick", "--quiet"],
     ["kernels", "--preset", "paper", "--nx", "48"],
 ])
-def test_cli_refuses_an_unusable_out_before_any_work(tmp_path, capsys, monkeypatch, command):
+def test_cli_refuses_an_unusable_out_before_any_work(tmp_path, capsys, patch_everywhere,
+                                                   command):
     import thermobeam.design.control
     import thermobeam.runs.run
     import thermobeam.studies.reproduce
 
-    monkeypatch.setattr(thermobeam.runs.run, "simulate_scenario", _no_work)
-    monkeypatch.setattr(thermobeam.studies.reproduce, "design_loop", _no_work)
-    monkeypatch.setattr(thermobeam.design.control, "design_K", _no_work)
+    patch_everywhere(thermobeam.runs.run, "simulate_scenario", _no_work)
+    patch_everywhere(thermobeam.studies.reproduce, "design_loop", _no_work)
+    patch_everywhere(thermobeam.design.control, "design_K", _no_work)
     for out, says in _refusals(tmp_path):
         before = listing(tmp_path)
         assert main([*command, "--out", out]) == 2
@@ -201,10 +202,10 @@ def test_cli_refuses_an_unusable_out_before_any_work(tmp_path, capsys, monkeypat
         assert listing(tmp_path) == before
 
 
-def test_cli_refuses_an_unwritable_parent(tmp_path, capsys, monkeypatch):
+def test_cli_refuses_an_unwritable_parent(tmp_path, capsys, patch_everywhere):
     import thermobeam.runs.run
 
-    monkeypatch.setattr(thermobeam.runs.run, "simulate_scenario", _no_work)
+    patch_everywhere(thermobeam.runs.run, "simulate_scenario", _no_work)
     locked = tmp_path / "locked"
     locked.mkdir()
     locked.chmod(0o500)
@@ -231,7 +232,7 @@ def test_cli_overwrite_leaves_no_stale_figure(tmp_path, capsys):
 
 @pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="needs Linux's /proc")
 def test_an_out_that_cannot_be_created_is_refused_before_any_work(tmp_path, capsys,
-                                                                  monkeypatch):
+                                                                  patch_everywhere):
     # /proc takes no new directory whatever the permission bits say (root passes os.access):
     # the probe finds it at once, before the run, naming --out.
     import thermobeam.runs.run
@@ -243,7 +244,7 @@ def test_an_out_that_cannot_be_created_is_refused_before_any_work(tmp_path, caps
     def no_run(*args, **kwargs):
         raise AssertionError("the simulation ran before --out was checked")
 
-    monkeypatch.setattr(thermobeam.runs.run, "simulate_scenario", no_run)
+    patch_everywhere(thermobeam.runs.run, "simulate_scenario", no_run)
     assert main(["simulate", "--out", "/proc/thermobeam-test/run", "--t-final", "1",
                  "--nx", "16", "--no-figures", "--quiet"]) == 2
     err = capsys.readouterr().err

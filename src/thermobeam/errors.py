@@ -7,6 +7,8 @@ user never has to read a traceback from inside numpy to learn what went wrong.
 from __future__ import annotations
 
 import signal
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # annotations only: errors.py imports nothing of thermobeam at run time
@@ -48,6 +50,25 @@ class ParameterError(ThermobeamError, ValueError):
         if value is not None:
             msg += f" (got {excerpt(value)})"
         super().__init__(msg)
+
+
+@contextmanager
+def renamed_parameters(names: Mapping[str, str]) -> Iterator[None]:
+    """Inside the block, a :class:`ParameterError` about a parameter in ``names`` is raised
+    again naming it ``names[parameter]`` (the caller's name for a value it passed on: a
+    command-line flag, a field of a request), with the same condition and value.
+
+    Parameters
+    ----------
+    names
+        ``{the callee's name: the caller's name}``.
+    """
+    try:
+        yield
+    except ParameterError as exc:
+        if exc.parameter not in names:
+            raise
+        raise ParameterError(names[exc.parameter], exc.condition, exc.value) from None
 
 
 class ConfigError(ThermobeamError, ValueError):

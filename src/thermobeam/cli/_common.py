@@ -1,18 +1,15 @@
 """What every command shares: the scenario from --preset/--config and the flags that override
-it, errors named by the flag, the usage-error parser, the run directory of a simulation."""
+it, errors named by the flag, the usage-error parser, the grid warnings and what ``simulate``
+prints of a run's summary."""
 
 from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Iterator
-from contextlib import contextmanager
-from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
 from thermobeam._core.validation import count_type, number_type
-from thermobeam.errors import ParameterError
-from thermobeam.io.output import RunDirectory
+from thermobeam.errors import renamed_parameters
 
 if TYPE_CHECKING:
     from thermobeam.runs.scenario import Scenario
@@ -27,16 +24,9 @@ MODEL_FLAGS = {"kind": "--model", "mu": "--mu", "root_damping": "--root-damping"
                "u1_source": "--u1-source"}
 
 
-@contextmanager
-def as_flags(names: dict[str, str]) -> Iterator[None]:
-    """Name the flag in an error about a value the user gave as that flag (the library names
-    its own key, e.g. ``[simulation] nx`` for ``--nx``)."""
-    try:
-        yield
-    except ParameterError as exc:
-        if exc.parameter not in names:
-            raise
-        raise ParameterError(names[exc.parameter], exc.condition, exc.value) from None
+#: Name the flag in an error about a value the user gave as that flag (the library names its
+#: own key, e.g. ``[simulation] nx`` for ``--nx``): ``with as_flags({key: flag}): ...``.
+as_flags = renamed_parameters
 
 
 def scenario_from_args(args, names: tuple[str, ...] = ()) -> Scenario:
@@ -153,22 +143,3 @@ def digest(summary) -> dict:
     if model is not None:
         out.update({f"model.{k}": v for k, v in model.to_dict().items()})
     return out
-
-
-def save_run(results, out: str, figures: bool, overwrite: bool) -> list[Path]:
-    """``results.nc``, ``summary.json`` and (``figures``) the PNG figures, published as one
-    run directory (marked incomplete after a blow-up)."""
-    from thermobeam.robustness.diagnostic import diagnose
-
-    results.diagnostic = diagnose(results.scenario)  # summary.json: can it be made robust?
-    with RunDirectory(out, overwrite=overwrite, key="--out") as run:
-        written = results.write(run.path)
-        if figures:
-            from thermobeam.reports.plots import plot_results
-
-            written += plot_results(results, run.path)
-        if not results.completed:
-            run.publish(incomplete=results.error or "the run stopped before t_final")
-    return [run.final(p) for p in written]
-
-

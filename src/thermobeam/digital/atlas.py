@@ -739,7 +739,7 @@ def report(atlas: DigitalAtlas) -> str:
 
 
 def write_atlas(atlas: DigitalAtlas, directory: Any) -> list[Any]:
-    """``studies.atlas.json`` and ``report.md`` in ``directory`` (each written atomically)."""
+    """``atlas.json`` and ``report.md`` in ``directory`` (each written atomically)."""
     d = Path(directory)
     return [atomic_write_text(d / "atlas.json", json.dumps(atlas.to_dict(), indent=1) + "\n"),
             atomic_write_text(d / "report.md", report(atlas))]

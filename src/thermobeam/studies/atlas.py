@@ -326,7 +326,7 @@ def _results(scenario: Scenario, settings: AtlasSettings, tasks: list[GridTask],
 def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings = AtlasSettings(),
               *, log: Callable[[str], None] = lambda m: None, overwrite: bool = False,
               scheduler: str | None = None, workers: int | None = 1) -> dict[str, Any]:
-    """Compute the atlas and write ``studies.atlas.json``, ``report.md``, figures and ``store.zarr``
+    """Compute the atlas and write ``atlas.json``, ``report.md``, figures and ``store.zarr``
     (returns the JSON content).  Its tasks (:class:`GridTask`, one per loop and grid) run
     here one after the other (``workers=1``, the default), on a local Dask cluster of
     ``workers`` processes, or on the cluster of ``scheduler``."""
@@ -426,7 +426,7 @@ def _store(atlas: dict[str, Any], margins_for: dict[str, list[dict[str, Any]]],
     ``grid`` (its value, NaN where not bracketed, with ``<name>_status``, ``_lower``,
     ``_upper``), the mismatch margins per ``parameter`` and ``sign``, and the Monte Carlo
     samples per ``loop`` and ``sample`` (each parameter's delta, the rate, peak |X|, peak
-    |U|).  Names as in ``studies.atlas.json``."""
+    |U|).  Names as in ``atlas.json``."""
     import xarray as xr
 
     loops, grids = list(margins_for), list(settings.nx)

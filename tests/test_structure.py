@@ -404,3 +404,4 @@ def test_plant_operators_are_read_only():
             arrays += [plant.A_sparse.local, plant.A_sparse.right, *plant.sparse_maps.values()]
         bad = [w for a in arrays for w in _writable(a)]
         assert not bad, (kind, bad)
+

@@ -20,7 +20,7 @@ _EXPORTS = {
     "OpenChoices": "model.blade",
     "ConfigError": "errors", "ParameterError": "errors", "ResourceError": "errors",
     "SimulationBlowUp": "errors", "ThermobeamError": "errors", "TimeStepError": "errors",
-    "Grid": "numerics.grid", "make_grid": "numerics.grid",
+    "Grid": "numerics.grid", "make_grid": "numerics.grid", "Loop": "_core.loop",
     "Scenario": "runs.scenario", "load_config": "runs.scenario", "load_preset": "runs.scenario",
     "SemiDiscretePlant": "plant.semidiscrete",
     "propagate": "numerics.simulate",

@@ -1,5 +1,5 @@
-"""Foundations every layer uses: input checks (:mod:`.validation`), memory guards
-(:mod:`.resources`), the whitelist evaluator of config expressions (:mod:`.expressions`), read-only
+"""Foundations every layer uses: the loops by name (:mod:`.loop`), input checks
+(:mod:`.validation`), memory guards (:mod:`.resources`), the whitelist evaluator of config expressions (:mod:`.expressions`), read-only
 arrays (:mod:`.readonly`) and the cumulative trapezoids on uniform grids (:mod:`.gridops`).
 
 Imports nothing of thermobeam but :mod:`thermobeam.errors`.

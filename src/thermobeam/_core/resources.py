@@ -31,6 +31,7 @@ import os
 import re
 from pathlib import Path
 
+from thermobeam._core.loop import Loop
 from thermobeam.errors import ParameterError, ResourceError
 
 #: Environment variable that sets the memory limit (bytes or "2G", "512M", ...).
@@ -255,7 +256,7 @@ def closed_loop_bytes(N: int, n: int, m: int, loop: str, method: str,
     temporaries of its assembly and copy check (5 S^2)."""
     S = layout_size(N, n, m)
     n1 = N + 1
-    size = S if loop == "state-feedback" else 2 * S
+    size = S if loop == Loop.STATE_FEEDBACK else 2 * S
     prop = radau_propagator_bytes(size) if method == "radau" else expm_propagator_bytes(size)
     if kind == "chebyshev":
         plant = dense_plant_bytes(N, n, m)
@@ -263,6 +264,6 @@ def closed_loop_bytes(N: int, n: int, m: int, loop: str, method: str,
         plant = dense_from_sparse_bytes(S, n1) + _F8 * 5.0 * n1 * S
     total = plant + state_feedback_law_bytes(N, kind) + _F8 * 2.0 * S * S
     total += max(prop, _F8 * 4.0 * S * S)
-    if loop == "output-feedback":
+    if loop == Loop.OUTPUT_FEEDBACK:
         total += _F8 * (13.0 * float(S) * S + 6.0 * n1 * S)
     return total

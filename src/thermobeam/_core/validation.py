@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import numbers
 from collections.abc import Callable, Iterable, Sequence
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
@@ -91,8 +92,11 @@ def integer(key: str, value: Any, *, minimum: int | None = None,
 
 
 def one_of(key: str, value: Any, allowed: Iterable[Any]) -> Any:
-    """``value`` if it is one of ``allowed`` (compared by equality, type included)."""
+    """``value`` if it is one of ``allowed`` (compared by equality, type included; a member of a
+    string enumeration, such as :class:`~thermobeam._core.loop.Loop`, as its string)."""
     allowed = tuple(allowed)
+    if isinstance(value, StrEnum):
+        value = value.value
     for a in allowed:
         if type(value) is type(a) and value == a:
             return value

@@ -56,6 +56,7 @@ from typing import Any, Union, get_args, get_origin, get_type_hints
 import numpy as np
 
 from thermobeam._core import validation as check
+from thermobeam._core.loop import LOOPS, Loop
 from thermobeam.design.observer import MEASUREMENTS, SampledMeasurement
 from thermobeam.errors import ParameterError, ThermobeamError
 from thermobeam.io.records import Record
@@ -67,7 +68,7 @@ from thermobeam.robustness.loops import Implementation, LinearLoop
 from thermobeam.robustness.margins import delay_margin_nyquist, max_period
 from thermobeam.robustness.mismatch import BLADE_PARAMETERS, GENERAL_COEFFICIENTS, mismatched_loop
 from thermobeam.runs.metrics import RunMetrics
-from thermobeam.runs.run import LOOPS, LoopDesign, LoopSpectrum, design_loop, simulate_scenario
+from thermobeam.runs.run import LoopDesign, LoopSpectrum, design_loop, simulate_scenario
 from thermobeam.runs.scenario import Scenario
 
 # --- run settings: the [run] and [measurement] keys of a case ---------------------------------
@@ -172,7 +173,7 @@ class RunSettings(_MismatchSettings):
             if not check.real(f"mismatch.{name}", delta) > -1:
                 raise ParameterError(f"mismatch.{name}", "must be > -1 (the parameter keeps "
                                      "its sign)", delta)
-        if self.measured and self.loop != "output-feedback":
+        if self.measured and self.loop != Loop.OUTPUT_FEEDBACK:
             name = k["sample_period"] if self.sample_period is not None else k["noise_std"]
             raise ParameterError(name, "feeds the observer: only with run.loop = "
                                  "'output-feedback'", self.loop)
@@ -193,7 +194,7 @@ class RunSettings(_MismatchSettings):
                                          "run.model = 'timoshenko' (run.model is 'slender', "
                                          "the design model, mu = 0)", getattr(self, name))
             return
-        if self.u1_source == "estimate" and self.loop != "output-feedback":
+        if self.u1_source == "estimate" and self.loop != Loop.OUTPUT_FEEDBACK:
             raise ParameterError(k["u1_source"], "'estimate' computes u1 from the observer's "
                                  "estimate: only with run.loop = 'output-feedback'", self.loop)
         if self.mismatch:
@@ -543,7 +544,7 @@ def _linear_loop(case: Case, design: LoopDesign):
     """The designed loop on the case's plant: the slender model in error by the case's
     mismatch settings, or the full Timoshenko plant (run.model = 'timoshenko')."""
     s = case.settings
-    if s.loop == "open":
+    if s.loop == Loop.OPEN:
         raise ParameterError("run.loop", "rates and margins are of a closed loop", "open")
     lp = LinearLoop.from_design(design)
     if s.model == "timoshenko":

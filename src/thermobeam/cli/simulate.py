@@ -11,6 +11,7 @@ import sys
 import warnings
 from typing import Any
 
+from thermobeam._core.loop import LOOPS
 from thermobeam._core.validation import count_type, number_type
 from thermobeam.cli._common import (
     SIMULATION_FLAGS,
@@ -96,7 +97,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
                        help="simulate a scenario and write results.nc, summary.json, PNGs")
     add_scenario_args(p)
     add_sim_args(p)
-    p.add_argument("--loop", default="open", choices=["open", "state-feedback", "output-feedback"],
+    p.add_argument("--loop", default="open", choices=list(LOOPS),
                    help="open loop (U = 0), the state feedback of Sec. III, or the "
                         "observer-based output feedback of Sec. V")
     p.add_argument("--t-final", dest="t_final", type=number_type(positive=True),

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from thermobeam._core.loop import Loop
 from thermobeam.numerics.grid import GridKind
 
 #: Verified minimum resolutions (see the module docstring for the evidence).
@@ -49,7 +50,7 @@ def grid_warnings(discretisation: str, nx: int, loop: str, kernel_nx: int,
     ``discretisation`` plant grid of ``nx`` intervals with the given kernel grids."""
     out = []
     minimum = PLANT_MINIMUM[discretisation]
-    closed = loop != "open"
+    closed = loop != Loop.OPEN
     if discretisation == GridKind.CHEBYSHEV.value and closed:
         minimum = CLOSED_LOOP_CHEBYSHEV_MINIMUM
     if nx < minimum:
@@ -60,7 +61,7 @@ def grid_warnings(discretisation: str, nx: int, loop: str, kernel_nx: int,
     if closed and kernel_nx < KERNEL_MINIMUM:
         out.append(GridWarning("[design] kernel_nx", kernel_nx, KERNEL_MINIMUM,
                                "the controller-kernel solver has its corner refinement"))
-    if loop == "output-feedback" and observer_nx < OBSERVER_MINIMUM:
+    if loop == Loop.OUTPUT_FEEDBACK and observer_nx < OBSERVER_MINIMUM:
         out.append(GridWarning("[design] observer_nx", observer_nx, OBSERVER_MINIMUM,
                                "the observer gains were checked converged"))
     return out

@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from thermobeam._core.loop import CLOSED_LOOPS, Loop
 from thermobeam._core.resources import (
     closed_loop_bytes,
     expm_propagator_bytes,
@@ -76,7 +77,7 @@ from thermobeam.runs.run import LoopDesign, design_loop, initial_loop_state, pla
 from thermobeam.runs.scenario import Scenario
 
 #: The loops an implementation applies to (the open loop has no law to implement).
-IMPLEMENTED_LOOPS = ("state-feedback", "output-feedback")
+IMPLEMENTED_LOOPS = CLOSED_LOOPS
 #: The step may be at most this many times finer than the period (or than a twentieth of the
 #: smallest delay) to fit the output cadence; a finer one is refused (its cost grows with it).
 MAX_REFINEMENT = 100
@@ -162,7 +163,7 @@ def loop_implementation(loop: str, *, control_period: float | None = None,
     computed from the state sampled at the clock."""
     return Implementation(
         control_period=control_period,
-        measurement_period=control_period if loop == "output-feedback" else None,
+        measurement_period=control_period if loop == Loop.OUTPUT_FEEDBACK else None,
         input_delay=input_delay, measurement_delay=measurement_delay)
 
 
@@ -232,7 +233,7 @@ def check_implemented(scenario: Scenario, loop: str, impl: Implementation,
     if loop not in IMPLEMENTED_LOOPS:
         raise ParameterError("loop", "an implementation needs a designed law: one of "
                              f"{IMPLEMENTED_LOOPS}", loop)
-    if loop == "state-feedback":
+    if loop == Loop.STATE_FEEDBACK:
         if impl.measurement_delay > 0:
             raise ParameterError("measurement_delay", "delays the measurements of the "
                                  "observer: only for loop='output-feedback' (state feedback "
@@ -276,7 +277,7 @@ def simulate_implemented(scenario: Scenario, loop: str, impl: Implementation, *,
     sim = scenario.simulation
     used = _time_method(sim.method, impl)
     sy = scenario.system
-    states = layout_size(sim.nx, sy.n, sy.m) * (1 if loop == "state-feedback" else 2)
+    states = layout_size(sim.nx, sy.n, sy.m) * (1 if loop == Loop.STATE_FEEDBACK else 2)
     require_memory(f"the dense {loop} loop ({states} states: plant, law, operator and its "
                    "exact steps)",
                    closed_loop_bytes(sim.nx, sy.n, sy.m, loop, "expm", sim.discretisation))
@@ -525,8 +526,8 @@ def full_plant_bytes(scenario: Scenario, loop: str) -> float:
     sim, sy = scenario.simulation, scenario.system
     S = layout_size(sim.nx, sy.n, sy.m)
     F = 5 * sim.nx + 2 + sy.m  # TimoshenkoLayout.size
-    nz = F + (S if loop == "output-feedback" else 0)
-    design = closed_loop_bytes(sim.nx, sy.n, sy.m, "state-feedback" if loop == "open" else loop,
+    nz = F + (S if loop == Loop.OUTPUT_FEEDBACK else 0)
+    design = closed_loop_bytes(sim.nx, sy.n, sy.m, "state-feedback" if loop == Loop.OPEN else loop,
                                "expm", sim.discretisation)
     return design + 8.0 * 14 * F * F + expm_propagator_bytes(nz + 8) + 8.0 * 4 * nz * nz
 
@@ -557,7 +558,7 @@ def simulate_full_plant(scenario: Scenario, loop: str, impl: Implementation | No
     if design is not None and design.loop != loop:
         raise ParameterError("design", f"is for loop '{design.loop}', not '{loop}'")
     sim = scenario.simulation
-    if loop == "open":
+    if loop == Loop.OPEN:
         if impl != Implementation() or u_max is not None:
             raise ParameterError("impl", "the open loop has no law to implement")
         step = exact_step(impl, sim.dt_out, sim.t_final)

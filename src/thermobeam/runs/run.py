@@ -21,6 +21,7 @@ from functools import cached_property
 
 import numpy as np
 
+from thermobeam._core.loop import LOOPS, Loop
 from thermobeam._core.resources import closed_loop_bytes, layout_size, require_memory
 from thermobeam.design.control import (
     StateFeedback,
@@ -52,8 +53,6 @@ from thermobeam.numerics.spectra import rightmost_eigenvalues
 from thermobeam.plant.semidiscrete import SemiDiscretePlant
 from thermobeam.runs.results import MeasurementRecord, Results
 from thermobeam.runs.scenario import DesignParameters, Scenario, _vector_or_S0, profile
-
-LOOPS = ("open", "state-feedback", "output-feedback")
 
 
 def build_plant(scenario: Scenario, nx: int | None = None,
@@ -243,7 +242,7 @@ def state_feedback_design(design: LoopDesign) -> LoopDesign:
     on the true state, no observer; its spectrum is the A + B F block's, already computed."""
     if design.controller is None:
         raise ParameterError("design", f"of the {design.loop} loop has no controller")
-    if design.loop == "state-feedback":
+    if design.loop == Loop.STATE_FEEDBACK:
         return design
     p, sp = design.plant, design.spectrum
     spectrum = LoopSpectrum(sp.state_feedback_rightmost, sp.state_feedback_rightmost,
@@ -264,13 +263,14 @@ def design_loop(scenario: Scenario, loop: str, plant: SemiDiscretePlant | None =
     gain reuses the controller."""
     if loop not in LOOPS:
         raise ParameterError("loop", f"must be one of {LOOPS}", loop)
+    loop = str(loop)  # a Loop as its name
     scenario.check_design(loop)  # assumptions first, named by the user's keys
     start = time.perf_counter()
     plant = plant if plant is not None else build_plant(scenario)
     size = plant.layout.size
     keep = np.r_[0: plant.layout.d.start]
     d = scenario.design
-    if loop == "open":
+    if loop == Loop.OPEN:
         # plant.operator: the sparse form on an upwind grid, the dense matrix on Chebyshev.
         op = plant.operator
         spectrum = LoopSpectrum(rightmost_eigenvalue(op[np.ix_(keep, keep)]))
@@ -285,7 +285,7 @@ def design_loop(scenario: Scenario, loop: str, plant: SemiDiscretePlant | None =
                                                method=d.kernel_method)
     law = direct_state_feedback(plant, cache[kkey], K, d.c1bar, route=d.law_route)
     block = rightmost_eigenvalue(law.A_cl[np.ix_(keep, keep)])
-    if loop == "state-feedback":
+    if loop == Loop.STATE_FEEDBACK:
         spectrum = LoopSpectrum(block, block, controller_design_rate=law.design_rate)
         return LoopDesign(loop, plant, law.A_cl, plant.B, keep, spectrum, parameters=d,
                           controller=law, design_time_s=time.perf_counter() - start)
@@ -379,15 +379,16 @@ def simulate_scenario(
     """
     if loop not in LOOPS:
         raise ParameterError("loop", f"must be one of {LOOPS}", loop)
+    loop = str(loop)  # a Loop as its name
     if scenario.model.kind != "slender":  # never the slender run of a full-model scenario
         raise ParameterError("[model] kind", f"'{scenario.model.kind}': simulate_scenario runs "
                              "the slender model; the full plant runs by "
                              "thermobeam.robustness.implemented.simulate_full_plant",
                              scenario.model.kind)
     scenario.require_slender_plant()
-    if loop != "open" and U is not None:
+    if loop != Loop.OPEN and U is not None:
         raise ParameterError("U", "an input signal is only for the open loop")
-    if measurement is not None and loop != "output-feedback":
+    if measurement is not None and loop != Loop.OUTPUT_FEEDBACK:
         raise ParameterError("measurement", "feeds the observer: only for loop='output-feedback'")
     if measurement is not None and not isinstance(measurement, MeasurementModel):
         raise ParameterError("measurement", "must have a 'period' and be callable as "
@@ -407,9 +408,9 @@ def simulate_scenario(
             raise ParameterError("nx", "differs from the grid of the given design")
         sim = replace(sim, nx=grid.N, discretisation=grid.kind.value)
     used = _time_method(sim.method, measurement)  # before the design: refusals cost nothing
-    if design is None and loop != "open":
+    if design is None and loop != Loop.OPEN:
         sy = scenario.system
-        states = layout_size(sim.nx, sy.n, sy.m) * (1 if loop == "state-feedback" else 2)
+        states = layout_size(sim.nx, sy.n, sy.m) * (1 if loop == Loop.STATE_FEEDBACK else 2)
         require_memory(f"the dense {loop} loop ({states} states: plant, law, operator and "
                        f"its {sim.method} propagator)",
                        closed_loop_bytes(sim.nx, sy.n, sy.m, loop, sim.method,

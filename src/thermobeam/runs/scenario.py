@@ -82,6 +82,7 @@ import numpy as np
 
 from thermobeam._core import validation as check
 from thermobeam._core.expressions import Expression, compile_expression
+from thermobeam._core.loop import LOOPS, Loop
 from thermobeam.design.kernels.observer import default_L_d_poles, default_L_x_poles
 from thermobeam.errors import ConfigError, ParameterError
 from thermobeam.model.blade import (
@@ -472,8 +473,8 @@ class Scenario:
         (Assumption 2), ``L_x_poles`` and ``L_d_poles`` placeable; L_z = c0 + L_z_margin > c0
         (eq:Lz) holds since the margin is > 0.  ``open`` needs nothing.
         """
-        check.one_of("loop", loop, ("open", "state-feedback", "output-feedback"))
-        if loop == "open":
+        check.one_of("loop", loop, LOOPS)
+        if loop == Loop.OPEN:
             return
         sy, d = self.system, self.design
         with _named_keys(self.general is not None):
@@ -482,7 +483,7 @@ class Scenario:
             else:
                 sy.require_controllable()
                 place_gain("[design] K_poles", sy.A, sy.B, d.K_poles)
-            if loop == "output-feedback":
+            if loop == Loop.OUTPUT_FEEDBACK:
                 sy.require_assumption1()
                 sy.require_observable()
                 place_gain("[design] L_x_poles", sy.A.T, sy.C.T, d.L_x_poles)
@@ -493,10 +494,10 @@ class Scenario:
         from the estimate (``u1_source = "estimate"``) needs the observer of the output
         feedback; the slender plant cannot carry Kelvin–Voigt damping
         (:meth:`require_slender_plant`)."""
-        check.one_of("loop", loop, ("open", "state-feedback", "output-feedback"))
+        check.one_of("loop", loop, LOOPS)
         if self.model.kind == "slender":
             self.require_slender_plant()
-        if self.model.u1_source == "estimate" and loop != "output-feedback":
+        if self.model.u1_source == "estimate" and loop != Loop.OUTPUT_FEEDBACK:
             raise ParameterError("[model] u1_source", "'estimate' is the observer's estimate: "
                                  f"only with the output-feedback loop, not {loop}",
                                  self.model.u1_source)

@@ -43,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from thermobeam._core.loop import CLOSED_LOOPS, Loop
 from thermobeam.campaigns.engine import cluster_size, dask_client
 from thermobeam.campaigns.store import seal_arrays
 from thermobeam.design.observer import measurement_map
@@ -116,7 +117,7 @@ class AtlasSettings:
 
     @classmethod
     def quick_settings(cls) -> AtlasSettings:
-        return cls(designs=("state-feedback", "output-feedback"), mismatch=MISMATCH_QUICK,
+        return cls(designs=CLOSED_LOOPS, mismatch=MISMATCH_QUICK,
                    t_check=30.0, quick=True, monte_carlo=(0.01, 6, 0))
 
 
@@ -143,7 +144,7 @@ def _loop(scenario: Scenario, name: str, nx: int, cache: dict) -> tuple[LinearLo
     if v.base in ("lqr", "lqg"):
         return _baseline(v.base, plant, name, cache), plant
     d = design_loop(sc, "output-feedback", plant, cache=cache)
-    if v.base == "state-feedback":
+    if v.base == Loop.STATE_FEEDBACK:
         d = state_feedback_design(d)
     lp = LinearLoop.from_design(d, name=name, filter_bandwidth=v.filter_bandwidth)
     if lp.has_observer:

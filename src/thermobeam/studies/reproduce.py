@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from thermobeam import __version__
+from thermobeam._core.loop import Loop
 from thermobeam.errors import ParameterError, SimulationBlowUp
 from thermobeam.io.output import RunDirectory, atomic_path, atomic_write_text, pause_point
 from thermobeam.io.records import Record
@@ -226,7 +227,7 @@ def _simulate(scenario: Scenario, loop: str, t_final: float, design: LoopDesign,
     if scenario.model.kind == "slender":
         return simulate_scenario(scenario, loop, t_final=t_final, design=design)
 
-    model = scenario.model if loop == "output-feedback" else replace(scenario.model,
+    model = scenario.model if loop == Loop.OUTPUT_FEEDBACK else replace(scenario.model,
                                                                       u1_source="state")
     run = replace(scenario, model=model, simulation=replace(
         scenario.simulation, t_final=t_final, method="expm"))

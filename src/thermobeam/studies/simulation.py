@@ -33,6 +33,7 @@ from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
+from thermobeam._core.loop import CLOSED_LOOPS, Loop
 from thermobeam.design.observer import SampledMeasurement
 from thermobeam.digital.robust import RobustSettings
 from thermobeam.digital.run import digital_settings, run_digital
@@ -141,7 +142,7 @@ def _measurement(request: SimulationRequest, dt_out: float, nm: Callable[[str], 
     cadence ``dt_out``), or None."""
     if request.sample_period is None and request.noise_std is None:
         return None
-    if request.loop != "output-feedback":
+    if request.loop != Loop.OUTPUT_FEEDBACK:
         raise ParameterError(f"{nm('sample_period')}/{nm('noise_std')}",
                              f"feed the observer: only with {nm('loop')} output-feedback")
     noise = request.noise_std
@@ -167,7 +168,7 @@ def _implementation(scenario: Scenario, request: SimulationRequest, nm: Callable
     given = [f for f in IMPLEMENTATION_FIELDS if getattr(request, f) is not None]
     if not given:
         return None
-    if request.loop not in ("state-feedback", "output-feedback"):
+    if request.loop not in CLOSED_LOOPS:
         raise ParameterError(nm(given[0]), f"implements a designed law: only with {nm('loop')} "
                              "state-feedback or output-feedback")
     if request.sample_period is not None or request.noise_std is not None:
@@ -175,7 +176,7 @@ def _implementation(scenario: Scenario, request: SimulationRequest, nm: Callable
         raise ParameterError(name, "is the sampled, noisy measurement of the ideal loop and "
                              f"does not combine with {nm(given[0])} ({nm('control_period')} "
                              "samples the measurements at its own clock)")
-    if request.measurement_delay is not None and request.loop != "output-feedback":
+    if request.measurement_delay is not None and request.loop != Loop.OUTPUT_FEEDBACK:
         raise ParameterError(nm("measurement_delay"), "delays the measurements of the "
                              f"observer: only with {nm('loop')} output-feedback (state feedback "
                              f"uses the true state; its delay is {nm('input_delay')})")
@@ -231,7 +232,7 @@ def check_request(scenario: Scenario, request: SimulationRequest, *,
     nm = _namer(names)
     scenario.check_model(request.loop)
     model = scenario.model
-    if (model.kind == "timoshenko" and request.loop == "output-feedback"
+    if (model.kind == "timoshenko" and request.loop == Loop.OUTPUT_FEEDBACK
             and model.output_feedback == "robust-digital"):
         for field in ("sample_period", "noise_std", "u_max", "u_max_torque"):
             if getattr(request, field) is not None:

@@ -1691,10 +1691,35 @@ def run_campaign(spec: CampaignSpec | str | Path, store: str | Path, *,
     ``scheduler`` (``tcp://HOST:PORT``); each is written to the store as it finishes.  A case
     that raises is recorded with its error and the others go on.  Above
     :data:`LAZY_SCENARIOS` distinct scenarios, the values refused only together fail their
-    cases on the workers instead (:func:`build_cases`).  ``progress``: a progress bar with
-    ETA on stderr, and the build's progress lines.  ``names``: how errors name the store, the
-    scheduler and the workers (the command line passes its flags); ``warn``: what is told a
-    repaired store or a disk nearly full (default: a UserWarning)."""
+    cases on the workers instead (:func:`build_cases`).
+
+    Parameters
+    ----------
+    spec
+        The campaign spec, or the path of its TOML file (docs/campaigns.md).
+    store
+        The Zarr store: absent, empty, or this spec's store (resumed).
+    scheduler
+        Address of a running Dask scheduler (``tcp://HOST:PORT``) whose workers run the cases;
+        default a local cluster.
+    workers
+        Worker processes of the local cluster (default :data:`DEFAULT_WORKERS`); not with
+        ``scheduler``.
+    overwrite
+        Replace the store as a whole (another spec's, or this one's to start over).
+    progress
+        A progress bar with ETA on stderr, and the build's progress lines.
+    names
+        How errors name the store, the scheduler and the workers (default: these names; the
+        command line passes its flags).
+    warn
+        What is told a repaired store or a disk nearly full (default: a UserWarning).
+
+    Returns
+    -------
+    CampaignSummary
+        The cases done, failed and pending, what this run computed and skipped, its session.
+    """
     return _run(spec, store, scheduler, workers, overwrite, progress, names or ArgumentNames(),
                 warn or _warn)
 

@@ -391,7 +391,20 @@ def _upwind(N: int) -> Grid:
 
 
 def make_grid(kind: str | GridKind, nx: int) -> Grid:
-    """Build the grid ``kind`` ('chebyshev' or 'upwind') with ``nx`` intervals (nx + 1 nodes)."""
+    """Build the grid ``kind`` ('chebyshev' or 'upwind') with ``nx`` intervals (nx + 1 nodes).
+
+    Parameters
+    ----------
+    kind
+        ``"chebyshev"`` (Chebyshev–Lobatto collocation) or ``"upwind"`` (uniform).
+    nx
+        Intervals of [0, 1].
+
+    Returns
+    -------
+    Grid
+        Its nodes, differentiation and quadrature.
+    """
     try:
         kind = GridKind(kind)
     except ValueError:

@@ -58,7 +58,22 @@ from thermobeam.runs.scenario import DesignParameters, Scenario, _vector_or_S0, 
 def build_plant(scenario: Scenario, nx: int | None = None,
                 discretisation: str | None = None) -> SemiDiscretePlant:
     """The scenario's semi-discrete plant on its (or the given) grid: dense on Chebyshev,
-    sparse on upwind (``plant.operator``); memory-guarded before assembly."""
+    sparse on upwind (``plant.operator``); memory-guarded before assembly.
+
+    Parameters
+    ----------
+    scenario
+        The scenario (its slender model: ``[model] kind = "slender"``).
+    nx
+        Grid intervals (default: ``scenario.simulation.nx``).
+    discretisation
+        ``"chebyshev"`` or ``"upwind"`` (default: the scenario's).
+
+    Returns
+    -------
+    SemiDiscretePlant
+        The plant's operator, input map and state layout on that grid.
+    """
     sim = scenario.simulation
     grid = make_grid(discretisation or sim.discretisation, nx if nx is not None else sim.nx)
     return SemiDiscretePlant(scenario.system, grid)
@@ -257,10 +272,27 @@ def design_loop(scenario: Scenario, loop: str, plant: SemiDiscretePlant | None =
     """Design ``loop`` for ``scenario`` on ``plant`` (default: the scenario's grid), with its
     spectrum.
 
-    ``cache``: a dict shared between designs (the design study) in which the controller
-    kernels (keyed by K and the kernel grid) and the observer (keyed by its parameters and the
-    plant) are kept, so that a change of c1bar reuses the kernels and a change of an observer
-    gain reuses the controller."""
+    Parameters
+    ----------
+    scenario
+        The scenario; its ``design`` section holds the design parameters.
+    loop
+        ``"open"``, ``"state-feedback"`` (the law of Sec. III) or ``"output-feedback"`` (the
+        law on the observer of Sec. IV); a :class:`~thermobeam._core.loop.Loop` or its name.
+    plant
+        The plant to design on (default: :func:`build_plant` of the scenario).
+    cache
+        A dict shared between designs (the design study) in which the controller kernels
+        (keyed by K and the kernel grid) and the observer (keyed by its parameters and the
+        plant) are kept, so that a change of c1bar reuses the kernels and a change of an
+        observer gain reuses the controller.
+
+    Returns
+    -------
+    LoopDesign
+        The plant, the controller and observer (None where the loop has none) and the loop's
+        spectrum.
+    """
     if loop not in LOOPS:
         raise ParameterError("loop", f"must be one of {LOOPS}", loop)
     loop = str(loop)  # a Loop as its name
@@ -376,6 +408,34 @@ def simulate_scenario(
 
     A blow-up raises :class:`~thermobeam.errors.SimulationBlowUp` with the part of the run
     computed before it as ``exc.results`` (marked with the error), for the caller to save.
+
+    Parameters
+    ----------
+    scenario
+        The scenario (its slender model; the full blade runs by
+        :func:`thermobeam.robustness.implemented.simulate_full_plant`).
+    loop
+        ``"open"``, ``"state-feedback"`` or ``"output-feedback"`` (or a
+        :class:`~thermobeam._core.loop.Loop`).
+    t_final, dt_out
+        Final time and output cadence (dimensionless; default: the scenario's).
+    nx, discretisation
+        The plant's grid (default: the scenario's).
+    method
+        The time integrator (:data:`thermobeam.numerics.simulate.METHODS`).
+    U
+        Open loop only: the input signal U(t), general-form units.
+    progress
+        ``progress(k, K)`` after each of the K output steps.
+    design
+        A :class:`LoopDesign` of this loop to reuse.
+    measurement
+        Output feedback only: the sampled, noisy measurement that feeds the observer.
+
+    Returns
+    -------
+    Results
+        The run's trajectory, fields, energies and summary.
     """
     if loop not in LOOPS:
         raise ParameterError("loop", f"must be one of {LOOPS}", loop)

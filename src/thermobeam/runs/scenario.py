@@ -780,7 +780,21 @@ PRESETS: dict[str, Callable[[], Scenario]] = {"paper": paper_scenario,
 
 def load_preset(name: str, **overrides: dict[str, Any]) -> Scenario:
     """A preset scenario by name, with optional section overrides, e.g.
-    ``load_preset("paper", simulation={"nx": 64}, scenario={"k1": 0.5})``."""
+    ``load_preset("paper", simulation={"nx": 64}, scenario={"k1": 0.5})``.
+
+    Parameters
+    ----------
+    name
+        The preset: ``"paper"`` (the blade of Sec. VI) or ``"real-blade"`` (the full blade with
+        its flow, damping and actuators, docs/real_blade.md).
+    **overrides
+        ``section={key: value}`` as in a config file's sections (docs/usage.md).
+
+    Returns
+    -------
+    Scenario
+        The checked scenario.
+    """
     if name not in PRESETS:
         hint = difflib.get_close_matches(name, PRESETS, n=1)
         raise ConfigError(f"unknown preset '{name}'"
@@ -896,7 +910,18 @@ def read_text_file(path: Path, what: str) -> str:
 
 
 def load_config(path: str | Path) -> Scenario:
-    """Read a scenario from a TOML file (``preset = "..."`` plus sections, see module doc)."""
+    """Read a scenario from a TOML file (``preset = "..."`` plus sections, see module doc).
+
+    Parameters
+    ----------
+    path
+        The config file (docs/usage.md); nothing in it is executed.
+
+    Returns
+    -------
+    Scenario
+        The checked scenario; an error names the key as written in the file.
+    """
     path = Path(path)
     text = read_text_file(path, "config file")
     try:

@@ -214,3 +214,10 @@ def test_a_one_element_input_and_a_scalar_feedback_are_accepted():
                   options={"dt": 0.01})
     d = propagate(A2 + B2 @ F, B2, np.ones(2), 1.0, 0.5)
     assert np.abs(c.S - d.S).max() < 1e-8
+
+
+def test_every_method_has_an_entry_in_the_method_table():
+    # METHODS is what users choose from; STEPPERS is how each steps ('ivp' runs solve_ivp).
+    from thermobeam.numerics.simulate import METHODS, STEPPERS
+
+    assert set(STEPPERS) | {"ivp"} == set(METHODS) and "ivp" not in STEPPERS

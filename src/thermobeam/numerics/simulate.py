@@ -369,24 +369,10 @@ def propagate(
                         opts["atol"], opts["ivp_method"], threshold, name_of, progress)
         traj.options = opts
         return traj
-    label = method
-    if sparse_radau:
-        R = propagator if propagator is not None else SparseRadau(sparse, dt_out, dt, B=B)
-        u_stage = None if U is None else (lambda tt: scalar_input("U", U(tt), tt))
-        stepper, h, label = (lambda tk, tb, Sk: R.advance(tk, Sk, u_stage)), R.h, "radau-sparse"
-    elif method in ("expm", "radau") and propagator is not None and U is None:
-        P = propagator
-        # A radau propagator's internal step is the one its dt_out and the default dt give.
-        h = dt_out / _radau_substeps(dt_out, dt) if method == "radau" else dt_out
-        stepper = (lambda tk, tb, Sk: P @ Sk)
-    elif method == "radau":
-        P = radau_propagator(A, dt_out, dt)
-        stepper, h = (lambda tk, tb, Sk: P @ Sk), dt_out / _radau_substeps(dt_out, dt)
-    elif method == "expm":
-        u_sub = None if U is None else (lambda tt: scalar_input("U", U(tt), tt))
-        stepper, h = _expm_stepper(A, B, dt_out, dt, u_sub)
-    else:
-        stepper, h = _rk4_stepper(A, B, dt_out, dt, input_at, _checked_forcing(forcing, size))
+    stepper, h, label = STEPPERS[method](_Setup(
+        A=A, B=B, dt_out=dt_out, dt=dt, U=U, input_at=input_at,
+        forcing=_checked_forcing(forcing, size), sparse=sparse if sparse_radau else None,
+        propagator=propagator))
 
     def record(k: int) -> Trajectory:
         """The trajectory up to output index k (inclusive)."""
@@ -402,6 +388,59 @@ def propagate(
         if progress is not None:
             progress(k + 1, K)
     return record(K)
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """What a method's stepper is built from (:data:`STEPPERS`): the operator (dense, or
+    ``sparse`` for the sparse Radau map), the input matrix, the output and internal steps, the
+    input signal or the input of a state (``input_at``), the checked forcing and a prebuilt
+    propagator (or None)."""
+
+    A: Any
+    B: np.ndarray
+    dt_out: float
+    dt: float | None
+    U: Callable | None
+    input_at: Callable[[float, np.ndarray], float]
+    forcing: Callable | None
+    sparse: SparseOperator | None
+    propagator: Any
+
+
+def _u_between(U: Callable | None) -> Callable[[float], float] | None:
+    return None if U is None else (lambda tt: scalar_input("U", U(tt), tt))
+
+
+def _radau_stepper(s: _Setup):
+    if s.sparse is not None:  # the sparse Radau map, the input at its stages
+        R = s.propagator if s.propagator is not None else SparseRadau(s.sparse, s.dt_out, s.dt,
+                                                                      B=s.B)
+        u_stage = _u_between(s.U)
+        return (lambda tk, tb, Sk: R.advance(tk, Sk, u_stage)), R.h, "radau-sparse"
+    P = s.propagator if s.propagator is not None else radau_propagator(s.A, s.dt_out, s.dt)
+    # A given propagator's internal step is the one its dt_out and the default dt give.
+    return (lambda tk, tb, Sk: P @ Sk), s.dt_out / _radau_substeps(s.dt_out, s.dt), "radau"
+
+
+def _expm_dispatch(s: _Setup):
+    if s.propagator is not None and s.U is None:
+        P = s.propagator
+        return (lambda tk, tb, Sk: P @ Sk), s.dt_out, "expm"
+    stepper, h = _expm_stepper(s.A, s.B, s.dt_out, s.dt, _u_between(s.U))
+    return stepper, h, "expm"
+
+
+def _rk4_dispatch(s: _Setup):
+    stepper, h = _rk4_stepper(s.A, s.B, s.dt_out, s.dt, s.input_at, s.forcing)
+    return stepper, h, "rk4"
+
+
+#: How each method of :data:`METHODS` steps from one output time to the next (like
+#: ``scipy.integrate.solve_ivp``'s table of methods): ``STEPPERS[method](setup)`` gives
+#: ``(stepper, internal step, label)``; ``'ivp'`` integrates the whole run in one call instead.
+STEPPERS: dict[str, Callable[[_Setup], tuple[Callable, float, str]]] = {
+    "expm": _expm_dispatch, "radau": _radau_stepper, "rk4": _rk4_dispatch}
 
 
 def _check_propagator(P, size: int, dt_out: float, sparse_radau: bool, method: str, U) -> None:

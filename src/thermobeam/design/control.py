@@ -61,6 +61,20 @@ def place_K(system: MixedSystem, poles, *, key: str = "poles") -> np.ndarray:
     Needs Assumption 2's (A, B) controllable and ``poles`` (named ``key`` in errors): n finite,
     distinct numbers, complex ones in conjugate pairs, in the open left half-plane, so that
     A + B K is Hurwitz as (gstx) requires.
+
+    Parameters
+    ----------
+    system
+        The system (its A, B).
+    poles
+        The n poles of A + B K.
+    key
+        How errors name ``poles``.
+
+    Returns
+    -------
+    numpy.ndarray
+        K, shape (1, n).
     """
     _system(system).require_controllable()
     # python-control places eig(A - B Kp); the paper's K enters as A + B K, so K = -Kp.
@@ -77,6 +91,22 @@ def design_K(system: MixedSystem, K: Any = None, poles=None, *,
     """The gain from a given K or, if K is None, from the desired poles of A + B K (gstx).
 
     A given K takes precedence over ``poles``; errors about the poles name ``poles_key``.
+
+    Parameters
+    ----------
+    system
+        The system (its A, B).
+    K
+        A gain (1, n) with A + B K Hurwitz, or None.
+    poles
+        The poles of A + B K when K is None.
+    poles_key
+        How errors name ``poles``.
+
+    Returns
+    -------
+    numpy.ndarray
+        K, shape (1, n).
     """
     if K is not None:
         return check_K(system, K)
@@ -222,7 +252,29 @@ def design_state_feedback(plant: SemiDiscretePlant, *, K: Any = None, K_poles=No
                           route: str = "pde") -> StateFeedback:
     """The whole state-feedback design on ``plant``: K (given, or by pole placement of
     ``K_poles``; A + B K Hurwitz, (gstx)), the controller kernels (kerK)–(kerPUpb) and the law
-    (U-dir) with c1bar > 0 (eq:beta1).  Every parameter is checked before the kernel solve."""
+    (U-dir) with c1bar > 0 (eq:beta1).  Every parameter is checked before the kernel solve.
+
+    Parameters
+    ----------
+    plant
+        The semi-discrete plant the law acts on.
+    K, K_poles
+        The gain, or the poles of A + B K that place it (:func:`design_K`).
+    c1bar
+        The target system's damping c1bar > 0 (eq:beta1).
+    kernel_nx
+        Intervals of the kernel grid.
+    kernel_method
+        ``"grid"`` or ``"power-series"``
+        (:func:`~thermobeam.design.kernels.solve_controller_kernels`).
+    route
+        ``"pde"`` or ``"exact-boundary"`` (module docstring).
+
+    Returns
+    -------
+    StateFeedback
+        The law U = F S, its kernels and the closed-loop operator.
+    """
     sy = _plant(plant).system
     real("c1bar", c1bar, positive=True)
     one_of("route", route, ROUTES)

@@ -311,6 +311,38 @@ def propagate(
     or ``radau_propagator(A, dt_out)`` (dense, no input signal), or a :class:`SparseRadau` of
     the same sparse operator and ``dt_out``, so that several runs of one operator build it
     once.
+
+    Parameters
+    ----------
+    A
+        The operator (dense, scipy.sparse or :class:`~thermobeam.numerics.operator.SparseOperator`).
+    B
+        The input matrix (S,) or (S, 1).
+    S0
+        The initial state, a 1-D array of the operator's size.
+    t_final, dt_out
+        Final time and output cadence (``t_final`` a whole number of ``dt_out``).
+    U
+        An open-loop input signal ``U(t)``.
+    feedback
+        A state feedback ``U = feedback(t, S)`` (rk4, ivp).
+    forcing
+        A forcing ``forcing(t)`` of the state's shape (rk4, ivp).
+    method
+        The integrator, one of :data:`METHODS` (:data:`STEPPERS` says how each steps).
+    options
+        The method's options (:data:`METHOD_OPTIONS`, :data:`COMMON_OPTIONS`).
+    name_of
+        ``name_of(i)``: the name of state i in a blow-up's message.
+    progress
+        ``progress(k, K)`` after each of the K output steps.
+    propagator
+        A prebuilt one-step propagator (above).
+
+    Returns
+    -------
+    Trajectory
+        The states and inputs at the output times, the method used and the one requested.
     """
     if options is not None and not isinstance(options, Mapping):
         raise ParameterError("options", "must be a dict of the method's options",

@@ -1674,6 +1674,11 @@ def _session_info(scheduler: str | None, client: Any) -> dict[str, Any]:
             "history": provenance.invocation("thermobeam.campaigns.engine.run_campaign")}
 
 
+def _warn(text: str) -> None:
+    """The Python API's way of saying what the command line prints as a warning line."""
+    warnings.warn(text, UserWarning, stacklevel=3)  # at the caller of run_campaign
+
+
 def run_campaign(spec: CampaignSpec | str | Path, store: str | Path, *,
                  scheduler: str | None = None, workers: int | None = None,
                  overwrite: bool = False, progress: bool = True,
@@ -1719,27 +1724,16 @@ def run_campaign(spec: CampaignSpec | str | Path, store: str | Path, *,
     -------
     CampaignSummary
         The cases done, failed and pending, what this run computed and skipped, its session.
-    """
-    return _run(spec, store, scheduler, workers, overwrite, progress, names or ArgumentNames(),
-                warn or _warn)
 
-
-def _warn(text: str) -> None:
-    """The Python API's way of saying what the command line prints as a warning line."""
-    warnings.warn(text, UserWarning, stacklevel=4)
-
-
-def _run(spec: CampaignSpec | str | Path, store: str | Path, scheduler: str | None,
-         workers: int | None, overwrite: bool, progress: bool, names: ArgumentNames,
-         say: Callable[[str], None] = _warn) -> CampaignSummary:
-    """:func:`run_campaign`, its errors naming the arguments by ``names`` (the API's names
-    or the command line's flags), its warnings (a repaired store, a disk nearly full) given
-    to ``say``.
-
+    Notes
+    -----
     The order is the checks' order: the spec and the cluster's arguments; the store's lock
     (taken before the store is looked at, so that two drivers started together cannot both
     find it new); the store; the cases (built, and refused ones recorded); a resumed store's
-    verification and repair; the disk space; the cluster; a new store."""
+    verification and repair; the disk space; the cluster; a new store.
+    """
+    names = names or ArgumentNames()
+    say = warn or _warn
     start = time.perf_counter()
     if not isinstance(spec, CampaignSpec):
         spec = load_spec(spec)

@@ -55,7 +55,8 @@ def run(args) -> int:
         measurement_delay=args.measurement_delay, u_max=args.u_max,
         u_max_torque=args.u_max_torque, figures=not args.no_figures)
     with as_flags(model_flags(args)):
-        engine = check_request(scenario, request, names=FLAGS).engine
+        checked = check_request(scenario, request, names=FLAGS)
+    engine = checked.engine
     if engine is Engine.DIGITAL and args.method is not None:
         raise ParameterError("--method", "is not an option of the robust digital controller "
                              '([model] output_feedback = "robust-digital"): it samples with '
@@ -78,7 +79,7 @@ def run(args) -> int:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always", MethodSwitchWarning)
                 with as_flags({"method": "--method"} if args.method else {}):
-                    outcome = simulate_run(scenario, request, args.out,
+                    outcome = simulate_run(scenario, checked, args.out,
                                            overwrite=args.overwrite, names=FLAGS,
                                            progress=progress, log=log)
         finally:

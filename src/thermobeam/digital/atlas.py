@@ -176,10 +176,13 @@ class DigitalMargins(Record):
 
 
 #: The parameters of the one-at-a-time ranges, in the atlas's order.
-PARAMETERS = ("input_delay", "measurement_delay", "clock", "E", "G", "rho", "flow_density")
+#: The timing parameters (they change the clock, not the plant).
+TIMING = ("input_delay", "measurement_delay", "clock")
+PARAMETERS = (*TIMING, "E", "G", "rho", "flow_density")
 
 
-def rate_function(ctrl: dg.DigitalController, scenario: Any, parameter: str, nx: int
+def rate_function(ctrl: dg.DigitalController, scenario: Any, parameter: str, nx: int, *,
+                  plant: dg.ContinuousPlant | None = None
                   ) -> tuple[Callable[[float], float], float, tuple[float, float]]:
     """The loop's rate as a function of one parameter (module docstring, "Margins").
 
@@ -193,6 +196,8 @@ def rate_function(ctrl: dg.DigitalController, scenario: Any, parameter: str, nx:
         One of :data:`PARAMETERS`.
     nx : int
         The plant's grid.
+    plant : ContinuousPlant, optional
+        The full plant on that grid, for a timing parameter (default: built here).
 
     Returns
     -------
@@ -207,8 +212,8 @@ def rate_function(ctrl: dg.DigitalController, scenario: Any, parameter: str, nx:
     def rate(sampled: dg.SampledPlant) -> float:
         return math.log(_radius(ctrl, sampled)) / h
 
-    if parameter in ("input_delay", "measurement_delay", "clock"):
-        cp = dg.continuous_plant(full_model(scenario), nx, inputs=inputs)
+    if parameter in TIMING:
+        cp = plant or dg.continuous_plant(full_model(scenario), nx, inputs=inputs)
         if parameter == "input_delay":
             return (lambda e: rate(dg.sample(cp, h, input_delay=du + e, measurement_delay=dy)),
                     0.0, (-du, h - du))
@@ -227,12 +232,13 @@ def margins(ctrl: dg.DigitalController, scenario: Any, nx: int) -> DigitalMargin
     """Every margin of the (reduced) controller ``ctrl`` on the full plant of ``scenario`` on
     grid ``nx`` (module docstring)."""
     ranges, nominal_rate = [], math.nan
+    c = ctrl.model
+    plant = dg.continuous_plant(full_model(scenario), nx, inputs=c.plant.inputs)  # the timings'
     for name in PARAMETERS:
-        rate, nominal, limits = rate_function(ctrl, scenario, name, nx)
+        rate, nominal, limits = rate_function(ctrl, scenario, name, nx, plant=plant)
         if not ranges:
             nominal_rate = rate(nominal)
         ranges.append(stable_range(name, lambda v, rate=rate: rate(v) < 0, nominal, limits))
-    c = ctrl.model
     corners = [math.log(_radius(ctrl, rb.perturbed_plant(
         scenario, p, nx, period=c.period, input_delay=c.input_delay,
         measurement_delay=c.measurement_delay, inputs=c.plant.inputs))) / c.period
@@ -445,10 +451,10 @@ def cross_check(ctrl: dg.DigitalController, scenario: Any, rng: StableRange, nx:
     c = ctrl.model
     h, du, dy, inputs = c.period, c.input_delay, c.measurement_delay, c.plant.inputs
     name = rng.parameter
-    rate = rate_function(ctrl, scenario, name, nx)[0]
-    timing = name in ("input_delay", "measurement_delay", "clock")
+    timing = name in TIMING
     # a timing error leaves the plant alone: one plant for every run
     nominal = dg.continuous_plant(full_model(scenario), nx, inputs=inputs) if timing else None
+    rate = rate_function(ctrl, scenario, name, nx, plant=nominal)[0]
     out = []
     for side, end, bounded in (("lower", rng.lower, rng.lower_bounded),
                                ("upper", rng.upper, rng.upper_bounded)):

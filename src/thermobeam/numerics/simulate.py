@@ -444,7 +444,7 @@ def _u_between(U: Callable | None) -> Callable[[float], float] | None:
     return None if U is None else (lambda tt: scalar_input("U", U(tt), tt))
 
 
-def _radau_stepper(s: _Setup):
+def _radau_steps(s: _Setup):
     if s.sparse is not None:  # the sparse Radau map, the input at its stages
         R = s.propagator if s.propagator is not None else SparseRadau(s.sparse, s.dt_out, s.dt,
                                                                       B=s.B)
@@ -455,7 +455,7 @@ def _radau_stepper(s: _Setup):
     return (lambda tk, tb, Sk: P @ Sk), s.dt_out / _radau_substeps(s.dt_out, s.dt), "radau"
 
 
-def _expm_dispatch(s: _Setup):
+def _expm_steps(s: _Setup):
     if s.propagator is not None and s.U is None:
         P = s.propagator
         return (lambda tk, tb, Sk: P @ Sk), s.dt_out, "expm"
@@ -463,7 +463,7 @@ def _expm_dispatch(s: _Setup):
     return stepper, h, "expm"
 
 
-def _rk4_dispatch(s: _Setup):
+def _rk4_steps(s: _Setup):
     stepper, h = _rk4_stepper(s.A, s.B, s.dt_out, s.dt, s.input_at, s.forcing)
     return stepper, h, "rk4"
 
@@ -472,7 +472,7 @@ def _rk4_dispatch(s: _Setup):
 #: ``scipy.integrate.solve_ivp``'s table of methods): ``STEPPERS[method](setup)`` gives
 #: ``(stepper, internal step, label)``; ``'ivp'`` integrates the whole run in one call instead.
 STEPPERS: dict[str, Callable[[_Setup], tuple[Callable, float, str]]] = {
-    "expm": _expm_dispatch, "radau": _radau_stepper, "rk4": _rk4_dispatch}
+    "expm": _expm_steps, "radau": _radau_steps, "rk4": _rk4_steps}
 
 
 def _check_propagator(P, size: int, dt_out: float, sparse_radau: bool, method: str, U) -> None:

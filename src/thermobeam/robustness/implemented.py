@@ -76,8 +76,6 @@ from thermobeam.runs.results import Results, RunSummary
 from thermobeam.runs.run import LoopDesign, design_loop, initial_loop_state, plant_trajectory
 from thermobeam.runs.scenario import Scenario
 
-#: The loops an implementation applies to (the open loop has no law to implement).
-IMPLEMENTED_LOOPS = CLOSED_LOOPS
 #: The step may be at most this many times finer than the period (or than a twentieth of the
 #: smallest delay) to fit the output cadence; a finer one is refused (its cost grows with it).
 MAX_REFINEMENT = 100
@@ -230,9 +228,9 @@ def check_implemented(scenario: Scenario, loop: str, impl: Implementation,
                       u_max: float | None = None) -> float:
     """Check an implemented run of ``scenario`` (its ``simulation`` settings) before any work;
     the exact step (:func:`exact_step`).  ParameterError names the key at fault."""
-    if loop not in IMPLEMENTED_LOOPS:
+    if loop not in CLOSED_LOOPS:
         raise ParameterError("loop", "an implementation needs a designed law: one of "
-                             f"{IMPLEMENTED_LOOPS}", loop)
+                             f"{CLOSED_LOOPS}", loop)
     if loop == Loop.STATE_FEEDBACK:
         if impl.measurement_delay > 0:
             raise ParameterError("measurement_delay", "delays the measurements of the "
@@ -551,7 +549,7 @@ def simulate_full_plant(scenario: Scenario, loop: str, impl: Implementation | No
 
     ``cache``: a dict shared between runs of one ``design`` (reproduce's d = 0 run), in which
     the loop on the full plant and its rightmost eigenvalue are kept."""
-    one_of("loop", loop, ("open", *IMPLEMENTED_LOOPS))
+    one_of("loop", loop, ("open", *CLOSED_LOOPS))
     impl = Implementation() if impl is None else impl
     model = full_model(scenario)
     scenario.check_model(loop)

@@ -112,8 +112,9 @@ class SimulationRequest:
 
 @dataclass(frozen=True)
 class CheckedRequest:
-    """A request checked against its scenario: the engine and what it runs with."""
+    """A request checked against its scenario: the request, the engine and what it runs with."""
 
+    request: SimulationRequest
     engine: Engine
     measurement: SampledMeasurement | None = None
     implementation: Implementation | None = None
@@ -242,7 +243,7 @@ def check_request(scenario: Scenario, request: SimulationRequest, *,
         settings = digital_settings(scenario, period=request.control_period,
                                     input_delay=request.input_delay,
                                     measurement_delay=request.measurement_delay)
-        return CheckedRequest(Engine.DIGITAL, digital=settings)
+        return CheckedRequest(request, Engine.DIGITAL, digital=settings)
     if model.kind == "timoshenko":
         for field in ("sample_period", "noise_std"):
             if getattr(request, field) is not None:
@@ -251,12 +252,12 @@ def check_request(scenario: Scenario, request: SimulationRequest, *,
                                      '"timoshenko") the measurements are sampled with '
                                      f"{nm('control_period')}")
         impl, u_max = _implementation(scenario, request, nm) or (None, None)
-        return CheckedRequest(Engine.FULL_PLANT, implementation=impl, u_max=u_max)
+        return CheckedRequest(request, Engine.FULL_PLANT, implementation=impl, u_max=u_max)
     implementation = _implementation(scenario, request, nm)
     if implementation is not None:
         impl, u_max = implementation
-        return CheckedRequest(Engine.IMPLEMENTED, implementation=impl, u_max=u_max)
-    return CheckedRequest(Engine.IDEAL,
+        return CheckedRequest(request, Engine.IMPLEMENTED, implementation=impl, u_max=u_max)
+    return CheckedRequest(request, Engine.IDEAL,
                           measurement=_measurement(request, scenario.simulation.dt_out, nm))
 
 
@@ -294,7 +295,8 @@ def write_run(results: Results, out: str | Path, *, figures: bool = True,
     return tuple(run.final(p) for p in written)
 
 
-def simulate_run(scenario: Scenario, request: SimulationRequest, out: str | Path, *,
+def simulate_run(scenario: Scenario, request: SimulationRequest | CheckedRequest,
+                 out: str | Path, *,
                  overwrite: bool = False, names: Mapping[str, str] | None = None,
                  progress: Callable[[int, int], None] | None = None,
                  log: Callable[[str], None] | None = None) -> SimulationOutcome:
@@ -305,7 +307,8 @@ def simulate_run(scenario: Scenario, request: SimulationRequest, out: str | Path
     scenario
         The scenario.
     request
-        What to simulate (:class:`SimulationRequest`).
+        What to simulate: a :class:`SimulationRequest`, or the :class:`CheckedRequest` that
+        :func:`check_request` gave for this scenario (then not checked again).
     out
         The run directory: absent or empty, or replaced as a whole with ``overwrite``.
     overwrite
@@ -331,7 +334,9 @@ def simulate_run(scenario: Scenario, request: SimulationRequest, out: str | Path
     """
     nm = _namer(names)
     prepare_output(out, overwrite, key=nm("out"))
-    checked = check_request(scenario, request, names=names)
+    checked = (request if isinstance(request, CheckedRequest)
+               else check_request(scenario, request, names=names))
+    request = checked.request
     pause_point("design")
     if checked.engine is Engine.DIGITAL:
         run = run_digital(scenario, checked.digital, log=log)

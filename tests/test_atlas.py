@@ -80,7 +80,7 @@ def test_existing_atlas_is_not_overwritten(atlas, tmp_path):
 
 
 def test_store_holds_the_margins_of_the_json(atlas):
-    # Truth: atlas.json (written from the same Boundary records by another path, _value).
+    # Truth: atlas.json (written from the same Margin records by another path, to_json).
     import xarray as xr
 
     _, out, a = atlas

@@ -739,6 +739,11 @@ loop = "output-feedback"
     h = max_period(lp, "both", rtol=0.02)
     got = float(ds["max_control_period"].values[0])
     assert (np.isnan(got) if h.status != "found" else got == pytest.approx(h.value, rel=1e-8))
+    # the search's status and bracket are stored beside the value (Margin.STORED)
+    assert str(ds["max_control_period_status"].values[0]) == h.status
+    for side in ("lower", "upper"):
+        stored, direct = float(ds[f"max_control_period_{side}"].values[0]), getattr(h, side)
+        assert np.isnan(stored) if direct is None else stored == pytest.approx(direct, rel=1e-8)
 
 
 def test_mismatch_axis_of_rate_cases_matches_the_mismatched_loop(scheduler, tmp_path):
@@ -837,11 +842,11 @@ def test_full_plant_defaults_estimate_and_margins_match_the_library(tmp_path):
     """Output feedback on the full plant with mu left out (the blade's physical value), u1
     from the estimate and a root damping, evaluated in this process: kind "rate" against
     full_plant_loop, kind "margins" against thermobeam.robustness.margins on the same loop."""
-    from thermobeam.campaigns.cases import describe, evaluate_case
+    from thermobeam.campaigns.cases import evaluate_case
     from thermobeam.plant.timoshenko import TimoshenkoModel
     from thermobeam.robustness.full_plant import full_plant_loop
     from thermobeam.robustness.loops import Implementation, LinearLoop
-    from thermobeam.robustness.margins import delay_margin_nyquist, max_period
+    from thermobeam.robustness.margins import delay_margin_nyquist
 
     run = ('loop = "output-feedback"\nmodel = "timoshenko"\nu1_source = "estimate"\n'
            "root_damping = 0.5\n")
@@ -858,13 +863,19 @@ def test_full_plant_defaults_estimate_and_margins_match_the_library(tmp_path):
     h = Implementation(control_period=0.01, measurement_period=0.01)
     assert got.outcome.rate == pytest.approx(lp.rate(h), rel=1e-8)
     assert got.outcome.ideal_rate == pytest.approx(lp.rate(), rel=1e-8)
-    # The margins of that loop: not stable on this grid, so no delay margin (the library's
-    # own error), as the case records.
-    assert max_period(lp, "both", rtol=0.02).status == "unstable-nominal"
-    with pytest.raises(ParameterError) as direct:
+    # The margins of that loop: not stable on this grid (its rate, computed here, is not
+    # negative), so every margin is "unstable-nominal", a finding the case records (no error).
+    assert not lp.rate() < 0
+    with pytest.raises(ParameterError):  # no delay margin to search for
         delay_margin_nyquist(lp, "input", points=1500)
     got = evaluate_case(margins_case)
-    assert got.outcome is None and got.error == describe(direct.value)
+    assert got.error is None, got.error
+    assert got.outcome.nominal_rightmost_eigenvalue == pytest.approx(lp.rate(), rel=1e-8)
+    scalars = got.outcome.scalars()
+    for name in ("max_control_period", "max_measurement_period", "input_delay_margin",
+                 "measurement_delay_margin"):
+        assert scalars[f"{name}_status"] == "unstable-nominal"
+        assert np.isnan(scalars[name])
 
 
 @pytest.mark.parametrize("base, run, named", [

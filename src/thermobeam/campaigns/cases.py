@@ -64,8 +64,9 @@ from thermobeam.model.fingerprint import design_key
 from thermobeam.plant.timoshenko import TimoshenkoModel
 from thermobeam.robustness.diagnostic import DiagnosticSummary, diagnose
 from thermobeam.robustness.full_plant import U1_SOURCES, full_plant_loop
+from thermobeam.robustness.loop_margins import MarginSettings, compute_margins
 from thermobeam.robustness.loops import Implementation, LinearLoop
-from thermobeam.robustness.margins import delay_margin_nyquist, max_period
+from thermobeam.robustness.margins import Margin
 from thermobeam.robustness.mismatch import BLADE_PARAMETERS, GENERAL_COEFFICIENTS, mismatched_loop
 from thermobeam.runs.metrics import RunMetrics
 from thermobeam.runs.run import LoopDesign, LoopSpectrum, design_loop, simulate_scenario
@@ -283,7 +284,10 @@ def _walk(cls: type, prefix: str = "") -> Iterator[tuple[str, str, Any]]:
         if f.metadata.get("series"):
             continue
         hint = _unoptional(hints[f.name])
-        if is_dataclass(hint):
+        if hint is Margin:  # its store form: <name>, <name>_status, _lower, _upper
+            for suffix, _, kind in Margin.STORED:
+                yield prefix + f.name + suffix, f.name, kind
+        elif is_dataclass(hint):
             inner = prefix if f.metadata.get("inline") else f"{prefix}{f.name}."
             yield from _walk(hint, inner)
         elif hint is str:
@@ -302,7 +306,10 @@ def _values(record: Any, cls: type, prefix: str, out: dict[str, float | str]) ->
             continue
         hint = _unoptional(hints[f.name])
         value = None if record is None else getattr(record, f.name)
-        if is_dataclass(hint):
+        if hint is Margin:
+            for suffix, v in Margin.stored(value).items():
+                out[prefix + f.name + suffix] = v
+        elif is_dataclass(hint):
             inner = prefix if f.metadata.get("inline") else f"{prefix}{f.name}."
             _values(value, hint, inner, out)
         elif hint is str:
@@ -380,17 +387,18 @@ class RateOutcome(Outcome):
 @dataclass(frozen=True)
 class MarginsOutcome(Outcome):
     """The margins of the designed loop on the case's plant (the slender one, or the full
-    Timoshenko blade: run.model) (:mod:`thermobeam.robustness.margins`; None where not bracketed or
-    not
-    defined for the loop): h* with command and measurements held (state feedback: the
-    command), with measurements only, tau* of the input and of the measurements (loop
-    transfer), and the ideal loop's rate."""
+    Timoshenko blade: run.model), by :func:`~thermobeam.robustness.loop_margins.compute_margins`:
+    h* with command and measurements held (state feedback: the command), with measurements
+    only, tau* of the input and of the measurements (loop transfer), and the ideal loop's
+    rate.  Each margin is stored as ``<name>`` (NaN where not bracketed), ``<name>_status``,
+    ``<name>_lower`` and ``<name>_upper`` (:meth:`~thermobeam.robustness.margins.Margin.stored`;
+    status "not computed" for a measurement margin of state feedback)."""
 
     nominal_rightmost_eigenvalue: float
-    max_control_period: float | None
-    max_measurement_period: float | None
-    input_delay_margin: float | None
-    measurement_delay_margin: float | None
+    max_control_period: Margin
+    max_measurement_period: Margin | None
+    input_delay_margin: Margin
+    measurement_delay_margin: Margin | None
 
 
 @dataclass(frozen=True)
@@ -563,19 +571,16 @@ def _rate(case: Case, design: LoopDesign) -> RateOutcome:
     return RateOutcome(lp.rate(impl), lp.rate())
 
 
+#: The margins of a ``margins`` case (the atlas's searches, without its second methods).
+CASE_MARGINS = MarginSettings(control_only=False, spectrum_delay=False, slenderness=False)
+
+
 def _margins(case: Case, design: LoopDesign) -> MarginsOutcome:
-    """Sampling and delay margins of the designed loop."""
-    lp = _linear_loop(case, design)
-    obs = lp.has_observer
-
-    def value(b):
-        return b.value if b.status == "found" else None
-
-    return MarginsOutcome(
-        lp.rate(), value(max_period(lp, "both" if obs else "control", rtol=0.02)),
-        value(max_period(lp, "measurement", rtol=0.02)) if obs else None,
-        delay_margin_nyquist(lp, "input", points=1500).value,
-        delay_margin_nyquist(lp, "measurement", points=1500).value if obs else None)
+    """Sampling and delay margins of the designed loop (:data:`CASE_MARGINS`)."""
+    m = compute_margins(_linear_loop(case, design), CASE_MARGINS)
+    return MarginsOutcome(m.nominal_rightmost_eigenvalue, m.max_control_period,
+                          m.max_measurement_period, m.input_delay_margin,
+                          m.measurement_delay_margin)
 
 
 #: The kinds by name (:func:`register_kind`).

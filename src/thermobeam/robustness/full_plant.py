@@ -38,7 +38,7 @@ from thermobeam.plant.timoshenko import (
     slender_u1_row,
 )
 from thermobeam.robustness.loops import LinearLoop, SimulatedPlant
-from thermobeam.robustness.margins import Boundary, stability_boundary
+from thermobeam.robustness.margins import Margin, stability_boundary
 from thermobeam.runs.scenario import U1_SOURCES  # where the root moment u1 is computed from
 
 
@@ -83,7 +83,7 @@ def slenderness_margin(loop: LinearLoop, slender_plant: SemiDiscretePlant,
                        model: TimoshenkoModel, *, u1_source: str = "state",
                        matched_damper: bool = False, start: float = 1e-6,
                        stop: float | None = None, factor: float = 4.0,
-                       rtol: float = 0.02) -> Boundary:
+                       rtol: float = 0.02) -> Margin:
     """The largest mu (searched from ``start`` up to ``stop``, default the model's mu) with
     ``loop`` on the full plant still stable (``matched_damper``: :func:`model_at`)."""
     stop = model.mu if stop is None else real("stop", stop, positive=True)

@@ -1,13 +1,14 @@
 """Stability margins of a :class:`~thermobeam.robustness.loops.LinearLoop`: how much sampling,
-delay,
-parameter error and actuator limit it survives.
+delay, parameter error and actuator limit it survives.
 
-Every margin is a :class:`Boundary`: the parameter value where the loop's exponential rate
-(:meth:`LinearLoop.rate`: the refined rightmost real part, or ``log(spectral radius) / h`` of
-the one-period map) first reaches 0 when the parameter grows from its ideal value, found by a
-geometric scan (``factor`` per step) and bisection to a relative width ``rtol``.  Only the
-first crossing is reported: the loop may become stable again further on (a window), which the
-``rates`` list shows.
+Every margin is one :class:`Margin` record (value, :class:`MarginStatus`, bounds,
+:class:`MarginMethod`, its JSON and store forms).  A scan margin is the parameter value where
+the loop's exponential rate (:meth:`LinearLoop.rate`: the refined rightmost real part, or
+``log(spectral radius) / h`` of the one-period map) first reaches 0 when the parameter grows
+from its ideal value, found by a geometric scan (``factor`` per step) and bisection to a
+relative width ``rtol``.  Only the first crossing is reported: the loop may become stable
+again further on (a window), which the ``rates`` list shows.  A Nyquist margin
+(:func:`delay_margin_nyquist`) is the smallest delay at which the loop transfer crosses.
 
 * :func:`max_period` — the largest sampling period h* (control and measurements, or one alone).
 * :func:`delay_margin` — the largest input or measurement delay.
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
@@ -47,37 +49,139 @@ SEARCH_FROM, SEARCH_TO = 1e-6, 1.0
 PERIOD_FROM = 1e-5 / 2**10
 
 
-@dataclass(frozen=True)
-class Boundary(Record):
-    """A stability boundary in ``parameter``.
+class MarginStatus(StrEnum):
+    """How a margin search ended.
 
-    ``value``: the margin (the geometric mean of ``lower`` and ``upper``) when ``status`` is
-    ``"found"``; ``lower``: the largest value found stable (None if none); ``upper``: the
-    smallest value found unstable (None if none); ``status``: ``"found"``,
-    ``"stable-throughout"`` (no crossing up to ``lower``: the margin exceeds it),
-    ``"unstable-at-start"`` (unstable already at the first value tried, ``upper``) or
-    ``"unstable-nominal"`` (the ideal loop itself is not stable); ``rates``: every
-    ``(value, rate)`` evaluated, in order.
+    ``FOUND``: bracketed (``value`` between ``lower`` and ``upper``, or a Nyquist crossing);
+    ``STABLE_THROUGHOUT``: no crossing up to ``lower``, the end of the search (the margin
+    exceeds it); ``UNSTABLE_AT_START``: unstable already at the first value tried, ``upper``
+    (the margin is below it); ``UNSTABLE_NOMINAL``: the ideal loop itself is not stable;
+    ``NO_CROSSING``: the loop transfer has no crossing in the band scanned (Nyquist).
+    """
+
+    FOUND = "found"
+    STABLE_THROUGHOUT = "stable-throughout"
+    UNSTABLE_AT_START = "unstable-at-start"
+    UNSTABLE_NOMINAL = "unstable-nominal"
+    NO_CROSSING = "no-crossing"
+
+
+class MarginMethod(StrEnum):
+    """How a margin was found: ``RATE_SCAN``, the loop's rate on a geometric scan and
+    bisection (:func:`stability_boundary`); ``NYQUIST``, the crossings of the loop transfer
+    (:func:`delay_margin_nyquist`)."""
+
+    RATE_SCAN = "rate-scan"
+    NYQUIST = "nyquist"
+
+
+#: A margin not computed for a loop (the measurement margins of state feedback), as stored.
+NOT_COMPUTED = "not computed"
+
+
+@dataclass(frozen=True)
+class Margin(Record):
+    """A stability margin in ``parameter``: the one record of every margin.
+
+    Parameters
+    ----------
+    parameter : str
+        What the margin bounds (``"control_period"``, ``"input_delay"``, ``"mu"``, ``"E:-1"``
+        for the negative error of E, ...).
+    value : float or None
+        The margin when ``status`` is ``FOUND`` (the geometric mean of ``lower`` and
+        ``upper`` for a scan, the smallest crossing for Nyquist); None otherwise.
+    status : MarginStatus
+        How the search ended.
+    lower : float or None
+        The largest value found stable (None if none, and for Nyquist).
+    upper : float or None
+        The smallest value found unstable (None if none, and for Nyquist).
+    method : MarginMethod
+        How it was found.
+    rates : tuple of (float, float)
+        A scan's every ``(value, rate)`` evaluated, in order (empty for Nyquist).
+    frequency : float or None
+        Nyquist: the frequency w of the crossing (None otherwise).
+    crossings : tuple of (float, float)
+        Nyquist: every ``(w, tau)`` found.
+    w_range : tuple of (float, float) or None
+        Nyquist: the band of frequencies scanned.
     """
 
     parameter: str
     value: float | None
+    status: MarginStatus
     lower: float | None
     upper: float | None
-    status: str
-    rates: tuple[tuple[float, float], ...]
+    method: MarginMethod = MarginMethod.RATE_SCAN
+    rates: tuple[tuple[float, float], ...] = ()
+    frequency: float | None = None
+    crossings: tuple[tuple[float, float], ...] = ()
+    w_range: tuple[float, float] | None = None
+
+    #: The margin's variables in a store: ``<name>``, ``<name>_status``, ``_lower``, ``_upper``.
+    STORED = (("", "value", float), ("_status", "status", str), ("_lower", "lower", float),
+              ("_upper", "upper", float))
+
+    @property
+    def found(self) -> bool:
+        """Whether the margin is bracketed (``value`` is a number)."""
+        return self.status == MarginStatus.FOUND
+
+    def to_json(self) -> float | dict[str, Any]:
+        """The margin in ``atlas.json``: its value, or the bound it is known by
+        (``{"above": lower}``, ``{"below": upper}``, ``{"unstable": True}``, or
+        ``{"above": "no crossing found"}`` for a Nyquist scan without a crossing)."""
+        if self.found:
+            return self.value
+        if self.status == MarginStatus.STABLE_THROUGHOUT:
+            return {"above": self.lower}
+        if self.status == MarginStatus.UNSTABLE_AT_START:
+            return {"below": self.upper}
+        if self.status == MarginStatus.NO_CROSSING:
+            return {"above": "no crossing found"}
+        return {"unstable": True}
+
+    def text(self) -> str:
+        """The margin for a report's table: ``0.0123``, ``< 1e-05``, ``> 1``, ``none found``
+        or ``unstable``."""
+        if self.found:
+            return f"{self.value:.4g}"
+        if self.status == MarginStatus.STABLE_THROUGHOUT:
+            return f"> {self.lower:.3g}"
+        if self.status == MarginStatus.UNSTABLE_AT_START:
+            return f"< {self.upper:.3g}"
+        if self.status == MarginStatus.NO_CROSSING:
+            return "none found"
+        return "unstable"
+
+    @staticmethod
+    def stored(margin: Margin | None) -> dict[str, float | str]:
+        """``{suffix: value}`` of :data:`STORED` for a store (NaN for a missing number).
+
+        Parameters
+        ----------
+        margin : Margin or None
+            The margin; None: not computed for the loop (status :data:`NOT_COMPUTED`).
+        """
+        if margin is None:
+            return {"": np.nan, "_status": NOT_COMPUTED, "_lower": np.nan, "_upper": np.nan}
+        return {suffix: (str(getattr(margin, name)) if kind is str else
+                         np.nan if getattr(margin, name) is None else float(getattr(margin, name)))
+                for suffix, name, kind in Margin.STORED}
 
 
 def stability_boundary(rate: Callable[[float], float], parameter: str, *,
                        start: float = SEARCH_FROM, stop: float = SEARCH_TO,
                        factor: float = 2.0, rtol: float = 0.01,
-                       nominal_rate: float | None = None) -> Boundary:
+                       nominal_rate: float | None = None) -> Margin:
     """First value in ``[start, stop]`` where ``rate(value) >= 0``: scan ``start * factor^k``
     and bisect geometrically to ``upper / lower <= 1 + rtol``."""
     start, stop = real("start", start, positive=True), real("stop", stop, positive=True)
     rates: list[tuple[float, float]] = []
     if nominal_rate is not None and not nominal_rate < 0:
-        return Boundary(parameter, None, None, None, "unstable-nominal", ())
+        return Margin(parameter, None, MarginStatus.UNSTABLE_NOMINAL, None, None)
 
     def ev(v: float) -> float:
         r = float(rate(v))
@@ -91,18 +195,20 @@ def stability_boundary(rate: Callable[[float], float], parameter: str, *,
             break
         lower = v
         if v >= stop:
-            return Boundary(parameter, None, lower, None, "stable-throughout", tuple(rates))
+            return Margin(parameter, None, MarginStatus.STABLE_THROUGHOUT, lower, None,
+                          rates=tuple(rates))
         v = min(v * factor, stop)
     if lower is None:
-        return Boundary(parameter, None, None, upper, "unstable-at-start", tuple(rates))
+        return Margin(parameter, None, MarginStatus.UNSTABLE_AT_START, None, upper,
+                      rates=tuple(rates))
     while upper / lower > 1 + rtol:
         mid = float(np.sqrt(lower * upper))
         if ev(mid) < 0:
             lower = mid
         else:
             upper = mid
-    return Boundary(parameter, float(np.sqrt(lower * upper)), lower, upper, "found",
-                    tuple(rates))
+    return Margin(parameter, float(np.sqrt(lower * upper)), MarginStatus.FOUND, lower, upper,
+                  rates=tuple(rates))
 
 
 PERIODS = ("both", "control", "measurement")
@@ -116,7 +222,7 @@ def period_implementation(which: str, h: float) -> Implementation:
                           measurement_period=h if which in ("both", "measurement") else None)
 
 
-def max_period(loop: LinearLoop, which: str = "both", **search) -> Boundary:
+def max_period(loop: LinearLoop, which: str = "both", **search) -> Margin:
     """h*: the largest period of zero-order hold (``which``: ``"both"``, ``"control"``,
     ``"measurement"``) below which the sampled loop is stable (state feedback: only
     ``"control"``, the state being measured); searched from :data:`PERIOD_FROM`."""
@@ -141,7 +247,7 @@ def delay_implementation(channel: str, tau: float, delay_nodes: int) -> Implemen
 
 
 def delay_margin(loop: LinearLoop, channel: str = "input", *, delay_nodes: int = 24,
-                 **search) -> Boundary:
+                 **search) -> Margin:
     """The largest delay of the input or of the measurements (each channel by the same tau)
     below which the loop is stable, with the delay as a Chebyshev transport line of
     ``delay_nodes`` intervals (:mod:`thermobeam.robustness.loops`)."""
@@ -152,7 +258,7 @@ def delay_margin(loop: LinearLoop, channel: str = "input", *, delay_nodes: int =
 
 
 def parameter_margin(loop_at: Callable[[float], LinearLoop], parameter: str, sign: int, *,
-                     start: float = 1e-3, stop: float = 0.9, **search) -> Boundary:
+                     start: float = 1e-3, stop: float = 0.9, **search) -> Margin:
     """The largest relative error ``|delta|`` of one sign (``sign`` = +1 or -1) with the loop
     still stable, ``loop_at(delta)`` the loop whose plant has the parameter scaled by
     ``1 + delta`` (the design nominal).  ``stop`` bounds the search (0.9: the parameter
@@ -167,14 +273,14 @@ def parameter_margin(loop_at: Callable[[float], LinearLoop], parameter: str, sig
 @dataclass(frozen=True)
 class SaturationResult(Record):
     """The largest multiple ``amplitude`` of the initial data for which the loop with
-    ``|U| <= u_max`` decays (``status`` as for :class:`Boundary`; ``amplitudes``: each
+    ``|U| <= u_max`` decays (``status`` as for :class:`Margin`; ``amplitudes``: each
     amplitude tried with its fitted rate and final/peak norm ratio)."""
 
     u_max: float
     amplitude: float | None
     lower: float | None
     upper: float | None
-    status: str
+    status: MarginStatus
     amplitudes: tuple[tuple[float, float, float], ...]
 
 
@@ -251,9 +357,10 @@ class GridAgreement(Record):
     converged: bool
 
 
-def grid_agreement(nx: tuple[int, int], a: Any, b: Any, rtol: float = 0.05) -> GridAgreement:
-    """Compare two margins (any records with a ``value``, None where not found, or None)."""
-    va, vb = getattr(a, "value", None), getattr(b, "value", None)
+def grid_agreement(nx: tuple[int, int], a: Margin | None, b: Margin | None,
+                   rtol: float = 0.05) -> GridAgreement:
+    """Compare two margins (None: not computed on that grid)."""
+    va, vb = (None if m is None else m.value for m in (a, b))
     if va is None or vb is None:
         return GridAgreement(nx, (va, vb), None, False)
     rel = abs(va - vb) / max(abs(va), abs(vb))
@@ -262,24 +369,6 @@ def grid_agreement(nx: tuple[int, int], a: Any, b: Any, rtol: float = 0.05) -> G
 
 
 # --- delay margins from the loop transfer (Nyquist), robust to ill-conditioned spectra --------
-
-@dataclass(frozen=True)
-class NyquistDelayMargin(Record):
-    """The delay margin of a channel from its loop transfer ``G(s)`` (1x1 for the input, 3x3
-    for the measurements): the smallest ``tau > 0`` with ``det(I - (e^{-i w tau} - 1)
-    G(i w)) = 0`` for some ``w``, i.e. an eigenvalue ``mu`` of ``G(i w)`` with
-    ``|1 + 1/mu| = 1`` and ``tau = -arg(1 + 1/mu) / w`` (mod ``2 pi / w``).
-
-    ``value``: tau* (None: no crossing in ``[w_min, w_max]``); ``frequency``: its w;
-    ``crossings``: every ``(w, tau)`` found, each refined to a relative width 1e-9 in w (two
-    crossings closer than the scan's spacing are missed); ``w_range``: the frequencies scanned."""
-
-    channel: str
-    value: float | None
-    frequency: float | None
-    crossings: tuple[tuple[float, float], ...]
-    w_range: tuple[float, float]
-
 
 def _channel(loop: LinearLoop, channel: str, measurements: tuple[int, ...] | None = None):
     """``(b, k)`` on the ideal loop's d-off states: the columns ``b`` where the
@@ -314,7 +403,7 @@ def _channel(loop: LinearLoop, channel: str, measurements: tuple[int, ...] | Non
 def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
                          measurements: tuple[int, ...] | None = None,
                          w_min: float = 1e-3, w_max: float = 1e9, points: int = 4000,
-                         ) -> NyquistDelayMargin:
+                         ) -> Margin:
     """tau* of ``channel`` by scanning ``G(i w)`` on a log grid (``points``) densified around
     every pole's frequency, and refining each crossing by bisection.  ``G`` is evaluated
     from the complex Schur form of the ideal loop (one O(n^3) factorisation, then a
@@ -322,7 +411,15 @@ def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
     whose accuracy does not suffer from the eigenvalue condition numbers (~1e10) that make
     dense eigenvalues of the blade's perturbed loops unreliable.  The ideal loop must be
     stable (checked on its spectrum).  ``measurements``: the indices of the delayed
-    measurements (default: all; ``thermobeam.design.observer.MEASUREMENTS`` names them)."""
+    measurements (default: all; ``thermobeam.design.observer.MEASUREMENTS`` names them).
+
+    The margin is the smallest ``tau > 0`` with ``det(I - (e^{-i w tau} - 1) G(i w)) = 0``
+    for some ``w`` (``G`` 1x1 for the input, 3x3 for the measurements), i.e. an eigenvalue
+    ``mu`` of ``G(i w)`` with ``|1 + 1/mu| = 1`` and ``tau = -arg(1 + 1/mu) / w`` (mod
+    ``2 pi / w``).  The :class:`Margin` (method ``NYQUIST``) carries tau* as ``value``
+    (status ``NO_CROSSING`` when none is in ``[w_min, w_max]``), its ``frequency``, every
+    crossing ``(w, tau)`` found (each refined to a relative width 1e-9 in w; two crossings
+    closer than the scan's spacing are missed) and the band ``w_range``."""
     channel = one_of("channel", channel, CHANNELS)
     if not loop.rate() < 0:
         raise ParameterError("loop", "the ideal loop is not stable: no delay margin")
@@ -373,9 +470,11 @@ def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
         w = float(np.sqrt(lo * hi))
         crossings.extend((w, t) for t in taus(w))
     if not crossings:
-        return NyquistDelayMargin(channel, None, None, (), (w_min, w_max))
+        return Margin(f"{channel}_delay", None, MarginStatus.NO_CROSSING, None, None,
+                      MarginMethod.NYQUIST, w_range=(w_min, w_max))
     w, t = min(crossings, key=lambda c: c[1])
-    return NyquistDelayMargin(channel, t, w, tuple(crossings), (w_min, w_max))
+    return Margin(f"{channel}_delay", t, MarginStatus.FOUND, None, None, MarginMethod.NYQUIST,
+                  frequency=w, crossings=tuple(crossings), w_range=(w_min, w_max))
 
 
 @dataclass(frozen=True)

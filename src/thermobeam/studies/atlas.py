@@ -53,19 +53,21 @@ from thermobeam.plant.timoshenko import TimoshenkoModel
 from thermobeam.reports.plots import _figure
 from thermobeam.robustness.baselines import kalman_observer, lqr_feedback
 from thermobeam.robustness.diagnostic import Diagnostic, diagnose
-from thermobeam.robustness.full_plant import full_plant_loop, model_at, slenderness_margin
+from thermobeam.robustness.full_plant import full_plant_loop, model_at
+from thermobeam.robustness.loop_margins import (
+    SLENDERNESS,
+    LoopMargins,
+    MarginSettings,
+    compute_margins,
+)
 from thermobeam.robustness.loops import Implementation, LinearLoop, simulate_loop
 from thermobeam.robustness.margins import (
     SEARCH_FROM,
-    Boundary,
+    Margin,
     cross_check,
     delay_implementation,
-    delay_margin,
-    delay_margin_nyquist,
     grid_agreement,
     joint_mismatch,
-    max_period,
-    parameter_margin,
     period_implementation,
     saturation_amplitude,
 )
@@ -121,21 +123,6 @@ class AtlasSettings:
                    t_check=30.0, quick=True, monte_carlo=(0.01, 6, 0))
 
 
-def _value(b: Any) -> Any:
-    """A margin for the JSON: the number, or its bound when not bracketed."""
-    if isinstance(b, Boundary):
-        if b.status == "found":
-            return b.value
-        if b.status == "stable-throughout":
-            return {"above": b.lower}
-        if b.status == "unstable-at-start":
-            return {"below": b.upper}
-        return {"unstable": True}
-    if b is None:
-        return None
-    return b.value if b.value is not None else {"above": "no crossing found"}
-
-
 def _loop(scenario: Scenario, name: str, nx: int, cache: dict) -> tuple[LinearLoop, Any]:
     """The loop ``name`` of :data:`DESIGNS` on the scenario's plant at ``nx``, and the plant."""
     v = DESIGNS[name]
@@ -171,45 +158,6 @@ def _baseline(kind: str, plant: Any, name: str, cache: dict) -> LinearLoop:
                       A_o=plant.A - obs.L @ C)
 
 
-def _margins(scenario: Scenario, lp: LinearLoop, plant: Any, mismatch: tuple[str, ...],
-             log: Callable[[str], None]) -> dict[str, Any]:
-    grid = plant.grid
-    out: dict[str, Any] = {}
-    obs = lp.has_observer
-    out["max_control_period"] = max_period(lp, "both" if obs else "control", rtol=0.02)
-    if obs:
-        out["max_measurement_period"] = max_period(lp, "measurement", rtol=0.02)
-        out["max_control_only_period"] = max_period(lp, "control", rtol=0.02)
-    out["input_delay_margin"] = delay_margin_nyquist(lp, "input", points=1500)
-    if not obs:  # the transport-line spectrum as a second method (reliable without observer)
-        out["input_delay_margin_spectrum"] = delay_margin(lp, "input", rtol=0.02)
-    if obs:
-        out["measurement_delay_margin"] = delay_margin_nyquist(lp, "measurement", points=1500)
-    for key, v in out.items():
-        log(f"  {key}: {_value(v)}")
-    mm = {}
-    for p in mismatch:
-        pair = []
-        for sign in (-1, 1):
-            pair.append(parameter_margin(
-                lambda dlt, p=p: mismatched_loop(lp, scenario, grid, {p: dlt}), p, sign,
-                start=1e-6, factor=4.0, rtol=0.05))
-        mm[p] = pair
-        log(f"  mismatch {p}: {_value(pair[0])}, {_value(pair[1])}")
-    out["mismatch_margins"] = mm
-    if scenario.blade is not None:
-        model = TimoshenkoModel.from_blade(scenario.blade)
-        for key, damped in SLENDERNESS.items():
-            out[key] = slenderness_margin(lp, plant, model, matched_damper=damped, start=1e-12,
-                                          factor=10.0, rtol=0.05)
-            log(f"  {key}: {_value(out[key])}")
-    return out
-
-
-#: The slenderness margins: key -> with the matched root damper.
-SLENDERNESS = {"slenderness_margin": False, "slenderness_margin_damped": True}
-
-
 def _on_full_plant(scenario: Scenario, lp: LinearLoop, plant: Any, mu: float,
                    damped: bool) -> LinearLoop:
     """``lp`` on the full Timoshenko plant with rotary inertia ``mu`` (u1 from the state;
@@ -240,14 +188,14 @@ class GridTask:
 
 @dataclass(frozen=True)
 class GridResult:
-    """What a :class:`GridTask` found: the loop's ``rate``, its ``margins`` (key -> record;
-    empty when the ideal loop is unstable), ``saturation`` / ``cross_checks`` /
+    """What a :class:`GridTask` found: the loop's ``rate``, its ``margins`` (all
+    ``UNSTABLE_NOMINAL`` when the ideal loop is unstable), ``saturation`` / ``cross_checks`` /
     ``monte_carlo`` (the checks task only; None otherwise), its ``log`` lines and the
     ``seconds`` it took."""
 
     task: GridTask
     rate: float
-    margins: dict[str, Any]
+    margins: LoopMargins
     saturation: dict[str, Any] | None
     cross_checks: dict[str, Any] | None
     monte_carlo: dict[str, Any] | None
@@ -267,16 +215,17 @@ def grid_task(scenario: Scenario, task: GridTask, settings: AtlasSettings) -> Gr
     lp, plant = _loop(scenario, task.name, task.nx, {})
     r = lp.rate()
     note(f"rate {r:.5f}")
-    margins = _margins(scenario, lp, plant, settings.mismatch, note) if r < 0 else {}
+    margins = compute_margins(lp, MarginSettings(mismatch=settings.mismatch),
+                              scenario=scenario, plant=plant, log=note)
     sat = checks = mc = None
     if task.checks:
-        h = margins.get("max_control_period")
-        if (not lp.has_observer and isinstance(h, Boundary) and h.status == "found"
-                and not settings.quick):
+        h = margins.max_control_period
+        if not lp.has_observer and h.found and not settings.quick:
             sat = _saturation(scenario, lp, plant, h.value / 4, note)
+        stable = r < 0
         checks = (_cross_checks(lp, margins, settings.t_check, note,
-                                full_plant=(scenario, plant)) if margins else {})
-        if margins and settings.mismatch:
+                                full_plant=(scenario, plant)) if stable else {})
+        if stable and settings.mismatch:
             mc = _monte_carlo(scenario, lp, plant, settings, note)
     return GridResult(task, r, margins, sat, checks, mc, tuple(lines),
                       time.perf_counter() - start)
@@ -339,37 +288,38 @@ def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings =
     by_task = {r.task: r for r in _results(scenario, settings, tasks, scheduler, workers, log)}
     atlas: dict[str, Any] = {"scenario": scenario.name, "grids": list(settings.nx),
                              "quick": settings.quick, "loops": {}, "notes": []}
-    rates_for: dict[str, Any] = {}
-    margins_for: dict[str, list[dict[str, Any]]] = {}
+    rates_for: dict[str, LoopMargins] = {}
+    margins_for: dict[str, list[LoopMargins]] = {}
     for name in settings.designs:
         grids = [by_task[GridTask(name, nx, nx == settings.nx[-1])] for nx in settings.nx]
         per_grid, rates, last = [g.margins for g in grids], [g.rate for g in grids], grids[-1]
         entry: dict[str, Any] = {"nominal_rightmost_eigenvalue": rates[-1],
                                  "nominal_rightmost_eigenvalue_per_grid": rates}
-        fine = per_grid[-1]
+        fine, coarse = per_grid[-1], per_grid[0]
         agreement: dict[str, Any] = {}
-        for key, v in fine.items():
-            if key == "mismatch_margins":
-                entry[key] = {p: [_value(b) for b in pair] for p, pair in v.items()}
-                coarse = per_grid[0].get(key, {})
-                agreement[key] = {p: [grid_agreement(settings.nx,
-                                                     coarse.get(p, [None, None])[i],
-                                                     pair[i]).to_dict()
-                                      for i in range(2)] for p, pair in v.items()}
-                continue
-            entry[key] = _value(v)
-            agreement[key] = grid_agreement(settings.nx, per_grid[0].get(key),
-                                            v).to_dict()
+        details: dict[str, Any] = {}
+        for key, m in fine.single():
+            entry[key] = m.to_json()
+            agreement[key] = grid_agreement(settings.nx, coarse.get(key), m).to_dict()
+            details[key] = jsonable(m.to_dict())
+        if fine.mismatch_margins:
+            entry["mismatch_margins"] = {mm.parameter: [mm.negative.to_json(),
+                                                        mm.positive.to_json()]
+                                         for mm in fine.mismatch_margins}
+            agreement["mismatch_margins"] = {
+                mm.parameter: [grid_agreement(settings.nx, getattr(coarse.mismatch_of(
+                    mm.parameter), side, None), getattr(mm, side)).to_dict()
+                    for side in ("negative", "positive")] for mm in fine.mismatch_margins}
+            details["mismatch_margins"] = [[jsonable(mm.negative.to_dict()),
+                                            jsonable(mm.positive.to_dict())]
+                                           for mm in fine.mismatch_margins]
         entry["saturation_amplitude"] = None
         entry["saturation"] = {"skipped": "no stable sampled implementation"}
         if last.saturation is not None:
             entry["saturation_amplitude"] = last.saturation["amplitude"]
             entry["saturation"] = last.saturation
         entry["grid_agreement"] = agreement
-        entry["details"] = {key: ([[jsonable(b.to_dict()) for b in pair]
-                                   for pair in v.values()] if key == "mismatch_margins"
-                                  else jsonable(v.to_dict()))
-                            for key, v in fine.items()}
+        entry["details"] = details
         entry["cross_checks"] = last.cross_checks
         if last.monte_carlo is not None:
             entry["monte_carlo"] = last.monte_carlo
@@ -421,50 +371,35 @@ def _initial_state(scenario: Scenario, plant: Any) -> np.ndarray:
                                0 * np.asarray(ini["d0"], dtype=float))
 
 
-def _store(atlas: dict[str, Any], margins_for: dict[str, list[dict[str, Any]]],
-            settings: AtlasSettings):
+def _store(atlas: dict[str, Any], margins_for: dict[str, list[LoopMargins]],
+           settings: AtlasSettings):
     """The atlas as one xarray Dataset (``DIR/store.zarr``): every margin per ``loop`` and
     ``grid`` (its value, NaN where not bracketed, with ``<name>_status``, ``_lower``,
-    ``_upper``), the mismatch margins per ``parameter`` and ``sign``, and the Monte Carlo
-    samples per ``loop`` and ``sample`` (each parameter's delta, the rate, peak |X|, peak
-    |U|).  Names as in ``atlas.json``."""
+    ``_upper``: :meth:`Margin.stored`), the mismatch margins per ``parameter`` and ``sign``,
+    and the Monte Carlo samples per ``loop`` and ``sample`` (each parameter's delta, the rate,
+    peak |X|, peak |U|).  Names as in ``atlas.json``."""
     import xarray as xr
 
     loops, grids = list(margins_for), list(settings.nx)
-    keys = sorted({k for pg in margins_for.values() for m in pg for k in m
-                   if k != "mismatch_margins"})
+    keys = sorted({k for pg in margins_for.values() for m in pg for k, _ in m.single()})
     params = list(settings.mismatch)
     shape = (len(loops), len(grids))
     data: dict[str, Any] = {}
-
-    def fields(b: Any) -> tuple[float, str, float, float]:
-        if b is None:
-            return np.nan, "not computed", np.nan, np.nan
-        if isinstance(b, Boundary):
-            return (b.value if b.value is not None else np.nan, b.status,
-                    np.nan if b.lower is None else b.lower,
-                    np.nan if b.upper is None else b.upper)
-        v = getattr(b, "value", None)  # a Nyquist margin
-        return (np.nan if v is None else v, "found" if v is not None else "no crossing",
-                np.nan, np.nan)
-
     for k in keys:
-        cols = {s: np.full(shape, np.nan) for s in ("", "_lower", "_upper")}
-        status = np.full(shape, "not computed", dtype=object)
+        cols = {suffix: np.full(shape, np.nan, dtype=float if kind is float else object)
+                for suffix, _, kind in Margin.STORED}
         for i, name in enumerate(loops):
             for j, m in enumerate(margins_for[name]):
-                v, st, lo, up = fields(m.get(k))
-                cols[""][i, j], cols["_lower"][i, j], cols["_upper"][i, j] = v, lo, up
-                status[i, j] = st
-        for s, arr in cols.items():
-            data[k + s] = (("loop", "grid"), arr)
-        data[k + "_status"] = (("loop", "grid"), status)
+                for suffix, v in Margin.stored(m.get(k)).items():
+                    cols[suffix][i, j] = v
+        for suffix, arr in cols.items():
+            data[k + suffix] = (("loop", "grid"), arr)
     mm = np.full(shape + (len(params), 2), np.nan)
     for i, name in enumerate(loops):
         for j, m in enumerate(margins_for[name]):
-            for p, pair in m.get("mismatch_margins", {}).items():
-                for s, b in enumerate(pair):
-                    mm[i, j, params.index(p), s] = fields(b)[0]
+            for pair in m.mismatch_margins:
+                for side, b in enumerate((pair.negative, pair.positive)):
+                    mm[i, j, params.index(pair.parameter), side] = Margin.stored(b)[""]
     data["mismatch_margin"] = (("loop", "grid", "parameter", "sign"), mm)
     data["nominal_rightmost_eigenvalue"] = (("loop", "grid"), np.array(
         [atlas["loops"][n]["nominal_rightmost_eigenvalue_per_grid"] for n in loops]))
@@ -534,32 +469,27 @@ def _monte_carlo(scenario: Scenario, lp: LinearLoop, plant: Any, settings: Atlas
             "samples": mc.to_dict()}
 
 
-def _cross_checks(lp: LinearLoop, fine: dict[str, Any], t_final: float,
+def _cross_checks(lp: LinearLoop, fine: LoopMargins, t_final: float,
                   log: Callable[[str], None], full_plant: tuple[Scenario, Any] | None = None
                   ) -> dict[str, Any]:
     """Simulations at 0.8x and 1.25x each found margin from a seeded random state, where the
     work (matrix-vector products x states^2: one per period or per delay, the blocks of
-    :func:`~thermobeam.robustness.loops.simulate_loop`) stays below 2e11 (the others are named with
-    the
-    reason); a
-    slenderness margin on the full plant at 0.8x and 1.25x its mu (``full_plant``: the
-    scenario and the slender plant)."""
+    :func:`~thermobeam.robustness.loops.simulate_loop`) stays below 2e11 (the others are named
+    with the reason); a slenderness margin on the full plant at 0.8x and 1.25x its mu
+    (``full_plant``: the scenario and the slender plant)."""
     z0 = _initial(lp)
     nz = lp.system().M.shape[0]
     out: dict[str, Any] = {}
 
-    def found(v: Any) -> float | None:
-        """The margin's value where bracketed (a Boundary found, a Nyquist crossing)."""
-        if isinstance(v, Boundary):
-            return v.value if v.status == "found" else None
-        return getattr(v, "value", None)
+    def found(m: Margin | None) -> float | None:
+        return m.value if m is not None and m.found else None
 
     # The input delay margin by its two methods: one pair of simulations, at 0.8x the smaller
     # and 1.25x the larger, checks both when they agree within 5 %.
     pair = [found(fine.get(k)) for k in ("input_delay_margin", "input_delay_margin_spectrum")]
     shared = (None not in pair and max(pair) / min(pair) <= 1.05)
-    for key, v in fine.items():
-        if key == "mismatch_margins" or (shared and key == "input_delay_margin_spectrum"):
+    for key, v in fine.single():
+        if shared and key == "input_delay_margin_spectrum":
             continue
         value = found(v)
         if value is None:
@@ -611,7 +541,7 @@ def _cross_checks(lp: LinearLoop, fine: dict[str, Any], t_final: float,
     return out
 
 
-def _figures(out: Path, atlas: dict[str, Any], fine: dict[str, Any]) -> list[str]:
+def _figures(out: Path, atlas: dict[str, Any], fine: dict[str, LoopMargins]) -> list[str]:
     names = []
     keys = ("max_control_period", "max_measurement_period", "max_control_only_period",
             "input_delay_margin", "measurement_delay_margin")
@@ -638,8 +568,8 @@ def _figures(out: Path, atlas: dict[str, Any], fine: dict[str, Any]) -> list[str
     fig = _figure(figsize=(7, 4.5))
     ax = fig.add_subplot(1, 1, 1)
     for name, m in fine.items():
-        b = m.get("max_control_period")
-        if isinstance(b, Boundary) and b.rates:
+        b = m.max_control_period
+        if b.rates:
             h, r = np.array(sorted(b.rates)).T
             ax.semilogx(h, r, "o-", ms=3, label=name)
     ax.axhline(0.0, color="k", lw=0.8)

@@ -1,0 +1,222 @@
+"""Every margin of one loop, by one function: :func:`compute_margins`.
+
+The robustness atlas (:mod:`thermobeam.studies.atlas`) and the campaign kind ``margins``
+(:mod:`thermobeam.campaigns.cases`) both call :func:`compute_margins`; :class:`MarginSettings`
+says which margins and how finely, and :class:`LoopMargins` holds them, one
+:class:`~thermobeam.robustness.margins.Margin` per name (the names of ``atlas.json`` and of
+the stores):
+
+``max_control_period``             h*: command held and measurements sampled (one clock);
+                                   state feedback: its command held
+``max_measurement_period``         h*: measurements only sampled (output feedback)
+``max_control_only_period``        h*: command only held (output feedback)
+``input_delay_margin``             tau* of the input (loop transfer, Nyquist)
+``input_delay_margin_spectrum``    the same from the transport-line spectrum (state feedback)
+``measurement_delay_margin``       tau* of the three measurements (Nyquist)
+``mismatch_margins``               per parameter, the largest negative and positive error
+``slenderness_margin``             the largest rotary inertia mu with the loop stable on the
+                                   full Timoshenko plant (a blade); ``slenderness_margin_damped``
+                                   the same with the matched root damper
+
+A loop whose ideal rate is not negative has every margin ``UNSTABLE_NOMINAL``: there is no
+margin to search for, and that is the finding.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, fields
+
+from thermobeam.errors import ParameterError
+from thermobeam.io.records import Record
+from thermobeam.plant.semidiscrete import SemiDiscretePlant
+from thermobeam.plant.timoshenko import TimoshenkoModel
+from thermobeam.robustness.full_plant import slenderness_margin
+from thermobeam.robustness.loops import LinearLoop
+from thermobeam.robustness.margins import (
+    Margin,
+    MarginStatus,
+    delay_margin,
+    delay_margin_nyquist,
+    max_period,
+    parameter_margin,
+)
+from thermobeam.robustness.mismatch import mismatched_loop
+from thermobeam.runs.scenario import Scenario
+
+#: The mismatch search: from a relative error of 1e-6, x4 per step, to 5 %.
+MISMATCH_SEARCH = {"start": 1e-6, "factor": 4.0, "rtol": 0.05}
+#: The slenderness search: from mu = 1e-12, x10 per step, to 5 %.
+SLENDERNESS_SEARCH = {"start": 1e-12, "factor": 10.0, "rtol": 0.05}
+#: The slenderness margins: name -> with the matched root damper.
+SLENDERNESS = {"slenderness_margin": False, "slenderness_margin_damped": True}
+
+
+@dataclass(frozen=True)
+class MarginSettings:
+    """Which margins :func:`compute_margins` searches, and how finely.
+
+    Parameters
+    ----------
+    period_rtol : float
+        Relative width to which the sampling margins are bisected.
+    nyquist_points : int
+        Frequencies of the log scan of the Nyquist delay margins (densified around the
+        loop's poles).
+    control_only : bool
+        Output feedback: also h* of the command held alone (``max_control_only_period``).
+    spectrum_delay : bool
+        State feedback: also the input delay margin from the transport-line spectrum, a
+        second method beside Nyquist (``input_delay_margin_spectrum``).
+    mismatch : tuple of str
+        The parameters whose relative errors of each sign are searched (a blade's physical
+        parameters or a general system's coefficients, :mod:`thermobeam.robustness.mismatch`).
+    slenderness : bool
+        For a blade: the slenderness margins on the full Timoshenko plant.
+    """
+
+    period_rtol: float = 0.02
+    nyquist_points: int = 1500
+    control_only: bool = True
+    spectrum_delay: bool = True
+    mismatch: tuple[str, ...] = ()
+    slenderness: bool = True
+
+
+@dataclass(frozen=True)
+class MismatchMargin(Record):
+    """The largest relative errors of ``parameter`` with the loop still stable: ``negative``
+    (delta < 0) and ``positive`` (delta > 0), each a :class:`Margin` of ``|delta|``."""
+
+    parameter: str
+    negative: Margin
+    positive: Margin
+
+
+@dataclass(frozen=True)
+class LoopMargins(Record):
+    """The margins of one loop (names in the module docstring); None where a margin is not
+    defined for the loop (a measurement margin of state feedback) or not asked for."""
+
+    nominal_rightmost_eigenvalue: float
+    max_control_period: Margin
+    max_measurement_period: Margin | None = None
+    max_control_only_period: Margin | None = None
+    input_delay_margin: Margin | None = None
+    input_delay_margin_spectrum: Margin | None = None
+    measurement_delay_margin: Margin | None = None
+    mismatch_margins: tuple[MismatchMargin, ...] = ()
+    slenderness_margin: Margin | None = None
+    slenderness_margin_damped: Margin | None = None
+
+    def single(self) -> Iterator[tuple[str, Margin]]:
+        """``(name, margin)`` of each computed margin but the mismatch ones, in field order."""
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, Margin):
+                yield f.name, value
+
+    def get(self, name: str) -> Margin | None:
+        """The margin called ``name`` (None: not computed for this loop).
+
+        Parameters
+        ----------
+        name : str
+            A margin's name (module docstring), e.g. ``"max_control_period"``.
+        """
+        value = getattr(self, name, None)
+        return value if isinstance(value, Margin) else None
+
+    def mismatch_of(self, parameter: str) -> MismatchMargin | None:
+        """The mismatch margins of ``parameter`` (None: not searched).
+
+        Parameters
+        ----------
+        parameter : str
+            The parameter in error, as in :attr:`MarginSettings.mismatch`.
+        """
+        return next((m for m in self.mismatch_margins if m.parameter == parameter), None)
+
+
+def _unstable(name: str) -> Margin:
+    return Margin(name, None, MarginStatus.UNSTABLE_NOMINAL, None, None)
+
+
+def compute_margins(loop: LinearLoop, settings: MarginSettings = MarginSettings(), *,
+                    scenario: Scenario | None = None, plant: SemiDiscretePlant | None = None,
+                    log: Callable[[str], None] = lambda message: None) -> LoopMargins:
+    """The margins of ``loop`` that ``settings`` asks for.
+
+    Parameters
+    ----------
+    loop : LinearLoop
+        The loop (its ideal implementation: continuous, no delay).
+    settings : MarginSettings
+        Which margins, and the searches' resolution.
+    scenario : Scenario, optional
+        The scenario the loop was designed for: needed for the mismatch margins (the plant in
+        error) and, for a blade, the slenderness margins.
+    plant : SemiDiscretePlant, optional
+        The slender plant the loop runs on (its grid for the mismatched plants, the state for
+        the full plant); needed with ``scenario``.
+    log : callable
+        Receives one line per margin found.
+
+    Returns
+    -------
+    LoopMargins
+        Each margin as a :class:`Margin`; all ``UNSTABLE_NOMINAL`` when the ideal loop is not
+        stable.
+    """
+    rate = loop.rate()
+    obs = loop.has_observer
+    blade = scenario is not None and scenario.blade is not None and settings.slenderness
+    names = {"max_control_period": True, "max_measurement_period": obs,
+             "max_control_only_period": obs and settings.control_only,
+             "input_delay_margin": True,
+             "input_delay_margin_spectrum": not obs and settings.spectrum_delay,
+             "measurement_delay_margin": obs, "slenderness_margin": blade,
+             "slenderness_margin_damped": blade}
+    if not rate < 0:
+        return LoopMargins(
+            rate, **{n: _unstable(n) for n, wanted in names.items() if wanted},
+            mismatch_margins=tuple(MismatchMargin(p, _unstable(f"{p}:-1"), _unstable(f"{p}:+1"))
+                           for p in settings.mismatch))
+    rtol, points = settings.period_rtol, settings.nyquist_points
+    found: dict[str, Margin] = {
+        "max_control_period": max_period(loop, "both" if obs else "control", rtol=rtol)}
+    if obs:
+        found["max_measurement_period"] = max_period(loop, "measurement", rtol=rtol)
+        if settings.control_only:
+            found["max_control_only_period"] = max_period(loop, "control", rtol=rtol)
+    found["input_delay_margin"] = delay_margin_nyquist(loop, "input", points=points)
+    if names["input_delay_margin_spectrum"]:
+        found["input_delay_margin_spectrum"] = delay_margin(loop, "input", rtol=rtol)
+    if obs:
+        found["measurement_delay_margin"] = delay_margin_nyquist(loop, "measurement",
+                                                                 points=points)
+    for name, m in found.items():
+        log(f"  {name}: {m.to_json()}")
+    mismatch = []
+    if settings.mismatch:
+        if scenario is None or plant is None:
+            raise ParameterError("scenario", "the mismatch margins need the scenario and its "
+                                 "plant")
+        for p in settings.mismatch:
+            pair = [parameter_margin(
+                lambda dlt, p=p: mismatched_loop(loop, scenario, plant.grid, {p: dlt}), p, sign,
+                **MISMATCH_SEARCH) for sign in (-1, 1)]
+            mismatch.append(MismatchMargin(p, *pair))
+            log(f"  mismatch {p}: {pair[0].to_json()}, {pair[1].to_json()}")
+    if blade:
+        if plant is None:
+            raise ParameterError("plant", "the slenderness margins need the slender plant")
+        model = TimoshenkoModel.from_blade(scenario.blade)
+        for name, damped in SLENDERNESS.items():
+            found[name] = slenderness_margin(loop, plant, model, matched_damper=damped,
+                                             **SLENDERNESS_SEARCH)
+            log(f"  {name}: {found[name].to_json()}")
+    return LoopMargins(rate, **found, mismatch_margins=tuple(mismatch))
+
+
+__all__ = ["LoopMargins", "MarginSettings", "MismatchMargin", "compute_margins"]

@@ -34,6 +34,11 @@ TAU_STAR = np.arccos(A_ / (B_ * K_)) / np.sqrt((B_ * K_) ** 2 - A_**2)
 H_STAR = np.log((B_ * K_ / A_ + 1) / (B_ * K_ / A_ - 1)) / A_
 
 
+def scalar_loop_k(k: float) -> LinearLoop:
+    one = np.array([[1.0]])
+    return LinearLoop("scalar", A_ * one, B_ * one, one, np.array([[-k]]), np.array([0]))
+
+
 def scalar_loop(L: float | None = None) -> LinearLoop:
     one = np.array([[1.0]])
     kw = {} if L is None else {"L": np.array([[L]]), "A_o": np.array([[A_ - L]])}
@@ -168,6 +173,21 @@ def test_a_blown_up_simulation_reports_its_growth_rate():
     tr = simulate_loop(scalar_loop(), Implementation(input_delay=1.0), [1.0], 400.0,
                        blow_up=1e6)
     assert tr.t[-1] < 400.0 and np.isfinite(tr.rate) and tr.rate > 0.1
+    # the run says so: the blow-up that stopped it, at its last output, past 1e6 x |x(0)| = 1e6
+    assert not tr.complete and tr.blow_up.time == tr.t[-1]
+    assert tr.blow_up.value == tr.norm[-1] > 1e6 and tr.blow_up.threshold == 1e6
+    assert tr.norm[-2] <= 1e6
+    assert simulate_loop(scalar_loop(), Implementation(input_delay=0.5), [1.0], 40.0).complete
+
+
+def test_an_unstable_loop_stops_where_its_closed_form_passes_the_threshold():
+    """x' = x + U, U = -x/2: x = e^{t/2}, past 1e3 at t = 2 ln(1e3) = 13.8; the run stops at
+    the first output after that (outputs every 0.1)."""
+    tr = simulate_loop(scalar_loop_k(0.5), Implementation(), [1.0], 40.0, step=0.1,
+                       blow_up=1e3)
+    crossing = 2 * np.log(1e3)
+    assert tr.blow_up is not None and crossing <= tr.blow_up.time < crossing + 0.1 + 1e-9
+    assert tr.norm[-1] == pytest.approx(np.exp(tr.t[-1] / 2), rel=1e-9)
 
 
 def test_joint_mismatch_monte_carlo_matches_the_scalar_closed_form():

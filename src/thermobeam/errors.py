@@ -21,7 +21,20 @@ EXCERPT_LIMIT = 60
 
 def excerpt(value: object, limit: int = EXCERPT_LIMIT) -> str:
     """``repr(value)``, cut to at most ``limit`` characters (a long value is shown by its head
-    and its length, so an error message stays one readable line)."""
+    and its length, so an error message stays one readable line).
+
+    Parameters
+    ----------
+    value : object
+        The value to show (a value whose ``repr`` fails is shown as ``<TypeName>``).
+    limit : int, default EXCERPT_LIMIT
+        The longest text returned, in characters.
+
+    Returns
+    -------
+    str
+        The ``repr`` on one line (newlines as spaces), cut to ``limit`` characters.
+    """
     try:
         text = repr(value)
     except Exception:  # a user object whose repr fails must not hide the real error

@@ -82,7 +82,22 @@ def place_K(system: MixedSystem, poles, *, key: str = "poles") -> np.ndarray:
 
 
 def check_K(system: MixedSystem, K: Any, *, key: str = "K") -> np.ndarray:
-    """Validate a user K: a real, finite (1, n) row with A + B K Hurwitz (gstx)."""
+    """Validate a user K: a real, finite (1, n) row with A + B K Hurwitz (gstx).
+
+    Parameters
+    ----------
+    system : MixedSystem
+        The system (its A, B).
+    K : array_like
+        The gain to check, shape (1, n).
+    key : str, default "K"
+        How errors name ``K``.
+
+    Returns
+    -------
+    numpy.ndarray
+        K as a float array, shape (1, n).
+    """
     return _system(system).check_gain(K, key)
 
 
@@ -123,6 +138,21 @@ def c1bar_sufficient_bound(system: MixedSystem, K: np.ndarray, Q1=None) -> float
     h > 4 |P1 B|^2 / lambda_min(Q1) + lambda_min(Q1) and c1bar > h e/2 + lambda_min(Q1)/2 (the
     printed "++" is a typo).  Only sufficient: any c1bar > 0 gives exponential decay of the
     target system (docs/theory/control_law.md §1); reported, not enforced.
+
+    Parameters
+    ----------
+    system : MixedSystem
+        The system (its A, B).
+    K : numpy.ndarray
+        The gain, shape (1, n), with A + B K Hurwitz (checked by :func:`check_K`).
+    Q1 : array_like, optional
+        The symmetric positive definite (n, n) right-hand side of the Lyapunov equation;
+        None (default) for the identity.
+
+    Returns
+    -------
+    float
+        The bound h e/2 + lambda_min(Q1)/2 at the infimum of the admissible h.
     """
     import control
 
@@ -147,6 +177,20 @@ def transformation_rows(plant: SemiDiscretePlant, kernels) -> np.ndarray:
     beta(x) = xi + gamma X - int_0^x k xi - int_0^x l eta - int_0^1 p u + Upsilon d, with the
     triangle kernels integrated by ``grid.volterra_lower`` (k, l used only on 0 <= y <= x) and
     the heat kernel by ``grid.split_integral`` (split at its kink y = x).
+
+    Parameters
+    ----------
+    plant : SemiDiscretePlant
+        The plant (its grid and the state-to-field maps ``E_xi``, ``E_eta``, ``E_u``, ``E_X``,
+        ``E_d``).
+    kernels
+        The controller kernels: callables k, l, p (on the grid's node pairs), gamma and
+        Upsilon (on the nodes).
+
+    Returns
+    -------
+    numpy.ndarray
+        T, shape (number of nodes, size of S): row i gives beta at node ``grid.x[i]``.
     """
     g = _plant(plant).grid
     x = g.x
@@ -214,7 +258,27 @@ def direct_state_feedback(plant: SemiDiscretePlant, kernels, K: np.ndarray, c1ba
 
     Checks: K real (1, n) with A + B K Hurwitz (gstx); c1bar > 0 (eq:beta1); the kernels
     solved for this plant's system and this K; q0 != 0 for route 'pde' (U reaches beta(1)
-    only through q0 z, (gsxib))."""
+    only through q0 z, (gsxib)).
+
+    Parameters
+    ----------
+    plant : SemiDiscretePlant
+        The semi-discrete plant the law acts on.
+    kernels
+        The controller kernels solved for this plant's system and ``K`` (callables k, l, p,
+        gamma, Upsilon).
+    K : numpy.ndarray
+        The gain, shape (1, n), with A + B K Hurwitz (gstx).
+    c1bar : float
+        The target system's damping c1bar > 0 (eq:beta1).
+    route : str, default "pde"
+        ``"pde"`` or ``"exact-boundary"`` (module docstring).
+
+    Returns
+    -------
+    StateFeedback
+        The law U = F S, with T (beta at the nodes) and the kernels.
+    """
     sy = _plant(plant).system
     K = check_K(sy, K)
     c1bar = real("c1bar", c1bar, positive=True)

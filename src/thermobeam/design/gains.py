@@ -65,7 +65,22 @@ def _int01(f: Callable, G: int = _G) -> float:
 
 
 def beta(kernels, s: State, x: np.ndarray) -> np.ndarray:
-    """(cxi2bt) at points x by quadrature (p split at its kink y = x)."""
+    """(cxi2bt) at points x by quadrature (p split at its kink y = x).
+
+    Parameters
+    ----------
+    kernels : ControllerKernels
+        The controller kernels k, l, p, gamma, Upsilon.
+    s : State
+        The continuous fields xi, eta, u and the vectors X, d.
+    x : array_like
+        Points of [0, 1] (a scalar is one point).
+
+    Returns
+    -------
+    numpy.ndarray
+        beta at ``x``, shape (number of points,).
+    """
     x = np.atleast_1d(np.asarray(x, dtype=float))
     Y, W = _rule(np.zeros_like(x), x)
     Xb = np.broadcast_to(x[:, None], Y.shape)
@@ -87,7 +102,23 @@ def _check_state(s) -> None:
 
 
 def u_direct(kernels, s: State, c1bar: float) -> float:
-    """(U-dir) (docs/theory/control_law.md §1) on continuous fields; c1bar > 0 (eq:beta1)."""
+    """(U-dir) (docs/theory/control_law.md §1) on continuous fields; c1bar > 0 (eq:beta1).
+
+    Parameters
+    ----------
+    kernels : ControllerKernels
+        The controller kernels of ``solve_controller_kernels`` (their system gives the
+        coefficients).
+    s : State
+        The continuous fields and their rates xi_t, eta_t, u_t, and X, d.
+    c1bar : float
+        The target system's damping c1bar > 0 (eq:beta1).
+
+    Returns
+    -------
+    float
+        The control U.
+    """
     _check_kernels(kernels)
     _check_state(s)
     c1bar = real("c1bar", c1bar, positive=True)
@@ -156,12 +187,49 @@ class AppendixGains:
         return f1j(x, y) + np.sum(W * sy.f12(Xb, Z) * kernel(Z, Yb), -1) + sy.c1(x) * kernel(x, y)
 
     def F11(self, x, y):
+        """F11(x, y) = f11(x, y) + int_y^x f12(x, z) sigma(z, y) dz + c1(x) sigma(x, y) (mF11).
+
+        Parameters
+        ----------
+        x, y : array_like
+            Points of the triangle 0 <= y <= x <= 1 (broadcast together).
+
+        Returns
+        -------
+        numpy.ndarray
+            The values, of the broadcast shape of ``x`` and ``y``.
+        """
         return self._F1j(self.sy.f11, self.inverse.sigma, x, y)
 
     def F12(self, x, y):
+        """F12(x, y) = f12(x, y) + int_y^x f12(x, z) rho(z, y) dz + c1(x) rho(x, y) (mF12).
+
+        Parameters
+        ----------
+        x, y : array_like
+            Points of the triangle 0 <= y <= x <= 1 (broadcast together).
+
+        Returns
+        -------
+        numpy.ndarray
+            The values, of the broadcast shape of ``x`` and ``y``.
+        """
         return self._F1j(self.sy.f12, self.inverse.rho, x, y)
 
     def F13(self, x, y):
+        """F13(x, y) = 1_{y<x} f13(x, y) + int_0^x f12(x, z) varrho(z, y) dz + c1(x) varrho(x, y)
+        (mF13), for all y in [0, 1]; the step 1_{y<x} takes the value 1/2 at y = x.
+
+        Parameters
+        ----------
+        x, y : array_like
+            Points of [0, 1] (broadcast together).
+
+        Returns
+        -------
+        numpy.ndarray
+            The values, of the broadcast shape of ``x`` and ``y``.
+        """
         sy, inv = self.sy, self.inverse
         x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
         Z, W = _rule(np.zeros_like(x), x)
@@ -172,6 +240,18 @@ class AppendixGains:
                 + sy.c1(x) * inv.varrho(x, y))
 
     def D1cal(self, x):
+        """D1(x) - int_0^x f12(x, y) lambda(y) dy + g1(x) K - c1(x) lambda(x) (mD1).
+
+        Parameters
+        ----------
+        x : array_like
+            Points of [0, 1].
+
+        Returns
+        -------
+        numpy.ndarray
+            The row at each point, shape ``x.shape + (n,)``.
+        """
         sy, inv = self.sy, self.inverse
         x = np.asarray(x, float)
         Y, W = _rule(np.zeros_like(x), x)
@@ -181,6 +261,18 @@ class AppendixGains:
                 + sy.g1(x)[..., None] * self.K[0] - sy.c1(x)[..., None] * inv.lambda_(x))
 
     def D2cal(self, x):
+        """G1(x) - c1(x) vartheta(x) - int_0^x f12(x, y) vartheta(y) dy (mD2).
+
+        Parameters
+        ----------
+        x : array_like
+            Points of [0, 1].
+
+        Returns
+        -------
+        numpy.ndarray
+            The row at each point, shape ``x.shape + (m,)``.
+        """
         sy, inv = self.sy, self.inverse
         x = np.asarray(x, float)
         Y, W = _rule(np.zeros_like(x), x)
@@ -191,6 +283,20 @@ class AppendixGains:
 
     # --- Appendix B functions ------------------------------------------------------------------
     def H7(self, y):
+        """H7(y) = a rho(1, y) + rho_y(1, y)/eps2 - c1(y) sigma(1, y)/eps1
+        - (1/eps1) int_y^1 F12(z, y) sigma(1, z) dz (Appendix B; corrected limits, the printed
+        ones are [0, 1]); a = q0 cz + c0, rho_y by a fourth-order difference.
+
+        Parameters
+        ----------
+        y : array_like
+            Points of [0, 1].
+
+        Returns
+        -------
+        numpy.ndarray
+            The values at ``y``, of the shape of ``y``.
+        """
         sy, inv = self.sy, self.inverse
         y = np.asarray(y, float)
         # Printed over [0, 1]: F12 lives on z >= y, so that reading equals this one once F12 is
@@ -202,6 +308,19 @@ class AppendixGains:
                 - sy.c1(y) * inv.sigma(np.ones_like(y), y) / sy.eps1 - tail / sy.eps1)
 
     def H8(self, y):
+        """H8(y) = -sigma_y(1, y)/eps1 - (1/eps1) int_y^1 F11(z, y) sigma(1, z) dz
+        + a sigma(1, y) (Appendix B); a = q0 cz + c0, sigma_y by a fourth-order difference.
+
+        Parameters
+        ----------
+        y : array_like
+            Points of [0, 1].
+
+        Returns
+        -------
+        numpy.ndarray
+            The values at ``y``, of the shape of ``y``.
+        """
         sy, inv = self.sy, self.inverse
         y = np.asarray(y, float)
         Z, W = _rule(y, np.ones_like(y))
@@ -211,6 +330,19 @@ class AppendixGains:
                 + self.a * inv.sigma(np.ones_like(y), y))
 
     def H9(self, y):
+        """H9(y) = -(1/eps1) int_0^1 F13(z, y) sigma(1, z) dz - sigma(1, y) mu1(y)/eps1
+        + a varrho(1, y) (Appendix B); a = q0 cz + c0.
+
+        Parameters
+        ----------
+        y : array_like
+            Points of [0, 1].
+
+        Returns
+        -------
+        numpy.ndarray
+            The values at ``y``, of the shape of ``y``.
+        """
         sy, inv = self.sy, self.inverse
         y = np.asarray(y, float)
         Z, W = _rule(np.zeros_like(y), np.ones_like(y))
@@ -220,12 +352,35 @@ class AppendixGains:
                 + self.a * inv.varrho(np.ones_like(y), y))
 
     def H10(self, y):
+        """H10(y) = kappa0 varrho_y(1, y) (Appendix B), varrho_y by a fourth-order difference.
+
+        Parameters
+        ----------
+        y : array_like
+            Points of [0, 1].
+
+        Returns
+        -------
+        numpy.ndarray
+            The values at ``y``, of the shape of ``y``.
+        """
         y = np.asarray(y, float)
         return self.sy.kappa0 * _dy(lambda a, b: self.inverse.varrho(np.ones_like(b), b), 1.0, y)
 
     # --- the two laws ----------------------------------------------------------------------------
     def u_h_route(self, s: State) -> float:
-        """(Utag): U from (bet) with the h's, target states beta and eta."""
+        """(Utag): U from (bet) with the h's, target states beta and eta.
+
+        Parameters
+        ----------
+        s : State
+            The continuous fields, their rates, and X, d.
+
+        Returns
+        -------
+        float
+            The control U.
+        """
         _check_state(s)
         sy, c1bar = self.sy, self.c1bar
         one = np.array([1.0])
@@ -241,7 +396,18 @@ class AppendixGains:
         return q0U / sy.q0
 
     def u_n_route(self, s: State) -> float:
-        """(U(t)): the law in original states with the n's of Appendix C."""
+        """(U(t)): the law in original states with the n's of Appendix C.
+
+        Parameters
+        ----------
+        s : State
+            The continuous fields, their rates, and X, d.
+
+        Returns
+        -------
+        float
+            The control U.
+        """
         _check_state(s)
         sy, ker, c1bar, e1 = self.sy, self.kernels, self.c1bar, self.sy.eps1
         one, zero = np.array([1.0]), np.array([0.0])

@@ -54,7 +54,18 @@ class ObserverGains:
 
 
 def measurement_map(plant: SemiDiscretePlant) -> np.ndarray:
-    """C_y (3, size): the ideal measurements xi(0), C X, u(0) of the plant state."""
+    """C_y (3, size): the ideal measurements xi(0), C X, u(0) of the plant state.
+
+    Parameters
+    ----------
+    plant : SemiDiscretePlant
+        The plant (its state-to-field maps and its system's C).
+
+    Returns
+    -------
+    numpy.ndarray
+        C_y, shape (3, size of S), rows in the order of :data:`MEASUREMENTS`.
+    """
     sy = plant.system
     return np.vstack([plant.E_xi[0], sy.C[0] @ plant.E_X, plant.E_u[0]])
 
@@ -171,7 +182,21 @@ class ObserverDynamics:
 
     def composite(self, C_y: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Plant + observer with measurements ``y = C_y S`` (ideal by default):
-        ``d/dt [S; S_hat] = A_c [S; S_hat] + B_c U``."""
+        ``d/dt [S; S_hat] = A_c [S; S_hat] + B_c U``.
+
+        Parameters
+        ----------
+        C_y : numpy.ndarray, optional
+            The measurement map, shape (3, size of S); None (default) for the ideal one,
+            :func:`measurement_map` of the plant.
+
+        Returns
+        -------
+        A_c : numpy.ndarray
+            Shape (2 size, 2 size).
+        B_c : numpy.ndarray
+            Shape (2 size, 1).
+        """
         A, B = self.plant.A, self.plant.B
         C_y = measurement_map(self.plant) if C_y is None else C_y
         S = A.shape[0]

@@ -205,21 +205,55 @@ class ContinuousPlant:
         return self.full.grid.N
 
     def temperature(self, x: np.ndarray) -> np.ndarray:
-        """DeltaT [K] at the nodes 0..N-1 of design state(s) ``x`` (zeta, last axis),
-        T(0) = -Gamma X
-        (d = 0) included, T(1) = 0 left out."""
+        """DeltaT [K] at the nodes 0..N-1 of design state(s) ``x`` (zeta, last axis).
+
+        T(0) = -Gamma X (d = 0) included, T(1) = 0 left out.
+
+        Parameters
+        ----------
+        x : numpy.ndarray
+            Design state(s) zeta, (n,) or (..., n).
+
+        Returns
+        -------
+        numpy.ndarray
+            DeltaT at the nodes 0..N-1 [K], (..., N).
+        """
         mo = self.full.model
         x = np.asarray(x) @ self.lift.T
         T0 = -mo.Gamma * x[..., self.index["X"]]
         return np.concatenate([T0[..., None], x[..., self.index["u"]]], axis=-1)
 
     def paper_root_moment(self, x: np.ndarray) -> np.ndarray:
-        """The paper's root moment ``u1_row P`` of design state(s) zeta (its law, in the
-        plant for ``"disk-torque"``)."""
+        """The paper's root moment ``u1_row P`` of design state(s) zeta.
+
+        Its law, in the plant for ``"disk-torque"``.
+
+        Parameters
+        ----------
+        x : numpy.ndarray
+            Design state(s) zeta, (n,) or (..., n).
+
+        Returns
+        -------
+        numpy.ndarray
+            u1 [E I/L], one per state (zero when the model's root is not ``"paper"``).
+        """
         return np.asarray(x) @ self.lift.T @ self.full.u1_row[self.full.keep]
 
     def tip(self, zeta: np.ndarray) -> np.ndarray:
-        """X of design state(s) ``zeta`` (last axis)."""
+        """X of design state(s) ``zeta`` (last axis).
+
+        Parameters
+        ----------
+        zeta : numpy.ndarray
+            Design state(s), (n,) or (..., n).
+
+        Returns
+        -------
+        numpy.ndarray
+            The tip displacement X [L* = 1 m], one per state.
+        """
         return np.asarray(zeta) @ self.lift[self.index["X"]]
 
 
@@ -369,8 +403,28 @@ def _balance(A: np.ndarray) -> np.ndarray:
 
 def hold_response(A: np.ndarray, B: np.ndarray, s: float, t: np.ndarray | None = None
                   ) -> tuple[np.ndarray, np.ndarray]:
-    """``(e^{A s}, Gamma(s) = int_0^s e^{A r} dr B)`` from ``exp([[A, B], [0, 0]] s)``, taken
-    of the balanced ``T^-1 A T`` (``t``: the diagonal of T, default LAPACK's balancing)."""
+    """``(e^{A s}, Gamma(s) = int_0^s e^{A r} dr B)`` from ``exp([[A, B], [0, 0]] s)``.
+
+    Taken of the balanced ``T^-1 A T`` (``t``: the diagonal of T, default LAPACK's balancing).
+
+    Parameters
+    ----------
+    A : numpy.ndarray
+        The plant matrix (n, n).
+    B : numpy.ndarray
+        The input columns (n, k).
+    s : float
+        The time span (time units 1/omega0); 0 gives ``(I, 0)``.
+    t : numpy.ndarray, optional
+        The diagonal (n,) of the balancing T; default LAPACK's balancing of ``A``.
+
+    Returns
+    -------
+    E : numpy.ndarray
+        ``e^{A s}`` (n, n).
+    Gamma : numpy.ndarray
+        ``Gamma(s)`` (n, k).
+    """
     n, k = A.shape[0], B.shape[1]
     if s == 0.0:
         return np.eye(n), np.zeros((n, k))
@@ -437,9 +491,33 @@ class SampledPlant:
 
 def sampled_matrices(A: np.ndarray, B: np.ndarray, C: np.ndarray, h: float, du: float,
                      dy: float) -> tuple[np.ndarray, ...]:
-    """``(Phi, Gamma0, Gamma1, Cx, Cm, D, Gamma(h))`` of the sampled-data model (module
-    docstring) of ``x' = A x + B u``, ``y = C x`` for the period h, input delay du and
-    measurement delay dy (0 <= du, dy <= h; not checked here: :func:`sample` checks)."""
+    """``(Phi, Gamma0, Gamma1, Cx, Cm, D, Gamma(h))`` of the sampled-data model.
+
+    The model of the module docstring of ``x' = A x + B u``, ``y = C x`` for the period h,
+    input delay du and measurement delay dy (0 <= du, dy <= h; not checked here:
+    :func:`sample` checks).
+
+    Parameters
+    ----------
+    A : numpy.ndarray
+        The plant matrix (n, n).
+    B : numpy.ndarray
+        The input columns (n, n_u).
+    C : numpy.ndarray
+        The measurement rows (n_y, n).
+    h : float
+        The period (time units 1/omega0), > 0.
+    du : float
+        The input delay delta_u, in [0, h].
+    dy : float
+        The measurement delay delta_y, in [0, h].
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``Phi`` (n, n), ``Gamma0``, ``Gamma1`` (n, n_u), ``Cx`` (n_y, n), ``Cm``, ``D``
+        (n_y, n_u) and ``Gamma(h)`` (n, n_u).
+    """
     t = _balance(A)
 
     def resp(s):
@@ -458,9 +536,26 @@ def sampled_matrices(A: np.ndarray, B: np.ndarray, C: np.ndarray, h: float, du: 
 
 def sample(plant: ContinuousPlant, period: float, *, input_delay: float = 0.0,
            measurement_delay: float = 0.0) -> SampledPlant:
-    """The exact sampled-data model (module docstring) of ``plant`` for a controller of
-    period ``period`` (h > 0), input delay ``input_delay`` and measurement delay
-    ``measurement_delay`` (each in [0, h]; time units 1/omega0).
+    """The exact sampled-data model (module docstring) of ``plant``.
+
+    For a controller of period ``period`` (h > 0), input delay ``input_delay`` and measurement
+    delay ``measurement_delay`` (each in [0, h]; time units 1/omega0).
+
+    Parameters
+    ----------
+    plant : ContinuousPlant
+        The continuous plant (:func:`continuous_plant`).
+    period : float
+        The controller period h > 0 (time units 1/omega0).
+    input_delay : float
+        delta_u in [0, h]: the delay from sampling to the command reaching the plant.
+    measurement_delay : float
+        delta_y in [0, h]: how long before t_k the measurement y_k is taken.
+
+    Returns
+    -------
+    SampledPlant
+        The sampled-data model.
 
     Raises
     ------
@@ -519,6 +614,23 @@ class DigitalWeights(Record):
         object.__setattr__(self, "input", v)
 
     def R(self, n_u: int) -> np.ndarray:
+        """The input weight R = diag(rho) (before the factor h of the design).
+
+        Parameters
+        ----------
+        n_u : int
+            The number of inputs.
+
+        Returns
+        -------
+        numpy.ndarray
+            R (n_u, n_u).
+
+        Raises
+        ------
+        ParameterError
+            If ``input`` is a tuple without exactly ``n_u`` entries.
+        """
         v = self.input
         if isinstance(v, tuple):
             if len(v) != n_u:
@@ -582,11 +694,39 @@ def _dare(A, B, Q, R, key: str) -> tuple[np.ndarray, np.ndarray, float]:
 
 def dlqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray
          ) -> tuple[np.ndarray, np.ndarray, float]:
-    """Discrete LQR of ``x_{k+1} = A x_k + B u_k`` with cost ``sum x^T Q x + u^T R u``:
+    """Discrete LQR of ``x_{k+1} = A x_k + B u_k`` with cost ``sum x^T Q x + u^T R u``.
+
     ``(F, X, residual)`` with ``u = F x`` (``F = -(R + B^T X B)^-1 B^T X A``), X the
     stabilising DARE solution and its relative residual (:func:`dare_residual`, balanced
     coordinates).  The Kalman predictor gain of ``(A, C)`` with noise covariances ``W``,
-    ``V`` is ``-dlqr(A.T, C.T, W, V)[0].T`` (``x_hat+ = A x_hat + L (y - C x_hat)``)."""
+    ``V`` is ``-dlqr(A.T, C.T, W, V)[0].T`` (``x_hat+ = A x_hat + L (y - C x_hat)``).
+
+    Parameters
+    ----------
+    A : numpy.ndarray
+        The discrete plant (n, n).
+    B : numpy.ndarray
+        The input columns (n, k).
+    Q : numpy.ndarray
+        The state weight (n, n), symmetric positive semidefinite.
+    R : numpy.ndarray
+        The input weight (k, k), symmetric positive definite.
+
+    Returns
+    -------
+    F : numpy.ndarray
+        The gain (k, n).
+    X : numpy.ndarray
+        The stabilising DARE solution (n, n).
+    residual : float
+        The relative DARE residual.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``Q`` when the DARE has no stabilising solution (or naming a matrix that is
+        not a real 2-D array).
+    """
     A = check.real_array("A", A, ndim=2)
     B = check.real_array("B", B, ndim=2)
     X, K, res = _dare(A, B, check.real_array("Q", Q, ndim=2), check.real_array("R", R, ndim=2),
@@ -595,7 +735,26 @@ def dlqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray
 
 
 def dare_residual(A, B, Q, R, X) -> float:
-    """``||A^T X A - X - A^T X B (R + B^T X B)^-1 B^T X A + Q||_1`` over the terms' norms."""
+    """``||A^T X A - X - A^T X B (R + B^T X B)^-1 B^T X A + Q||_1`` over the terms' norms.
+
+    Parameters
+    ----------
+    A : numpy.ndarray
+        The discrete plant (n, n).
+    B : numpy.ndarray
+        The input columns (n, k).
+    Q : numpy.ndarray
+        The state weight (n, n).
+    R : numpy.ndarray
+        The input weight (k, k).
+    X : numpy.ndarray
+        The candidate DARE solution (n, n).
+
+    Returns
+    -------
+    float
+        The residual's 1-norm over the sum of the four terms' 1-norms (0 if they are all 0).
+    """
     AXA = A.T @ X @ A
     BXA = B.T @ X @ A
     G = BXA.T @ np.linalg.solve(R + B.T @ X @ B, BXA)
@@ -719,8 +878,29 @@ def _compatible(ctrl: DigitalController, plant: SampledPlant) -> None:
 
 
 def closed_loop(ctrl: DigitalController, plant: SampledPlant | None = None) -> np.ndarray:
-    """The sampled closed loop on ``(x_k, m_k, x_hat_k)`` (module docstring): the controller
-    on ``plant`` (default: its own model), one step per controller period."""
+    """The sampled closed loop on ``(x_k, m_k, x_hat_k)`` (module docstring).
+
+    The controller on ``plant`` (default: its own model), one step per controller period.
+
+    Parameters
+    ----------
+    ctrl : DigitalController
+        The controller (:func:`design_lqg`).
+    plant : SampledPlant, optional
+        The sampled plant it acts on, with the controller's inputs and sensors; default the
+        controller's own model.
+
+    Returns
+    -------
+    numpy.ndarray
+        The one-step matrix, (n_p + n_u + n) square (n_p the plant's states, n the
+        controller's).
+
+    Raises
+    ------
+    ParameterError
+        If ``plant`` has other inputs or sensors than the controller.
+    """
     check.instance("ctrl", ctrl, DigitalController, "a DigitalController (design_lqg)")
     plant = ctrl.model if plant is None else check.instance("plant", plant, SampledPlant,
                                                             "a SampledPlant")
@@ -752,7 +932,20 @@ class LoopRate(Record):
 
 
 def loop_rate(ctrl: DigitalController, plant: SampledPlant | None = None) -> LoopRate:
-    """:class:`LoopRate` of :func:`closed_loop` (eigenvalues of the balanced matrix)."""
+    """:class:`LoopRate` of :func:`closed_loop` (eigenvalues of the balanced matrix).
+
+    Parameters
+    ----------
+    ctrl : DigitalController
+        The controller.
+    plant : SampledPlant, optional
+        The sampled plant (its period is the loop's); default the controller's own model.
+
+    Returns
+    -------
+    LoopRate
+        The spectral radius, the rate ``log(radius) / period``, stability and the period.
+    """
     M = closed_loop(ctrl, plant)
     r = float(np.abs(np.linalg.eigvals(M)).max())
     h = ctrl.period if plant is None else plant.period
@@ -761,11 +954,30 @@ def loop_rate(ctrl: DigitalController, plant: SampledPlant | None = None) -> Loo
 
 def delay_margin(ctrl: DigitalController, plant: ContinuousPlant | None = None, *,
                  channel: str = "input", tol: float = 1e-3) -> float:
-    """The largest extra delay (time units) on ``channel`` (``"input"`` or ``"measurement"``)
-    the fixed controller survives on ``plant`` (default: its own model's continuous plant),
-    found by bisection of the spectral radius on [0, h - design delay] (the model's limit);
-    returns that limit when the loop is stable all the way (a lower bound then), and -inf when
-    the loop is unstable at zero extra delay."""
+    """The largest extra delay (time units) on ``channel`` the fixed controller survives.
+
+    On ``plant`` (default: its own model's continuous plant), found by bisection of the
+    spectral radius on [0, h - design delay] (the model's limit); returns that limit when the
+    loop is stable all the way (a lower bound then), and -inf when the loop is unstable at
+    zero extra delay.
+
+    Parameters
+    ----------
+    ctrl : DigitalController
+        The controller (its period and design delays are kept).
+    plant : ContinuousPlant, optional
+        The continuous plant, sampled with the controller's period and the delays tried;
+        default the controller's own model's.
+    channel : str
+        ``"input"`` or ``"measurement"``: which delay is increased.
+    tol : float
+        The bisection's width (time units 1/omega0).
+
+    Returns
+    -------
+    float
+        The extra delay, in [0, h - design delay], or -inf.
+    """
     check.instance("ctrl", ctrl, DigitalController, "a DigitalController")
     channel = check.one_of("channel", channel, ("input", "measurement"))
     c = ctrl.model
@@ -918,7 +1130,22 @@ def low_mode_state(plant: ContinuousPlant, count: int = 4, tip: float = 1e-3) ->
     (d-off states of the paper's open loop ``A`` with U = 0, whatever ``plant.inputs``, so
     both input variants start from the same state), real parts, each normalised to unit
     energy (``x^T Q_E x = 1``) with a positive tip displacement, summed and scaled so that
-    X = ``tip`` (1e-3: 1 mm, L* = 1 m)."""
+    X = ``tip`` (1e-3: 1 mm, L* = 1 m).
+
+    Parameters
+    ----------
+    plant : ContinuousPlant
+        The plant whose design state is returned.
+    count : int
+        Number of low modes summed, >= 1.
+    tip : float
+        The tip displacement X of the result [L* = 1 m], non-zero.
+
+    Returns
+    -------
+    numpy.ndarray
+        The design state zeta (n,).
+    """
     check.instance("plant", plant, ContinuousPlant, "a ContinuousPlant")
     count = check.integer("count", count, minimum=1)
     tip = check.real("tip", tip, nonzero=True)
@@ -948,7 +1175,22 @@ def low_mode_state(plant: ContinuousPlant, count: int = 4, tip: float = 1e-3) ->
 
 def with_plant(plant: ContinuousPlant, model: TimoshenkoModel, nx: int | None = None
                ) -> ContinuousPlant:
-    """``plant``'s inputs and sensors on another model (changed blade) or grid (nx)."""
+    """``plant``'s inputs and sensors on another model (changed blade) or grid (nx).
+
+    Parameters
+    ----------
+    plant : ContinuousPlant
+        The plant whose inputs and sensors are kept.
+    model : TimoshenkoModel
+        The full model of the new plant.
+    nx : int, optional
+        The Chebyshev grid's nx; default ``plant``'s.
+
+    Returns
+    -------
+    ContinuousPlant
+        The new plant (:func:`continuous_plant`, reduced).
+    """
     return continuous_plant(model, plant.nx if nx is None else nx, inputs=plant.inputs,
                             sensors=plant.sensors)
 
@@ -970,6 +1212,27 @@ def plant_in_units_of(scenario: Any, reference: Any, nx: int, *, inputs: str = "
     Inputs: U_g' = U_g T_ref / T (T = J* omega0^2 / 2, the torque per U_g), u1' = u1 M_ref / M
     (M = E I / L); measurements: X unchanged (L* = 1 m), z_ref = z' omega0 / omega0_ref, the
     root moment M / M_ref times the plant's.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario of the plant: a blade scenario with ``[model] kind = "timoshenko"``
+        (its blade and full model).
+    reference : Scenario
+        The scenario whose blade sets the units (the design's).
+    nx : int
+        The Chebyshev grid's nx.
+    inputs : str
+        One of :data:`INPUTS`.
+    sensors : tuple of str
+        A non-empty subset of :data:`SENSORS`.
+
+    Returns
+    -------
+    plant : ContinuousPlant
+        The plant with inputs and measurements in the reference's units.
+    time_factor : float
+        ``omega0 / omega0_ref``.
     """
     u, r = _units(scenario), _units(reference)
     p = continuous_plant(full_model(scenario), nx, inputs=inputs, sensors=sensors)

@@ -118,8 +118,32 @@ def _canonical(v: np.ndarray, cp: dg.ContinuousPlant) -> np.ndarray:
 
 def reduce_plant(cp: dg.ContinuousPlant, cutoff: float | None = None, *,
                  factor: float = 1.5) -> ReducedPlant:
-    """The modal truncation of ``cp`` (module docstring): every mode with |lambda| <=
-    ``cutoff`` (default ``factor`` x the largest unstable |lambda|) and every unstable mode."""
+    """The modal truncation of ``cp`` (module docstring).
+
+    Every mode with |lambda| <= ``cutoff`` (default ``factor`` x the largest unstable
+    |lambda|) and every unstable mode.
+
+    Parameters
+    ----------
+    cp : ContinuousPlant
+        The design plant (:func:`thermobeam.digital.lqg.continuous_plant`).
+    cutoff : float, optional
+        The |lambda| cutoff (1/time units), > 0; default ``factor`` x the largest unstable
+        |lambda|.
+    factor : float
+        The multiple of the largest unstable |lambda| used when ``cutoff`` is omitted.
+
+    Returns
+    -------
+    ReducedPlant
+        The reduced model, its modal basis, projector and kept eigenvalues.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``cutoff``, when it is omitted and the plant has no unstable mode, or when a
+        cluster of repeated eigenvalues cannot be separated.
+    """
     check.instance("cp", cp, dg.ContinuousPlant, "a ContinuousPlant (continuous_plant)")
     A = np.asarray(cp.A)
     lam, Wl, Vr = scipy.linalg.eig(A, left=True, right=True)
@@ -192,9 +216,31 @@ def design_reduced(rp: ReducedPlant, period: float = 0.1, *, input_delay: float 
                    measurement_delay: float = 0.05,
                    weights: dg.DigitalWeights = REDUCED_WEIGHTS,
                    noise: dg.SensorNoise = REDUCED_NOISE) -> dg.DigitalController:
-    """The LQG on the exactly sampled reduced model (module docstring); a
-    :class:`~thermobeam.digital.lqg.DigitalController` whose model is the reduced sampled plant
-    (its state is (q_hat, m))."""
+    """The LQG on the exactly sampled reduced model (module docstring).
+
+    A :class:`~thermobeam.digital.lqg.DigitalController` whose model is the reduced sampled
+    plant (its state is (q_hat, m)).
+
+    Parameters
+    ----------
+    rp : ReducedPlant
+        The reduced plant (:func:`reduce_plant`).
+    period : float
+        The controller period h > 0 (time units 1/omega0).
+    input_delay : float
+        delta_u in [0, h].
+    measurement_delay : float
+        delta_y in [0, h].
+    weights : DigitalWeights
+        LQR weights (default :data:`REDUCED_WEIGHTS`).
+    noise : SensorNoise
+        Kalman noise levels (default :data:`REDUCED_NOISE`).
+
+    Returns
+    -------
+    DigitalController
+        The controller on the reduced model.
+    """
     check.instance("rp", rp, ReducedPlant, "a ReducedPlant (reduce_plant)")
     sp = dg.sample(rp.plant, period, input_delay=input_delay,
                    measurement_delay=measurement_delay)
@@ -202,8 +248,28 @@ def design_reduced(rp: ReducedPlant, period: float = 0.1, *, input_delay: float 
 
 
 def reduced_closed_loop(ctrl: dg.DigitalController, plant: dg.SampledPlant) -> np.ndarray:
-    """The sampled loop of the (reduced) controller ``ctrl`` with the sampled ``plant`` (full
-    order, any grid or parameters), on ``(x, m, q_hat)`` (module docstring)."""
+    """The sampled loop of the (reduced) controller ``ctrl`` with the sampled ``plant``.
+
+    The plant of full order, any grid or parameters; the loop on ``(x, m, q_hat)`` (module
+    docstring).
+
+    Parameters
+    ----------
+    ctrl : DigitalController
+        The reduced controller (:func:`design_reduced`).
+    plant : SampledPlant
+        The sampled full plant, with the controller's inputs and sensors.
+
+    Returns
+    -------
+    numpy.ndarray
+        The one-step matrix, (n + n_u + r) square.
+
+    Raises
+    ------
+    ParameterError
+        If ``plant`` has other inputs or sensors than the controller.
+    """
     c = ctrl.model
     pp = plant.plant
     if pp.inputs != c.plant.inputs or pp.sensors != c.plant.sensors:
@@ -239,7 +305,20 @@ def reduced_closed_loop(ctrl: dg.DigitalController, plant: dg.SampledPlant) -> n
 
 def reduced_loop_rate(ctrl: dg.DigitalController, plant: dg.SampledPlant) -> dg.LoopRate:
     """Spectral radius and rate ``log(rho) / h`` (the plant's period) of
-    :func:`reduced_closed_loop`."""
+    :func:`reduced_closed_loop`.
+
+    Parameters
+    ----------
+    ctrl : DigitalController
+        The reduced controller.
+    plant : SampledPlant
+        The sampled full plant.
+
+    Returns
+    -------
+    LoopRate
+        The spectral radius, the rate, stability and the plant's period.
+    """
     ev = np.linalg.eigvals(reduced_closed_loop(ctrl, plant))
     rho = float(np.abs(ev).max())
     return dg.LoopRate(rho, float(np.log(rho) / plant.period), bool(rho < 1.0), plant.period)
@@ -247,8 +326,25 @@ def reduced_loop_rate(ctrl: dg.DigitalController, plant: dg.SampledPlant) -> dg.
 
 def extra_delay_margin(ctrl: dg.DigitalController, plant: dg.ContinuousPlant, *,
                        tol: float = 2e-3) -> float:
-    """The largest extra input delay the controller survives on the full ``plant`` (bisection
-    on [0, h - delta_u]; the limit when stable throughout, -inf when unstable at zero)."""
+    """The largest extra input delay the controller survives on the full ``plant``.
+
+    By bisection on [0, h - delta_u]; the limit when stable throughout, -inf when unstable at
+    zero.
+
+    Parameters
+    ----------
+    ctrl : DigitalController
+        The reduced controller (its period and design delays are kept).
+    plant : ContinuousPlant
+        The full continuous plant, sampled at each delay tried.
+    tol : float
+        The bisection's width (time units 1/omega0).
+
+    Returns
+    -------
+    float
+        The extra input delay, in [0, h - delta_u], or -inf.
+    """
     c = ctrl.model
     h, du, dy = c.period, c.input_delay, c.measurement_delay
 

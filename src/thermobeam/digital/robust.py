@@ -394,7 +394,22 @@ def _start(scenario: Any, settings: RobustSettings
 
 def training_blocks(scenario: Any, model: dg.SampledPlant, settings: RobustSettings
                     ) -> list[_LoopBlocks]:
-    """The loop blocks of every training plant (:func:`perturbed_plant`) of ``settings``."""
+    """The loop blocks of every training plant (:func:`perturbed_plant`) of ``settings``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The design scenario (a blade on the full Timoshenko model).
+    model : SampledPlant
+        The controller's sampled reduced model.
+    settings : RobustSettings
+        The grid, clock, inputs and training set.
+
+    Returns
+    -------
+    list of _LoopBlocks
+        One per training plant, in the order of ``settings.training``.
+    """
     return [_blocks(model, perturbed_plant(
         scenario, p, settings.nx, period=settings.period, input_delay=settings.input_delay,
         measurement_delay=settings.measurement_delay, inputs=settings.inputs))
@@ -471,7 +486,17 @@ def design_robust(scenario: Any, settings: RobustSettings = RobustSettings(), *,
 
 def save_design(design: RobustDesign, path: str | Path, *, scenario_name: str) -> None:
     """Write ``design``'s gains, kept eigenvalues, reduced input and output columns and
-    settings to ``path`` (JSON; :data:`STORED_DESIGN` for the preset)."""
+    settings to ``path`` (JSON; :data:`STORED_DESIGN` for the preset).
+
+    Parameters
+    ----------
+    design : RobustDesign
+        The design to store (its training rates and design time are written too).
+    path : str or Path
+        The JSON file written (overwritten if it exists).
+    scenario_name : str
+        The name of the design's scenario, recorded in the file.
+    """
     c = design.controller
     red = design.reduced.plant
     doc = {"scenario": scenario_name, "settings": design.settings.to_dict(),
@@ -506,7 +531,22 @@ def load_design(scenario: Any, settings: RobustSettings = RobustSettings(),
     (:attr:`RobustSettings.problem`: the optimiser's settings may differ), and the reduced
     model rebuilt from
     ``scenario`` must have the stored kept eigenvalues, input and output columns (relative
-    :data:`STORED_TOLERANCE`)."""
+    :data:`STORED_TOLERANCE`).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The design scenario (a blade on the full Timoshenko model).
+    settings : RobustSettings
+        The problem the design must solve.
+    path : str or Path
+        The stored design (JSON written by :func:`save_design`).
+
+    Returns
+    -------
+    RobustDesign or None
+        The design with the stored gains (``stored=True``, start rates NaN), or None.
+    """
     doc = json.loads(Path(path).read_text(encoding="utf-8"))
     if _settings_from(doc["settings"]).problem != settings.problem:
         return None
@@ -527,8 +567,25 @@ def load_design(scenario: Any, settings: RobustSettings = RobustSettings(),
 
 def preset_controller(scenario: Any, settings: RobustSettings = RobustSettings(), *,
                       log: Callable[[str], None] | None = None) -> RobustDesign:
-    """The robust design of ``scenario`` with ``settings``: the stored one where it applies
-    (:func:`load_design`), else :func:`design_robust` (minutes)."""
+    """The robust design of ``scenario`` with ``settings``.
+
+    The stored one where it applies (:func:`load_design`), else :func:`design_robust`
+    (minutes).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The design scenario (a blade on the full Timoshenko model).
+    settings : RobustSettings
+        What to design.
+    log : callable, optional
+        Passed to :func:`design_robust` (one line per smoothing stage) when it designs.
+
+    Returns
+    -------
+    RobustDesign
+        The stored or the new design.
+    """
     check.instance("settings", settings, RobustSettings, "RobustSettings")
     if STORED_DESIGN.exists():
         stored = load_design(scenario, settings)
@@ -549,8 +606,27 @@ class RateTable(Record):
 
 def rates_on(ctrl: dg.DigitalController, scenario: Any, perturbations: Sequence[Perturbation],
              nx: int) -> RateTable:
-    """The rate of the (reduced) controller ``ctrl`` on the full plant of ``scenario`` at grid
-    ``nx`` under each perturbation (:func:`perturbed_plant` with the controller's clock)."""
+    """The rate of the (reduced) controller ``ctrl`` on the full plant of ``scenario``.
+
+    At grid ``nx`` under each perturbation (:func:`perturbed_plant` with the controller's
+    clock).
+
+    Parameters
+    ----------
+    ctrl : DigitalController
+        The reduced controller (its period, delays and inputs are used).
+    scenario : Scenario
+        The design scenario (a blade on the full Timoshenko model).
+    perturbations : sequence of Perturbation
+        The plants to test.
+    nx : int
+        The plants' grid.
+
+    Returns
+    -------
+    RateTable
+        Per perturbation its label, the rate log(spectral radius) / h and stability.
+    """
     c = ctrl.model
     out = []
     for p in perturbations:

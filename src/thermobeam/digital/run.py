@@ -156,8 +156,21 @@ class DigitalRun:
         return ds
 
     def write(self, directory: str | Path) -> list[Path]:
-        """``results.nc`` (:meth:`to_dataset`) and ``summary.json`` (the summary and the
-        scenario's configuration) in ``directory``, each written atomically."""
+        """``results.nc`` (:meth:`to_dataset`) and ``summary.json`` in ``directory``.
+
+        ``summary.json`` holds the summary and the scenario's configuration; each file is
+        written atomically.
+
+        Parameters
+        ----------
+        directory : str or Path
+            The output directory.
+
+        Returns
+        -------
+        list of Path
+            The paths written: ``results.nc`` and ``summary.json``.
+        """
         d = Path(directory)
         doc = {"summary": self.summary.to_dict(),
                "configuration": scenario_configuration(self.scenario)}
@@ -168,8 +181,33 @@ class DigitalRun:
 def digital_settings(scenario: Any, *, period: float | None = None,
                      input_delay: float | None = None,
                      measurement_delay: float | None = None) -> rb.RobustSettings:
-    """The robust design's settings for a run: the defaults (h = 0.1, delta_u = delta_y =
-    0.05), with the given clock values instead (each checked, named by its flag)."""
+    """The robust design's settings for a run.
+
+    The defaults (h = 0.1, delta_u = delta_y = 0.05), with the given clock values instead
+    (each checked, named by its flag).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario of the run; not read (the settings start from the defaults of
+        :class:`~thermobeam.digital.robust.RobustSettings`).
+    period : float, optional
+        The control period h > 0 (time units 1/omega0; flag ``--control-period``).
+    input_delay : float, optional
+        delta_u in [0, h] (flag ``--input-delay``).
+    measurement_delay : float, optional
+        delta_y in [0, h] (flag ``--measurement-delay``).
+
+    Returns
+    -------
+    RobustSettings
+        The default settings with the given values replaced.
+
+    Raises
+    ------
+    ParameterError
+        Naming the flag, for a value out of range or a delay above the period.
+    """
     base = rb.RobustSettings()
     given = {"period": ("--control-period", period), "input_delay": ("--input-delay",
                                                                     input_delay),

@@ -152,6 +152,18 @@ class ZeroPolicy(Policy):
         self.name, self.observation, self.n_u = "zero", ObservationKind.MEASUREMENTS, n_u
 
     def act(self, obs: np.ndarray) -> np.ndarray:
+        """Zero actions, one row per observation.
+
+        Parameters
+        ----------
+        obs : ndarray
+            A batch of observations (one row per environment); only its length is used.
+
+        Returns
+        -------
+        ndarray, (num_envs, n_u)
+            Zeros.
+        """
         return np.zeros((np.shape(obs)[0], self.n_u))
 
 
@@ -171,6 +183,18 @@ class StateFeedbackPolicy(Policy):
         self.name, self.observation, self.n_u = name, ObservationKind.STATE, self.F_T.shape[1]
 
     def act(self, obs: np.ndarray) -> np.ndarray:
+        """``u = F s`` for each observed state.
+
+        Parameters
+        ----------
+        obs : ndarray, (num_envs, obs_dim)
+            A batch of state observations (one row per environment).
+
+        Returns
+        -------
+        ndarray, (num_envs, n_u)
+            The actions.
+        """
         return np.asarray(obs) @ self.F_T
 
 
@@ -239,10 +263,30 @@ class ObserverPolicy(Policy):
         return cls(E, G_u, G_y, F, name, initial)
 
     def reset(self, num_envs: int) -> None:
+        """Start ``num_envs`` episodes: every estimate set to ``initial`` (S_hat_0).
+
+        Parameters
+        ----------
+        num_envs : int
+            The batch size of the following :meth:`act` calls.
+        """
         self._W = np.zeros((num_envs, self.M_T.shape[0]))
         self._W[:, : self.n] = self.initial
 
     def act(self, obs: np.ndarray) -> np.ndarray:
+        """``u_k = F S_hat_k``, then the estimates advanced to ``S_hat_{k+1}`` with ``y_k``.
+
+        Parameters
+        ----------
+        obs : ndarray, (num_envs, n_y)
+            The measurements y_k (one row per environment; the batch of the last
+            :meth:`reset`).
+
+        Returns
+        -------
+        ndarray, (num_envs, n_u)
+            The actions u_k.
+        """
         W, n, k = self._W, self.n, self.n_u
         u = W[:, :n] @ self.F_T
         W[:, n:n + k] = u
@@ -277,10 +321,30 @@ class DigitalLQGPolicy(Policy):
         self._first = True
 
     def reset(self, num_envs: int) -> None:
+        """Start ``num_envs`` episodes: estimate and memory zero, so that ``u_0 = 0``.
+
+        Parameters
+        ----------
+        num_envs : int
+            The batch size of the following :meth:`act` calls.
+        """
         self._W = np.zeros((num_envs, self.P_T.shape[0]))
         self._first = True
 
     def act(self, obs: np.ndarray) -> np.ndarray:
+        """``u_k = F (x_hat_k, m_k)``, the estimate corrected by ``y_k`` (not at k = 0).
+
+        Parameters
+        ----------
+        obs : ndarray, (num_envs, n_y)
+            The measurements y_k (one row per environment; the batch of the last
+            :meth:`reset`); the first call after a reset does not use them.
+
+        Returns
+        -------
+        ndarray, (num_envs, n_u)
+            The actions u_k.
+        """
         W, n, k = self._W, self.n, self.n_u
         if not self._first:
             W[:, n + 2 * k:] = obs
@@ -319,6 +383,19 @@ class LinearPolicy(Policy):
         self.n_u = self.K.shape[-2]
 
     def act(self, obs: np.ndarray) -> np.ndarray:
+        """``u = u_scale * (K (y / y_scale))`` for each measurement row.
+
+        Parameters
+        ----------
+        obs : ndarray, (num_envs, n_y)
+            The measurements y (one row per environment; with a batch of gains, one row
+            per gain).
+
+        Returns
+        -------
+        ndarray, (num_envs, n_u)
+            The actions.
+        """
         y = np.asarray(obs) / self.y_scale
         if self.K.ndim == 2:
             return (y @ self.K.T) * self.u_scale

@@ -114,7 +114,19 @@ def interrupt_handling(grace: float = GRACE_S) -> Iterator[list[str]]:
     """SIGINT and SIGTERM raise :class:`Interrupted` inside the block, deferred in critical
     sections; the watchdog ends the process ``grace`` seconds after the first signal if it has
     not ended by then.  Yields the journal: one line per top-level run directory, saying what
-    was published or kept.  Does nothing outside the main thread."""
+    was published or kept.  Does nothing outside the main thread.
+
+    Parameters
+    ----------
+    grace : float, default GRACE_S
+        Seconds after the first SIGINT/SIGTERM at which the watchdog ends a process that is
+        still running.
+
+    Yields
+    ------
+    list of str
+        The journal (filled as runs publish or keep their directories).
+    """
     if not _main_thread() or _state.active:
         yield _state.journal if _state.journal is not None else []
         return
@@ -203,7 +215,13 @@ _paused: set[str] = set()
 def pause_point(name: str) -> None:
     """Test hook: with ``THERMOBEAM_TEST_PAUSE_AT=<name>[:<seconds>]`` in the environment, say
     ``thermobeam: test pause at <name>`` on stderr and sleep (default 1 s) the first time the
-    process reaches the point ``name``, so that a test can send a signal there."""
+    process reaches the point ``name``, so that a test can send a signal there.
+
+    Parameters
+    ----------
+    name : str
+        The point's name, matched against the ``<name>`` of ``THERMOBEAM_TEST_PAUSE_AT``.
+    """
     point, _, seconds = os.environ.get("THERMOBEAM_TEST_PAUSE_AT", "").partition(":")
     if point != name or name in _paused:
         return
@@ -233,7 +251,18 @@ def _remove(path: Path) -> None:
 @contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """A temporary name beside ``path`` for a writer that takes a path: on success the file is
-    flushed to disk and renamed to ``path``; on failure it is removed and ``path`` untouched."""
+    flushed to disk and renamed to ``path``; on failure it is removed and ``path`` untouched.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The file to write.
+
+    Yields
+    ------
+    pathlib.Path
+        The temporary path to write to (``.<name>.tmp-<pid>`` in the directory of ``path``).
+    """
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     _unfinished.add(tmp)
@@ -248,14 +277,40 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
 
 
 def atomic_write_text(path: str | Path, text: str) -> Path:
+    """Write ``text`` to ``path`` atomically (:func:`atomic_path`).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The file to write.
+    text : str
+        Its content.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
     with atomic_path(path) as tmp:
         tmp.write_text(text)
     return Path(path)
 
 
 def atomic_write_netcdf(dataset: Any, path: str | Path) -> Path:
-    """``dataset.to_netcdf(path)`` (netCDF4 engine), atomic and never interrupted halfway
-    (measured: 0.07 s to write and 0.08 s to flush 50 MB, the largest run of ``reproduce``)."""
+    """``dataset.to_netcdf(path)`` (netCDF4 engine), atomic and never interrupted halfway.
+
+    Parameters
+    ----------
+    dataset : xarray.Dataset
+        The data to write (anything with a ``to_netcdf(path, engine=...)``).
+    path : str or pathlib.Path
+        The netCDF file to write.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
     with critical_section(), atomic_path(path) as tmp:
         dataset.to_netcdf(tmp, engine="netcdf4")
         pause_point("netcdf")
@@ -263,7 +318,22 @@ def atomic_write_netcdf(dataset: Any, path: str | Path) -> Path:
 
 
 def atomic_savefig(fig: Any, path: str | Path, **kwargs: Any) -> Path:
-    """``fig.savefig(path, **kwargs)``, atomic; the format is the suffix of ``path``."""
+    """``fig.savefig(path, **kwargs)``, atomic; the format is the suffix of ``path``.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure to save (anything with a ``savefig``).
+    path : str or pathlib.Path
+        The file to write; its suffix names the format (``png`` if it has none).
+    **kwargs
+        Passed on to ``fig.savefig``.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path`` as a :class:`~pathlib.Path`.
+    """
     path = Path(path)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", **kwargs)
@@ -286,7 +356,28 @@ def prepare_output(path: str | Path, overwrite: bool = False, key: str = "--out"
     unless ``overwrite`` (never the current directory or one above it).  Creates nothing that
     stays: a probe directory is made and removed in the nearest existing parent, because
     permission bits do not tell (root passes ``os.access`` everywhere, and /proc or a read-only
-    mount refuse anyway); raises :class:`ParameterError` naming ``key``."""
+    mount refuse anyway); raises :class:`ParameterError` naming ``key``.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The output directory (``~`` expanded).
+    overwrite : bool, default False
+        Whether a non-empty directory (an earlier run) may be replaced.
+    key : str, default "--out"
+        How errors name ``path``; one starting with ``--`` makes the hint say ``--overwrite``,
+        any other ``overwrite=True``.
+
+    Returns
+    -------
+    pathlib.Path
+        The resolved absolute directory.
+
+    Raises
+    ------
+    ParameterError
+        If the directory cannot be used (module docstring; named ``key``).
+    """
     try:
         target = Path(path).expanduser().resolve()
     except (OSError, RuntimeError) as exc:
@@ -369,7 +460,18 @@ class RunDirectory:
         self._nested = False  # inside another run's staging: its publish is not the user's
 
     def final(self, staged: Path) -> Path:
-        """Where a file written at ``staged`` is after publishing (as the caller named it)."""
+        """Where a file written at ``staged`` is after publishing (as the caller named it).
+
+        Parameters
+        ----------
+        staged : pathlib.Path
+            A path inside the staging directory :attr:`path`.
+
+        Returns
+        -------
+        pathlib.Path
+            The same path below the target as the caller gave it.
+        """
         return self.given / Path(staged).relative_to(self.path)
 
     def __enter__(self) -> Self:
@@ -425,7 +527,20 @@ class RunDirectory:
 
     def publish(self, incomplete: str | None = None) -> None:
         """Replace the target by the staged run (the sequence of the module docstring); with
-        ``incomplete`` (the reason), mark it incomplete first."""
+        ``incomplete`` (the reason), mark it incomplete first.
+
+        Parameters
+        ----------
+        incomplete : str, optional
+            The reason the run is incomplete, written to ``status.json``; None (default)
+            publishes a complete run.
+
+        Raises
+        ------
+        ParameterError
+            If the target was filled by another process during the run and ``overwrite`` is
+            off.
+        """
         with critical_section():
             if incomplete is not None:
                 self._mark_incomplete(incomplete)

@@ -18,7 +18,20 @@ import numpy as np
 
 
 def jsonable(obj: Any) -> Any:
-    """``obj`` as plain JSON data (dicts, lists, numbers, strings, None)."""
+    """``obj`` as plain JSON data (dicts, lists, numbers, strings, None).
+
+    Parameters
+    ----------
+    obj : Any
+        A dataclass instance (field by field), dict (keys as strings), list, tuple, numpy
+        array or scalar, complex number, callable (by its ``__name__``) or plain value; nested
+        values are converted alike.
+
+    Returns
+    -------
+    Any
+        The JSON data: complex numbers as ``{"real": ..., "imag": ...}``, NaN and inf as None.
+    """
     if is_dataclass(obj) and not isinstance(obj, type):
         # Field by field (not dataclasses.asdict): asdict deep-copies every value first.
         return {f.name: jsonable(getattr(obj, f.name)) for f in fields(obj)}

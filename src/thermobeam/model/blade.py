@@ -332,11 +332,33 @@ class Blade:
         return (self.k1_eff - self.s * self.scenario.k2) / (2.0 * self.s)
 
     def phi1(self, x):
-        """phi1(x) = exp(a_s x) (trm1)."""
+        """phi1(x) = exp(a_s x) (trm1).
+
+        Parameters
+        ----------
+        x : array_like
+            Dimensionless positions along the blade (x in [0, 1]).
+
+        Returns
+        -------
+        numpy.ndarray
+            phi1 at ``x``, of the shape of ``x``.
+        """
         return np.exp(self.a_s * np.asarray(x, dtype=float))
 
     def phi2(self, x):
-        """phi2(x) = exp(-a_r x) (trm0)."""
+        """phi2(x) = exp(-a_r x) (trm0).
+
+        Parameters
+        ----------
+        x : array_like
+            Dimensionless positions along the blade (x in [0, 1]).
+
+        Returns
+        -------
+        numpy.ndarray
+            phi2 at ``x``, of the shape of ``x``.
+        """
         return np.exp(-self.a_r * np.asarray(x, dtype=float))
 
     @property

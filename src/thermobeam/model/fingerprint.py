@@ -33,6 +33,25 @@ def design_key(system: MixedSystem, **parameters: Any) -> str:
     Pass every parameter the cached object depends on (for the controller kernels: K, the
     kernel grid and the method; for an observer built on a plant's grid: L_z, the L_x and L_d
     poles, the observer kernel grid and the plant grid's kind and N).
+
+    Parameters
+    ----------
+    system : MixedSystem
+        The system whose content (:meth:`~thermobeam.model.system.MixedSystem.fingerprint`)
+        the key includes.
+    **parameters
+        The design parameters, by name: numbers, arrays, strings, None, bools and sequences of
+        them (encoded canonically, module docstring).
+
+    Returns
+    -------
+    str
+        The key, 64 hexadecimal digits.
+
+    Raises
+    ------
+    ParameterError
+        If a parameter value is of another kind (named by its keyword).
     """
     instance("system", system, MixedSystem, "a MixedSystem")
     h = hashlib.sha256(b"thermobeam.design_key/1")

@@ -148,7 +148,18 @@ def _square(name: str, value: Any) -> np.ndarray:
 
 
 def format_eigenvalues(lam: np.ndarray) -> str:
-    """Eigenvalues as a short list for an error message (real ones without "+0j")."""
+    """Eigenvalues as a short list for an error message (real ones without "+0j").
+
+    Parameters
+    ----------
+    lam : array_like
+        The eigenvalues (real or complex).
+
+    Returns
+    -------
+    str
+        ``"[a, b+cj, ...]"``, each number to 6 significant digits.
+    """
     parts = [f"{z.real:.6g}" if z.imag == 0 else f"{z.real:.6g}{z.imag:+.6g}j"
              for z in np.asarray(lam, dtype=complex)]
     return "[" + ", ".join(parts) + "]"
@@ -298,7 +309,25 @@ class MixedSystem:
         ``Xdot = (A + B K) X + B beta(0)`` needs (sign convention gamma(0) = -K, (kerLGmab)).
 
         A vector of n entries is accepted for (1, n); complex, NaN, inf, strings and other
-        shapes are refused, naming ``key``."""
+        shapes are refused, naming ``key``.
+
+        Parameters
+        ----------
+        K : array_like
+            The gain, shape (1, n) or n entries.
+        key : str, default "K"
+            How errors name ``K``.
+
+        Returns
+        -------
+        numpy.ndarray
+            K as a float array, shape (1, n).
+
+        Raises
+        ------
+        ParameterError
+            If K is not a real finite (1, n) row or A + B K is not Hurwitz.
+        """
         K = real_array(key, K, (1, self.n))
         lam = np.linalg.eigvals(self.A + self.B @ K)
         if not np.all(lam.real < 0):
@@ -308,7 +337,20 @@ class MixedSystem:
 
     def require_assumption1(self, tol: float = 1e-9) -> None:
         """Assumption 1 (asm ``d(t)``): Ad diagonalisable with all eigenvalues on the imaginary
-        axis (needed by the observer of d, (obd))."""
+        axis (needed by the observer of d, (obd)).
+
+        Parameters
+        ----------
+        tol : float, default 1e-9
+            An eigenvalue counts as off the imaginary axis when its real part exceeds ``tol``
+            times max(1, the largest eigenvalue modulus).
+
+        Raises
+        ------
+        ParameterError
+            If an eigenvalue of Ad is off the imaginary axis, or its eigenvectors are
+            numerically dependent (condition number above 1e10).
+        """
         lam, V = np.linalg.eig(self.Ad)
         off = np.abs(lam.real) > tol * max(1.0, np.abs(lam).max())
         if np.any(off):
@@ -383,6 +425,22 @@ def place_gain(key: str, A: np.ndarray, B: np.ndarray, poles: Any) -> np.ndarray
     closed loop of the paper must be Hurwitz: A + B K (gstx), A - L_x C and A_d - L_d q (eq:Lz)).
     An exception of python-control / scipy becomes a ParameterError naming ``key``, and so
     does a placement whose eigenvalues miss the requested ones by more than 1e-6 (relative).
+
+    Parameters
+    ----------
+    key : str
+        How errors name ``poles``.
+    A : numpy.ndarray
+        The (n, n) matrix.
+    B : numpy.ndarray
+        The (n, 1) input matrix.
+    poles : array_like
+        The n requested eigenvalues of A - B G.
+
+    Returns
+    -------
+    numpy.ndarray
+        G, shape (1, n).
     """
     import control
 

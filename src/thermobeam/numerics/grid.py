@@ -136,6 +136,17 @@ class Grid:
 
         ``f`` is a vectorised callable of (x, y); it is evaluated on the whole square, as the
         paper's f_ij are C^1 on [0, 1]^2, so the Chebyshev product rule stays spectral.
+
+        Parameters
+        ----------
+        f : callable
+            The kernel ``f(x, y)``, vectorised over arrays of x and y (a scalar result is
+            broadcast).
+
+        Returns
+        -------
+        numpy.ndarray
+            The (N+1, N+1) matrix ``Q * f(x_i, y_j)`` (memory-guarded).
         """
         self._require_square("grid.volterra")
         X, Y = np.meshgrid(self.x, self.x, indexing="ij")
@@ -150,6 +161,18 @@ class Grid:
         points onto each [0, x_i] through y = x_i (1 - t^2), which clusters them at the diagonal
         where the kernels behave like (x - y)^{3/2} (docs/theory/controller_kernels.md §6), and
         interpolates v there with the collocation polynomial.
+
+        Parameters
+        ----------
+        f : callable
+            The kernel ``f(x, y)``, vectorised; evaluated on 0 <= y <= x only.
+        nq : int, optional
+            Number of Gauss–Legendre points per row (Chebyshev only); default N + 1.
+
+        Returns
+        -------
+        numpy.ndarray
+            The (N+1, N+1) matrix acting on nodal values.
         """
         if self.kind is GridKind.UPWIND:
             self._require_square("grid.volterra_lower")
@@ -164,6 +187,19 @@ class Grid:
         The integral is split at y = x_i so that each part sees a smooth integrand (the heat
         kernel p has a jump of p_y across the diagonal); upwind uses the trapezoid rule, whose
         nodes fall on the kink.
+
+        Parameters
+        ----------
+        f : callable
+            The kernel ``f(x, y)`` on [0, 1]^2, vectorised.
+        nq : int, optional
+            Number of Gauss–Legendre points on each part of each row (Chebyshev only);
+            default N + 1.
+
+        Returns
+        -------
+        numpy.ndarray
+            The (N+1, N+1) matrix acting on nodal values.
         """
         if self.kind is GridKind.UPWIND:
             self._require_square("grid.split_integral")
@@ -205,12 +241,37 @@ class Grid:
         return Y, W, P
 
     def integral(self, v: np.ndarray) -> np.ndarray:
-        """``int_0^1 v dx`` along the last axis."""
+        """``int_0^1 v dx`` along the last axis.
+
+        Parameters
+        ----------
+        v : numpy.ndarray
+            Nodal values, (..., N+1).
+
+        Returns
+        -------
+        numpy.ndarray
+            The integrals, (...), with the grid weights ``w``.
+        """
         return v @ self.w
 
     def cumulative(self, v: np.ndarray, axis: int = -1) -> np.ndarray:
-        """``int_0^{x_i} v dy`` along ``axis`` (default: the last): ``Q @ v``; upwind: the
-        cumulative trapezoid itself, O(N)."""
+        """``int_0^{x_i} v dy`` along ``axis`` (default: the last): ``Q @ v``.
+
+        Upwind: the cumulative trapezoid itself, O(N).
+
+        Parameters
+        ----------
+        v : numpy.ndarray
+            Nodal values, N+1 along ``axis``.
+        axis : int
+            The axis of the nodes.
+
+        Returns
+        -------
+        numpy.ndarray
+            The cumulative integrals at every node, the shape of ``v``.
+        """
         if self.kind is GridKind.UPWIND:
             return cumulative_trapezoid(v, self.h, axis)
         if axis in (-1, np.ndim(v) - 1):
@@ -221,6 +282,18 @@ class Grid:
         """Evaluate the grid function ``v`` (last axis = nodes) at points ``xq``.
 
         Chebyshev: barycentric interpolation of the collocation polynomial; upwind: linear.
+
+        Parameters
+        ----------
+        v : numpy.ndarray
+            Nodal values, (..., N+1).
+        xq : numpy.ndarray
+            The points in [0, 1] to evaluate at.
+
+        Returns
+        -------
+        numpy.ndarray
+            The values at ``xq``, the leading axes of ``v`` kept.
         """
         xq = np.asarray(xq, dtype=float)
         if self.kind is GridKind.UPWIND:
@@ -231,14 +304,29 @@ class Grid:
 
     def separable(self, kernels, tol: float = 1e-14, max_rank: int | None = None
                   ) -> SeparableKernels | None:
-        """The kernels (callables of (x, y)) factored on the nodes with shared y-factors, by
-        adaptive cross approximation of the stacked matrix ``[f_k(x_i, y_j)]_{(k, i), j}``
+        """The kernels (callables of (x, y)) factored on the nodes with shared y-factors.
+
+        By adaptive cross approximation of the stacked matrix ``[f_k(x_i, y_j)]_{(k, i), j}``
         (a few of its rows and columns are evaluated, never the whole square), or None if
         that takes more than ``max_rank`` terms (default min(40, (N+1)/4): beyond that the
         factors cost as much as the matrix) or a sampled check misses by more than ``1e3 tol``
         (relative to max |f|): then the caller forms the matrices densely.
 
         Cached per grid and kernel objects (the plant and its observer share them).
+
+        Parameters
+        ----------
+        kernels : iterable of callable
+            The kernels ``f_k(x, y)``, vectorised.
+        tol : float
+            Relative pivot tolerance of the cross approximation (relative to max |f|).
+        max_rank : int, optional
+            The most terms allowed; default ``min(40, max(2, (N+1) // 4))``.
+
+        Returns
+        -------
+        SeparableKernels or None
+            The factors ``a`` (one (N+1, r) per kernel) and ``b`` (N+1, r), or None.
         """
         if max_rank is None:
             max_rank = min(40, max(2, self.n_nodes // 4))

@@ -71,14 +71,36 @@ class SparseOperator:
         return f(G, self.h, axis=1).reshape(g.shape)
 
     def matvec(self, v: np.ndarray) -> np.ndarray:
-        """``A @ v`` for v of shape (S,) or (S, k)."""
+        """``A @ v`` for v of shape (S,) or (S, k).
+
+        Parameters
+        ----------
+        v : numpy.ndarray
+            A vector (S,) or k column vectors (S, k).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``A @ v``, the shape of ``v``.
+        """
         out = self.local @ v
         if self.blocks:
             out = out + self.left @ self._Q(self.right @ v)
         return out
 
     def rmatvec(self, y: np.ndarray) -> np.ndarray:
-        """``A.T @ y``."""
+        """``A.T @ y``.
+
+        Parameters
+        ----------
+        y : numpy.ndarray
+            A vector (S,) or k column vectors (S, k).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``A.T @ y``, the shape of ``y``.
+        """
         out = self.local.T @ y
         if self.blocks:
             out = out + self.right.T @ self._Q(self.left.T @ y, transpose=True)
@@ -88,7 +110,18 @@ class SparseOperator:
         return self.matvec(np.asarray(v))
 
     def apply_rows(self, S: np.ndarray) -> np.ndarray:
-        """``S @ A.T`` for state(s) S (last axis = state), without forming A."""
+        """``S @ A.T`` for state(s) S (last axis = state), without forming A.
+
+        Parameters
+        ----------
+        S : numpy.ndarray
+            A state (S,) or states (..., S).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``A`` applied to each state, the shape of ``S``.
+        """
         S = np.asarray(S, dtype=float)
         flat = S.reshape(-1, S.shape[-1])
         return self.matvec(flat.T).T.reshape(S.shape)
@@ -104,7 +137,18 @@ class SparseOperator:
                               n_nodes=self.n_nodes, h=self.h)
 
     def toarray(self, what: str = "the dense operator") -> np.ndarray:
-        """The dense matrix (memory-guarded): ``local`` plus every block's ``left Q right``."""
+        """The dense matrix (memory-guarded): ``local`` plus every block's ``left Q right``.
+
+        Parameters
+        ----------
+        what : str
+            What the matrix is, for the message of the memory guard.
+
+        Returns
+        -------
+        numpy.ndarray
+            The dense operator (S, S).
+        """
         S = self.shape[0]
         require_memory(f"{what} ({S} x {S})",
                        dense_from_sparse_bytes(S, self.n_nodes if self.blocks else 0))
@@ -130,8 +174,23 @@ class SparseOperator:
 
     # --- shifted solves ----------------------------------------------------------------------
     def shifted(self, alpha: float, shift: complex) -> sp.csc_array:
-        """The augmented matrix ``[[alpha local - shift I, alpha left], [-M right, D]]``
-        (CSC), whose solution of ``[v; 0]`` has ``(alpha A - shift I)^-1 v`` as first block."""
+        """The augmented matrix ``[[alpha local - shift I, alpha left], [-M right, D]]`` (CSC).
+
+        Its solution of ``[v; 0]`` has ``(alpha A - shift I)^-1 v`` as first block.
+
+        Parameters
+        ----------
+        alpha : float
+            The factor of ``A``.
+        shift : complex
+            The shift; a real shift (zero imaginary part) gives a real matrix.
+
+        Returns
+        -------
+        scipy.sparse.csc_array
+            The augmented matrix, (S + k (N+1)) square (just ``alpha local - shift I``
+            without blocks).
+        """
         S = self.shape[0]
         dtype = complex if np.iscomplexobj(shift) and np.imag(shift) != 0 else float
         shift = shift if dtype is complex else float(np.real(shift))
@@ -151,7 +210,25 @@ class SparseOperator:
         return M.astype(dtype)
 
     def factor(self, alpha: float, shift: complex) -> ShiftedSolver:
-        """A reusable solver for ``(alpha A - shift I) s = v`` (one sparse LU)."""
+        """A reusable solver for ``(alpha A - shift I) s = v`` (one sparse LU).
+
+        Parameters
+        ----------
+        alpha : float
+            The factor of ``A``.
+        shift : complex
+            The shift.
+
+        Returns
+        -------
+        ShiftedSolver
+            The factorised solver.
+
+        Raises
+        ------
+        ParameterError
+            If ``alpha A - shift I`` is singular.
+        """
         return ShiftedSolver(self, alpha, shift)
 
 
@@ -179,7 +256,18 @@ class ShiftedSolver:
                                  shift) from None
 
     def solve(self, v: np.ndarray) -> np.ndarray:
-        """``(alpha A - shift I)^-1 v``, v of shape (S,) or (S, k)."""
+        """``(alpha A - shift I)^-1 v``, v of shape (S,) or (S, k).
+
+        Parameters
+        ----------
+        v : numpy.ndarray
+            The right-hand side(s), (S,) or (S, k).
+
+        Returns
+        -------
+        numpy.ndarray
+            The solution(s), the shape of ``v`` (complex for a complex shift or ``v``).
+        """
         v = np.asarray(v)
         rhs = np.zeros((self._n_aug,) + v.shape[1:], dtype=np.result_type(self.dtype, v.dtype))
         rhs[: self.size] = v

@@ -46,8 +46,27 @@ class GridWarning:
 
 def grid_warnings(discretisation: str, nx: int, loop: str, kernel_nx: int,
                   observer_nx: int) -> list[GridWarning]:
-    """Warnings for a run of ``loop`` ('open', 'state-feedback', 'output-feedback') on a
-    ``discretisation`` plant grid of ``nx`` intervals with the given kernel grids."""
+    """Warnings for a run of ``loop`` on a ``discretisation`` plant grid of ``nx`` intervals.
+
+    Parameters
+    ----------
+    discretisation : str
+        The plant grid's kind, ``"chebyshev"`` or ``"upwind"`` (a key of
+        :data:`PLANT_MINIMUM`).
+    nx : int
+        The number of intervals of the plant grid.
+    loop : str
+        The loop, ``'open'``, ``'state-feedback'`` or ``'output-feedback'``.
+    kernel_nx : int
+        The resolution of the controller-kernel grid (checked for closed loops only).
+    observer_nx : int
+        The resolution of the observer-kernel grid (checked for output feedback only).
+
+    Returns
+    -------
+    list of GridWarning
+        One per resolution below its verified minimum; empty if none.
+    """
     out = []
     minimum = PLANT_MINIMUM[discretisation]
     closed = loop != Loop.OPEN

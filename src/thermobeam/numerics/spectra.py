@@ -36,7 +36,7 @@ Two methods (:func:`rightmost_eigenvalues`):
     (the conjugates follow, A being real).  Measured on the blade: the upwind open loop has
     nothing right of its fourth eigenvalue beyond the first disc (dense eigvals agrees up to
     nx = 400), but the Chebyshev state-feedback loop at nx = 160 has -1.17 +- 245i second
-    after -1.001, which only a sweep (``probes=30``: 2 s) or the dense path finds.
+    after -1.001, which only a sweep (``probes=30``) or the dense path finds.
 
 On the blade's graded operators (rows from 1 to 1e13) shift-invert is the more accurate of the
 two for the eigenvalues it finds: at upwind nx = 100 and 400 it gives the rightmost eigenvalue
@@ -147,7 +147,9 @@ class _Solver:
 
 def refine_eigenvalue(A, lam0: complex, v0: np.ndarray | None = None, *, iterations: int = 2,
                       update: bool = True) -> RefinedEigenvalue:
-    """Inverse iteration at ``lam0`` (``iterations`` solves with one LU of ``A - lam0 I``) from
+    """Inverse iteration at ``lam0``, then the Rayleigh quotient and the pair's residual.
+
+    Inverse iteration at ``lam0`` (``iterations`` solves with one LU of ``A - lam0 I``) from
     ``v0`` (default: a fixed pseudo-random vector), then the Rayleigh quotient
     ``v^H A v / v^H v`` as the refined eigenvalue (``update=False`` keeps ``lam0``) and the
     residual ``||A v - lambda v|| / (||A||_1 ||v||)`` of the returned pair.
@@ -155,6 +157,29 @@ def refine_eigenvalue(A, lam0: complex, v0: np.ndarray | None = None, *, iterati
     ``A``: a dense ndarray, a scipy.sparse matrix or a SparseOperator.  A ``lam0`` that is an
     eigenvalue to machine precision makes the shifted matrix numerically singular; the solve
     is then taken at ``lam0 (1 + 1e-12)``, which inverse iteration does not notice.
+
+    Parameters
+    ----------
+    A : numpy.ndarray, scipy.sparse matrix or SparseOperator
+        The real square operator.
+    lam0 : complex
+        The eigenvalue estimate (finite) the iteration is shifted to.
+    v0 : numpy.ndarray, optional
+        The start vector, finite, of ``A``'s size; default a fixed pseudo-random vector.
+    iterations : int
+        Number of inverse-iteration solves, >= 1.
+    update : bool
+        Whether to return the Rayleigh quotient (True) or ``lam0`` itself (False).
+
+    Returns
+    -------
+    RefinedEigenvalue
+        The eigenvalue, its unit right vector and the residual of the pair.
+
+    Raises
+    ------
+    ParameterError
+        If ``A``, ``lam0``, ``v0`` or ``iterations`` is not valid.
     """
     op = _operator(A, None)
     iterations = integer("iterations", iterations, minimum=1)
@@ -194,10 +219,10 @@ def _ordered(lam: np.ndarray) -> np.ndarray:
 
 def rightmost_eigenvalues(A, count: int, *, keep=None, dense_limit: int = DENSE_LIMIT,
                           shift: float | None = None, probes: int = 0) -> Spectrum:
-    """The ``count`` eigenvalues of ``A`` (restricted to the states ``keep``, e.g. the d-off
-    states) with the largest real part, with residuals (module docstring).
+    """The ``count`` eigenvalues of ``A`` with the largest real part, with residuals.
 
-    ``A``: a dense ndarray, a scipy.sparse matrix or a
+    Restricted to the states ``keep`` (e.g. the d-off states); residuals as in the module
+    docstring.  ``A``: a dense ndarray, a scipy.sparse matrix or a
     :class:`~thermobeam.numerics.operator.SparseOperator` (``plant.operator``).  Dense operators
     of at most ``dense_limit`` states use ``np.linalg.eigvals``; others (and any call with a
     ``shift``, the first-pass shift sigma_0) use shift-invert ARPACK.  ``probes``: further
@@ -206,6 +231,33 @@ def rightmost_eigenvalues(A, count: int, *, keep=None, dense_limit: int = DENSE_
     high-frequency modes far from the real axis (the blade's Chebyshev state-feedback loop at
     nx = 160 has -1.17 +- 245i next to its rightmost -1.001, and -4.8 +- 20..70i between: the
     real part along such a branch is not monotone, so every probe is run).
+
+    Parameters
+    ----------
+    A : numpy.ndarray, scipy.sparse matrix or SparseOperator
+        The real square operator.
+    count : int
+        Number of eigenvalues, 1 to the number of (kept) states.
+    keep : array_like, optional
+        Indices (or a boolean mask) of the states to keep, rows and columns; default all.
+    dense_limit : int
+        Largest dense operator (states) handed to ``np.linalg.eigvals``, >= 0.
+    shift : float, optional
+        The first-pass shift sigma_0 of shift-invert (given, shift-invert is used even for
+        a small dense operator); default 0.
+    probes : int
+        Number of further shift-invert passes up the imaginary axis, >= 0.
+
+    Returns
+    -------
+    Spectrum
+        The eigenvalues (by decreasing real part), their residuals, the method, the final
+        shift and ``info``.
+
+    Raises
+    ------
+    ParameterError
+        If an argument is not valid, or shift-invert finds fewer than ``count`` eigenvalues.
     """
     op = _operator(A, keep)
     n = op.shape[0]

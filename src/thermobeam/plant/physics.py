@@ -125,6 +125,20 @@ class PhysicalScales:
 
     @classmethod
     def from_blade(cls, blade: Blade) -> PhysicalScales:
+        """The scales of ``blade`` (docs/theory/blade_model.md §7).
+
+        Parameters
+        ----------
+        blade : Blade
+            The blade whose length ``L``, reference frequency ``omega0`` and bending stiffness
+            ``E I`` set the scales.
+
+        Returns
+        -------
+        PhysicalScales
+            ``length_m = L``, ``time_s = 1/omega0``, ``angular_velocity_rad_s = omega0`` and
+            ``moment_Nm = energy_J = E I/L``.
+        """
         L = blade.params.L
         return cls(length_m=L, time_s=1.0 / blade.omega0, angular_velocity_rad_s=blade.omega0,
                    moment_Nm=blade.EI / L, energy_J=blade.EI / L)
@@ -251,7 +265,25 @@ class Reconstruction:
 
     # --- generic application ---------------------------------------------------------------------
     def apply(self, name: str, S: npt.ArrayLike) -> np.ndarray:
-        """``maps[name]`` applied to state(s) ``S`` (last axis = state)."""
+        """``maps[name]`` applied to state(s) ``S`` (last axis = state).
+
+        Parameters
+        ----------
+        name : str
+            One of :data:`FIELD_MAPS` or :data:`SCALAR_MAPS`.
+        S : array_like
+            A state (size,) or a trajectory (K, size) of the plant.
+
+        Returns
+        -------
+        numpy.ndarray
+            The field (N+1,) / (K, N+1) or the scalar () / (K,).
+
+        Raises
+        ------
+        ParameterError
+            If ``name`` is not a known map.
+        """
         if name not in FIELD_MAPS + SCALAR_MAPS:
             raise ParameterError("name", f"must be one of {sorted(FIELD_MAPS + SCALAR_MAPS)}",
                                  name)
@@ -314,7 +346,21 @@ class Reconstruction:
         return Phi_x if name == "Phi_x" else Phi_x[..., -1]
 
     def rate(self, S: npt.ArrayLike, U: npt.ArrayLike | None = None) -> np.ndarray:
-        """The plant's right-hand side ``dS/dt = A S + B U_g`` (U_g: general-form input)."""
+        """The plant's right-hand side ``dS/dt = A S + B U_g`` (U_g: general-form input).
+
+        Parameters
+        ----------
+        S : array_like
+            A state (size,) or a trajectory (K, size).
+        U : array_like, optional
+            The general-form input U_g, a scalar or one value per state (K,); omitted, the
+            input term is left out (``dS/dt = A S``).
+
+        Returns
+        -------
+        numpy.ndarray
+            dS/dt, the shape of ``S``.
+        """
         S = np.asarray(S, dtype=float)
         out = self.plant.apply(S)
         if U is not None:
@@ -330,74 +376,266 @@ class Reconstruction:
 
     # --- fields (docs/theory/blade_model.md §7) --------------------------------------------------
     def varpi(self, S: npt.ArrayLike) -> np.ndarray:
-        """Reference-frame displacement varpi = X + 1/2 int_0^x zeta (trm3; Remark fixed, E22)."""
+        """Reference-frame displacement varpi = X + 1/2 int_0^x zeta (trm3; Remark fixed, E22).
+
+        Parameters
+        ----------
+        S : array_like
+            A state (size,) or a trajectory (K, size).
+
+        Returns
+        -------
+        numpy.ndarray
+            varpi at the nodes (dimensionless, unit L), (N+1,) or (K, N+1).
+        """
         return self.apply("varpi", S)
 
     def varpi_t(self, S: npt.ArrayLike) -> np.ndarray:
-        """varpi_t = (phi2 xi + r0 phi1 eta_g)/(2 sqrt(eps)) (inverse of (trm0), (trm1))."""
+        """varpi_t = (phi2 xi + r0 phi1 eta_g)/(2 sqrt(eps)) (inverse of (trm0), (trm1)).
+
+        Parameters
+        ----------
+        S : array_like
+            A state (size,) or a trajectory (K, size).
+
+        Returns
+        -------
+        numpy.ndarray
+            varpi_t at the nodes, (N+1,) or (K, N+1).
+        """
         return self.apply("varpi_t", S)
 
     def varpi_x(self, S: npt.ArrayLike) -> np.ndarray:
-        """varpi_x = (phi2 xi - r0 phi1 eta_g)/2 (inverse of (trm0), (trm1))."""
+        """varpi_x = (phi2 xi - r0 phi1 eta_g)/2 (inverse of (trm0), (trm1)).
+
+        Parameters
+        ----------
+        S : array_like
+            A state (size,) or a trajectory (K, size).
+
+        Returns
+        -------
+        numpy.ndarray
+            varpi_x at the nodes, (N+1,) or (K, N+1).
+        """
         return self.apply("varpi_x", S)
 
     def Phi(self, S: npt.ArrayLike) -> np.ndarray:
-        """Cross-section rotation Phi in the reference frame ((eq:phix), integrated by parts)."""
+        """Cross-section rotation Phi in the reference frame ((eq:phix), integrated by parts).
+
+        Parameters
+        ----------
+        S : array_like
+            A state (size,) or a trajectory (K, size).
+
+        Returns
+        -------
+        numpy.ndarray
+            Phi at the nodes [rad], (N+1,) or (K, N+1).
+        """
         return self.apply("Phi", S)
 
     def Phi_x(self, S: npt.ArrayLike) -> np.ndarray:
-        """Curvature Phi_x (closed form of docs/theory/blade_model.md §3; Phi_x(1) = u1)."""
+        """Curvature Phi_x (closed form of docs/theory/blade_model.md §3; Phi_x(1) = u1).
+
+        Parameters
+        ----------
+        S : array_like
+            A state (size,) or a trajectory (K, size).
+
+        Returns
+        -------
+        numpy.ndarray
+            Phi_x at the nodes, (N+1,) or (K, N+1).
+        """
         return self.apply("Phi_x", S)
 
     def Phi_t(self, S: npt.ArrayLike, dSdt: npt.ArrayLike | None = None,
               U: npt.ArrayLike | None = None) -> np.ndarray:
-        """Phi_t = maps['Phi'] @ dS/dt, dS/dt = A S + B U unless given."""
+        """Phi_t = maps['Phi'] @ dS/dt, dS/dt = A S + B U unless given.
+
+        Parameters
+        ----------
+        S : array_like
+            A state (size,) or a trajectory (K, size).
+        dSdt : array_like, optional
+            The time derivative of ``S`` (same shape); omitted, :meth:`rate` of ``S`` and ``U``.
+        U : array_like, optional
+            The general-form input U_g used for dS/dt when ``dSdt`` is omitted (scalar or
+            (K,)); omitted too, dS/dt = A S.
+
+        Returns
+        -------
+        numpy.ndarray
+            Phi_t at the nodes, (N+1,) or (K, N+1).
+        """
         S = np.asarray(S, dtype=float)
         return self.apply("Phi", self._dSdt(S, dSdt, U))
 
     def shear_strain(self, S: npt.ArrayLike) -> np.ndarray:
-        """gamma = varpi_x - Phi (= upsilon_x - alpha)."""
+        """gamma = varpi_x - Phi (= upsilon_x - alpha).
+
+        Parameters
+        ----------
+        S : array_like
+            A state (size,) or a trajectory (K, size).
+
+        Returns
+        -------
+        numpy.ndarray
+            The shear strain gamma at the nodes, (N+1,) or (K, N+1).
+        """
         return self.apply("shear_strain", S)
 
     def delta_T(self, S: npt.ArrayLike) -> np.ndarray:
-        """Temperature change Delta T = u [K] (u(0) = q d + p2 X by (gxub))."""
+        """Temperature change Delta T = u [K] (u(0) = q d + p2 X by (gxub)).
+
+        Parameters
+        ----------
+        S : array_like
+            A state (size,) or a trajectory (K, size).
+
+        Returns
+        -------
+        numpy.ndarray
+            Delta T at the nodes [K], (N+1,) or (K, N+1).
+        """
         return self.apply("delta_T", S)
 
     def delta_T_x(self, S: npt.ArrayLike) -> np.ndarray:
-        """Delta T_x = grid.D @ u."""
+        """Delta T_x = grid.D @ u.
+
+        Parameters
+        ----------
+        S : array_like
+            A state (size,) or a trajectory (K, size).
+
+        Returns
+        -------
+        numpy.ndarray
+            Delta T_x at the nodes, (N+1,) or (K, N+1).
+        """
         return self.apply("delta_T_x", S)
 
     def upsilon(self, S: npt.ArrayLike) -> np.ndarray:
-        """Moving-frame displacement upsilon = varpi - (1 + R - x) Delta theta (up0om)."""
+        """Moving-frame displacement upsilon = varpi - (1 + R - x) Delta theta (up0om).
+
+        Parameters
+        ----------
+        S : array_like
+            A state (size,) or a trajectory (K, size).
+
+        Returns
+        -------
+        numpy.ndarray
+            upsilon at the nodes (dimensionless, unit L), (N+1,) or (K, N+1).
+        """
         return self.apply("upsilon", S)
 
     def alpha(self, S: npt.ArrayLike) -> np.ndarray:
-        """Moving-frame cross-section angle alpha = Phi + Delta theta (up1om)."""
+        """Moving-frame cross-section angle alpha = Phi + Delta theta (up1om).
+
+        Parameters
+        ----------
+        S : array_like
+            A state (size,) or a trajectory (K, size).
+
+        Returns
+        -------
+        numpy.ndarray
+            alpha at the nodes [rad], (N+1,) or (K, N+1).
+        """
         return self.apply("alpha", S)
 
     def tip_displacement(self, S: npt.ArrayLike) -> np.ndarray:
-        """X = varpi(0, t) (trm3)."""
+        """X = varpi(0, t) (trm3).
+
+        Parameters
+        ----------
+        S : array_like
+            A state (size,) or a trajectory (K, size).
+
+        Returns
+        -------
+        numpy.ndarray
+            The tip displacement X (dimensionless, unit L), () or (K,).
+        """
         return self.apply("X", S)
 
     def delta_omega(self, S: npt.ArrayLike) -> np.ndarray:
-        """Delta omega = z (scaling (b))."""
+        """Delta omega = z (scaling (b)).
+
+        Parameters
+        ----------
+        S : array_like
+            A state (size,) or a trajectory (K, size).
+
+        Returns
+        -------
+        numpy.ndarray
+            Delta omega (dimensionless, unit omega0), () or (K,).
+        """
         return self.apply("delta_omega", S)
 
     def delta_theta(self, S: npt.ArrayLike) -> np.ndarray:
-        """Delta theta = theta - omega_d t = varpi(1)/R (since upsilon(1) = 0)."""
+        """Delta theta = theta - omega_d t = varpi(1)/R (since upsilon(1) = 0).
+
+        Parameters
+        ----------
+        S : array_like
+            A state (size,) or a trajectory (K, size).
+
+        Returns
+        -------
+        numpy.ndarray
+            Delta theta [rad], () or (K,).
+        """
         return self.apply("delta_theta", S)
 
     def root_moment(self, S: npt.ArrayLike) -> np.ndarray:
-        """The inner control u1(t) = Phi_x(1, t) ((eq:Phi1); makes Phi(0) = 0, see (ps0))."""
+        """The inner control u1(t) = Phi_x(1, t) ((eq:Phi1); makes Phi(0) = 0, see (ps0)).
+
+        Parameters
+        ----------
+        S : array_like
+            A state (size,) or a trajectory (K, size).
+
+        Returns
+        -------
+        numpy.ndarray
+            The root moment u1 (dimensionless, unit E I/L), () or (K,).
+        """
         return self.apply("root_moment", S)
 
     # --- inputs ----------------------------------------------------------------------------------
     def beam_input(self, U_g: npt.ArrayLike) -> np.ndarray:
-        """U_beam = J U_g (docs/theory/blade_model.md §5, E15)."""
+        """U_beam = J U_g (docs/theory/blade_model.md §5, E15).
+
+        Parameters
+        ----------
+        U_g : array_like
+            The general-form input (scalar or array).
+
+        Returns
+        -------
+        numpy.ndarray
+            The dimensionless beam input U_beam, the shape of ``U_g``.
+        """
         return self.J * np.asarray(U_g, dtype=float)
 
     def disk_torque(self, U_g: npt.ArrayLike) -> np.ndarray:
-        """Dimensionless disk torque tau_m = U_beam/2 - c omega_d (U = 2(tau_m + c omega_d), E7)."""
+        """Dimensionless disk torque tau_m = U_beam/2 - c omega_d (U = 2(tau_m + c omega_d), E7).
+
+        Parameters
+        ----------
+        U_g : array_like
+            The general-form input (scalar or array); ``U_beam = J U_g``.
+
+        Returns
+        -------
+        numpy.ndarray
+            tau_m (unit E I/L), the shape of ``U_g``.
+        """
         return 0.5 * self.beam_input(U_g) - self.c * self.blade.scenario.omega_d
 
     # --- energy (docs/theory/blade_model.md §8) --------------------------------------------------
@@ -409,6 +647,22 @@ class Reconstruction:
         1/2 a int varpi_t^2, ``disk`` 1/2 J Delta omega^2, ``model`` (their sum, E_model),
         ``rotary_kinetic`` 1/2 mu_phys int Phi_t^2, ``thermal`` I0_H int Delta T Phi_x and
         ``model_plus_rotary``.  Phi_t uses ``dSdt`` (default ``A S + B U``).
+
+        Parameters
+        ----------
+        S : array_like
+            A state (size,) or a trajectory (K, size).
+        dSdt : array_like, optional
+            The time derivative of ``S`` (same shape), used for Phi_t only; omitted,
+            :meth:`rate` of ``S`` and ``U``.
+        U : array_like, optional
+            The general-form input U_g used for dS/dt when ``dSdt`` is omitted (scalar or
+            (K,)); omitted too, dS/dt = A S.
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            The energies above, each () or (K,), dimensionless (unit E* I*/L*).
         """
         S = np.asarray(S, dtype=float)
         vt, px, ga = self.varpi_t(S), self.Phi_x(S), self.shear_strain(S)
@@ -428,8 +682,26 @@ class Reconstruction:
 
     def energy_rate(self, S: npt.ArrayLike, dSdt: npt.ArrayLike | None = None,
                     U: npt.ArrayLike | None = None) -> np.ndarray:
-        """dE_model/dt = 2 S^T M dS/dt, exact for the discrete E_model = S^T M S (on a sparse
-        plant the same bilinear form, term by term: a int varpi_t(S) varpi_t(dS) + ...)."""
+        """dE_model/dt = 2 S^T M dS/dt, exact for the discrete E_model = S^T M S.
+
+        On a sparse plant the same bilinear form, term by term: a int varpi_t(S) varpi_t(dS)
+        + ...
+
+        Parameters
+        ----------
+        S : array_like
+            A state (size,) or a trajectory (K, size).
+        dSdt : array_like, optional
+            The time derivative of ``S`` (same shape); omitted, :meth:`rate` of ``S`` and ``U``.
+        U : array_like, optional
+            The general-form input U_g used for dS/dt when ``dSdt`` is omitted (scalar or
+            (K,)); omitted too, dS/dt = A S.
+
+        Returns
+        -------
+        numpy.ndarray
+            dE_model/dt (unit E* I*/L* per unit dimensionless time), () or (K,).
+        """
         S = np.asarray(S, dtype=float)
         dS = self._dSdt(S, dSdt, U)
         if not self._fieldwise:
@@ -452,6 +724,21 @@ class Reconstruction:
         ``root_moment`` u1 Phi_t(1), ``tip`` b^2 (Q1 X Xdot + Q2 Xdot^2), ``disk``
         J Delta omega d(Delta omega)/dt (= Delta omega (2 c Delta omega + U_beam) by (st3)),
         ``total`` (their sum).
+
+        Parameters
+        ----------
+        S : array_like
+            A state (size,) or a trajectory (K, size).
+        dSdt : array_like, optional
+            The time derivative of ``S`` (same shape); omitted, :meth:`rate` of ``S`` and ``U``.
+        U : array_like, optional
+            The general-form input U_g used for dS/dt when ``dSdt`` is omitted (scalar or
+            (K,)); omitted too, dS/dt = A S.
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            The power terms above, each () or (K,), dimensionless.
         """
         S = np.asarray(S, dtype=float)
         dS = self._dSdt(S, dSdt, U)
@@ -482,6 +769,25 @@ class Reconstruction:
         ``Phi_rad``, ``alpha_rad``, ``shear_strain``, ``delta_T_K``, ``delta_omega_rad_s``
         (omega0 z), ``delta_theta_rad``, ``root_moment_Nm`` (u1 E I/L) and, when U is given,
         ``U_beam`` (dimensionless) and ``disk_torque_Nm``; energies as ``energy_<key>_J``.
+
+        Parameters
+        ----------
+        t : array_like
+            The dimensionless times of the states (K,) (``t_s = t/omega0``).
+        S : array_like
+            The trajectory (K, size) (or one state (size,)).
+        U : array_like, optional
+            The general-form input U_g at those times (scalar or (K,)); it also enters dS/dt
+            when ``dSdt`` is omitted.  Omitted, no input quantities are returned and
+            dS/dt = A S.
+        dSdt : array_like, optional
+            The time derivative of ``S`` (same shape), for the rotary kinetic energy; omitted,
+            :meth:`rate` of ``S`` and ``U``.
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            The quantities above, in SI units.
         """
         sc = self.scales
         S = np.asarray(S, dtype=float)
@@ -509,11 +815,27 @@ class Reconstruction:
     def series(self, S: npt.ArrayLike, dSdt: npt.ArrayLike | None = None,
                U: npt.ArrayLike | None = None) -> dict[str, tuple[tuple[str, ...], np.ndarray,
                                                                  dict[str, Any]]]:
-        """Named series ``{name: (dims, values, attrs)}`` over a trajectory (K, size), for the
-        xarray Dataset of :class:`~thermobeam.runs.results.Results` (dims "t" and "x").
+        """Named series ``{name: (dims, values, attrs)}`` over a trajectory (K, size).
 
+        For the xarray Dataset of :class:`~thermobeam.runs.results.Results` (dims "t" and "x").
         Energies are dimensionless (unit E* I*/L*, given in ``attrs['unit_J']``); the other
         physical quantities are in SI units.
+
+        Parameters
+        ----------
+        S : array_like
+            The trajectory (K, size); one state (size,) is taken as K = 1.
+        dSdt : array_like, optional
+            The time derivative of ``S`` (same shape); omitted, :meth:`rate` of ``S`` and ``U``.
+        U : array_like, optional
+            The general-form input U_g along the trajectory (scalar or (K,)); it also enters
+            dS/dt when ``dSdt`` is omitted.  Given, the series ``U_beam`` and ``disk_torque``
+            are added.
+
+        Returns
+        -------
+        dict
+            ``{name: (dims, values, attrs)}`` with dims ``("t",)`` or ``("t", "x")``.
         """
         S = np.atleast_2d(np.asarray(S, dtype=float))
         require_memory(f"the physical series of {S.shape[0]} states (nx = {self.grid.N})",

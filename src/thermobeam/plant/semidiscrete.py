@@ -97,7 +97,20 @@ class StateLayout:
         return 3 * self.N + self.n + self.m
 
     def name_of(self, index: int, x: np.ndarray) -> str:
-        """Human-readable name of state component ``index`` (for error messages)."""
+        """Human-readable name of state component ``index`` (for error messages).
+
+        Parameters
+        ----------
+        index : int
+            Position in the state vector, 0 <= index < size.
+        x : numpy.ndarray
+            The grid nodes (N+1,), for the position of a field component.
+
+        Returns
+        -------
+        str
+            E.g. ``"xi(x=0.5)"``, ``"z"``, ``"X[0]"`` or ``"d[1]"``.
+        """
         if index < self.N:
             return f"xi(x={x[index]:.4g})"
         if index < 2 * self.N:
@@ -334,7 +347,18 @@ class SemiDiscretePlant:
         return self.A_sparse if self.A_sparse is not None else self.A
 
     def apply(self, S: np.ndarray) -> np.ndarray:
-        """``S @ A.T`` for state(s) S (last axis = state): dS/dt without the input."""
+        """``S @ A.T`` for state(s) S (last axis = state): dS/dt without the input.
+
+        Parameters
+        ----------
+        S : numpy.ndarray
+            A state (size,) or states (..., size).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``A S`` for each state, the shape of ``S``.
+        """
         if self.A_sparse is None:
             return np.asarray(S) @ self.A.T
         return self.A_sparse.apply_rows(S)
@@ -344,6 +368,30 @@ class SemiDiscretePlant:
         """Pack initial data (callables of x or nodal arrays) into a state vector.
 
         Values at boundary nodes are ignored: the boundary conditions set them.
+
+        Parameters
+        ----------
+        xi0, eta0, u0 : callable or array_like or float
+            The initial fields xi, eta, u: a callable of the nodes x, a nodal array (N+1,) or a
+            constant; finite at every node.  Only xi at x_0 .. x_{N-1}, eta at x_1 .. x_N and
+            u at x_1 .. x_{N-1} are used.
+        z0 : float
+            The initial z.
+        X0 : array_like
+            The initial X, n finite values (a number when n = 1).
+        d0 : array_like
+            The initial disturbance state d, m finite values.
+
+        Returns
+        -------
+        numpy.ndarray
+            The state vector (size,).
+
+        Raises
+        ------
+        ParameterError
+            If a nodal array has the wrong shape, a value is not finite, or ``X0``, ``d0`` have
+            the wrong size.
         """
         L, x = self.layout, self.grid.x
         S0 = np.zeros(L.size)
@@ -356,7 +404,19 @@ class SemiDiscretePlant:
         return S0
 
     def fields(self, S: np.ndarray) -> dict[str, np.ndarray]:
-        """Full nodal fields of state(s) ``S`` (last axis = state): xi, eta, u, z, X, d."""
+        """Full nodal fields of state(s) ``S`` (last axis = state): xi, eta, u, z, X, d.
+
+        Parameters
+        ----------
+        S : numpy.ndarray
+            A state (size,) or states (..., size).
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            ``xi``, ``eta``, ``u`` (..., N+1) with the boundary values, ``z`` (...),
+            ``X`` (..., n) and ``d`` (..., m).
+        """
         S = np.asarray(S)
         L = self.layout
         if self.sparse_maps is None:
@@ -406,6 +466,24 @@ def pde_right_hand_sides(system: MixedSystem, grid: Grid, E_xi: np.ndarray, E_et
     state vector the caller uses (the plant's, or plant + observer), so the observer reuses
     this assembly.  On the upwind grid the Volterra terms are the separable blocks of the
     sparse plant (the same numbers as its ``A``), else ``grid.volterra(f)``.
+
+    Parameters
+    ----------
+    system : MixedSystem
+        The system whose (gsxi), (gseta) are assembled.
+    grid : Grid
+        The grid (its difference matrices and Volterra quadrature).
+    E_xi, E_eta, E_u : numpy.ndarray
+        The full nodal fields xi, eta, u as maps (N+1, S) of the state vector.
+    E_X : numpy.ndarray
+        X as a map (n, S) of the state vector.
+    E_d : numpy.ndarray
+        d as a map (m, S) of the state vector.
+
+    Returns
+    -------
+    rhs_xi, rhs_eta : numpy.ndarray
+        xi_t and eta_t at every node as maps (N+1, S) of the state vector.
     """
     sy, x = system, grid.x
     blocks = (_upwind_volterra_blocks(system, grid) if grid.kind is GridKind.UPWIND

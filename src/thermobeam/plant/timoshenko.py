@@ -118,8 +118,25 @@ def _dense(M) -> np.ndarray:
 
 
 def check_mu(mu: float, key: str = "[model] mu") -> float:
-    """``mu`` as a rotary inertia the full plant can take: real, finite, >= :data:`MU_MIN`;
-    a ParameterError naming ``key`` otherwise."""
+    """``mu`` as a rotary inertia the full plant can take: real, finite, >= :data:`MU_MIN`.
+
+    Parameters
+    ----------
+    mu : float
+        The dimensionless rotary inertia to check.
+    key : str
+        The parameter name the error names.
+
+    Returns
+    -------
+    float
+        ``mu`` as a float.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``key``, if ``mu`` is not a real, finite number >= :data:`MU_MIN`.
+    """
     mu = check.real(key, mu, positive=True)
     if mu < MU_MIN:
         raise ParameterError(key, f"must be >= {MU_MIN:g}: the rotation wave's speed "
@@ -192,9 +209,27 @@ class TimoshenkoModel:
     @classmethod
     def from_blade(cls, blade: Blade, mu: float | None = None, root: str = "paper"
                    ) -> TimoshenkoModel:
-        """The full model of ``blade``: ``mu`` defaults to the physical rho I of Table I in
-        the blade's time scale; the structural damping is the blade's
-        (:class:`~thermobeam.model.blade.StructuralDamping`: alpha, tau)."""
+        """The full model of ``blade``.
+
+        ``mu`` defaults to the physical rho I of Table I in the blade's time scale; the
+        structural damping is the blade's (:class:`~thermobeam.model.blade.StructuralDamping`:
+        alpha, tau).
+
+        Parameters
+        ----------
+        blade : Blade
+            The blade (its parameters, scenario and open choices give every coefficient).
+        mu : float, optional
+            The dimensionless rotary inertia, > 0; None (the default) takes the blade's
+            physical ``mu_phys``.
+        root : str
+            How the root moment u1 is set, one of :data:`ROOTS` (default ``"paper"``).
+
+        Returns
+        -------
+        TimoshenkoModel
+            The full model's coefficients.
+        """
         sc = blade.scenario
         mu = blade.mu_phys if mu is None else check.real("[model] mu", mu, positive=True)
         sigma = -1.0 if blade.choices.tip_heat_sign == "hamilton" else 1.0
@@ -243,9 +278,33 @@ class TimoshenkoModel:
         return (self.s + self.Q2) / (self.s - self.Q2)
 
     def phi1(self, x):
+        """The slender model's Riemann weight phi1(x) = exp(a_s x).
+
+        Parameters
+        ----------
+        x : array_like
+            Positions in [0, 1].
+
+        Returns
+        -------
+        numpy.ndarray
+            phi1 at ``x``, the shape of ``x``.
+        """
         return np.exp(self.a_s * np.asarray(x, dtype=float))
 
     def phi2(self, x):
+        """The slender model's Riemann weight phi2(x) = exp(-a_r x).
+
+        Parameters
+        ----------
+        x : array_like
+            Positions in [0, 1].
+
+        Returns
+        -------
+        numpy.ndarray
+            phi2 at ``x``, the shape of ``x``.
+        """
         return np.exp(-self.a_r * np.asarray(x, dtype=float))
 
 
@@ -394,10 +453,25 @@ class TimoshenkoPlant:
         self.keep = readonly(np.r_[0:L.d.start])
 
     def root_moment(self, P: np.ndarray, u1: np.ndarray | float) -> np.ndarray:
-        """The bending moment Phi_x(1) at the root of state(s) ``P`` (last axis = state) when
-        the root receives the moment ``u1`` (the state's own ``P @ u1_row``, or one from an
-        estimate): ``u1 - k Phi_t(1) = (u1 - (k/m) q(1)) / (1 + k/m)`` with the inflow p(1)
-        eliminated; for a clamped root the reaction ``-q(1)``."""
+        """The bending moment Phi_x(1) at the root of state(s) ``P`` (last axis = state).
+
+        When the root receives the moment ``u1`` (the state's own ``P @ u1_row``, or one from
+        an estimate): ``u1 - k Phi_t(1) = (u1 - (k/m) q(1)) / (1 + k/m)`` with the inflow p(1)
+        eliminated; for a clamped root the reaction ``-q(1)``.
+
+        Parameters
+        ----------
+        P : numpy.ndarray
+            A state (size,) or states (..., size) of this plant.
+        u1 : numpy.ndarray or float
+            The moment applied at the root, one per state (broadcast against ``P``'s leading
+            axes); not used for a clamped root.
+
+        Returns
+        -------
+        numpy.ndarray
+            The root bending moment (dimensionless), one per state.
+        """
         q1 = np.asarray(P) @ self.E_q[-1]
         if self.model.root == "clamped":
             return -q1
@@ -410,7 +484,23 @@ class TimoshenkoPlant:
         (:class:`~thermobeam.plant.semidiscrete.StateLayout`: xi at nodes 0..N-1, eta_g at 1..N,
         u at 1..N-1, z, X, d) from this one: ``xi = r / phi2``, ``eta_g = l / (r0 phi1)``
         (trm0), (trm1) with scaling (b), the rest unchanged.  Y = Phi(0) has no slender
-        counterpart (the slender u1 makes it 0)."""
+        counterpart (the slender u1 makes it 0).
+
+        Parameters
+        ----------
+        n_X : int
+            The slender plant's number of tip states X; must be 1 (the blade has one).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``Pi`` (3 N + 1 + m, size).
+
+        Raises
+        ------
+        ParameterError
+            If ``n_X != 1``.
+        """
         if n_X != 1:
             raise ParameterError("n_X", "the blade has one tip state X", n_X)
         mo, L, N, x = self.model, self.layout, self.grid.N, self.grid.x
@@ -426,9 +516,21 @@ class TimoshenkoPlant:
         return Pi
 
     def measurements(self, C: float) -> np.ndarray:
-        """The slender observer's measurements ``y = (xi(0), C X, u(0))`` of this state
-        (3 x size): ``xi(0) = r(0)`` (phi2(0) = 1), ``C X`` with the slender model's C,
-        ``u(0) = DeltaT(0)``."""
+        """The slender observer's measurements ``y = (xi(0), C X, u(0))`` of this state.
+
+        ``xi(0) = r(0)`` (phi2(0) = 1), ``C X`` with the slender model's C,
+        ``u(0) = DeltaT(0)``.
+
+        Parameters
+        ----------
+        C : float
+            The slender model's output coefficient of X (its ``C``, one tip state).
+
+        Returns
+        -------
+        numpy.ndarray
+            The measurement matrix (3, size).
+        """
         L = self.layout
         Cy = np.zeros((3, L.size))
         Cy[0] = self.E_r[0]
@@ -438,8 +540,37 @@ class TimoshenkoPlant:
 
     def initial_state(self, varpi_t, varpi_x, Phi_t, Phi_x, DeltaT, z0: float, X0: float,
                       Y0: float, d0) -> np.ndarray:
-        """Pack initial data (callables of x or nodal arrays) into a state: the Riemann
-        variables at their state nodes; boundary nodes follow the boundary conditions."""
+        """Pack initial data (callables of x or nodal arrays) into a state.
+
+        The Riemann variables at their state nodes; boundary nodes follow the boundary
+        conditions.
+
+        Parameters
+        ----------
+        varpi_t, varpi_x, Phi_t, Phi_x, DeltaT : callable or array_like
+            The initial fields: callables of the nodes x or values broadcast to the nodes
+            (N+1,), finite at every node.  ``r = s varpi_t + varpi_x`` and
+            ``p = m Phi_t + Phi_x`` are kept at nodes 0..N-1, ``l``, ``q`` at 1..N and DeltaT
+            at 1..N-1.
+        z0 : float
+            The initial z = Delta omega.
+        X0 : float
+            The initial tip displacement X = varpi(0).
+        Y0 : float
+            The initial tip rotation Y = Phi(0).
+        d0 : array_like
+            The initial disturbance state d, m finite values.
+
+        Returns
+        -------
+        numpy.ndarray
+            The state vector (size,).
+
+        Raises
+        ------
+        ParameterError
+            If a field is not finite at every node or a scalar or ``d0`` is not valid.
+        """
         mo, L, x = self.model, self.layout, self.grid.x
         s, m, N = mo.s, mo.m, self.grid.N
         vt, vx, pt, px, T = (_nodal(k, f, x) for k, f in (
@@ -592,11 +723,25 @@ class KelvinVoigtPlant:
         self.keep = readonly(np.r_[0:L.d.start])
 
     def root_moment(self, P: np.ndarray, u1: np.ndarray | float) -> np.ndarray:
-        """The bending moment ``Phi_x(1) + tau Phi_xt(1)`` at the root of state(s) ``P`` (last
-        axis = state) when the root receives the moment ``u1`` (the state's own
-        ``P @ u1_row``, or one from an estimate): ``u1 - k Phi_t(1)``, with Phi_t(1) from the
-        moment conditions for that u1; for a clamped root the reaction
-        ``kappa(1) + tau (D w)(1)``."""
+        """The bending moment ``Phi_x(1) + tau Phi_xt(1)`` at the root of state(s) ``P``.
+
+        When the root receives the moment ``u1`` (the state's own ``P @ u1_row``, or one from
+        an estimate): ``u1 - k Phi_t(1)``, with Phi_t(1) from the moment conditions for that
+        u1; for a clamped root the reaction ``kappa(1) + tau (D w)(1)``.
+
+        Parameters
+        ----------
+        P : numpy.ndarray
+            A state (size,) or states (..., size) of this plant (last axis = state).
+        u1 : numpy.ndarray or float
+            The moment applied at the root, one per state (broadcast against ``P``'s leading
+            axes); not used for a clamped root.
+
+        Returns
+        -------
+        numpy.ndarray
+            The root bending moment (dimensionless), one per state.
+        """
         P = np.asarray(P)
         if self.model.root == "clamped":
             return P @ (self.E_kappa[-1] + self.model.tau * (_dense(self.grid.D)[-1]
@@ -606,10 +751,27 @@ class KelvinVoigtPlant:
         return u1 - self.model.root_damping * w1
 
     def slender_projection(self, n_X: int = 1) -> np.ndarray:
-        """``Pi`` (slender size x size): the slender plant's state on the same grid (xi at
-        nodes 0..N-1, eta_g at 1..N, u at 1..N-1, z, X, d) from this one, ``xi = r / phi2``,
-        ``eta_g = l / (r0 phi1)`` with ``r = s varpi_t + varpi_x``, ``l = s varpi_t -
-        varpi_x`` (:meth:`TimoshenkoPlant.slender_projection`)."""
+        """``Pi`` (slender size x size): the slender plant's state on the same grid.
+
+        xi at nodes 0..N-1, eta_g at 1..N, u at 1..N-1, z, X, d, from this one:
+        ``xi = r / phi2``, ``eta_g = l / (r0 phi1)`` with ``r = s varpi_t + varpi_x``,
+        ``l = s varpi_t - varpi_x`` (:meth:`TimoshenkoPlant.slender_projection`).
+
+        Parameters
+        ----------
+        n_X : int
+            The slender plant's number of tip states X; must be 1 (the blade has one).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``Pi`` (3 N + 1 + m, size).
+
+        Raises
+        ------
+        ParameterError
+            If ``n_X != 1``.
+        """
         if n_X != 1:
             raise ParameterError("n_X", "the blade has one tip state X", n_X)
         mo, L, N, x = self.model, self.layout, self.grid.N, self.grid.x
@@ -627,10 +789,36 @@ class KelvinVoigtPlant:
 
     def initial_state(self, varpi_t, varpi_x, Phi_t, Phi_x, DeltaT, z0: float, X0: float,
                       Y0: float, d0) -> np.ndarray:
-        """Pack initial data (callables of x or nodal arrays) into a state: v, w at the
-        interior nodes, ``kappa = Phi_x`` and ``S = varpi_x - Phi`` with
+        """Pack initial data (callables of x or nodal arrays) into a state.
+
+        v, w at the interior nodes, ``kappa = Phi_x`` and ``S = varpi_x - Phi`` with
         ``Phi = Y0 + int_0^x Phi_x`` (the grid's ``Q``) at every node; boundary values of v
-        and w follow the boundary conditions."""
+        and w follow the boundary conditions.
+
+        Parameters
+        ----------
+        varpi_t, varpi_x, Phi_t, Phi_x, DeltaT : callable or array_like
+            The initial fields: callables of the nodes x or values broadcast to the nodes
+            (N+1,), finite at every node.
+        z0 : float
+            The initial z = Delta omega.
+        X0 : float
+            The initial tip displacement X = varpi(0).
+        Y0 : float
+            The initial tip rotation Y = Phi(0).
+        d0 : array_like
+            The initial disturbance state d, m finite values.
+
+        Returns
+        -------
+        numpy.ndarray
+            The state vector (size,).
+
+        Raises
+        ------
+        ParameterError
+            If a field is not finite at every node or a scalar or ``d0`` is not valid.
+        """
         L, x, N = self.layout, self.grid.x, self.grid.N
         vt, vx, pt, px, T = (_nodal(k, f, x) for k, f in (
             ("varpi_t", varpi_t), ("varpi_x", varpi_x), ("Phi_t", Phi_t), ("Phi_x", Phi_x),
@@ -657,7 +845,20 @@ def full_timoshenko_plant(model: TimoshenkoModel, grid: Grid
     ``B_u1``, ``u1_row``, ``keep``, ``layout`` (``u``, ``z``, ``X``, ``Y``, ``d``, ``size`` at
     the same places), the nodal maps ``E_r``, ``E_l``, ``E_p``, ``E_q``, ``E_u``, ``E_Phi``,
     :meth:`~TimoshenkoPlant.root_moment`, :meth:`~TimoshenkoPlant.slender_projection`,
-    :meth:`~TimoshenkoPlant.measurements` and :meth:`~TimoshenkoPlant.initial_state`."""
+    :meth:`~TimoshenkoPlant.measurements` and :meth:`~TimoshenkoPlant.initial_state`.
+
+    Parameters
+    ----------
+    model : TimoshenkoModel
+        The full model (its ``tau`` picks the plant).
+    grid : Grid
+        The grid (a Chebyshev grid when ``model.tau > 0``).
+
+    Returns
+    -------
+    TimoshenkoPlant or KelvinVoigtPlant
+        The plant.
+    """
     check.instance("model", model, TimoshenkoModel, "a TimoshenkoModel")
     return TimoshenkoPlant(model, grid) if model.tau == 0 else KelvinVoigtPlant(model, grid)
 
@@ -671,9 +872,23 @@ def _nodal(name: str, f, x: np.ndarray) -> np.ndarray:
 
 
 def slender_u1_row(slender_plant: Any, model: TimoshenkoModel) -> np.ndarray:
-    """The paper's u1 as a row over the slender plant's state (what an observer computes
-    from its estimate): ``varpi_y = (phi2 xi - r0 phi1 eta_g)/2``, ``DeltaT = u``,
-    ``T0 = u(0)``; the same functional as :attr:`TimoshenkoPlant.u1_row`."""
+    """The paper's u1 as a row over the slender plant's state.
+
+    What an observer computes from its estimate: ``varpi_y = (phi2 xi - r0 phi1 eta_g)/2``,
+    ``DeltaT = u``, ``T0 = u(0)``; the same functional as :attr:`TimoshenkoPlant.u1_row`.
+
+    Parameters
+    ----------
+    slender_plant : SemiDiscretePlant
+        The slender plant (its grid and field maps ``E_xi``, ``E_eta``, ``E_u``).
+    model : TimoshenkoModel
+        The full model (b, I0, sigma and the Riemann weights phi1, phi2, r0).
+
+    Returns
+    -------
+    numpy.ndarray
+        The row (slender size,) with ``u1 = row @ S``.
+    """
     mo, g = model, slender_plant.grid
     x, w, b = g.x, g.w, mo.b
     vy = 0.5 * (mo.phi2(x)[:, None] * slender_plant.E_xi

@@ -112,10 +112,37 @@ class TimoshenkoEnergy:
         }
 
     def field(self, name: str, P: np.ndarray) -> np.ndarray:
-        """A nodal field of state(s) ``P`` (last axis = state)."""
+        """A nodal field of state(s) ``P`` (last axis = state).
+
+        Parameters
+        ----------
+        name : str
+            One of the field names of the class docstring (``varpi_t``, ``varpi_x``,
+            ``Phi_t``, ``Phi_x``, ``Phi``, ``DeltaT_x``, ``shear_rate``, ``Phi_xt``).
+        P : numpy.ndarray
+            A state (size,) or states (..., size) of the plant.
+
+        Returns
+        -------
+        numpy.ndarray
+            The field at the nodes, (..., N+1).
+        """
         return np.asarray(P) @ self._maps[name].T
 
     def energy(self, P: np.ndarray) -> EnergyTerms:
+        """The energy terms of state(s) ``P`` (module docstring), with the grid weights.
+
+        Parameters
+        ----------
+        P : numpy.ndarray
+            A state (size,) or states (..., size) of the plant.
+
+        Returns
+        -------
+        EnergyTerms
+            Transverse kinetic, rotary kinetic, bending, shear and disk energy (dimensionless,
+            unit E* I*/L*), each one value per state.
+        """
         mo, w = self.plant.model, self._w
         f = {k: self.field(k, P) for k in ("varpi_t", "varpi_x", "Phi_t", "Phi_x", "Phi")}
         z = np.asarray(P)[..., self.plant.layout.z]
@@ -125,7 +152,20 @@ class TimoshenkoEnergy:
                            0.5 * mo.J * z**2)
 
     def energy_rate(self, P: np.ndarray, dPdt: np.ndarray) -> np.ndarray:
-        """d/dt of the discrete energy along ``dP/dt`` (the quadratic form's derivative)."""
+        """d/dt of the discrete energy along ``dP/dt`` (the quadratic form's derivative).
+
+        Parameters
+        ----------
+        P : numpy.ndarray
+            A state (size,) or states (..., size) of the plant.
+        dPdt : numpy.ndarray
+            The time derivative of ``P`` (same shape), e.g. ``A P + B U``.
+
+        Returns
+        -------
+        numpy.ndarray
+            dE/dt, one value per state.
+        """
         mo, w = self.plant.model, self._w
         L = self.plant.layout
 
@@ -140,7 +180,21 @@ class TimoshenkoEnergy:
                 + mo.J * P[..., L.z] * dPdt[..., L.z])
 
     def power(self, P: np.ndarray, U: np.ndarray | float) -> PowerTerms:
-        """The power terms of state(s) ``P`` with the disk input ``U_g`` (general form)."""
+        """The power terms of state(s) ``P`` with the disk input ``U_g`` (general form).
+
+        Parameters
+        ----------
+        P : numpy.ndarray
+            A state (size,) or states (..., size) of the plant.
+        U : numpy.ndarray or float
+            The general-form disk input U_g, one per state (broadcast), in the disk power
+            ``J z (c0 z + U_g)``.
+
+        Returns
+        -------
+        PowerTerms
+            The power terms of the module docstring, each one value per state.
+        """
         mo, w, L = self.plant.model, self._w, self.plant.layout
         vt, vx, pt, px, ph, Tx, St, pxt = (self.field(k, P) for k in (
             "varpi_t", "varpi_x", "Phi_t", "Phi_x", "Phi", "DeltaT_x", "shear_rate", "Phi_xt"))

@@ -42,7 +42,30 @@ def _subsample(t: np.ndarray, max_points: int = 160) -> np.ndarray:
 
 def surface(path: Path, t: np.ndarray, x: np.ndarray, Z: np.ndarray, title: str,
             zlabel: str) -> Path:
-    """A 3-D surface of ``Z(t, x)`` saved to ``path``."""
+    """A 3-D surface of ``Z(t, x)`` saved to ``path``.
+
+    Drawn on at most about 160 times; a field growing by many decades is drawn as asinh(Z).
+
+    Parameters
+    ----------
+    path : Path
+        The image file written (PNG), atomically.
+    t : numpy.ndarray
+        The output times (K,).
+    x : numpy.ndarray
+        The nodes (N+1,).
+    Z : numpy.ndarray
+        The field (K, N+1).
+    title : str
+        The figure's title (the peak |Z| is appended).
+    zlabel : str
+        The label of the z axis.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     idx = _subsample(t)
     T, Xg = np.meshgrid(t[idx], x, indexing="ij")
     Zs = Z[idx]
@@ -68,7 +91,29 @@ def surface(path: Path, t: np.ndarray, x: np.ndarray, Z: np.ndarray, title: str,
 
 def lines(path: Path, t: np.ndarray, series: dict[str, np.ndarray], title: str, ylabel: str,
           log_if_spread: bool = True) -> Path:
-    """Line plot of several series; log scale of |.| when they span > 4 decades."""
+    """Line plot of several series; log scale of |.| when they span > 4 decades.
+
+    Parameters
+    ----------
+    path : Path
+        The image file written (PNG), atomically.
+    t : numpy.ndarray
+        The output times (K,).
+    series : dict of str to numpy.ndarray
+        The series (K,) by legend label.
+    title : str
+        The figure's title.
+    ylabel : str
+        The label of the y axis.
+    log_if_spread : bool
+        Whether a spread above 4 decades switches to a log axis of |.| (False: always
+        linear).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     fig = _figure(figsize=(7, 4))
     ax = fig.subplots()
     values = np.concatenate([np.abs(np.ravel(v)) for v in series.values()])
@@ -93,7 +138,21 @@ def lines(path: Path, t: np.ndarray, series: dict[str, np.ndarray], title: str, 
 
 
 def plot_results(results, out_dir: str | Path) -> list[Path]:
-    """The standard figures of a run, written to ``out_dir``."""
+    """The standard figures of a run, written to ``out_dir``.
+
+    Parameters
+    ----------
+    results : Results
+        The run (its dataset, scenario name and loop).
+    out_dir : str or Path
+        The directory the figures are written to.
+
+    Returns
+    -------
+    list of Path
+        The files written: surfaces of xi, eta, u, line plots of X, z, U and, for the blade,
+        the energy.
+    """
     out = Path(out_dir)
     ds = results.dataset
     t, x = ds["t"].values, ds["x"].values
@@ -120,7 +179,22 @@ def plot_results(results, out_dir: str | Path) -> list[Path]:
 
 def kernel_surfaces(out_dir: str | Path, x: np.ndarray,
                     kernels: dict[str, np.ndarray]) -> list[Path]:
-    """Surfaces of kernels on (x, y) (NaN where a kernel is not defined)."""
+    """Surfaces of kernels on (x, y) (NaN where a kernel is not defined).
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        The directory the figures are written to (``kernel_<name>.png``).
+    x : numpy.ndarray
+        The nodes (N+1,), used for both x and y.
+    kernels : dict of str to numpy.ndarray
+        The kernels' values (N+1, N+1) on the nodes, by name.
+
+    Returns
+    -------
+    list of Path
+        The files written, one per kernel.
+    """
     out = Path(out_dir)
     written = []
     X, Y = np.meshgrid(x, x, indexing="ij")
@@ -155,6 +229,24 @@ def surfaces(path: Path, panels: list[tuple[np.ndarray, np.ndarray, np.ndarray, 
     """Side-by-side 3-D surfaces; each panel is ``(t, x, Z(t, x), title, zlabel)``.
 
     The surfaces are drawn on at most ``max_t`` x ``max_x`` samples (the data file keeps all).
+
+    Parameters
+    ----------
+    path : Path
+        The image file written (PNG), atomically.
+    panels : list of tuple
+        One ``(t, x, Z, title, zlabel)`` per panel, Z of shape (t.size, x.size).
+    suptitle : str
+        The figure's title.
+    max_t : int
+        Most time samples drawn per panel.
+    max_x : int
+        Most x samples drawn per panel.
+
+    Returns
+    -------
+    Path
+        ``path``.
     """
     fig = _figure(figsize=(6.2 * len(panels), 4.8))
     for i, (t, x, Z, title, zlabel) in enumerate(panels):
@@ -177,8 +269,25 @@ def surfaces(path: Path, panels: list[tuple[np.ndarray, np.ndarray, np.ndarray, 
 
 
 def panels(path: Path, rows: list[dict], suptitle: str, ncols: int | None = None) -> Path:
-    """Line-plot panels.  Each row: ``{'t': t, 'series': {label: y}, 'ylabel': str,
-    'title': str, 'log': bool}`` (log: semilog of |y|)."""
+    """Line-plot panels, one per row of ``rows`` (``log``: a semilog plot of |y|).
+
+    Parameters
+    ----------
+    path : Path
+        The image file written (PNG), atomically.
+    rows : list of dict
+        One per panel: ``series`` (``{label: (t, y)}``) and ``ylabel`` required; ``title``,
+        ``log``, ``xlabel`` and ``hlines`` (levels drawn as dashed lines) optional.
+    suptitle : str
+        The figure's title.
+    ncols : int, optional
+        Panels per row of the figure; default all in one row.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     ncols = ncols or len(rows)
     nrows = int(np.ceil(len(rows) / ncols))
     fig = _figure(figsize=(5.6 * ncols, 3.8 * nrows), layout="constrained")
@@ -210,7 +319,23 @@ def panels(path: Path, rows: list[dict], suptitle: str, ncols: int | None = None
 
 def reproduce_figures(runs: dict, out_dir: str | Path, study_rows: list | None = None
                       ) -> dict[str, Path]:
-    """The figures of Sec. VI (Figs. 3–9 equivalents) and the extra ones of ``reproduce``."""
+    """The figures of Sec. VI (Figs. 3–9 equivalents) and the extra ones of ``reproduce``.
+
+    Parameters
+    ----------
+    runs : dict
+        The runs' results by name: ``open-loop``, ``output-feedback`` and
+        ``output-feedback-d0`` required, ``state-feedback`` optional.
+    out_dir : str or Path
+        The directory the figures are written to.
+    study_rows : list of StudyRow, optional
+        The design study's rows; given, its figure (``fig12_design_study``) is added.
+
+    Returns
+    -------
+    dict of str to Path
+        The files written by figure name (e.g. ``"fig3_open_loop_xi_eta"``).
+    """
     out = Path(out_dir)
     ol, of, of0 = runs["open-loop"], runs["output-feedback"], runs["output-feedback-d0"]
     sf = runs.get("state-feedback")
@@ -308,8 +433,22 @@ def reproduce_figures(runs: dict, out_dir: str | Path, study_rows: list | None =
 
 
 def study_figure(path: Path, rows: list) -> Path:
-    """Horizontal bars per case (:class:`~thermobeam.runs.study.StudyRow`): peak |X|, peak |U_of|
-    and the time to |X| < threshold."""
+    """Horizontal bars per case (:class:`~thermobeam.runs.study.StudyRow`).
+
+    Peak |X|, peak |U_of| and the time to |X| < threshold.
+
+    Parameters
+    ----------
+    path : Path
+        The image file written (PNG), atomically.
+    rows : list of StudyRow
+        The study's rows (a case that is not OK is drawn in red).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     labels = [f"{r.parameter} = {r.value}" + (" *" if r.default else "") for r in rows]
     metrics = [("X_peak", "peak |X|", True), ("U_peak", "peak |U_of| (U_g)", True),
                ("time_to_X_below_threshold", "time to |X| < threshold", False)]
@@ -345,7 +484,21 @@ def plot_envelope(ds, path: str | Path) -> Path:
     delay-robust design can exist is coloured by log10 of the bandwidth its unstable part needs and
     labelled with it ("none": no unstable mode); the others are blank, labelled "no" (a chain's gain
     >= 1) or "n.c." (every chain strongly stable, the unstable spectrum not
-    converged on the grids used)."""
+    converged on the grids used).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        The envelope grid: dims ``mu``, ``flow_scale``, ``loss_factor`` and variables
+        ``possible``, ``bandwidth``, ``converged`` and ``round_trip_gain``.
+    path : str or Path
+        The image file written, atomically.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     mus = ds["mu"].values
     fig = _figure(figsize=(4.2 * len(mus) + 1.0, 3.6), layout="constrained")
     axes = fig.subplots(1, len(mus), squeeze=False)[0]
@@ -388,7 +541,20 @@ def plot_envelope(ds, path: str | Path) -> Path:
 
 def plot_digital_run(run, out_dir: str | Path) -> list[Path]:
     """``digital_run.png``: a digital run's (:class:`thermobeam.digital.run.DigitalRun`) tip
-    displacement [mm], commands [N m] and max |DeltaT| [K] against time [ms]."""
+    displacement [mm], commands [N m] and max |DeltaT| [K] against time [ms].
+
+    Parameters
+    ----------
+    run : DigitalRun
+        The run (its transient, summary and units).
+    out_dir : str or Path
+        The directory ``digital_run.png`` is written to.
+
+    Returns
+    -------
+    list of Path
+        The file written.
+    """
     tr, s = run.transient, run.summary
     t_ms = tr.t / run.omega0 * 1e3
     fig = _figure(figsize=(8.0, 7.5))

@@ -109,6 +109,17 @@ def verdicts(runs: Mapping[str, RunMetrics]) -> list[Verdict]:
     FLOOR_FACTOR times the d = 0 run's; fig9 (blade only): the energy ends below
     DECAY_FACTOR of its peak; d0: the plant state norm of the d = 0 run ends below
     DECAY_FACTOR of its initial value.
+
+    Parameters
+    ----------
+    runs : Mapping of str to RunMetrics
+        The metrics of the runs by name; ``open-loop``, ``output-feedback`` and
+        ``output-feedback-d0`` must be present.
+
+    Returns
+    -------
+    list of Verdict
+        One verdict per claim, in the order fig3, fig4, fig5, fig7, fig8, fig9, d0.
     """
     ol, of, of0 = runs["open-loop"], runs["output-feedback"], runs["output-feedback-d0"]
     out: list[Verdict] = []
@@ -204,7 +215,24 @@ def _time_step(method: str, step: float) -> str:
 
 
 def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str, Path]) -> Path:
-    """Write the report of a ``reproduce`` summary; ``figures`` maps names to written files."""
+    """Write the report of a ``reproduce`` summary; ``figures`` maps names to written files.
+
+    Parameters
+    ----------
+    path : str or Path
+        The Markdown file written (overwritten if it exists).
+    summary : ReproduceSummary
+        The ``reproduce`` summary (its runs, design, study and timings); a full-plant summary
+        (with ``model``) reports the runs on the full Timoshenko plant.
+    figures : dict of str to Path
+        The figure files by name (e.g. ``"fig3_open_loop_xi_eta"``), linked by file name; a
+        missing one is noted as not written.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     path = Path(path)
     s = summary
     R = s.runs

@@ -330,16 +330,13 @@ def _run_loop(lp: LinearLoop, impl: Implementation, z0: np.ndarray, sim: Any, st
                        blow_up=threshold / norm0, outputs=outputs)
     seconds = time.perf_counter() - t0
     t, Z, U, norm = tr.t, tr.z, tr.U, tr.norm
-    blow_up = None
-    if t[-1] < sim.t_final * (1 - 1e-9):  # the last state passed the threshold: keep the rest
-        blow_up = SimulationBlowUp(float(t[-1]), "the loop state's norm ||z|| (without d)",
-                                   float(norm[-1]), threshold)
+    if tr.blow_up is not None:  # the last state passed the threshold: keep the rest
         t, Z, U, norm = t[:-1], Z[:-1], U[:-1], norm[:-1]
     grid = output_times(sim.t_final, sim.dt_out)[:t.size]  # the same times, exactly
     if grid.size != t.size or not np.allclose(grid, t, rtol=0, atol=1e-9 * sim.t_final):
         raise RuntimeError("the simulation's output times are not the dt_out grid")
     t = grid
-    return _LoopRun(t, Z, U, norm, float(tr.rate), float(tr.saturated_fraction), blow_up,
+    return _LoopRun(t, Z, U, norm, float(tr.rate), float(tr.saturated_fraction), tr.blow_up,
                     seconds)
 
 

@@ -54,7 +54,7 @@ import scipy.linalg
 
 from thermobeam._core.validation import integer, one_of, real
 from thermobeam.design.observer import measurement_map
-from thermobeam.errors import ParameterError
+from thermobeam.errors import ParameterError, SimulationBlowUp
 from thermobeam.numerics.grid import make_grid
 from thermobeam.numerics.spectra import refine_eigenvalue, rightmost_eigenvalues
 from thermobeam.runs.metrics import fitted_rate
@@ -545,8 +545,12 @@ class LoopTrajectory:
     """``t`` (output times), ``z`` (the loop state at them: S, then e, then f), ``U`` (the
     applied input at them), ``norm`` (||z|| on the d-off states), ``rate`` (fitted exponential
     rate of ``norm`` over the second half, 1/time; for a run stopped by ``blow_up``, its mean
-    growth rate up to the stop) and ``saturated_fraction`` (of the control updates that hit
-    ``u_max``)."""
+    growth rate up to the stop), ``saturated_fraction`` (of the control updates that hit
+    ``u_max``) and ``blow_up``: None when the run reached ``t_final``, else the
+    :class:`~thermobeam.errors.SimulationBlowUp` that stopped it (its time, the norm there and
+    the threshold; its last output is that state), which a caller may raise (the scenario
+    runs do, with the part before it) or read as the finding that the loop grows (the margin
+    checks)."""
 
     t: np.ndarray
     z: np.ndarray
@@ -554,6 +558,12 @@ class LoopTrajectory:
     norm: np.ndarray
     rate: float
     saturated_fraction: float = 0.0
+    blow_up: SimulationBlowUp | None = None
+
+    @property
+    def complete(self) -> bool:
+        """Whether the run reached ``t_final`` (no blow-up)."""
+        return self.blow_up is None
 
 
 @dataclass(frozen=True)
@@ -683,6 +693,7 @@ def simulate_loop(loop: LinearLoop, impl: Implementation, z0: np.ndarray, t_fina
     norm0 = max(float(np.linalg.norm(z[s.keep])), 1e-300)
     hits = updates = 0
     j = 0
+    exceeded = False
     while j < steps:
         if s.held and j % per == 0:
             held = s.W @ z
@@ -732,17 +743,20 @@ def simulate_loop(loop: LinearLoop, impl: Implementation, z0: np.ndarray, t_fina
             zs.append(z.copy())
             Us.append(U_now)
             if not np.all(np.isfinite(z)) or np.linalg.norm(z[s.keep]) > blow_up * norm0:
+                exceeded = True
                 break
     t, Z = np.asarray(ts), np.asarray(zs)
     norm = np.linalg.norm(Z[:, s.keep], axis=1)
     U = np.r_[0.0 if lag_u else U_0, Us]
-    if t[-1] < t_final * (1 - 1e-9):
+    if j < steps:
         # Stopped by blow_up: the average growth rate up to the last finite state.
         ok = np.flatnonzero(np.isfinite(norm))
         rate = float(np.log(norm[ok[-1]] / norm0) / t[ok[-1]]) if ok[-1] > 0 else np.inf
     else:
         rate = fitted_rate(t, norm)
-    return LoopTrajectory(t, Z, U, norm, rate, hits / updates if updates else 0.0)
+    stopped = (SimulationBlowUp(float(t[-1]), "the loop state's norm ||z|| (without d)",
+                                float(norm[-1]), blow_up * norm0) if exceeded else None)
+    return LoopTrajectory(t, Z, U, norm, rate, hits / updates if updates else 0.0, stopped)
 
 
 def _command_row(loop: LinearLoop, s: LoopSystem) -> np.ndarray:

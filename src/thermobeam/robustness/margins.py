@@ -298,8 +298,7 @@ def saturation_amplitude(loop: LinearLoop, impl: Implementation, z0: np.ndarray,
     def rate(a: float) -> float:
         tr = simulate_loop(loop, impl, a * np.asarray(z0, dtype=float), t_final, u_max=u_max)
         # From its peak, not its start: the blade's loops amplify their data ~1e5 first.
-        ratio = float(tr.norm[-1] / tr.norm.max()) if tr.t[-1] >= t_final * (1 - 1e-9) \
-            else float("inf")
+        ratio = float(tr.norm[-1] / tr.norm.max()) if tr.complete else float("inf")
         tried.append((a, tr.rate, ratio))
         return -1.0 if (ratio < 1e-2 and tr.rate < 0) else 1.0
 

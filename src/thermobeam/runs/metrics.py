@@ -67,8 +67,24 @@ DEFAULT_X_THRESHOLD = 1e-3
 
 
 def fitted_rate(t: np.ndarray, y: np.ndarray, fraction: float = 0.5) -> float:
-    """Least-squares exponential rate of ``|y|`` over the last ``fraction`` of the run (1/time;
-    NaN when fewer than three non-zero values are left)."""
+    """Least-squares exponential rate of ``|y|`` over the last ``fraction`` of the run.
+
+    1/time; NaN when fewer than three non-zero values are left.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        The output times (K,).
+    y : numpy.ndarray
+        The series (K,) at those times.
+    fraction : float
+        The part of the run, at its end, the fit uses (0 to 1).
+
+    Returns
+    -------
+    float
+        The slope of ``log |y|`` against t (negative for decay), or NaN.
+    """
     k0 = int((1.0 - fraction) * (t.size - 1))
     ya = np.abs(y[k0:])
     ok = ya > 0
@@ -78,8 +94,24 @@ def fitted_rate(t: np.ndarray, y: np.ndarray, fraction: float = 0.5) -> float:
 
 
 def time_below(t: np.ndarray, y: np.ndarray, level: float) -> float | None:
-    """First output time after which ``|y| < level`` holds to the end of the run; ``None`` if
-    ``|y(T)| >= level`` (not reached within the run)."""
+    """First output time after which ``|y| < level`` holds to the end of the run.
+
+    ``None`` if ``|y(T)| >= level`` (not reached within the run).
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        The output times (K,).
+    y : numpy.ndarray
+        The series (K,) at those times.
+    level : float
+        The threshold on ``|y|``.
+
+    Returns
+    -------
+    float or None
+        That time (``t[0]`` when ``|y| < level`` throughout), or None.
+    """
     above = np.flatnonzero(np.abs(np.asarray(y)) >= level)
     if above.size == 0:
         return float(t[0])
@@ -89,21 +121,63 @@ def time_below(t: np.ndarray, y: np.ndarray, level: float) -> float | None:
 
 
 def l2_norm(field: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Discrete L2 norm in x of a (t, x) field with quadrature weights ``w``."""
+    """Discrete L2 norm in x of a (t, x) field with quadrature weights ``w``.
+
+    Parameters
+    ----------
+    field : numpy.ndarray
+        The field (K, N+1): one row per output time.
+    w : numpy.ndarray
+        The grid's quadrature weights (N+1,) (``grid.w``).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``sqrt(int field^2 dx)`` per output time (K,).
+    """
     return np.sqrt(np.abs(field**2 @ w))
 
 
 def series_norm(v: np.ndarray) -> np.ndarray:
-    """``|v(t)|`` per output time: the absolute value of a (t,) series, the Euclidean norm of a
-    (t, k) one."""
+    """``|v(t)|`` per output time.
+
+    The absolute value of a (t,) series, the Euclidean norm of a (t, k) one.
+
+    Parameters
+    ----------
+    v : numpy.ndarray
+        The series, (K,) or (K, k).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``|v|`` per output time (K,).
+    """
     v = np.asarray(v, dtype=float)
     return np.abs(v) if v.ndim == 1 else np.linalg.norm(v, axis=1)
 
 
 def state_norm(results: Results, prefix: str = "", suffix: str = "",
                with_d: bool = True) -> np.ndarray:
-    """``sqrt(|xi|^2 + |eta|^2 + |u|^2 + z^2 + |X|^2 [+ |d|^2])`` along the run, for the plant
-    (no prefix) or the observer error (``suffix='_err'``)."""
+    """``sqrt(|xi|^2 + |eta|^2 + |u|^2 + z^2 + |X|^2 [+ |d|^2])`` along the run.
+
+    For the plant (no prefix) or the observer error (``suffix='_err'``).
+
+    Parameters
+    ----------
+    results : Results
+        The run (its dataset and the plant's grid weights).
+    prefix, suffix : str
+        Put before and after each field's name to form the dataset variable read
+        (``prefix + "xi" + suffix``, ...).
+    with_d : bool
+        Whether ``|d|^2`` is included.
+
+    Returns
+    -------
+    numpy.ndarray
+        The norm per output time.
+    """
     ds, w = results.dataset, results.plant.grid.w
     total = np.zeros(ds.sizes["t"])
     for name in ("xi", "eta", "u"):
@@ -196,7 +270,18 @@ def _final(v: np.ndarray) -> float:
 
 
 def observer_error_metrics(results: Results) -> ObserverErrorMetrics | None:
-    """The observer-error figures of a run with an observer (``*_err`` in its dataset)."""
+    """The observer-error figures of a run with an observer (``*_err`` in its dataset).
+
+    Parameters
+    ----------
+    results : Results
+        The run.
+
+    Returns
+    -------
+    ObserverErrorMetrics or None
+        The figures, or None when the dataset has no observer error.
+    """
     ds, t, w = results.dataset, results.t, results.plant.grid.w
     if "xi_err" not in ds:
         return None
@@ -212,7 +297,18 @@ def observer_error_metrics(results: Results) -> ObserverErrorMetrics | None:
 
 def physical_metrics(results: Results) -> PhysicalMetrics | None:
     """The physical-unit figures of a blade run (``energy`` and the SI series in its
-    dataset)."""
+    dataset).
+
+    Parameters
+    ----------
+    results : Results
+        The run.
+
+    Returns
+    -------
+    PhysicalMetrics or None
+        The figures, or None when the dataset has no ``energy`` (not a blade run).
+    """
     ds, t = results.dataset, results.t
     if "energy" not in ds:
         return None
@@ -241,7 +337,20 @@ def physical_metrics(results: Results) -> PhysicalMetrics | None:
 
 
 def run_metrics(results: Results, X_threshold: float = DEFAULT_X_THRESHOLD) -> RunMetrics:
-    """The figures of merit of one run (module docstring), from its dataset."""
+    """The figures of merit of one run (module docstring), from its dataset.
+
+    Parameters
+    ----------
+    results : Results
+        The run.
+    X_threshold : float
+        The level of ``time_to_X_below_threshold`` (dimensionless ``|X|``).
+
+    Returns
+    -------
+    RunMetrics
+        The figures (``observer`` and ``physical`` None where they do not apply).
+    """
     ds, t, w = results.dataset, results.t, results.plant.grid.w
     Xn = series_norm(ds["X"].values)
     U = ds["U"].values

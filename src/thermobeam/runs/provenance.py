@@ -95,9 +95,21 @@ def git_revision() -> str:
 
 @contextmanager
 def invoked_as(command: str) -> Iterator[None]:
-    """Record ``command`` (e.g. ``"thermobeam reproduce --out DIR"``) as what writes the
-    files made inside the block (their ``history``).  The outermost one wins, so the
-    command line's is kept through the API calls it makes."""
+    """Record ``command`` as what writes the files made inside the block (their ``history``).
+
+    The outermost one wins, so the command line's is kept through the API calls it makes.
+
+    Parameters
+    ----------
+    command : str
+        The command, e.g. ``"thermobeam reproduce --out DIR"``.
+
+    Yields
+    ------
+    None
+        Inside the block, :func:`invocation` returns ``command`` (unless an outer block set
+        one).
+    """
     token = _INVOCATION.set(command) if _INVOCATION.get() is None else None
     try:
         yield
@@ -107,9 +119,22 @@ def invoked_as(command: str) -> Iterator[None]:
 
 
 def invocation(api: str) -> str:
-    """What is writing the file: the command set by :func:`invoked_as`, else the
-    ``thermobeam`` console script's command line, else the Python ``api`` call and the
-    process it runs in."""
+    """What is writing the file.
+
+    The command set by :func:`invoked_as`, else the ``thermobeam`` console script's command
+    line, else the Python ``api`` call and the process it runs in.
+
+    Parameters
+    ----------
+    api : str
+        The Python API call that writes the file (e.g. a function's name), reported when
+        there is neither a recorded command nor the console script.
+
+    Returns
+    -------
+    str
+        The command line or ``"<api> (Python API, in: <process>)"``.
+    """
     given = _INVOCATION.get()
     if given is not None:
         return given
@@ -129,13 +154,40 @@ def utc_now() -> str:
 
 
 def creation_attributes(api: str, created: str | None = None) -> dict[str, str]:
-    """``date_created`` (``created`` or now) and ``history`` (CF: ``"<time>: <command>"``)."""
+    """``date_created`` (``created`` or now) and ``history`` (CF: ``"<time>: <command>"``).
+
+    Parameters
+    ----------
+    api : str
+        The Python API call that writes the file (:func:`invocation`).
+    created : str, optional
+        The creation time (ISO 8601); default now (:func:`utc_now`).
+
+    Returns
+    -------
+    dict of str to str
+        ``{"date_created": ..., "history": ...}``.
+    """
     created = created or utc_now()
     return {"date_created": created, "history": f"{created}: {invocation(api)}"}
 
 
 def global_attributes(title: str, summary: str) -> dict[str, str]:
-    """The CF/ACDD global attributes and the code's provenance (no time attributes)."""
+    """The CF/ACDD global attributes and the code's provenance (no time attributes).
+
+    Parameters
+    ----------
+    title : str
+        The file's ``title``.
+    summary : str
+        The file's ``summary``.
+
+    Returns
+    -------
+    dict of str to str
+        ``Conventions``, ``title``, ``summary``, ``source``, ``references``,
+        ``thermobeam_version``, ``git_revision`` and ``git_status``.
+    """
     revision, status = git_state()
     return {"Conventions": CONVENTIONS, "title": title, "summary": summary,
             "source": source(), "references": REFERENCES, "thermobeam_version": __version__,
@@ -145,13 +197,37 @@ def global_attributes(title: str, summary: str) -> dict[str, str]:
 # --- the configuration ------------------------------------------------------------------------
 
 def canonical_json(obj: Any) -> str:
-    """``obj`` as canonical JSON text: plain data (:func:`thermobeam.io.records.jsonable`), keys
-    sorted, no whitespace, floats in their shortest round-trip form."""
+    """``obj`` as canonical JSON text.
+
+    Plain data (:func:`thermobeam.io.records.jsonable`), keys sorted, no whitespace, floats in
+    their shortest round-trip form.
+
+    Parameters
+    ----------
+    obj : Any
+        What :func:`~thermobeam.io.records.jsonable` turns into plain data.
+
+    Returns
+    -------
+    str
+        The JSON text.
+    """
     return json.dumps(jsonable(obj), sort_keys=True, separators=(",", ":"), ensure_ascii=False)
 
 
 def sha256(text: str) -> str:
-    """The SHA-256 hex digest of ``text`` (UTF-8)."""
+    """The SHA-256 hex digest of ``text`` (UTF-8).
+
+    Parameters
+    ----------
+    text : str
+        The text, encoded as UTF-8.
+
+    Returns
+    -------
+    str
+        The 64 hexadecimal digits.
+    """
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
@@ -175,13 +251,25 @@ def _section(part: Any) -> dict[str, Any]:
 
 
 def scenario_configuration(scenario: Scenario) -> dict[str, Any]:
-    """The full resolved ``scenario`` as a TOML file's top-level ``name`` and sections, every
-    key given (``None``, i.e. not set, left out): for the blade ``blade``, ``scenario``,
+    """The full resolved ``scenario`` as a TOML file's top-level ``name`` and sections.
+
+    Every key given (``None``, i.e. not set, left out): for the blade ``blade``, ``scenario``,
     ``choices``, for a general system ``system`` (constants, matrices and the coefficient
     functions' sources, :meth:`~thermobeam.model.system.MixedSystem.summary`), then ``initial``,
     ``design``, ``simulation`` (and ``model`` for the full plant).  Written back as TOML it
     loads (:func:`thermobeam.runs.scenario.load_config`) as the same scenario, except for Python
-    callables, which are only named."""
+    callables, which are only named.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+
+    Returns
+    -------
+    dict
+        ``{"name": ..., section: {key: value}, ...}`` in TOML-writable values.
+    """
     config: dict[str, Any] = {"name": scenario.name}
     if scenario.blade is not None:
         b = scenario.blade
@@ -201,6 +289,17 @@ def scenario_configuration(scenario: Scenario) -> dict[str, Any]:
 
 def configuration_attributes(scenario: Scenario) -> dict[str, str]:
     """``configuration_json`` (canonical JSON of :func:`scenario_configuration`) and
-    ``configuration_sha256``, the SHA-256 of that text."""
+    ``configuration_sha256``, the SHA-256 of that text.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+
+    Returns
+    -------
+    dict of str to str
+        ``{"configuration_json": ..., "configuration_sha256": ...}``.
+    """
     text = canonical_json(scenario_configuration(scenario))
     return {"configuration_json": text, "configuration_sha256": sha256(text)}

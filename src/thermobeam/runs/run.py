@@ -80,12 +80,24 @@ def build_plant(scenario: Scenario, nx: int | None = None,
 
 
 def rightmost_eigenvalue(A: np.ndarray | SparseOperator) -> float:
-    """Real part of the rightmost eigenvalue of ``A``
-    (:func:`thermobeam.numerics.spectra.rightmost_eigenvalues`): for a dense ``A`` eigvals refined
-    by
-    inverse iteration, because the blade's closed loops are so non-normal (eigenvalue
-    condition numbers ~1e10) that eigvals alone is off by ~5e-4 at nx = 160, more on finer
-    grids, and varies with the BLAS thread count; shift-invert ARPACK for a sparse one."""
+    """Real part of the rightmost eigenvalue of ``A``.
+
+    By :func:`thermobeam.numerics.spectra.rightmost_eigenvalues`: for a dense ``A`` eigvals
+    refined by inverse iteration, because the blade's closed loops are so non-normal
+    (eigenvalue condition numbers ~1e10) that eigvals alone is off by ~5e-4 at nx = 160, more
+    on finer grids, and varies with the BLAS thread count; shift-invert ARPACK for a sparse
+    one.
+
+    Parameters
+    ----------
+    A : numpy.ndarray or SparseOperator
+        The square operator (dense, or sparse: a SparseOperator or a scipy.sparse matrix).
+
+    Returns
+    -------
+    float
+        The largest real part of an eigenvalue (1/time).
+    """
     dense = as_sparse_operator(A) is None
     limit = A.shape[0] if dense else 0
     return float(rightmost_eigenvalues(A, 1, dense_limit=limit).eigenvalues[0].real)
@@ -232,11 +244,29 @@ class LoopDesign:
         return A_c + B_c @ np.hstack([np.zeros((1, self.size)), self.controller.F])
 
     def propagator(self, dt_out: float, method: str = DEFAULT_METHOD) -> np.ndarray | SparseRadau:
-        """The one-step propagator over dt_out (``radau`` or ``expm``, default options), built
-        once per cadence: a dense matrix (memory-guarded), or for a sparse operator and
-        ``radau`` a :class:`~thermobeam.numerics.simulate.SparseRadau` (its LU factorisations, with
-        the
-        input weights of ``B``)."""
+        """The one-step propagator over dt_out (``radau`` or ``expm``, default options).
+
+        Built once per cadence: a dense matrix (memory-guarded), or for a sparse operator and
+        ``radau`` a :class:`~thermobeam.numerics.simulate.SparseRadau` (its LU factorisations,
+        with the input weights of ``B``).
+
+        Parameters
+        ----------
+        dt_out : float
+            The step (dimensionless time).
+        method : str
+            ``"radau"`` or ``"expm"``.
+
+        Returns
+        -------
+        numpy.ndarray or SparseRadau
+            The propagator (cached per ``(method, dt_out)``).
+
+        Raises
+        ------
+        ParameterError
+            Naming ``method``, if it is neither.
+        """
         key = (method, dt_out)
         if key not in self._propagators:
             if method == "radau" and as_sparse_operator(self.operator) is not None:
@@ -253,8 +283,26 @@ class LoopDesign:
 
 
 def state_feedback_design(design: LoopDesign) -> LoopDesign:
-    """The state-feedback loop of an output-feedback (or state-feedback) design: the same law
-    on the true state, no observer; its spectrum is the A + B F block's, already computed."""
+    """The state-feedback loop of an output-feedback (or state-feedback) design.
+
+    The same law on the true state, no observer; its spectrum is the A + B F block's, already
+    computed.
+
+    Parameters
+    ----------
+    design : LoopDesign
+        A state-feedback design (returned as it is) or an output-feedback one.
+
+    Returns
+    -------
+    LoopDesign
+        The state-feedback loop.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``design``, if it has no controller (the open loop).
+    """
     if design.controller is None:
         raise ParameterError("design", f"of the {design.loop} loop has no controller")
     if design.loop == Loop.STATE_FEEDBACK:
@@ -524,9 +572,24 @@ def simulate_scenario(
 
 
 def initial_loop_state(scenario: Scenario, design: LoopDesign) -> np.ndarray:
-    """The scenario's initial data as a state of the designed loop: the plant state ``S0``
-    (open loop, state feedback), or ``[S0; e0]`` with ``e0 = S_hat0 - S0`` the observer's
-    initial error (the offsets of ``[initial] *_hat_offset``; output feedback)."""
+    """The scenario's initial data as a state of the designed loop.
+
+    The plant state ``S0`` (open loop, state feedback), or ``[S0; e0]`` with
+    ``e0 = S_hat0 - S0`` the observer's initial error (the offsets of
+    ``[initial] *_hat_offset``; output feedback).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (its ``[initial]`` data).
+    design : LoopDesign
+        The designed loop (its plant, and whether it has an observer).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``S0`` (size,) or ``[S0; e0]`` (2 size,).
+    """
     plant = design.plant
     ini = scenario.initial_values()
     S0 = plant.initial_state(ini["xi0"], ini["eta0"], ini["u0"], ini["z0"], ini["X0"], ini["d0"])
@@ -537,11 +600,31 @@ def initial_loop_state(scenario: Scenario, design: LoopDesign) -> np.ndarray:
 
 def plant_trajectory(scenario: Scenario, design: LoopDesign, traj: Trajectory,
                      U: np.ndarray | None = None) -> tuple[Trajectory, dict]:
-    """A trajectory of the designed loop as :class:`~thermobeam.runs.results.Results` holds it: the
-    plant state S (the first ``design.size`` columns of ``[S; e]``) with the input ``U`` (the
-    input the plant received; default: the law's command, ``F S_hat = F (S + e)`` or ``F S``,
-    the open loop's own ``traj.U``), and the observer's dataset fields (its estimates and
-    errors, from ``e`` itself; none without an observer)."""
+    """A trajectory of the designed loop as :class:`~thermobeam.runs.results.Results` holds it.
+
+    The plant state S (the first ``design.size`` columns of ``[S; e]``) with the input ``U``
+    (the input the plant received; default: the law's command, ``F S_hat = F (S + e)`` or
+    ``F S``, the open loop's own ``traj.U``), and the observer's dataset fields (its estimates
+    and errors, from ``e`` itself; none without an observer).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (for the observer's fields).
+    design : LoopDesign
+        The designed loop the trajectory is of.
+    traj : Trajectory
+        The loop's trajectory (states ``[S; e]`` or ``S`` per output time).
+    U : numpy.ndarray, optional
+        The input the plant received at each output time; default the law's command.
+
+    Returns
+    -------
+    trajectory : Trajectory
+        The plant-state trajectory with its input.
+    extra_data : dict
+        The observer's dataset fields (empty without an observer).
+    """
     law, size = design.controller, design.size
     S = traj.S[:, :size]
     extra_data = {}

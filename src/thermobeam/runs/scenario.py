@@ -112,8 +112,29 @@ _PROBE_X = np.linspace(0.0, 1.0, 65)
 
 
 def profile(name: str, spec: Any) -> Callable[[np.ndarray], np.ndarray]:
-    """A vectorised real function of x from a number, a whitelisted expression string
-    (:func:`thermobeam._core.expressions.compile_expression`) or a callable."""
+    """A vectorised real function of x from a number, an expression string or a callable.
+
+    The expression string is whitelisted
+    (:func:`thermobeam._core.expressions.compile_expression`).
+
+    Parameters
+    ----------
+    name : str
+        The key the profile was given as (e.g. ``[initial] xi0``), named by its errors.
+    spec : float, str or callable
+        A real number (a constant profile), an expression in ``x``, or a callable of x whose
+        values are checked (real, finite, of the shape of x) when it is called.
+
+    Returns
+    -------
+    callable
+        ``f(x) -> ndarray`` of the shape of x.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``name``, if ``spec`` is not a real number, a valid expression or a callable.
+    """
     if callable(spec):
         return _CheckedProfile(name, spec)
     if isinstance(spec, str):
@@ -459,7 +480,28 @@ class Scenario:
                 "z0": float(ini.z0), "X0": X0, "d0": d0}
 
     def with_overrides(self, overrides: dict[str, dict[str, Any]]) -> Scenario:
-        """Apply ``{section: {key: value}}`` overrides; unknown names raise ConfigError."""
+        """Apply ``{section: {key: value}}`` overrides; unknown names raise ConfigError.
+
+        Parameters
+        ----------
+        overrides : dict
+            ``{section: {key: value}}`` with the sections and keys of a config file
+            (``blade``, ``scenario``, ``choices``, ``damping``, ``flow``, ``initial``,
+            ``design``, ``simulation``, ``model``).
+
+        Returns
+        -------
+        Scenario
+            A new, checked scenario (this one is unchanged).
+
+        Raises
+        ------
+        ConfigError
+            For an unknown section or key, or a conflict ([flow] with [scenario] k1, k2, Q1,
+            Q2).
+        ParameterError
+            For a value that is not valid, naming its key.
+        """
         return _apply(self, overrides, source="overrides")
 
     def check_design(self, loop: str) -> None:
@@ -472,6 +514,17 @@ class Scenario:
         diagonalisable, eigenvalues on the imaginary axis, (obd)), (A, C) and (Ad, q) observable
         (Assumption 2), ``L_x_poles`` and ``L_d_poles`` placeable; L_z = c0 + L_z_margin > c0
         (eq:Lz) holds since the margin is > 0.  ``open`` needs nothing.
+
+        Parameters
+        ----------
+        loop : str
+            The loop to be designed: ``"open"``, ``"state-feedback"`` or
+            ``"output-feedback"``.
+
+        Raises
+        ------
+        ParameterError
+            Naming the key whose assumption fails (or ``loop``, if it is not a loop).
         """
         check.one_of("loop", loop, LOOPS)
         if loop == Loop.OPEN:
@@ -490,10 +543,23 @@ class Scenario:
                 place_gain("[design] L_d_poles", sy.Ad.T, sy.q.T, d.L_d_poles)
 
     def check_model(self, loop: str) -> None:
-        """Check, before any work, that ``[model]`` fits the ``loop`` run: the root moment
-        from the estimate (``u1_source = "estimate"``) needs the observer of the output
-        feedback; the slender plant cannot carry Kelvin–Voigt damping
-        (:meth:`require_slender_plant`)."""
+        """Check, before any work, that ``[model]`` fits the ``loop`` run.
+
+        The root moment from the estimate (``u1_source = "estimate"``) needs the observer of
+        the output feedback; the slender plant cannot carry Kelvin–Voigt damping
+        (:meth:`require_slender_plant`).
+
+        Parameters
+        ----------
+        loop : str
+            The loop to be run: ``"open"``, ``"state-feedback"`` or ``"output-feedback"``.
+
+        Raises
+        ------
+        ParameterError
+            Naming ``[model] u1_source`` or ``[damping] loss_factor`` (or ``loop``, if it is
+            not a loop).
+        """
         check.one_of("loop", loop, LOOPS)
         if self.model.kind == "slender":
             self.require_slender_plant()
@@ -503,10 +569,22 @@ class Scenario:
                                  self.model.u1_source)
 
     def require_slender_plant(self, key: str = "[model] kind") -> None:
-        """Refuse to run the slender plant of a blade with Kelvin–Voigt damping, which it
-        would silently drop (it makes the beam's principal part parabolic: only the full
-        plant carries it).  The slender *design* model may omit it; a simulated plant may
-        not.  ``key`` names what asked for the slender plant."""
+        """Refuse to run the slender plant of a blade with Kelvin–Voigt damping.
+
+        The slender plant would silently drop it (it makes the beam's principal part
+        parabolic: only the full plant carries it).  The slender *design* model may omit it;
+        a simulated plant may not.  ``key`` names what asked for the slender plant.
+
+        Parameters
+        ----------
+        key : str
+            What asked for the slender plant, quoted in the error.
+
+        Raises
+        ------
+        ParameterError
+            Naming ``[damping] loss_factor``, for a blade with ``loss_factor > 0``.
+        """
         if self.blade is not None and self.blade.damping.loss_factor > 0:
             raise ParameterError("[damping] loss_factor", "is Kelvin-Voigt damping, which only "
                                  f'the full plant carries: {key} asks for the slender plant '
@@ -674,13 +752,27 @@ def _system_keys() -> Iterator[None]:
 
 
 def system_from_table(table: Any, name: str = "system") -> MixedSystem:
-    """The MixedSystem of a ``[system]`` table (see the module docstring): keys are the
-    paper's names (:data:`SYSTEM_KEYS`), :data:`SYSTEM_REQUIRED` must be given.
+    """The MixedSystem of a ``[system]`` table (see the module docstring).
+
+    Keys are the paper's names (:data:`SYSTEM_KEYS`), :data:`SYSTEM_REQUIRED` must be given.
 
     Constants and matrix entries: numbers or constant expressions; c_i, g_i, mu_i: numbers or
     expressions in x; D_i (n entries), G_i (m entries): lists of those; f_ij: numbers or
     expressions in x, y.  Unknown keys raise ConfigError (with the closest valid key); every
-    other error is a ParameterError naming ``[system] <key>``."""
+    other error is a ParameterError naming ``[system] <key>``.
+
+    Parameters
+    ----------
+    table : dict
+        The ``[system]`` table (``{key: value}``, as read from TOML).
+    name : str
+        The system's name.
+
+    Returns
+    -------
+    MixedSystem
+        The checked system.
+    """
     if not isinstance(table, dict):
         raise ConfigError("[system] must be a table of key = value (a TOML section)")
     for key in table:
@@ -707,23 +799,51 @@ def system_from_table(table: Any, name: str = "system") -> MixedSystem:
 
 
 def general_initial(n: int, m: int) -> InitialData:
-    """Default initial data of a general system (X in R^n, d in R^m): the pattern of Sec. VI
-    with every vector entry repeated and S0 = 1.
+    """Default initial data of a general system (X in R^n, d in R^m).
 
+    The pattern of Sec. VI with every vector entry repeated and S0 = 1:
     z0 = 1, X0 = (2, ..., 2), xi0 = eta0 = 2 sin(2 pi x), u0 the compatible linear profile
     (q d0 + p2 X0)(1 - x), d0 = (1, ..., 1); observer: X_hat(0) = X0 + 1, d_hat(0) = d0 + 1,
     xi_hat = xi + sin(2 pi x), eta_hat = eta + sin(2 pi x), z_hat = z, u_hat = u.  (For
-    n = 1, m = 2 this is the blade's InitialData() with S0 = 1.)"""
+    n = 1, m = 2 this is the blade's InitialData() with S0 = 1.)
+
+    Parameters
+    ----------
+    n : int
+        The dimension of X.
+    m : int
+        The dimension of d.
+
+    Returns
+    -------
+    InitialData
+        The default initial data of those sizes.
+    """
     return InitialData(X0=(2.0,) * n, X_hat_offset=(1.0,) * n, d0=(1.0,) * m,
                        d_hat_offset=(1.0,) * m)
 
 
 def general_design(n: int, m: int) -> DesignParameters:
-    """Default design of a general system: K_poles = (-1, -2, ..., -n), L_x_poles = (-5, -6,
-    ..., -(n + 4)) and L_d_poles = (-2, -3, ..., -(m + 1)) (those of
+    """Default design of a general system.
+
+    K_poles = (-1, -2, ..., -n), L_x_poles = (-5, -6, ..., -(n + 4)) and
+    L_d_poles = (-2, -3, ..., -(m + 1)) (those of
     :func:`~thermobeam.design.kernels.observer.design_observer`); c1bar = 10, kernel_nx = 96,
     observer_nx = 24, L_z_margin = 5 as :class:`DesignParameters`.  (For n = 1, m = 2 this is
-    DesignParameters() itself, the blade's design.)"""
+    DesignParameters() itself, the blade's design.)
+
+    Parameters
+    ----------
+    n : int
+        The dimension of X.
+    m : int
+        The dimension of d.
+
+    Returns
+    -------
+    DesignParameters
+        The default design parameters of those sizes.
+    """
     return DesignParameters(K_poles=tuple(-1.0 - k for k in range(n)),
                             L_x_poles=tuple(default_L_x_poles(n).tolist()),
                             L_d_poles=tuple(default_L_d_poles(m).tolist()))
@@ -731,9 +851,26 @@ def general_design(n: int, m: int) -> DesignParameters:
 
 def general_scenario(system: MixedSystem, name: str | None = None,
                      **overrides: dict[str, Any]) -> Scenario:
-    """A scenario of any member of the class: ``system`` with the defaults of a general
-    system (:func:`general_initial`, :func:`general_design`, :class:`SimulationSettings`)
-    and optional section overrides, e.g. ``general_scenario(mine, simulation={"nx": 24})``."""
+    """A scenario of any member of the class.
+
+    ``system`` with the defaults of a general system (:func:`general_initial`,
+    :func:`general_design`, :class:`SimulationSettings`) and optional section overrides,
+    e.g. ``general_scenario(mine, simulation={"nx": 24})``.
+
+    Parameters
+    ----------
+    system : MixedSystem
+        The system (gsz)–(gxd).
+    name : str, optional
+        The scenario's name; default the system's.
+    **overrides
+        ``section={key: value}`` as in a config file's sections (:meth:`Scenario.with_overrides`).
+
+    Returns
+    -------
+    Scenario
+        The checked scenario.
+    """
     if not isinstance(system, MixedSystem):
         raise ParameterError("system", "must be a MixedSystem", type(system).__name__)
     scenario = Scenario(name=name or system.name, general=system,
@@ -893,8 +1030,27 @@ def _freeze(v: Any) -> Any:
 
 
 def read_text_file(path: Path, what: str) -> str:
-    """The text of a file the user named (a config file, a campaign spec), UTF-8; every way
-    it cannot be read is a :class:`ConfigError` naming ``what`` and the path."""
+    """The text of a file the user named (a config file, a campaign spec), UTF-8.
+
+    Every way it cannot be read is a :class:`ConfigError` naming ``what`` and the path.
+
+    Parameters
+    ----------
+    path : Path
+        The file.
+    what : str
+        What the file is (e.g. ``"config file"``), for the error message.
+
+    Returns
+    -------
+    str
+        The file's text.
+
+    Raises
+    ------
+    ConfigError
+        If the file does not exist, is a directory, is not readable or is not UTF-8 text.
+    """
     try:
         return path.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -932,10 +1088,33 @@ def load_config(path: str | Path) -> Scenario:
 
 
 def scenario_from_document(data: dict[str, Any], source: str, default_name: str) -> Scenario:
-    """The scenario of a config document already read (TOML data: ``preset``, ``name``,
-    ``[system]`` and sections), ``source`` naming it in errors and ``default_name`` the name of
-    a ``[system]`` left unnamed (:func:`load_config` uses the file's path and stem; a campaign
-    spec's ``[base]`` table its own)."""
+    """The scenario of a config document already read.
+
+    TOML data: ``preset``, ``name``, ``[system]`` and sections; ``source`` naming it in errors
+    and ``default_name`` the name of a ``[system]`` left unnamed (:func:`load_config` uses the
+    file's path and stem; a campaign spec's ``[base]`` table its own).
+
+    Parameters
+    ----------
+    data : dict
+        The document: optional ``preset`` and ``name`` strings, an optional ``[system]``
+        table and section tables.
+    source : str
+        What the document is (a path, a table's name), prefixed to error messages.
+    default_name : str
+        The name of a ``[system]`` scenario when ``name`` is not given.
+
+    Returns
+    -------
+    Scenario
+        The checked scenario (the ``paper`` preset when neither ``preset`` nor ``[system]``
+        is given).
+
+    Raises
+    ------
+    ConfigError
+        For an unknown or misplaced key or section, or conflicting ones.
+    """
     data = dict(data)
     preset = data.pop("preset", None)
     name = data.pop("name", None)

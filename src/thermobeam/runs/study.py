@@ -83,7 +83,19 @@ def _times(spec: Any, s: float) -> Any:
 
 
 def default_cases(scenario: Scenario) -> list[StudyCase]:
-    """The study grid around ``scenario``'s design (its values marked ``default``)."""
+    """The study grid around ``scenario``'s design (its values marked ``default``).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario whose design (and observer offsets) the cases vary.
+
+    Returns
+    -------
+    list of StudyCase
+        Three values each of ``K_poles``, ``c1bar``, ``L_d_poles`` and ``L_z_margin``, and
+        four observer-error scales (0, 0.5, 1, 2).
+    """
     d = scenario.design
 
     def with_design(**kw) -> Scenario:
@@ -128,6 +140,32 @@ def run_study(
     Designs are shared between cases that differ only in initial data; ``designs`` may hold
     already-built :class:`~thermobeam.runs.run.LoopDesign` objects keyed like the study's own
     cache.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (its plant grid; the cases' default scenario).
+    cases : list of StudyCase, optional
+        The cases; default :func:`default_cases` of ``scenario``.
+    t_final : float
+        End time of each run (dimensionless).
+    dt_out : float
+        Output interval of each run (dimensionless).
+    X_threshold : float
+        The level of ``time_to_X_below_threshold`` (dimensionless ``|X|``).
+    designs : dict, optional
+        Loop designs by design key, reused and filled with the designs built; when given
+        (non-empty), its first design's plant is the plant of every case.
+    parts : dict, optional
+        :func:`~thermobeam.runs.run.design_loop`'s ``cache`` (controller kernels and
+        observers), shared between the cases' designs and filled.
+    progress : callable, optional
+        Called as ``progress(k, count, case)`` before case k of count.
+
+    Returns
+    -------
+    list of StudyRow
+        One row per case, in order (a failed case has its status and no metrics).
     """
     cases = default_cases(scenario) if cases is None else cases
     designs = {} if designs is None else designs

@@ -66,7 +66,24 @@ def _gauss_segment_entries(N: int, p: int, X0, Y0, X1, Y1):
 
 @lru_cache(maxsize=8)
 def diagonal_plan(N: int, p: int):
-    """Index maps between (i, j) and diagonal layout (d = i - j, m = j), short-diagonal fix."""
+    """Index maps between (i, j) and diagonal layout (d = i - j, m = j), short-diagonal fix.
+
+    Parameters
+    ----------
+    N : int
+        The number of intervals of the grid (nodes 0..N on each axis).
+    p : int
+        The polynomial degree of the composite rule along the diagonals.
+
+    Returns
+    -------
+    tuple
+        ``(flat, mask, lengths, tg, S)``, read-only: ``flat[d, m]`` the flat index
+        ``i (N+1) + j`` of node (d + m, m) where ``mask[d, m]`` (m <= N - d), ``lengths[d]`` =
+        N - d the steps of diagonal d; ``tg`` rows (i, j, d) of the nodes on diagonals with
+        fewer than p steps and ``S`` the sparse Gauss–Legendre map (index units) from the
+        flattened R to their integrals (None if there are none).
+    """
     d = np.arange(N + 1)[:, None]
     m = np.arange(N + 1)[None, :]
     mask = m <= N - d
@@ -90,7 +107,24 @@ def diagonal_plan(N: int, p: int):
 
 
 def integrate_diagonals(R: np.ndarray, k0: np.ndarray, p: int, h: float) -> np.ndarray:
-    """k on D from its values k0 = k(x_d, 0) and the right-hand side R_k on D (kerK)."""
+    """k on D from its values k0 = k(x_d, 0) and the right-hand side R_k on D (kerK).
+
+    Parameters
+    ----------
+    R : numpy.ndarray
+        R_k on D, ``R[i, j] = R_k(x_i, y_j)``, shape (N+1, N+1).
+    k0 : numpy.ndarray
+        The data k(x_d, 0) of (kerKb), d = 0..N, shape (N+1,).
+    p : int
+        The polynomial degree of the composite rule.
+    h : float
+        The grid step.
+
+    Returns
+    -------
+    numpy.ndarray
+        k on D, shape (N+1, N+1), zero above the diagonal.
+    """
     N = R.shape[0] - 1
     flat, mask, lengths, tg, S = diagonal_plan(N, p)
     Rf = R.ravel()
@@ -117,6 +151,22 @@ def l_characteristic_operator(N: int, r: float, p: int):
 
     Returns ``(Lop, x0)`` with ``x0[i, j]`` the abscissa of the foot on the diagonal (index
     units; NaN on and above the diagonal).  ``Lop`` is in index units (multiply by h).
+
+    Parameters
+    ----------
+    N : int
+        The number of intervals of the grid (nodes 0..N on each axis).
+    r : float
+        The slope ratio r = eps2/eps1 of the l-characteristics dy/dx = -r.
+    p : int
+        The polynomial degree of the rules and interpolation stencils.
+
+    Returns
+    -------
+    Lop : scipy.sparse.csr_matrix
+        Shape ((N+1)^2, (N+1)^2), read-only.
+    x0 : numpy.ndarray
+        Shape (N+1, N+1), read-only.
     """
     h = 1.0
     c = centre(p)
@@ -232,7 +282,28 @@ def integrate_diagonals_from(R: np.ndarray, k0: np.ndarray, p: int, h: float, is
                              k_frozen: np.ndarray) -> np.ndarray:
     """As :func:`integrate_diagonals`, but diagonals starting in the frozen region x <= x_istar
     restart from their frozen node on column istar:
-    ``k(x, y) = k(x*, x* - d) + int_{x*}^{x} R_k(s, s - d) ds`` (d = x - y < x*)."""
+    ``k(x, y) = k(x*, x* - d) + int_{x*}^{x} R_k(s, s - d) ds`` (d = x - y < x*).
+
+    Parameters
+    ----------
+    R : numpy.ndarray
+        R_k on D, ``R[i, j] = R_k(x_i, y_j)``, shape (N+1, N+1).
+    k0 : numpy.ndarray
+        The data k(x_d, 0) of (kerKb), d = 0..N, shape (N+1,).
+    p : int
+        The polynomial degree of the composite rule.
+    h : float
+        The grid step.
+    istar : int
+        The column index of x* (the frozen region is x <= x_istar).
+    k_frozen : numpy.ndarray
+        k on D, shape (N+1, N+1), whose column ``istar`` gives the restart values.
+
+    Returns
+    -------
+    numpy.ndarray
+        k on D, shape (N+1, N+1), zero above the diagonal.
+    """
     N = R.shape[0] - 1
     out = integrate_diagonals(R, k0, p, h)
     flat, mask, lengths, _, _ = diagonal_plan(N, p)
@@ -258,6 +329,23 @@ def l_restart_operator(N: int, r: float, p: int, istar: int):
     units) on column istar, and the sparse map (index units) of R_l to the integral.  The list
     nodes are the columns istar..i (uniform) plus forward crossings; composite rule (both ends
     regular), samples interpolated along the columns as in :func:`l_characteristic_operator`.
+
+    Parameters
+    ----------
+    N : int
+        The number of intervals of the grid (nodes 0..N on each axis).
+    r : float
+        The slope ratio r = eps2/eps1 of the l-characteristics dy/dx = -r.
+    p : int
+        The polynomial degree of the rules and interpolation stencils.
+    istar : int
+        The column index of x* (the frozen region is x < x_istar).
+
+    Returns
+    -------
+    tuple
+        ``(nodes_i, nodes_j, yb, Lop)``, read-only; ``Lop`` of shape ((N+1)^2, (N+1)^2) with
+        rows at the flat indices ``i (N+1) + j`` of the restart nodes.
     """
     ii, jj = np.nonzero(np.tril(np.ones((N + 1, N + 1), dtype=bool), -1))
     xi0 = _foot(N, r, ii, jj)

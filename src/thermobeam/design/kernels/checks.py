@@ -47,6 +47,19 @@ class ProbeState:
 
     @classmethod
     def default(cls, system: MixedSystem) -> ProbeState:
+        """The default probe state (class docstring) for ``system``.
+
+        Parameters
+        ----------
+        system : MixedSystem
+            The system: its n, m (X and d repeat (0.7, -0.4) and (0.5, 0.8) to length n, m)
+            and C, q, p2 (the boundary values eta(0) = xi(0) + C X, u(0) = q d + p2 X).
+
+        Returns
+        -------
+        ProbeState
+            The state and its hand-coded derivatives.
+        """
         s = system
         X = np.resize(np.array([0.7, -0.4]), s.n)
         d = np.resize(np.array([0.5, 0.8]), s.m)
@@ -72,7 +85,28 @@ def _gauss(G: int):
 
 
 def plant_rates(system: MixedSystem, state: ProbeState, y: np.ndarray, G: int = 48):
-    """xi_t, eta_t, u_t at the points y from (gsxi), (gseta), (gxu); X_t, d_t."""
+    """xi_t, eta_t, u_t at the points y from (gsxi), (gseta), (gxu); X_t, d_t.
+
+    Parameters
+    ----------
+    system : MixedSystem
+        The system whose right-hand sides are evaluated.
+    state : ProbeState
+        The state.
+    y : numpy.ndarray
+        Points of [0, 1].
+    G : int, default 48
+        Gauss–Legendre points per integral.
+
+    Returns
+    -------
+    xi_t, eta_t, u_t : numpy.ndarray
+        The rates at ``y``, of the shape of ``y``.
+    X_t : numpy.ndarray
+        A X + B xi(0), shape (n,).
+    d_t : numpy.ndarray
+        Ad d, shape (m,).
+    """
     s, st = system, state
     t, w = _gauss(G)
     shape = np.shape(y)
@@ -98,7 +132,28 @@ def plant_rates(system: MixedSystem, state: ProbeState, y: np.ndarray, G: int = 
 
 def transform(kernels, x: np.ndarray, fxi: Callable, feta: Callable, fu: Callable,
               X: np.ndarray, d: np.ndarray, G: int = 48) -> np.ndarray:
-    """beta(x) of (cxi2bt) for fields fxi, feta, fu (callables) and vectors X, d."""
+    """beta(x) of (cxi2bt) for fields fxi, feta, fu (callables) and vectors X, d.
+
+    Parameters
+    ----------
+    kernels : ControllerKernels
+        The controller kernels (callables k, l, p, gamma, Upsilon; ``system`` and ``K``).
+    x : numpy.ndarray
+        Points of [0, 1], shape (P,).
+    fxi, feta, fu : callable
+        The fields xi, eta, u, vectorised in y.
+    X : numpy.ndarray
+        The ODE state, shape (n,).
+    d : numpy.ndarray
+        The disturbance state, shape (m,).
+    G : int, default 48
+        Gauss–Legendre points per integral.
+
+    Returns
+    -------
+    numpy.ndarray
+        beta at ``x``, shape (P,).
+    """
     t, w = _gauss(G)
     x = np.asarray(x, dtype=float)
     xb = x[:, None]
@@ -120,6 +175,24 @@ def definition_residual(kernels, x: np.ndarray | None = None, state: ProbeState 
     """``eps2 beta_t - beta_x`` at the points x (default 40 points in [0.2, 0.98]).
 
     Returns ``{"x", "residual", "beta", "beta0_defect"}`` (beta0_defect = beta(0) - xi(0) + K X).
+
+    Parameters
+    ----------
+    kernels : ControllerKernels
+        The controller kernels (callables k, l, p, gamma, Upsilon; ``system`` and ``K``).
+    x : numpy.ndarray, optional
+        Points of [0, 1]; None (default): 40 points in [0.2, 0.98].
+    state : ProbeState, optional
+        The probe state; None (default): :meth:`ProbeState.default` of the kernels' system.
+    dx : float, default 2e-3
+        The step of the sixth-order centred difference for beta_x (its points clipped to
+        [0, 1]).
+
+    Returns
+    -------
+    dict
+        ``"x"``, ``"residual"`` (eps2 beta_t - beta_x at x), ``"beta"`` (at x) and
+        ``"beta0_defect"`` (a float).
     """
     s = kernels.system
     st = state or ProbeState.default(s)
@@ -137,7 +210,27 @@ def definition_residual(kernels, x: np.ndarray | None = None, state: ProbeState 
 
 def round_trip(kernels, inverse, x: np.ndarray | None = None, state: ProbeState | None = None,
                G: int = 48) -> dict:
-    """xi -> beta (cxi2bt) -> xi (cbt2xi); returns ``{"x", "xi", "xi_back", "error"}``."""
+    """xi -> beta (cxi2bt) -> xi (cbt2xi); returns ``{"x", "xi", "xi_back", "error"}``.
+
+    Parameters
+    ----------
+    kernels : ControllerKernels
+        The controller kernels (callables k, l, p, gamma, Upsilon; ``system`` and ``K``).
+    inverse : InverseKernels
+        The inverse kernels rho, sigma, varrho, lambda, vartheta of ``kernels``.
+    x : numpy.ndarray, optional
+        Points of [0, 1]; None (default): 41 points from 0 to 1.
+    state : ProbeState, optional
+        The probe state; None (default): :meth:`ProbeState.default` of the kernels' system.
+    G : int, default 48
+        Gauss–Legendre points per integral.
+
+    Returns
+    -------
+    dict
+        ``"x"``, ``"xi"`` (the original xi at x), ``"xi_back"`` (after the round trip) and
+        ``"error"`` = xi_back - xi.
+    """
     s = kernels.system
     st = state or ProbeState.default(s)
     x = np.linspace(0.0, 1.0, 41) if x is None else np.asarray(x, dtype=float)

@@ -146,37 +146,128 @@ class ControllerKernels:
                   self.Upsilon_grid, self.p_y0_grid, self.M_grid))
 
     def k(self, x, y) -> np.ndarray:
-        """k(x, y) on D (kerK), (kerKb)."""
+        """k(x, y) on D (kerK), (kerKb).
+
+        Parameters
+        ----------
+        x, y : array_like
+            Points of D = {0 <= y <= x <= 1}, broadcast together (a point outside D raises
+            ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            The values, of the broadcast shape of ``x`` and ``y``.
+        """
         return self._k(x, y)
 
     def l(self, x, y) -> np.ndarray:
-        """l(x, y) on D (kerL), (kerLGmab)."""
+        """l(x, y) on D (kerL), (kerLGmab).
+
+        Parameters
+        ----------
+        x, y : array_like
+            Points of D = {0 <= y <= x <= 1}, broadcast together (a point outside D raises
+            ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            The values, of the broadcast shape of ``x`` and ``y``.
+        """
         return self._l(x, y)
 
     def p(self, x, y) -> np.ndarray:
-        """p(x, y) on [0, 1]^2 (kerP), (kerPb); continuous, kink along y = x."""
+        """p(x, y) on [0, 1]^2 (kerP), (kerPb); continuous, kink along y = x.
+
+        Parameters
+        ----------
+        x, y : array_like
+            Points of [0, 1]^2, broadcast together (a point outside raises ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            The values, of the broadcast shape of ``x`` and ``y``.
+        """
         return self._p(x, y)
 
     def p_y(self, x, y) -> np.ndarray:
-        """p_y(x, y), one-sided across y = x (jump mu2(x)/(eps2 kappa0) there)."""
+        """p_y(x, y), one-sided across y = x (jump mu2(x)/(eps2 kappa0) there).
+
+        Parameters
+        ----------
+        x, y : array_like
+            Points of [0, 1]^2, broadcast together (a point outside raises ParameterError);
+            y <= x takes the lower side's limit, y > x the upper's.
+
+        Returns
+        -------
+        numpy.ndarray
+            The values, of the broadcast shape of ``x`` and ``y``.
+        """
         return self._p(x, y, dy=1)
 
     def p_y0(self, x) -> np.ndarray:
         """p_y(x, 0); at x = 0 the right limit -mu2(0)/(eps2 kappa0).
 
-        (docs/theory/controller_kernels.md §6.)"""
+        (docs/theory/controller_kernels.md §6.)
+
+        Parameters
+        ----------
+        x : array_like
+            Points of [0, 1] (a point outside raises ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            p_y(x, 0), of the shape of ``x``.
+        """
         return self._py0(x)
 
     def gamma(self, x) -> np.ndarray:
-        """gamma(x), row (..., n) (kerGma), gamma(0) = -K."""
+        """gamma(x), row (..., n) (kerGma), gamma(0) = -K.
+
+        Parameters
+        ----------
+        x : array_like
+            Points of [0, 1] (a point outside raises ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            gamma, shape ``x.shape + (n,)``.
+        """
         return self._gamma(x)
 
     def Upsilon(self, x) -> np.ndarray:
-        """Upsilon(x), row (..., m) (kerUp), Upsilon(0) = 0."""
+        """Upsilon(x), row (..., m) (kerUp), Upsilon(0) = 0.
+
+        Parameters
+        ----------
+        x : array_like
+            Points of [0, 1] (a point outside raises ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            Upsilon, shape ``x.shape + (m,)``.
+        """
         return self._Ups(x)
 
     def gamma_prime(self, x) -> np.ndarray:
-        """d gamma/dx by differentiating the interpolant (for checks)."""
+        """d gamma/dx by differentiating the interpolant (for checks).
+
+        Parameters
+        ----------
+        x : array_like
+            Points of [0, 1] (a point outside raises ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            gamma', shape ``x.shape + (n,)``.
+        """
         return self._gamma(x, derivative=True)
 
 
@@ -190,7 +281,18 @@ NX_MAX = 1024
 
 
 def nx_minimum(order: int) -> int:
-    """Fewest grid intervals the solvers accept with degree-``order`` stencils: 4 p + 4."""
+    """Fewest grid intervals the solvers accept with degree-``order`` stencils: 4 p + 4.
+
+    Parameters
+    ----------
+    order : int
+        The polynomial degree p of the stencils.
+
+    Returns
+    -------
+    int
+        4 order + 4.
+    """
     return 4 * order + 4
 
 
@@ -198,7 +300,31 @@ def check_design(system: Any, K: Any, nx: Any, order: Any = DEFAULT_ORDER
                  ) -> tuple[np.ndarray, int, int]:
     """The checks shared by both methods: ``system`` a MixedSystem; ``K`` a real (1, n) row with
     A + B K Hurwitz, the target ODE (gstx); ``order`` in :data:`ORDERS`; ``nx`` an integer in
-    [4 order + 4, :data:`NX_MAX`].  Returns (K, nx, order)."""
+    [4 order + 4, :data:`NX_MAX`].  Returns (K, nx, order).
+
+    Parameters
+    ----------
+    system : MixedSystem
+        The system.
+    K : array_like
+        The gain, shape (1, n).
+    nx : int
+        The number of grid intervals.
+    order : int, default DEFAULT_ORDER
+        The polynomial degree p of the stencils, one of :data:`ORDERS`.
+
+    Returns
+    -------
+    K : numpy.ndarray
+        The checked gain, shape (1, n).
+    nx, order : int
+        The checked integers.
+
+    Raises
+    ------
+    ParameterError
+        Naming the first parameter that fails its check.
+    """
     instance("system", system, MixedSystem, "a MixedSystem")
     order = integer("order", order)
     if order not in ORDERS:
@@ -249,7 +375,30 @@ def _lag_exponentials(Mat: np.ndarray, N: int, p: int, h: float) -> np.ndarray:
 
 def build_setup(system: MixedSystem, N: int, p: int = 5, X: float = 1.0,
                 n_modes: int | None = None, n_modes_delta: int | None = None) -> _Setup:
-    """Precompute grids, coefficient samples and operators of the grid method on [0, X]."""
+    """Precompute grids, coefficient samples and operators of the grid method on [0, X].
+
+    Parameters
+    ----------
+    system : MixedSystem
+        The system whose coefficients are sampled.
+    N : int
+        The number of grid intervals on [0, X] (at least :func:`nx_minimum` of ``p``; errors
+        name it ``nx``).
+    p : int, default 5
+        The polynomial degree of the stencils.
+    X : float, default 1.0
+        The right end of the interval (below 1 on the finer levels of the corner refinement).
+    n_modes, n_modes_delta : int, optional
+        The sine modes of the heat solver's H source and point source
+        (:class:`~thermobeam.design.kernels.heat.HeatKernelSolver`; None: 2 N and 8 N).
+
+    Returns
+    -------
+    _Setup
+        The grid x, the coefficient samples, the Volterra operators, the l-characteristic
+        operator, the heat solver, the line weights and the lag exponentials of eps2 A and
+        eps2 Ad.
+    """
     N = integer("nx", N, minimum=nx_minimum(p))
     s = system
     h = X / N
@@ -581,6 +730,31 @@ def solve_grid(system: MixedSystem, K: Any, nx: Any = 96, *, order: Any = DEFAUL
     :func:`check_design`, the options (``tol``, ``max_iter``, ``n_modes``, ``n_modes_delta``,
     ``corner_levels``, ``anderson``) as documented in
     :func:`thermobeam.design.kernels.solve_controller_kernels`, the entry point, which also refuses
-    unknown option names."""
+    unknown option names.
+
+    Parameters
+    ----------
+    system : MixedSystem
+        The system.
+    K : array_like
+        The gain, shape (1, n), gamma(0) = -K (kerLGmab), with A + B K Hurwitz (gstx).
+    nx : int, default 96
+        The number of intervals of the uniform kernel grid, in [4 order + 4, :data:`NX_MAX`].
+    order : int, default DEFAULT_ORDER
+        The polynomial degree p of the stencils, one of :data:`ORDERS`.
+    **options
+        ``tol``, ``max_iter``, ``n_modes``, ``n_modes_delta``, ``corner_levels``,
+        ``anderson`` (:func:`thermobeam.design.kernels.solve_controller_kernels`).
+
+    Returns
+    -------
+    ControllerKernels
+        The converged kernels.
+
+    Raises
+    ------
+    KernelConvergenceError
+        If the fixed point does not converge within ``max_iter`` sweeps.
+    """
     K, nx, order = check_design(system, K, nx, order)
     return _solve_grid(system, K, nx, **_grid_options(nx, order, **options))

@@ -83,6 +83,18 @@ def psi_moments(z: np.ndarray, kmax: int) -> np.ndarray:
 
     Taylor series for |z| <= 1, 80-point Gauss–Legendre for 1 < |z| <= 40, the stable forward
     recurrence of the phi-functions for |z| > 40.
+
+    Parameters
+    ----------
+    z : numpy.ndarray
+        The arguments (real >= 0 or complex with Re z >= 0), any shape.
+    kmax : int
+        The highest power k.
+
+    Returns
+    -------
+    numpy.ndarray
+        psi, shape ``(kmax + 1,) + z.shape`` (complex if ``z`` is).
     """
     z = np.asarray(z)
     dtype = np.result_type(z.dtype, np.float64)
@@ -401,7 +413,19 @@ class HeatKernelSolver:
 
     def sine_coefficients(self, H: np.ndarray) -> np.ndarray:
         """``b[i, n] = 2 int_0^{x_i} H(x_i, y) sin(n pi y) dy`` (Filon), H zero above the
-        diagonal."""
+        diagonal.
+
+        Parameters
+        ----------
+        H : numpy.ndarray
+            The source H on D, ``H[i, j] = H(x_i, y_j)``, shape (N+1, N+1), zero above the
+            diagonal.
+
+        Returns
+        -------
+        numpy.ndarray
+            b, shape (N+1, n_modes), for the modes n = 1..n_modes.
+        """
         N = self.N
         h = self.h
         b = np.zeros((N + 1, self.Nm))
@@ -494,6 +518,25 @@ class HeatKernelSolver:
         ``restart = (istar, a_star, M_star)``: the modes of the H part are known at x_istar
         (a_star, from a finer solution of [0, x_istar]) and M on x <= x_istar (M_star); the
         march starts there.
+
+        Parameters
+        ----------
+        H : numpy.ndarray
+            The source H on D, ``H[i, j] = H(x_i, y_j)``, shape (N+1, N+1), zero above the
+            diagonal.
+        restart : tuple, optional
+            ``(istar, a_star, M_star)`` to start the march at x_istar (above); None (default)
+            marches from x = 0.
+
+        Returns
+        -------
+        M : numpy.ndarray
+            ``int_0^1 (1 - y) p(x_i, y) dy``, shape (N+1,).
+        Q : numpy.ndarray
+            ``int_0^{x_i} (1 - y) H(x_i, y) dy - mu2(x_i) (1 - x_i)``, shape (N+1,).
+        cache : dict
+            The mode remainders, the row integrals and the modes, for :meth:`flux` and
+            :meth:`field`.
         """
         x, Dh = self.x, self.Dh
         N, p = self.N, self.p
@@ -529,6 +572,19 @@ class HeatKernelSolver:
 
         Tail of the remainder's leading asymptotics rem_n ~ -2 J0(x) sin(n pi x)/(Dh^2 (n pi)^4)
         (J0 = H(x, x), the jump of the source at y = x), summed in closed form for n > Nm.
+
+        Parameters
+        ----------
+        H : numpy.ndarray
+            The source H on D, ``H[i, j] = H(x_i, y_j)``, shape (N+1, N+1), zero above the
+            diagonal.
+        cache : dict
+            The third output of :meth:`moment` for the same ``H``.
+
+        Returns
+        -------
+        numpy.ndarray
+            p_y(x_i, 0), shape (N+1,); entry 0 is the right limit -mu2(0)/Dh.
         """
         x, Dh = self.x, self.Dh
         J0 = np.diagonal(H)
@@ -539,7 +595,25 @@ class HeatKernelSolver:
     def field(self, H: np.ndarray, cache: dict, ys: np.ndarray | None = None,
               rows: np.ndarray | None = None) -> np.ndarray:
         """p(x_i, y) for own rows i (default all) at the points ``ys`` (multiples of h; default
-        own nodes)."""
+        own nodes).
+
+        Parameters
+        ----------
+        H : numpy.ndarray
+            The source H on D, ``H[i, j] = H(x_i, y_j)``, shape (N+1, N+1), zero above the
+            diagonal.
+        cache : dict
+            The third output of :meth:`moment` for the same ``H``.
+        ys : numpy.ndarray, optional
+            The points y, multiples of h in [0, 1]; None (default): the grid nodes.
+        rows : numpy.ndarray of int, optional
+            The row indices i; None (default): all rows 0..N.
+
+        Returns
+        -------
+        numpy.ndarray
+            p, shape (number of rows, number of points).
+        """
         if rows is not None:
             return self._field_rows(H, cache, ys, np.asarray(rows))
         return self._field_rows(H, cache, ys, np.arange(self.N + 1))
@@ -579,7 +653,22 @@ class HeatKernelSolver:
         return out
 
     def finish(self, H: np.ndarray, restart: tuple | None = None) -> HeatResult:
-        """p at the grid nodes, p_y(x, 0), M and Q for the converged source H."""
+        """p at the grid nodes, p_y(x, 0), M and Q for the converged source H.
+
+        Parameters
+        ----------
+        H : numpy.ndarray
+            The source H on D, ``H[i, j] = H(x_i, y_j)``, shape (N+1, N+1), zero above the
+            diagonal.
+        restart : tuple, optional
+            ``(istar, a_star, M_star)`` to start the march at x_istar (:meth:`moment`); None
+            (default) marches from x = 0.
+
+        Returns
+        -------
+        HeatResult
+            p (N+1, N+1), p_y(x_i, 0), M, Q and the cache of :meth:`moment`.
+        """
         M, Q, cache = self.moment(H, restart)
         return HeatResult(p=self.field(H, cache), p_y0=self.flux(H, cache), M=M, Q=Q,
                           cache=cache)

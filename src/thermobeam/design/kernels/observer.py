@@ -216,15 +216,50 @@ class ObserverKernels:
         readonly((self.nodes, self.phi_nodes, self.psi_nodes, self.M_nodes))
 
     def phi(self, x, y) -> np.ndarray:
-        """phi(x, y) on D, (O1)–(O2)."""
+        """phi(x, y) on D, (O1)–(O2).
+
+        Parameters
+        ----------
+        x, y : array_like
+            Points of D = {0 <= y <= x <= 1}, broadcast together (a point outside D raises
+            ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            The values, of the broadcast shape of ``x`` and ``y``.
+        """
         return self._grid.evaluate(self.phi_nodes, x, y, "phi")
 
     def psi(self, x, y) -> np.ndarray:
-        """psi(x, y) on D, (O3)–(O4)."""
+        """psi(x, y) on D, (O3)–(O4).
+
+        Parameters
+        ----------
+        x, y : array_like
+            Points of D = {0 <= y <= x <= 1}, broadcast together (a point outside D raises
+            ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            The values, of the broadcast shape of ``x`` and ``y``.
+        """
         return self._grid.evaluate(self.psi_nodes, x, y, "psi")
 
     def M(self, x) -> np.ndarray:
-        """M(x) on [0, 1], (O5)."""
+        """M(x) on [0, 1], (O5).
+
+        Parameters
+        ----------
+        x : array_like
+            Points of [0, 1] (a point outside raises ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            M, of the shape of ``x``.
+        """
         return _line_eval(self._grid.line, self.M_nodes, x, "M")
 
     @property
@@ -312,7 +347,7 @@ def solve_observer_kernels(system: MixedSystem, L_z: float, nx: int = 24, *,
     ``M(1) = eps2 (L_z/q0 + c_z)``.
     ``nx`` (4..48): Chebyshev intervals per direction of the collapsed grid (the solution
     converges exponentially in nx for analytic data: residual about 1e-12 from nx = 16 for the
-    test plant and the blade, docs/observer.md; cost O(nx^6), 0.4 s at the default 24).  ``n_quad``:
+    test plant and the blade, docs/observer.md; cost O(nx^6)).  ``n_quad``:
     Gauss points per line integral (default ``nx + 8``).  ``method``: ``"picard"`` (default;
     successive approximations ``U <- G U + b`` of the collocated integral equations, at most
     ``max_iter`` = 2000 sweeps; about 30 for the test plant and the blade) or ``"direct"`` (LU of
@@ -320,6 +355,39 @@ def solve_observer_kernels(system: MixedSystem, L_z: float, nx: int = 24, *,
     successive approximations grow too much before they converge, for very large coefficients).
     Raises :class:`ObserverKernelConvergenceError` when the relative sup-change of the last sweep
     exceeds ``tol``, :class:`~thermobeam.errors.ParameterError` when ``L_z <= c0``.
+
+    Parameters
+    ----------
+    system : MixedSystem
+        The system (gsz)–(gxd).
+    L_z : float
+        The heat-boundary gain, > c0 (eq:Lz).
+    nx : int, default 24
+        Chebyshev intervals per direction of the collapsed grid, 4..48.
+    method : {"picard", "direct"}, default "picard"
+        The solver of the collocated fixed point (above and the module docstring).
+    n_quad : int, optional
+        Gauss points per line integral, 4..400; None (default): ``nx + 8``.
+    tol : float, default 1e-13
+        The bound on the relative sup-change of the last sweep, > 0.
+    max_iter : int, optional
+        The most sweeps (``"picard"``: up to 10^6, None gives 2000; ``"direct"``: refinement
+        sweeps up to 1000, None gives 8).
+    _diagonal : {"corrected", "printed"}, default "corrected"
+        Private: the diagonal value of (O2), the corrected one or the printed (phib), kept so
+        that a test can show that the printed one fails.
+
+    Returns
+    -------
+    ObserverKernels
+        phi, psi and M with their nodal values, the sweeps done and the last change.
+
+    Raises
+    ------
+    ObserverKernelConvergenceError
+        If the last relative sup-change exceeds ``tol``.
+    ParameterError
+        If ``L_z <= c0`` or another argument is out of range (named).
 
     Example (the paper's blade; Gamma^z = M(0)/eps2 of (Gamz)):
 
@@ -410,6 +478,22 @@ def observer_gains(system: MixedSystem, kernels: ObserverKernels, L_x: Any, L_d:
     Hurwitz (see :func:`place_L_x`, :func:`place_L_d`).  Gamma^eta, Gamma^xi are vectorised
     callables of x.  Sign convention (obz)–(obxi): each injection is
     ``-Gamma (xi_hat(0) - xi(0))``.
+
+    Parameters
+    ----------
+    system : MixedSystem
+        The system the kernels were solved for (checked by its fingerprint).
+    kernels : ObserverKernels
+        The kernels of :func:`solve_observer_kernels`.
+    L_x : array_like
+        The X-observer gain, shape (n, 1), with A - L_x C Hurwitz.
+    L_d : array_like
+        The d-observer gain, shape (m, 1), with A_d - L_d q Hurwitz.
+
+    Returns
+    -------
+    ObserverGains
+        Gamma^z, Gamma^eta, Gamma^xi, L_x and L_d.
     """
     _check_kernels(_check_system(system), kernels)
     Lx = real_array("L_x", L_x, (system.n, 1))
@@ -437,6 +521,18 @@ def place_L_x(system: MixedSystem, poles: Sequence[complex]) -> np.ndarray:
     Checks Assumption 2's observability (``system.require_observable()``: (A, C) and (A_d, q))
     and the poles (:func:`thermobeam.model.system.place_gain`: n finite, distinct, conjugate pairs,
     open left half-plane, so that A - L_x C is Hurwitz as Sec. IV requires).
+
+    Parameters
+    ----------
+    system : MixedSystem
+        The system (its A, C; A_d, q for the observability check).
+    poles : sequence of complex
+        The n poles of A - L_x C (named ``L_x_poles`` in errors).
+
+    Returns
+    -------
+    numpy.ndarray
+        L_x, shape (n, 1).
     """
     _check_system(system).require_observable()
     return place_gain("L_x_poles", system.A.T, system.C.T, poles).T
@@ -450,6 +546,18 @@ def place_L_d(system: MixedSystem, poles: Sequence[complex]) -> np.ndarray:
     Example: the paper's ``q = [1 1]``, ``A_d = [[0, pi], [-pi, 0]]`` and poles {-2, -3} give
     ``L_d = [3.1159, 1.8841]^T``, in closed form [(5 + pi - 6/pi)/2, (5 - pi + 6/pi)/2]^T
     (docs/theory/observer.md §5).
+
+    Parameters
+    ----------
+    system : MixedSystem
+        The system (its A_d, q; A, C for the observability check).
+    poles : sequence of complex
+        The m poles of A_d - L_d q (named ``L_d_poles`` in errors).
+
+    Returns
+    -------
+    numpy.ndarray
+        L_d, shape (m, 1).
     """
     _check_system(system).require_assumption1()
     system.require_observable()
@@ -462,12 +570,34 @@ DEFAULT_L_Z_MARGIN = 5.0
 
 def default_L_x_poles(n: int) -> np.ndarray:
     """-5, -6, ..., -(n + 4): the X-observer's poles when none are given, here and in a
-    scenario's ``[design] L_x_poles`` (docs/choices.md): five times a unit-rate loop."""
+    scenario's ``[design] L_x_poles`` (docs/choices.md): five times a unit-rate loop.
+
+    Parameters
+    ----------
+    n : int
+        The dimension of X.
+
+    Returns
+    -------
+    numpy.ndarray
+        The n poles, shape (n,).
+    """
     return -5.0 - np.arange(n, dtype=float)
 
 
 def default_L_d_poles(m: int) -> np.ndarray:
-    """-2, -3, ..., -(m + 1): {-2, -3} for the paper's m = 2 disturbance model."""
+    """-2, -3, ..., -(m + 1): {-2, -3} for the paper's m = 2 disturbance model.
+
+    Parameters
+    ----------
+    m : int
+        The dimension of d.
+
+    Returns
+    -------
+    numpy.ndarray
+        The m poles, shape (m,).
+    """
     return -2.0 - np.arange(m, dtype=float)
 
 
@@ -523,6 +653,27 @@ def design_observer(system: MixedSystem, L_z: float | None = None,
     observability of (A, C) and (A_d, q), ``L_z > c0`` (eq:Lz), the poles of A - L_x C and
     A_d - L_d q (n resp. m finite, distinct, conjugate pairs, open left half-plane:
     ``L_x_poles``, ``L_d_poles``), ``nx`` an integer in 4..48 and the option names.
+
+    Parameters
+    ----------
+    system : MixedSystem
+        The system (gsz)–(gxd).
+    L_z : float, optional
+        The heat-boundary gain, > c0 (eq:Lz); None (default): c0 + 5.
+    L_x_poles : sequence of complex, optional
+        The n poles of A - L_x C; None (default): :func:`default_L_x_poles`.
+    L_d_poles : sequence of complex, optional
+        The m poles of A_d - L_d q; None (default): :func:`default_L_d_poles`.
+    nx : int, default 24
+        Chebyshev intervals of the kernel grid, 4..48.
+    **options
+        ``method``, ``n_quad``, ``tol``, ``max_iter``, ``_diagonal`` of
+        :func:`solve_observer_kernels`.
+
+    Returns
+    -------
+    ObserverDesign
+        The kernels, the gains, L_z, nx and the design rate.
     """
     _check_system(system).require_assumption1()
     system.require_observable()
@@ -573,33 +724,157 @@ class ObserverTarget:
         return _line_eval(self._grid.line, self.nodes[name], x, name)
 
     def S11(self, x, y):
+        """S11(x, y) on D (tgal).
+
+        Parameters
+        ----------
+        x, y : array_like
+            Points of D = {0 <= y <= x <= 1}, broadcast together (a point outside D raises
+            ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            The values, of the broadcast shape of ``x`` and ``y``.
+        """
         return self._tri("S11", x, y)
 
     def S13(self, x, y):
+        """S13(x, y) on D (tgal).
+
+        Parameters
+        ----------
+        x, y : array_like
+            Points of D = {0 <= y <= x <= 1}, broadcast together (a point outside D raises
+            ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            The values, of the broadcast shape of ``x`` and ``y``.
+        """
         return self._tri("S13", x, y)
 
     def S21(self, x, y):
+        """S21(x, y) on D (tgbt).
+
+        Parameters
+        ----------
+        x, y : array_like
+            Points of D = {0 <= y <= x <= 1}, broadcast together (a point outside D raises
+            ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            The values, of the broadcast shape of ``x`` and ``y``.
+        """
         return self._tri("S21", x, y)
 
     def S23(self, x, y):
+        """S23(x, y) on D (tgbt).
+
+        Parameters
+        ----------
+        x, y : array_like
+            Points of D = {0 <= y <= x <= 1}, broadcast together (a point outside D raises
+            ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            The values, of the broadcast shape of ``x`` and ``y``.
+        """
         return self._tri("S23", x, y)
 
     def N1(self, x):
+        """N1(x) on [0, 1] (tgal).
+
+        Parameters
+        ----------
+        x : array_like
+            Points of [0, 1] (a point outside raises ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            N1, shape ``x.shape + (n,)``.
+        """
         return self._lin("N1", x)
 
     def N2(self, x):
+        """N2(x) on [0, 1] (tgbt).
+
+        Parameters
+        ----------
+        x : array_like
+            Points of [0, 1] (a point outside raises ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            N2, shape ``x.shape + (n,)``.
+        """
         return self._lin("N2", x)
 
     def N3(self, x):
+        """N3(x) on [0, 1] (tgal).
+
+        Parameters
+        ----------
+        x : array_like
+            Points of [0, 1] (a point outside raises ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            N3, shape ``x.shape + (m,)``.
+        """
         return self._lin("N3", x)
 
     def N4(self, x):
+        """N4(x) on [0, 1] (tgbt).
+
+        Parameters
+        ----------
+        x : array_like
+            Points of [0, 1] (a point outside raises ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            N4, shape ``x.shape + (m,)``.
+        """
         return self._lin("N4", x)
 
     def G1(self, x):
+        """G1(x) on [0, 1] (tgY).
+
+        Parameters
+        ----------
+        x : array_like
+            Points of [0, 1] (a point outside raises ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            G1, the shape of ``x``.
+        """
         return self._lin("G1", x)
 
     def G3(self, x):
+        """G3(x) on [0, 1] (tgY).
+
+        Parameters
+        ----------
+        x : array_like
+            Points of [0, 1] (a point outside raises ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            G3, the shape of ``x``.
+        """
         return self._lin("G3", x)
 
 
@@ -615,6 +890,18 @@ def observer_target(system: MixedSystem, kernels: ObserverKernels) -> ObserverTa
         N2 = D2 - int_0^x psi(x,y) N2(y) dy,   N4 = G2 - int_0^x psi N4,
         N1 = D1 - r' int_0^x phi N2,           N3 = G1 - r' int_0^x phi N4,
         G1(x) = -(M c2)(x)/eps2 - (1/eps2) int_x^1 S21(y,x) M(y) dy,  G3 likewise with mu2, S23.
+
+    Parameters
+    ----------
+    system : MixedSystem
+        The system the kernels were solved for (checked by its fingerprint).
+    kernels : ObserverKernels
+        The kernels of :func:`solve_observer_kernels`.
+
+    Returns
+    -------
+    ObserverTarget
+        The coefficients (callables on the kernels' grid) and the constants of (tgY).
     """
     _check_kernels(_check_system(system), kernels)
     sy, g = system, kernels._grid

@@ -74,12 +74,51 @@ class PowerSeriesKernels(ControllerKernels):
         return np.sum(c * x[..., None] ** a * y[..., None] ** b, axis=-1)
 
     def k(self, x, y):
+        """k(x, y) (kerK), (kerKb): the fitted polynomial of total degree ``degree``.
+
+        Parameters
+        ----------
+        x, y : array_like
+            Points of D = {0 <= y <= x <= 1}, where the polynomial was fitted (broadcast
+            together; evaluated as given, without a domain check).
+
+        Returns
+        -------
+        numpy.ndarray
+            The values, of the broadcast shape of ``x`` and ``y``.
+        """
         return self._poly(self._ps["k"], x, y)
 
     def l(self, x, y):
+        """l(x, y) (kerL), (kerLGmab): the fitted polynomial of total degree ``degree``.
+
+        Parameters
+        ----------
+        x, y : array_like
+            Points of D = {0 <= y <= x <= 1}, where the polynomial was fitted (broadcast
+            together; evaluated as given, without a domain check).
+
+        Returns
+        -------
+        numpy.ndarray
+            The values, of the broadcast shape of ``x`` and ``y``.
+        """
         return self._poly(self._ps["l"], x, y)
 
     def gamma(self, x):
+        """gamma(x), row (..., n) (kerGma): the fitted polynomials of degree ``degree``.
+
+        Parameters
+        ----------
+        x : array_like
+            Points of [0, 1], where the polynomials were fitted (evaluated as given, without a
+            domain check).
+
+        Returns
+        -------
+        numpy.ndarray
+            gamma, shape ``x.shape + (n,)``.
+        """
         x = np.asarray(x, float)
         g = self._ps["gamma"]  # (n, Nd+1)
         return np.stack([np.polynomial.polynomial.polyval(x, g[c]) for c in range(g.shape[0])],
@@ -94,7 +133,31 @@ def solve_power_series(system: MixedSystem, K: np.ndarray, nx: int = 96, *, degr
     Checked first: K real (1, n) with A + B K Hurwitz (gstx); ``nx`` and ``order`` as for the
     grid method (:func:`~thermobeam.design.kernels.controller.check_design`); ``degree`` an integer
     in
-    1..16; ``bc_weight`` > 0."""
+    1..16; ``bc_weight`` > 0.
+
+    Parameters
+    ----------
+    system : MixedSystem
+        The system.
+    K : numpy.ndarray
+        The gain, shape (1, n), gamma(0) = -K (kerLGmab), with A + B K Hurwitz (gstx).
+    nx : int, default 96
+        Intervals of the uniform grid of the heat-type kernel p.
+    degree : int, default 10
+        The total degree of the polynomials k, l and the degree of gamma, 1..16.
+    bc_weight : float, default 30.0
+        The least-squares weight of the boundary rows (kerLGmab), (kerKb) (100 times it for
+        gamma(0) = -K), > 0.
+    order : int, default 5
+        The polynomial degree of the grid method's stencils (for p, Upsilon and the
+        interpolation of p_y(x, 0)).
+
+    Returns
+    -------
+    ControllerKernels
+        A :class:`PowerSeriesKernels`; the residuals at points off the collocation grid in
+        ``info["residual"]``.
+    """
     K, nx, order = check_design(system, K, nx, order)
     degree = integer("degree", degree, minimum=1, maximum=16)
     bc_weight = real("bc_weight", bc_weight, positive=True)

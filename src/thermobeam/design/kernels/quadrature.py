@@ -62,6 +62,20 @@ def row_cumulative(values: np.ndarray, lengths: np.ndarray, p: int) -> np.ndarra
 
     Row r is a function sampled at nodes 0..lengths[r]; every interval uses the clipped centred
     stencil of degree ``min(p, lengths[r])`` inside that range.
+
+    Parameters
+    ----------
+    values : numpy.ndarray
+        The samples, shape (rows, columns); row r is used on nodes 0..lengths[r].
+    lengths : numpy.ndarray of int
+        The number of intervals of each row, shape (rows,), each < columns.
+    p : int
+        The polynomial degree of the interval rule.
+
+    Returns
+    -------
+    numpy.ndarray
+        C, the shape of ``values``.
     """
     lengths = np.ascontiguousarray(lengths, dtype=np.int64)
     IDX, WT = _cumulative_plan(lengths.tobytes(), p)
@@ -88,6 +102,18 @@ def singular_row_weights(N: int, p: int) -> np.ndarray:
     """``Q[i, m]``: weights of ``int_0^{x_i} g(x_i, y) dy`` for g(x_i, .) with an end-point
     expansion in powers of (x_i - y) from :data:`.singular.EXPONENTS` at y = x_i (the diagonal of
     D) and smooth at y = 0.  Index units; zero for m > i.
+
+    Parameters
+    ----------
+    N : int
+        The number of intervals (nodes 0..N).
+    p : int
+        The polynomial degree of the regular composite rule.
+
+    Returns
+    -------
+    numpy.ndarray
+        Q, shape (N + 1, N + 1), read-only.
     """
     Q = np.zeros((N + 1, N + 1))
     R0 = _singular_rows_start(p)
@@ -109,6 +135,18 @@ def singular_line_weights(N: int, p: int) -> np.ndarray:
     in powers of s from :data:`.singular.EXPONENTS` at s = 0 (gamma, Upsilon:
     docs/theory/controller_kernels.md §6).  Rows x_i < (K + p + 3) h use nodes beyond x_i.
     Index units.
+
+    Parameters
+    ----------
+    N : int
+        The number of intervals (nodes 0..N).
+    p : int
+        The polynomial degree of the regular composite rule.
+
+    Returns
+    -------
+    numpy.ndarray
+        W, shape (N + 1, N + 1), read-only.
     """
     W = np.zeros((N + 1, N + 1))
     R0 = _singular_rows_start(p)
@@ -214,6 +252,18 @@ class VolterraOperator:
         readonly((self.F, self.FC, self._Fs, self._upper, self.f))
 
     def volterra(self, g: np.ndarray) -> list[np.ndarray]:
+        """``int_{y_j}^{x_i} F(z, y_j) g(x_i, z) dz`` on D for every F of ``F_list``.
+
+        Parameters
+        ----------
+        g : numpy.ndarray
+            The function on D, ``g[i, j] = g(x_i, y_j)``, shape (N+1, N+1) (used for j <= i).
+
+        Returns
+        -------
+        list of numpy.ndarray
+            One (N+1, N+1) array per F, zero on and above the diagonal.
+        """
         N, h = self.N, self.h
         A = (g * self.Q) @ self.F
         A -= g @ self.FC
@@ -228,6 +278,19 @@ class VolterraOperator:
         return out
 
     def rows(self, g: np.ndarray, gQ: np.ndarray | None = None) -> np.ndarray:
-        """``int_0^{x_i} g(x_i, y) f(y) dy`` for the stacked columns of f_list, shape (N+1, K)."""
+        """``int_0^{x_i} g(x_i, y) f(y) dy`` for the stacked columns of f_list, shape (N+1, K).
+
+        Parameters
+        ----------
+        g : numpy.ndarray
+            The function on D, ``g[i, j] = g(x_i, y_j)``, shape (N+1, N+1), zero for j > i.
+        gQ : numpy.ndarray, optional
+            ``g * self.Q`` if the caller has it already; None (default) computes it.
+
+        Returns
+        -------
+        numpy.ndarray
+            The integrals, shape (N+1, K), K the total number of columns of ``f_list``.
+        """
         gQ = g * self.Q if gQ is None else gQ
         return self.h * (gQ @ self.f)

@@ -36,6 +36,28 @@ def constant_case_picard(eps1: float, eps2: float, c1: float, c2: float, B: floa
 
     Returns callables ``k(x, y)``, ``l(x, y)``, ``gamma(x)`` and the last sup-change of the
     coefficients.
+
+    Parameters
+    ----------
+    eps1, eps2 : float
+        The coefficients eps1, eps2 > 0 (r = eps2/eps1).
+    c1, c2 : float
+        The constant coefficients c1, c2.
+    B, C : float
+        The scalars B and C (n = 1).
+    K : float
+        The gain, gamma(0) = -K (kerLGmab).
+    sweeps : int, default 40
+        The most successive approximations (they stop early once the change is below 1e-16).
+
+    Returns
+    -------
+    k, l : callable
+        ``k(x, y)``, ``l(x, y)``, vectorised (broadcasting) polynomials.
+    gamma : callable
+        ``gamma(x)``, a vectorised polynomial.
+    change : float
+        The last sup-change of the polynomial coefficients.
     """
     r = eps2 / eps1
     al, be = r * c1 / (1 + r), c2 / (1 + r)
@@ -101,6 +123,24 @@ def point_source_series(mu2: float, Dh: float, x: np.ndarray, y: np.ndarray,
 
     Quasi-static part -(mu2/Dh) G0(y, x) in closed form, the remainder a_n + 2 mu2 sin(n pi x)
     / lambda_n summed over ``n_modes`` modes.
+
+    Parameters
+    ----------
+    mu2 : float
+        The constant coefficient mu2 (point-source strength).
+    Dh : float
+        Dh = eps2 kappa0, > 0.
+    x, y : numpy.ndarray
+        The points x and y of the outer grid (scalars allowed).
+    n_modes : int, default 200_000
+        The sine modes summed.
+
+    Returns
+    -------
+    p : numpy.ndarray
+        p(x_i, y_j), shape (x.size, y.size).
+    p_y0 : numpy.ndarray
+        p_y(x_i, 0), shape (x.size,).
     """
     x = np.atleast_1d(np.asarray(x, float))
     y = np.atleast_1d(np.asarray(y, float))
@@ -121,7 +161,26 @@ def point_source_series(mu2: float, Dh: float, x: np.ndarray, y: np.ndarray,
 
 def step_source_series(f23: float, Dh: float, x: np.ndarray, y: np.ndarray,
                        n_modes: int = 200_000) -> tuple[np.ndarray, np.ndarray]:
-    """p(x, y) and p_y(x, 0) for the source H = -f23 on y < x alone (k = l = 0)."""
+    """p(x, y) and p_y(x, 0) for the source H = -f23 on y < x alone (k = l = 0).
+
+    Parameters
+    ----------
+    f23 : float
+        The constant coefficient f23.
+    Dh : float
+        Dh = eps2 kappa0, > 0.
+    x, y : numpy.ndarray
+        The points x and y of the outer grid (scalars allowed).
+    n_modes : int, default 200_000
+        The sine modes summed.
+
+    Returns
+    -------
+    p : numpy.ndarray
+        p(x_i, y_j), shape (x.size, y.size).
+    p_y0 : numpy.ndarray
+        p_y(x_i, 0), shape (x.size,).
+    """
     c = -f23
     x = np.atleast_1d(np.asarray(x, float))
     y = np.atleast_1d(np.asarray(y, float))

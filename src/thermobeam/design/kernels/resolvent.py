@@ -118,23 +118,80 @@ class InverseKernels:
                   self.vartheta_grid))
 
     def rho(self, x, y) -> np.ndarray:
-        """rho(x, y) on D: resolvent kernel of k."""
+        """rho(x, y) on D: resolvent kernel of k.
+
+        Parameters
+        ----------
+        x, y : array_like
+            Points of D = {0 <= y <= x <= 1}, broadcast together (a point outside D raises
+            ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            The values, of the broadcast shape of ``x`` and ``y``.
+        """
         return self._rho(x, y)
 
     def sigma(self, x, y) -> np.ndarray:
-        """sigma(x, y) on D."""
+        """sigma(x, y) on D.
+
+        Parameters
+        ----------
+        x, y : array_like
+            Points of D = {0 <= y <= x <= 1}, broadcast together (a point outside D raises
+            ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            The values, of the broadcast shape of ``x`` and ``y``.
+        """
         return self._sigma(x, y)
 
     def varrho(self, x, y) -> np.ndarray:
-        """varrho(x, y) on [0, 1]^2 (kink along y = x, inherited from p)."""
+        """varrho(x, y) on [0, 1]^2 (kink along y = x, inherited from p).
+
+        Parameters
+        ----------
+        x, y : array_like
+            Points of [0, 1]^2, broadcast together (a point outside raises ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            The values, of the broadcast shape of ``x`` and ``y``.
+        """
         return self._varrho(x, y)
 
     def lambda_(self, x) -> np.ndarray:
-        """lambda(x), row (..., n); lambda(0) = -K."""
+        """lambda(x), row (..., n); lambda(0) = -K.
+
+        Parameters
+        ----------
+        x : array_like
+            Points of [0, 1] (a point outside raises ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            lambda, shape ``x.shape + (n,)``.
+        """
         return self._lambda(x)
 
     def vartheta(self, x) -> np.ndarray:
-        """vartheta(x), row (..., m); vartheta(0) = 0."""
+        """vartheta(x), row (..., m); vartheta(0) = 0.
+
+        Parameters
+        ----------
+        x : array_like
+            Points of [0, 1] (a point outside raises ParameterError).
+
+        Returns
+        -------
+        numpy.ndarray
+            vartheta, shape ``x.shape + (m,)``.
+        """
         return self._vartheta(x)
 
 
@@ -157,6 +214,17 @@ def inverse_kernels(kernels: ControllerKernels) -> InverseKernels:
     Works on the forward kernels' grid (``kernels.nx``) with their polynomial degree, so
     ``kernels`` must be the :class:`ControllerKernels` of ``solve_controller_kernels`` (their
     grid values, not only callables).
+
+    Parameters
+    ----------
+    kernels : ControllerKernels
+        The forward kernels (their grid values ``k_grid``, ``l_grid``, ``p_grid``,
+        ``gamma_grid``, ``Upsilon_grid``, their ``nx`` and ``order``).
+
+    Returns
+    -------
+    InverseKernels
+        rho, sigma, lambda, varrho, vartheta on the same grid, with ``forward`` = ``kernels``.
     """
     instance("kernels", kernels, ControllerKernels,
              "the ControllerKernels of solve_controller_kernels")

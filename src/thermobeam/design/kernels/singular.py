@@ -48,7 +48,20 @@ def decimal_context():
 
 
 def decimal_pow(a: Decimal, b: float) -> Decimal:
-    """``a ** b`` for a >= 0 in the tables' precision (cached)."""
+    """``a ** b`` for a >= 0 in the tables' precision (cached).
+
+    Parameters
+    ----------
+    a : decimal.Decimal
+        The base, >= 0.
+    b : float
+        The exponent (``0 ** 0`` is 1; half-integer powers by an exact square root).
+
+    Returns
+    -------
+    decimal.Decimal
+        ``a ** b`` to :data:`DECIMAL_PRECISION` digits.
+    """
     return _pow_cached(str(a), float(b))
 
 
@@ -82,7 +95,20 @@ def _decimal_solve(M: list[list[Decimal]], rhs: list[list[Decimal]]) -> list[lis
 
 def decimal_min_norm(V: list[list[Decimal]], c: list[Decimal]) -> list[Decimal]:
     """Minimum-norm solution of V a = c (V: n x K, n <= K) in decimal arithmetic (call it inside
-    :func:`decimal_context`): a = V^T y with (V V^T) y = c."""
+    :func:`decimal_context`): a = V^T y with (V V^T) y = c.
+
+    Parameters
+    ----------
+    V : list of list of decimal.Decimal
+        The n x K matrix (rows of length K), of full row rank.
+    c : list of decimal.Decimal
+        The right-hand side, n entries.
+
+    Returns
+    -------
+    list of decimal.Decimal
+        a, K entries.
+    """
     n, K = len(V), len(V[0])
     G = [[sum(V[i][k] * V[j][k] for k in range(K)) for j in range(n)] for i in range(n)]
     y = [row[0] for row in _decimal_solve(G, [[ci] for ci in c])]
@@ -91,7 +117,20 @@ def decimal_min_norm(V: list[list[Decimal]], c: list[Decimal]) -> list[Decimal]:
 
 @cache
 def end_correction(exponents: tuple = EXPONENTS, K: int = K_END) -> np.ndarray:
-    """``a[m]``, m = 0..K-1 (m counted from the singular end): weights there are ``1 + a[m]``."""
+    """``a[m]``, m = 0..K-1 (m counted from the singular end): weights there are ``1 + a[m]``.
+
+    Parameters
+    ----------
+    exponents : tuple of float, default EXPONENTS
+        The exponents beta of the span {t^beta}.
+    K : int, default K_END
+        The number of nodes carrying the correction (K >= len(exponents)).
+
+    Returns
+    -------
+    numpy.ndarray
+        a, shape (K,), read-only.
+    """
     with decimal_context():
         m = [Decimal(i) for i in range(K)]
         V = [[decimal_pow(mm, b) for mm in m] for b in exponents]
@@ -105,7 +144,22 @@ def end_correction(exponents: tuple = EXPONENTS, K: int = K_END) -> np.ndarray:
 @cache
 def moment_rule(positions: tuple, a: float, b: float, exponents: tuple = EXPONENTS) -> np.ndarray:
     """Min-norm weights on ``positions`` (distances t >= 0 from the singular point) such that
-    ``sum_k w_k t_k^beta = int_a^b t^beta dt`` for the exponents (truncated to len(positions))."""
+    ``sum_k w_k t_k^beta = int_a^b t^beta dt`` for the exponents (truncated to len(positions)).
+
+    Parameters
+    ----------
+    positions : tuple of float
+        The nodes' distances t >= 0 from the singular point (distinct).
+    a, b : float
+        The limits of integration, distances >= 0 from the singular point.
+    exponents : tuple of float, default EXPONENTS
+        The exponents beta of the span {t^beta}.
+
+    Returns
+    -------
+    numpy.ndarray
+        The weights, shape (len(positions),), read-only.
+    """
     with decimal_context():
         ex = exponents[: len(positions)]
         t = [Decimal(repr(float(v))) for v in positions]
@@ -126,6 +180,22 @@ def foot_correction(g: np.ndarray, list_weights: np.ndarray, upper: np.ndarray,
     u^beta, beta in ``exponents``.  The defect is evaluated directly in the scaled variable
     u / upper (values O(1), defects O(h^{beta+1}), no cancellation problem), and dw is the
     minimum-norm solution (QR, batched over rows).
+
+    Parameters
+    ----------
+    g : numpy.ndarray
+        The first gap of each rule, shape (C,), in (0, 1].
+    list_weights : numpy.ndarray
+        The polynomially exact weights, shape (C, T), on the nodes u_0..u_{T-1}.
+    upper : numpy.ndarray
+        The upper limit of each integral, shape (C,), > 0.
+    exponents : tuple of float, default EXPONENTS
+        The exponents beta of the span {t^beta}.
+
+    Returns
+    -------
+    numpy.ndarray
+        dw, shape (C, min(K_END, T)).
     """
     g = np.asarray(g, dtype=float)
     upper = np.asarray(upper, dtype=float)
@@ -149,6 +219,20 @@ def moment_rule_batched(U: np.ndarray, b: np.ndarray, exponents: tuple = EXPONEN
     ``U`` (C, T): node distances from the singular point (u >= 0, distinct), ``b`` (C,): upper
     limit.  Exponents are truncated to T.  Rows are scaled by the largest distance and solved
     by QR (backward stable) in double precision.
+
+    Parameters
+    ----------
+    U : numpy.ndarray
+        The node distances from the singular point, shape (C, T).
+    b : numpy.ndarray
+        The upper limits, shape (C,).
+    exponents : tuple of float, default EXPONENTS
+        The exponents beta of the span {t^beta}.
+
+    Returns
+    -------
+    numpy.ndarray
+        w, shape (C, T).
     """
     U = np.asarray(U, dtype=float)
     b = np.asarray(b, dtype=float)
@@ -167,7 +251,18 @@ def moment_rule_batched(U: np.ndarray, b: np.ndarray, exponents: tuple = EXPONEN
 @cache
 def muntz_inverse(exponents: tuple = EXPONENTS) -> np.ndarray:
     """``Minv`` with ``w(t) = Minv @ phi(t)`` the interpolation weights on nodes t = 0..n-1
-    for the span {t^beta}, phi(t) = (t^beta)_beta (decimal inversion, then float)."""
+    for the span {t^beta}, phi(t) = (t^beta)_beta (decimal inversion, then float).
+
+    Parameters
+    ----------
+    exponents : tuple of float, default EXPONENTS
+        The exponents beta of the span {t^beta}.
+
+    Returns
+    -------
+    numpy.ndarray
+        Minv, shape (n, n) with n = len(exponents) (rows beta, columns nodes), read-only.
+    """
     with decimal_context():
         n = len(exponents)
         M = [[decimal_pow(Decimal(k), e) for e in exponents] for k in range(n)]  # M[k][beta]
@@ -184,7 +279,20 @@ K_FIT = 14
 
 @cache
 def muntz_pinv(exponents: tuple = EXPONENTS, K: int = K_FIT) -> np.ndarray:
-    """Pseudo-inverse ``(M^T M)^{-1} M^T`` (beta x K) of M[k, beta] = k^beta, k = 0..K-1."""
+    """Pseudo-inverse ``(M^T M)^{-1} M^T`` (beta x K) of M[k, beta] = k^beta, k = 0..K-1.
+
+    Parameters
+    ----------
+    exponents : tuple of float, default EXPONENTS
+        The exponents beta of the span {t^beta}.
+    K : int, default K_FIT
+        The number of nodes of the fit (K >= len(exponents)).
+
+    Returns
+    -------
+    numpy.ndarray
+        The pseudo-inverse, shape (len(exponents), K), read-only.
+    """
     with decimal_context():
         n = len(exponents)
         M = [[decimal_pow(Decimal(k), e) for e in exponents] for k in range(K)]
@@ -205,7 +313,22 @@ def muntz_pinv(exponents: tuple = EXPONENTS, K: int = K_FIT) -> np.ndarray:
 def muntz_fit_weights(t: np.ndarray, exponents: tuple = EXPONENTS, K: int = K_FIT) -> np.ndarray:
     """Weights (..., K) on the nodes 0..K-1 (distances from a singular line) of the least-squares
     fit in the span {t^beta} evaluated at distance t: exact on the span, Lebesgue constant ~20
-    (interpolation on n = 9 nodes would have ~250)."""
+    (interpolation on n = 9 nodes would have ~250).
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        The distances from the singular line at which to evaluate (negative ones count as 0).
+    exponents : tuple of float, default EXPONENTS
+        The exponents beta of the span {t^beta}.
+    K : int, default K_FIT
+        The number of nodes of the fit.
+
+    Returns
+    -------
+    numpy.ndarray
+        The weights, shape ``t.shape + (K,)``.
+    """
     t = np.asarray(t, dtype=float)
     ex = np.array(exponents)
     phi = np.where(ex == 0, 1.0, np.maximum(t, 0.0)[..., None] ** ex)

@@ -23,7 +23,18 @@ _GL_U, _GL_W = np.polynomial.legendre.leggauss(8)
 
 
 def centre(p: int) -> int:
-    """Offset of the interval [q, q+1] inside its centred (p+1)-node stencil (nodes q-c..q-c+p)."""
+    """Offset of the interval [q, q+1] inside its centred (p+1)-node stencil (nodes q-c..q-c+p).
+
+    Parameters
+    ----------
+    p : int
+        The polynomial degree of the stencil.
+
+    Returns
+    -------
+    int
+        c = (p - 1) // 2.
+    """
     return (p - 1) // 2
 
 
@@ -33,6 +44,20 @@ def lagrange_point_weights(nodes: np.ndarray, x: np.ndarray, valid: np.ndarray |
 
     ``valid`` (same shape as ``nodes``) masks nodes that do not take part (their weight is 0 and
     they are left out of every product); masked nodes must still hold distinct finite numbers.
+
+    Parameters
+    ----------
+    nodes : numpy.ndarray
+        The interpolation nodes, shape (..., P), distinct along the last axis.
+    x : numpy.ndarray
+        The evaluation points, shape (...) (broadcast against ``nodes[..., 0]``).
+    valid : numpy.ndarray of bool, optional
+        Mask of the nodes taking part, the shape of ``nodes``; None (default): all.
+
+    Returns
+    -------
+    numpy.ndarray
+        The weights, shape (..., P) (the broadcast shape).
     """
     nodes = np.asarray(nodes, dtype=float)
     x = np.asarray(x, dtype=float)
@@ -53,7 +78,20 @@ def lagrange_point_weights(nodes: np.ndarray, x: np.ndarray, valid: np.ndarray |
 
 
 def lagrange_derivative_weights(nodes: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Weights of ``d/dx`` of the Lagrange interpolant on ``nodes[..., :]`` at ``x[...]``."""
+    """Weights of ``d/dx`` of the Lagrange interpolant on ``nodes[..., :]`` at ``x[...]``.
+
+    Parameters
+    ----------
+    nodes : numpy.ndarray
+        The interpolation nodes, shape (..., P), distinct along the last axis.
+    x : numpy.ndarray
+        The evaluation points, shape (...) (broadcast against ``nodes[..., 0]``).
+
+    Returns
+    -------
+    numpy.ndarray
+        The weights ``l_k'(x)``, shape (..., P) (the broadcast shape).
+    """
     nodes = np.asarray(nodes, dtype=float)
     x = np.asarray(x, dtype=float)
     P = nodes.shape[-1]
@@ -82,6 +120,20 @@ def lagrange_integral_weights(nodes: np.ndarray, a: np.ndarray, b: np.ndarray,
     """``w[..., k] = int_a^b l_k(t) dt`` for the Lagrange basis on ``nodes[..., :]``.
 
     Exact (Gauss–Legendre with 8 points integrates degree <= 15).
+
+    Parameters
+    ----------
+    nodes : numpy.ndarray
+        The interpolation nodes, shape (..., P), distinct along the last axis.
+    a, b : numpy.ndarray
+        The limits of integration, shape (...) (broadcast together).
+    valid : numpy.ndarray of bool, optional
+        Mask of the nodes taking part, the shape of ``nodes``; None (default): all.
+
+    Returns
+    -------
+    numpy.ndarray
+        The weights, shape (..., P).
     """
     nodes = np.asarray(nodes, dtype=float)
     a = np.asarray(a, dtype=float)
@@ -98,7 +150,18 @@ def lagrange_integral_weights(nodes: np.ndarray, a: np.ndarray, b: np.ndarray,
 @cache
 def omega_table(p: int) -> np.ndarray:
     """``Omega[t, s] = int_t^{t+1} l_s(u) du`` for nodes 0..p (interval at position t in the
-    stencil)."""
+    stencil).
+
+    Parameters
+    ----------
+    p : int
+        The polynomial degree (p + 1 nodes, p intervals).
+
+    Returns
+    -------
+    numpy.ndarray
+        Omega, shape (p, p + 1), read-only.
+    """
     nodes = np.arange(p + 1, dtype=float)
     out = np.empty((p, p + 1))
     for t in range(p):
@@ -108,7 +171,22 @@ def omega_table(p: int) -> np.ndarray:
 
 
 def stencil_start(q: np.ndarray, lo: np.ndarray, hi: np.ndarray, p: int) -> np.ndarray:
-    """First node of the clipped centred (p+1)-node stencil of interval [q, q+1] within [lo, hi]."""
+    """First node of the clipped centred (p+1)-node stencil of interval [q, q+1] within [lo, hi].
+
+    Parameters
+    ----------
+    q : numpy.ndarray
+        The intervals' left nodes (integers).
+    lo, hi : numpy.ndarray
+        The first and last node available (integers, broadcast against ``q``).
+    p : int
+        The polynomial degree of the stencil.
+
+    Returns
+    -------
+    numpy.ndarray
+        The first node of each stencil, ``q - centre(p)`` clipped into [lo, max(hi - p, lo)].
+    """
     return np.clip(np.asarray(q) - centre(p), lo, np.maximum(np.asarray(hi) - p, lo))
 
 
@@ -117,6 +195,18 @@ def composite_weights(n_nodes: int, p: int) -> np.ndarray:
     """Node weights (index units) of ``int_0^{n_nodes-1}`` by the composite interval rule.
 
     Degree ``min(p, n_nodes - 1)``; for ``n_nodes <= p`` this is the closed Newton–Cotes rule.
+
+    Parameters
+    ----------
+    n_nodes : int
+        The number of nodes 0..n_nodes-1.
+    p : int
+        The polynomial degree of the interval rule.
+
+    Returns
+    -------
+    numpy.ndarray
+        The weights, shape (n_nodes,), read-only (zero when ``n_nodes < 2``).
     """
     w = np.zeros(n_nodes)
     if n_nodes < 2:
@@ -136,7 +226,20 @@ def composite_weights(n_nodes: int, p: int) -> np.ndarray:
 
 @cache
 def row_weights(N: int, p: int) -> np.ndarray:
-    """``Q[i, m]``: weights of ``int_0^{x_i}`` on nodes 0..i (index units), zero for m > i."""
+    """``Q[i, m]``: weights of ``int_0^{x_i}`` on nodes 0..i (index units), zero for m > i.
+
+    Parameters
+    ----------
+    N : int
+        The number of intervals (nodes 0..N).
+    p : int
+        The polynomial degree of the composite interval rule.
+
+    Returns
+    -------
+    numpy.ndarray
+        Q, shape (N + 1, N + 1), read-only.
+    """
     Q = np.zeros((N + 1, N + 1))
     for i in range(1, N + 1):
         Q[i, : i + 1] = composite_weights(i + 1, p)
@@ -152,6 +255,18 @@ def lower_cumulative_weights(N: int, p: int) -> np.ndarray:
     row ``i`` satisfies ``i >= p`` and ``i - j >= 2`` (then the row's clipping at ``i`` does not
     reach the intervals below ``j``), so ``Q[i] - C[:, j]`` integrates over ``[y_j, x_i]``.
     Columns that could never be used (``j > N - 2``) are zero.
+
+    Parameters
+    ----------
+    N : int
+        The number of intervals (nodes 0..N).
+    p : int
+        The polynomial degree of the interval rule.
+
+    Returns
+    -------
+    numpy.ndarray
+        C, shape (N + 1, N + 1), read-only.
     """
     C = np.zeros((N + 1, N + 1))
     om = omega_table(p)
@@ -171,6 +286,24 @@ def uniform_interp_stencil(pos: np.ndarray, lo: np.ndarray, hi: np.ndarray, p: i
 
     Returns ``(idx, w, valid)`` of shape (..., p+1): node indices (clipped into [lo, hi]),
     Lagrange weights, and the mask of nodes taking part (fewer than p+1 when hi - lo < p).
+
+    Parameters
+    ----------
+    pos : numpy.ndarray
+        The fractional node indices to interpolate at.
+    lo, hi : numpy.ndarray
+        The first and last node available (integers, broadcast to the shape of ``pos``).
+    p : int
+        The polynomial degree of the stencil.
+
+    Returns
+    -------
+    idx : numpy.ndarray of int
+        The node indices, shape ``pos.shape + (p + 1,)``.
+    w : numpy.ndarray
+        The Lagrange weights (0 at masked nodes), the same shape.
+    valid : numpy.ndarray of bool
+        The nodes taking part, the same shape.
     """
     pos = np.asarray(pos, dtype=float)
     lo = np.broadcast_to(np.asarray(lo), pos.shape)
@@ -220,6 +353,30 @@ def lattice_weights(N: int, p: int, X: np.ndarray, Y: np.ndarray, dx: int = 0, d
     ``0 <= b <= a <= p`` (legs on grid lines, hypotenuse parallel to the diagonal, all nodes in
     D) that contains the point is chosen.  Returns ``(I, J, W)`` of shape (npts, (p+1)(p+2)/2):
     node indices and weights (of the value, or of d/dX, d/dY in index units if requested).
+
+    Parameters
+    ----------
+    N : int
+        The number of intervals (nodes 0..N on each axis).
+    p : int
+        The total degree of the interpolant (N >= p).
+    X, Y : numpy.ndarray
+        The points, in index units, with Y <= X (flattened).
+    dx, dy : int, default 0
+        Give the weights of d/dX (``dx=1``) or d/dY (``dy=1``) instead of the value; at most
+        one first derivative.
+
+    Returns
+    -------
+    I, J : numpy.ndarray of int
+        The lattice nodes' row and column indices, shape (npts, (p+1)(p+2)/2).
+    W : numpy.ndarray
+        The weights, the same shape.
+
+    Raises
+    ------
+    ValueError
+        If a derivative of order higher than one is requested.
     """
     X = np.asarray(X, dtype=float).ravel()
     Y = np.asarray(Y, dtype=float).ravel()
@@ -256,6 +413,18 @@ def line_weights(N: int, p: int) -> np.ndarray:
 
     Like :func:`row_weights`, but the rows i < p use the degree-p polynomial on nodes 0..p (the
     function is known beyond x_i), so every row has the full order.
+
+    Parameters
+    ----------
+    N : int
+        The number of intervals (nodes 0..N).
+    p : int
+        The polynomial degree of the rule.
+
+    Returns
+    -------
+    numpy.ndarray
+        Q1, shape (N + 1, N + 1), read-only.
     """
     Q = np.array(row_weights(N, p))
     nodes = np.arange(min(p, N) + 1, dtype=float)

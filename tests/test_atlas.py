@@ -9,10 +9,17 @@ The paper's blade is the subject of ``thermobeam atlas --preset paper``
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
 
+from thermobeam.campaigns.store import store_counts
+from thermobeam.errors import ParameterError
 from thermobeam.examples.plants import generic_output_feedback_scenario
 from thermobeam.robustness.loops import LinearLoop
 from thermobeam.robustness.margins import period_implementation
@@ -71,55 +78,112 @@ def test_reported_period_margin_separates_stable_from_unstable(atlas):
 
 
 def test_existing_atlas_is_not_overwritten(atlas, tmp_path):
-    from thermobeam.errors import ParameterError
-
     sc, out, _ = atlas
-    with pytest.raises(ParameterError, match="--out"):
+    with pytest.raises(ParameterError, match="'--out': holds a finished atlas"):
         run_atlas(sc, out, AtlasSettings(nx=(20, 24), designs=("state-feedback",),
                                           mismatch=()))
 
 
 def test_store_holds_the_margins_of_the_json(atlas):
-    # Truth: atlas.json (written from the same Margin records by another path, to_json).
+    # Truth: atlas.json, written from the stored results (result_json) by another path
+    # (Margin.to_json) than the store's margin variables (Margin.stored).
     import xarray as xr
 
     _, out, a = atlas
     ds = xr.open_zarr(out / "store.zarr").load()
-    assert list(ds.grid.values) == [20, 24]
+    assert set(ds["status"].values) == {"done"} and ds.attrs["campaign_kind"] == "atlas"
+    assert sorted(set(ds["atlas.nx"].values.tolist())) == [20, 24]
     for name, e in a["loops"].items():
-        assert ds.nominal_rightmost_eigenvalue.sel(loop=name, grid=24).item() == \
-            pytest.approx(e["nominal_rightmost_eigenvalue"], rel=1e-15)
+        (i,) = np.flatnonzero((ds["atlas.loop"].values == name) & (ds["atlas.nx"].values == 24))
+        assert bool(ds["atlas.checks"].values[i])
+        assert ds.nominal_rightmost_eigenvalue.values[i] == e["nominal_rightmost_eigenvalue"]
         for key in ("max_control_period", "input_delay_margin"):
-            v = e.get(key)
+            v = e[key]
             if isinstance(v, float):
-                assert ds[key].sel(loop=name, grid=24).item() == pytest.approx(v, rel=1e-15)
-        for p, pair in e.get("mismatch_margins", {}).items():
-            for s, v in zip((-1, 1), pair, strict=True):
-                got = ds.mismatch_margin.sel(loop=name, grid=24, parameter=p, sign=s).item()
-                assert (np.isnan(got) if not isinstance(v, float)
-                        else got == pytest.approx(v, rel=1e-15))
+                assert ds[key].values[i] == v and ds[f"{key}_status"].values[i] == "found"
+            else:
+                assert np.isnan(ds[key].values[i])
+        stored = json.loads(str(ds["result_json"].values[i]))
+        assert {m["parameter"]: [m["negative"]["value"], m["positive"]["value"]]
+                for m in stored["margins"]["mismatch_margins"]} == {
+            p: [v if isinstance(v, float) else None for v in pair]
+            for p, pair in e["mismatch_margins"].items()}
     sf = a["loops"]["state-feedback"]["monte_carlo"]["samples"]
-    assert np.allclose(ds.monte_carlo_rate.sel(loop="state-feedback").values, sf["rates"])
+    (i,) = np.flatnonzero((ds["atlas.loop"].values == "state-feedback")
+                          & (ds["atlas.nx"].values == 24))
+    stored = json.loads(str(ds["result_json"].values[i]))
+    assert stored["monte_carlo"]["samples"]["rates"] == sf["rates"]
 
 
-def test_atlas_on_a_dask_cluster_gives_the_margins_of_the_serial_run(atlas, tmp_path):
-    # Truth: the serial run of the module's fixture (its tasks one after the other, in this
-    # process); here a local cluster of two worker processes (one BLAS thread each, so the
-    # last digits may differ) runs the state feedback's two grids.
+SCRIPT = """
+import sys
+from thermobeam.examples.plants import generic_output_feedback_scenario
+from thermobeam.studies.atlas import AtlasSettings, run_atlas
+
+if __name__ == "__main__":
+    settings = AtlasSettings(nx=(20, 24), designs=("state-feedback",), mismatch=("c0",),
+                             t_check=40.0)
+    run_atlas(generic_output_feedback_scenario(), sys.argv[1], settings)
+"""
+
+
+def test_an_atlas_killed_after_a_task_resumes_without_it_and_equals_the_serial_run(
+        atlas, tmp_path):
+    # The driver is killed (SIGKILL) once its first task is in the store (the test hook
+    # holds it there); the same atlas run again, on a local cluster of two worker
+    # processes, computes only the other task.  Truth: the module's fixture (one worker,
+    # not interrupted; one BLAS thread each, so the last digits may differ).
+    from test_campaign import WORKER_ENV, group_members, wait_for_pause
+
+    script = tmp_path / "atlas_run.py"
+    script.write_text(SCRIPT)
+    out = tmp_path / "resumed"
+    env = {**os.environ, **WORKER_ENV, "THERMOBEAM_TEST_PAUSE_AT": "campaign-batch:60"}
+    proc = subprocess.Popen([sys.executable, str(script), str(out)], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        wait_for_pause(proc)
+        os.kill(proc.pid, signal.SIGKILL)
+        assert proc.wait(timeout=30) == -signal.SIGKILL
+        deadline = time.monotonic() + 20
+        while group_members(proc.pid) and time.monotonic() < deadline:
+            time.sleep(0.1)
+    finally:
+        for pid in group_members(proc.pid):
+            os.kill(pid, signal.SIGKILL)
+        proc.kill()
+        proc.communicate()
+    counts = store_counts(out / "store.zarr")
+    assert counts["done"] == 1 and counts["pending"] == 1 and not (out / "atlas.json").exists()
     sc, _, a = atlas
     settings = AtlasSettings(nx=(20, 24), designs=("state-feedback",), mismatch=("c0",),
                              t_check=40.0)
-    b = run_atlas(sc, tmp_path / "dask", settings, workers=2)
-    assert b["workers"] == 2
-    serial, dask = a["loops"]["state-feedback"], b["loops"]["state-feedback"]
+    b = run_atlas(sc, out, settings, workers=2)
+    assert b["workers"] == 2 and b["tasks_resumed"] == 1 and b["tasks_computed"] == 1
+    serial, resumed = a["loops"]["state-feedback"], b["loops"]["state-feedback"]
     for key in ("nominal_rightmost_eigenvalue", "max_control_period", "input_delay_margin",
                 "input_delay_margin_spectrum", "saturation_amplitude"):
         assert isinstance(serial[key], float)
-        assert dask[key] == pytest.approx(serial[key], rel=1e-6), key
+        assert resumed[key] == pytest.approx(serial[key], rel=1e-6), key
     for p, pair in serial["mismatch_margins"].items():  # a number or its bound (exact)
-        for x, y in zip(pair, dask["mismatch_margins"][p], strict=True):
+        for x, y in zip(pair, resumed["mismatch_margins"][p], strict=True):
             assert y == (pytest.approx(x, rel=1e-6) if isinstance(x, float) else x)
-    assert dask["cross_checks"].keys() == serial["cross_checks"].keys()
+    assert resumed["cross_checks"].keys() == serial["cross_checks"].keys()
+    # finished now: the same command refuses to redo it, --overwrite starts over
+    with pytest.raises(ParameterError, match="'--out': holds a finished atlas"):
+        run_atlas(sc, out, settings)
+
+
+def test_an_atlas_directory_holding_anything_else_is_refused(tmp_path):
+    out = tmp_path / "notes"
+    out.mkdir()
+    (out / "a.txt").write_text("x")
+    settings = AtlasSettings(nx=(20, 24), designs=("state-feedback",), mismatch=())
+    with pytest.raises(ParameterError, match="'--out': is a non-empty directory that is not "
+                                             "an unfinished atlas"):
+        run_atlas(generic_output_feedback_scenario(), out, settings)
+    assert sorted(p.name for p in out.iterdir()) == ["a.txt"]
 
 
 def test_one_pair_of_simulations_checks_both_input_delay_margins(atlas):

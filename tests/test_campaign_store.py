@@ -233,25 +233,24 @@ def test_verify_refuses_what_is_not_a_store(tmp_path, capsys, monkeypatch):
     assert main(["campaign", "--verify", "notes", "--store", "x"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [
-        "thermobeam: error: parameter '--verify': is neither a campaign store nor an atlas's "
-        "store.zarr (there are no checksums to verify it against) (got 'notes')",
+        "thermobeam: error: parameter '--verify': is not a campaign store (nor an atlas's "
+        "directory holding one): there are no checksums to verify it against (got 'notes')",
         "thermobeam: error: parameter '--verify': checks a store on its own: not with --store "
         "(got 'notes')"]
 
 
 def test_the_atlas_store_is_verified_by_the_same_command(tmp_path, capsys):
+    # the atlas's store is a campaign store (its tasks are the cases): the same checks
     settings = AtlasSettings(nx=(20, 24), designs=("state-feedback",), mismatch=("c0",),
                              t_check=5.0, monte_carlo=(0.01, 2, 0))
     run_atlas(generic_output_feedback_scenario(), tmp_path / "atlas", settings)
     assert main(["campaign", "--verify", str(tmp_path / "atlas")]) == 0
-    assert "every array matches its digest" in capsys.readouterr().out
+    assert "whole: 2 of 2 cases done, 0 failed, 0 pending" in capsys.readouterr().out
     store = tmp_path / "atlas" / "store.zarr"
-    shutil.copyfile(store / "monte_carlo_rate" / "0.0", store / "monte_carlo_X_peak" / "0.0")
-    (store / "nominal_rightmost_eigenvalue" / "0.0").unlink()
+    shutil.copyfile(store / "input_delay_margin" / "0", store / "max_control_period" / "0")
     assert main(["campaign", "--verify", str(tmp_path / "atlas")]) == 1
     err = capsys.readouterr().err
-    assert "chunk nominal_rightmost_eigenvalue/0.0 missing" in err
-    assert "array monte_carlo_X_peak differs from its digest" in err
+    assert "is damaged" in err and "do not give their checksum" in err, err
 
 
 def test_verification_without_the_spec_sees_what_a_resume_sees(tmp_path, reference):
@@ -483,8 +482,13 @@ def test_an_atlas_on_its_local_cluster_stops_within_2_s_without_tracebacks(tmp_p
     assert status == 143 and seconds < 5.0
     lines = [ln for ln in err.splitlines() if not ln.startswith("[")]  # its progress lines
     assert "Traceback" not in err and "Warning" not in err, err
-    assert lines == ["thermobeam: interrupted (SIGTERM); nothing written"], err
-    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    # what it kept is its store of tasks, which the same command resumes
+    counts = store_counts(tmp_path / "atlas" / "store.zarr")
+    assert lines == [f"thermobeam: interrupted (SIGTERM); atlas store atlas/store.zarr kept: "
+                     f"{counts['done']} of 4 tasks done, 0 failed, {counts['pending']} pending "
+                     "(rerun the same command to resume)"], err
+    assert sorted(p.name for p in (tmp_path / "atlas").iterdir()) == [".store.zarr.lock",
+                                                                      "store.zarr"]
 
 
 def test_an_interrupted_cluster_whose_quick_close_times_out_is_not_closed_again_at_exit(
@@ -554,7 +558,14 @@ def test_an_atlas_terminated_while_its_cluster_starts_says_one_line(tmp_path, af
         None, after=after)
     print(f"atlas SIGTERM {after} s after the start: {seconds:.2f} s to the exit")
     assert status == 143 and seconds < 5.0
-    assert err == "thermobeam: interrupted (SIGTERM); nothing written\n", err
+    # before its store exists nothing is kept; once it does, its (empty) store is
+    counts = store_counts(tmp_path / "atlas" / "store.zarr")
+    kept = ("nothing written" if counts is None else
+            f"atlas store atlas/store.zarr kept: 0 of 4 tasks done, 0 failed, 4 pending "
+            "(rerun the same command to resume)")
+    lines = [ln for ln in err.splitlines() if not ln.startswith("[")]  # its progress lines
+    assert lines == [f"thermobeam: interrupted (SIGTERM); {kept}"], err
+    assert "Traceback" not in err, err
 
 
 # --- large specs ------------------------------------------------------------------------------

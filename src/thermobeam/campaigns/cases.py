@@ -62,6 +62,7 @@ from thermobeam.errors import ParameterError, ThermobeamError
 from thermobeam.io.records import Record
 from thermobeam.model.fingerprint import design_key
 from thermobeam.plant.timoshenko import TimoshenkoModel
+from thermobeam.robustness.atlas_task import DESIGNS, AtlasTaskSettings, grid_task
 from thermobeam.robustness.diagnostic import DiagnosticSummary, diagnose
 from thermobeam.robustness.full_plant import U1_SOURCES, full_plant_loop
 from thermobeam.robustness.loop_margins import MarginSettings, compute_margins
@@ -144,6 +145,27 @@ class RunSettings(_MismatchSettings):
         "run.u1_source", "rate, margins, model = 'timoshenko': the root moment u1 from the "
         "plant's true state ('state') or from the observer's estimate ('estimate', output "
         "feedback)"))
+    atlas_loop: str = field(default="state-feedback", metadata=_key(
+        "atlas.loop", "atlas: the loop, one of thermobeam.robustness.atlas_task.DESIGNS "
+        "(run.loop = 'open': the task designs its loop)"))
+    atlas_nx: int = field(default=0, metadata=_key(
+        "atlas.nx", "atlas: the plant's grid (intervals; 0: [base.simulation] nx)"))
+    atlas_checks: bool = field(default=False, metadata=_key(
+        "atlas.checks", "atlas: also the simulation cross-checks, the saturation amplitude and "
+        "the Monte Carlo (the atlas's finest grid)"))
+    atlas_mismatch: tuple[str, ...] = field(default=(), metadata=_key(
+        "atlas.mismatch", "atlas: the parameters whose relative errors are searched (and drawn "
+        "jointly by the Monte Carlo)"))
+    atlas_t_check: float = field(default=30.0, metadata=_key(
+        "atlas.t_check", "atlas: horizon of the simulation cross-checks"))
+    atlas_quick: bool = field(default=False, metadata=_key(
+        "atlas.quick", "atlas: a quick atlas (no saturation amplitude)"))
+    atlas_mc_spread: float = field(default=0.01, metadata=_key(
+        "atlas.mc_spread", "atlas: the Monte Carlo's relative errors, uniform in +-spread"))
+    atlas_mc_samples: int = field(default=20, metadata=_key(
+        "atlas.mc_samples", "atlas: the Monte Carlo's samples"))
+    atlas_mc_seed: int = field(default=0, metadata=_key(
+        "atlas.mc_seed", "atlas: the Monte Carlo's seed"))
 
     def __post_init__(self) -> None:
         k = {f.name: f.metadata["key"] for f in fields(self)}
@@ -179,6 +201,31 @@ class RunSettings(_MismatchSettings):
             raise ParameterError(name, "feeds the observer: only with run.loop = "
                                  "'output-feedback'", self.loop)
         self._check_full_plant(k)
+        self._check_atlas(k)
+
+    def _check_atlas(self, k: dict[str, str]) -> None:
+        """The atlas settings (kind "atlas"), each alone (``k``: field -> key)."""
+        check.one_of(k["atlas_loop"], self.atlas_loop, tuple(DESIGNS))
+        if self.atlas_nx:
+            check.integer(k["atlas_nx"], self.atlas_nx, minimum=4)
+        for name in ("atlas_checks", "atlas_quick"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParameterError(k[name], "must be true or false", getattr(self, name))
+        known = (*BLADE_PARAMETERS, *GENERAL_COEFFICIENTS)
+        mismatch = self.atlas_mismatch
+        if isinstance(mismatch, str) or not isinstance(mismatch, (list, tuple)):
+            raise ParameterError(k["atlas_mismatch"], "must be a list of parameter names",
+                                 mismatch)
+        for name in mismatch:
+            check.one_of(k["atlas_mismatch"], name, known)
+        object.__setattr__(self, "atlas_mismatch", tuple(mismatch))  # TOML arrays: lists
+        check.real(k["atlas_t_check"], self.atlas_t_check, positive=True)
+        spread = check.real(k["atlas_mc_spread"], self.atlas_mc_spread, positive=True)
+        if not spread < 1:
+            raise ParameterError(k["atlas_mc_spread"], "must be < 1 (a parameter keeps its "
+                                 "sign)", spread)
+        check.integer(k["atlas_mc_samples"], self.atlas_mc_samples, minimum=1)
+        check.integer(k["atlas_mc_seed"], self.atlas_mc_seed, minimum=0)
 
     def _check_full_plant(self, k: dict[str, str]) -> None:
         """The full-plant settings: each value alone, then together (``k``: field -> key)."""
@@ -218,7 +265,27 @@ class RunSettings(_MismatchSettings):
     def measurement(self, dt_out: float) -> SampledMeasurement | None:
         """The sampled, noisy measurement of these settings (the period defaults to the
         output cadence ``dt_out``; the two must be whole multiples of one another), or None
-        for the ideal continuous one."""
+        for the ideal continuous one.
+
+        Parameters
+        ----------
+        dt_out : float
+            The scenario's output cadence (``[simulation] dt_out``, time units, > 0): the
+            sampling period when ``run.sample_period`` is not given.
+
+        Returns
+        -------
+        SampledMeasurement or None
+            The period, the noise standard deviations (``run.noise_std``) and the seed
+            (``measurement.seed``); None when neither ``run.sample_period`` nor a non-zero
+            ``run.noise_std`` is given (:attr:`measured`).
+
+        Raises
+        ------
+        ParameterError
+            Naming ``run.sample_period`` when the period and ``dt_out`` are not whole
+            multiples of one another.
+        """
         if not self.measured:
             return None
         period = self.sample_period if self.sample_period is not None else dt_out
@@ -230,7 +297,20 @@ class RunSettings(_MismatchSettings):
         return SampledMeasurement(period=period, noise_std=self.noise_std, seed=self.seed)
 
     def horizon(self, scenario: Scenario) -> float:
-        """The final time of a simulation of ``scenario`` with these settings."""
+        """The final time of a simulation of ``scenario`` with these settings.
+
+        Parameters
+        ----------
+        scenario : Scenario
+            The case's scenario; its ``[simulation] t_final`` is the horizon when
+            ``run.t_final`` is not given.
+
+        Returns
+        -------
+        float
+            ``run.t_final`` if given, else the scenario's ``[simulation] t_final`` (time
+            units).
+        """
         return float(self.t_final if self.t_final is not None else scenario.simulation.t_final)
 
 
@@ -240,7 +320,25 @@ RUN_KEYS: dict[str, str] = {f.metadata["key"]: f.name for f in fields(RunSetting
 
 def run_settings(values: dict[str, Any]) -> RunSettings:
     """The :class:`RunSettings` of ``{spec key: value}`` (``{"run.loop": "open", ...}``);
-    keys left out keep their defaults.  Unknown keys raise ParameterError naming them."""
+    keys left out keep their defaults.  Unknown keys raise ParameterError naming them.
+
+    Parameters
+    ----------
+    values : dict
+        Run settings by spec key (the keys of :data:`RUN_KEYS`, such as ``"run.loop"`` or
+        ``"measurement.seed"``), each value as in a spec.
+
+    Returns
+    -------
+    RunSettings
+        The settings, each value checked (:class:`RunSettings`).
+
+    Raises
+    ------
+    ParameterError
+        Naming the first unknown key (in sorted order), or the key of a value that
+        :class:`RunSettings` refuses.
+    """
     unknown = sorted(set(values) - set(RUN_KEYS))
     if unknown:
         raise ParameterError(unknown[0], f"is not a run setting (valid: {sorted(RUN_KEYS)})")
@@ -248,19 +346,53 @@ def run_settings(values: dict[str, Any]) -> RunSettings:
 
 
 def run_setting_default(spec_key: str) -> Any:
-    """The default of the run setting ``spec_key``."""
+    """The default of the run setting ``spec_key``.
+
+    Parameters
+    ----------
+    spec_key : str
+        A run setting's spec key (a key of :data:`RUN_KEYS`, e.g. ``"run.sample_period"``).
+
+    Returns
+    -------
+    Any
+        The field's default in :class:`RunSettings` (None for a field without one).
+    """
     f = next(f for f in fields(RunSettings) if f.metadata["key"] == spec_key)
     return None if f.default is MISSING else f.default
 
 
 def run_setting_is_integer(spec_key: str) -> bool:
-    """Whether the run setting ``spec_key`` takes an integer."""
+    """Whether the run setting ``spec_key`` takes an integer.
+
+    Parameters
+    ----------
+    spec_key : str
+        A run setting's spec key (a key of :data:`RUN_KEYS`, e.g. ``"measurement.seed"``).
+
+    Returns
+    -------
+    bool
+        Whether the field's type hint in :class:`RunSettings` is ``int``.
+    """
     return get_type_hints(RunSettings)[RUN_KEYS[spec_key]] is int
 
 
 def run_setting_is_real(spec_key: str) -> bool:
     """Whether the run setting ``spec_key`` takes one real number (``float`` or
-    ``float | None``), i.e. whether a random axis may draw it."""
+    ``float | None``), i.e. whether a random axis may draw it.
+
+    Parameters
+    ----------
+    spec_key : str
+        A run setting's spec key (a key of :data:`RUN_KEYS`, e.g. ``"run.input_delay"``).
+
+    Returns
+    -------
+    bool
+        Whether the field's type hint in :class:`RunSettings` is ``float`` or
+        ``float | None``.
+    """
     hint = get_type_hints(RunSettings)[RUN_KEYS[spec_key]]
     return hint is float or set(get_args(hint)) == {float, NoneType}
 
@@ -402,12 +534,34 @@ class MarginsOutcome(Outcome):
 
 
 @dataclass(frozen=True)
+class AtlasOutcome(Outcome):
+    """One task of the robustness atlas (:func:`thermobeam.robustness.atlas_task.grid_task`):
+    the loop's rate and each margin of
+    :class:`~thermobeam.robustness.loop_margins.LoopMargins` but the mismatch ones, stored as
+    a ``margins`` case stores them, and the whole task's result as ``result_json``
+    (:meth:`~thermobeam.robustness.atlas_task.GridResult.to_json`: every margin with its
+    search, the mismatch margins, the checks, the log), from which the atlas writes its
+    report."""
+
+    nominal_rightmost_eigenvalue: float
+    max_control_period: Margin
+    max_measurement_period: Margin | None
+    max_control_only_period: Margin | None
+    input_delay_margin: Margin | None
+    input_delay_margin_spectrum: Margin | None
+    measurement_delay_margin: Margin | None
+    slenderness_margin: Margin | None
+    slenderness_margin_damped: Margin | None
+    task_seconds: float
+    result_json: str
+
+
+@dataclass(frozen=True)
 class DiagnosticOutcome(Outcome):
     """Whether a delay-robust design can exist for the case's plant (run.model; the slender
     plant, or the full Timoshenko blade with run.mu, run.root_damping):
     :class:`~thermobeam.robustness.diagnostic.DiagnosticSummary`, its unstable spectrum checked on
-    the
-    grids 2/3 nx and nx of the case's ``[simulation] nx``."""
+    the grids 2/3 nx and nx of the case's ``[simulation] nx``."""
 
     diagnostic: DiagnosticSummary = field(metadata={"inline": True})
 
@@ -429,7 +583,22 @@ _LAW_ONLY = ("c1bar", "law_route")
 def design_keys(scenario: Scenario, loop: str) -> tuple[str, str]:
     """``(design, parts)``: content keys (:func:`thermobeam.model.fingerprint.design_key`) of the
     loop design of ``scenario`` (the system, the plant grid and every design parameter the
-    loop depends on) and of its design parts (the same without c1bar and the law route)."""
+    loop depends on) and of its design parts (the same without c1bar and the law route).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The case's scenario: its system, ``[simulation]`` discretisation and nx, and
+        ``[design]`` parameters.
+    loop : str
+        The loop designed: ``"open"`` (no design parameter), ``"state-feedback"`` or
+        ``"output-feedback"``.
+
+    Returns
+    -------
+    tuple of (str, str)
+        The design's key and the design parts' key, each 64 hexadecimal digits.
+    """
     d, sim = scenario.design, scenario.simulation
     params = {name: getattr(d, name) for name in _DESIGN_FIELDS[loop]}
     grid = {"loop": loop, "discretisation": sim.discretisation, "nx": sim.nx}
@@ -453,7 +622,21 @@ class CaseKind:
     check: Callable[[Scenario, RunSettings], None] | None = None
 
     def series_components(self, settings: RunSettings, n: int) -> dict[str, int]:
-        """``{series name: components}`` stored per case for these settings (n = dim X)."""
+        """``{series name: components}`` stored per case for these settings (n = dim X).
+
+        Parameters
+        ----------
+        settings : RunSettings
+            The case's run settings: series are stored only if this kind reads
+            ``run.series`` and it is non-zero.
+        n : int
+            The dimension of the state X (the system's n).
+
+        Returns
+        -------
+        dict of str to int
+            ``{"X": n, "U": 1}``, or ``{}`` when no series is stored.
+        """
         if not ("series" in self.uses and settings.series):
             return {}
         return {"X": n, "U": 1}
@@ -474,7 +657,32 @@ class Case:
 
 def make_case(index: int, kind: CaseKind, scenario: Scenario, settings: RunSettings) -> Case:
     """A :class:`Case`, its design keys computed; a run setting the kind does not read must
-    keep its default (ParameterError naming its key)."""
+    keep its default (ParameterError naming its key).
+
+    Parameters
+    ----------
+    index : int
+        The case's position in the campaign (-1 for a case made only to be checked, or as a
+        template).
+    kind : CaseKind
+        The case's kind; its ``check``, if any, is run on ``scenario`` and ``settings``.
+    scenario : Scenario
+        The case's scenario.
+    settings : RunSettings
+        The case's run settings; those the kind does not read (besides ``loop``) must keep
+        their defaults.
+
+    Returns
+    -------
+    Case
+        The case, with the content keys of its loop design (:func:`design_keys`).
+
+    Raises
+    ------
+    ParameterError
+        Naming the spec key of a setting the kind does not read, or raised by the kind's
+        check.
+    """
     for f in fields(RunSettings):
         if f.name != "loop" and f.name not in kind.uses and getattr(settings, f.name) != f.default:
             raise ParameterError(f.metadata["key"], f"is not used by kind '{kind.name}' (it "
@@ -542,7 +750,28 @@ def _diagnostic(case: Case, design: LoopDesign) -> DiagnosticOutcome:
 def full_plant_model(scenario: Scenario, settings: RunSettings):
     """The :class:`~thermobeam.plant.timoshenko.TimoshenkoModel` of a case with run.model =
     'timoshenko': the scenario's blade with the case's mu (default: the blade's physical
-    value) and root damping."""
+    value) and root damping.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The case's scenario: a blade (preset) base, not a ``[system]``.
+    settings : RunSettings
+        The case's run settings: ``run.mu`` (None: the blade's physical value) and
+        ``run.root_damping`` (0: none).
+
+    Returns
+    -------
+    TimoshenkoModel
+        The full plant of the scenario's blade.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``run.model`` when ``settings.model`` is 'timoshenko' and the scenario has no
+        blade; with run.model = 'slender', naming ``[damping] loss_factor`` for a blade with
+        Kelvin–Voigt damping (:meth:`~thermobeam.runs.scenario.Scenario.require_slender_plant`).
+    """
     _check_plant(scenario, settings)
     model = TimoshenkoModel.from_blade(scenario.blade, mu=settings.mu)
     return model.with_(root_damping=settings.root_damping) if settings.root_damping else model
@@ -583,12 +812,55 @@ def _margins(case: Case, design: LoopDesign) -> MarginsOutcome:
                           m.measurement_delay_margin)
 
 
+def _check_atlas(scenario: Scenario, settings: RunSettings) -> None:
+    """An atlas task designs its own loop (run.loop = 'open'), the one atlas.loop names, on
+    the slender plant."""
+    if settings.loop != Loop.OPEN:
+        raise ParameterError("run.loop", "must be 'open' for kind 'atlas': the task designs "
+                             "the loop that atlas.loop names", settings.loop)
+    scenario.require_slender_plant("atlas.loop")
+
+
+def _atlas(case: Case, design: LoopDesign) -> AtlasOutcome:
+    """The atlas task of the case's loop on the case's grid."""
+    s = case.settings
+    nx = s.atlas_nx or case.scenario.simulation.nx
+    res = grid_task(case.scenario, s.atlas_loop, nx, s.atlas_checks, AtlasTaskSettings(
+        mismatch=s.atlas_mismatch, t_check=s.atlas_t_check, quick=s.atlas_quick,
+        monte_carlo=(s.atlas_mc_spread, s.atlas_mc_samples, s.atlas_mc_seed)))
+    m = res.margins
+    return AtlasOutcome(m.nominal_rightmost_eigenvalue, m.max_control_period,
+                        m.max_measurement_period, m.max_control_only_period,
+                        m.input_delay_margin, m.input_delay_margin_spectrum,
+                        m.measurement_delay_margin, m.slenderness_margin,
+                        m.slenderness_margin_damped, res.seconds, res.to_json())
+
+
 #: The kinds by name (:func:`register_kind`).
 KINDS: dict[str, CaseKind] = {}
 
 
 def register_kind(kind: CaseKind) -> CaseKind:
-    """Add ``kind`` to :data:`KINDS` (its ``uses`` must be fields of :class:`RunSettings`)."""
+    """Add ``kind`` to :data:`KINDS` (its ``uses`` must be fields of :class:`RunSettings`).
+
+    Parameters
+    ----------
+    kind : CaseKind
+        The kind, registered under its ``name`` (replacing a kind of that name); its outcome
+        record type must flatten to scalars (:meth:`Outcome.scalar_types`).
+
+    Returns
+    -------
+    CaseKind
+        ``kind`` itself.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``kind.uses`` when it names a field that is not a run setting.
+    TypeError
+        When the outcome record holds a field that is not a number, a string or a record.
+    """
     unknown = set(kind.uses) - {f.name for f in fields(RunSettings)}
     if unknown:
         raise ParameterError("kind.uses", f"names no run setting: {sorted(unknown)}")
@@ -617,6 +889,13 @@ register_kind(CaseKind(
     "whether a delay-robust design can exist for the case's plant: the chains, the open-loop "
     "unstable spectrum, the verdict (thermobeam.robustness.diagnostic; run.loop = 'open')",
     _check_plant))
+register_kind(CaseKind(
+    "atlas", _atlas, AtlasOutcome,
+    frozenset({"atlas_loop", "atlas_nx", "atlas_checks", "atlas_mismatch", "atlas_t_check",
+               "atlas_quick", "atlas_mc_spread", "atlas_mc_samples", "atlas_mc_seed"}),
+    "one task of the robustness atlas: every margin of one loop on one grid and, with "
+    "atlas.checks, its simulation checks (thermobeam.robustness.atlas_task; run.loop = "
+    "'open'); thermobeam atlas runs its tasks as these cases", _check_atlas))
 register_kind(CaseKind(
     "margins", _margins, MarginsOutcome, frozenset({"model", *_FULL_PLANT_FIELDS}),
     "sampling and delay margins of the designed loop, on the slender plant or the full "
@@ -682,7 +961,25 @@ class DesignCache:
                ) -> tuple[LoopDesign, str, int]:
         """The loop design of ``case``, its source (``"cache"``: found here; ``"shared"``:
         ``shared``, the group's; ``"computed"``: designed here) and the number of design parts
-        (controller kernels, observer) computed for it here."""
+        (controller kernels, observer) computed for it here.
+
+        Parameters
+        ----------
+        case : Case
+            The case whose loop (``case.settings.loop``) on its scenario is designed, looked
+            up by its content key (``case.design_key``).
+        shared : SharedDesign, optional
+            The design of the case's group (:func:`design_task`), used when its ``key`` is
+            the case's design key and this cache does not hold it; default None: designed
+            here if not found.
+
+        Returns
+        -------
+        tuple of (LoopDesign, str, int)
+            This cache's copy of the design, its source (``"cache"``, ``"shared"`` or
+            ``"computed"``) and the number of design parts computed here (0 unless
+            ``"computed"``).
+        """
         key = case.design_key
         with self._lock:
             if key in self._loops:
@@ -740,7 +1037,20 @@ class CaseResult:
 
 def describe(exc: BaseException) -> str:
     """An exception as one line: thermobeam's errors by their message (they name the key),
-    any other with its type."""
+    any other with its type.
+
+    Parameters
+    ----------
+    exc : BaseException
+        The exception.
+
+    Returns
+    -------
+    str
+        Its message (prefixed by ``TypeName: `` unless it is a
+        :class:`~thermobeam.errors.ThermobeamError`), runs of whitespace and newlines joined
+        into single spaces.
+    """
     text = str(exc) if isinstance(exc, ThermobeamError) else f"{type(exc).__name__}: {exc}"
     return " ".join(text.split())
 
@@ -750,7 +1060,18 @@ def _process() -> str:
 
 
 def design_task(case: Case) -> SharedDesign:
-    """Design ``case``'s loop in this worker's cache and return it for its group's cases."""
+    """Design ``case``'s loop in this worker's cache and return it for its group's cases.
+
+    Parameters
+    ----------
+    case : Case
+        A case of the group (any: the group's cases have the same design key).
+
+    Returns
+    -------
+    SharedDesign
+        A shallow copy of the design, with the case's design key.
+    """
     design, _, _ = worker_cache().design(case)
     return SharedDesign(case.design_key, replace(design))
 
@@ -761,7 +1082,24 @@ MAX_WARNINGS, WARNING_CHARS = 5, 300
 
 def evaluate_case(case: Case, shared: SharedDesign | None = None) -> CaseResult:
     """Evaluate ``case`` by its kind, with the group's ``shared`` design if given.  An error
-    is the case's result, not the worker's: the campaign goes on."""
+    is the case's result, not the worker's: the campaign goes on.
+
+    Parameters
+    ----------
+    case : Case
+        The case, evaluated by ``case.kind.evaluate`` on its loop design
+        (:meth:`DesignCache.design` of this worker's cache).
+    shared : SharedDesign, optional
+        The design of the case's group (:func:`design_task`); default None: the design is
+        found in this worker's cache or computed here.
+
+    Returns
+    -------
+    CaseResult
+        The outcome, or the error (one line, :func:`describe`) and its type; the distinct
+        warnings raised (at most :data:`MAX_WARNINGS`, each cut to :data:`WARNING_CHARS`
+        characters); when and where it ran; and where its design came from.
+    """
     started, t0, cpu0 = time.time(), time.perf_counter(), time.thread_time()
     outcome = error = error_type = None
     source, computed = "", -1

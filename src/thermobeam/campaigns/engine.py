@@ -126,7 +126,17 @@ def preserved_environment(keys) -> Iterator[None]:
     """Restore this process's values of the environment variables ``keys`` on exit: the
     nanny writes the workers' settings (:data:`WORKER_ENV`) into its parent's environment,
     and a later subprocess of the caller would inherit one BLAS thread (and round
-    differently)."""
+    differently).
+
+    Parameters
+    ----------
+    keys : iterable of str
+        The names of the environment variables; one unset on entry is unset again on exit.
+
+    Yields
+    ------
+    None
+    """
     saved = {k: os.environ.get(k) for k in keys}
     try:
         yield
@@ -492,14 +502,64 @@ def parse_spec(text: str, source: str = "<spec>") -> CampaignSpec:
     """The :class:`CampaignSpec` of the TOML ``text`` (``docs/campaigns.md``), checked: an
     error names the key as written (``axis[2].scale``, ``[run] kind``, ``[base.design]
     c1bar``) and, for an unknown key, the closest valid one.  ``source`` names the spec in
-    errors (its path)."""
-    tables = run_tables()
-    top_level = ("name", "base", "axis", *tables)
+    errors (its path).
+
+    Parameters
+    ----------
+    text : str
+        The spec's TOML text; recorded in the store with its SHA-256.
+    source : str
+        Names the spec in errors, and its stem is the campaign's name when the spec has no
+        ``name`` (default ``"<spec>"``).
+
+    Returns
+    -------
+    CampaignSpec
+        The checked spec (:func:`spec_from_document`).
+
+    Raises
+    ------
+    ConfigError
+        When ``text`` is not valid TOML, holds a date or time, or has an unknown or
+        malformed table or key.
+    ParameterError
+        Naming the key of a value that is refused.
+    """
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"campaign spec '{source}' is not valid TOML: {exc}") from None
     _no_dates(doc, "", source)
+    return spec_from_document(doc, text, source)
+
+
+def spec_from_document(doc: dict[str, Any], text: str, source: str = "<spec>", *,
+                       base: Scenario | None = None) -> CampaignSpec:
+    """The :class:`CampaignSpec` of a spec's document (a TOML spec as parsed, or one built in
+    Python, as :mod:`thermobeam.studies.atlas` does), checked as :func:`parse_spec` checks.
+
+    Parameters
+    ----------
+    doc : dict
+        The spec's tables (``name``, ``[base]``, ``[run]``, ``[[axis]]``, ...), plain data.
+    text : str
+        The spec's text, as recorded in the store (its SHA-256 too); the store's identity is
+        the content of ``doc``.
+    source : str
+        Names the spec in errors.
+    base : Scenario, optional
+        The base scenario itself, built in Python: ``doc["base"]`` (its configuration,
+        :func:`thermobeam.runs.provenance.scenario_configuration`) then only identifies it
+        (Python callables are named there, not rebuilt), and the spec may have no scenario
+        axis.
+
+    Returns
+    -------
+    CampaignSpec
+        The checked spec.
+    """
+    tables = run_tables()
+    top_level = ("name", "base", "axis", *tables)
     for key in doc:
         if key not in top_level:
             raise ConfigError(f"{source}: unknown top-level key '{key}'" + _hint(key, top_level)
@@ -511,8 +571,10 @@ def parse_spec(text: str, source: str = "<spec>") -> CampaignSpec:
     if not isinstance(base_doc, dict):
         raise ConfigError(f"{source}: [base] is required: a table with the schema of a --config "
                           "file (preset = ..., [base.design], ... or [base.system])")
-    with _base_keys(source):
-        base = scenario_from_document(base_doc, f"{source} [base]", name)
+    built_in_python = base is not None
+    if base is None:
+        with _base_keys(source):
+            base = scenario_from_document(base_doc, f"{source} [base]", name)
     if base.model.kind != "slender":  # the cases choose their plant by [run] model
         raise ParameterError("[base] [model] kind", 'the plant of a campaign is set by [run] '
                              'model = "timoshenko" (with run.mu, run.root_damping, '
@@ -552,6 +614,11 @@ def parse_spec(text: str, source: str = "<spec>") -> CampaignSpec:
     if not isinstance(axis_tables, list):
         raise ConfigError(f"{source}: 'axis' must be an array of tables ([[axis]])")
     heads = [_axis_head(i, t, base, run, kind, source) for i, t in enumerate(axis_tables)]
+    if built_in_python:
+        for i, t in enumerate(axis_tables):
+            if t.get("key") not in RUN_KEYS:
+                raise ParameterError(f"axis[{i}].key", "a spec on a scenario built in Python "
+                                     "varies run settings only", t.get("key"))
     _check_product(axis_tables, heads)
     axes = tuple(_axis(i, t, target, mode, source)
                  for i, (t, (target, mode, _)) in enumerate(zip(axis_tables, heads,
@@ -599,7 +666,24 @@ def _check_product(tables: Sequence[Mapping[str, Any]],
 
 
 def load_spec(path: str | Path) -> CampaignSpec:
-    """Read and check the campaign spec at ``path`` (:func:`parse_spec`)."""
+    """Read and check the campaign spec at ``path`` (:func:`parse_spec`).
+
+    Parameters
+    ----------
+    path : str or Path
+        The spec's TOML file (UTF-8); it names the spec in errors (``source``).
+
+    Returns
+    -------
+    CampaignSpec
+        The checked spec.
+
+    Raises
+    ------
+    ConfigError
+        When the file cannot be read (:func:`thermobeam.runs.scenario.read_text_file`), or
+        as :func:`parse_spec` raises.
+    """
     path = Path(path)
     return parse_spec(read_text_file(path, "campaign spec"), str(path))
 
@@ -654,8 +738,7 @@ class LazyCase:
         """The case, built and checked as the build of a small spec builds it: the base with
         the case's scenario-axis values, built like a config file; its design assumptions for
         its loop; the kind's checks (:func:`thermobeam.campaigns.cases.make_case`); and its series
-        must
-        fit the store's.  Errors as those of the build (they name the key)."""
+        must fit the store's.  Errors as those of the build (they name the key)."""
         scenario = _scenario_of(self.base_json, self.values, self.source, self.name)
         scenario.check_design(self.settings.loop)
         case = make_case(self.index, self.kind, scenario, self.settings)
@@ -668,7 +751,19 @@ class LazyCase:
         return case
 
     def refusal(self, exc: BaseException) -> tuple[str, str]:
-        """What the store records of this case refused with ``exc`` (:func:`_refusal`)."""
+        """What the store records of this case refused with ``exc`` (:func:`_refusal`).
+
+        Parameters
+        ----------
+        exc : BaseException
+            The error that refused the case (raised by :meth:`build`).
+
+        Returns
+        -------
+        tuple of (str, str)
+            The error as one line after the case's axis values (``point``), and the
+            error's type name.
+        """
         return _refusal(self.point, exc)
 
 
@@ -700,7 +795,18 @@ class CampaignCases:
         return self.template_of >= 0 if self.lazy is None else self.lazy.group_of >= 0
 
     def point(self, index: int) -> tuple[tuple[str, Any], ...]:
-        """The axis values of case ``index``: ``((axis key, value), ...)`` in axis order."""
+        """The axis values of case ``index``: ``((axis key, value), ...)`` in axis order.
+
+        Parameters
+        ----------
+        index : int
+            The case's index in the campaign, 0 to ``n_cases - 1``.
+
+        Returns
+        -------
+        tuple of (str, Any)
+            ``(axis key, value)`` of every axis, in the spec's axis order.
+        """
         out = []
         for factor, where in zip(self.spec.factors, self.positions, strict=True):
             out += [(axis.position, axis.key, axis.values[where[index]]) for axis in factor]
@@ -709,7 +815,19 @@ class CampaignCases:
     def select(self, mask: np.ndarray | None = None) -> list[Case]:
         """The cases that can run (``mask``: of those, where it is true), in index order.  In
         a lazy build each is built here (:meth:`LazyCase.build`), and a case whose values are
-        refused together is left out."""
+        refused together is left out.
+
+        Parameters
+        ----------
+        mask : numpy.ndarray, optional
+            Booleans, one per case (shape ``(n_cases,)``): only the cases where it is true
+            are selected; default None: every case that can run.
+
+        Returns
+        -------
+        list of Case
+            The selected cases that can run (not refused), by index.
+        """
         keep = self.runnable if mask is None else self.runnable & mask
         if self.lazy is not None:
             out = []
@@ -727,7 +845,20 @@ class CampaignCases:
         return tuple(self.select())
 
     def lazy_case(self, index: int) -> LazyCase:
-        """Case ``index`` of a lazy build, not built (:class:`LazyCase`)."""
+        """Case ``index`` of a lazy build, not built (:class:`LazyCase`).
+
+        Parameters
+        ----------
+        index : int
+            The case's index in the campaign, 0 to ``n_cases - 1``; the build must be lazy
+            (``lazy`` is not None).
+
+        Returns
+        -------
+        LazyCase
+            The case's kind, run settings, axis values, group and the store's series layout,
+            with what builds its scenario where it runs.
+        """
         kind, scenario_keys, series = self._shared
         lazy = self.lazy
         point = self.point(index)
@@ -997,7 +1128,8 @@ def _build_eager(spec: CampaignSpec, scenario_parts: Sequence[_Part],
     scenarios: list[Scenario | Exception] = []
     for k, values in enumerate(scenario_values):
         try:
-            scenarios.append(_scenario_of(spec.base_json, values, spec.source, spec.name))
+            scenarios.append(spec.base if not values else
+                             _scenario_of(spec.base_json, values, spec.source, spec.name))
         except (ThermobeamError, ValueError, TypeError) as exc:
             scenarios.append(exc)
         tick(k + 1, len(scenario_values), "distinct scenarios built")
@@ -1347,7 +1479,33 @@ def cluster_size(scheduler: str | None, workers: int | None, *,
                  scheduler_key: str = "scheduler", workers_key: str = "workers") -> int | None:
     """Check the cluster's arguments before any work: a scheduler's address, or the number of
     local worker processes (default :data:`DEFAULT_WORKERS`), not both; returns the workers
-    (None with a scheduler)."""
+    (None with a scheduler).
+
+    Parameters
+    ----------
+    scheduler : str or None
+        The address of a Dask scheduler (a non-blank string; only its form is checked
+        here, not that it can be reached), or None for a local cluster.
+    workers : int or None
+        The number of local worker processes, 1 to 1024 (an integral float is accepted);
+        None: :data:`DEFAULT_WORKERS`.  Must be None with a scheduler.
+    scheduler_key : str
+        The name of the scheduler argument in errors (default ``"scheduler"``; the command
+        line passes its flag).
+    workers_key : str
+        The name of the workers argument in errors (default ``"workers"``).
+
+    Returns
+    -------
+    int or None
+        The number of local worker processes, or None with a scheduler.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``workers_key`` for workers given with a scheduler, not an integer or out of
+        range, or ``scheduler_key`` for a scheduler that is not a non-blank string.
+    """
     if scheduler is not None:
         if workers is not None:
             raise ParameterError(workers_key, "sizes the local cluster; with a scheduler, "
@@ -1485,7 +1643,33 @@ def dask_client(scheduler: str | None, workers: int, *, scheduler_key: str = "sc
     """A Dask client: of a new local cluster of ``workers`` processes (one thread and one
     BLAS thread each) or connected to ``scheduler``, whose workers must run this version of
     thermobeam (errors about the address name ``scheduler_key``).  Closed (the local cluster
-    shut down) on leaving."""
+    shut down) on leaving.
+
+    Parameters
+    ----------
+    scheduler : str or None
+        The address of a running Dask scheduler (``tcp://HOST:PORT``), checked to parse, to
+        accept a connection, to have a worker within :data:`WORKER_WAIT_S` and that its
+        workers run this thermobeam version; None: a local cluster.
+    workers : int
+        The number of processes of the local cluster (one thread each, environment
+        :data:`WORKER_ENV`); not read with a scheduler.
+    scheduler_key : str
+        The name of the scheduler argument in errors (default ``"scheduler"``; the command
+        line passes its flag).
+
+    Yields
+    ------
+    distributed.Client
+        The client (not set as Dask's default).
+
+    Raises
+    ------
+    ParameterError
+        Naming ``scheduler_key`` when the scheduler's address does not parse
+        (:func:`check_scheduler_address`), or the scheduler cannot be reached, has no
+        workers, or has workers that cannot run this thermobeam version.
+    """
     import dask
     from distributed import Client, LocalCluster
 
@@ -1535,9 +1719,24 @@ def dask_client(scheduler: str | None, workers: int, *, scheduler_key: str = "sc
 def evaluate_lazy_case(case: LazyCase, shared: SharedDesign | None = None) -> CaseResult:
     """Build ``case`` (:meth:`LazyCase.build`) and evaluate it
     (:func:`thermobeam.campaigns.cases.evaluate_case`, with its group's ``shared`` design if
-    given); a
-    case refused as it is built is a failed case with the error the build of a small spec
-    records (its axis values first)."""
+    given); a case refused as it is built is a failed case with the error the build of a
+    small spec records (its axis values first).
+
+    Parameters
+    ----------
+    case : LazyCase
+        The case, built here (on the worker).
+    shared : SharedDesign, optional
+        The design of the case's group (:func:`lazy_design_task`); None (the default, or a
+        group whose design task found its case refused): the design is found in this
+        worker's cache or computed here.
+
+    Returns
+    -------
+    CaseResult
+        The case's result; for a refused case, no outcome, the error
+        (:meth:`LazyCase.refusal`), no warnings, no design source and -1 design parts.
+    """
     started, t0, cpu0 = time.time(), time.perf_counter(), time.thread_time()
     try:
         built = case.build()
@@ -1552,7 +1751,19 @@ def evaluate_lazy_case(case: LazyCase, shared: SharedDesign | None = None) -> Ca
 def lazy_design_task(case: LazyCase) -> SharedDesign | None:
     """The design of the group of ``case`` (:func:`thermobeam.campaigns.cases.design_task`), or None
     if the case is refused as it is built: each case of the group then records the refusal
-    with its own axis values (:func:`evaluate_lazy_case`)."""
+    with its own axis values (:func:`evaluate_lazy_case`).
+
+    Parameters
+    ----------
+    case : LazyCase
+        A case of the group, built here (on the worker).
+
+    Returns
+    -------
+    SharedDesign or None
+        The group's design, or None if building ``case`` raised a ThermobeamError,
+        ValueError or TypeError.
+    """
     try:
         built = case.build()
     except (ThermobeamError, ValueError, TypeError):

@@ -49,7 +49,6 @@ from __future__ import annotations
 
 import errno
 import hashlib
-import itertools
 import json
 import os
 import shutil
@@ -427,7 +426,17 @@ def disk_errors(path: str | Path, key: str) -> Iterator[None]:
 
 def read_attrs(path: Path) -> dict[str, Any] | None:
     """The group attributes of the Zarr store at ``path`` (``.zattrs``, else the consolidated
-    ``.zmetadata``), or None if neither can be read."""
+    ``.zmetadata``), or None if neither can be read.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The store's directory.
+
+    Returns
+    -------
+    dict or None
+    """
     with suppress(OSError, ValueError, TypeError):
         attrs = json.loads((path / ".zattrs").read_text(encoding="utf-8"))
         if isinstance(attrs, dict) and attrs:
@@ -440,7 +449,17 @@ def read_attrs(path: Path) -> dict[str, Any] | None:
 
 
 def is_campaign_store(path: str | Path) -> bool:
-    """Whether ``path`` holds a campaign store."""
+    """Whether ``path`` holds a campaign store.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        A directory (its attributes carry :data:`FORMAT_ATTRIBUTE` if it is one).
+
+    Returns
+    -------
+    bool
+    """
     attrs = read_attrs(Path(path))
     return attrs is not None and FORMAT_ATTRIBUTE in attrs
 
@@ -464,7 +483,17 @@ def _open_array(group: Any, name: str):
 
 def store_counts(path: str | Path) -> dict[str, int] | None:
     """``{"done": ..., "failed": ..., "pending": ..., "cases": ...}`` of the store at ``path``,
-    or None if it is not a readable campaign store."""
+    or None if it is not a readable campaign store.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The store.
+
+    Returns
+    -------
+    dict of str to int or None
+    """
     if not is_campaign_store(path):
         return None
     try:
@@ -485,7 +514,25 @@ def inspect_store(path: str | Path, identity: str, *, overwrite: bool, key: str)
     ``overwrite``: an earlier store or any other non-empty directory).  Refused (ParameterError
     naming ``key``): a file, an unwritable place, another campaign's store, a store whose
     attributes cannot be read or a non-empty directory without ``overwrite``.  The caller holds
-    the store's lock (:func:`store_lock`)."""
+    the store's lock (:func:`store_lock`).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The store.
+    identity : str
+        The campaign's identity (the spec's content hash, :data:`IDENTITY_ATTRIBUTE`).
+    overwrite : bool
+        Whether an earlier store or another non-empty directory is replaced.
+    key : str
+        How the error names the store (``--store``, ``store``; a key starting with ``--``
+        suggests ``--overwrite``, else ``overwrite=True``).
+
+    Returns
+    -------
+    str
+        ``"new"``, ``"resume"`` or ``"replace"``.
+    """
     target = prepare_output(path, overwrite=True, key=key)  # the checks except emptiness
     if not target.exists() or not any(target.iterdir()):
         return "new"
@@ -868,7 +915,23 @@ class CampaignStore:
     def create(cls, path: str | Path, layout: StoreLayout, *, overwrite: bool,
                key: str) -> CampaignStore:
         """Write the new store (staged, published whole; module docstring) and open it.  A
-        write that fails leaves nothing behind (no partial store fills a full disk)."""
+        write that fails leaves nothing behind (no partial store fills a full disk).
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The store.
+        layout : StoreLayout
+            Everything the store holds before its first case.
+        overwrite : bool
+            Whether an existing store (or non-empty directory) at ``path`` is replaced.
+        key : str
+            How errors name the store.
+
+        Returns
+        -------
+        CampaignStore
+        """
         import zarr
 
         dataset = _dataset(layout)
@@ -898,7 +961,22 @@ class CampaignStore:
         """Open the store of this campaign for resuming, verified and repaired first
         (:func:`verify_store`, :func:`repair_store`): returns the store and what was found.
         Its coordinates and static variables must be the layout's (the cases are the same),
-        else ParameterError naming ``key``."""
+        else ParameterError naming ``key``.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The store.
+        layout : StoreLayout
+            The campaign's layout.
+        key : str
+            How errors name the store.
+
+        Returns
+        -------
+        (CampaignStore, StoreCheck)
+            The store, and what :func:`verify_store` found (its ``status`` as repaired).
+        """
         target = Path(path).expanduser().resolve()
         check = verify_store(target, key=key, layout=layout)
         if not check.ok or any(target.rglob("*.partial")):
@@ -925,7 +1003,18 @@ class CampaignStore:
     def add_session(self, info: Mapping[str, Any]) -> int:
         """Append ``info`` to the ``sessions`` attribute (a JSON list); the new session's
         index.  The attributes are rewritten atomically and the consolidated metadata
-        refreshed."""
+        refreshed.
+
+        Parameters
+        ----------
+        info : mapping
+            The session's entries (JSON-serialisable); ``"session"``, its index, is added
+            before them.
+
+        Returns
+        -------
+        int
+        """
         import zarr
 
         sessions = json.loads(self._group.attrs.get("sessions", "[]"))
@@ -941,7 +1030,13 @@ class CampaignStore:
 
     def write(self, rows: Sequence[Row]) -> None:
         """Write the rows into their cases' places, each case's checksum, then ``status``
-        (module docstring).  Every row holds a value of every checksummed variable."""
+        (module docstring).  Every row holds a value of every checksummed variable.
+
+        Parameters
+        ----------
+        rows : sequence of Row
+            One per case written (empty: nothing is written).
+        """
         if not rows:
             return
         order = sorted(rows, key=lambda r: r.index)
@@ -969,81 +1064,3 @@ class CampaignStore:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-# --- stores written once (the atlas) ------------------------------------------------------------
-
-def _blocks(arr: Any) -> Iterator[tuple[tuple[int, ...], tuple[slice, ...]]]:
-    """``(chunk coordinates, selection)`` of every chunk of ``arr``."""
-    grids = [range(-(-size // chunk)) for size, chunk in zip(arr.shape, arr.chunks, strict=True)]
-    for index in itertools.product(*grids):
-        yield index, tuple(slice(i * c, min(size, (i + 1) * c))
-                           for i, c, size in zip(index, arr.chunks, arr.shape, strict=True))
-
-
-def seal_arrays(path: str | Path) -> None:
-    """Record the SHA-256 of every array of the Zarr store at ``path`` as read back
-    (:func:`array_digest`) in its attribute :data:`DIGEST_ATTRIBUTE`, and consolidate its
-    metadata: what :func:`verify_arrays` checks (the atlas's ``store.zarr``).
-
-    Parameters
-    ----------
-    path
-        The store, written.
-    """
-    import zarr
-
-    group = _open_group(Path(path), "r+")
-    digests = {name: array_digest(arr[...]) for name, arr in group.arrays()}
-    group.attrs[DIGEST_ATTRIBUTE] = json.dumps(digests, sort_keys=True)
-    zarr.consolidate_metadata(str(path), zarr_format=2)
-
-
-def verify_arrays(path: str | Path, *, key: str) -> list[str]:
-    """Check every array the attribute :data:`DIGEST_ATTRIBUTE` of the Zarr store at ``path``
-    lists, chunk by chunk (missing, undecodable) and against its digest: the problems found,
-    one entry each (empty: the store is whole).
-
-    Parameters
-    ----------
-    path
-        The store.
-    key
-        How errors name it (a store whose attributes cannot be read is refused).
-
-    Returns
-    -------
-    list of str
-    """
-    target = Path(path)
-    attrs = read_attrs(target)
-    try:
-        digests = json.loads(attrs[DIGEST_ATTRIBUTE])
-        group = _open_group(target, "r")
-    except Exception as exc:
-        raise ParameterError(key, f"cannot be verified ({type(exc).__name__}: {exc})",
-                             str(path)) from None
-    problems = []
-    for name, digest in sorted(digests.items()):
-        try:
-            arr = group[name]
-        except Exception:
-            problems.append(f"array {name} removed or unreadable")
-            continue
-        sep = getattr(arr.metadata, "dimension_separator", ".") or "."
-        whole = True
-        for index, selection in _blocks(arr):
-            file = target / name / sep.join(str(i) for i in index or (0,))
-            if not file.is_file():
-                problems.append(f"chunk {name}/{file.name} missing")
-                whole = False
-                continue
-            try:
-                arr[selection]
-            except Exception:
-                problems.append(f"chunk {name}/{file.name} undecodable")
-                whole = False
-        if whole and array_digest(arr[...]) != digest:
-            problems.append(f"array {name} differs from its digest (a chunk holds other "
-                            "content than was written)")
-    return problems

@@ -11,8 +11,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from thermobeam._core.validation import count_type
+from thermobeam.cli.campaign import kept
 from thermobeam.errors import ParameterError
-from thermobeam.io.output import RunDirectory, prepare_output
+from thermobeam.io.output import RunDirectory, interrupt_handling, on_watchdog, prepare_output
 
 if TYPE_CHECKING:
     from thermobeam.runs.scenario import Scenario
@@ -27,9 +28,8 @@ from thermobeam.cli._common import (
 def run(args) -> int:
     import time
 
-    from thermobeam.studies.atlas import AtlasSettings, run_atlas
+    from thermobeam.studies.atlas import STORE, AtlasSettings, run_atlas
 
-    prepare_output(args.out, args.overwrite)
     scenario = scenario_from_args(args)
     t0 = time.perf_counter()
 
@@ -38,6 +38,7 @@ def run(args) -> int:
             print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr)
 
     if scenario.model.kind != "slender" and scenario.model.output_feedback == "robust-digital":
+        prepare_output(args.out, args.overwrite)
         return _digital_atlas(args, scenario, log)
     if scenario.model.kind != "slender":
         raise ParameterError("[model] kind", "the atlas measures the margins of the slender "
@@ -45,9 +46,18 @@ def run(args) -> int:
                              "output_feedback = \"robust-digital\"); run it with kind = "
                              "\"slender\"", scenario.model.kind)
     settings = AtlasSettings.quick_settings() if args.quick else AtlasSettings()
-
-    atlas = run_atlas(scenario, args.out, settings, log=log, overwrite=args.overwrite,
-                      scheduler=args.scheduler, workers=args.workers)
+    store = str(Path(args.out) / STORE)
+    with interrupt_handling() as journal, on_watchdog(lambda: kept(store, "atlas store",
+                                                                   "tasks")):
+        start = len(journal)
+        try:
+            atlas = run_atlas(scenario, args.out, settings, log=log, overwrite=args.overwrite,
+                              scheduler=args.scheduler, workers=args.workers)
+        except KeyboardInterrupt:
+            del journal[start:]
+            if Path(store).exists():
+                journal.append(kept(store, "atlas store", "tasks"))
+            raise
     keys = ("nominal_rightmost_eigenvalue", "max_control_period", "input_delay_margin",
             "measurement_delay_margin")
     print(json.dumps({name: {k: e.get(k) for k in keys} for name, e in atlas["loops"].items()},
@@ -85,7 +95,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
                    help="the state- and output-feedback loops and one mismatched parameter")
     p.add_argument("--workers", type=count_type(1),
                    help="worker processes of the local Dask cluster that runs the loops and "
-                        "grids (default 2; 1 runs them in this process)")
+                        "grids (default 2)")
     p.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://HOST:PORT) "
                                        "whose workers run them instead")
     p.add_argument("--quiet", action="store_true", help="no progress messages")

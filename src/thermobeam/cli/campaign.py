@@ -47,14 +47,15 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     return p
 
 
-def _kept(store: str) -> str:
-    """What an interrupted campaign kept, for the command line's last line."""
+def kept(store: str, what: str = "campaign store", cases: str = "cases") -> str:
+    """What an interrupted campaign (or atlas: ``what``, ``cases`` its words) kept, for the
+    command line's last line."""
     from thermobeam.campaigns.store import store_counts
 
     counts = store_counts(store)
     if counts is None:
         return f"nothing written to {store}"
-    return (f"campaign store {store} kept: {counts['done']} of {counts['cases']} cases done, "
+    return (f"{what} {store} kept: {counts['done']} of {counts['cases']} {cases} done, "
             f"{counts['failed']} failed, {counts['pending']} pending (rerun the same command "
             "to resume)")
 
@@ -65,8 +66,8 @@ def _say(text: str) -> None:
 
 
 def verify_command(path: str, key: str = "--verify") -> int:
-    """``thermobeam campaign --verify STORE``: check a campaign store, an atlas's
-    ``store.zarr`` or an atlas's directory without computing anything (under the store's
+    """``thermobeam campaign --verify STORE``: check a campaign store (an atlas's
+    ``store.zarr`` is one) or an atlas's directory without computing anything (under the store's
     lock: not while a campaign writes it); print one line saying what was found; 0 if it is
     whole, 1 if it is damaged, ParameterError naming ``key`` if it is neither.
 
@@ -83,11 +84,9 @@ def verify_command(path: str, key: str = "--verify") -> int:
         The exit status.
     """
     from thermobeam.campaigns.store import (
-        DIGEST_ATTRIBUTE,
         is_campaign_store,
         read_attrs,
         store_lock,
-        verify_arrays,
         verify_store,
     )
 
@@ -108,19 +107,11 @@ def verify_command(path: str, key: str = "--verify") -> int:
         print(f"thermobeam: error: campaign store {path} is damaged: {check.describe()}; "
               "rerun its campaign to recompute them", file=sys.stderr)
         return 1
-    if attrs is not None and DIGEST_ATTRIBUTE in attrs:
-        problems = verify_arrays(target, key=key)
-        if not problems:
-            print(f"{path}: whole: every array matches its digest")
-            return 0
-        print(f"thermobeam: error: store {path} is damaged: " + "; ".join(problems),
-              file=sys.stderr)
-        return 1
     if attrs is None and (target / ".zgroup").exists():
         raise ParameterError(key, f"is a Zarr store whose attributes cannot be read "
                              f"({target / '.zattrs'}): it cannot be verified", path)
-    raise ParameterError(key, "is neither a campaign store nor an atlas's store.zarr (there "
-                         "are no checksums to verify it against)", path)
+    raise ParameterError(key, "is not a campaign store (nor an atlas's directory holding one): "
+                         "there are no checksums to verify it against", path)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -145,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
     from thermobeam.campaigns.engine import ArgumentNames, run_campaign
 
     flags = ArgumentNames("--store", "--scheduler", "--workers")
-    with interrupt_handling() as journal, on_watchdog(lambda: _kept(args.store)):
+    with interrupt_handling() as journal, on_watchdog(lambda: kept(args.store)):
         start = len(journal)
         try:
             summary = run_campaign(args.spec, args.store, scheduler=args.scheduler,
@@ -154,7 +145,7 @@ def run(args: argparse.Namespace) -> int:
         except BaseException as exc:
             del journal[start:]  # the new store's publication is not what counts here
             if isinstance(exc, KeyboardInterrupt):
-                journal.append(_kept(args.store))
+                journal.append(kept(args.store))
             raise
         del journal[start:]
     print(json.dumps(summary.to_dict(), indent=2))

@@ -136,7 +136,23 @@ def _side(stable: Callable[[float], bool], nominal: float, limit: float) -> tupl
 
 def stable_range(parameter: str, stable: Callable[[float], bool], nominal: float,
                  limits: tuple[float, float]) -> StableRange:
-    """The :class:`StableRange` of ``parameter`` given a stability test (module docstring)."""
+    """The :class:`StableRange` of ``parameter`` given a stability test (module docstring).
+
+    Parameters
+    ----------
+    parameter : str
+        The parameter's name (recorded).
+    stable : callable
+        ``stable(value)``: whether the loop is stable at that value of the parameter.
+    nominal : float
+        The nominal value, where the scan of each side starts.
+    limits : tuple of (float, float)
+        The search limits, (lowest, highest).
+
+    Returns
+    -------
+    StableRange
+    """
     lo, lb = _side(stable, nominal, limits[0])
     hi, ub = _side(stable, nominal, limits[1])
     return StableRange(parameter, float(nominal), lo, hi, lb, ub)
@@ -171,7 +187,17 @@ class DigitalMargins(Record):
     corner_worst_rate: float
 
     def range(self, parameter: str) -> StableRange:
-        """The :class:`StableRange` of ``parameter``."""
+        """The :class:`StableRange` of ``parameter``.
+
+        Parameters
+        ----------
+        parameter : str
+            One of the ``ranges``' parameters (:data:`PARAMETERS`).
+
+        Returns
+        -------
+        StableRange
+        """
         return next(r for r in self.ranges if r.parameter == parameter)
 
 
@@ -230,7 +256,21 @@ def rate_function(ctrl: dg.DigitalController, scenario: Any, parameter: str, nx:
 
 def margins(ctrl: dg.DigitalController, scenario: Any, nx: int) -> DigitalMargins:
     """Every margin of the (reduced) controller ``ctrl`` on the full plant of ``scenario`` on
-    grid ``nx`` (module docstring)."""
+    grid ``nx`` (module docstring).
+
+    Parameters
+    ----------
+    ctrl : DigitalController
+        The (reduced) controller; its period h, delays and inputs.
+    scenario : Scenario
+        The blade scenario of the full plant.
+    nx : int
+        The plant's grid.
+
+    Returns
+    -------
+    DigitalMargins
+    """
     ranges, nominal_rate = [], math.nan
     c = ctrl.model
     plant = dg.continuous_plant(full_model(scenario), nx, inputs=c.plant.inputs)  # the timings'
@@ -263,7 +303,25 @@ class NoiseResponse(Record):
 def noise_response(ctrl: dg.DigitalController, scenario: Any, nx: int, *,
                    steps: int = 20000, seed: int = 0) -> NoiseResponse:
     """The stationary noise response of ``ctrl`` on the nominal plant of grid ``nx``
-    (module docstring): by the discrete Lyapunov equation and by a simulated run."""
+    (module docstring): by the discrete Lyapunov equation and by a simulated run.
+
+    Parameters
+    ----------
+    ctrl : DigitalController
+        The controller; its noise levels (``ctrl.noise``) and its clock.
+    scenario : Scenario
+        The blade scenario of the full plant.
+    nx : int
+        The plant's grid.
+    steps : int
+        Samples of the simulated run (its first tenth left out: the start-up transient).
+    seed : int
+        The seed of the simulated noise (``numpy.random.default_rng``).
+
+    Returns
+    -------
+    NoiseResponse
+    """
     c = ctrl.model
     cp = dg.continuous_plant(full_model(scenario), nx, inputs=c.plant.inputs)
     sp = dg.sample(cp, c.period, input_delay=c.input_delay,
@@ -368,7 +426,26 @@ def saturation_amplitude(ctrl: dg.DigitalController, scenario: Any, nx: int, *,
                          limits_Nm: Sequence[float] = ACTUATOR_LIMITS_NM,
                          t_final: float = 100.0) -> Saturation:
     """The saturation margin of ``ctrl`` on the nominal plant of grid ``nx`` (module
-    docstring)."""
+    docstring), bisected between 1 nm and 10 cm of initial tip displacement.
+
+    Parameters
+    ----------
+    ctrl : DigitalController
+        The controller.
+    scenario : Scenario
+        The blade scenario of the full plant.
+    nx : int
+        The plant's grid.
+    limits_Nm : sequence of float
+        The actuator limits [N m]: disk torque, then root moment (as many as the plant has
+        inputs are used).
+    t_final : float
+        Length of each run (time units 1/omega0).
+
+    Returns
+    -------
+    Saturation
+    """
     c = ctrl.model
     cp = dg.continuous_plant(full_model(scenario), nx, inputs=c.plant.inputs)
     units = dg._units(scenario)
@@ -500,7 +577,17 @@ def cross_check(ctrl: dg.DigitalController, scenario: Any, rng: StableRange, nx:
 def late_growth(run: dg.Transient) -> float:
     """The energy's growth late in a run: its peak over the last tenth of the run over its
     peak over the tenth before (below 1: decaying once the transient has passed; the
-    oscillation within a window is taken out by the peaks)."""
+    oscillation within a window is taken out by the peaks).
+
+    Parameters
+    ----------
+    run : Transient
+        A run (:func:`thermobeam.digital.lqg.simulate`): its times ``t`` and energy ``E``.
+
+    Returns
+    -------
+    float
+    """
     t = run.t
     last = t >= 0.9 * t[-1]
     before = (t >= 0.8 * t[-1]) & ~last
@@ -677,7 +764,17 @@ def _fmt_range(r: StableRange, unit: str = "") -> str:
 def report(atlas: DigitalAtlas) -> str:
     """The atlas as Markdown (``report.md``): one table of every loop's margins per grid (each
     range as the deviation from nominal, lower / upper), the cross-checks, noise, saturation
-    and transient of the robust loop."""
+    and transient of the robust loop.
+
+    Parameters
+    ----------
+    atlas : DigitalAtlas
+        The atlas (:func:`run_digital_atlas`).
+
+    Returns
+    -------
+    str
+    """
     lines = [f"# Atlas of '{atlas.scenario}': digital output feedback on the full blade", "",
              f"Controller clock: period {atlas.period:g} ({atlas.period_us:.1f} us), input "
              f"delay {atlas.input_delay:g}, measurement delay {atlas.measurement_delay:g} "
@@ -745,7 +842,20 @@ def report(atlas: DigitalAtlas) -> str:
 
 
 def write_atlas(atlas: DigitalAtlas, directory: Any) -> list[Any]:
-    """``atlas.json`` and ``report.md`` in ``directory`` (each written atomically)."""
+    """``atlas.json`` and ``report.md`` in ``directory`` (each written atomically).
+
+    Parameters
+    ----------
+    atlas : DigitalAtlas
+        The atlas.
+    directory : str or pathlib.Path
+        An existing directory.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The two files.
+    """
     d = Path(directory)
     return [atomic_write_text(d / "atlas.json", json.dumps(atlas.to_dict(), indent=1) + "\n"),
             atomic_write_text(d / "report.md", report(atlas))]

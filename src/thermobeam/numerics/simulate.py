@@ -132,7 +132,20 @@ class Trajectory:
 
 
 def output_times(t_final: float, dt_out: float) -> np.ndarray:
-    """Output grid 0, dt_out, ..., t_final (t_final must be a multiple of dt_out)."""
+    """Output grid 0, dt_out, ..., t_final (t_final must be a multiple of dt_out).
+
+    Parameters
+    ----------
+    t_final : float
+        The final time (> 0).
+    dt_out : float
+        The output cadence (> 0); at most 1e7 output steps.
+
+    Returns
+    -------
+    numpy.ndarray
+        The K + 1 output times, ``K = t_final / dt_out``.
+    """
     t_final = real("t_final", t_final, positive=True)
     dt_out = real("dt_out", dt_out, positive=True)
     K = round(t_final / dt_out)
@@ -144,16 +157,48 @@ def output_times(t_final: float, dt_out: float) -> np.ndarray:
 
 
 def spectral_radius(A: np.ndarray) -> float:
+    """The largest eigenvalue modulus of ``A`` (dense eigenvalues).
+
+    Parameters
+    ----------
+    A : numpy.ndarray
+        A square matrix.
+
+    Returns
+    -------
+    float
+    """
     return float(np.abs(np.linalg.eigvals(A)).max())
 
 
 def rk4_step_limit(A: np.ndarray) -> float:
-    """Largest RK4 step with all ``lambda h`` inside the stability region (real-axis bound)."""
+    """Largest RK4 step with all ``lambda h`` inside the stability region (real-axis bound).
+
+    Parameters
+    ----------
+    A : numpy.ndarray
+        The (dense) operator.
+
+    Returns
+    -------
+    float
+        :data:`RK4_STABILITY_LIMIT` over the spectral radius of ``A``.
+    """
     return RK4_STABILITY_LIMIT / spectral_radius(A)
 
 
 def as_sparse_operator(A) -> SparseOperator | None:
-    """``A`` as a :class:`SparseOperator` if it is one or a scipy.sparse matrix, else None."""
+    """``A`` as a :class:`SparseOperator` if it is one or a scipy.sparse matrix, else None.
+
+    Parameters
+    ----------
+    A
+        An operator of any form (a dense one gives None).
+
+    Returns
+    -------
+    SparseOperator or None
+    """
     if isinstance(A, SparseOperator):
         return A
     if sp.issparse(A):
@@ -163,7 +208,20 @@ def as_sparse_operator(A) -> SparseOperator | None:
 
 def dense_operator(A, what: str = "the operator") -> np.ndarray:
     """``A`` as a dense float ndarray (a sparse one formed, memory-guarded), checked square,
-    real and finite (ParameterError 'A')."""
+    real and finite (ParameterError 'A').
+
+    Parameters
+    ----------
+    A
+        A dense array (or array_like), a scipy.sparse matrix or a :class:`SparseOperator`.
+    what : str
+        What the operator is, for the memory guard's message when a sparse one is formed.
+
+    Returns
+    -------
+    numpy.ndarray
+        Square, float.
+    """
     op = as_sparse_operator(A)
     if op is not None:
         return op.toarray(f"{what} made dense")
@@ -220,7 +278,21 @@ def _input_matrix(B, size: int) -> np.ndarray:
 
 def scalar_input(key: str, value, t: float) -> float:
     """The value of an input callable at time t: one real finite number (a 1-element array is
-    accepted), else ParameterError(key)."""
+    accepted), else ParameterError(key).
+
+    Parameters
+    ----------
+    key : str
+        The callable's name in the error (``"U"``, ``"feedback"``).
+    value
+        What the callable returned at ``t``.
+    t : float
+        The time it was called at (in the error).
+
+    Returns
+    -------
+    float
+    """
     where = f"{key}(t) at t = {t:.6g}"
     if isinstance(value, (str, bytes)):
         raise ParameterError(key, f"{where} returned a string, not a number", value)
@@ -252,7 +324,21 @@ def _callable(key: str, f) -> None:
 
 def method_options(method: str, options: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """``method``'s options with its defaults filled in, each value checked: a key the method
-    does not take, or a bad value, is a :class:`ParameterError` naming the option."""
+    does not take, or a bad value, is a :class:`ParameterError` naming the option.
+
+    Parameters
+    ----------
+    method : str
+        One of :data:`METHODS`.
+    options : mapping, optional
+        The options given (:data:`METHOD_OPTIONS` of ``method``, :data:`COMMON_OPTIONS`);
+        None: none.
+
+    Returns
+    -------
+    dict
+        Every option of the method and the common ones, checked.
+    """
     if not isinstance(method, str) or method not in METHODS:
         raise ParameterError("method", f"must be one of {METHODS}", method)
     if options is None:
@@ -512,7 +598,17 @@ def _checked_forcing(forcing, size: int):
 def expm_balanced(M: np.ndarray) -> np.ndarray:
     """``expm(M)`` computed as ``T expm(T^-1 M T) T^-1`` with the diagonal (power-of-two, so
     exact) balancing ``T`` of LAPACK's gebal: the same matrix in exact arithmetic, far less
-    round-off for badly scaled M."""
+    round-off for badly scaled M.
+
+    Parameters
+    ----------
+    M : numpy.ndarray
+        A square real matrix (memory-guarded).
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     M = np.asarray(M, dtype=float)
     require_memory(f"the matrix exponential of a {M.shape[0]} x {M.shape[0]} operator",
                    expm_propagator_bytes(M.shape[0]))
@@ -521,7 +617,19 @@ def expm_balanced(M: np.ndarray) -> np.ndarray:
 
 
 def expm_propagator(A: np.ndarray | SparseOperator, dt_out: float) -> np.ndarray:
-    """``expm(A dt_out)``: the exact one-step propagator of ``dS/dt = A S`` (balanced)."""
+    """``expm(A dt_out)``: the exact one-step propagator of ``dS/dt = A S`` (balanced).
+
+    Parameters
+    ----------
+    A : numpy.ndarray or SparseOperator
+        The operator (a sparse one is made dense, memory-guarded).
+    dt_out : float
+        The step (> 0).
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     dt_out = real("dt_out", dt_out, positive=True)
     return expm_balanced(dense_operator(A) * dt_out)
 
@@ -563,6 +671,20 @@ def radau_propagator(A: np.ndarray | SparseOperator, dt_out: float,
 
     Each resolvent ``(A h - rho I)^-1`` is a backward-stable LU solve, whose error acts like a
     relative perturbation of A (harmless), unlike the repeated squaring inside expm.
+
+    Parameters
+    ----------
+    A : numpy.ndarray or SparseOperator
+        The operator.
+    dt_out : float
+        The output step the propagator advances by (> 0).
+    dt : float, optional
+        The largest internal step (> 0); default :data:`RADAU_DEFAULT_DT`.
+
+    Returns
+    -------
+    numpy.ndarray
+        The dense propagator over ``dt_out``.
     """
     m = _radau_substeps(dt_out, dt)
     A = dense_operator(A)
@@ -624,13 +746,38 @@ class SparseRadau:
         return -self.h * gamma.real
 
     def step(self, S: np.ndarray) -> np.ndarray:
-        """One internal step of the autonomous system: ``R(hA) S``."""
+        """One internal step of the autonomous system: ``R(hA) S``.
+
+        Parameters
+        ----------
+        S : numpy.ndarray
+            The state, (size,).
+
+        Returns
+        -------
+        numpy.ndarray
+        """
         return self._r_real * self._real.solve(S).real + 2.0 * (
             self._r_cplx * self._cplx.solve(S)).real
 
     def advance(self, t0: float, S: np.ndarray, U: Callable[[float], float] | None = None
                 ) -> np.ndarray:
-        """The state at ``t0 + dt_out`` from ``S`` at ``t0``, with input ``U(t)`` if given."""
+        """The state at ``t0 + dt_out`` from ``S`` at ``t0``, with input ``U(t)`` if given.
+
+        Parameters
+        ----------
+        t0 : float
+            The start time (the input is evaluated at the stages' times after it).
+        S : numpy.ndarray
+            The state at ``t0``, (size,).
+        U : callable, optional
+            The input signal ``U(t)`` (needs the map built with ``B``: ParameterError
+            otherwise); None: the autonomous system.
+
+        Returns
+        -------
+        numpy.ndarray
+        """
         if U is not None and self.gamma is None:
             raise ParameterError("U", "this SparseRadau was built without B")
         for j in range(self.m):
@@ -661,6 +808,34 @@ def propagate_sampled(
 
     One of ``period`` and ``dt_out`` must be a whole multiple of the other.  ``Trajectory.info``
     keeps the samples (``y``) and their times (``t_y``).
+
+    Parameters
+    ----------
+    A : numpy.ndarray
+        The operator, (size, size) (a sparse one is made dense).
+    G : numpy.ndarray
+        The sample's input matrix, (size, p).
+    measure : callable
+        ``measure(t_k, S(t_k))``: the sample, p real finite values.
+    S0 : numpy.ndarray
+        The initial state, a 1-D array of the operator's size.
+    t_final, dt_out : float
+        Final time and output cadence (``t_final`` a whole number of ``dt_out``).
+    period : float
+        The sampling period (> 0).
+    blowup_threshold : float
+        A state entry beyond it (or non-finite) at an output time raises
+        :class:`~thermobeam.errors.SimulationBlowUp`.
+    name_of : callable, optional
+        ``name_of(i)``: the name of state i in a blow-up's message.
+    progress : callable, optional
+        ``progress(k, K)`` after each of the K output steps.
+
+    Returns
+    -------
+    Trajectory
+        Method ``"expm-zoh"``, its ``U`` zero, its ``dt`` the exact step
+        ``min(period, dt_out)``.
     """
     t = output_times(t_final, dt_out)
     A = dense_operator(A)

@@ -260,6 +260,26 @@ def lqr_gain(A: Any, B: Any, *, decay_rate: float, Q: Any, R: Any = 1.0,
     others left exactly; module docstring) or ``"care"`` (one CARE on all of A).  A gain whose
     refined rightmost eigenvalue misses the rate is refused (ParameterError naming
     ``method``, with the numbers).
+
+    Parameters
+    ----------
+    A : array_like
+        The system matrix, (n, n).
+    B : array_like
+        The input matrix, (n, inputs), or (n,) for one input.
+    decay_rate : float
+        alpha > 0: every closed-loop eigenvalue in Re < -alpha.
+    Q : array_like
+        The state weight, (n, n) or its diagonal (n,).
+    R : array_like or float
+        The input weight, (inputs, inputs), its diagonal, or a number c for c I.
+    method : str
+        One of :data:`METHODS`.
+
+    Returns
+    -------
+    BaselineGain
+        Of kind ``"lqr"``.
     """
     start = time.perf_counter()
     A = _square("A", A)
@@ -277,7 +297,29 @@ def kalman_gain(A: Any, C: Any, *, decay_rate: float, W: Any, V: Any = 1.0,
     eigenvalue of ``A - L C`` in Re < -``decay_rate`` (> 0): the dual LQR of
     ``(A^T + decay_rate I, C^T)`` with the process-noise intensity ``W`` (symmetric positive
     semi-definite, (n, n) or its diagonal) and the measurement-noise intensity ``V`` (positive
-    definite, or a number c for c I); ``method`` as in :func:`lqr_gain`."""
+    definite, or a number c for c I); ``method`` as in :func:`lqr_gain`.
+
+    Parameters
+    ----------
+    A : array_like
+        The system matrix, (n, n).
+    C : array_like
+        The output matrix, (outputs, n), or (n,) for one output.
+    decay_rate : float
+        alpha > 0: every eigenvalue of ``A - L C`` in Re < -alpha.
+    W : array_like
+        The process-noise intensity, (n, n) or its diagonal (n,).
+    V : array_like or float
+        The measurement-noise intensity, (outputs, outputs), its diagonal, or a number c
+        for c I.
+    method : str
+        One of :data:`METHODS`.
+
+    Returns
+    -------
+    BaselineGain
+        Of kind ``"kalman"``.
+    """
     start = time.perf_counter()
     A = _square("A", A)
     n = A.shape[0]
@@ -296,7 +338,18 @@ def kalman_gain(A: Any, C: Any, *, decay_rate: float, W: Any, V: Any = 1.0,
 def energy_weights(plant: SemiDiscretePlant) -> np.ndarray:
     """The diagonal of M (size,): the grid's quadrature weights on the state nodes (xi at
     x_0..x_{N-1}, eta at x_1..x_N, u at x_1..x_{N-1}) and 1 on z, X, d, so that
-    ``S^T diag(M) S`` ~ the state-space norm squared (module docstring)."""
+    ``S^T diag(M) S`` ~ the state-space norm squared (module docstring).
+
+    Parameters
+    ----------
+    plant : SemiDiscretePlant
+        The plant: its grid's quadrature weights ``grid.w`` and its layout.
+
+    Returns
+    -------
+    numpy.ndarray
+        (size,).
+    """
     plant = instance("plant", plant, SemiDiscretePlant, "a SemiDiscretePlant")
     L, w = plant.layout, plant.grid.w
     return np.r_[w[: L.N], w[1:], w[1: L.N], 1.0, np.ones(L.n), np.ones(L.m)]
@@ -311,6 +364,25 @@ def lqr_feedback(plant: SemiDiscretePlant, *, decay_rate: float, R: Any = 1.0, Q
     ``Q``: on the d-off states, (k, k) or its diagonal (k,); default the quadrature weights
     (:func:`energy_weights`).  ``R``: the input weight, > 0.  ``method``: ``"schur"``
     (default) or ``"care"``, which fails on the blade (module docstring).
+
+    Parameters
+    ----------
+    plant : SemiDiscretePlant
+        The plant ``(A, B)``.
+    decay_rate : float
+        alpha > 0: every eigenvalue of ``A + B F`` on the d-off states in Re < -alpha.
+    R : array_like or float
+        The input weight (> 0).
+    Q : array_like, optional
+        The state weight on the d-off states, (k, k) or (k,); default the quadrature
+        weights.
+    method : str
+        One of :data:`METHODS`.
+
+    Returns
+    -------
+    BaselineGain
+        Of kind ``"lqr"``, its gain (1, size) with zeros on the d columns.
     """
     plant = instance("plant", plant, SemiDiscretePlant, "a SemiDiscretePlant")
     keep = np.r_[0: plant.layout.d.start]
@@ -331,6 +403,26 @@ def kalman_observer(plant: SemiDiscretePlant, *, decay_rate: float, W: Any = Non
 
     ``W``: (size, size) or its diagonal; default the inverse quadrature weights.  ``V``: (3, 3),
     its diagonal or a number; default the identity.  ``method`` as in :func:`lqr_feedback`.
+
+    Parameters
+    ----------
+    plant : SemiDiscretePlant
+        The plant ``A`` and its measurement map ``C_y``.
+    decay_rate : float
+        alpha > 0: every eigenvalue of ``A - L C_y`` in Re < -alpha.
+    W : array_like, optional
+        The process-noise intensity, (size, size) or (size,); default the inverse
+        quadrature weights (``1 / energy_weights(plant)``).
+    V : array_like or float, optional
+        The measurement-noise intensity, (3, 3), (3,) or a number; default 1 (the
+        identity).
+    method : str
+        One of :data:`METHODS`.
+
+    Returns
+    -------
+    BaselineGain
+        Of kind ``"kalman"``, its gain (size, 3).
     """
     plant = instance("plant", plant, SemiDiscretePlant, "a SemiDiscretePlant")
     W = 1.0 / energy_weights(plant) if W is None else W
@@ -349,7 +441,23 @@ def loop_operator(plant: SemiDiscretePlant, law: BaselineGain,
                   observer: BaselineGain | None = None) -> np.ndarray:
     """The closed loop on the plant state, ``A + B F`` (d included), or with the observer in
     error coordinates ``[S; e]``, ``e = S_hat - S``, fed by the ideal measurements (the
-    separation principle): ``S' = (A + B F) S + B F e``, ``e' = (A - L C_y) e``."""
+    separation principle): ``S' = (A + B F) S + B F e``, ``e' = (A - L C_y) e``.
+
+    Parameters
+    ----------
+    plant : SemiDiscretePlant
+        The plant ``(A, B)`` and its measurement map ``C_y``.
+    law : BaselineGain
+        An ``"lqr"`` design with a (1, size) gain F (:func:`lqr_feedback`).
+    observer : BaselineGain, optional
+        A ``"kalman"`` design with a (size, 3) gain L (:func:`kalman_observer`); None: state
+        feedback.
+
+    Returns
+    -------
+    numpy.ndarray
+        (size, size), or (2 size, 2 size) with the observer.
+    """
     plant = instance("plant", plant, SemiDiscretePlant, "a SemiDiscretePlant")
     F = _of_kind("law", law, "lqr").gain
     size = plant.layout.size

@@ -411,7 +411,17 @@ ENVELOPE_AXES = {"flow_scale": "scenario.k1", "loss_factor": "damping.loss_facto
 def check_envelope(kind: str, keys, where: str = "spec") -> None:
     """Refuse, before any work, a campaign that is not an envelope: its ``kind`` must be
     ``"diagnostic"`` and its axis (or store variable) ``keys`` must hold every axis of
-    :data:`ENVELOPE_AXES`; ``where`` names what is checked in the error."""
+    :data:`ENVELOPE_AXES`; ``where`` names what is checked in the error.
+
+    Parameters
+    ----------
+    kind : str
+        The campaign's kind.
+    keys : iterable of str
+        The campaign's axis keys, or the store's variable names.
+    where : str
+        The name the ParameterError gives (``"spec"``, ``"store"``).
+    """
     if kind != "diagnostic":
         raise ParameterError(where, f"is a campaign of kind '{kind}': an envelope is of kind "
                              "'diagnostic' (docs/real_blade.md §3)")

@@ -45,7 +45,27 @@ from thermobeam.runs.scenario import U1_SOURCES  # where the root moment u1 is c
 def full_plant_loop(loop: LinearLoop, slender_plant: SemiDiscretePlant,
                     model: TimoshenkoModel, *, u1_source: str = "state") -> LinearLoop:
     """``loop`` (designed on ``slender_plant``) on the full plant of ``model`` on the same
-    grid (module docstring)."""
+    grid (module docstring).
+
+    Parameters
+    ----------
+    loop : LinearLoop
+        The state- or output-feedback loop designed on ``slender_plant``.
+    slender_plant : SemiDiscretePlant
+        The slender plant of the design: its grid is the full plant's, and the loop must
+        have its number of states.
+    model : TimoshenkoModel
+        The full model.
+    u1_source : str
+        Where the root moment u1 is computed from (:data:`~thermobeam.runs.scenario.U1_SOURCES`):
+        ``"state"`` or ``"estimate"`` (needs an observer and the paper's root, ``model.root ==
+        "paper"``).
+
+    Returns
+    -------
+    LinearLoop
+        The same controller on the full plant (:meth:`LinearLoop.on_plant`).
+    """
     one_of("u1_source", u1_source, U1_SOURCES)
     if u1_source == "estimate" and not loop.has_observer:
         raise ParameterError("u1_source", "'estimate' needs an observer (state feedback "
@@ -73,7 +93,21 @@ def model_at(model: TimoshenkoModel, mu: float, *, matched_damper: bool = False
              ) -> TimoshenkoModel:
     """``model`` with rotary inertia ``mu``; ``matched_damper``: with the root damper
     k = sqrt(mu), which makes the root non-reflecting for the rotation wave (its reflection
-    coefficient (1 - k/sqrt(mu)) / (1 + k/sqrt(mu)) is 0; docs/timoshenko.md §2)."""
+    coefficient (1 - k/sqrt(mu)) / (1 + k/sqrt(mu)) is 0; docs/timoshenko.md §2).
+
+    Parameters
+    ----------
+    model : TimoshenkoModel
+        The full model.
+    mu : float
+        The rotary inertia (> 0).
+    matched_damper : bool
+        Whether the root damping becomes sqrt(mu) (else the model's is kept).
+
+    Returns
+    -------
+    TimoshenkoModel
+    """
     mu = real("mu", mu, positive=True)
     return model.with_(mu=mu, root_damping=float(np.sqrt(mu)) if matched_damper
                        else model.root_damping)
@@ -85,7 +119,35 @@ def slenderness_margin(loop: LinearLoop, slender_plant: SemiDiscretePlant,
                        stop: float | None = None, factor: float = 4.0,
                        rtol: float = 0.02) -> Margin:
     """The largest mu (searched from ``start`` up to ``stop``, default the model's mu) with
-    ``loop`` on the full plant still stable (``matched_damper``: :func:`model_at`)."""
+    ``loop`` on the full plant still stable (``matched_damper``: :func:`model_at`).
+
+    Parameters
+    ----------
+    loop : LinearLoop
+        The loop designed on ``slender_plant`` (its rate on the slender plant is the
+        nominal one).
+    slender_plant : SemiDiscretePlant
+        The slender plant of the design.
+    model : TimoshenkoModel
+        The full model; mu is varied.
+    u1_source : str
+        Where u1 is computed from (:func:`full_plant_loop`).
+    matched_damper : bool
+        Whether every mu tried has the matched root damper sqrt(mu) (:func:`model_at`).
+    start : float
+        The first mu tried (> 0).
+    stop : float, optional
+        The end of the search (> 0); default the model's mu.
+    factor : float
+        The ratio of two successive values of the scan.
+    rtol : float
+        Relative width of the final bracket of mu.
+
+    Returns
+    -------
+    Margin
+        Named ``"mu"``.
+    """
     stop = model.mu if stop is None else real("stop", stop, positive=True)
     return stability_boundary(
         lambda mu: full_plant_loop(loop, slender_plant,
@@ -99,7 +161,24 @@ def full_state_from_slender(S: np.ndarray, slender_plant: SemiDiscretePlant, bla
     """The full plant's state with the physical fields of the slender state ``S``:
     varpi_t, varpi_x and DeltaT as they are, Phi_x the slender model's quasi-static
     curvature (docs/theory/blade_model.md §3), Phi_t = 0 and Y = Phi(0) = 0 (what the
-    slender u1 enforces)."""
+    slender u1 enforces).
+
+    Parameters
+    ----------
+    S : numpy.ndarray
+        The slender state (size of ``slender_plant``); its z, X[0] and d are carried over.
+    slender_plant : SemiDiscretePlant
+        The slender plant of ``S``, built from ``blade``.
+    blade : Blade
+        The blade (:class:`~thermobeam.plant.physics.Reconstruction` of the fields).
+    plant : TimoshenkoPlant or KelvinVoigtPlant
+        The full plant whose state is made.
+
+    Returns
+    -------
+    numpy.ndarray
+        The full plant's state.
+    """
     rec = Reconstruction(blade, slender_plant)
     L = slender_plant.layout
     return plant.initial_state(rec.varpi_t(S), rec.varpi_x(S), 0.0, rec.Phi_x(S),

@@ -91,10 +91,10 @@ class ImplementationRecord(Record):
     feedback) or the three measurements (output feedback) sampled at the same clock;
     ``measurement_period``: the measurements sampled at that clock (None for state feedback);
     ``input_delay``, ``measurement_delay``: the delays (0: none); ``u_max``: the limit
-    ``|U_g| <= u_max`` of the applied input (None: none) and ``u_max_Nm`` the same limit on
-    the blade's input ``J* omega0*^2 U_g`` in N m (:func:`input_unit_Nm`); ``step``: the exact
-    propagator's step; ``saturated_fraction``: of the control updates, those clipped;
-    ``rate_fit``: the fitted exponential rate (1/time, negative: decaying) of
+    ``|U_g| <= u_max`` of the applied input (None: none) and ``u_max_Nm`` the same limit as
+    the blade's disk torque ``J* omega0*^2 U_g / 2`` in N m (:func:`input_unit_Nm`);
+    ``step``: the exact propagator's step; ``saturated_fraction``: of the control updates,
+    those clipped; ``rate_fit``: the fitted exponential rate (1/time, negative: decaying) of
     ``loop_state_norm`` = ||z|| on the d-off states over the second half of the run (after a
     blow-up: the mean growth rate up to it); ``loop_rate``: the exponential rate of the
     linear loop under this implementation, without the limit
@@ -145,7 +145,17 @@ class ImplementedResults(Results):
 def input_unit_Nm(scenario: Scenario) -> float | None:
     """Disk torque in N m per unit of the general-form input U_g of the blade,
     ``J* omega0*^2 / 2``: U_g = U / J and U = 2 (tau_m + c omega_d) (st3), with omega_d = 0
-    (the atlas's ``u_max_Nm``); None for a system that is not the blade."""
+    (the atlas's ``u_max_Nm``); None for a system that is not the blade.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario: its blade's J and omega0.
+
+    Returns
+    -------
+    float or None
+    """
     if scenario.blade is None:
         return None
     b = scenario.blade
@@ -158,7 +168,22 @@ def loop_implementation(loop: str, *, control_period: float | None = None,
     """The :class:`~thermobeam.robustness.loops.Implementation` of a digital controller of period
     ``control_period`` and of the delays: output feedback holds its command and samples its
     measurements on one clock (the atlas's ``"both"``), state feedback holds its command
-    computed from the state sampled at the clock."""
+    computed from the state sampled at the clock.
+
+    Parameters
+    ----------
+    loop : str
+        The loop (:class:`~thermobeam._core.loop.Loop`); ``"output-feedback"`` also samples
+        its measurements, any other loop only holds its command.
+    control_period : float, optional
+        The controller's period (time units, > 0); None: continuous.
+    input_delay, measurement_delay : float
+        The delays (time units, >= 0; 0: none).
+
+    Returns
+    -------
+    Implementation
+    """
     return Implementation(
         control_period=control_period,
         measurement_period=control_period if loop == Loop.OUTPUT_FEEDBACK else None,
@@ -179,7 +204,22 @@ def exact_step(impl: Implementation, dt_out: float, t_final: float) -> float:
     the accuracy of the delayed signal's interpolation); ``dt_out`` for the continuous loop
     without delay.  Refused (ParameterError naming the period or delay) when that step is
     more than :data:`MAX_REFINEMENT` times finer than asked, or the run would take more than
-    :data:`MAX_STEPS` steps."""
+    :data:`MAX_STEPS` steps.
+
+    Parameters
+    ----------
+    impl : Implementation
+        The implementation: its period or its delays.
+    dt_out : float
+        The output cadence (time units, > 0).
+    t_final : float
+        The run's final time (for the count of steps).
+
+    Returns
+    -------
+    float
+        The step (time units).
+    """
     dt_out = real("dt_out", dt_out, positive=True)
     if impl.sampled:
         key = "control_period" if impl.control_period is not None else "measurement_period"
@@ -227,7 +267,25 @@ def _time_method(requested: str, impl: Implementation, what: str = "an implement
 def check_implemented(scenario: Scenario, loop: str, impl: Implementation,
                       u_max: float | None = None) -> float:
     """Check an implemented run of ``scenario`` (its ``simulation`` settings) before any work;
-    the exact step (:func:`exact_step`).  ParameterError names the key at fault."""
+    the exact step (:func:`exact_step`).  ParameterError names the key at fault.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario: its ``simulation`` settings (``t_final``, ``dt_out``).
+    loop : str
+        ``"state-feedback"`` or ``"output-feedback"`` (state feedback takes no measurement
+        period or delay).
+    impl : Implementation
+        The implementation; no period or delay may exceed ``t_final``.
+    u_max : float, optional
+        The limit ``|U_g| <= u_max`` (> 0; needs ``impl.control_period``); None: none.
+
+    Returns
+    -------
+    float
+        The exact step (:func:`exact_step`).
+    """
     if loop not in CLOSED_LOOPS:
         raise ParameterError("loop", "an implementation needs a designed law: one of "
                              f"{CLOSED_LOOPS}", loop)
@@ -270,7 +328,25 @@ def simulate_implemented(scenario: Scenario, loop: str, impl: Implementation, *,
     Checked before any work (:func:`check_implemented`), with the memory of the dense loop.
     A run whose ||z|| passes the ideal run's blow-up threshold (1e150) stops there and raises
     :class:`~thermobeam.errors.SimulationBlowUp` with the part computed as ``exc.results``
-    (``implementation.blew_up`` true), for the caller to save."""
+    (``implementation.blew_up`` true), for the caller to save.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario: design, initial data and ``simulation`` settings (its ``method``:
+        ``"expm"``, or ``"radau"`` switched with a
+        :class:`~thermobeam.numerics.simulate.MethodSwitchWarning`).
+    loop : str
+        ``"state-feedback"`` or ``"output-feedback"``.
+    impl : Implementation
+        The implementation (:func:`loop_implementation`).
+    u_max : float, optional
+        The limit ``|U_g| <= u_max`` of the applied input (> 0); None: none.
+
+    Returns
+    -------
+    ImplementedResults
+    """
     step = check_implemented(scenario, loop, impl, u_max)
     sim = scenario.simulation
     used = _time_method(sim.method, impl)
@@ -489,8 +565,18 @@ class FullPlantResults(ImplementedResults):
 
 def full_model(scenario: Scenario) -> TimoshenkoModel:
     """The full Timoshenko model of the scenario's blade with its ``[model]`` settings (mu
-    default: the blade's own; the paper's root moment, damped by ``root_damping``) and its
-    structural damping (``[damping]``: alpha, tau)."""
+    default: the blade's own; the root of ``[model] root``, default the paper's root moment,
+    damped by ``root_damping``) and its structural damping (``[damping]``: alpha, tau).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A blade scenario with ``[model] kind = "timoshenko"`` (ParameterError otherwise).
+
+    Returns
+    -------
+    TimoshenkoModel
+    """
     if scenario.blade is None or scenario.model.kind != "timoshenko":
         raise ParameterError("[model] kind", 'the full plant needs a blade scenario with kind '
                              '= "timoshenko"', scenario.model.kind)
@@ -503,7 +589,22 @@ def full_loop(design: LoopDesign, model: TimoshenkoModel, u1_source: str = "stat
               ) -> LinearLoop:
     """The loop of a slender ``design`` on the full plant of ``model`` on the design's grid:
     :func:`~thermobeam.robustness.full_plant.full_plant_loop` of its law (and observer), or for the
-    open loop the full plant alone with U = 0 (a law F = 0)."""
+    open loop the full plant alone with U = 0 (a law F = 0).
+
+    Parameters
+    ----------
+    design : LoopDesign
+        The slender design of the open, state- or output-feedback loop.
+    model : TimoshenkoModel
+        The full model.
+    u1_source : str
+        Where the root moment u1 is computed from, ``"state"`` or ``"estimate"``
+        (:func:`~thermobeam.robustness.full_plant.full_plant_loop`).
+
+    Returns
+    -------
+    LinearLoop
+    """
     if design.controller is None:
         p = design.plant
         lp = LinearLoop("open", p.A, p.B, measurement_map(p), np.zeros((1, p.layout.size)),
@@ -517,7 +618,20 @@ def full_plant_bytes(scenario: Scenario, loop: str) -> float:
     """Peak memory of :func:`simulate_full_plant`, summed over its phases: the slender design
     (:func:`~thermobeam._core.resources.closed_loop_bytes`; the open loop's plant counted as a state
     feedback's), the dense full plant (its own estimate, 14 F^2 float64), the exact step of the
-    loop (``expm`` of the loop with its held and delayed inputs) and the loop's eigenvalues."""
+    loop (``expm`` of the loop with its held and delayed inputs) and the loop's eigenvalues.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario: its ``simulation`` grid (``nx``, ``discretisation``) and system sizes.
+    loop : str
+        ``"open"``, ``"state-feedback"`` or ``"output-feedback"``.
+
+    Returns
+    -------
+    float
+        The estimate in bytes.
+    """
     sim, sy = scenario.simulation, scenario.system
     S = layout_size(sim.nx, sy.n, sy.m)
     F = 5 * sim.nx + 2 + sy.m  # TimoshenkoLayout.size
@@ -545,7 +659,29 @@ def simulate_full_plant(scenario: Scenario, loop: str, impl: Implementation | No
     ``exc.results``, for the caller to save.
 
     ``cache``: a dict shared between runs of one ``design`` (reproduce's d = 0 run), in which
-    the loop on the full plant and its rightmost eigenvalue are kept."""
+    the loop on the full plant and its rightmost eigenvalue are kept.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A blade scenario with ``[model] kind = "timoshenko"``: its design, initial data,
+        ``simulation`` settings and ``[model]`` (``u1_source``).
+    loop : str
+        ``"open"``, ``"state-feedback"`` or ``"output-feedback"``.
+    impl : Implementation, optional
+        The implementation (default: the ideal loop; the open loop takes none).
+    u_max : float, optional
+        The limit ``|U_g| <= u_max`` of the applied input (> 0; needs
+        ``impl.control_period``); None: none.
+    design : LoopDesign, optional
+        The slender design of ``loop`` (default: designed here).
+    cache : dict, optional
+        Shared between runs of one design (above); None: a new one.
+
+    Returns
+    -------
+    FullPlantResults
+    """
     one_of("loop", loop, ("open", *CLOSED_LOOPS))
     impl = Implementation() if impl is None else impl
     model = full_model(scenario)

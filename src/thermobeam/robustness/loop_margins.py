@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, fields
+from typing import Any
 
 from thermobeam.errors import ParameterError
 from thermobeam.io.records import Record
@@ -108,6 +109,23 @@ class LoopMargins(Record):
     mismatch_margins: tuple[MismatchMargin, ...] = ()
     slenderness_margin: Margin | None = None
     slenderness_margin_damped: Margin | None = None
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> LoopMargins:
+        """The margins of their field-by-field form (:func:`dataclasses.asdict`, or JSON of it).
+
+        Parameters
+        ----------
+        d : dict
+            ``{field: value}``, each margin as :meth:`Margin.from_dict` reads it.
+        """
+        margins = {f.name: None if d[f.name] is None else Margin.from_dict(d[f.name])
+                   for f in fields(cls)
+                   if f.name not in ("nominal_rightmost_eigenvalue", "mismatch_margins")}
+        mismatch = tuple(MismatchMargin(m["parameter"], Margin.from_dict(m["negative"]),
+                                        Margin.from_dict(m["positive"]))
+                         for m in d["mismatch_margins"])
+        return cls(d["nominal_rightmost_eigenvalue"], mismatch_margins=mismatch, **margins)
 
     def single(self) -> Iterator[tuple[str, Margin]]:
         """``(name, margin)`` of each computed margin but the mismatch ones, in field order."""

@@ -91,7 +91,7 @@ class Implementation:
         for name in ("input_delay", "measurement_delay"):
             object.__setattr__(self, name, real(name, getattr(self, name), nonnegative=True))
         object.__setattr__(self, "delay_nodes",
-                           integer("delay_nodes", self.delay_nodes, minimum=2))
+                           integer("delay_nodes", self.delay_nodes, minimum=4, maximum=400))
         h = (self.control_period, self.measurement_period)
         if self.sampled and (self.input_delay > 0 or self.measurement_delay > 0):
             raise ParameterError("input_delay" if self.input_delay > 0 else
@@ -203,7 +203,25 @@ class LinearLoop:
     @classmethod
     def from_design(cls, design: LoopDesign, *, name: str | None = None,
                     filter_bandwidth: float | None = None) -> LinearLoop:
-        """The loop of a state- or output-feedback :class:`~thermobeam.runs.run.LoopDesign`."""
+        """The loop of a state- or output-feedback :class:`~thermobeam.runs.run.LoopDesign`.
+
+        Parameters
+        ----------
+        design : LoopDesign
+            The design: its plant is the model (``A``, ``B``, the measurement map ``C``), its
+            controller's ``F`` the law and, for output feedback, its observer dynamics ``L``
+            (``B_y``) and ``A_o``; the open loop (no controller) is refused.
+        name : str, optional
+            The loop's name in reports (default: the design's loop).
+        filter_bandwidth : float, optional
+            omega_f of the command's low-pass filter (None: no filter).
+
+        Returns
+        -------
+        LinearLoop
+            On the design model itself (no :class:`SimulatedPlant`), ``keep`` the design's
+            d-off plant states.
+        """
         if design.controller is None:
             raise ParameterError("design", f"the {design.loop} loop has no controller")
         p = design.plant
@@ -217,14 +235,39 @@ class LinearLoop:
 
     def with_plant(self, A_p: np.ndarray, B_p: np.ndarray, C_p: np.ndarray | None = None
                    ) -> LinearLoop:
-        """The same controller on another plant (same state layout): parameter mismatch."""
+        """The same controller on another plant (same state layout): parameter mismatch.
+
+        Parameters
+        ----------
+        A_p : numpy.ndarray
+            The plant's matrix, of the design model's shape (size x size).
+        B_p : numpy.ndarray
+            Its input column (size x 1).
+        C_p : numpy.ndarray, optional
+            Its measurement map (ny x size); default the design model's ``C``.
+
+        Returns
+        -------
+        LinearLoop
+        """
         C_p = self.C if C_p is None else C_p
         if A_p.shape != self.A.shape or B_p.shape != self.B.shape or C_p.shape != self.C.shape:
             raise ParameterError("plant", "must have the design model's shapes")
         return replace(self, plant=SimulatedPlant(A_p, B_p, C_p))
 
     def on_plant(self, plant: SimulatedPlant) -> LinearLoop:
-        """The same controller on a plant with its own state (``S = Pi P``)."""
+        """The same controller on a plant with its own state (``S = Pi P``).
+
+        Parameters
+        ----------
+        plant : SimulatedPlant
+            The plant; its ``B``, ``C`` and ``projection`` must fit the design model's states
+            and measurements, and a ``from_error`` needs an observer (ParameterError).
+
+        Returns
+        -------
+        LinearLoop
+        """
         n, n_p, ny = self.size, plant.size, self.C.shape[0]
         Pi = np.eye(n) if plant.projection is None else plant.projection
         if plant.B.shape != (n_p, 1) or plant.C.shape != (ny, n_p) or Pi.shape != (n, n_p):
@@ -261,6 +304,17 @@ class LinearLoop:
         return terms
 
     def with_filter(self, bandwidth: float | None) -> LinearLoop:
+        """The same loop with the command passed through a first-order low-pass filter.
+
+        Parameters
+        ----------
+        bandwidth : float or None
+            omega_f of ``U_c' = omega_f (F S_hat - U_c)`` (> 0); None: no filter.
+
+        Returns
+        -------
+        LinearLoop
+        """
         return replace(self, filter_bandwidth=bandwidth)
 
     def with_options(self, **options) -> LinearLoop:
@@ -283,7 +337,19 @@ class LinearLoop:
     # --- the augmented system --------------------------------------------------------------
     def system(self, impl: Implementation = Implementation()) -> LoopSystem:
         """The loop under ``impl`` as ``z' = M z + G w`` with ``w = W z(t_k)`` the held signals
-        (none for a continuous loop) and ``keep`` the d-off states of ``z``."""
+        (none for a continuous loop) and ``keep`` the d-off states of ``z``.
+
+        Parameters
+        ----------
+        impl : Implementation
+            The implementation (default: the ideal continuous loop).  A period enters only
+            as which signals are held (its value is the one-period map's); the delays and
+            ``delay_nodes`` enter as the transport lines.
+
+        Returns
+        -------
+        LoopSystem
+        """
         # One system per structure: the period enters only the one-period map, so a search
         # over periods does not keep a copy of M per period.
         unit = {k: 1.0 for k in ("control_period", "measurement_period")
@@ -294,7 +360,18 @@ class LinearLoop:
         return self._cache[key]
 
     def generator(self, impl: Implementation = Implementation()) -> np.ndarray:
-        """The continuous loop's matrix on the d-off states (delays as transport lines)."""
+        """The continuous loop's matrix on the d-off states (delays as transport lines).
+
+        Parameters
+        ----------
+        impl : Implementation
+            A continuous implementation, its delays if any (default: the ideal loop); a
+            sampled one is refused (ParameterError: it has a one-period map).
+
+        Returns
+        -------
+        numpy.ndarray
+        """
         if impl.sampled:
             raise ParameterError("impl", "a sampled loop has a one-period map, not a generator")
         s = self.system(impl)
@@ -312,7 +389,19 @@ class LinearLoop:
     def one_period_map(self, impl: Implementation) -> np.ndarray:
         """The sampled-data loop over one period h on the d-off states:
         ``z(t_k + h) = Phi_h z(t_k)`` with ``Phi_h = e^{M h} + (int_0^h e^{M s} ds) G W``
-        (exact zero-order hold), formed as ``I + h W_h`` (:meth:`_sampled_generator`)."""
+        (exact zero-order hold), formed as ``I + h W_h`` (:meth:`_sampled_generator`).
+
+        Parameters
+        ----------
+        impl : Implementation
+            A sampled implementation (a ``control_period`` or a ``measurement_period``; else
+            ParameterError); its period is h.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``Phi_h`` on the d-off states.
+        """
         W, scale = self._sampled_generator(impl)
         return np.eye(W.shape[0]) + impl.period * (scale[:, None] * W / scale[None, :])
 
@@ -354,6 +443,17 @@ class LinearLoop:
         on ``W_h`` (kept if its residual is below 1e-8), with ``log|1 + h mu|`` formed from
         ``2 Re mu + h |mu|^2`` (:func:`_log_abs_1p`).  Neither ``Phi_h`` nor ``1 + h mu`` is
         formed: their rounding alone would cost eps / h in the rate.
+
+        Parameters
+        ----------
+        impl : Implementation
+            The implementation (default: the ideal continuous loop); sampled: the rate of
+            the one-period map, else of the generator (delays as transport lines).
+
+        Returns
+        -------
+        float
+            The rate (kept per ``impl``: asked again, it is not recomputed).
         """
         key = ("rate", impl)  # kept: every margin's search asks for the ideal loop's
         if key in self._cache:
@@ -400,7 +500,20 @@ class LoopSystem:
 def delay_line(nodes: int) -> tuple[np.ndarray, np.ndarray]:
     """Chebyshev collocation of ``w_t = -w_s`` on ``s in [0, 1]`` (divide by tau): returns
     ``(D11, D10)`` with ``w' = -(D11 w + D10 v) / tau`` for the nodes ``s_1..s_N`` (``s_N = 1``,
-    the delayed output) and ``v = w(0)`` the input."""
+    the delayed output) and ``v = w(0)`` the input.
+
+    Parameters
+    ----------
+    nodes : int
+        Intervals N of the Chebyshev–Lobatto grid on [0, 1] (4 to 400:
+        :func:`~thermobeam.numerics.grid.make_grid`).
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        ``D11`` (N x N) and ``D10`` (N x 1): the rows of ``s_1..s_N`` of the Chebyshev
+        differentiation matrix, its columns of ``s_1..s_N`` and its column of ``s_0 = 0``.
+    """
     g = make_grid("chebyshev", nodes)
     D = np.asarray(g.D)
     return D[1:, 1:], D[1:, :1]
@@ -631,6 +744,31 @@ def simulate_loop(loop: LinearLoop, impl: Implementation, z0: np.ndarray, t_fina
     its observer sees the clipped value (needs ``control_period``).  The run stops early once
     ``||z||`` exceeds ``blow_up`` times its start.  ``outputs``: about how many states are
     kept.
+
+    Parameters
+    ----------
+    loop : LinearLoop
+        The loop.
+    impl : Implementation
+        Its implementation: sampling and hold, delays (each a whole number of steps).
+    z0 : numpy.ndarray
+        The initial loop state, ``[S0; e0]`` (output feedback) or ``[S0]``, then ``f0`` with
+        a filter (S the plant's own state on a :class:`SimulatedPlant` with a projection).
+    t_final : float
+        The final time (time units, > 0).
+    step : float, optional
+        The exact step (> 0); default the period, else a twentieth of the smallest delay,
+        else ``t_final / outputs``.
+    u_max : float, optional
+        The actuator limit ``|U| <= u_max`` (> 0; needs ``impl.control_period``); None: none.
+    blow_up : float
+        The factor on the start's ``||z||`` (d-off states) past which the run stops.
+    outputs : int
+        About how many output times are kept (one every ``steps // outputs`` steps).
+
+    Returns
+    -------
+    LoopTrajectory
     """
     t_final = real("t_final", t_final, positive=True)
     if u_max is not None:

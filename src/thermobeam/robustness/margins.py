@@ -156,6 +156,20 @@ class Margin(Record):
             return "none found"
         return "unstable"
 
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Margin:
+        """The margin of its field-by-field form (:func:`dataclasses.asdict`, or JSON of it).
+
+        Parameters
+        ----------
+        d : dict
+            ``{field: value}``, the pairs as lists or tuples.
+        """
+        pairs = {name: tuple(tuple(x) for x in d[name]) for name in ("rates", "crossings")}
+        return cls(d["parameter"], d["value"], MarginStatus(d["status"]), d["lower"],
+                   d["upper"], MarginMethod(d["method"]), frequency=d["frequency"],
+                   w_range=None if d["w_range"] is None else tuple(d["w_range"]), **pairs)
+
     @staticmethod
     def stored(margin: Margin | None) -> dict[str, float | str]:
         """``{suffix: value}`` of :data:`STORED` for a store (NaN for a missing number).
@@ -177,7 +191,32 @@ def stability_boundary(rate: Callable[[float], float], parameter: str, *,
                        factor: float = 2.0, rtol: float = 0.01,
                        nominal_rate: float | None = None) -> Margin:
     """First value in ``[start, stop]`` where ``rate(value) >= 0``: scan ``start * factor^k``
-    and bisect geometrically to ``upper / lower <= 1 + rtol``."""
+    and bisect geometrically to ``upper / lower <= 1 + rtol``.
+
+    Parameters
+    ----------
+    rate : callable
+        ``rate(value)``: the loop's exponential rate (1/time; negative: decaying) at that
+        value of the parameter; a value whose rate is not negative counts as unstable.
+    parameter : str
+        What the margin bounds (:attr:`Margin.parameter`).
+    start : float
+        The first value tried (> 0).
+    stop : float
+        The end of the search (> 0): the scan stops there, the last step shortened to it.
+    factor : float
+        The ratio of two successive values of the scan.
+    rtol : float
+        Relative width of the final bracket, ``upper / lower <= 1 + rtol``.
+    nominal_rate : float, optional
+        The ideal loop's rate: if given and not negative, nothing is searched (status
+        ``UNSTABLE_NOMINAL``).  None: not checked.
+
+    Returns
+    -------
+    Margin
+        Method ``RATE_SCAN``, with every ``(value, rate)`` evaluated in ``rates``.
+    """
     start, stop = real("start", start, positive=True), real("stop", stop, positive=True)
     rates: list[tuple[float, float]] = []
     if nominal_rate is not None and not nominal_rate < 0:
@@ -216,7 +255,20 @@ PERIODS = ("both", "control", "measurement")
 
 def period_implementation(which: str, h: float) -> Implementation:
     """The digital implementation with period ``h``: both the command and the measurements
-    held (``"both"``), or only one of them."""
+    held (``"both"``), or only one of them.
+
+    Parameters
+    ----------
+    which : str
+        One of :data:`PERIODS`: ``"both"``, ``"control"`` (the command held) or
+        ``"measurement"`` (the measurements sampled and held).
+    h : float
+        The sampling period (time units, > 0).
+
+    Returns
+    -------
+    Implementation
+    """
     which = one_of("which", which, PERIODS)
     return Implementation(control_period=h if which in ("both", "control") else None,
                           measurement_period=h if which in ("both", "measurement") else None)
@@ -225,7 +277,25 @@ def period_implementation(which: str, h: float) -> Implementation:
 def max_period(loop: LinearLoop, which: str = "both", **search) -> Margin:
     """h*: the largest period of zero-order hold (``which``: ``"both"``, ``"control"``,
     ``"measurement"``) below which the sampled loop is stable (state feedback: only
-    ``"control"``, the state being measured); searched from :data:`PERIOD_FROM`."""
+    ``"control"``, the state being measured); searched from :data:`PERIOD_FROM`.
+
+    Parameters
+    ----------
+    loop : LinearLoop
+        The designed loop.
+    which : str
+        What is sampled and held, one of :data:`PERIODS` (:func:`period_implementation`);
+        a state feedback takes only ``"control"`` (ParameterError otherwise).
+    **search
+        Passed to :func:`stability_boundary` (``start``, default :data:`PERIOD_FROM`;
+        ``stop``, ``factor``, ``rtol``).
+
+    Returns
+    -------
+    Margin
+        Named ``"control_period"`` (``"both"``), ``"control_only_period"`` or
+        ``"measurement_period"``.
+    """
     which = one_of("which", which, PERIODS)
     if not loop.has_observer and which != "control":
         raise ParameterError("which", "state feedback samples only its command: 'control'",
@@ -241,6 +311,23 @@ CHANNELS = ("input", "measurement")
 
 
 def delay_implementation(channel: str, tau: float, delay_nodes: int) -> Implementation:
+    """The continuous loop with a delay ``tau`` of one channel.
+
+    Parameters
+    ----------
+    channel : str
+        One of :data:`CHANNELS`: ``"input"`` (``U_a(t) = U_c(t - tau)``) or
+        ``"measurement"`` (every measurement delayed by the same tau).
+    tau : float
+        The delay (time units, >= 0).
+    delay_nodes : int
+        Intervals of the delay's Chebyshev transport line (4 to 400:
+        :func:`~thermobeam.robustness.loops.delay_line`).
+
+    Returns
+    -------
+    Implementation
+    """
     channel = one_of("channel", channel, CHANNELS)
     key = "input_delay" if channel == "input" else "measurement_delay"
     return Implementation(delay_nodes=delay_nodes, **{key: tau})
@@ -250,7 +337,26 @@ def delay_margin(loop: LinearLoop, channel: str = "input", *, delay_nodes: int =
                  **search) -> Margin:
     """The largest delay of the input or of the measurements (each channel by the same tau)
     below which the loop is stable, with the delay as a Chebyshev transport line of
-    ``delay_nodes`` intervals (:mod:`thermobeam.robustness.loops`)."""
+    ``delay_nodes`` intervals (:mod:`thermobeam.robustness.loops`).
+
+    Parameters
+    ----------
+    loop : LinearLoop
+        The designed loop.
+    channel : str
+        The delayed channel, one of :data:`CHANNELS` (``"measurement"`` needs an observer).
+    delay_nodes : int
+        Intervals of the transport line (4 to 400:
+        :func:`~thermobeam.robustness.loops.delay_line`).
+    **search
+        Passed to :func:`stability_boundary` (``start``, ``stop``: default
+        :data:`SEARCH_FROM`, :data:`SEARCH_TO`; ``factor``, ``rtol``).
+
+    Returns
+    -------
+    Margin
+        Named ``"input_delay"`` or ``"measurement_delay"``.
+    """
     channel = one_of("channel", channel, CHANNELS)
     return stability_boundary(
         lambda tau: loop.rate(delay_implementation(channel, tau, delay_nodes)),
@@ -262,7 +368,29 @@ def parameter_margin(loop_at: Callable[[float], LinearLoop], parameter: str, sig
     """The largest relative error ``|delta|`` of one sign (``sign`` = +1 or -1) with the loop
     still stable, ``loop_at(delta)`` the loop whose plant has the parameter scaled by
     ``1 + delta`` (the design nominal).  ``stop`` bounds the search (0.9: the parameter
-    stays positive)."""
+    stays positive).
+
+    Parameters
+    ----------
+    loop_at : callable
+        ``loop_at(delta)``: the loop with the parameter scaled by ``1 + delta``;
+        ``loop_at(0.0)`` is the nominal loop.
+    parameter : str
+        The parameter's name; the margin is named ``"<parameter>:+1"`` or
+        ``"<parameter>:-1"``.
+    sign : int
+        +1 or -1: the sign of the errors searched.
+    start : float
+        The smallest ``|delta|`` tried (> 0).
+    stop : float
+        The largest ``|delta|`` searched.
+    **search
+        Passed to :func:`stability_boundary` (``factor``, ``rtol``).
+
+    Returns
+    -------
+    Margin
+    """
     if sign not in (1, -1):
         raise ParameterError("sign", "must be +1 or -1", sign)
     return stability_boundary(lambda a: loop_at(sign * a).rate(), f"{parameter}:{sign:+d}",
@@ -291,7 +419,32 @@ def saturation_amplitude(loop: LinearLoop, impl: Implementation, z0: np.ndarray,
     control updates, period ``impl.control_period``): an amplitude converges when the final
     norm is below 1e-2 of the run's peak norm and the fitted rate is negative; the loop is linear
     below saturation, so amplitude 1 with ``u_max`` above its peak input is the unsaturated
-    loop."""
+    loop.  A run stopped by a blow-up does not converge.
+
+    Parameters
+    ----------
+    loop : LinearLoop
+        The designed loop.
+    impl : Implementation
+        Its implementation; needs a ``control_period`` (the held command is clipped).
+    z0 : numpy.ndarray
+        The initial loop state at amplitude 1 (``[S0; e0]`` or ``[S0]``, then ``f0`` with a
+        filter: :func:`~thermobeam.robustness.loops.simulate_loop`).
+    u_max : float
+        The actuator limit ``|U| <= u_max`` (> 0).
+    t_final : float
+        The length of each simulation (time units).
+    start, stop : float
+        The smallest and the largest amplitude tried.
+    factor : float
+        The ratio of two successive amplitudes of the scan.
+    rtol : float
+        Relative width of the final bracket of the amplitude.
+
+    Returns
+    -------
+    SaturationResult
+    """
     u_max = real("u_max", u_max, positive=True)
     tried: list[tuple[float, float, float]] = []
 
@@ -327,7 +480,34 @@ def cross_check(loop: LinearLoop, impl_at: Callable[[float], Implementation],
     stepped with ``substeps`` steps per delay (first-order hold of the history), a sampled
     loop with one step per period.  ``t_final`` must be long enough for a growing mode to
     outgrow the decaying ones from ``z0``: on non-normal loops a mode's share of generic data
-    can be 1e-10 (about 25 / (1 + rate) time units)."""
+    can be 1e-10 (about 25 / (1 + rate) time units).
+
+    Parameters
+    ----------
+    loop : LinearLoop
+        The loop simulated (unless ``loop_at`` is given).
+    impl_at : callable
+        ``impl_at(value)``: the implementation at that value of the margin's parameter (not
+        called when ``loop_at`` is given).
+    margin : float
+        The margin's value.
+    z0 : numpy.ndarray
+        The initial loop state (:func:`~thermobeam.robustness.loops.simulate_loop`).
+    t_final : float
+        The length of each simulation (time units).
+    factors : tuple of (float, float)
+        The multiples of ``margin`` simulated: below (must decay) and above (must not).
+    substeps : int
+        Steps per delay: the step is the smallest delay over ``substeps``.  A loop without
+        delay is stepped once per period if sampled, else with ``t_final / 2000``.
+    loop_at : callable, optional
+        ``loop_at(value)``: the loop at that value, for a parameter margin (then run with the
+        ideal :class:`Implementation`).
+
+    Returns
+    -------
+    CrossCheck
+    """
     rates = []
     for f in factors:
         v = f * margin
@@ -358,7 +538,22 @@ class GridAgreement(Record):
 
 def grid_agreement(nx: tuple[int, int], a: Margin | None, b: Margin | None,
                    rtol: float = 0.05) -> GridAgreement:
-    """Compare two margins (None: not computed on that grid)."""
+    """Compare two margins (None: not computed on that grid).
+
+    Parameters
+    ----------
+    nx : tuple of (int, int)
+        The two grids (recorded).
+    a, b : Margin or None
+        The margin on each grid.
+    rtol : float
+        The largest relative difference ``|a - b| / max(|a|, |b|)`` that agrees.
+
+    Returns
+    -------
+    GridAgreement
+        ``converged`` False when either margin is missing or not found.
+    """
     va, vb = (None if m is None else m.value for m in (a, b))
     if va is None or vb is None:
         return GridAgreement(nx, (va, vb), None, False)
@@ -418,7 +613,26 @@ def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
     ``2 pi / w``).  The :class:`Margin` (method ``NYQUIST``) carries tau* as ``value``
     (status ``NO_CROSSING`` when none is in ``[w_min, w_max]``), its ``frequency``, every
     crossing ``(w, tau)`` found (each refined to a relative width 1e-9 in w; two crossings
-    closer than the scan's spacing are missed) and the band ``w_range``."""
+    closer than the scan's spacing are missed) and the band ``w_range``.
+
+    Parameters
+    ----------
+    loop : LinearLoop
+        The designed loop; its ideal loop must be stable (ParameterError otherwise).
+    channel : str
+        The delayed channel, one of :data:`CHANNELS` (``"measurement"`` needs an observer).
+    measurements : tuple of int, optional
+        The measurement channel: the indices of the delayed measurements (default: all).
+    w_min, w_max : float
+        The band of frequencies scanned (1/time).
+    points : int
+        Points of the log grid over the band, before the points added around the poles.
+
+    Returns
+    -------
+    Margin
+        Named ``"input_delay"`` or ``"measurement_delay"``.
+    """
     channel = one_of("channel", channel, CHANNELS)
     if not loop.rate() < 0:
         raise ParameterError("loop", "the ideal loop is not stable: no delay margin")
@@ -503,7 +717,33 @@ def joint_mismatch(loop_at: Callable[[dict[str, float]], LinearLoop],
     in error by ``{parameter: delta}`` (e.g.
     :func:`thermobeam.robustness.mismatch.mismatched_loop`).
     With ``z0``, each sample is also simulated (exact exponential steps of the continuous
-    loop) for its peaks: ``X_index`` the plant states whose norm is |X|, the input U."""
+    loop) for its peaks: ``X_index`` the plant states whose norm is |X|, the input U.
+
+    Parameters
+    ----------
+    loop_at : callable
+        ``loop_at(deltas)``: the loop with its plant in error by ``{parameter: delta}``.
+    parameters : tuple of str
+        The parameters in error, each in every sample.
+    spread : float
+        The half-width of the uniform distribution of each delta (0 < spread < 1).
+    n : int
+        The number of samples.
+    seed : int
+        The seed of the random generator (``numpy.random.default_rng``).
+    z0 : numpy.ndarray, optional
+        The initial loop state of the simulations
+        (:func:`~thermobeam.robustness.loops.simulate_loop`); None: rates only, the peaks NaN.
+    t_final : float
+        The length of each simulation (time units; 400 steps).
+    X_index : numpy.ndarray, optional
+        Indices into the loop state of the plant states whose norm is |X| (None: ``X_peaks``
+        NaN).
+
+    Returns
+    -------
+    JointMismatch
+    """
     spread = real("spread", spread, positive=True)
     if not spread < 1:
         raise ParameterError("spread", "must be < 1 (a parameter keeps its sign)", spread)

@@ -72,7 +72,23 @@ def _deltas(deltas: Mapping[str, float], allowed: tuple[str, ...]) -> dict[str, 
 
 
 def blade_plant(scenario: Scenario, grid: Grid, deltas: Mapping[str, float]) -> PlantModel:
-    """The blade with ``parameter -> delta`` applied (module docstring), on ``grid``."""
+    """The blade with ``parameter -> delta`` applied (module docstring), on ``grid``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A blade scenario (its ``blade`` is the nominal one).
+    grid : Grid
+        The design's grid.
+    deltas : mapping of str to float
+        ``{parameter: delta}``: each a name of :data:`BLADE_PARAMETERS`, scaled by
+        ``1 + delta`` (delta > -1).
+
+    Returns
+    -------
+    PlantModel
+        In the design's time and input units (``theta``, ``input_scale``).
+    """
     if scenario.blade is None:
         raise ParameterError("mismatch", "blade parameters need the blade; for a general "
                              "system perturb its coefficients (general_plant)")
@@ -92,7 +108,23 @@ def blade_plant(scenario: Scenario, grid: Grid, deltas: Mapping[str, float]) -> 
 
 def general_plant(system: MixedSystem, grid: Grid, deltas: Mapping[str, float]) -> PlantModel:
     """A general system with coefficients scaled by ``1 + delta`` (constants and matrices
-    entrywise), in the design's coordinates, on ``grid``."""
+    entrywise), in the design's coordinates, on ``grid``.
+
+    Parameters
+    ----------
+    system : MixedSystem
+        The nominal system.
+    grid : Grid
+        The design's grid.
+    deltas : mapping of str to float
+        ``{coefficient: delta}``: each a name of :data:`GENERAL_COEFFICIENTS`, scaled by
+        ``1 + delta`` (delta > -1).
+
+    Returns
+    -------
+    PlantModel
+        ``theta`` and ``input_scale`` 1.
+    """
     deltas = _deltas(deltas, GENERAL_COEFFICIENTS)
     scaled = {k: (1.0 + d) * np.asarray(getattr(system, k), dtype=float)
               if k in ("A", "B", "C", "p2", "q") else (1.0 + d) * float(getattr(system, k))
@@ -104,7 +136,26 @@ def general_plant(system: MixedSystem, grid: Grid, deltas: Mapping[str, float]) 
 def mismatched_loop(loop: LinearLoop, scenario: Scenario, grid: Grid,
                     deltas: Mapping[str, float]) -> LinearLoop:
     """``loop`` (designed on ``scenario`` at ``grid``) with its plant in error by ``deltas``:
-    blade parameters for the blade, general coefficients otherwise."""
+    blade parameters for the blade, general coefficients otherwise.
+
+    Parameters
+    ----------
+    loop : LinearLoop
+        The designed loop.
+    scenario : Scenario
+        The scenario of the design: a blade (:func:`blade_plant`) or a general system
+        (:func:`general_plant`).
+    grid : Grid
+        The design's grid.
+    deltas : mapping of str to float
+        ``{parameter: delta}``; empty: ``loop`` itself.
+
+    Returns
+    -------
+    LinearLoop
+        The controller on the mismatched plant (:meth:`LinearLoop.with_plant`; the design's
+        ``C``).
+    """
     if not deltas:
         return loop
     model = (blade_plant(scenario, grid, deltas) if scenario.blade is not None

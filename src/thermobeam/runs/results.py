@@ -312,7 +312,18 @@ class Results:
         """Write ``results.nc`` (:func:`file_form` of the dataset: compressed, without the
         estimates, stamped) then ``summary.json`` into the existing ``directory`` (each
         atomically); the files written.  Figures are the caller's
-        (:func:`thermobeam.reports.plots.plot_results`)."""
+        (:func:`thermobeam.reports.plots.plot_results`).
+
+        Parameters
+        ----------
+        directory : str or pathlib.Path
+            An existing directory (existing files of those names are replaced).
+
+        Returns
+        -------
+        list of pathlib.Path
+            ``results.nc`` and ``summary.json``.
+        """
         directory = Path(directory)
         # Computed before the writes: interruptible.
         ds = file_form(self.dataset, api="thermobeam.runs.results.Results.write")
@@ -330,6 +341,18 @@ class Results:
 
             with RunDirectory(out_dir) as run:
                 files = results.write(run.path) + plot_results(results, run.path)
+
+        Parameters
+        ----------
+        out_dir : str or pathlib.Path
+            The run directory.
+        overwrite : bool
+            Whether a non-empty ``out_dir`` is replaced.
+
+        Returns
+        -------
+        list of pathlib.Path
+            ``results.nc`` and ``summary.json`` under ``out_dir``.
         """
         with RunDirectory(out_dir, overwrite=overwrite) as run:
             written = self.write(run.path)
@@ -390,7 +413,21 @@ def file_form(ds: xr.Dataset, *, api: str = "thermobeam.runs.results.file_form",
     rebuilt by :func:`with_estimates`), every variable compressed (its ``encoding``, which
     ``to_netcdf`` applies), and ``date_created`` / ``history`` (``created`` or now; ``api``
     the call recorded unless a command line is, :func:`thermobeam.runs.provenance.invocation`).
-    A new Dataset sharing the arrays; ``ds`` is unchanged."""
+    A new Dataset sharing the arrays; ``ds`` is unchanged.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A run's dataset (:attr:`Results.dataset`).
+    api : str
+        The Python API call recorded in ``history``.
+    created : str, optional
+        The creation time (ISO 8601); default now.
+
+    Returns
+    -------
+    xarray.Dataset
+    """
     dropped = [f"{n}_hat" for n in ESTIMATES
                if f"{n}_hat" in ds and n in ds and f"{n}_err" in ds]
     out = ds.drop_vars(dropped).copy(deep=False)
@@ -411,7 +448,18 @@ def file_form(ds: xr.Dataset, *, api: str = "thermobeam.runs.results.file_form",
 def with_estimates(ds: xr.Dataset) -> xr.Dataset:
     """``ds`` with each observer estimate ``<name>_hat = <name> + <name>_err`` that it lacks
     and can rebuild (:data:`ESTIMATES`).  The same numbers as the run's own, except eta_hat
-    (r0 (eta_g + e) there, eta + r0 e here: within one rounding, 2e-16 relative)."""
+    (r0 (eta_g + e) there, eta + r0 e here: within one rounding, 2e-16 relative).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A run's dataset, or ``results.nc`` opened.
+
+    Returns
+    -------
+    xarray.Dataset
+        ``ds`` itself if nothing is rebuilt, else a new Dataset.
+    """
     extra = {}
     for n in ESTIMATES:
         if f"{n}_hat" not in ds and n in ds and f"{n}_err" in ds:
@@ -423,7 +471,17 @@ def with_estimates(ds: xr.Dataset) -> xr.Dataset:
 
 def open_results(path: str | Path) -> xr.Dataset:
     """Open a ``results.nc`` (``xarray.open_dataset``) with the observer estimates rebuilt
-    (:func:`with_estimates`); use it as a context manager to close the file."""
+    (:func:`with_estimates`); use it as a context manager to close the file.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The ``results.nc`` file.
+
+    Returns
+    -------
+    xarray.Dataset
+    """
     import xarray as xr
 
     ds = xr.open_dataset(path)

@@ -1,114 +1,69 @@
 """The robustness atlas of a scenario: every margin of each loop, on two grids, cross-checked.
 
-``thermobeam atlas --preset paper --out DIR [--quick]`` writes ``DIR/atlas.json`` (per loop:
-the margins under the names below, the grids, their agreement and the simulation checks),
-``DIR/report.md``, figures and ``DIR/store.zarr`` (the same margins and the Monte Carlo
-samples as one xarray Dataset, :func:`_store`).  Names (one per quantity, as in the JSON):
+``thermobeam atlas --preset paper --out DIR [--quick]`` runs the atlas's tasks (one per loop
+and grid, :func:`thermobeam.robustness.atlas_task.grid_task`) as the cases of a campaign of
+kind ``atlas`` (:func:`atlas_spec`) into ``DIR/store.zarr`` (the campaign store: each task's
+margins as variables, its whole result as ``result_json``), then writes ``DIR/atlas.json``
+(per loop: the margins under the names of :mod:`thermobeam.robustness.loop_margins`, the grids,
+their agreement and the simulation checks), ``DIR/report.md`` and figures from the stored
+results.  An interrupted atlas keeps the tasks it finished; the same command resumes it
+(``--overwrite`` starts over).  Besides the margins, per loop:
 
 ``nominal_rightmost_eigenvalue``   rate of the ideal loop (refined, 1/time)
-``max_control_period``             h*: command held and measurements sampled (one clock);
-                                   state feedback: its command held
-``max_measurement_period``         h*: measurements only sampled (output feedback)
-``max_control_only_period``        h*: command only held (output feedback)
-``input_delay_margin``             tau* of the input (loop transfer, Nyquist)
-``input_delay_margin_spectrum``    the same from the transport-line spectrum (state feedback)
-``measurement_delay_margin``       tau* of the three measurements (Nyquist)
-``mismatch_margins``               parameter -> [largest negative delta, largest positive]
 ``saturation_amplitude``           the largest multiple of the initial data (d = 0) brought to
                                    rest with the command held at h*/4 and limited to half its
                                    unsaturated peak (state feedback; ``saturation`` has the
-                                   limit, also in N m, and the simulations)
-``slenderness_margin``             the largest rotary inertia mu with the loop stable on the
-                                   full Timoshenko plant (the blade; docs/timoshenko.md),
-                                   searched from 1e-12; ``slenderness_margin_damped`` the same
-                                   with the root damper Phi_x(1) = u1 - sqrt(mu) Phi_t(1)
+                                   limit, also in N m, and the simulations, or why it was not
+                                   computed)
+``task_seconds``                   the time of its task on each grid
 
-Per loop also ``task_seconds`` (the time of its task on each grid, :class:`GridTask`); the
-atlas's ``workers`` / ``scheduler`` say where the tasks ran and ``wall_time_s`` how long.
-
-A margin below the search floor (``robustness.margins.PERIOD_FROM`` = 1e-5/2^10 for periods; 1e-6
-for mismatch) is reported as its bound, ``{"below": ...}``; one beyond the search range as
-``{"above": ...}``.  Loops: the paper's state and output feedback
-and the robustified implementations and designs (:data:`DESIGNS`).
+The atlas's ``workers`` / ``scheduler`` say where the tasks ran and ``wall_time_s`` how long.
+A margin known only by a bound is written as the bound (``{"below": ...}``, ``{"above":
+...}``; :meth:`~thermobeam.robustness.margins.Margin.to_json`).
 """
 
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from thermobeam._core.loop import CLOSED_LOOPS, Loop
-from thermobeam.campaigns.engine import cluster_size, dask_client
-from thermobeam.campaigns.store import seal_arrays
-from thermobeam.design.observer import measurement_map
-from thermobeam.io.output import RunDirectory, atomic_savefig, atomic_write_text, prepare_output
+from thermobeam._core.loop import CLOSED_LOOPS
+from thermobeam.campaigns.engine import (
+    ArgumentNames,
+    CampaignSpec,
+    cluster_size,
+    run_campaign,
+    spec_from_document,
+)
+from thermobeam.campaigns.store import lock_path
+from thermobeam.errors import ParameterError, ThermobeamError
+from thermobeam.io.output import atomic_savefig, atomic_write_text, prepare_output
 from thermobeam.io.records import jsonable
-from thermobeam.plant.timoshenko import TimoshenkoModel
 from thermobeam.reports.plots import _figure
-from thermobeam.robustness.baselines import kalman_observer, lqr_feedback
+from thermobeam.robustness.atlas_task import DESIGNS, MISMATCH, MISMATCH_QUICK, GridResult
 from thermobeam.robustness.diagnostic import Diagnostic, diagnose
-from thermobeam.robustness.full_plant import full_plant_loop, model_at
-from thermobeam.robustness.loop_margins import (
-    SLENDERNESS,
-    LoopMargins,
-    MarginSettings,
-    compute_margins,
-)
-from thermobeam.robustness.loops import Implementation, LinearLoop, simulate_loop
-from thermobeam.robustness.margins import (
-    SEARCH_FROM,
-    Margin,
-    cross_check,
-    delay_implementation,
-    grid_agreement,
-    joint_mismatch,
-    period_implementation,
-    saturation_amplitude,
-)
-from thermobeam.robustness.mismatch import mismatched_loop
-from thermobeam.runs.run import build_plant, design_loop, state_feedback_design
+from thermobeam.robustness.loop_margins import SLENDERNESS, LoopMargins
+from thermobeam.robustness.margins import SEARCH_FROM, GridAgreement, grid_agreement
+from thermobeam.runs.provenance import canonical_json, scenario_configuration
 from thermobeam.runs.scenario import Scenario
 
-
-@dataclass(frozen=True)
-class Variant:
-    """A loop of the atlas: the base loop, design overrides, and how it is implemented
-    (:class:`~thermobeam.robustness.loops.LinearLoop` options)."""
-
-    base: str
-    overrides: dict[str, Any] = field(default_factory=dict)
-    filter_bandwidth: float | None = None
-    observer_input: str = "command"
-    measurement_hold: str = "zero-order"
-
-
-#: The paper's loops and the robustified ones.
-DESIGNS: dict[str, Variant] = {
-    "state-feedback": Variant("state-feedback"),
-    "output-feedback": Variant("output-feedback"),
-    "output-feedback-applied-predictor": Variant("output-feedback", observer_input="applied",
-                                                 measurement_hold="predictor"),
-    "output-feedback-filtered": Variant("output-feedback", filter_bandwidth=100.0),
-    "state-feedback-c1bar-2": Variant("state-feedback", {"c1bar": 2.0}),
-    "lqr": Variant("lqr"),
-    "lqg": Variant("lqg"),
-}
-#: The baselines' tuning: the backstepping design's rates (law 1, observer error 2).
-BASELINE_RATES = (1.0, 2.0)
-MISMATCH = ("E", "G", "rho", "J", "kappa", "k1", "Q2", "c")
-MISMATCH_QUICK = ("c",)
+#: The files of a finished atlas besides its store (written last, from the store).
+PRODUCTS = ("atlas.json", "report.md", "margins.png", "rate_vs_period.png")
+STORE = "store.zarr"
 
 
 @dataclass(frozen=True)
 class AtlasSettings:
-    """Grids (the margins on each, compared), the loops, the mismatched parameters and the
-    horizon of the simulation checks."""
+    """Grids (the margins on each, compared; the checks on the last), the loops, the
+    mismatched parameters, the horizon of the simulation checks and the Monte Carlo
+    (spread, samples, seed)."""
 
     nx: tuple[int, int] = (120, 160)
     designs: tuple[str, ...] = tuple(DESIGNS)
@@ -119,233 +74,233 @@ class AtlasSettings:
 
     @classmethod
     def quick_settings(cls) -> AtlasSettings:
+        """The quick atlas: the paper's two loops, one mismatched parameter, six samples."""
         return cls(designs=CLOSED_LOOPS, mismatch=MISMATCH_QUICK,
                    t_check=30.0, quick=True, monte_carlo=(0.01, 6, 0))
 
 
-def _loop(scenario: Scenario, name: str, nx: int, cache: dict) -> tuple[LinearLoop, Any]:
-    """The loop ``name`` of :data:`DESIGNS` on the scenario's plant at ``nx``, and the plant."""
-    v = DESIGNS[name]
-    sc = scenario.with_overrides({"design": v.overrides}) if v.overrides else scenario
-    plant = build_plant(sc, nx=nx)
-    if v.base in ("lqr", "lqg"):
-        return _baseline(v.base, plant, name, cache), plant
-    d = design_loop(sc, "output-feedback", plant, cache=cache)
-    if v.base == Loop.STATE_FEEDBACK:
-        d = state_feedback_design(d)
-    lp = LinearLoop.from_design(d, name=name, filter_bandwidth=v.filter_bandwidth)
-    if lp.has_observer:
-        lp = lp.with_options(observer_input=v.observer_input,
-                             measurement_hold=v.measurement_hold)
-    return lp, plant
+def atlas_spec(scenario: Scenario, settings: AtlasSettings = AtlasSettings()) -> CampaignSpec:
+    """The campaign of the atlas's tasks: kind ``atlas``, the scenario as its base (its
+    resolved configuration), one case per grid (finest first, with the checks) and loop.
 
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (a slender plant; not one with Python callables, which a configuration
+        only names).
+    settings : AtlasSettings
+        The grids, loops, mismatched parameters, checks and Monte Carlo.
 
-def _baseline(kind: str, plant: Any, name: str, cache: dict) -> LinearLoop:
-    """LQR (``"lqr"``) or LQR + Kalman (``"lqg"``) on the same plant and measurements, tuned
-    to the backstepping design's rates (:data:`BASELINE_RATES`); the Kalman filter weighs the
-    u(0) channel by p2^2 (u(0) = q d + p2 X is p2 times larger than the other channels)."""
-    key = ("baseline-law", plant.grid.N, plant.system.fingerprint())
-    if key not in cache:
-        cache[key] = lqr_feedback(plant, decay_rate=BASELINE_RATES[0])
-    law = cache[key]
-    keep = np.r_[0: plant.layout.d.start]
-    C = measurement_map(plant)
-    if kind == "lqr":
-        return LinearLoop(name, plant.A, plant.B, C, law.F, keep)
-    p2 = float(np.asarray(plant.system.p2)[0, 0]) or 1.0
-    obs = kalman_observer(plant, decay_rate=BASELINE_RATES[1], V=[1.0, 1.0, p2**2])
-    return LinearLoop(name, plant.A, plant.B, C, law.F, keep, L=obs.L,
-                      A_o=plant.A - obs.L @ C)
-
-
-def _on_full_plant(scenario: Scenario, lp: LinearLoop, plant: Any, mu: float,
-                   damped: bool) -> LinearLoop:
-    """``lp`` on the full Timoshenko plant with rotary inertia ``mu`` (u1 from the state;
-    ``damped``: the matched root damper sqrt(mu) Phi_t(1))."""
-    model = TimoshenkoModel.from_blade(scenario.blade)
-    return full_plant_loop(lp, plant, model_at(model, mu, matched_damper=damped))
-
-
-def _initial(lp: LinearLoop, seed: int = 0) -> np.ndarray:
-    """A seeded random loop state on the d-off states (d = 0): it excites every mode, so
-    that a simulation shows the growth of an unstable mode that smooth initial data would
-    leave at round-off level within the horizon."""
-    s = lp.system()
-    z = np.zeros(s.M.shape[0])
-    z[s.keep] = np.random.default_rng(seed).standard_normal(s.keep.size)
-    return z
+    Returns
+    -------
+    CampaignSpec
+        The spec; its content identifies the atlas's store, so that the same atlas resumes.
+    """
+    grids = sorted(settings.nx, reverse=True)
+    spread, samples, seed = settings.monte_carlo
+    doc = {"name": f"atlas-{scenario.name}", "base": scenario_configuration(scenario),
+           "run": {"kind": "atlas", "loop": "open"},
+           "atlas": {"mismatch": list(settings.mismatch), "t_check": settings.t_check,
+                     "quick": settings.quick, "mc_spread": spread, "mc_samples": samples,
+                     "mc_seed": seed},
+           "axis": [{"key": "atlas.nx", "values": grids},
+                    {"key": "atlas.checks", "values": [nx == grids[0] for nx in grids],
+                     "zip": True},
+                    {"key": "atlas.loop", "values": list(settings.designs)}]}
+    return spec_from_document(doc, canonical_json(doc), "atlas", base=scenario)
 
 
 @dataclass(frozen=True)
-class GridTask:
-    """One task of the atlas: the margins of loop ``name`` on grid ``nx`` and, on the finest
-    grid (``checks``), its simulation cross-checks, saturation and Monte Carlo."""
+class AtlasEntry:
+    """One loop of the atlas: its task's result on each grid, coarsest first."""
 
     name: str
-    nx: int
-    checks: bool
+    grids: tuple[GridResult, ...]
 
+    @property
+    def fine(self) -> GridResult:
+        """The result on the finest grid (the one cross-checked)."""
+        return self.grids[-1]
 
-@dataclass(frozen=True)
-class GridResult:
-    """What a :class:`GridTask` found: the loop's ``rate``, its ``margins`` (all
-    ``UNSTABLE_NOMINAL`` when the ideal loop is unstable), ``saturation`` / ``cross_checks`` /
-    ``monte_carlo`` (the checks task only; None otherwise), its ``log`` lines and the
-    ``seconds`` it took."""
+    def agreement(self, key: str) -> GridAgreement:
+        """Margin ``key`` on the coarsest and the finest grid, compared (5 %).
 
-    task: GridTask
-    rate: float
-    margins: LoopMargins
-    saturation: dict[str, Any] | None
-    cross_checks: dict[str, Any] | None
-    monte_carlo: dict[str, Any] | None
-    log: tuple[str, ...]
-    seconds: float
+        Parameters
+        ----------
+        key : str
+            A margin's name (:mod:`thermobeam.robustness.loop_margins`).
+        """
+        return grid_agreement(self.nx, self.grids[0].margins.get(key),
+                              self.fine.margins.get(key))
 
+    @property
+    def nx(self) -> tuple[int, int]:
+        """The coarsest and the finest grid."""
+        return (self.grids[0].nx, self.fine.nx)
 
-def grid_task(scenario: Scenario, task: GridTask, settings: AtlasSettings) -> GridResult:
-    """Run one :class:`GridTask` (in this process or on a Dask worker: it depends only on its
-    arguments)."""
-    start = time.perf_counter()
-    lines: list[str] = []
+    def saturation_skipped(self, quick: bool) -> str | None:
+        """Why the saturation amplitude was not computed (None: it was).
 
-    def note(msg: str) -> None:  # the task's own clock: its log is printed when it is done
-        lines.append(f"{time.perf_counter() - start:6.1f} s {msg}")
+        Parameters
+        ----------
+        quick : bool
+            Whether the atlas is a quick one (which computes none).
+        """
+        if self.fine.saturation is not None:
+            return None
+        h = self.fine.margins.max_control_period
+        if quick:
+            return "a quick atlas computes none"
+        if self.fine.margins.max_measurement_period is not None:
+            return ("the saturation runs hold the command alone at h*/4, the sampled "
+                    "implementation of the state-feedback loops; this loop samples its "
+                    "measurements too")
+        return f"no bracketed h* to hold the command at h*/4 (h*: {h.status})"
 
-    lp, plant = _loop(scenario, task.name, task.nx, {})
-    r = lp.rate()
-    note(f"rate {r:.5f}")
-    margins = compute_margins(lp, MarginSettings(mismatch=settings.mismatch),
-                              scenario=scenario, plant=plant, log=note)
-    sat = checks = mc = None
-    if task.checks:
-        h = margins.max_control_period
-        if not lp.has_observer and h.found and not settings.quick:
-            sat = _saturation(scenario, lp, plant, h.value / 4, note)
-        stable = r < 0
-        checks = (_cross_checks(lp, margins, settings.t_check, note,
-                                full_plant=(scenario, plant)) if stable else {})
-        if stable and settings.mismatch:
-            mc = _monte_carlo(scenario, lp, plant, settings, note)
-    return GridResult(task, r, margins, sat, checks, mc, tuple(lines),
-                      time.perf_counter() - start)
+    def to_json(self, quick: bool) -> dict[str, Any]:
+        """The loop's entry of ``atlas.json``.
 
-
-def _tasks(settings: AtlasSettings) -> list[GridTask]:
-    """The atlas's tasks, longest first (each loop's checks grid, then the others, finest
-    first): the order a cluster starts them in."""
-    fine = settings.nx[-1]
-    out = [GridTask(name, fine, True) for name in settings.designs]
-    out += [GridTask(name, nx, False) for nx in sorted(settings.nx[:-1], reverse=True)
-            for name in settings.designs]
-    return out
-
-
-def _results(scenario: Scenario, settings: AtlasSettings, tasks: list[GridTask],
-             scheduler: str | None, workers: int | None, log: Callable[[str], None]
-             ) -> list[GridResult]:
-    """Run ``tasks``: here, one after the other (one local worker, no scheduler), or on a
-    Dask cluster (:func:`thermobeam.campaigns.engine.dask_client`); each task's log is printed as it
-    finishes."""
-    def report(res: GridResult) -> None:
-        where = f"{res.task.name} nx={res.task.nx}"
-        for line in res.log:
-            log(f"{where}: {line}")
-        log(f"{where}: done in {res.seconds:.1f} s")
-
-    done: list[GridResult] = []
-    if scheduler is None and workers == 1:
-        for t in tasks:
-            done.append(grid_task(scenario, t, settings))
-            report(done[-1])
-        return done
-    from distributed import as_completed
-
-    with dask_client(scheduler, workers or 1, scheduler_key="--scheduler") as client:
-        futures = [client.submit(grid_task, scenario, t, settings, pure=False,
-                                 priority=len(tasks) - i) for i, t in enumerate(tasks)]
-        try:
-            for f in as_completed(futures, loop=client.loop):
-                done.append(f.result())
-                report(done[-1])
-        finally:
-            client.cancel(futures)
-    return done
-
-
-def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings = AtlasSettings(),
-              *, log: Callable[[str], None] = lambda m: None, overwrite: bool = False,
-              scheduler: str | None = None, workers: int | None = 1) -> dict[str, Any]:
-    """Compute the atlas and write ``atlas.json``, ``report.md``, figures and ``store.zarr``
-    (returns the JSON content).  Its tasks (:class:`GridTask`, one per loop and grid) run
-    here one after the other (``workers=1``, the default), on a local Dask cluster of
-    ``workers`` processes, or on the cluster of ``scheduler``."""
-    start = time.perf_counter()
-    workers = cluster_size(scheduler, workers, scheduler_key="--scheduler",
-                           workers_key="--workers")
-    prepare_output(out_dir, overwrite=overwrite, key="--out")
-    tasks = _tasks(settings)
-    by_task = {r.task: r for r in _results(scenario, settings, tasks, scheduler, workers, log)}
-    atlas: dict[str, Any] = {"scenario": scenario.name, "grids": list(settings.nx),
-                             "quick": settings.quick, "loops": {}, "notes": []}
-    rates_for: dict[str, LoopMargins] = {}
-    margins_for: dict[str, list[LoopMargins]] = {}
-    for name in settings.designs:
-        grids = [by_task[GridTask(name, nx, nx == settings.nx[-1])] for nx in settings.nx]
-        per_grid, rates, last = [g.margins for g in grids], [g.rate for g in grids], grids[-1]
-        entry: dict[str, Any] = {"nominal_rightmost_eigenvalue": rates[-1],
-                                 "nominal_rightmost_eigenvalue_per_grid": rates}
-        fine, coarse = per_grid[-1], per_grid[0]
+        Parameters
+        ----------
+        quick : bool
+            Whether the atlas is a quick one (the saturation's reason).
+        """
+        fine, coarse = self.fine.margins, self.grids[0].margins
+        e: dict[str, Any] = {"nominal_rightmost_eigenvalue": self.fine.rate,
+                             "nominal_rightmost_eigenvalue_per_grid": [g.rate for g in
+                                                                       self.grids]}
         agreement: dict[str, Any] = {}
         details: dict[str, Any] = {}
         for key, m in fine.single():
-            entry[key] = m.to_json()
-            agreement[key] = grid_agreement(settings.nx, coarse.get(key), m).to_dict()
+            e[key] = m.to_json()
+            agreement[key] = self.agreement(key).to_dict()
             details[key] = jsonable(m.to_dict())
         if fine.mismatch_margins:
-            entry["mismatch_margins"] = {mm.parameter: [mm.negative.to_json(),
-                                                        mm.positive.to_json()]
-                                         for mm in fine.mismatch_margins}
+            e["mismatch_margins"] = {mm.parameter: [mm.negative.to_json(),
+                                                    mm.positive.to_json()]
+                                     for mm in fine.mismatch_margins}
             agreement["mismatch_margins"] = {
-                mm.parameter: [grid_agreement(settings.nx, getattr(coarse.mismatch_of(
+                mm.parameter: [grid_agreement(self.nx, getattr(coarse.mismatch_of(
                     mm.parameter), side, None), getattr(mm, side)).to_dict()
                     for side in ("negative", "positive")] for mm in fine.mismatch_margins}
             details["mismatch_margins"] = [[jsonable(mm.negative.to_dict()),
                                             jsonable(mm.positive.to_dict())]
                                            for mm in fine.mismatch_margins]
-        entry["saturation_amplitude"] = None
-        entry["saturation"] = {"skipped": "no stable sampled implementation"}
-        if last.saturation is not None:
-            entry["saturation_amplitude"] = last.saturation["amplitude"]
-            entry["saturation"] = last.saturation
-        entry["grid_agreement"] = agreement
-        entry["details"] = details
-        entry["cross_checks"] = last.cross_checks
-        if last.monte_carlo is not None:
-            entry["monte_carlo"] = last.monte_carlo
-        entry["task_seconds"] = [g.seconds for g in grids]
-        rates_for[name] = fine
-        margins_for[name] = per_grid
-        atlas["loops"][name] = entry
-    atlas["notes"].append(
-        "saturation_amplitude needs a stable held implementation of the command: it is "
-        "computed for the state-feedback loops (not with --quick); the output-feedback "
-        "loops' held implementations are stable only below periods too small to simulate.")
+        skipped = self.saturation_skipped(quick)
+        e["saturation_amplitude"] = (None if skipped is not None
+                                     else self.fine.saturation["amplitude"])
+        e["saturation"] = {"skipped": skipped} if skipped is not None else self.fine.saturation
+        e["grid_agreement"] = agreement
+        e["details"] = details
+        e["cross_checks"] = self.fine.cross_checks
+        if self.fine.monte_carlo is not None:
+            e["monte_carlo"] = self.fine.monte_carlo
+        e["task_seconds"] = [g.seconds for g in self.grids]
+        return jsonable(e)
+
+
+def _out_dir(out_dir: str | Path, overwrite: bool) -> tuple[Path, bool]:
+    """The atlas's directory and whether it resumes: absent or empty (new), holding only an
+    unfinished atlas's store (resumed), or anything else only with ``overwrite`` (emptied
+    first: the atlas starts over)."""
+    out = prepare_output(out_dir, overwrite=True, key="--out")  # the checks but emptiness
+    own = {STORE, lock_path(out / STORE).name}
+    present = {p.name for p in out.iterdir()} if out.exists() else set()
+    if not present:
+        return out, False
+    if overwrite:
+        for name in present:
+            target = out / name
+            shutil.rmtree(target) if target.is_dir() else target.unlink()
+        return out, False
+    if "atlas.json" in present:
+        raise ParameterError("--out", "holds a finished atlas: pass --overwrite to replace it",
+                             str(out_dir))
+    if not present <= own:
+        raise ParameterError("--out", "is a non-empty directory that is not an unfinished "
+                             "atlas: pass --overwrite to replace it", str(out_dir))
+    return out, True
+
+
+def _stored_results(store: Path) -> list[GridResult]:
+    """Every finished task of the atlas's store, in case order."""
+    import xarray as xr
+
+    with xr.open_zarr(store) as ds:
+        status = ds["status"].values
+        texts = ds["result_json"].values
+        errors = ds["error"].values
+    failed = [f"case {i}: {errors[i]}" for i in range(status.size) if status[i] != "done"]
+    if failed:
+        raise ThermobeamError(f"atlas: {len(failed)} of {status.size} tasks did not finish "
+                              f"({'; '.join(failed[:3])}); the store {store} keeps the others: "
+                              "run the same command again to retry them")
+    return [GridResult.from_json(str(t)) for t in texts]
+
+
+def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings = AtlasSettings(),
+              *, log: Callable[[str], None] = lambda m: None, overwrite: bool = False,
+              scheduler: str | None = None, workers: int | None = 1) -> dict[str, Any]:
+    """Compute the atlas and write ``atlas.json``, ``report.md`` and figures beside its
+    campaign store ``store.zarr`` (module docstring).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (a slender plant).
+    out_dir : str or pathlib.Path
+        The atlas's directory: new, or an unfinished atlas of the same scenario and settings
+        (resumed: the finished tasks are not recomputed).
+    settings : AtlasSettings
+        Grids, loops, mismatched parameters, checks and Monte Carlo.
+    log : callable
+        Receives progress lines: each task's log when the atlas is written.
+    overwrite : bool
+        Start over in a directory that holds anything (a finished atlas included).
+    scheduler : str, optional
+        Address of a running Dask scheduler whose workers run the tasks.
+    workers : int, optional
+        Worker processes of the local Dask cluster (default 1).
+
+    Returns
+    -------
+    dict
+        The content of ``atlas.json``.
+    """
+    start = time.perf_counter()
+    workers = cluster_size(scheduler, workers, scheduler_key="--scheduler",
+                           workers_key="--workers")
+    spec = atlas_spec(scenario, settings)
+    out, resumed = _out_dir(out_dir, overwrite)
+    store = out / STORE
+    log(f"{'resuming' if resumed else 'running'} the atlas's {spec.n_cases} tasks in {store}")
+    summary = run_campaign(spec, store, scheduler=scheduler, workers=workers, progress=False,
+                           names=ArgumentNames("--out", "--scheduler", "--workers"), warn=log)
+    results = _stored_results(store)
+    for r in results:
+        for line in r.log:
+            log(f"{r.name} nx={r.nx}: {line}")
+    by_task = {(r.name, r.nx): r for r in results}
+    entries = [AtlasEntry(name, tuple(by_task[(name, nx)] for nx in sorted(settings.nx)))
+               for name in settings.designs]
+    atlas: dict[str, Any] = {"scenario": scenario.name, "grids": list(settings.nx),
+                             "quick": settings.quick,
+                             "loops": {e.name: e.to_json(settings.quick) for e in entries},
+                             "notes": [f"{e.name}: no saturation_amplitude: "
+                                       f"{e.saturation_skipped(settings.quick)}."
+                                       for e in entries
+                                       if e.saturation_skipped(settings.quick) is not None]}
     diagnostics = _diagnostics(scenario)
     atlas["diagnostic"] = {plant: d.to_dict() for plant, d in diagnostics.items()}
+    atlas["blade_mu"] = None if scenario.blade is None else scenario.blade.mu_phys
     atlas["workers"] = workers
     atlas["scheduler"] = scheduler
+    atlas["tasks_computed"] = summary.computed
+    atlas["tasks_resumed"] = summary.skipped
     atlas["wall_time_s"] = time.perf_counter() - start
-    with RunDirectory(out_dir, overwrite=overwrite, key="--out") as run:
-        atomic_write_text(run.path / "atlas.json", json.dumps(jsonable(atlas), indent=2))
-        figures = _figures(run.path, atlas, rates_for)
-        # Zarr format 2, as the campaign store (its string arrays have a stable encoding)
-        _store(atlas, margins_for, settings).to_zarr(run.path / "store.zarr", mode="w",
-                                                       zarr_format=2, consolidated=True,
-                                                       write_empty_chunks=True)
-        # every array's digest, as stored: `thermobeam campaign --verify DIR` checks them
-        seal_arrays(run.path / "store.zarr")
-        atomic_write_text(run.path / "report.md", _report(atlas, figures, diagnostics))
+    figures = _figures(out, atlas, {e.name: e.fine.margins for e in entries})
+    atomic_write_text(out / "report.md", _report(atlas, figures, diagnostics))
+    atomic_write_text(out / "atlas.json", json.dumps(jsonable(atlas), indent=2))  # last: done
     return atlas
 
 
@@ -360,184 +315,6 @@ def _diagnostics(scenario: Scenario) -> dict[str, Diagnostic]:
                                                  "root_damping": 0.0}})
         if other == "timoshenko" or alt.blade.damping.loss_factor == 0:
             out[other] = diagnose(alt)
-    return out
-
-
-def _initial_state(scenario: Scenario, plant: Any) -> np.ndarray:
-    """The scenario's initial data on ``plant`` with d = 0 (the margins are of the d-off
-    loop)."""
-    ini = scenario.initial_values()
-    return plant.initial_state(ini["xi0"], ini["eta0"], ini["u0"], ini["z0"], ini["X0"],
-                               0 * np.asarray(ini["d0"], dtype=float))
-
-
-def _store(atlas: dict[str, Any], margins_for: dict[str, list[LoopMargins]],
-           settings: AtlasSettings):
-    """The atlas as one xarray Dataset (``DIR/store.zarr``): every margin per ``loop`` and
-    ``grid`` (its value, NaN where not bracketed, with ``<name>_status``, ``_lower``,
-    ``_upper``: :meth:`Margin.stored`), the mismatch margins per ``parameter`` and ``sign``,
-    and the Monte Carlo samples per ``loop`` and ``sample`` (each parameter's delta, the rate,
-    peak |X|, peak |U|).  Names as in ``atlas.json``."""
-    import xarray as xr
-
-    loops, grids = list(margins_for), list(settings.nx)
-    keys = sorted({k for pg in margins_for.values() for m in pg for k, _ in m.single()})
-    params = list(settings.mismatch)
-    shape = (len(loops), len(grids))
-    data: dict[str, Any] = {}
-    for k in keys:
-        cols = {suffix: np.full(shape, np.nan, dtype=float if kind is float else object)
-                for suffix, _, kind in Margin.STORED}
-        for i, name in enumerate(loops):
-            for j, m in enumerate(margins_for[name]):
-                for suffix, v in Margin.stored(m.get(k)).items():
-                    cols[suffix][i, j] = v
-        for suffix, arr in cols.items():
-            data[k + suffix] = (("loop", "grid"), arr)
-    mm = np.full(shape + (len(params), 2), np.nan)
-    for i, name in enumerate(loops):
-        for j, m in enumerate(margins_for[name]):
-            for pair in m.mismatch_margins:
-                for side, b in enumerate((pair.negative, pair.positive)):
-                    mm[i, j, params.index(pair.parameter), side] = Margin.stored(b)[""]
-    data["mismatch_margin"] = (("loop", "grid", "parameter", "sign"), mm)
-    data["nominal_rightmost_eigenvalue"] = (("loop", "grid"), np.array(
-        [atlas["loops"][n]["nominal_rightmost_eigenvalue_per_grid"] for n in loops]))
-    n = settings.monte_carlo[1]
-    mc = {k: np.full((len(loops), n), np.nan) for k in ("rate", "X_peak", "U_peak")}
-    deltas = np.full((len(loops), n, len(params)), np.nan)
-    for i, name in enumerate(loops):
-        s = atlas["loops"][name].get("monte_carlo", {}).get("samples")
-        if s:
-            mc["rate"][i], mc["X_peak"][i], mc["U_peak"][i] = (s["rates"], s["X_peaks"],
-                                                              s["U_peaks"])
-            deltas[i] = np.asarray(s["deltas"])
-    for k, v in mc.items():
-        data[f"monte_carlo_{k}"] = (("loop", "sample"), v)
-    data["monte_carlo_delta"] = (("loop", "sample", "parameter"), deltas)
-    ds = xr.Dataset(data, coords={"loop": loops, "grid": grids, "parameter": params,
-                                  "sign": [-1, 1], "sample": np.arange(n)})
-    ds.attrs.update(scenario=atlas["scenario"], quick=int(atlas["quick"]),
-                    atlas_json="atlas.json", wall_time_s=float(atlas["wall_time_s"]))
-    return ds
-
-
-def _saturation(scenario: Scenario, lp: LinearLoop, plant: Any, period: float,
-                log: Callable[[str], None], t_final: float = 10.0) -> dict[str, Any]:
-    """The largest multiple of the scenario's initial data (d = 0) that the state feedback,
-    its command held at ``period`` (h*/4) and limited to half the unsaturated peak |U|,
-    brings to rest within ``t_final``; the limit also as a disk torque in N m."""
-    z0 = _initial_state(scenario, plant)
-    impl = Implementation(control_period=period)
-    peak = float(np.abs(simulate_loop(lp, impl, z0, t_final).U).max())
-    u_max = 0.5 * peak
-    res = saturation_amplitude(lp, impl, z0, u_max, t_final, start=0.5, rtol=0.05)
-    out = {"amplitude": res.amplitude, "status": res.status, "u_max": u_max,
-           "unsaturated_peak_U": peak, "control_period": period, "t_final": t_final,
-           "tried": [list(a) for a in res.amplitudes]}
-    if scenario.blade is not None:
-        b = scenario.blade
-        # U_g = U / J and U = 2 (tau_m + c omega_d) (st3), so a bound u_max on U_g bounds the
-        # disk torque by u_max J* omega0*^2 / 2 N m (omega_d = 0, the paper's scenario).
-        out["u_max_Nm"] = 0.5 * u_max * b.params.J * b.omega0**2
-    log(f"  saturation: amplitude {res.amplitude} at u_max = {u_max:.4g}")
-    return out
-
-
-def _monte_carlo(scenario: Scenario, lp: LinearLoop, plant: Any, settings: AtlasSettings,
-                 log: Callable[[str], None]) -> dict[str, Any]:
-    """Joint mismatch of the atlas's parameters (seeded, uniform in +-spread): the fraction
-    stable and the quartiles of the rate, peak |X| and peak |U| from the scenario's data."""
-    spread, n, seed = settings.monte_carlo
-    S0 = _initial_state(scenario, plant)
-    z0 = np.zeros(lp.system().M.shape[0])
-    z0[:S0.size] = S0
-    X = np.arange(plant.layout.X.start, plant.layout.X.stop)
-    mc = joint_mismatch(lambda d: mismatched_loop(lp, scenario, plant.grid, d),
-                        tuple(settings.mismatch), spread, n, seed, z0=z0, t_final=10.0,
-                        X_index=X)
-
-    def quartiles(v) -> list[float]:
-        v = np.asarray(v, dtype=float)
-        v = v[np.isfinite(v)]
-        return np.quantile(v, [0.0, 0.25, 0.5, 0.75, 1.0]).tolist() if v.size else []
-
-    log(f"  Monte Carlo: {mc.fraction_stable:.2f} of {n} stable at +-{spread:g}")
-    return {"spread": spread, "n": n, "seed": seed, "parameters": list(mc.parameters),
-            "fraction_stable": mc.fraction_stable, "rate_quartiles": quartiles(mc.rates),
-            "X_peak_quartiles": quartiles(mc.X_peaks), "U_peak_quartiles": quartiles(mc.U_peaks),
-            "samples": mc.to_dict()}
-
-
-def _cross_checks(lp: LinearLoop, fine: LoopMargins, t_final: float,
-                  log: Callable[[str], None], full_plant: tuple[Scenario, Any] | None = None
-                  ) -> dict[str, Any]:
-    """Simulations at 0.8x and 1.25x each found margin from a seeded random state, where the
-    work (matrix-vector products x states^2: one per period or per delay, the blocks of
-    :func:`~thermobeam.robustness.loops.simulate_loop`) stays below 2e11 (the others are named
-    with the reason); a slenderness margin on the full plant at 0.8x and 1.25x its mu
-    (``full_plant``: the scenario and the slender plant)."""
-    z0 = _initial(lp)
-    nz = lp.system().M.shape[0]
-    out: dict[str, Any] = {}
-
-    def found(m: Margin | None) -> float | None:
-        return m.value if m is not None and m.found else None
-
-    # The input delay margin by its two methods: one pair of simulations, at 0.8x the smaller
-    # and 1.25x the larger, checks both when they agree within 5 %.
-    pair = [found(fine.get(k)) for k in ("input_delay_margin", "input_delay_margin_spectrum")]
-    shared = (None not in pair and max(pair) / min(pair) <= 1.05)
-    for key, v in fine.single():
-        if shared and key == "input_delay_margin_spectrum":
-            continue
-        value = found(v)
-        if value is None:
-            out[key] = {"skipped": "no bracketed margin to check"}
-            continue
-        if key in SLENDERNESS:
-            def loop_at(mu, d=SLENDERNESS[key], sp=full_plant) -> LinearLoop:
-                return _on_full_plant(sp[0], lp, sp[1], mu, d)
-
-            mid = loop_at(value)
-            c = cross_check(mid, lambda v: Implementation(), value, _initial(mid), t_final,
-                            loop_at=loop_at)
-            log(f"  check {key}: rates {c.below_rate:.3f} at 0.8x, {c.above_rate:.3f} at "
-                "1.25x")
-            out[key] = c.to_dict()
-            continue
-        if "period" in key:
-            which = {"max_control_period": "both" if lp.has_observer else "control",
-                     "max_measurement_period": "measurement",
-                     "max_control_only_period": "control"}[key]
-
-            def impl_at(h, which=which) -> Implementation:
-                return period_implementation(which, h)
-            products = t_final / (0.8 * value)  # a step per period
-        else:
-            channel = "measurement" if key.startswith("measurement") else "input"
-
-            def impl_at(tau, channel=channel) -> Implementation:
-                return delay_implementation(channel, tau, 24)
-            products = t_final / (0.8 * value)  # a block of steps per delay
-        if products * nz**2 > 2e11:
-            out[key] = {"skipped": f"a simulation would need {products:.2g} products with "
-                        f"the {nz}-state loop's matrix"}
-            if shared and key == "input_delay_margin":
-                out["input_delay_margin_spectrum"] = out[key]
-            continue
-        if shared and key == "input_delay_margin":
-            c = cross_check(lp, impl_at, min(pair), z0, t_final,
-                            factors=(0.8, 1.25 * max(pair) / min(pair)))
-            log(f"  check input delay margins (both methods): rates {c.below_rate:.3f} at "
-                f"{c.below:.4g}, {c.above_rate:.3f} at {c.above:.4g}")
-            out[key] = c.to_dict()
-            out["input_delay_margin_spectrum"] = {**c.to_dict(),
-                                                  "shared_with": "input_delay_margin"}
-            continue
-        c = cross_check(lp, impl_at, value, z0, t_final)
-        log(f"  check {key}: rates {c.below_rate:.3f} at 0.8x, {c.above_rate:.3f} at 1.25x")
-        out[key] = c.to_dict()
     return out
 
 
@@ -650,7 +427,8 @@ def _report(atlas: dict[str, Any], figures: list[str],
     if any(k in e for e in atlas["loops"].values() for k in SLENDERNESS):
         lines += ["", "## Slenderness: the loop on the full Timoshenko plant", "",
                   "The largest rotary inertia mu with the loop stable on the full plant "
-                  "(searched from 1e-12; the blade's mu is 0.343), with the paper's root "
+                  f"(searched from 1e-12; the blade's mu is {atlas['blade_mu']:.3g}), with the "
+                  "paper's root "
                   "moment and with the matched root damper (docs/timoshenko.md).  Below "
                   "mu = 1e-4 the grids do not resolve the rotation branch of the undamped "
                   "plant, so a bound below that is not a converged number.", "",
@@ -687,4 +465,5 @@ def _report(atlas: dict[str, Any], figures: list[str],
     return "\n".join(lines)
 
 
-__all__ = ["DESIGNS", "SEARCH_FROM", "AtlasSettings", "run_atlas"]
+__all__ = ["DESIGNS", "SEARCH_FROM", "AtlasEntry", "AtlasSettings", "atlas_spec",
+           "run_atlas"]

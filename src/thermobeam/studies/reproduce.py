@@ -193,7 +193,18 @@ def _machine() -> dict[str, str]:
 
 def d0_scenario(scenario: Scenario) -> Scenario:
     """The scenario without disturbance: d(0) = 0 (the observer still starts at d_hat(0) =
-    d(0) + offset, so it has an error to remove)."""
+    d(0) + offset, so it has an error to remove).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+
+    Returns
+    -------
+    Scenario
+        The same with ``initial.d0`` zero, named ``"<name> (d = 0)"``.
+    """
     m = scenario.system.m
     return replace(scenario, name=scenario.name + " (d = 0)",
                    initial=replace(scenario.initial, d0=tuple([0.0] * m)))
@@ -214,6 +225,25 @@ def reproduce(
     directory published as a whole at the end (:class:`~thermobeam.io.output.RunDirectory`): an
     interrupted or failed reproduce leaves an earlier run in ``out_dir`` intact, or else the
     finished runs marked incomplete (``status.json``).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (its ``[model] kind`` picks the slender or the full Timoshenko plant).
+    out_dir : str or pathlib.Path
+        The output directory.
+    settings : ReproduceSettings
+        Horizons, cadence, grid (``nx``: None keeps the scenario's), the design study and
+        the figures.
+    log : callable, optional
+        Called with one line per step (None: silent).
+    overwrite : bool
+        Whether a non-empty ``out_dir`` is replaced.
+
+    Returns
+    -------
+    Reproduction
+        The runs, the output-feedback design, the summary and the files written.
     """
     # The files' history names this call unless a command line is already recorded.
     with provenance.invoked_as(provenance.invocation("thermobeam.studies.reproduce.reproduce")):

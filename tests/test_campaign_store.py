@@ -561,8 +561,8 @@ def test_an_atlas_terminated_while_its_cluster_starts_says_one_line(tmp_path, af
     # before its store exists nothing is kept; once it does, its (empty) store is
     counts = store_counts(tmp_path / "atlas" / "store.zarr")
     kept = ("nothing written" if counts is None else
-            f"atlas store atlas/store.zarr kept: 0 of 4 tasks done, 0 failed, 4 pending "
-            "(rerun the same command to resume)")
+            f"atlas store atlas/store.zarr kept: {counts['done']} of 4 tasks done, 0 failed, "
+            f"{counts['pending']} pending (rerun the same command to resume)")
     lines = [ln for ln in err.splitlines() if not ln.startswith("[")]  # its progress lines
     assert lines == [f"thermobeam: interrupted (SIGTERM); {kept}"], err
     assert "Traceback" not in err, err

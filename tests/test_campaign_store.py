@@ -480,7 +480,8 @@ def test_an_atlas_on_its_local_cluster_stops_within_2_s_without_tracebacks(tmp_p
         None, after=12.0)
     print(f"atlas SIGTERM: {seconds:.2f} s from the signal to the exit")
     assert status == 143 and seconds < 5.0
-    lines = [ln for ln in err.splitlines() if not ln.startswith("[")]  # its progress lines
+    lines = [ln for ln in err.splitlines()  # without its progress lines and bar
+             if not ln.startswith("[") and "campaign atlas-" not in ln and ln.strip()]
     assert "Traceback" not in err and "Warning" not in err, err
     # what it kept is its store of tasks, which the same command resumes
     counts = store_counts(tmp_path / "atlas" / "store.zarr")
@@ -563,7 +564,8 @@ def test_an_atlas_terminated_while_its_cluster_starts_says_one_line(tmp_path, af
     kept = ("nothing written" if counts is None else
             f"atlas store atlas/store.zarr kept: {counts['done']} of 4 tasks done, 0 failed, "
             f"{counts['pending']} pending (rerun the same command to resume)")
-    lines = [ln for ln in err.splitlines() if not ln.startswith("[")]  # its progress lines
+    lines = [ln for ln in err.splitlines()  # without its progress lines and bar
+             if not ln.startswith("[") and "campaign atlas-" not in ln and ln.strip()]
     assert lines == [f"thermobeam: interrupted (SIGTERM); {kept}"], err
     assert "Traceback" not in err, err
 

@@ -704,13 +704,12 @@ LAZY_SCENARIOS = 1_000
 class _Lazy:
     """What a lazy build keeps to make its cases: the distinct run settings (or their errors)
     and each case's number among them, each case's group (the cases of one scenario and loop,
-    which share one design; -1: refused before any work), the number of distinct scenarios,
-    and the scenarios it built (the base and each value checked alone)."""
+    which share one design; -1: refused before any work), and the scenarios it built (the
+    base and each value checked alone)."""
 
     settings: tuple[Any, ...]
     settings_of: np.ndarray
     group_of: np.ndarray
-    distinct: int
     scenarios: tuple[Scenario, ...]
 
 
@@ -1254,7 +1253,7 @@ def _build_lazy(spec: CampaignSpec, scenario_parts: Sequence[_Part],
     group = _codes(positions, scenario_parts) * max(1, len(loops)) + loop_of
     group_of = np.full(n, -1, dtype=np.int64)
     group_of[runnable] = np.unique(group[runnable], return_inverse=True)[1].reshape(-1)
-    lazy = _Lazy(tuple(settings), settings_of, group_of, distinct, tuple(scenarios))
+    lazy = _Lazy(tuple(settings), settings_of, group_of, tuple(scenarios))
     template_of = np.full(n, -1, dtype=np.int64)
     built = CampaignCases(spec, positions, (), template_of, {}, lazy)
     refused = _refused(built, np.flatnonzero(~runnable), lambda i: errors[int(error_of[i])],

@@ -52,7 +52,8 @@ def run(args) -> int:
         start = len(journal)
         try:
             atlas = run_atlas(scenario, args.out, settings, log=log, overwrite=args.overwrite,
-                              scheduler=args.scheduler, workers=args.workers)
+                              scheduler=args.scheduler, workers=args.workers,
+                              progress=not args.quiet)
         except KeyboardInterrupt:
             del journal[start:]
             if Path(store).exists():
@@ -98,6 +99,6 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
                         "grids (default 2)")
     p.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://HOST:PORT) "
                                        "whose workers run them instead")
-    p.add_argument("--quiet", action="store_true", help="no progress messages")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or messages")
     p.set_defaults(func=run)
     return p

@@ -178,25 +178,21 @@ class DigitalRun:
                 atomic_write_text(d / "summary.json", json.dumps(doc, indent=2) + "\n")]
 
 
-def digital_settings(scenario: Any, *, period: float | None = None,
-                     input_delay: float | None = None,
+def digital_settings(*, period: float | None = None, input_delay: float | None = None,
                      measurement_delay: float | None = None) -> rb.RobustSettings:
     """The robust design's settings for a run.
 
-    The defaults (h = 0.1, delta_u = delta_y = 0.05), with the given clock values instead
-    (each checked, named by its flag).
+    The defaults of :class:`~thermobeam.digital.robust.RobustSettings` (h = 0.1,
+    delta_u = delta_y = 0.05), with the given clock values instead, each checked.
 
     Parameters
     ----------
-    scenario : Scenario
-        The scenario of the run; not read (the settings start from the defaults of
-        :class:`~thermobeam.digital.robust.RobustSettings`).
     period : float, optional
-        The control period h > 0 (time units 1/omega0; flag ``--control-period``).
+        The control period h > 0 (time units 1/omega0).
     input_delay : float, optional
-        delta_u in [0, h] (flag ``--input-delay``).
+        delta_u in [0, h].
     measurement_delay : float, optional
-        delta_y in [0, h] (flag ``--measurement-delay``).
+        delta_y in [0, h].
 
     Returns
     -------
@@ -206,23 +202,20 @@ def digital_settings(scenario: Any, *, period: float | None = None,
     Raises
     ------
     ParameterError
-        Naming the flag, for a value out of range or a delay above the period.
+        Naming the parameter, for a value out of range or a delay above the period.
     """
     base = rb.RobustSettings()
-    given = {"period": ("--control-period", period), "input_delay": ("--input-delay",
-                                                                    input_delay),
-             "measurement_delay": ("--measurement-delay", measurement_delay)}
-    values = {}
-    for name, (flag, v) in given.items():
-        if v is not None:
-            values[name] = check.real(flag, v, positive=name == "period",
-                                      nonnegative=name != "period")
+    given = {"period": period, "input_delay": input_delay,
+             "measurement_delay": measurement_delay}
+    values = {name: check.real(name, v, positive=name == "period",
+                               nonnegative=name != "period")
+              for name, v in given.items() if v is not None}
     h = values.get("period", base.period)
     for name in ("input_delay", "measurement_delay"):
         v = values.get(name, getattr(base, name))
         if v > h:
-            raise ParameterError(given[name][0], f"must be <= the control period {h:g} (the "
-                                 "digital model holds one period of memory)", v)
+            raise ParameterError(name, f"must be <= the control period {h:g} (the digital "
+                                 "model holds one period of memory)", v)
     return replace(base, **values)
 
 
@@ -245,7 +238,7 @@ def run_digital(scenario: Any, settings: rb.RobustSettings | None = None, *,
     DigitalRun
     """
     start = time.perf_counter()
-    settings = digital_settings(scenario) if settings is None else settings
+    settings = digital_settings() if settings is None else settings
     if scenario.blade is None or scenario.blade.damping.loss_factor <= 0:
         raise ParameterError("[damping] loss_factor", "must be > 0 for the robust digital "
                              "controller (its plant is the Kelvin-Voigt one; without it no "

@@ -23,7 +23,8 @@ def jsonable(obj: Any) -> Any:
     Parameters
     ----------
     obj : Any
-        A dataclass instance (field by field), dict (keys as strings), list, tuple, numpy
+        A :class:`Record` (its ``to_dict()``), another dataclass instance (field by
+        field), dict (keys as strings), list, tuple, numpy
         array or scalar, complex number, callable (by its ``__name__``) or plain value; nested
         values are converted alike.
 
@@ -32,9 +33,10 @@ def jsonable(obj: Any) -> Any:
     Any
         The JSON data: complex numbers as ``{"real": ..., "imag": ...}``, NaN and inf as None.
     """
+    if isinstance(obj, Record):  # its own JSON form, wherever it is nested
+        return obj.to_dict()
     if is_dataclass(obj) and not isinstance(obj, type):
-        # Field by field (not dataclasses.asdict): asdict deep-copies every value first.
-        return {f.name: jsonable(getattr(obj, f.name)) for f in fields(obj)}
+        return _by_field(obj)
     if isinstance(obj, dict):
         return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
@@ -52,9 +54,17 @@ def jsonable(obj: Any) -> Any:
     return obj
 
 
+def _by_field(obj: Any) -> dict[str, Any]:
+    # Field by field (not dataclasses.asdict): asdict deep-copies every value first.
+    return {f.name: jsonable(getattr(obj, f.name)) for f in fields(obj)}
+
+
 class Record:
-    """Mixin of the typed records: ``to_dict()``, their JSON form."""
+    """Mixin of the typed records: ``to_dict()``, their JSON form, which :func:`jsonable`
+    uses wherever the record is nested (a record may override it, e.g. to leave out parts it
+    does not have)."""
 
     def to_dict(self) -> dict[str, Any]:
-        """The record as plain JSON data, nested like the record (:func:`jsonable`)."""
-        return jsonable(self)
+        """The record as plain JSON data, field by field, nested like the record
+        (:func:`jsonable`)."""
+        return _by_field(self)

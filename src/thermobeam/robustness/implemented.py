@@ -22,22 +22,21 @@ The outputs come every ``dt_out`` like an ideal run's, so the propagator's step 
 :func:`simulate_full_plant`): the same path with the slender design's loop put on the full
 plant of the scenario's ``[model]`` (:func:`thermobeam.robustness.full_plant.full_plant_loop`; the
 open loop is the full plant alone, U = 0), ideal or implemented.  Its loop state is ``z = [P; e]``
-with P the full state; :class:`FullPlantResults` holds the slender variables of P (``Pi P``: xi,
-eta, u, z, X, d under their usual names), the full model's energies (rotary kinetic included,
-:class:`~thermobeam.plant.timoshenko_energy.TimoshenkoEnergy`) and :class:`ModelRecord`
-(``summary.json``'s ``"model"``: mu, root damping, u1 source, the rightmost eigenvalue of the loop
-on the full plant).
+with P the full state; its :class:`~thermobeam.runs.results.Results` hold the slender variables
+of P (``Pi P``: xi, eta, u, z, X, d under their usual names) and, in ``full_plant``
+(:class:`~thermobeam.runs.results.FullPlantRun`), the full model's energies (rotary kinetic
+included, :class:`~thermobeam.plant.timoshenko_energy.TimoshenkoEnergy`) and its
+:class:`~thermobeam.runs.results.ModelRecord` (``summary.json``'s ``"model"``: mu, root damping,
+u1 source, the rightmost eigenvalue of the loop on the full plant).
 """
 
 from __future__ import annotations
 
-import json
 import math
 import time
 import warnings
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from fractions import Fraction
-from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -52,7 +51,6 @@ from thermobeam._core.resources import (
 from thermobeam._core.validation import one_of, real
 from thermobeam.design.observer import measurement_map
 from thermobeam.errors import ParameterError, SimulationBlowUp
-from thermobeam.io.records import Record, jsonable
 from thermobeam.numerics.resolution import grid_warnings
 from thermobeam.numerics.simulate import (
     COMMON_OPTIONS,
@@ -60,19 +58,14 @@ from thermobeam.numerics.simulate import (
     Trajectory,
     output_times,
 )
-from thermobeam.plant.physics import Reconstruction
 from thermobeam.plant.timoshenko import (
-    KelvinVoigtPlant,
     TimoshenkoModel,
-    TimoshenkoPlant,
     full_timoshenko_plant,
     slender_u1_row,
 )
-from thermobeam.plant.timoshenko_energy import TimoshenkoEnergy
 from thermobeam.robustness.full_plant import full_plant_loop, full_state_from_slender
 from thermobeam.robustness.loops import Implementation, LinearLoop, simulate_loop
-from thermobeam.runs import provenance
-from thermobeam.runs.results import Results, RunSummary
+from thermobeam.runs.results import FullPlantRun, ImplementationRecord, ModelRecord, Results
 from thermobeam.runs.run import LoopDesign, design_loop, initial_loop_state, plant_trajectory
 from thermobeam.runs.scenario import Scenario
 
@@ -81,65 +74,6 @@ from thermobeam.runs.scenario import Scenario
 MAX_REFINEMENT = 100
 #: At most this many exact steps in one run (each a dense matrix-vector product).
 MAX_STEPS = 10_000_000
-
-
-@dataclass(frozen=True)
-class ImplementationRecord(Record):
-    """How the law was implemented and what it did (``summary.json``'s ``"implementation"``).
-
-    ``control_period``: the command held (zero-order hold) for this period, the state (state
-    feedback) or the three measurements (output feedback) sampled at the same clock;
-    ``measurement_period``: the measurements sampled at that clock (None for state feedback);
-    ``input_delay``, ``measurement_delay``: the delays (0: none); ``u_max``: the limit
-    ``|U_g| <= u_max`` of the applied input (None: none) and ``u_max_Nm`` the same limit as
-    the blade's disk torque ``J* omega0*^2 U_g / 2`` in N m (:func:`input_unit_Nm`);
-    ``step``: the exact propagator's step; ``saturated_fraction``: of the control updates,
-    those clipped; ``rate_fit``: the fitted exponential rate (1/time, negative: decaying) of
-    ``loop_state_norm`` = ||z|| on the d-off states over the second half of the run (after a
-    blow-up: the mean growth rate up to it); ``loop_rate``: the exponential rate of the
-    linear loop under this implementation, without the limit
-    (:meth:`thermobeam.robustness.loops.LinearLoop.rate`: log(spectral radius)/h of the one-period
-    map, or the rightmost root of the delay-line discretisation), a computation independent of the
-    time stepping; ``blew_up``: the run stopped at the blow-up threshold.
-    """
-
-    control_period: float | None
-    measurement_period: float | None
-    input_delay: float
-    measurement_delay: float
-    u_max: float | None
-    u_max_Nm: float | None
-    step: float
-    saturated_fraction: float
-    rate_fit: float
-    loop_rate: float
-    blew_up: bool
-
-
-@dataclass(frozen=True, kw_only=True)
-class ImplementedRunSummary(RunSummary):
-    """:class:`~thermobeam.runs.results.RunSummary` with the ``implementation`` of the run."""
-
-    implementation: ImplementationRecord
-
-
-@dataclass(kw_only=True)
-class ImplementedResults(Results):
-    """:class:`~thermobeam.runs.results.Results` of an implemented loop: the trajectory's ``U`` is
-    the input the plant received; ``implementation`` is what the summary adds."""
-
-    implementation: ImplementationRecord
-
-    @cached_property
-    def summary(self) -> ImplementedRunSummary:
-        base = Results.summary.func(self)
-        return ImplementedRunSummary(**{f.name: getattr(base, f.name) for f in fields(base)},
-                                     implementation=self.implementation)
-
-    def _attributes(self) -> dict[str, Any]:
-        attrs = super()._attributes()
-        attrs["implementation_json"] = json.dumps(jsonable(self.implementation))
-        return attrs
 
 
 def input_unit_Nm(scenario: Scenario) -> float | None:
@@ -318,7 +252,7 @@ def check_implemented(scenario: Scenario, loop: str, impl: Implementation,
 
 
 def simulate_implemented(scenario: Scenario, loop: str, impl: Implementation, *,
-                         u_max: float | None = None) -> ImplementedResults:
+                         u_max: float | None = None) -> Results:
     """Simulate the ``loop`` of ``scenario`` (``'state-feedback'`` or ``'output-feedback'``,
     designed from ``scenario.design`` as an ideal run's) under ``impl``, the applied
     input limited to ``|U_g| <= u_max`` (needs ``impl.control_period``), from the scenario's
@@ -345,7 +279,8 @@ def simulate_implemented(scenario: Scenario, loop: str, impl: Implementation, *,
 
     Returns
     -------
-    ImplementedResults
+    Results
+        With its ``implementation`` (:class:`~thermobeam.runs.results.ImplementationRecord`).
     """
     step = check_implemented(scenario, loop, impl, u_max)
     sim = scenario.simulation
@@ -361,13 +296,11 @@ def simulate_implemented(scenario: Scenario, loop: str, impl: Implementation, *,
     run = _run_loop(lp, impl, initial_loop_state(scenario, design), sim, step, u_max)
     record = _implementation_record(scenario, impl, u_max, step, run, lp.rate(impl))
     traj, extra = _design_trajectory(scenario, design, impl, run, used, step, run.z)
-    res = ImplementedResults(scenario=scenario, design=design, trajectory=traj,
-                             simulation_time_s=run.seconds,
-                             total_time_s=time.perf_counter() - start,
-                             grid_warnings=_grid_warnings(design, scenario, loop),
-                             extra_data=extra,
-                             error=None if run.blow_up is None else str(run.blow_up),
-                             implementation=record)
+    res = Results(scenario=scenario, design=design, trajectory=traj,
+                  simulation_time_s=run.seconds, total_time_s=time.perf_counter() - start,
+                  grid_warnings=_grid_warnings(design, scenario, loop), extra_data=extra,
+                  error=None if run.blow_up is None else str(run.blow_up),
+                  implementation=record)
     if run.blow_up is not None:
         run.blow_up.results = res
         raise run.blow_up
@@ -456,113 +389,6 @@ def _grid_warnings(design: LoopDesign, scenario: Scenario, loop: str) -> tuple[s
 
 # --- the full Timoshenko plant under the slender design (--model timoshenko) ------------------
 
-@dataclass(frozen=True)
-class ModelRecord(Record):
-    """The plant a full-model run simulated (``summary.json``'s ``"model"``, results.nc's
-    ``model_json``), dimensionless in the scenario's time scale.
-
-    ``kind``: ``"timoshenko"``; ``mu``: the rotary inertia rho I used and ``mu_physical`` the
-    blade's own (:attr:`~thermobeam.model.blade.Blade.mu_phys`); ``root_damping``: K of the root
-    damper, Phi_x(1) = u1 - K Phi_t(1); ``u1_source``: the paper's root moment u1 computed
-    from the true state or from the observer's estimate; ``rightmost_eigenvalue``: the
-    refined rightmost eigenvalue (1/time) of the continuous loop on the full plant with d off,
-    its exponential rate (``design.spectrum`` is the design's own, on the slender plant).
-    """
-
-    kind: str
-    mu: float
-    mu_physical: float
-    root_damping: float
-    u1_source: str
-    rightmost_eigenvalue: float
-
-
-@dataclass(frozen=True, kw_only=True)
-class FullPlantRunSummary(ImplementedRunSummary):
-    """:class:`ImplementedRunSummary` of a run on the full plant, with its ``model``."""
-
-    model: ModelRecord
-
-
-@dataclass(kw_only=True)
-class FullPlantResults(ImplementedResults):
-    """A run of the slender design on the full Timoshenko plant (:func:`simulate_full_plant`).
-
-    The trajectory holds the slender variables of the full state P, ``S = Pi P``
-    (:meth:`~thermobeam.plant.timoshenko.TimoshenkoPlant.slender_projection`: xi, eta, u, z, X, d
-    keep their names and meaning), the observer error ``e = S_hat - Pi P`` and the input the
-    plant received; ``full_states`` are P and ``full_rates`` dP/dt at the output times,
-    ``u1`` the root moment the plant received (dimensionless).  The energy series are the
-    full model's (:class:`~thermobeam.plant.timoshenko_energy.TimoshenkoEnergy`, rotary kinetic
-    included), as are ``Phi``, ``shear_strain`` and ``root_moment``; the slender model's power
-    balance (``power_total``, ``P_*``) and thermal pairing ``E_thermal`` do not hold for this
-    plant and are left out.  With u1 from the estimate, the fields' values at the root node
-    (where p(1) follows from u1) are those of u1 of the true state, as the plant's field maps
-    give them; ``root_moment`` uses the u1 the plant received.
-    """
-
-    model: ModelRecord
-    full_plant: TimoshenkoPlant | KelvinVoigtPlant
-    full_states: np.ndarray
-    full_rates: np.ndarray
-    u1: np.ndarray
-
-    @cached_property
-    def summary(self) -> FullPlantRunSummary:
-        base = ImplementedResults.summary.func(self)
-        return FullPlantRunSummary(**{f.name: getattr(base, f.name) for f in fields(base)},
-                                   model=self.model)
-
-    @cached_property
-    def physical(self) -> dict[str, Any]:
-        fp, P, dP = self.full_plant, self.full_states, self.full_rates
-        Pi = fp.slender_projection(self.plant.system.n)
-        rec = Reconstruction(self.scenario.blade, self.plant)
-        # The slender series of the projected state, with its true rate Pi dP/dt: the fields
-        # the two models share (varpi, Delta T, Delta omega, the input) are exact.
-        out = rec.series(self.trajectory.S, dP @ Pi.T, self.trajectory.U)
-        for name in ("E_thermal", "power_total", *[k for k in out if k.startswith("P_")]):
-            out.pop(name, None)
-        en = TimoshenkoEnergy(fp)
-        E = en.energy(P)
-        sc = rec.scales
-        eu = {"units": "E* I*/L*", "unit_J": sc.energy_J}
-        mo = fp.model
-        Phi = en.field("Phi", P)
-        out.update({
-            "energy": (("t",), E.total, {
-                "long_name": "E of the full Timoshenko model (transverse kinetic + rotary "
-                             "kinetic + bending + shear + disk), docs/timoshenko.md", **eu}),
-            "E_kinetic": (("t",), E.transverse_kinetic,
-                          {"long_name": "1/2 a int varpi_t^2", **eu}),
-            "E_rotary": (("t",), E.rotary_kinetic,
-                         {"long_name": f"1/2 mu int Phi_t^2 (mu = {mo.mu:.6g})", **eu}),
-            "E_bending": (("t",), E.bending, {"long_name": "1/2 int Phi_x^2", **eu}),
-            "E_shear": (("t",), E.shear, {"long_name": "1/2 b^2 int (varpi_x - Phi)^2", **eu}),
-            "E_disk": (("t",), E.disk, {"long_name": "1/2 J Delta omega^2", **eu}),
-            "energy_rate": (("t",), en.energy_rate(P, dP),
-                            {"long_name": "dE/dt of the full model along dP/dt", **eu}),
-            "Phi": (("t", "x"), Phi, {"long_name": "section rotation Phi (a state of the "
-                                                   "full model)", "units": "rad"}),
-            "shear_strain": (("t", "x"), en.field("varpi_x", P) - Phi,
-                             {"long_name": "shear strain varpi_x - Phi", "units": "1"}),
-            "root_moment": (("t",), sc.moment_Nm * fp.root_moment(P, self.u1),
-                            {"long_name": "root moment u1* = Phi_x(1) E I/L (u1 - K Phi_t(1) "
-                                          "on the full plant)", "units": "N m"}),
-        })
-        return out
-
-    def _attributes(self) -> dict[str, Any]:
-        attrs = super()._attributes()
-        m = self.model
-        attrs["summary"] = (f"The slender design on the full Timoshenko plant (mu = {m.mu:.6g}, "
-                            f"root damping {m.root_damping:g}, u1 from the {m.u1_source}): "
-                            + attrs["summary"])
-        attrs["model_json"] = json.dumps(jsonable(m))
-        attrs.update(provenance.configuration_attributes(self.scenario))
-        return attrs
-
-
 def full_model(scenario: Scenario) -> TimoshenkoModel:
     """The full Timoshenko model of the scenario's blade with its ``[model]`` settings (mu
     default: the blade's own; the root of ``[model] root``, default the paper's root moment,
@@ -643,7 +469,7 @@ def full_plant_bytes(scenario: Scenario, loop: str) -> float:
 
 def simulate_full_plant(scenario: Scenario, loop: str, impl: Implementation | None = None,
                         *, u_max: float | None = None, design: LoopDesign | None = None,
-                        cache: dict | None = None) -> FullPlantResults:
+                        cache: dict | None = None) -> Results:
     """The ``loop`` of ``scenario`` (designed on the slender model, as an ideal run's, or the
     given ``design`` of that loop) simulated on the full Timoshenko plant of its ``[model]``
     (:func:`full_model`, :func:`full_loop`) under ``impl`` (default: the ideal loop; held
@@ -653,9 +479,10 @@ def simulate_full_plant(scenario: Scenario, loop: str, impl: Implementation | No
     Initial data: the full state with the physical fields of the scenario's slender initial
     state (:func:`~thermobeam.robustness.full_plant.full_state_from_slender`: Phi_t = 0, Phi(0) =
     0, the slender model's quasi-static curvature), and the observer error of the slender run.  The
-    loop state ``z = [P; e]`` becomes :class:`FullPlantResults` (the slender variables ``Pi P``, the
-    full model's energies).  Checked before any work; a blow-up (||z|| past 1e150 times its start)
-    stops the run and raises :class:`~thermobeam.errors.SimulationBlowUp` with the part computed as
+    loop state ``z = [P; e]`` becomes :class:`~thermobeam.runs.results.Results` (the slender
+    variables ``Pi P``) with its ``full_plant`` (the full model's energies).  Checked before any
+    work; a blow-up (||z|| past 1e150 times its start) stops the run and raises
+    :class:`~thermobeam.errors.SimulationBlowUp` with the part computed as
     ``exc.results``, for the caller to save.
 
     ``cache``: a dict shared between runs of one ``design`` (reproduce's d = 0 run), in which
@@ -680,7 +507,9 @@ def simulate_full_plant(scenario: Scenario, loop: str, impl: Implementation | No
 
     Returns
     -------
-    FullPlantResults
+    Results
+        With its ``implementation`` and ``full_plant``
+        (:class:`~thermobeam.runs.results.FullPlantRun`).
     """
     one_of("loop", loop, ("open", *CLOSED_LOOPS))
     impl = Implementation() if impl is None else impl
@@ -735,14 +564,11 @@ def simulate_full_plant(scenario: Scenario, loop: str, impl: Implementation | No
                                mu_physical=float(scenario.blade.mu_phys),
                                root_damping=float(model.root_damping), u1_source=u1_source,
                                rightmost_eigenvalue=float(rightmost))
-    res = FullPlantResults(scenario=scenario, design=design, trajectory=traj,
-                           simulation_time_s=run.seconds,
-                           total_time_s=time.perf_counter() - start,
-                           grid_warnings=_grid_warnings(design, scenario, loop),
-                           extra_data=extra,
-                           error=None if run.blow_up is None else str(run.blow_up),
-                           implementation=record, model=model_record, full_plant=fp,
-                           full_states=P, full_rates=dP, u1=u1)
+    res = Results(scenario=scenario, design=design, trajectory=traj,
+                  simulation_time_s=run.seconds, total_time_s=time.perf_counter() - start,
+                  grid_warnings=_grid_warnings(design, scenario, loop), extra_data=extra,
+                  error=None if run.blow_up is None else str(run.blow_up),
+                  implementation=record, full_plant=FullPlantRun(model_record, fp, P, dP, u1))
     if run.blow_up is not None:
         run.blow_up.results = res
         raise run.blow_up

@@ -45,6 +45,8 @@ from thermobeam.io.records import Record, jsonable
 from thermobeam.numerics.simulate import Trajectory
 from thermobeam.plant.physics import Reconstruction
 from thermobeam.plant.semidiscrete import SemiDiscretePlant
+from thermobeam.plant.timoshenko import KelvinVoigtPlant, TimoshenkoPlant
+from thermobeam.plant.timoshenko_energy import TimoshenkoEnergy
 from thermobeam.runs import provenance
 from thermobeam.runs.metrics import DEFAULT_X_THRESHOLD, RunMetrics, run_metrics
 from thermobeam.runs.scenario import Scenario
@@ -84,6 +86,61 @@ class MeasurementRecord(Record):
 
 
 @dataclass(frozen=True)
+class ImplementationRecord(Record):
+    """How the law was implemented and what it did (``summary.json``'s ``"implementation"``).
+
+    ``control_period``: the command held (zero-order hold) for this period, the state (state
+    feedback) or the three measurements (output feedback) sampled at the same clock;
+    ``measurement_period``: the measurements sampled at that clock (None for state feedback);
+    ``input_delay``, ``measurement_delay``: the delays (0: none); ``u_max``: the limit
+    ``|U_g| <= u_max`` of the applied input (None: none) and ``u_max_Nm`` the same limit as
+    the blade's disk torque ``J* omega0*^2 U_g / 2`` in N m
+    (:func:`thermobeam.robustness.implemented.input_unit_Nm`);
+    ``step``: the exact propagator's step; ``saturated_fraction``: of the control updates,
+    those clipped; ``rate_fit``: the fitted exponential rate (1/time, negative: decaying) of
+    ``loop_state_norm`` = ||z|| on the d-off states over the second half of the run (after a
+    blow-up: the mean growth rate up to it); ``loop_rate``: the exponential rate of the
+    linear loop under this implementation, without the limit
+    (:meth:`thermobeam.robustness.loops.LinearLoop.rate`: log(spectral radius)/h of the one-period
+    map, or the rightmost root of the delay-line discretisation), a computation independent of the
+    time stepping; ``blew_up``: the run stopped at the blow-up threshold.
+    """
+
+    control_period: float | None
+    measurement_period: float | None
+    input_delay: float
+    measurement_delay: float
+    u_max: float | None
+    u_max_Nm: float | None
+    step: float
+    saturated_fraction: float
+    rate_fit: float
+    loop_rate: float
+    blew_up: bool
+
+
+@dataclass(frozen=True)
+class ModelRecord(Record):
+    """The plant a full-model run simulated (``summary.json``'s ``"model"``, results.nc's
+    ``model_json``), dimensionless in the scenario's time scale.
+
+    ``kind``: ``"timoshenko"``; ``mu``: the rotary inertia rho I used and ``mu_physical`` the
+    blade's own (:attr:`~thermobeam.model.blade.Blade.mu_phys`); ``root_damping``: K of the root
+    damper, Phi_x(1) = u1 - K Phi_t(1); ``u1_source``: the paper's root moment u1 computed
+    from the true state or from the observer's estimate; ``rightmost_eigenvalue``: the
+    refined rightmost eigenvalue (1/time) of the continuous loop on the full plant with d off,
+    its exponential rate (``design.spectrum`` is the design's own, on the slender plant).
+    """
+
+    kind: str
+    mu: float
+    mu_physical: float
+    root_damping: float
+    u1_source: str
+    rightmost_eigenvalue: float
+
+
+@dataclass(frozen=True)
 class RunSummary(Record):
     """The summary of one run (``summary.json``).
 
@@ -98,7 +155,8 @@ class RunSummary(Record):
     whether a delay-robust design can exist for the scenario's plant
     (:class:`thermobeam.robustness.diagnostic.Diagnostic`; None unless the caller attached it, as
     the command line does).  Provenance: ``configuration_sha256`` (of the scenario, as in
-    results.nc) and the code's ``git_revision`` (:mod:`thermobeam.runs.provenance`).
+    results.nc) and the code's ``git_revision`` (:mod:`thermobeam.runs.provenance`).  A loop
+    run as implemented adds its ``implementation``, a run on the full plant its ``model``.
     """
 
     thermobeam_version: str
@@ -122,6 +180,17 @@ class RunSummary(Record):
     configuration_sha256: str = ""
     git_revision: str = "unknown"
     diagnostic: Record | None = None
+    implementation: ImplementationRecord | None = None
+    model: ModelRecord | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The summary as JSON data; ``implementation`` and ``model`` only for a run that has
+        them (an implemented loop; a run on the full plant)."""
+        d = super().to_dict()
+        for key in ("implementation", "model"):
+            if d[key] is None:
+                del d[key]
+        return d
 
 
 @dataclass
@@ -133,7 +202,10 @@ class Results:
     variables ``*_hat``, ``*_err``); ``X_threshold`` is the level of the metric
     ``time_to_X_below_threshold``; ``diagnostic`` the scenario's
     :class:`~thermobeam.robustness.diagnostic.Diagnostic` when the caller attached one
-    (summary.json).
+    (summary.json).  A loop run as implemented (held, delayed, limited:
+    :mod:`thermobeam.robustness.implemented`) has its ``implementation`` (its trajectory's
+    ``U`` is the input the plant received), a run on the full Timoshenko plant also its
+    ``full_plant`` (:class:`FullPlantRun`); the summary and the file carry both.
     """
 
     scenario: Scenario
@@ -147,6 +219,8 @@ class Results:
     error: str | None = None
     X_threshold: float = DEFAULT_X_THRESHOLD
     diagnostic: Record | None = None
+    implementation: ImplementationRecord | None = None
+    full_plant: FullPlantRun | None = None
 
     @property
     def plant(self) -> SemiDiscretePlant:
@@ -190,7 +264,8 @@ class Results:
         """Physical quantities and energy series (blade scenarios only)."""
         if self.scenario.blade is None:
             return None
-
+        if self.full_plant is not None:
+            return self.full_plant.physical(self)
         rec = Reconstruction(self.scenario.blade, self.plant)
         S = self.trajectory.S
         U = self.trajectory.U
@@ -284,6 +359,14 @@ class Results:
             attrs["open_choices_json"] = json.dumps(jsonable(sc.blade.choices))
             attrs["derived_json"] = json.dumps({r[0]: [r[1], r[2]] for r in sc.blade.derived()})
             attrs["time_unit_s"] = 1.0 / sc.blade.omega0
+        if self.implementation is not None:
+            attrs["implementation_json"] = json.dumps(jsonable(self.implementation))
+        if self.full_plant is not None:
+            m = self.full_plant.model
+            attrs["summary"] = (f"The slender design on the full Timoshenko plant (mu = "
+                                f"{m.mu:.6g}, root damping {m.root_damping:g}, u1 from the "
+                                f"{m.u1_source}): " + attrs["summary"])
+            attrs["model_json"] = json.dumps(jsonable(m))
         return attrs
 
     @cached_property
@@ -306,7 +389,9 @@ class Results:
             simulation_time_s=float(self.simulation_time_s),
             total_time_s=float(self.total_time_s),
             configuration_sha256=self.dataset.attrs["configuration_sha256"],
-            git_revision=provenance.git_revision(), diagnostic=self.diagnostic)
+            git_revision=provenance.git_revision(), diagnostic=self.diagnostic,
+            implementation=self.implementation,
+            model=None if self.full_plant is None else self.full_plant.model)
 
     def write(self, directory: str | Path) -> list[Path]:
         """Write ``results.nc`` (:func:`file_form` of the dataset: compressed, without the
@@ -362,6 +447,78 @@ class Results:
 
 
 # --- the file form ----------------------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class FullPlantRun:
+    """What a run of the slender design on the full Timoshenko plant adds to its
+    :class:`Results` (``Results.full_plant``; made by
+    :func:`thermobeam.robustness.implemented.simulate_full_plant`).
+
+    The results' trajectory holds the slender variables of the full state P, ``S = Pi P``
+    (:meth:`~thermobeam.plant.timoshenko.TimoshenkoPlant.slender_projection`: xi, eta, u, z, X,
+    d keep their names and meaning), the observer error ``e = S_hat - Pi P`` and the input the
+    plant received.  ``model``: the plant simulated; ``plant``: the full plant; ``states`` P
+    and ``rates`` dP/dt at the output times; ``u1`` the root moment the plant received
+    (dimensionless).  The energy series are the full model's
+    (:class:`~thermobeam.plant.timoshenko_energy.TimoshenkoEnergy`, rotary kinetic included),
+    as are ``Phi``, ``shear_strain`` and ``root_moment``; the slender model's power balance
+    (``power_total``, ``P_*``) and thermal pairing ``E_thermal`` do not hold for this plant
+    and are left out.  With u1 from the estimate, the fields' values at the root node (where
+    p(1) follows from u1) are those of u1 of the true state, as the plant's field maps give
+    them; ``root_moment`` uses the u1 the plant received.
+    """
+
+    model: ModelRecord
+    plant: TimoshenkoPlant | KelvinVoigtPlant
+    states: np.ndarray
+    rates: np.ndarray
+    u1: np.ndarray
+
+    def physical(self, results: Results) -> dict[str, Any]:
+        """The physical series of ``results`` (its :attr:`Results.physical`) on this plant.
+
+        Parameters
+        ----------
+        results : Results
+            The run this plant was simulated in.
+        """
+        fp, P, dP = self.plant, self.states, self.rates
+        Pi = fp.slender_projection(results.plant.system.n)
+        rec = Reconstruction(results.scenario.blade, results.plant)
+        # The slender series of the projected state, with its true rate Pi dP/dt: the fields
+        # the two models share (varpi, Delta T, Delta omega, the input) are exact.
+        out = rec.series(results.trajectory.S, dP @ Pi.T, results.trajectory.U)
+        for name in ("E_thermal", "power_total", *[k for k in out if k.startswith("P_")]):
+            out.pop(name, None)
+        en = TimoshenkoEnergy(fp)
+        E = en.energy(P)
+        sc = rec.scales
+        eu = {"units": "E* I*/L*", "unit_J": sc.energy_J}
+        mo = fp.model
+        Phi = en.field("Phi", P)
+        out.update({
+            "energy": (("t",), E.total, {
+                "long_name": "E of the full Timoshenko model (transverse kinetic + rotary "
+                             "kinetic + bending + shear + disk), docs/timoshenko.md", **eu}),
+            "E_kinetic": (("t",), E.transverse_kinetic,
+                          {"long_name": "1/2 a int varpi_t^2", **eu}),
+            "E_rotary": (("t",), E.rotary_kinetic,
+                         {"long_name": f"1/2 mu int Phi_t^2 (mu = {mo.mu:.6g})", **eu}),
+            "E_bending": (("t",), E.bending, {"long_name": "1/2 int Phi_x^2", **eu}),
+            "E_shear": (("t",), E.shear, {"long_name": "1/2 b^2 int (varpi_x - Phi)^2", **eu}),
+            "E_disk": (("t",), E.disk, {"long_name": "1/2 J Delta omega^2", **eu}),
+            "energy_rate": (("t",), en.energy_rate(P, dP),
+                            {"long_name": "dE/dt of the full model along dP/dt", **eu}),
+            "Phi": (("t", "x"), Phi, {"long_name": "section rotation Phi (a state of the "
+                                                   "full model)", "units": "rad"}),
+            "shear_strain": (("t", "x"), en.field("varpi_x", P) - Phi,
+                             {"long_name": "shear strain varpi_x - Phi", "units": "1"}),
+            "root_moment": (("t",), sc.moment_Nm * fp.root_moment(P, self.u1),
+                            {"long_name": "root moment u1* = Phi_x(1) E I/L (u1 - K Phi_t(1) "
+                                          "on the full plant)", "units": "N m"}),
+        })
+        return out
+
 
 def _cf_attributes(name: str, attrs: dict[str, Any],
                    time_unit_s: float | None = None) -> dict[str, Any]:

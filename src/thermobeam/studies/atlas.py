@@ -240,7 +240,8 @@ def _stored_results(store: Path) -> list[GridResult]:
 
 def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings = AtlasSettings(),
               *, log: Callable[[str], None] = lambda m: None, overwrite: bool = False,
-              scheduler: str | None = None, workers: int | None = 1) -> dict[str, Any]:
+              scheduler: str | None = None, workers: int | None = 1,
+              progress: bool = False) -> dict[str, Any]:
     """Compute the atlas and write ``atlas.json``, ``report.md`` and figures beside its
     campaign store ``store.zarr`` (module docstring).
 
@@ -261,6 +262,8 @@ def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings =
         Address of a running Dask scheduler whose workers run the tasks.
     workers : int, optional
         Worker processes of the local Dask cluster (default 1).
+    progress : bool
+        A progress bar of the tasks, with ETA, on stderr.
 
     Returns
     -------
@@ -274,7 +277,7 @@ def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings =
     out, resumed = _out_dir(out_dir, overwrite)
     store = out / STORE
     log(f"{'resuming' if resumed else 'running'} the atlas's {spec.n_cases} tasks in {store}")
-    summary = run_campaign(spec, store, scheduler=scheduler, workers=workers, progress=False,
+    summary = run_campaign(spec, store, scheduler=scheduler, workers=workers, progress=progress,
                            names=ArgumentNames("--out", "--scheduler", "--workers"), warn=log)
     results = _stored_results(store)
     for r in results:

@@ -240,9 +240,12 @@ def check_request(scenario: Scenario, request: SimulationRequest, *,
                 raise ParameterError(nm(field), "is not an option of the robust digital "
                                      'controller ([model] output_feedback = "robust-digital"): '
                                      f"it samples with {nm('control_period')} and steps exactly")
-        settings = digital_settings(scenario, period=request.control_period,
-                                    input_delay=request.input_delay,
-                                    measurement_delay=request.measurement_delay)
+        with renamed_parameters({"period": nm("control_period"),
+                                 "input_delay": nm("input_delay"),
+                                 "measurement_delay": nm("measurement_delay")}):
+            settings = digital_settings(period=request.control_period,
+                                        input_delay=request.input_delay,
+                                        measurement_delay=request.measurement_delay)
         return CheckedRequest(request, Engine.DIGITAL, digital=settings)
     if model.kind == "timoshenko":
         for field in ("sample_period", "noise_std"):

@@ -244,7 +244,7 @@ def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str,
     c, o, sp = des.controller, des.observer, des.spectrum
     ph, ph0 = of.physical, of0.physical
     V = {v.key: v for v in verdicts({k: r.metrics for k, r in R.items()})}
-    model = getattr(s, "model", None)  # FullPlantReproduceSummary: the runs on the full plant
+    model = s.model  # None, or the runs are on the full plant
     tu = ph.time_unit_s if ph is not None else None
 
     def rightmost(run: Any) -> float:

@@ -20,7 +20,7 @@ paper's) and the same four runs, each on the full plant
 (:func:`thermobeam.robustness.implemented.simulate_full_plant`, exact exponential steps) with the
 model's ``u1_source`` for the output-feedback runs (the state-feedback run has no estimate:
 u1 from the state).  The design study is not run: it varies the slender design on the slender
-plant, which the full model does not change (:attr:`FullPlantReproduceSummary.notes`).  The
+plant, which the full model does not change (:attr:`ReproduceSummary.notes`).  The
 verdicts hold the paper's claims, made for the slender model, against these runs.  The loops
 grow: the command line's closed-loop horizon is :data:`FULL_PLANT_T_CLOSED` unless given, and
 figures whose energy would pass :data:`PLOTTABLE_ENERGY_J` are left out with a note.
@@ -35,6 +35,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -126,7 +127,9 @@ class ReproduceSummary(Record):
     study, the timings, and the provenance: the code's ``git_revision`` and the scenario's
     ``configuration_sha256`` (:mod:`thermobeam.runs.provenance`; each run's results.nc holds its
     own, the d = 0 run's differs); ``diagnostic``: whether a delay-robust design can exist
-    for the scenario's plant (:class:`~thermobeam.robustness.diagnostic.Diagnostic`)."""
+    for the scenario's plant (:class:`~thermobeam.robustness.diagnostic.Diagnostic`).  The
+    runs on the full Timoshenko plant add ``model``, the ``[model]`` settings run (``mu`` the
+    value used), and ``notes``, what was left out and why."""
 
     thermobeam_version: str
     scenario: str
@@ -138,20 +141,22 @@ class ReproduceSummary(Record):
     git_revision: str = "unknown"
     configuration_sha256: str = ""
     diagnostic: Diagnostic | None = None
+    model: ModelSettings | None = None
+    notes: tuple[str, ...] | None = None
 
     @property
     def grid_warnings(self) -> tuple[str, ...]:
         """The runs' grid warnings, each once."""
         return tuple(sorted({w for r in self.runs.values() for w in r.grid_warnings}))
 
-
-@dataclass(frozen=True, kw_only=True)
-class FullPlantReproduceSummary(ReproduceSummary):
-    """:class:`ReproduceSummary` of the runs on the full Timoshenko plant: ``model`` the
-    ``[model]`` settings run (``mu`` the value used), ``notes`` what was left out and why."""
-
-    model: ModelSettings
-    notes: tuple[str, ...] = ()
+    def to_dict(self) -> dict[str, Any]:
+        """The summary as JSON data; ``model`` and ``notes`` only for the runs on the full
+        plant."""
+        d = super().to_dict()
+        for key in ("model", "notes"):
+            if d[key] is None:
+                del d[key]
+        return d
 
 
 #: The closed-loop horizon of ``thermobeam reproduce --model timoshenko`` unless given: the
@@ -365,11 +370,9 @@ def _reproduce(scenario: Scenario, out_dir: str | Path, settings: ReproduceSetti
             git_revision=provenance.git_revision(),
             configuration_sha256=configuration_attributes(sc)["configuration_sha256"],
             diagnostic=diagnose(sc))
-        if full:
-            summary = FullPlantReproduceSummary(
-                **common, model=replace(sc.model, mu=float(full_model(sc).mu)), notes=notes)
-        else:
-            summary = ReproduceSummary(**common)
+        summary = ReproduceSummary(
+            **common, **({"model": replace(sc.model, mu=float(full_model(sc).mu)),
+                          "notes": tuple(notes)} if full else {}))
 
         with atomic_path(stage / "report.md") as tmp:
             write_report(tmp, summary, figures)

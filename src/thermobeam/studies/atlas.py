@@ -151,6 +151,8 @@ class AtlasEntry:
         h = self.fine.margins.max_control_period
         if quick:
             return "a quick atlas computes none"
+        if not self.fine.rate < 0:
+            return f"the loop itself is unstable (rate {self.fine.rate:.4g})"
         if self.fine.margins.max_measurement_period is not None:
             return ("the saturation runs hold the command alone at h*/4, the sampled "
                     "implementation of the state-feedback loops; this loop samples its "
@@ -201,10 +203,11 @@ class AtlasEntry:
 
 def _out_dir(out_dir: str | Path, overwrite: bool) -> tuple[Path, bool]:
     """The atlas's directory and whether it resumes: absent or empty (new), holding only an
-    unfinished atlas's store (resumed), or anything else only with ``overwrite`` (emptied
-    first: the atlas starts over)."""
+    unfinished atlas (its store, and the report and figures of a run stopped before its last
+    file, atlas.json: resumed), or anything else only with ``overwrite`` (emptied first: the
+    atlas starts over)."""
     out = prepare_output(out_dir, overwrite=True, key="--out")  # the checks but emptiness
-    own = {STORE, lock_path(out / STORE).name}
+    own = {STORE, lock_path(out / STORE).name, *PRODUCTS}
     present = {p.name for p in out.iterdir()} if out.exists() else set()
     if not present:
         return out, False
@@ -463,8 +466,11 @@ def _report(atlas: dict[str, Any], figures: list[str],
     lines += ["", "## Notes", ""] + [f"* {n}" for n in atlas["notes"]]
     where = (f"the Dask cluster of {atlas['scheduler']}" if atlas.get("scheduler")
              else f"{atlas.get('workers', 1)} worker process(es)")
-    lines += ["", f"Wall time {atlas['wall_time_s']:.0f} s on {where}; each loop's tasks "
-              "(seconds per grid) are in atlas.json, `task_seconds`.", ""]
+    resumed = atlas.get("tasks_resumed", 0)
+    lines += ["", f"Wall time {atlas['wall_time_s']:.0f} s on {where}, computing "
+              f"{atlas.get('tasks_computed', 0)} tasks"
+              + (f" ({resumed} finished before, resumed from the store)" if resumed else "")
+              + "; each loop's tasks (seconds per grid) are in atlas.json, `task_seconds`.", ""]
     return "\n".join(lines)
 
 

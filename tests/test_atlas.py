@@ -212,3 +212,21 @@ def test_every_simulated_cross_check_of_the_fixture_passes(atlas):
                 simulated += 1
                 assert c["passed"], (name, key, c)
     assert simulated >= 8
+
+
+def test_an_atlas_stopped_before_its_last_file_is_finished_from_its_store(atlas, tmp_path):
+    # The report and figures written, atlas.json not (its last file): the same atlas run
+    # again computes nothing and writes the same atlas.  Truth: the fixture's atlas.json.
+    import shutil
+
+    sc, out, a = atlas
+    again = tmp_path / "again"
+    shutil.copytree(out, again)
+    (again / "atlas.json").unlink()
+    settings = AtlasSettings(nx=(20, 24), designs=("state-feedback", "output-feedback",
+                                                   "output-feedback-applied-predictor", "lqg"),
+                             mismatch=("c0",), t_check=40.0)
+    b = run_atlas(sc, again, settings)
+    assert b["tasks_computed"] == 0 and b["tasks_resumed"] == 8
+    assert json.loads((again / "atlas.json").read_text())["loops"] == a["loops"]
+    assert "computing 0 tasks (8 finished before" in (again / "report.md").read_text()

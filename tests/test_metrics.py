@@ -162,7 +162,8 @@ def test_summary_json_is_the_record(generic_run, tmp_path):
     files = res.save(tmp_path / "run")
     assert [f.name for f in files] == ["results.nc", "summary.json"]  # no figures in save
     s = json.loads((tmp_path / "run" / "summary.json").read_text())
-    assert set(s) == {f.name for f in fields(RunSummary)}
+    # every field of the record, but the parts an ideal run on the slender plant has not
+    assert set(s) == {f.name for f in fields(RunSummary)} - {"implementation", "model"}
     assert s["metrics"] == json.loads(json.dumps(res.metrics.to_dict()))
     assert s["metrics"]["observer"]["error_ratio"] == res.metrics.observer.error_ratio
     assert s["design"]["observer"]["L_x"] == np.ravel(res.design.observer.L_x).tolist()

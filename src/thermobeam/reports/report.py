@@ -214,50 +214,65 @@ def _time_step(method: str, step: float) -> str:
         f"'{method}' ({how}, adaptive step)"
 
 
-def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str, Path]) -> Path:
-    """Write the report of a ``reproduce`` summary; ``figures`` maps names to written files.
+@dataclass(frozen=True)
+class _Report:
+    """What the sections of :func:`write_report` read: the summary ``s``, its runs (``OL``,
+    ``OF``, ``OF0``, ``SF``) and their metrics (``ol``, ``of``, ``of0``, ``sf``), the output
+    feedback's design parts (``c``, ``o``, ``sp``), physical metrics (``ph``, ``ph0``), the
+    verdicts ``V``, the full plant's ``model`` (None: the slender plant), the time unit ``tu``
+    (s), the ``figures`` and whether the scenario is the paper's."""
 
-    Parameters
-    ----------
-    path : str or Path
-        The Markdown file written (overwritten if it exists).
-    summary : ReproduceSummary
-        The ``reproduce`` summary (its runs, design, study and timings); a full-plant summary
-        (with ``model``) reports the runs on the full Timoshenko plant.
-    figures : dict of str to Path
-        The figure files by name (e.g. ``"fig3_open_loop_xi_eta"``), linked by file name; a
-        missing one is noted as not written.
+    s: Any
+    OL: Any
+    OF: Any
+    OF0: Any
+    SF: Any
+    ol: RunMetrics
+    of: RunMetrics
+    of0: RunMetrics
+    sf: RunMetrics | None
+    c: Any
+    o: Any
+    sp: Any
+    ph: Any
+    ph0: Any
+    V: dict[str, Verdict]
+    model: Any
+    tu: float | None
+    figures: dict[str, Path]
+    paper: bool
 
-    Returns
-    -------
-    Path
-        ``path``.
-    """
-    path = Path(path)
-    s = summary
-    R = s.runs
-    OL, OF, OF0, SF = (R["open-loop"], R["output-feedback"], R["output-feedback-d0"],
-                       R.get("state-feedback"))
-    ol, of, of0 = OL.metrics, OF.metrics, OF0.metrics
-    sf = SF.metrics if SF is not None else None
-    des = OF.design
-    c, o, sp = des.controller, des.observer, des.spectrum
-    ph, ph0 = of.physical, of0.physical
-    V = {v.key: v for v in verdicts({k: r.metrics for k, r in R.items()})}
-    model = s.model  # None, or the runs are on the full plant
-    tu = ph.time_unit_s if ph is not None else None
+    @classmethod
+    def build(cls, s: ReproduceSummary, figures: dict[str, Path]) -> _Report:
+        R = s.runs
+        OL, OF, OF0, SF = (R["open-loop"], R["output-feedback"], R["output-feedback-d0"],
+                           R.get("state-feedback"))
+        of = OF.metrics
+        des = OF.design
+        ph = of.physical
+        return cls(s, OL, OF, OF0, SF, OL.metrics, of, OF0.metrics,
+                   SF.metrics if SF is not None else None, des.controller, des.observer,
+                   des.spectrum, ph, OF0.metrics.physical,
+                   {v.key: v for v in verdicts({k: run.metrics for k, run in R.items()})},
+                   s.model, ph.time_unit_s if ph is not None else None, figures,
+                   s.scenario == "paper")
 
-    def rightmost(run: Any) -> float:
+    def rightmost(self, run: Any) -> float:
         """Of the loop as run: on the full plant, or the design's own."""
-        return (run.model if model is not None else run.design.spectrum).rightmost_eigenvalue
+        return (run.model if self.model is not None
+                else run.design.spectrum).rightmost_eigenvalue
 
-    def below(m: RunMetrics) -> str:
+    def below(self, m: RunMetrics) -> str:
         """When |X| falls below the threshold for good (and in ms for the blade)."""
         t = m.time_to_X_below_threshold
         if t is None:
             return f"is not below {_g(m.X_threshold)} at the end"
         return f"stays below {_g(m.X_threshold)} from t = {_g(t)}" + (
-            f" ({_g(1e3 * t * tu)} ms)" if tu else "")
+            f" ({_g(1e3 * t * self.tu)} ms)" if self.tu else "")
+
+
+def _section_title(r: _Report) -> list[str]:
+    s = r.s
     L: list[str] = []
     add = L.append
     add(f"# Sec. VI reproduced: scenario '{s.scenario}'\n")
@@ -265,6 +280,13 @@ def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str,
         f"{datetime.date.today().isoformat()} (`thermobeam reproduce`). All numbers below are "
         "read from `summary.json` of this run; the data of every run are in "
         "`<run>/results.nc` (netCDF, xarray).\n")
+    return L
+
+
+def _section_model(r: _Report) -> list[str]:
+    s, OF, model = r.s, r.OF, r.model
+    L: list[str] = []
+    add = L.append
     if model is not None:
         fm = OF.model
         own = " (the blade's own rho I)" if fm.mu == fm.mu_physical else ""
@@ -285,12 +307,18 @@ def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str,
             add(f"* Note: {note}.")
         if s.notes:
             add("")
+    return L
+
+
+def _section_setting(r: _Report) -> list[str]:
+    s, OF, ol, of, c, o, ph, tu, paper = r.s, r.OF, r.ol, r.of, r.c, r.o, r.ph, r.tu, r.paper
+    L: list[str] = []
+    add = L.append
     add("## Setting\n")
     add(f"* Grid: {OF.discretisation} collocation, nx = {OF.nx} (plant and observer); "
         f"controller kernels on nx = {c.kernel_nx} ({c.kernel_method}), observer kernels on "
         f"nx = {o.observer_nx}. Time: {_time_step(OF.time_method, OF.time_step)}; output every "
         f"dt = {OF.dt_out:g}.")
-    paper = s.scenario == "paper"
     add(f"* Design: c1bar = {c.c1bar:g}, K = {c.K}, L_z = {_g(o.L_z)}, L_x = {o.L_x}, "
         f"L_d = {o.L_d}, Gamma^z = {_g(o.Gamma_z)}"
         + (" (the paper prints only c1bar; the rest are thermobeam's documented defaults, "
@@ -306,7 +334,13 @@ def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str,
         add("* Grid warnings: " + "; ".join(s.grid_warnings) + ".")
     add(f"* Runs: open loop to t = {_g(ol.t_final)}; output feedback with the scenario's d(0) "
         f"and with d = 0, and state feedback, to t = {_g(of.t_final)}.\n")
+    return L
 
+
+def _section_spectrum(r: _Report) -> list[str]:
+    OL, OF, SF, sp, model, paper = r.OL, r.OF, r.SF, r.sp, r.model, r.paper
+    L: list[str] = []
+    add = L.append
     add("## Spectrum of the semi-discrete loops (d switched off)\n")
     add("| operator | rightmost eigenvalue | design rate |")
     add("|---|---|---|")
@@ -326,7 +360,13 @@ def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str,
     if paper:
         add("(The same loop written in (S, S_hat) is badly conditioned on the blade: `eigvals` "
             "of that matrix gives other, wrong numbers; docs/output_feedback.md.)\n")
+    return L
 
+
+def _section_fig3(r: _Report) -> list[str]:
+    OL, ol, V, figures, rightmost = r.OL, r.ol, r.V, r.figures, r.rightmost
+    L: list[str] = []
+    add = L.append
     add("## Fig. 3 — open loop\n")
     add(f"*Paper:* {CLAIMS['fig3']}.\n")
     add(f"*Measured:* fitted rate of |X| {ol.X_rate_fit:+.4g} (rightmost eigenvalue "
@@ -335,7 +375,13 @@ def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str,
         f"{_g(ol.state_norm_final)}.\n")
     add(_verdict_line(V["fig3"]))
     add(_fig(figures, "fig3_open_loop_xi_eta", "open-loop xi and eta"))
+    return L
 
+
+def _section_fig4(r: _Report) -> list[str]:
+    of, of0, V, figures = r.of, r.of0, r.V, r.figures
+    L: list[str] = []
+    add = L.append
     add("## Fig. 4 — output feedback, xi and eta\n")
     add(f"*Paper:* {CLAIMS['fig4']}.\n")
     add(f"*Measured:* the L2 norm of (xi, eta) goes from {_g(of.xi_eta_norm_initial)} to "
@@ -346,7 +392,13 @@ def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str,
         "persistent heat flux forces through the thermal moment, it does not remove it.\n")
     add(_verdict_line(V["fig4"]))
     add(_fig(figures, "fig4_output_feedback_xi_eta", "output-feedback xi and eta"))
+    return L
 
+
+def _section_fig5(r: _Report) -> list[str]:
+    of, sp, V, model, figures = r.of, r.sp, r.V, r.model, r.figures
+    L: list[str] = []
+    add = L.append
     add("## Fig. 5 — observer errors\n")
     add(f"*Paper:* {CLAIMS['fig5']}.\n")
     ob = of.observer
@@ -361,7 +413,13 @@ def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str,
         f"{_g(ob.xi_eta_error_final)}.\n")
     add(_verdict_line(V["fig5"]))
     add(_fig(figures, "fig5_observer_errors", "observer errors"))
+    return L
 
+
+def _section_fig6(r: _Report) -> list[str]:
+    ol, ph, ph0, figures = r.ol, r.ph, r.ph0, r.figures
+    L: list[str] = []
+    add = L.append
     add("## Fig. 6 — u, open loop versus output feedback\n")
     add(f"*Paper:* {CLAIMS['fig6']}.\n")
     if ph is not None:
@@ -370,7 +428,13 @@ def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str,
             f"{_g(ph.delta_T_peak_K)} K under output feedback, where it ends at "
             f"{_g(ph.delta_T_final_K)} K, and at {_g(ph0.delta_T_final_K)} K with d = 0.\n")
     add(_fig(figures, "fig6_u_open_vs_closed", "u open versus closed loop"))
+    return L
 
+
+def _section_fig7(r: _Report) -> list[str]:
+    of, ph, ph0, V, figures = r.of, r.ph, r.ph0, r.V, r.figures
+    L: list[str] = []
+    add = L.append
     add("## Fig. 7 — U_of and Delta omega\n")
     add(f"*Paper:* {CLAIMS['fig7']}.\n")
     if ph is not None:
@@ -386,7 +450,13 @@ def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str,
         add(f"*Measured:* peak |U_of| = {_g(of.U_peak)}, final {_g(of.U_final)}.\n")
     add(_verdict_line(V["fig7"]))
     add(_fig(figures, "fig7_U_of_delta_omega", "U_of and Delta omega"))
+    return L
 
+
+def _section_fig8(r: _Report) -> list[str]:
+    of, of0, sf, ph, V, figures, below = r.of, r.of0, r.sf, r.ph, r.V, r.figures, r.below
+    L: list[str] = []
+    add = L.append
     add("## Fig. 8 — tip displacement X(t)\n")
     add(f"*Paper:* {CLAIMS['fig8']}.\n")
     text = "*Measured:*"
@@ -408,7 +478,13 @@ def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str,
             "(docs/output_feedback.md of thermobeam).\n")
     add(_verdict_line(V["fig8"]))
     add(_fig(figures, "fig8_tip_displacement", "tip displacement"))
+    return L
 
+
+def _section_fig9(r: _Report) -> list[str]:
+    of, ph, ph0, V, model, figures = r.of, r.ph, r.ph0, r.V, r.model, r.figures
+    L: list[str] = []
+    add = L.append
     if ph is not None:
         add("## Fig. 9 — total energy\n")
         add(f"*Paper:* {CLAIMS['fig9']}.\n")
@@ -420,7 +496,13 @@ def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str,
             f"rate {ph0.energy_rate_fit:+.4g}, twice the state's: E is quadratic).\n")
         add(_verdict_line(V["fig9"]))
         add(_fig(figures, "fig9_energy", "energy"))
+    return L
 
+
+def _section_decay(r: _Report) -> list[str]:
+    OF0, of0, V, figures, rightmost = r.OF0, r.of0, r.V, r.figures, r.rightmost
+    L: list[str] = []
+    add = L.append
     add("## No disturbance (d = 0): exponential decay of everything\n")
     ob0 = of0.observer
     add(f"The plant state norm goes from {_g(of0.state_norm_initial)} to "
@@ -431,7 +513,13 @@ def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str,
         f"{rightmost(OF0):+.4g}.\n")
     add(_verdict_line(V["d0"]))
     add(_fig(figures, "fig10_d0_decay", "d = 0 decay"))
+    return L
 
+
+def _section_physical(r: _Report) -> list[str]:
+    ph, figures = r.ph, r.figures
+    L: list[str] = []
+    add = L.append
     if ph is not None:
         add("## Physical units (output feedback, the scenario's d(0))\n")
         add("| quantity | peak | at the end |")
@@ -446,7 +534,13 @@ def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str,
             add(f"| {label} | {_g(peak)} | {_g(final)} |")
         add("")
         add(_fig(figures, "fig11_physical_units", "physical units"))
+    return L
 
+
+def _section_study(r: _Report) -> list[str]:
+    s, figures = r.s, r.figures
+    L: list[str] = []
+    add = L.append
     st = s.study
     if st:
         add("## Design study\n")
@@ -471,11 +565,44 @@ def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str,
                 f"{_g(m.X_final if m else None)} | {r.status} |")
         add("")
         add(_fig(figures, "fig12_design_study", "design study"))
+    return L
 
+
+def _section_timing(r: _Report) -> list[str]:
+    s = r.s
+    L: list[str] = []
+    add = L.append
     tm = s.timing
     parts = [(k.removesuffix("_s"), v) for k, v in tm.to_dict().items() if v is not None]
     if parts:
         add("## Timing\n")
         add(", ".join(f"{k} {v:.2f} s" for k, v in parts) + "\n")
-    path.write_text("\n".join(L) + "\n")
-    return path
+    return L
+
+
+def write_report(path: str | Path, summary: ReproduceSummary, figures: dict[str, Path]) -> Path:
+    """Write the report of a ``reproduce`` summary; ``figures`` maps names to written files.
+
+    Parameters
+    ----------
+    path : str or Path
+        The Markdown file written (overwritten if it exists).
+    summary : ReproduceSummary
+        The ``reproduce`` summary (its runs, design, study and timings); a full-plant summary
+        (with ``model``) reports the runs on the full Timoshenko plant.
+    figures : dict of str to Path
+        The figure files by name (e.g. ``"fig3_open_loop_xi_eta"``), linked by file name; a
+        missing one is noted as not written.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    r = _Report.build(summary, figures)
+    sections = (_section_title, _section_model, _section_setting, _section_spectrum,
+                _section_fig3, _section_fig4, _section_fig5, _section_fig6, _section_fig7,
+                _section_fig8, _section_fig9, _section_decay, _section_physical,
+                _section_study, _section_timing)
+    Path(path).write_text("\n".join(line for section in sections for line in section(r)) + "\n")
+    return Path(path)

@@ -221,3 +221,18 @@ def test_every_method_has_an_entry_in_the_method_table():
     from thermobeam.numerics.simulate import METHODS, STEPPERS
 
     assert set(STEPPERS) | {"ivp"} == set(METHODS) and "ivp" not in STEPPERS
+
+
+@pytest.mark.parametrize("method", ["expm", "radau", "rk4", "ivp"])
+def test_a_time_method_by_its_member_is_the_method_by_its_name(method):
+    # Truth: the same run asked for by name; the trajectory records the name either way.
+    from thermobeam import TimeMethod
+
+    A = np.array([[-1.0, 2.0], [-2.0, -0.5]])
+    B = np.array([[0.0], [1.0]])
+    by_name = propagate(A, B, np.ones(2), 1.0, 0.25, method=method)
+    by_member = propagate(A, B, np.ones(2), 1.0, 0.25, method=TimeMethod(method))
+    assert np.array_equal(by_name.S, by_member.S)
+    assert type(by_member.method_requested) is str and by_member.method_requested == method
+    with pytest.raises(ParameterError, match="'method': must be one of"):
+        propagate(A, B, np.ones(2), 1.0, 0.25, method="euler")

@@ -23,7 +23,7 @@ _EXPORTS = {
     "Grid": "numerics.grid", "make_grid": "numerics.grid", "Loop": "_core.loop",
     "Scenario": "runs.scenario", "load_config": "runs.scenario", "load_preset": "runs.scenario",
     "SemiDiscretePlant": "plant.semidiscrete",
-    "propagate": "numerics.simulate",
+    "propagate": "numerics.simulate", "TimeMethod": "numerics.simulate",
     "MixedSystem": "model.system",
     "simulate_scenario": "runs.run",
 }

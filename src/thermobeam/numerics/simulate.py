@@ -63,6 +63,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
@@ -80,9 +81,21 @@ from thermobeam._core.validation import real
 from thermobeam.errors import ParameterError, SimulationBlowUp, TimeStepError
 from thermobeam.numerics.operator import SparseOperator
 
-METHODS = ("expm", "radau", "rk4", "ivp")
+
+class TimeMethod(StrEnum):
+    """The time integrators of :func:`propagate` (module docstring): a string enumeration, so
+    ``TimeMethod.RADAU == "radau"`` and either may be given."""
+
+    EXPM = "expm"
+    RADAU = "radau"
+    RK4 = "rk4"
+    IVP = "ivp"
+
+
+#: Every integrator's name, in the order of :class:`TimeMethod`.
+METHODS: tuple[str, ...] = tuple(m.value for m in TimeMethod)
 #: The one default integrator (propagate, the scenario's [simulation] method, the CLI).
-DEFAULT_METHOD = "radau"
+DEFAULT_METHOD = TimeMethod.RADAU.value
 #: The integrators of scipy.integrate.solve_ivp (``ivp_method``).
 IVP_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 RK4_STABILITY_LIMIT = 2.78  # |lambda h| on the negative real axis; 2.83 on the imaginary axis
@@ -373,7 +386,7 @@ def propagate(
     U: Callable[[float], float] | None = None,
     feedback: Callable[[float, np.ndarray], float] | None = None,
     forcing: Callable[[float], np.ndarray] | None = None,
-    method: str = DEFAULT_METHOD,
+    method: TimeMethod | str = DEFAULT_METHOD,
     options: Mapping[str, Any] | None = None,
     name_of: Callable[[int], str] | None = None,
     progress: Callable[[int, int], None] | None = None,
@@ -415,7 +428,8 @@ def propagate(
     forcing
         A forcing ``forcing(t)`` of the state's shape (rk4, ivp).
     method
-        The integrator, one of :data:`METHODS` (:data:`STEPPERS` says how each steps).
+        The integrator: a :class:`TimeMethod` or its name (:data:`STEPPERS` says how each
+        steps).
     options
         The method's options (:data:`METHOD_OPTIONS`, :data:`COMMON_OPTIONS`).
     name_of
@@ -435,8 +449,8 @@ def propagate(
                              type(options).__name__)
     t = output_times(t_final, dt_out)
     dt_out = float(dt_out)
-    requested = method
     opts = method_options(method, options)
+    method = requested = TimeMethod(method).value  # a member or its name: the name from here
     sparse = as_sparse_operator(A)
     if sparse is None:
         A = dense_operator(A)

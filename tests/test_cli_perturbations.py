@@ -207,7 +207,11 @@ def test_blow_up_is_saved_marked_incomplete(tmp_path, config):
      "--measurement-delay"),
     (["--loop", "output-feedback", "--sample-period", "1e-3", "--input-delay", "1e-3"],
      "--sample-period"),
-    (["--loop", "output-feedback", "--noise-std", "0.1", "--control-period", "1e-3"],
+    (["--loop", "output-feedback", "--noise-std", "0.1", "--input-delay", "1e-3"],
+     "--noise-std"),
+    (["--loop", "output-feedback", "--sample-period", "2e-3", "--control-period", "1e-3"],
+     "--sample-period"),
+    (["--loop", "state-feedback", "--noise-std", "0.1", "--control-period", "1e-3"],
      "--noise-std"),
     (["--loop", "open", "--control-period", "1e-3"], "--control-period"),
     (["--loop", "state-feedback", "--control-period", "4.86e-4", "--dt-out", "0.01"],
@@ -267,3 +271,27 @@ def test_periods_and_delays_beyond_t_final_are_refused_before_any_work(key, impl
     with pytest.raises(ParameterError, match="must not exceed t_final") as info:
         check_implemented(sc, "output-feedback", impl)
     assert info.value.parameter == key
+
+
+def test_noisy_samples_run_with_a_held_command(tmp_path, config):
+    """Truth: the same run without noise (noise 0 is that run, bit for bit; noise changes the
+    trajectory but not the loop's rate, a property of the noise-free loop), and the noise
+    record in the summary.  (With a limit the command may sit at it throughout, and the plant
+    not see the noise: no limit here.)"""
+    flags = ("--loop", "output-feedback", "--control-period", "0.05", "--t-final", "2")
+    rc0, clean, out0 = simulate(tmp_path, config, "clean", *flags)
+    rcz, zero, outz = simulate(tmp_path, config, "zero", *flags, "--noise-std", "0")
+    rcn, noisy, outn = simulate(tmp_path, config, "noisy", *flags, "--noise-std", "1e-3",
+                                "--seed", "7")
+    rcs, same, outs = simulate(tmp_path, config, "same", *flags, "--noise-std", "1e-3",
+                               "--seed", "7", "--sample-period", "0.05")
+    assert (rc0, rcz, rcn, rcs) == (0, 0, 0, 0)
+    X = {name: open_results(out / "results.nc")["X"].values
+         for name, out in (("clean", out0), ("zero", outz), ("noisy", outn), ("same", outs))}
+    assert np.array_equal(X["clean"], X["zero"]) and np.array_equal(X["noisy"], X["same"])
+    assert not np.array_equal(X["clean"], X["noisy"])
+    imp = noisy["implementation"]
+    assert imp["noise_std"] == 1e-3 and imp["noise_seed"] == 7
+    assert clean["implementation"]["noise_std"] == zero["implementation"]["noise_std"] == 0.0
+    assert same["implementation"] == imp
+    assert imp["loop_rate"] == clean["implementation"]["loop_rate"]

@@ -294,3 +294,39 @@ def test_blocks_of_steps_reproduce_one_step_at_a_time():
         scale = np.abs(fine.z).max()
         assert np.max(np.abs(fine.z[idx] - blocks.z)) < 1e-12 * scale
         assert np.allclose(fine.U[idx], blocks.U, rtol=1e-12, atol=1e-12 * np.abs(fine.U).max())
+
+
+def test_noise_on_the_held_samples_is_the_sampled_measurements_noise():
+    """Truths: superposition (the loop is linear and the noise an input: the noisy run minus
+    the clean one is the noisy run from rest); the first sample's noise is
+    thermobeam.design.observer.SampledMeasurement's first draw, whose response over the first
+    period is exp([[M, G], [0, 0]] h) of the loop system (a second method beside
+    simulate_loop's steps); no noise is the noise-free run bit for bit."""
+    import scipy.linalg
+
+    from thermobeam.design.observer import SampledMeasurement
+
+    one = np.array([[1.0]])
+    lp = LinearLoop("scalar", one, one, np.ones((3, 1)), np.array([[-2.0]]), np.array([0]),
+                    L=np.array([[3.0, 0.0, 0.0]]), A_o=np.array([[1.0 - 3.0]]))
+    h, std, seed = 0.1, 0.05, 4
+    clean = simulate_loop(lp, Implementation(measurement_period=h), [1.0, 0.5], 2.0,
+                          outputs=20)
+    zero = simulate_loop(lp, Implementation(measurement_period=h, noise_std=0.0), [1.0, 0.5],
+                         2.0, outputs=20)
+    assert np.array_equal(clean.z, zero.z)
+    impl = Implementation(measurement_period=h, noise_std=std, noise_seed=seed)
+    noisy = simulate_loop(lp, impl, [1.0, 0.5], 2.0, outputs=20)
+    alone = simulate_loop(lp, impl, [0.0, 0.0], 2.0, outputs=20)
+    assert np.abs(noisy.z - clean.z - alone.z).max() < 1e-12 * np.abs(noisy.z).max()
+    assert np.abs(alone.z).max() > 1e-3  # the noise did enter
+    s = lp.system(impl)
+    w = np.zeros(s.G.shape[1])
+    w[-3:] = SampledMeasurement(period=h, noise_std=std, seed=seed)(0.0, np.zeros(3))
+    n = s.M.shape[0]
+    aug = np.zeros((n + w.size, n + w.size))
+    aug[:n, :n], aug[:n, n:] = s.M * h, s.G * h
+    z1 = (scipy.linalg.expm(aug) @ np.r_[np.zeros(n), w])[:n]
+    assert alone.z[1] == pytest.approx(z1, rel=1e-10, abs=1e-15)
+    with pytest.raises(ParameterError, match="'noise_std': is noise on the sampled"):
+        Implementation(noise_std=0.1)

@@ -258,3 +258,24 @@ def test_bad_measurement_models_in_a_run(generic_design):
     with pytest.raises(ParameterError, match="period"):
         simulate_scenario(sc, "output-feedback", design=design,
                           measurement=SampledMeasurement(period=0.03))
+
+
+def test_the_implemented_loops_noisy_samples_are_the_sampled_measurements_run():
+    """Two engines, one run: the sampled, noisy measurement of the ideal law
+    (simulate_scenario with a SampledMeasurement: propagate_sampled) and the same sampling and
+    noise as an implementation (Implementation(measurement_period, noise_std, noise_seed):
+    simulate_loop's exact block steps).  Truth: each other, to round-off."""
+    from thermobeam.robustness.implemented import simulate_implemented
+    from thermobeam.robustness.loops import Implementation
+
+    sc = generic_output_feedback_scenario(t_final=4.0, dt_out=0.05).with_overrides(
+        {"simulation": {"method": "expm"}})
+    for std in (0.0, 1e-2):
+        a = simulate_scenario(sc, "output-feedback", measurement=SampledMeasurement(
+            period=0.1, noise_std=std, seed=3))
+        b = simulate_implemented(sc, "output-feedback", Implementation(
+            measurement_period=0.1, noise_std=std, noise_seed=3))
+        scale = np.abs(a.trajectory.S).max()
+        assert np.abs(a.trajectory.S - b.trajectory.S).max() <= 1e-9 * scale, std
+        assert np.allclose(a.dataset["X_hat"].values, b.dataset["X_hat"].values,
+                           rtol=1e-9, atol=1e-12 * scale)

@@ -115,7 +115,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
                         "period (zero-order hold) instead of measuring continuously")
     p.add_argument("--noise-std", dest="noise_std", type=number_type(nonnegative=True), nargs="+",
                    help="output feedback: Gaussian noise on the samples (one value, or three: "
-                        "xi(0), C X, u(0)); the period defaults to --dt-out")
+                        "xi(0), C X, u(0)); the period defaults to --dt-out, or with "
+                        "--control-period is that clock")
     p.add_argument("--seed", type=count_type(0), default=0, help="seed of the measurement noise")
     p.add_argument("--control-period", dest="control_period", type=number_type(positive=True),
                    metavar="H", help="digital controller: the command held (zero-order hold) "

@@ -97,7 +97,8 @@ def input_unit_Nm(scenario: Scenario) -> float | None:
 
 
 def loop_implementation(loop: str, *, control_period: float | None = None,
-                        input_delay: float = 0.0, measurement_delay: float = 0.0
+                        input_delay: float = 0.0, measurement_delay: float = 0.0,
+                        noise_std: float | tuple[float, ...] = 0.0, noise_seed: int = 0
                         ) -> Implementation:
     """The :class:`~thermobeam.robustness.loops.Implementation` of a digital controller of period
     ``control_period`` and of the delays: output feedback holds its command and samples its
@@ -113,6 +114,11 @@ def loop_implementation(loop: str, *, control_period: float | None = None,
         The controller's period (time units, > 0); None: continuous.
     input_delay, measurement_delay : float
         The delays (time units, >= 0; 0: none).
+    noise_std : float or tuple of float
+        Noise on the sampled measurements (output feedback with a period; one value or one
+        per signal; 0: none).
+    noise_seed : int
+        Seed of that noise.
 
     Returns
     -------
@@ -121,7 +127,8 @@ def loop_implementation(loop: str, *, control_period: float | None = None,
     return Implementation(
         control_period=control_period,
         measurement_period=control_period if loop == Loop.OUTPUT_FEEDBACK else None,
-        input_delay=input_delay, measurement_delay=measurement_delay)
+        input_delay=input_delay, measurement_delay=measurement_delay, noise_std=noise_std,
+        noise_seed=noise_seed)
 
 
 def _fraction(key: str, value: float, unit: float) -> Fraction:
@@ -358,7 +365,7 @@ def _implementation_record(scenario: Scenario, impl: Implementation, u_max: floa
         input_delay=impl.input_delay, measurement_delay=impl.measurement_delay, u_max=u_max,
         u_max_Nm=None if u_max is None or unit is None else u_max * unit, step=step,
         saturated_fraction=run.saturated_fraction, rate_fit=run.rate, loop_rate=loop_rate,
-        blew_up=run.blow_up is not None)
+        blew_up=run.blow_up is not None, noise_std=impl.noise_std, noise_seed=impl.noise_seed)
 
 
 def _design_trajectory(scenario: Scenario, design: LoopDesign, impl: Implementation,

@@ -53,7 +53,7 @@ import numpy as np
 import scipy.linalg
 
 from thermobeam._core.validation import integer, one_of, real
-from thermobeam.design.observer import measurement_map
+from thermobeam.design.observer import MEASUREMENTS, measurement_map
 from thermobeam.errors import ParameterError, SimulationBlowUp
 from thermobeam.numerics.grid import make_grid
 from thermobeam.numerics.spectra import refine_eigenvalue, rightmost_eigenvalues
@@ -75,15 +75,28 @@ MEASUREMENT_HOLDS = ("zero-order", "predictor")
 @dataclass(frozen=True)
 class Implementation:
     """How the designed law is implemented: sampling and hold, delays (time units of the
-    scenario).  ``None`` periods and zero delays are the ideal continuous loop."""
+    scenario), and noise on the sampled measurements.  ``None`` periods, zero delays and no
+    noise are the ideal continuous loop.
+
+    ``noise_std``: the standard deviation of white Gaussian noise added to each sample of the
+    measurements (one value, or one per signal in the order of
+    :data:`thermobeam.design.observer.MEASUREMENTS`; needs ``measurement_period``), drawn as
+    :class:`~thermobeam.design.observer.SampledMeasurement` draws it, one vector per sample
+    from ``numpy.random.default_rng(noise_seed)`` at the start of every simulation.  The
+    noise enters :func:`simulate_loop` only: the rate and the margins are of the noise-free
+    loop (the noise is an input, not a change of the loop).
+    """
 
     control_period: float | None = None
     measurement_period: float | None = None
     input_delay: float = 0.0
     measurement_delay: float = 0.0
     delay_nodes: int = DEFAULT_DELAY_NODES
+    noise_std: float | tuple[float, ...] = 0.0
+    noise_seed: int = 0
 
     def __post_init__(self) -> None:
+        self._check_noise()
         for name in ("control_period", "measurement_period"):
             v = getattr(self, name)
             if v is not None:
@@ -100,6 +113,32 @@ class Implementation:
         if None not in h and h[0] != h[1]:
             raise ParameterError("measurement_period", "a digital controller has one clock: "
                                  f"must equal control_period = {h[0]:.6g}", h[1])
+
+    def _check_noise(self) -> None:
+        try:
+            std = np.atleast_1d(np.asarray(self.noise_std, dtype=float)).ravel()
+        except (TypeError, ValueError):
+            raise ParameterError("noise_std", "must be numbers", self.noise_std) from None
+        if std.size not in (1, len(MEASUREMENTS)) or not np.all(np.isfinite(std) & (std >= 0)):
+            raise ParameterError("noise_std", f"must be one or {len(MEASUREMENTS)} finite values "
+                                 f">= 0 (one per signal {MEASUREMENTS})", self.noise_std)
+        integer("noise_seed", self.noise_seed, minimum=0)
+        if not np.any(std):  # no noise: the ideal measurement, equal to the default
+            object.__setattr__(self, "noise_std", 0.0)
+            return
+        if self.measurement_period is None:
+            raise ParameterError("noise_std", "is noise on the sampled measurements: needs "
+                                 "measurement_period (an observer's samples)", self.noise_std)
+        object.__setattr__(self, "noise_std", tuple(float(v) for v in std) if std.size > 1
+                           else float(std[0]))
+
+    @property
+    def noise(self) -> np.ndarray | None:
+        """The noise's standard deviation per measured signal (None: no noise)."""
+        if not np.any(self.noise_std):
+            return None
+        return np.broadcast_to(np.asarray(self.noise_std, dtype=float),
+                               (len(MEASUREMENTS),)).copy()
 
     @property
     def period(self) -> float | None:
@@ -742,8 +781,9 @@ def simulate_loop(loop: LinearLoop, impl: Implementation, z0: np.ndarray, t_fina
     their start (a lag, a period, an output interval), each one matrix-vector product.
     ``u_max``: the actuator limit ``|U| <= u_max``; the controller clips its held command and
     its observer sees the clipped value (needs ``control_period``).  The run stops early once
-    ``||z||`` exceeds ``blow_up`` times its start.  ``outputs``: about how many states are
-    kept.
+    ``||z||`` exceeds ``blow_up`` times its start (from rest: ``blow_up`` itself).  Noise on
+    the sampled measurements (``impl.noise_std``) is added to each held sample.  ``outputs``:
+    about how many states are kept.
 
     Parameters
     ----------
@@ -828,13 +868,20 @@ def simulate_loop(loop: LinearLoop, impl: Implementation, z0: np.ndarray, t_fina
     hist_y = np.zeros((steps + 1 + lag_y, ny))
     ts, zs, Us = [0.0], [z.copy()], []
     held = np.zeros(kh)
-    norm0 = max(float(np.linalg.norm(z[s.keep])), 1e-300)
+    # Noise on the sampled measurements: the held y block (after the held command, if any).
+    noise = impl.noise if "y" in s.held else None
+    rng = np.random.default_rng(impl.noise_seed) if noise is not None else None
+    y_held = slice(1 if "U_c" in s.held else 0, (1 if "U_c" in s.held else 0) + ny)
+    # blow_up is relative to the start; from rest (a run driven by noise alone) absolute
+    norm0 = float(np.linalg.norm(z[s.keep])) or 1.0
     hits = updates = 0
     j = 0
     exceeded = False
     while j < steps:
         if s.held and j % per == 0:
             held = s.W @ z
+            if rng is not None:
+                held[y_held] += noise * rng.standard_normal(ny)
             if u_max is not None:
                 updates += 1
                 hits += abs(held[0]) > u_max

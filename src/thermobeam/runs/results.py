@@ -103,7 +103,9 @@ class ImplementationRecord(Record):
     linear loop under this implementation, without the limit
     (:meth:`thermobeam.robustness.loops.LinearLoop.rate`: log(spectral radius)/h of the one-period
     map, or the rightmost root of the delay-line discretisation), a computation independent of the
-    time stepping; ``blew_up``: the run stopped at the blow-up threshold.
+    time stepping; ``blew_up``: the run stopped at the blow-up threshold; ``noise_std`` and
+    ``noise_seed``: the noise on the sampled measurements (0: none;
+    :class:`~thermobeam.robustness.loops.Implementation`).
     """
 
     control_period: float | None
@@ -117,6 +119,8 @@ class ImplementationRecord(Record):
     rate_fit: float
     loop_rate: float
     blew_up: bool
+    noise_std: float | tuple[float, ...] = 0.0
+    noise_seed: int = 0
 
 
 @dataclass(frozen=True)

@@ -173,10 +173,18 @@ def _implementation(scenario: Scenario, request: SimulationRequest, nm: Callable
         raise ParameterError(nm(given[0]), f"implements a designed law: only with {nm('loop')} "
                              "state-feedback or output-feedback")
     if request.sample_period is not None or request.noise_std is not None:
+        # The measurements of an implemented controller are sampled at its clock.
         name = nm("sample_period" if request.sample_period is not None else "noise_std")
-        raise ParameterError(name, "is the sampled, noisy measurement of the ideal loop and "
-                             f"does not combine with {nm(given[0])} ({nm('control_period')} "
-                             "samples the measurements at its own clock)")
+        if request.loop != Loop.OUTPUT_FEEDBACK:
+            raise ParameterError(name, f"feeds the observer: only with {nm('loop')} "
+                                 "output-feedback")
+        if request.control_period is None:
+            raise ParameterError(name, f"with {nm(given[0])}: the measurements are sampled at "
+                                 f"the controller's clock, {nm('control_period')}")
+        if request.sample_period is not None and request.sample_period != request.control_period:
+            raise ParameterError(nm("sample_period"), "a digital controller has one clock: must "
+                                 f"equal {nm('control_period')} = {request.control_period:g}",
+                                 request.sample_period)
     if request.measurement_delay is not None and request.loop != Loop.OUTPUT_FEEDBACK:
         raise ParameterError(nm("measurement_delay"), "delays the measurements of the "
                              f"observer: only with {nm('loop')} output-feedback (state feedback "
@@ -202,10 +210,14 @@ def _implementation(scenario: Scenario, request: SimulationRequest, nm: Callable
     names = {f: nm(f) for f in given}
     if u_max is not None:
         names["u_max"] = nm(limit)
+    names.update(noise_std=nm("noise_std"), noise_seed=nm("seed"))
+    noise = request.noise_std
     with renamed_parameters(names):
         impl = loop_implementation(request.loop, control_period=request.control_period,
                                    input_delay=request.input_delay or 0.0,
-                                   measurement_delay=request.measurement_delay or 0.0)
+                                   measurement_delay=request.measurement_delay or 0.0,
+                                   noise_std=tuple(noise) if isinstance(noise, list | tuple)
+                                   else (noise or 0.0), noise_seed=request.seed)
         check_implemented(scenario, request.loop, impl, u_max)
     return impl, u_max
 

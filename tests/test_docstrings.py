@@ -5,10 +5,6 @@ name, its class's and its module's without a leading underscore; the command lin
 example plants left out) must have a ``Parameters`` section naming every parameter of its
 signature (``self``, ``cls`` and ``*args``/``**kwargs`` excepted; ``a, b : float`` names both).
 A function without parameters needs none.
-
-``tests/undocumented.txt`` lists the functions that do not yet, one ``module:qualname`` a
-line.  The test fails on a function missing from it and on a listed one that now documents
-its parameters (remove it), so the list only shrinks.
 """
 
 from __future__ import annotations
@@ -18,7 +14,6 @@ import inspect
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "thermobeam"
-KNOWN = Path(__file__).with_name("undocumented.txt")
 SKIP = ("cli", "examples")
 
 
@@ -70,15 +65,10 @@ def public_functions():
                 yield f"{module}:{prefix}{fn.name}", missing
 
 
-def test_public_functions_document_their_parameters_or_are_listed():
-    found = {name for name, missing in public_functions() if missing}
-    known = {line.strip() for line in KNOWN.read_text().splitlines()
-             if line.strip() and not line.startswith("#")}
-    new = sorted(found - known)
-    fixed = sorted(known - found)
-    assert not new, "undocumented parameters (numpydoc Parameters): " + ", ".join(
-        f"{n} {dict(public_functions())[n]}" for n in new)
-    assert not fixed, "documented now, remove from tests/undocumented.txt: " + ", ".join(fixed)
+def test_public_functions_document_their_parameters():
+    missing = {name: params for name, params in public_functions() if params}
+    assert not missing, "undocumented parameters (numpydoc Parameters): " + ", ".join(
+        f"{n} {p}" for n, p in sorted(missing.items()))
 
 
 def test_the_reader_sees_a_numpydoc_parameters_section():

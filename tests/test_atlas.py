@@ -21,6 +21,7 @@ import pytest
 from thermobeam.campaigns.store import store_counts
 from thermobeam.errors import ParameterError
 from thermobeam.examples.plants import generic_output_feedback_scenario
+from thermobeam.robustness.atlas_task import GridResult
 from thermobeam.robustness.loops import LinearLoop
 from thermobeam.robustness.margins import period_implementation
 from thermobeam.runs.run import build_plant, design_loop, state_feedback_design
@@ -103,16 +104,9 @@ def test_store_holds_the_margins_of_the_json(atlas):
                 assert ds[key].values[i] == v and ds[f"{key}_status"].values[i] == "found"
             else:
                 assert np.isnan(ds[key].values[i])
-        stored = json.loads(str(ds["result_json"].values[i]))
-        assert {m["parameter"]: [m["negative"]["value"], m["positive"]["value"]]
-                for m in stored["margins"]["mismatch_margins"]} == {
-            p: [v if isinstance(v, float) else None for v in pair]
-            for p, pair in e["mismatch_margins"].items()}
-    sf = a["loops"]["state-feedback"]["monte_carlo"]["samples"]
-    (i,) = np.flatnonzero((ds["atlas.loop"].values == "state-feedback")
-                          & (ds["atlas.nx"].values == 24))
-    stored = json.loads(str(ds["result_json"].values[i]))
-    assert stored["monte_carlo"]["samples"]["rates"] == sf["rates"]
+        # the stored result reads back as the record it was written from, exactly
+        text = str(ds["result_json"].values[i])
+        assert GridResult.from_json(text).to_json() == text
 
 
 SCRIPT = """
@@ -230,3 +224,25 @@ def test_an_atlas_stopped_before_its_last_file_is_finished_from_its_store(atlas,
     assert b["tasks_computed"] == 0 and b["tasks_resumed"] == 8
     assert json.loads((again / "atlas.json").read_text())["loops"] == a["loops"]
     assert "computing 0 tasks (8 finished before" in (again / "report.md").read_text()
+
+
+def test_an_overwrite_that_fails_its_checks_loses_nothing_the_store_holds(atlas, tmp_path,
+                                                                          monkeypatch):
+    # --overwrite removes only the finished atlas's last file before the campaign's own checks
+    # (here an unreachable scheduler): the store stays, and the same atlas, run again in that
+    # directory as the current one, is finished from it with nothing computed.
+    import shutil
+
+    sc, out, a = atlas
+    again = tmp_path / "again"
+    shutil.copytree(out, again)
+    settings = AtlasSettings(nx=(20, 24), designs=("state-feedback", "output-feedback",
+                                                   "output-feedback-applied-predictor", "lqg"),
+                             mismatch=("c0",), t_check=40.0)
+    with pytest.raises(ParameterError, match="'--scheduler'"):
+        run_atlas(sc, again, settings, overwrite=True, scheduler="tcp://127.0.0.1:1",
+                  workers=None)
+    assert not (again / "atlas.json").exists() and (again / "store.zarr").is_dir()
+    monkeypatch.chdir(again)
+    b = run_atlas(sc, ".", settings)
+    assert b["tasks_computed"] == 0 and b["loops"] == a["loops"]

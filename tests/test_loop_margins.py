@@ -4,7 +4,7 @@ margin record (thermobeam.robustness.margins.Margin).
 Independent truths: the scalar loop x' = a x + b U(t - tau), U = -k x (a = 1, b = 1, k = 2)
 has tau* = arccos(a / (b k)) / sqrt((b k)^2 - a^2) and, held, h* = ln((bk/a + 1)/(bk/a - 1)) / a
 = ln 3 > 1, beyond the period search's end (1); with k = 1/2 it is unstable (a - b k > 0).
-The record's JSON, text and store forms are compared with the forms written out here.
+The record's JSON and store forms are compared with the forms written out here.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ def test_the_scalar_loops_margins_are_the_closed_forms():
     h = m.max_control_period
     # h* = ln 3 lies beyond the search: known only as more than its end
     assert h.status == MarginStatus.STABLE_THROUGHOUT and h.lower == SEARCH_TO
-    assert h.value is None and h.to_json() == {"above": SEARCH_TO} and h.text() == "> 1"
+    assert h.value is None and h.to_json() == {"above": SEARCH_TO}
     tau = m.input_delay_margin
     assert tau.method == MarginMethod.NYQUIST and tau.found
     assert tau.value == pytest.approx(TAU_STAR, rel=1e-9)
@@ -62,26 +62,32 @@ def test_an_unstable_loop_has_every_margin_unstable_nominal():
     assert m.nominal_rightmost_eigenvalue == pytest.approx(0.5, rel=1e-12)
     for name, margin in m.single():
         assert margin.status == MarginStatus.UNSTABLE_NOMINAL, name
-        assert margin.to_json() == {"unstable": True} and margin.text() == "unstable"
+        assert margin.to_json() == {"unstable": True}
+    # each margin bounds the same parameter whether or not the loop is stable
+    stable = compute_margins(scalar_loop(L=3.0))
+    assert [(n, x.parameter) for n, x in m.single()] == [
+        (n, x.parameter) for n, x in stable.single()]
 
 
-@pytest.mark.parametrize("margin, json, text, stored", [
-    (Margin("p", 0.25, MarginStatus.FOUND, 0.24, 0.26), 0.25, "0.25",
+@pytest.mark.parametrize("margin, json, stored", [
+    (Margin("p", 0.25, MarginStatus.FOUND, 0.24, 0.26), 0.25,
      {"": 0.25, "_status": "found", "_lower": 0.24, "_upper": 0.26}),
-    (Margin("p", None, MarginStatus.STABLE_THROUGHOUT, 1.0, None), {"above": 1.0}, "> 1",
+    (Margin("p", None, MarginStatus.STABLE_THROUGHOUT, 1.0, None), {"above": 1.0},
      {"": np.nan, "_status": "stable-throughout", "_lower": 1.0, "_upper": np.nan}),
     (Margin("p", None, MarginStatus.UNSTABLE_AT_START, None, 1e-8), {"below": 1e-8},
-     "< 1e-08", {"": np.nan, "_status": "unstable-at-start", "_lower": np.nan, "_upper": 1e-8}),
+     {"": np.nan, "_status": "unstable-at-start", "_lower": np.nan, "_upper": 1e-8}),
     (Margin("p", None, MarginStatus.NO_CROSSING, None, None, MarginMethod.NYQUIST),
-     {"above": "no crossing found"}, "none found",
+     {"above": "no crossing found"},
      {"": np.nan, "_status": "no-crossing", "_lower": np.nan, "_upper": np.nan}),
-    (None, None, None,
+    (None, None,
      {"": np.nan, "_status": "not computed", "_lower": np.nan, "_upper": np.nan}),
 ])
-def test_the_margin_record_in_json_text_and_store(margin, json, text, stored):
+def test_the_margin_record_in_json_and_store(margin, json, stored):
     if margin is not None:
-        assert margin.to_json() == json and margin.text() == text
+        assert margin.to_json() == json
         assert margin.found is (margin.status == "found")
+        # its field-by-field form reads back as the same record (the atlas's stored results)
+        assert Margin.from_dict(margin.to_dict()) == margin
     got = Margin.stored(margin)
     assert list(got) == [suffix for suffix, _, _ in Margin.STORED]
     for suffix, want in stored.items():

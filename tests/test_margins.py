@@ -312,8 +312,9 @@ def test_noise_on_the_held_samples_is_the_sampled_measurements_noise():
     h, std, seed = 0.1, 0.05, 4
     clean = simulate_loop(lp, Implementation(measurement_period=h), [1.0, 0.5], 2.0,
                           outputs=20)
-    zero = simulate_loop(lp, Implementation(measurement_period=h, noise_std=0.0), [1.0, 0.5],
-                         2.0, outputs=20)
+    # zero noise given per signal, with a seed: no draw at all
+    zero = simulate_loop(lp, Implementation(measurement_period=h, noise_std=(0.0, 0.0, 0.0),
+                                            noise_seed=5), [1.0, 0.5], 2.0, outputs=20)
     assert np.array_equal(clean.z, zero.z)
     impl = Implementation(measurement_period=h, noise_std=std, noise_seed=seed)
     noisy = simulate_loop(lp, impl, [1.0, 0.5], 2.0, outputs=20)

@@ -339,7 +339,7 @@ def _run_loop(lp: LinearLoop, impl: Implementation, z0: np.ndarray, sim: Any, st
     dropped and the blow-up recorded."""
     keep = lp.system().keep
     threshold = COMMON_OPTIONS["blowup_threshold"]
-    norm0 = max(float(np.linalg.norm(z0[keep])), 1e-300)
+    norm0 = float(np.linalg.norm(z0[keep])) or 1.0  # from rest: the threshold absolute
     outputs = round(sim.t_final / sim.dt_out)
     t0 = time.perf_counter()
     tr = simulate_loop(lp, impl, z0, sim.t_final, step=step, u_max=u_max,

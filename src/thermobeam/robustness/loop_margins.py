@@ -156,8 +156,19 @@ class LoopMargins(Record):
         return next((m for m in self.mismatch_margins if m.parameter == parameter), None)
 
 
-def _unstable(name: str) -> Margin:
-    return Margin(name, None, MarginStatus.UNSTABLE_NOMINAL, None, None)
+def _unstable(parameter: str) -> Margin:
+    return Margin(parameter, None, MarginStatus.UNSTABLE_NOMINAL, None, None)
+
+
+def _parameters(observer: bool) -> dict[str, str]:
+    """Each margin's ``parameter``, as its search names it (:mod:`thermobeam.robustness.margins`,
+    :func:`~thermobeam.robustness.full_plant.slenderness_margin`)."""
+    return {"max_control_period": "control_period" if observer else "control_only_period",
+            "max_measurement_period": "measurement_period",
+            "max_control_only_period": "control_only_period",
+            "input_delay_margin": "input_delay", "input_delay_margin_spectrum": "input_delay",
+            "measurement_delay_margin": "measurement_delay", "slenderness_margin": "mu",
+            "slenderness_margin_damped": "mu"}
 
 
 def compute_margins(loop: LinearLoop, settings: MarginSettings = MarginSettings(), *,
@@ -186,7 +197,6 @@ def compute_margins(loop: LinearLoop, settings: MarginSettings = MarginSettings(
         Each margin as a :class:`Margin`; all ``UNSTABLE_NOMINAL`` when the ideal loop is not
         stable.
     """
-    rate = loop.rate()
     obs = loop.has_observer
     blade = scenario is not None and scenario.blade is not None and settings.slenderness
     names = {"max_control_period": True, "max_measurement_period": obs,
@@ -195,9 +205,15 @@ def compute_margins(loop: LinearLoop, settings: MarginSettings = MarginSettings(
              "input_delay_margin_spectrum": not obs and settings.spectrum_delay,
              "measurement_delay_margin": obs, "slenderness_margin": blade,
              "slenderness_margin_damped": blade}
+    for key, value, needed in (("scenario", scenario, bool(settings.mismatch) or blade),
+                               ("plant", plant, bool(settings.mismatch) or blade)):
+        if needed and value is None:
+            raise ParameterError(key, "is needed for the mismatch and slenderness margins")
+    rate = loop.rate()
     if not rate < 0:
+        parameter = _parameters(obs)
         return LoopMargins(
-            rate, **{n: _unstable(n) for n, wanted in names.items() if wanted},
+            rate, **{n: _unstable(parameter[n]) for n, wanted in names.items() if wanted},
             mismatch_margins=tuple(MismatchMargin(p, _unstable(f"{p}:-1"), _unstable(f"{p}:+1"))
                            for p in settings.mismatch))
     rtol, points = settings.period_rtol, settings.nyquist_points
@@ -217,9 +233,6 @@ def compute_margins(loop: LinearLoop, settings: MarginSettings = MarginSettings(
         log(f"  {name}: {m.to_json()}")
     mismatch = []
     if settings.mismatch:
-        if scenario is None or plant is None:
-            raise ParameterError("scenario", "the mismatch margins need the scenario and its "
-                                 "plant")
         for p in settings.mismatch:
             pair = [parameter_margin(
                 lambda dlt, p=p: mismatched_loop(loop, scenario, plant.grid, {p: dlt}), p, sign,
@@ -227,8 +240,6 @@ def compute_margins(loop: LinearLoop, settings: MarginSettings = MarginSettings(
             mismatch.append(MismatchMargin(p, *pair))
             log(f"  mismatch {p}: {pair[0].to_json()}, {pair[1].to_json()}")
     if blade:
-        if plant is None:
-            raise ParameterError("plant", "the slenderness margins need the slender plant")
         model = TimoshenkoModel.from_blade(scenario.blade)
         for name, damped in SLENDERNESS.items():
             found[name] = slenderness_margin(loop, plant, model, matched_damper=damped,

@@ -62,6 +62,8 @@ from thermobeam.runs.metrics import fitted_rate
 if TYPE_CHECKING:
     from thermobeam.runs.run import LoopDesign
 
+#: An implementation's noise set aside: the loop's structure and rate do not depend on it.
+_NOISELESS = {"noise_std": 0.0, "noise_seed": 0}
 #: Delay-line intervals used unless a loop asks for more.
 DEFAULT_DELAY_NODES = 24
 #: What the observer is fed as input: the command it issues, or the input the plant receives
@@ -393,7 +395,7 @@ class LinearLoop:
         # over periods does not keep a copy of M per period.
         unit = {k: 1.0 for k in ("control_period", "measurement_period")
                 if getattr(impl, k) is not None}
-        key = ("system", replace(impl, **unit))
+        key = ("system", replace(impl, **unit, **_NOISELESS))
         if key not in self._cache:
             self._cache[key] = _assemble(self, impl)
         return self._cache[key]
@@ -494,6 +496,7 @@ class LinearLoop:
         float
             The rate (kept per ``impl``: asked again, it is not recomputed).
         """
+        impl = replace(impl, **_NOISELESS)  # the noise is an input: the rate is the loop's
         key = ("rate", impl)  # kept: every margin's search asks for the ideal loop's
         if key in self._cache:
             return self._cache[key]
@@ -939,8 +942,11 @@ def simulate_loop(loop: LinearLoop, impl: Implementation, z0: np.ndarray, t_fina
         rate = float(np.log(norm[ok[-1]] / norm0) / t[ok[-1]]) if ok[-1] > 0 else np.inf
     else:
         rate = fitted_rate(t, norm)
+    # Past the threshold before t_final: stopped there (a state past it at t_final itself
+    # ends a run that reached t_final, as the rate above counts it).
     stopped = (SimulationBlowUp(float(t[-1]), "the loop state's norm ||z|| (without d)",
-                                float(norm[-1]), blow_up * norm0) if exceeded else None)
+                                float(norm[-1]), blow_up * norm0)
+               if exceeded and j < steps else None)
     return LoopTrajectory(t, Z, U, norm, rate, hits / updates if updates else 0.0, stopped)
 
 

@@ -143,19 +143,6 @@ class Margin(Record):
             return {"above": "no crossing found"}
         return {"unstable": True}
 
-    def text(self) -> str:
-        """The margin for a report's table: ``0.0123``, ``< 1e-05``, ``> 1``, ``none found``
-        or ``unstable``."""
-        if self.found:
-            return f"{self.value:.4g}"
-        if self.status == MarginStatus.STABLE_THROUGHOUT:
-            return f"> {self.lower:.3g}"
-        if self.status == MarginStatus.UNSTABLE_AT_START:
-            return f"< {self.upper:.3g}"
-        if self.status == MarginStatus.NO_CROSSING:
-            return "none found"
-        return "unstable"
-
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Margin:
         """The margin of its field-by-field form (:func:`dataclasses.asdict`, or JSON of it).

@@ -204,25 +204,34 @@ class AtlasEntry:
 def _out_dir(out_dir: str | Path, overwrite: bool) -> tuple[Path, bool]:
     """The atlas's directory and whether it resumes: absent or empty (new), holding only an
     unfinished atlas (its store, and the report and figures of a run stopped before its last
-    file, atlas.json: resumed), or anything else only with ``overwrite`` (emptied first: the
-    atlas starts over)."""
-    out = prepare_output(out_dir, overwrite=True, key="--out")  # the checks but emptiness
-    own = {STORE, lock_path(out / STORE).name, *PRODUCTS}
-    present = {p.name for p in out.iterdir()} if out.exists() else set()
-    if not present:
+    file, atlas.json: resumed), or anything else only with ``overwrite``.  With ``overwrite``
+    only the finished atlas's last file goes now (atlas.json, which the store can give again:
+    a run that fails its later checks leaves an unfinished atlas that resumes); the store is
+    replaced by the campaign under its lock, after its checks, and anything else once the
+    tasks are done (:func:`_clear_foreign`)."""
+    target = Path(out_dir).expanduser()
+    present = ({p.name for p in target.iterdir()} if target.is_dir() else set())
+    if not present or overwrite:  # what will be written or replaced: every check of a new one
+        out = prepare_output(out_dir, overwrite=overwrite, key="--out")
+        if overwrite and (out / "atlas.json").exists():
+            (out / "atlas.json").unlink()
         return out, False
-    if overwrite:
-        for name in present:
-            target = out / name
-            shutil.rmtree(target) if target.is_dir() else target.unlink()
-        return out, False
+    out = target.resolve()  # resumed in place (the current directory too): nothing replaced
     if "atlas.json" in present:
         raise ParameterError("--out", "holds a finished atlas: pass --overwrite to replace it",
                              str(out_dir))
-    if not present <= own:
+    if not present <= {STORE, lock_path(out / STORE).name, *PRODUCTS}:
         raise ParameterError("--out", "is a non-empty directory that is not an unfinished "
                              "atlas: pass --overwrite to replace it", str(out_dir))
     return out, True
+
+
+def _clear_foreign(out: Path) -> None:
+    """Remove what is not the atlas's from ``out`` (an overwritten directory's other files)."""
+    own = {STORE, lock_path(out / STORE).name, *PRODUCTS}
+    for entry in out.iterdir():
+        if entry.name not in own:
+            shutil.rmtree(entry) if entry.is_dir() else entry.unlink()
 
 
 def _stored_results(store: Path) -> list[GridResult]:
@@ -281,7 +290,10 @@ def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings =
     store = out / STORE
     log(f"{'resuming' if resumed else 'running'} the atlas's {spec.n_cases} tasks in {store}")
     summary = run_campaign(spec, store, scheduler=scheduler, workers=workers, progress=progress,
+                           overwrite=overwrite,
                            names=ArgumentNames("--out", "--scheduler", "--workers"), warn=log)
+    if overwrite:
+        _clear_foreign(out)
     results = _stored_results(store)
     for r in results:
         for line in r.log:
@@ -289,7 +301,7 @@ def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings =
     by_task = {(r.name, r.nx): r for r in results}
     entries = [AtlasEntry(name, tuple(by_task[(name, nx)] for nx in sorted(settings.nx)))
                for name in settings.designs]
-    atlas: dict[str, Any] = {"scenario": scenario.name, "grids": list(settings.nx),
+    atlas: dict[str, Any] = {"scenario": scenario.name, "grids": sorted(settings.nx),
                              "quick": settings.quick,
                              "loops": {e.name: e.to_json(settings.quick) for e in entries},
                              "notes": [f"{e.name}: no saturation_amplitude: "

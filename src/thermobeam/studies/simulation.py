@@ -262,10 +262,10 @@ def check_request(scenario: Scenario, request: SimulationRequest, *,
     if model.kind == "timoshenko":
         for field in ("sample_period", "noise_std"):
             if getattr(request, field) is not None:
-                raise ParameterError(nm(field), "is the sampled, noisy measurement of the "
-                                     "slender model's run; on the full plant ([model] kind = "
+                raise ParameterError(nm(field), "sampled, noisy measurements are modelled "
+                                     'on the slender plant; on the full plant ([model] kind = '
                                      '"timoshenko") the measurements are sampled with '
-                                     f"{nm('control_period')}")
+                                     f"{nm('control_period')}, without noise")
         impl, u_max = _implementation(scenario, request, nm) or (None, None)
         return CheckedRequest(request, Engine.FULL_PLANT, implementation=impl, u_max=u_max)
     implementation = _implementation(scenario, request, nm)

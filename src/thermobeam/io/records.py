@@ -61,10 +61,16 @@ def _by_field(obj: Any) -> dict[str, Any]:
 
 class Record:
     """Mixin of the typed records: ``to_dict()``, their JSON form, which :func:`jsonable`
-    uses wherever the record is nested (a record may override it, e.g. to leave out parts it
-    does not have)."""
+    uses wherever the record is nested.  ``OPTIONAL_PARTS`` names the fields left out of it
+    when None (parts a record of that kind may not have)."""
+
+    OPTIONAL_PARTS: tuple[str, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         """The record as plain JSON data, field by field, nested like the record
-        (:func:`jsonable`)."""
-        return _by_field(self)
+        (:func:`jsonable`), without its absent optional parts."""
+        d = _by_field(self)
+        for key in self.OPTIONAL_PARTS:
+            if d[key] is None:
+                del d[key]
+        return d

@@ -217,18 +217,16 @@ def compute_margins(loop: LinearLoop, settings: MarginSettings = MarginSettings(
             mismatch_margins=tuple(MismatchMargin(p, _unstable(f"{p}:-1"), _unstable(f"{p}:+1"))
                            for p in settings.mismatch))
     rtol, points = settings.period_rtol, settings.nyquist_points
-    found: dict[str, Margin] = {
-        "max_control_period": max_period(loop, "both" if obs else "control", rtol=rtol)}
-    if obs:
-        found["max_measurement_period"] = max_period(loop, "measurement", rtol=rtol)
-        if settings.control_only:
-            found["max_control_only_period"] = max_period(loop, "control", rtol=rtol)
-    found["input_delay_margin"] = delay_margin_nyquist(loop, "input", points=points)
-    if names["input_delay_margin_spectrum"]:
-        found["input_delay_margin_spectrum"] = delay_margin(loop, "input", rtol=rtol)
-    if obs:
-        found["measurement_delay_margin"] = delay_margin_nyquist(loop, "measurement",
-                                                                 points=points)
+    # Each margin's search, in the order they run (the slenderness ones after the mismatch).
+    searches: dict[str, Callable[[], Margin]] = {
+        "max_control_period": lambda: max_period(loop, "both" if obs else "control", rtol=rtol),
+        "max_measurement_period": lambda: max_period(loop, "measurement", rtol=rtol),
+        "max_control_only_period": lambda: max_period(loop, "control", rtol=rtol),
+        "input_delay_margin": lambda: delay_margin_nyquist(loop, "input", points=points),
+        "input_delay_margin_spectrum": lambda: delay_margin(loop, "input", rtol=rtol),
+        "measurement_delay_margin": lambda: delay_margin_nyquist(loop, "measurement",
+                                                                 points=points)}
+    found = {name: search() for name, search in searches.items() if names[name]}
     for name, m in found.items():
         log(f"  {name}: {m.to_json()}")
     mismatch = []

@@ -874,7 +874,8 @@ def simulate_loop(loop: LinearLoop, impl: Implementation, z0: np.ndarray, t_fina
     # Noise on the sampled measurements: the held y block (after the held command, if any).
     noise = impl.noise if "y" in s.held else None
     rng = np.random.default_rng(impl.noise_seed) if noise is not None else None
-    y_held = slice(1 if "U_c" in s.held else 0, (1 if "U_c" in s.held else 0) + ny)
+    first_y = 1 if "U_c" in s.held else 0
+    y_held = slice(first_y, first_y + ny)
     # blow_up is relative to the start; from rest (a run driven by noise alone) absolute
     norm0 = float(np.linalg.norm(z[s.keep])) or 1.0
     hits = updates = 0

@@ -187,14 +187,8 @@ class RunSummary(Record):
     implementation: ImplementationRecord | None = None
     model: ModelRecord | None = None
 
-    def to_dict(self) -> dict[str, Any]:
-        """The summary as JSON data; ``implementation`` and ``model`` only for a run that has
-        them (an implemented loop; a run on the full plant)."""
-        d = super().to_dict()
-        for key in ("implementation", "model"):
-            if d[key] is None:
-                del d[key]
-        return d
+    #: In summary.json only for a run that has them (an implemented loop; the full plant).
+    OPTIONAL_PARTS = ("implementation", "model")
 
 
 @dataclass

@@ -220,15 +220,20 @@ def _out_dir(out_dir: str | Path, overwrite: bool) -> tuple[Path, bool]:
     if "atlas.json" in present:
         raise ParameterError("--out", "holds a finished atlas: pass --overwrite to replace it",
                              str(out_dir))
-    if not present <= {STORE, lock_path(out / STORE).name, *PRODUCTS}:
+    if not present <= _own(out):
         raise ParameterError("--out", "is a non-empty directory that is not an unfinished "
                              "atlas: pass --overwrite to replace it", str(out_dir))
     return out, True
 
 
+def _own(out: Path) -> set[str]:
+    """The names of what an atlas keeps in ``out``: its store, the store's lock, its files."""
+    return {STORE, lock_path(out / STORE).name, *PRODUCTS}
+
+
 def _clear_foreign(out: Path) -> None:
     """Remove what is not the atlas's from ``out`` (an overwritten directory's other files)."""
-    own = {STORE, lock_path(out / STORE).name, *PRODUCTS}
+    own = _own(out)
     for entry in out.iterdir():
         if entry.name not in own:
             shutil.rmtree(entry) if entry.is_dir() else entry.unlink()

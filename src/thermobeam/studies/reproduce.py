@@ -35,7 +35,6 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -149,14 +148,8 @@ class ReproduceSummary(Record):
         """The runs' grid warnings, each once."""
         return tuple(sorted({w for r in self.runs.values() for w in r.grid_warnings}))
 
-    def to_dict(self) -> dict[str, Any]:
-        """The summary as JSON data; ``model`` and ``notes`` only for the runs on the full
-        plant."""
-        d = super().to_dict()
-        for key in ("model", "notes"):
-            if d[key] is None:
-                del d[key]
-        return d
+    #: In summary.json only for the runs on the full plant.
+    OPTIONAL_PARTS = ("model", "notes")
 
 
 #: The closed-loop horizon of ``thermobeam reproduce --model timoshenko`` unless given: the

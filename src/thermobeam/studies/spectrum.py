@@ -83,8 +83,8 @@ def loop_spectra(scenario: Scenario, loop: str, nxs: list[int] | tuple[int, ...]
         A, keep = plant.operator, np.r_[0:plant.layout.d.start]  # sparse on an upwind grid
         if loop == Loop.STATE_FEEDBACK:
             design = design_loop(scenario, loop, plant=plant, cache=cache)
-            A, rate = design.controller.A_cl, rate if rate is not None else \
-                design.controller.design_rate
+            A = design.controller.A_cl
+            rate = design.controller.design_rate if rate is None else rate  # the first grid's
             if model is not None:  # the loop on the full plant, on its d-off states
                 A, keep = full_loop(design, model).generator(), None
         elif model is not None:

@@ -42,9 +42,10 @@ from thermobeam.campaigns.engine import (
 )
 from thermobeam.campaigns.store import store_counts
 from thermobeam.cli import main
-from thermobeam.design.observer import SampledMeasurement
 from thermobeam.errors import ConfigError, ParameterError
-from thermobeam.runs.run import design_loop, simulate_scenario
+from thermobeam.robustness.implemented import simulate_implemented
+from thermobeam.robustness.loops import Implementation
+from thermobeam.runs.run import design_loop
 from thermobeam.runs.scenario import scenario_from_document
 
 #: What the campaign's own local cluster gives its workers, for the ones started here.
@@ -310,7 +311,8 @@ def test_nothing_in_a_spec_is_executed(tmp_path):
 
 def test_failing_cases_are_recorded_and_the_others_finish(tmp_path, scheduler):
     # Five cases (zipped axes): one that runs, three refused before any work (a negative
-    # c1bar, A + B K not Hurwitz, a sampling period that does not fit dt_out = 0.05) and one
+    # c1bar, A + B K not Hurwitz, a sampling period without a common step with dt_out = 0.05
+    # fine enough) and one
     # that fails on its worker (rk4 cannot integrate held samples).
     spec = spec_of(BASE + """
 [run]
@@ -326,7 +328,7 @@ values = [[[-3.0, -2.5]], [[-3.0, -2.5]], [[1.0, 1.0]], [[-3.0, -2.5]], [[-3.0, 
 zip = true
 [[axis]]
 key = "run.sample_period"
-values = [0.05, 0.05, 0.05, 0.03, 0.05]
+values = [0.05, 0.05, 0.05, 0.0707, 0.05]
 zip = true
 [[axis]]
 key = "simulation.method"
@@ -344,12 +346,12 @@ zip = true
     with pytest.raises(ParameterError) as unstable:
         design_loop(scenario_with(design={"K": [[1.0, 1.0]]}), "output-feedback")
     with pytest.raises(ParameterError) as rk4:
-        simulate_scenario(scenario_with(design=good, simulation={"method": "rk4"}),
-                          "output-feedback", measurement=SampledMeasurement(0.05))
+        simulate_implemented(scenario_with(design=good, simulation={"method": "rk4"}),
+                             "output-feedback", Implementation(measurement_period=0.05))
     error = [str(e) for e in ds.error.values]
     assert error[0] == "" and error[1].endswith(str(negative.value))
     assert error[2].endswith(str(unstable.value))
-    assert "run.sample_period" in error[3] and "whole multiples" in error[3]
+    assert "run.sample_period" in error[3] and "common step" in error[3]
     assert error[4] == str(rk4.value)
     # refused before any work: no worker, no design; the rk4 case ran on a worker
     assert list(ds.worker.values[1:4]) == [""] * 3 and set(ds.error_type.values[1:]) == {
@@ -357,8 +359,8 @@ zip = true
     assert ds.worker.values[4] != "" and ds.design_source.values[4] != ""
     assert np.all(np.isnan(ds.X_final.values[1:])) and np.all(np.isnan(ds.U_peak.values[1:]))
     # The case that ran: the same scenario simulated directly.
-    direct = simulate_scenario(scenario_with(design=good), "output-feedback",
-                               measurement=SampledMeasurement(0.05))
+    direct = simulate_implemented(scenario_with(design=good), "output-feedback",
+                                  Implementation(measurement_period=0.05))
     assert float(ds.X_final[0]) == same(direct.metrics.X_final)
     assert float(ds["observer.error_final"][0]) == same(direct.metrics.observer.error_final)
     assert float(ds.rightmost_eigenvalue[0]) == same(direct.design.spectrum.rightmost_eigenvalue)
@@ -412,9 +414,8 @@ values = [0.05, 0.1]
     design = design_loop(scenario_with(), "output-feedback")
     for i in range(6):
         seed, period = int(ds["measurement.seed"][i]), float(ds["run.sample_period"][i])
-        direct = simulate_scenario(scenario_with(), "output-feedback", design=design,
-                                   measurement=SampledMeasurement(period, noise_std=0.001,
-                                                                  seed=seed))
+        direct = simulate_implemented(scenario_with(), "output-feedback", Implementation(
+            measurement_period=period, noise_std=0.001, noise_seed=seed), design=design)
         assert float(ds.X_final[i]) == same(direct.metrics.X_final)
         assert float(ds["observer.error_ratio"][i]) == same(direct.metrics.observer.error_ratio)
         X = direct.dataset["X"].values

@@ -229,8 +229,8 @@ CASES: list[Case] = [
     cli(f"{SIM} --out DIR/o --model timoshenko --root-damping -1", "--root-damping"),
     cli(f"{SIM} --out DIR/o --model timoshenko --loop state-feedback --u1-source estimate",
         "--u1-source"),
-    cli(f"{SIM} --out DIR/o --model timoshenko --loop output-feedback --sample-period 0.5",
-        "--sample-period"),
+    cli(f"{SIM} --out DIR/o --model timoshenko --loop output-feedback --sample-period 0.5 "
+        "--input-delay 0.1", "--input-delay"),
     cli("spectrum --preset paper --nx 16 --root-damping 0.5", "--root-damping"),
     # --- campaign stores: verification, one driver, disks, large specs ----------------------
     cli("campaign --verify DIR/file.txt", "--verify"),
@@ -354,8 +354,8 @@ CASES: list[Case] = [
         lambda d: _design_K([np.nan, -1.0])),
     api("solve_controller_kernels(A = 0.5, K = 0)", "K", ParameterError,
         lambda d: _kernels_not_hurwitz()),
-    api("SampledMeasurement(period=0)", "period", ParameterError,
-        lambda d: tb.design.observer.SampledMeasurement(period=0.0)),
+    api("Implementation(measurement_period=0)", "measurement_period", ParameterError,
+        lambda d: tb.robustness.loops.Implementation(measurement_period=0.0)),
     api("make_grid('chebyshev', 3)", "nx", ParameterError,
         lambda d: tb.make_grid("chebyshev", 3)),
     api("simulate_scenario(paper, loop='closed')", "loop", ParameterError,

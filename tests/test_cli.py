@@ -12,7 +12,7 @@ from thermobeam.runs.results import open_results
 
 REQUIRED_SUMMARY = ("scenario", "loop", "completed", "error", "discretisation", "nx", "dt_out",
                     "t_final_requested", "time_method", "time_method_requested", "time_step",
-                    "grid_warnings", "measurement", "design", "metrics", "simulation_time_s",
+                    "grid_warnings", "design", "metrics", "simulation_time_s",
                     "total_time_s")
 
 
@@ -150,8 +150,9 @@ def test_state_feedback_run_reports_design_rate(tmp_path):
 
 
 def test_simulate_with_sampled_noisy_measurement(tmp_path, capsys):
-    """The CLI's measurement options reach the observer: the summary records the model, and
-    the same seed repeats the run while another seed changes it."""
+    """The CLI's measurement options reach the observer as an implementation: the summary
+    records the sampling and the noise, and the same seed repeats the run while another seed
+    changes it."""
     def run(seed, name):
         out = tmp_path / name
         rc = main(["simulate", "--preset", "paper", "--loop", "output-feedback", "--t-final",
@@ -163,11 +164,13 @@ def test_simulate_with_sampled_noisy_measurement(tmp_path, capsys):
 
     s1, d1 = run(1, "a")
     err = capsys.readouterr().err
-    assert "thermobeam: warning: a sampled measurement is integrated exactly" in err
+    assert "thermobeam: warning: an implemented loop is integrated exactly" in err
     _, d2 = run(1, "b")
     _, d3 = run(2, "c")
-    assert s1["measurement"] == {"model": "SampledMeasurement", "period": 0.01,
-                                 "noise_std": [1e-3, 0.0, 0.0]}
+    imp = s1["implementation"]
+    assert (imp["control_period"], imp["measurement_period"]) == (None, 0.01)
+    assert (imp["noise_std"], imp["noise_seed"]) == ([1e-3, 0.0, 0.0], 1)
+    assert imp["blew_up"] is False and imp["u_max"] is None
     # Held samples need the exponential with hold: the switch from the default is recorded.
     assert (s1["time_method"], s1["time_method_requested"]) == ("expm-zoh", "radau")
     assert d1.attrs["time_method_requested"] == "radau"
@@ -181,7 +184,8 @@ def test_measurement_options_need_output_feedback(tmp_path, capsys):
     rc = main(["simulate", "--preset", "paper", "--loop", "open", "--t-final", "0.1", "--nx",
                "16", "--noise-std", "0.1", "--out", str(tmp_path / "x"), "--quiet"])
     assert rc == 2
-    assert "--sample-period/--noise-std" in capsys.readouterr().err
+    assert ("parameter '--noise-std': feed the observer: only with --loop output-feedback"
+            in capsys.readouterr().err)
 
 
 def test_figures_leave_pyplot_and_the_backend_alone(tmp_path):

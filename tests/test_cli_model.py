@@ -180,6 +180,38 @@ def test_simulate_output_feedback_u1_from_the_estimate(tmp_path, config, designs
     assert m["rightmost_eigenvalue"] == pytest.approx(loop.rate(), rel=1e-9)
 
 
+def test_full_plant_output_feedback_with_sampled_noisy_measurements(tmp_path, config, designs):
+    """Truth: thermobeam.robustness.loops.simulate_loop run here on full_plant_loop of the slender
+    output-feedback design under Implementation(measurement_period, noise_std, noise_seed)
+    (the engine's sampling and noise are checked against solve_ivp in test_measurement); the
+    run with the same seed and no noise differs (the noise entered); the summary records
+    both."""
+    flags = ("--model", "timoshenko", "--loop", "output-feedback", "--t-final", "1",
+             "--dt-out", "0.05", "--sample-period", "0.025", "--seed", "2")
+    rc, s, out = simulate(tmp_path, config, "noisy", *flags, "--noise-std", "1e-3", "0", "2e-3")
+    assert rc == 0
+    rc, _, clean = simulate(tmp_path, config, "clean", *flags)
+    assert rc == 0
+    sc = load_config(config)
+    design = designs["output-feedback"]
+    fp = full(config, designs)
+    loop = full_plant_loop(LinearLoop.from_design(design), design.plant, fp.model)
+    z0 = initial_loop_state(sc, design)
+    n = design.size
+    P0 = full_state_from_slender(z0[:n], design.plant, sc.blade, fp)
+    impl = Implementation(measurement_period=0.025, noise_std=(1e-3, 0.0, 2e-3), noise_seed=2)
+    tr = simulate_loop(loop, impl, np.r_[P0, z0[n:]], 1.0, step=0.025, outputs=20)
+    X_truth = tr.z[:, fp.layout.X]
+    with open_results(out / "results.nc") as ds, open_results(clean / "results.nc") as dc:
+        X, X_clean = ds["X"].values, dc["X"].values
+    assert np.abs(X - X_truth).max() <= 1e-9 * np.abs(X_truth).max()
+    assert np.abs(X - X_clean).max() > 1e-9 * np.abs(X_clean).max()
+    imp = s["implementation"]
+    assert (imp["measurement_period"], imp["control_period"]) == (0.025, None)
+    assert (imp["noise_std"], imp["noise_seed"]) == ([1e-3, 0.0, 2e-3], 2)
+    assert s["time_method"] == "expm-zoh"
+
+
 def test_model_slender_is_the_run_without_the_flag(tmp_path, config, capsys):
     """Truth: the same command without any model flag: every variable of results.nc, the
     summary (but for the wall times) and the spectrum's output are identical."""
@@ -297,7 +329,7 @@ CONFIGS = {
     (["simulate", "--u1-source", "estimate", "--loop", "output-feedback"], None, "--u1-source"),
     (["simulate", "--model", "timoshenko", "--loop", "state-feedback", "--u1-source",
       "estimate"], None, "--u1-source"),
-    (["simulate", "--model", "timoshenko", "--loop", "output-feedback", "--sample-period",
+    (["simulate", "--model", "timoshenko", "--loop", "state-feedback", "--sample-period",
       "0.05"], None, "--sample-period"),
     (["simulate", "--model", "timoshenko", "--loop", "open", "--control-period", "1e-3"], None,
      "--control-period"),

@@ -298,13 +298,11 @@ def test_blocks_of_steps_reproduce_one_step_at_a_time():
 
 def test_noise_on_the_held_samples_is_the_sampled_measurements_noise():
     """Truths: superposition (the loop is linear and the noise an input: the noisy run minus
-    the clean one is the noisy run from rest); the first sample's noise is
-    thermobeam.design.observer.SampledMeasurement's first draw, whose response over the first
-    period is exp([[M, G], [0, 0]] h) of the loop system (a second method beside
-    simulate_loop's steps); no noise is the noise-free run bit for bit."""
+    the clean one is the noisy run from rest); the first sample's noise is the first draw
+    std * default_rng(seed).standard_normal(3) (Implementation's documented draw), whose
+    response over the first period is exp([[M, G], [0, 0]] h) of the loop system (a second
+    method beside simulate_loop's steps); no noise is the noise-free run bit for bit."""
     import scipy.linalg
-
-    from thermobeam.design.observer import SampledMeasurement
 
     one = np.array([[1.0]])
     lp = LinearLoop("scalar", one, one, np.ones((3, 1)), np.array([[-2.0]]), np.array([0]),
@@ -323,7 +321,7 @@ def test_noise_on_the_held_samples_is_the_sampled_measurements_noise():
     assert np.abs(alone.z).max() > 1e-3  # the noise did enter
     s = lp.system(impl)
     w = np.zeros(s.G.shape[1])
-    w[-3:] = SampledMeasurement(period=h, noise_std=std, seed=seed)(0.0, np.zeros(3))
+    w[-3:] = std * np.random.default_rng(seed).standard_normal(3)
     n = s.M.shape[0]
     aug = np.zeros((n + w.size, n + w.size))
     aug[:n, :n], aug[:n, n:] = s.M * h, s.G * h

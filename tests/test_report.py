@@ -144,7 +144,7 @@ def _run_summary(name: str, loop: str, metrics: RunMetrics) -> RunSummary:
     design = DesignRecord(loop, controller if closed else None,
                           observer if loop == "output-feedback" else None, spectrum, 1.0)
     return RunSummary("0", "paper", loop, True, None, "chebyshev", 160, 0.02, metrics.t_final,
-                      "radau", "radau", 0.005, (), None, design, metrics, 1.0, 2.0)
+                      "radau", "radau", 0.005, (), design, metrics, 1.0, 2.0)
 
 
 def _summary(rs: dict[str, RunMetrics]) -> ReproduceSummary:

@@ -97,7 +97,7 @@ def test_global_attributes_carry_the_conventions_and_provenance(run, tmp_path):
     assert hashlib.sha256(text.encode()).hexdigest() == attrs["configuration_sha256"]
     assert json.loads(text) == jsonable(scenario_configuration(run.scenario))
     assert run.summary.configuration_sha256 == attrs["configuration_sha256"]
-    assert json.loads(attrs["measurement_json"]) is None
+    assert "implementation_json" not in attrs  # an ideal run
     # The file adds when and by what it was made; the in-memory dataset has no time in it.
     assert not {"date_created", "history"} & set(attrs)
     run.save(tmp_path / "run")

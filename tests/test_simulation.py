@@ -62,7 +62,7 @@ def test_each_scenario_and_request_picks_its_engine(small):
     full = small.with_overrides({"model": {"kind": "timoshenko"}})
     assert check_request(small, SimulationRequest()).engine is Engine.IDEAL
     assert check_request(small, SimulationRequest(loop="output-feedback", noise_std=1e-3)
-                         ).engine is Engine.IDEAL
+                         ).engine is Engine.IMPLEMENTED
     assert check_request(small, SimulationRequest(loop="state-feedback", input_delay=0.01)
                          ).engine is Engine.IMPLEMENTED
     assert check_request(full, SimulationRequest(loop="state-feedback")
@@ -76,11 +76,14 @@ def test_each_scenario_and_request_picks_its_engine(small):
 
 @pytest.mark.parametrize("request_, field", [
     (SimulationRequest(loop="open", control_period=0.1), "control_period"),
-    (SimulationRequest(loop="state-feedback", noise_std=1e-3), "sample_period/noise_std"),
+    (SimulationRequest(loop="state-feedback", noise_std=1e-3), "noise_std"),
+    (SimulationRequest(loop="open", sample_period=0.01, noise_std=1e-3),
+     "sample_period/noise_std"),
     (SimulationRequest(loop="state-feedback", control_period=0.1, input_delay=0.01),
      "input_delay"),
     (SimulationRequest(loop="state-feedback", u_max=1.0), "u_max"),
-    (SimulationRequest(loop="output-feedback", sample_period=0.03), "sample_period"),
+    # no common step with dt_out fine enough for the exact propagator
+    (SimulationRequest(loop="output-feedback", sample_period=0.03 * 2**0.5), "sample_period"),
 ])
 def test_errors_name_the_requests_field_from_python_and_the_flag_from_the_cli(
         tmp_path, small, request_, field):

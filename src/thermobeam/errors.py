@@ -112,10 +112,10 @@ class SimulationBlowUp(ThermobeamError, FloatingPointError):
     ``time`` is the first output time at which it happened, ``state`` names the component,
     ``value`` is its value there and ``threshold`` the bound it passed.  What was computed
     before is kept: ``partial``, the trajectory recorded up to the last good output time (set
-    by :func:`thermobeam.numerics.simulate.propagate` and
-    :func:`~thermobeam.numerics.simulate.propagate_sampled`),
+    by :func:`thermobeam.numerics.simulate.propagate`),
     and ``results``, the same run as :class:`thermobeam.runs.results.Results` marked with the error
-    (set by :func:`thermobeam.runs.run.simulate_scenario`), so a caller can save it.  Either is
+    (set by :func:`thermobeam.runs.run.simulate_scenario` and the implemented runs of
+    :mod:`thermobeam.robustness.implemented`), so a caller can save it.  Either is
     None where nothing had been recorded.
     """
 

@@ -57,14 +57,15 @@ import numpy as np
 
 from thermobeam._core import validation as check
 from thermobeam._core.loop import LOOPS, Loop
-from thermobeam.design.observer import MEASUREMENTS, SampledMeasurement
-from thermobeam.errors import ParameterError, ThermobeamError
+from thermobeam.design.observer import MEASUREMENTS
+from thermobeam.errors import ParameterError, ThermobeamError, renamed_parameters
 from thermobeam.io.records import Record
 from thermobeam.model.fingerprint import design_key
 from thermobeam.plant.timoshenko import TimoshenkoModel
 from thermobeam.robustness.atlas_task import DESIGNS, AtlasTaskSettings, grid_task
 from thermobeam.robustness.diagnostic import DiagnosticSummary, diagnose
 from thermobeam.robustness.full_plant import U1_SOURCES, full_plant_loop
+from thermobeam.robustness.implemented import check_implemented, simulate_implemented
 from thermobeam.robustness.loop_margins import MarginSettings, compute_margins
 from thermobeam.robustness.loops import Implementation, LinearLoop
 from thermobeam.robustness.margins import Margin
@@ -262,20 +263,20 @@ class RunSettings(_MismatchSettings):
         """Whether the observer is fed sampled (or noisy) measurements instead of ideal ones."""
         return self.sample_period is not None or bool(np.any(np.asarray(self.noise_std)))
 
-    def measurement(self, dt_out: float) -> SampledMeasurement | None:
-        """The sampled, noisy measurement of these settings (the period defaults to the
-        output cadence ``dt_out``; the two must be whole multiples of one another), or None
-        for the ideal continuous one.
+    def implementation(self, scenario: Scenario) -> Implementation | None:
+        """The sampled, noisy measurements of these settings as an implementation of the
+        output feedback (the period defaults to the output cadence ``dt_out``), checked
+        against ``scenario`` before any work, or None for the ideal continuous measurement.
 
         Parameters
         ----------
-        dt_out : float
-            The scenario's output cadence (``[simulation] dt_out``, time units, > 0): the
-            sampling period when ``run.sample_period`` is not given.
+        scenario : Scenario
+            The case's scenario: its ``[simulation] dt_out`` (the sampling period when
+            ``run.sample_period`` is not given) and ``t_final`` (with ``run.t_final``).
 
         Returns
         -------
-        SampledMeasurement or None
+        Implementation or None
             The period, the noise standard deviations (``run.noise_std``) and the seed
             (``measurement.seed``); None when neither ``run.sample_period`` nor a non-zero
             ``run.noise_std`` is given (:attr:`measured`).
@@ -283,18 +284,25 @@ class RunSettings(_MismatchSettings):
         Raises
         ------
         ParameterError
-            Naming ``run.sample_period`` when the period and ``dt_out`` are not whole
-            multiples of one another.
+            Naming ``run.sample_period`` when the period and the output cadence have no
+            common exact step (:func:`thermobeam.robustness.implemented.check_implemented`).
         """
         if not self.measured:
             return None
-        period = self.sample_period if self.sample_period is not None else dt_out
-        short, long = sorted((period, dt_out))
-        ratio = long / short
-        if abs(ratio - round(ratio)) > 1e-9 * ratio:  # the sampled propagator's step
-            raise ParameterError("run.sample_period", f"and [simulation] dt_out = {dt_out:g} "
-                                 "must be whole multiples of one another", period)
-        return SampledMeasurement(period=period, noise_std=self.noise_std, seed=self.seed)
+        sim = scenario.simulation
+        period = self.sample_period if self.sample_period is not None else sim.dt_out
+        names = {"measurement_period": "run.sample_period", "noise_std": "run.noise_std",
+                 "noise_seed": "measurement.seed"}
+        with renamed_parameters(names):
+            impl = Implementation(measurement_period=period, noise_std=self.noise_std,
+                                  noise_seed=self.seed)
+            check_implemented(self._horizon_scenario(scenario), self.loop, impl)
+        return impl
+
+    def _horizon_scenario(self, scenario: Scenario) -> Scenario:
+        """``scenario`` simulated to :meth:`horizon`."""
+        return replace(scenario, simulation=replace(scenario.simulation,
+                                                    t_final=self.horizon(scenario)))
 
     def horizon(self, scenario: Scenario) -> float:
         """The final time of a simulation of ``scenario`` with these settings.
@@ -705,17 +713,20 @@ def _spectrum(case: Case, design: LoopDesign) -> SpectrumOutcome:
 
 
 def _check_simulate(scenario: Scenario, settings: RunSettings) -> None:
-    """A simulation's sampling period must fit the scenario's output cadence."""
-    settings.measurement(scenario.simulation.dt_out)
+    """A simulation's sampled measurements must fit the scenario's output cadence."""
+    settings.implementation(scenario)
 
 
 def _simulate(case: Case, design: LoopDesign) -> SimulateOutcome:
-    """simulate_scenario on the designed loop; the series interpolated (linearly) from the
-    output times onto ``run.series`` equally spaced times."""
+    """simulate_scenario on the designed loop (simulate_implemented with sampled, noisy
+    measurements); the series interpolated (linearly) from the output times onto
+    ``run.series`` equally spaced times."""
     s, scenario = case.settings, case.scenario
-    measurement = s.measurement(scenario.simulation.dt_out)
-    res = simulate_scenario(scenario, s.loop, t_final=s.t_final, design=design,
-                            measurement=measurement)
+    impl = s.implementation(scenario)
+    if impl is None:
+        res = simulate_scenario(scenario, s.loop, t_final=s.t_final, design=design)
+    else:
+        res = simulate_implemented(s._horizon_scenario(scenario), s.loop, impl, design=design)
     series = None
     if s.series:
         times = np.linspace(0.0, s.horizon(scenario), s.series)
@@ -875,7 +886,8 @@ register_kind(CaseKind(
 register_kind(CaseKind(
     "simulate", _simulate, SimulateOutcome,
     frozenset({"t_final", "sample_period", "noise_std", "seed", "series"}),
-    "simulate the designed loop (simulate_scenario) and report RunMetrics, the spectrum and "
+    "simulate the designed loop (simulate_scenario; simulate_implemented with sampled or noisy "
+    "measurements) and report RunMetrics, the spectrum and "
     "optional series X(t), U(t)", _check_simulate))
 register_kind(CaseKind(
     "rate", _rate, RateOutcome,

@@ -17,19 +17,15 @@ identically zero; docs/theory/observer.md §1) and the input U(t):
 
     dS_hat/dt = A_o S_hat + B_y y + B_U U.
 
-``measurement_map(plant)`` gives the ideal measurement ``y = C_y S``.  A user replaces it by
-any other model without touching the observer: a linear one by passing another ``C_y`` to
-:meth:`ObserverDynamics.composite`, a sampled / noisy one by a :class:`MeasurementModel` (an
-object with a ``period`` and ``__call__(t, y_ideal) -> y``; :class:`SampledMeasurement` is the
-zero-order-hold sampler with additive Gaussian noise), which ``simulate_scenario(...,
-measurement=...)`` feeds to the observer held constant over each sampling period.
+``measurement_map(plant)`` gives the ideal measurement ``y = C_y S``; another linear one is
+another ``C_y`` passed to :meth:`ObserverDynamics.composite`.  Sampled and noisy measurements
+are part of how a loop is implemented (:class:`thermobeam.robustness.loops.Implementation`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -68,56 +64,6 @@ def measurement_map(plant: SemiDiscretePlant) -> np.ndarray:
     """
     sy = plant.system
     return np.vstack([plant.E_xi[0], sy.C[0] @ plant.E_X, plant.E_u[0]])
-
-
-@runtime_checkable
-class MeasurementModel(Protocol):
-    """What the observer is fed: ``y_k = model(t_k, y_ideal(t_k))`` at ``t_k = k * period``,
-    held constant until the next sample (zero-order hold)."""
-
-    period: float
-
-    def __call__(self, t: float, y_ideal: np.ndarray) -> np.ndarray: ...
-
-
-@dataclass
-class SampledMeasurement:
-    """Sampling with period ``period`` and additive white Gaussian noise of standard deviation
-    ``noise_std`` (one value per measured signal, in the order of :data:`MEASUREMENTS`, or one
-    value for all).  The noise sequence restarts from ``seed`` at the start of every run
-    (:meth:`reset`, called by the simulator), so a run is reproducible and reusing the object
-    repeats it."""
-
-    period: float
-    noise_std: float | tuple[float, ...] = 0.0
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        if not (np.isfinite(self.period) and self.period > 0):
-            raise ParameterError("measurement.period", "must be finite and > 0", self.period)
-        try:
-            std = np.atleast_1d(np.asarray(self.noise_std, dtype=float)).ravel()
-        except (TypeError, ValueError):
-            raise ParameterError("measurement.noise_std", "must be numbers",
-                                 self.noise_std) from None
-        if std.size == 1:
-            std = np.full(len(MEASUREMENTS), std[0])
-        if std.size != len(MEASUREMENTS) or not np.all(np.isfinite(std) & (std >= 0)):
-            raise ParameterError("measurement.noise_std",
-                                 f"must be one or {len(MEASUREMENTS)} finite values >= 0 (one per "
-                                 f"signal {MEASUREMENTS})", self.noise_std)
-        self._std = std
-        self.reset()
-
-    def reset(self) -> None:
-        """Restart the noise sequence from ``seed``."""
-        self._rng = np.random.default_rng(self.seed)
-
-    def __call__(self, t: float, y_ideal: np.ndarray) -> np.ndarray:
-        y = np.asarray(y_ideal, dtype=float)
-        if not np.any(self._std):
-            return y.copy()
-        return y + self._std * self._rng.standard_normal(y.shape)
 
 
 def _nodal(name: str, g, x: np.ndarray) -> np.ndarray:

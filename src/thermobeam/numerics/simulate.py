@@ -124,11 +124,12 @@ class MethodSwitchWarning(UserWarning):
 class Trajectory:
     """States at the output times: ``t`` (K,), ``S`` (K, size), ``U`` (K,).
 
-    ``method`` is the integrator actually used (``"radau-sparse"`` for the sparse Radau path,
-    ``"expm-zoh"`` for sampled measurements), ``method_requested`` the one asked for (equal
-    unless a :class:`MethodSwitchWarning` said why not), ``dt`` the internal step
-    (dimensionless time; NaN for the adaptive ``ivp``), ``options`` the method's options as
-    used (defaults filled in), ``info`` what the method adds (samples, function counts)."""
+    ``method`` is the integrator actually used (``"radau-sparse"`` for the sparse Radau
+    path; the implemented loops record theirs, e.g. ``"expm-zoh"`` for held samples),
+    ``method_requested`` the one asked for (equal unless a :class:`MethodSwitchWarning` said
+    why not), ``dt`` the internal step (dimensionless time; NaN for the adaptive ``ivp``),
+    ``options`` the method's options as used (defaults filled in), ``info`` what the method
+    adds (function counts, steps)."""
 
     t: np.ndarray
     S: np.ndarray
@@ -801,121 +802,6 @@ class SparseRadau:
                 S = S + sum(U(tj + c * self.h) * g
                             for c, g in zip(RADAU_C, self.gamma, strict=True))
         return S
-
-
-def propagate_sampled(
-    A: np.ndarray,
-    G: np.ndarray,
-    measure: Callable[[float, np.ndarray], np.ndarray],
-    S0: np.ndarray,
-    t_final: float,
-    dt_out: float,
-    period: float,
-    *,
-    blowup_threshold: float = 1e150,
-    name_of: Callable[[int], str] | None = None,
-    progress: Callable[[int, int], None] | None = None,
-) -> Trajectory:
-    """Integrate ``dS/dt = A S + G y_k`` on ``[t_k, t_k + period)`` with the sample
-    ``y_k = measure(t_k, S(t_k))`` held constant (zero-order hold), exactly (Van Loan:
-    ``expm([[A, G], [0, 0]] h)``, dense and memory-guarded), and record at ``dt_out``.
-
-    One of ``period`` and ``dt_out`` must be a whole multiple of the other.  ``Trajectory.info``
-    keeps the samples (``y``) and their times (``t_y``).
-
-    Parameters
-    ----------
-    A : numpy.ndarray
-        The operator, (size, size) (a sparse one is made dense).
-    G : numpy.ndarray
-        The sample's input matrix, (size, p).
-    measure : callable
-        ``measure(t_k, S(t_k))``: the sample, p real finite values.
-    S0 : numpy.ndarray
-        The initial state, a 1-D array of the operator's size.
-    t_final, dt_out : float
-        Final time and output cadence (``t_final`` a whole number of ``dt_out``).
-    period : float
-        The sampling period (> 0).
-    blowup_threshold : float
-        A state entry beyond it (or non-finite) at an output time raises
-        :class:`~thermobeam.errors.SimulationBlowUp`.
-    name_of : callable, optional
-        ``name_of(i)``: the name of state i in a blow-up's message.
-    progress : callable, optional
-        ``progress(k, K)`` after each of the K output steps.
-
-    Returns
-    -------
-    Trajectory
-        Method ``"expm-zoh"``, its ``U`` zero, its ``dt`` the exact step
-        ``min(period, dt_out)``.
-    """
-    t = output_times(t_final, dt_out)
-    A = dense_operator(A)
-    n = A.shape[0]
-    try:
-        G = np.asarray(G, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError("G", "must be a real (size, p) matrix", G) from None
-    if G.ndim != 2 or G.shape[0] != n or not np.all(np.isfinite(G)):
-        raise ParameterError("G", f"must be a finite real ({n}, p) matrix, has shape {G.shape}")
-    S0 = _state_vector("S0", S0, n)
-    period = real("period", period, positive=True)
-    blowup_threshold = _positive("blowup_threshold", blowup_threshold)
-    for key, f in (("measurement", measure), ("name_of", name_of), ("progress", progress)):
-        _callable(key, f)
-    h = min(period, dt_out)
-    ratio = max(period, dt_out) / h
-    if abs(ratio - round(ratio)) > 1e-9 * ratio:
-        raise ParameterError("period", f"and dt_out = {dt_out} must be whole multiples of one "
-                             "another", period)
-    per_sample = round(period / h)
-    per_output = round(dt_out / h)
-    p = G.shape[1]
-    K = t.size - 1
-    require_memory(f"the trajectory buffer ({K + 1} output times x {n} states)",
-                   trajectory_bytes(K + 1, n), key="t_final/dt_out")
-    M = np.zeros((n + p, n + p))
-    M[:n, :n] = A * h
-    M[:n, n:] = G * h
-    E = expm_balanced(M)
-    P, Gam = E[:n, :n], E[:n, n:]
-    name_of = name_of or (lambda i: f"state[{i}]")
-    S = np.empty((K + 1, n))
-    S[0] = S0
-    _check(S0, 0.0, blowup_threshold, name_of, None)
-    x = S0.copy()
-    ys, tys = [], []
-    n_steps = K * per_output
-    y = None
-    for j in range(n_steps):
-        if j % per_sample == 0:
-            tj = j * h
-            raw = measure(tj, x)
-            try:
-                y = np.asarray(raw, dtype=float)
-            except (TypeError, ValueError):
-                raise ParameterError("measurement", f"returned a non-numeric sample at "
-                                     f"t = {tj:.6g}", raw) from None
-            if y.size != p:
-                raise ParameterError("measurement", f"returned {y.size} values at t = {tj:.6g}; "
-                                     f"the observer takes {p}")
-            y = y.reshape(p)
-            if not np.all(np.isfinite(y)):
-                raise ParameterError("measurement", f"returned a non-finite sample at t = {tj:.6g}")
-            ys.append(y)
-            tys.append(tj)
-        x = P @ x + Gam @ y
-        if (j + 1) % per_output == 0:
-            k = (j + 1) // per_output
-            S[k] = x
-            _check(x, t[k], blowup_threshold, name_of, None,
-                   partial=lambda k=k: Trajectory(t[:k], S[:k], np.zeros(k), "expm-zoh", h))
-            if progress is not None:
-                progress(k, K)
-    info = {"y": np.array(ys), "t_y": np.array(tys), "period": period}
-    return Trajectory(t, S, np.zeros(K + 1), "expm-zoh", h, info)
 
 
 def _check(Sk, tk, threshold, name_of, Uk,

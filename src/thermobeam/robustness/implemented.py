@@ -1,6 +1,6 @@
-"""A designed loop simulated as it is implemented: held command, sampled measurements, delays,
-an actuator limit (``thermobeam simulate --control-period / --input-delay /
---measurement-delay / --u-max``).
+"""A designed loop simulated as it is implemented: held command, sampled and noisy
+measurements, delays, an actuator limit (``thermobeam simulate --control-period /
+--sample-period / --noise-std / --input-delay / --measurement-delay / --u-max``).
 
 :func:`simulate_implemented` designs the loop as :func:`thermobeam.runs.run.simulate_scenario`
 does, then runs it through :func:`thermobeam.robustness.loops.simulate_loop` (exact exponential
@@ -97,13 +97,16 @@ def input_unit_Nm(scenario: Scenario) -> float | None:
 
 
 def loop_implementation(loop: str, *, control_period: float | None = None,
+                        measurement_period: float | None = None,
                         input_delay: float = 0.0, measurement_delay: float = 0.0,
                         noise_std: float | tuple[float, ...] = 0.0, noise_seed: int = 0
                         ) -> Implementation:
     """The :class:`~thermobeam.robustness.loops.Implementation` of a digital controller of period
     ``control_period`` and of the delays: output feedback holds its command and samples its
     measurements on one clock (the atlas's ``"both"``), state feedback holds its command
-    computed from the state sampled at the clock.
+    computed from the state sampled at the clock.  Without a ``control_period``, output
+    feedback may sample its measurements alone (``measurement_period``), its command
+    continuous.
 
     Parameters
     ----------
@@ -112,6 +115,9 @@ def loop_implementation(loop: str, *, control_period: float | None = None,
         its measurements, any other loop only holds its command.
     control_period : float, optional
         The controller's period (time units, > 0); None: continuous.
+    measurement_period : float, optional
+        Output feedback: the period of the sampled measurements (> 0; equal to
+        ``control_period`` when both are given); None: that of ``control_period``.
     input_delay, measurement_delay : float
         The delays (time units, >= 0; 0: none).
     noise_std : float or tuple of float
@@ -126,7 +132,8 @@ def loop_implementation(loop: str, *, control_period: float | None = None,
     """
     return Implementation(
         control_period=control_period,
-        measurement_period=control_period if loop == Loop.OUTPUT_FEEDBACK else None,
+        measurement_period=(measurement_period or control_period) if loop == Loop.OUTPUT_FEEDBACK
+        else measurement_period,
         input_delay=input_delay, measurement_delay=measurement_delay, noise_std=noise_std,
         noise_seed=noise_seed)
 
@@ -259,7 +266,8 @@ def check_implemented(scenario: Scenario, loop: str, impl: Implementation,
 
 
 def simulate_implemented(scenario: Scenario, loop: str, impl: Implementation, *,
-                         u_max: float | None = None) -> Results:
+                         u_max: float | None = None, design: LoopDesign | None = None
+                         ) -> Results:
     """Simulate the ``loop`` of ``scenario`` (``'state-feedback'`` or ``'output-feedback'``,
     designed from ``scenario.design`` as an ideal run's) under ``impl``, the applied
     input limited to ``|U_g| <= u_max`` (needs ``impl.control_period``), from the scenario's
@@ -283,6 +291,9 @@ def simulate_implemented(scenario: Scenario, loop: str, impl: Implementation, *,
         The implementation (:func:`loop_implementation`).
     u_max : float, optional
         The limit ``|U_g| <= u_max`` of the applied input (> 0); None: none.
+    design : LoopDesign, optional
+        A design of this ``loop`` on the scenario's grid to reuse
+        (:func:`~thermobeam.runs.run.design_loop`); None: designed here.
 
     Returns
     -------
@@ -291,6 +302,14 @@ def simulate_implemented(scenario: Scenario, loop: str, impl: Implementation, *,
     """
     step = check_implemented(scenario, loop, impl, u_max)
     sim = scenario.simulation
+    if design is not None:
+        grid = design.plant.grid
+        if design.loop != loop:
+            raise ParameterError("design", f"is for loop '{design.loop}', not '{loop}'")
+        if (grid.N, grid.kind.value) != (sim.nx, sim.discretisation):
+            raise ParameterError("design", f"is on the {grid.kind.value} grid of {grid.N} "
+                                 f"points, the scenario's is {sim.discretisation} with "
+                                 f"{sim.nx}")
     used = _time_method(sim.method, impl)
     sy = scenario.system
     states = layout_size(sim.nx, sy.n, sy.m) * (1 if loop == Loop.STATE_FEEDBACK else 2)
@@ -298,7 +317,8 @@ def simulate_implemented(scenario: Scenario, loop: str, impl: Implementation, *,
                    "exact steps)",
                    closed_loop_bytes(sim.nx, sy.n, sy.m, loop, "expm", sim.discretisation))
     start = time.perf_counter()
-    design = design_loop(scenario, loop)
+    if design is None:
+        design = design_loop(scenario, loop)
     lp = LinearLoop.from_design(design)
     run = _run_loop(lp, impl, initial_loop_state(scenario, design), sim, step, u_max)
     record = _implementation_record(scenario, impl, u_max, step, run, lp.rate(impl))

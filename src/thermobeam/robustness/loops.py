@@ -80,13 +80,17 @@ class Implementation:
     scenario), and noise on the sampled measurements.  ``None`` periods, zero delays and no
     noise are the ideal continuous loop.
 
+    ``measurement_period`` alone (no ``control_period``): the observer's measurements are
+    sampled and held with that period while the command stays continuous (the law applied to
+    the observer's state at every instant).
+
     ``noise_std``: the standard deviation of white Gaussian noise added to each sample of the
     measurements (one value, or one per signal in the order of
-    :data:`thermobeam.design.observer.MEASUREMENTS`; needs ``measurement_period``), drawn as
-    :class:`~thermobeam.design.observer.SampledMeasurement` draws it, one vector per sample
-    from ``numpy.random.default_rng(noise_seed)`` at the start of every simulation.  The
-    noise enters :func:`simulate_loop` only: the rate and the margins are of the noise-free
-    loop (the noise is an input, not a change of the loop).
+    :data:`thermobeam.design.observer.MEASUREMENTS`; needs ``measurement_period``): sample k
+    gets ``noise_std * rng.standard_normal(3)``, the k-th draw of
+    ``rng = numpy.random.default_rng(noise_seed)``, restarted at every simulation (a run is
+    reproducible).  The noise enters :func:`simulate_loop` only: the rate and the margins are
+    of the noise-free loop (the noise is an input, not a change of the loop).
     """
 
     control_period: float | None = None

@@ -13,7 +13,7 @@ Global attributes (CF-1.10, ACDD-1.3; :mod:`thermobeam.runs.provenance`): ``Conv
 ``git_revision``, ``git_status``, the full resolved scenario ``configuration_json`` with its
 ``configuration_sha256``, and the run's parameters named as in the summary (``scenario``,
 ``loop``, ``discretisation``, ``nx``, ``dt_out``, ``time_method``, ``time_method_requested``,
-``rightmost_eigenvalue``, ``t_final`` = ``metrics.t_final``, ``measurement_json``, ...).
+``rightmost_eigenvalue``, ``t_final`` = ``metrics.t_final``, ``implementation_json``, ...).
 
 ``results.nc`` (:meth:`Results.write`) adds ``date_created`` and ``history`` (the only
 attributes that differ between two runs of the same inputs), is compressed (zlib level
@@ -75,23 +75,13 @@ _ENERGY_RATES = ("energy_rate", "power_total")
 
 
 @dataclass(frozen=True)
-class MeasurementRecord(Record):
-    """The measurement model that fed the observer: its class name, sampling ``period``
-    (dimensionless time) and noise standard deviations (one per measured signal
-    xi(0), C X, u(0), or one for all)."""
-
-    model: str
-    period: float
-    noise_std: tuple[float, ...]
-
-
-@dataclass(frozen=True)
 class ImplementationRecord(Record):
     """How the law was implemented and what it did (``summary.json``'s ``"implementation"``).
 
     ``control_period``: the command held (zero-order hold) for this period, the state (state
     feedback) or the three measurements (output feedback) sampled at the same clock;
-    ``measurement_period``: the measurements sampled at that clock (None for state feedback);
+    ``measurement_period``: the observer's measurements sampled and held with this period
+    (that clock, or alone with a continuous command; None: measured continuously);
     ``input_delay``, ``measurement_delay``: the delays (0: none); ``u_max``: the limit
     ``|U_g| <= u_max`` of the applied input (None: none) and ``u_max_Nm`` the same limit as
     the blade's disk torque ``J* omega0*^2 U_g / 2`` in N m
@@ -152,9 +142,9 @@ class RunSummary(Record):
     error), ``error`` (the blow-up message, or None), the grid (``discretisation``, ``nx``,
     ``grid_warnings``: resolutions below their verified minimum), time (``dt_out``,
     ``t_final_requested``; ``time_method`` the integrator used, ``time_method_requested`` the
-    one asked for, ``time_step`` its internal step, NaN for an adaptive one), ``measurement``
-    (None: the ideal continuous measurement), wall times in s (``simulation_time_s`` the time
-    integration, ``total_time_s`` the whole call, with the design when it was made there).
+    one asked for, ``time_step`` its internal step, NaN for an adaptive one), wall times in s
+    (``simulation_time_s`` the time integration, ``total_time_s`` the whole call, with the
+    design when it was made there).
     ``design``: the loop's design record; ``metrics``: the run's figures of merit; ``diagnostic``:
     whether a delay-robust design can exist for the scenario's plant
     (:class:`thermobeam.robustness.diagnostic.Diagnostic`; None unless the caller attached it, as
@@ -176,7 +166,6 @@ class RunSummary(Record):
     time_method_requested: str
     time_step: float
     grid_warnings: tuple[str, ...]
-    measurement: MeasurementRecord | None
     design: DesignRecord
     metrics: RunMetrics
     simulation_time_s: float
@@ -211,7 +200,6 @@ class Results:
     trajectory: Trajectory
     simulation_time_s: float = 0.0
     total_time_s: float = 0.0
-    measurement: MeasurementRecord | None = None
     grid_warnings: tuple[str, ...] = ()
     extra_data: dict = field(default_factory=dict)
     error: str | None = None
@@ -346,7 +334,6 @@ class Results:
             "time_method_requested": traj.method_requested,
             "eta_scale": float(sc.eta_scale),
             "rightmost_eigenvalue": float(self.rightmost_eigenvalue),
-            "measurement_json": json.dumps(jsonable(self.measurement)),
             "system_json": json.dumps(jsonable(self.plant.system.summary())),
             "initial_json": json.dumps(jsonable(sc.initial)),
             "design_parameters_json": json.dumps(jsonable(sc.design)),
@@ -383,7 +370,7 @@ class Results:
             dt_out=float(sim.dt_out), t_final_requested=float(sim.t_final),
             time_method=traj.method, time_method_requested=traj.method_requested,
             time_step=float(traj.dt), grid_warnings=tuple(self.grid_warnings),
-            measurement=self.measurement, design=self.design.record, metrics=self.metrics,
+            design=self.design.record, metrics=self.metrics,
             simulation_time_s=float(self.simulation_time_s),
             total_time_s=float(self.total_time_s),
             configuration_sha256=self.dataset.attrs["configuration_sha256"],

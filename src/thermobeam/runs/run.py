@@ -14,7 +14,6 @@ spectrum of the loop (:class:`LoopSpectrum`), all dimensionless (rates and eigen
 from __future__ import annotations
 
 import time
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from functools import cached_property
@@ -31,7 +30,7 @@ from thermobeam.design.control import (
 )
 from thermobeam.design.kernels import solve_controller_kernels
 from thermobeam.design.kernels.observer import ObserverDesign, design_observer
-from thermobeam.design.observer import MeasurementModel, ObserverDynamics, measurement_map
+from thermobeam.design.observer import ObserverDynamics, measurement_map
 from thermobeam.errors import ParameterError, SimulationBlowUp
 from thermobeam.io.records import Record
 from thermobeam.model.fingerprint import design_key
@@ -40,18 +39,16 @@ from thermobeam.numerics.operator import SparseOperator
 from thermobeam.numerics.resolution import grid_warnings
 from thermobeam.numerics.simulate import (
     DEFAULT_METHOD,
-    MethodSwitchWarning,
     SparseRadau,
     Trajectory,
     as_sparse_operator,
     expm_propagator,
     propagate,
-    propagate_sampled,
     radau_propagator,
 )
 from thermobeam.numerics.spectra import rightmost_eigenvalues
 from thermobeam.plant.semidiscrete import SemiDiscretePlant
-from thermobeam.runs.results import MeasurementRecord, Results
+from thermobeam.runs.results import Results
 from thermobeam.runs.scenario import DesignParameters, Scenario, _vector_or_S0, profile
 
 
@@ -399,23 +396,6 @@ def design_loop(scenario: Scenario, loop: str, plant: SemiDiscretePlant | None =
                       design_time_s=time.perf_counter() - start)
 
 
-def _time_method(requested: str, measurement: MeasurementModel | None) -> str:
-    """The integrator a run uses for the ``requested`` one: held samples need the exponential
-    with zero-order hold (``'expm-zoh'``), so 'radau' becomes 'expm-zoh' with a warning and any
-    other method but 'expm' is refused.  (An input signal on a dense operator with 'radau' is
-    switched, with its own warning, by propagate.)"""
-    if measurement is None:
-        return requested
-    if requested == "radau":
-        warnings.warn("a sampled measurement is integrated exactly by the exponential with "
-                      "zero-order hold ('expm-zoh'), not by the requested 'radau'; pass "
-                      "method='expm' to choose it", MethodSwitchWarning, stacklevel=3)
-    elif requested != "expm":
-        raise ParameterError("method", "a sampled measurement is integrated exactly with "
-                             "'expm' (zero-order hold)", requested)
-    return "expm-zoh"
-
-
 def simulate_scenario(
     scenario: Scenario,
     loop: str = "open",
@@ -428,7 +408,6 @@ def simulate_scenario(
     U: Callable[[float], float] | None = None,
     progress: Callable[[int, int], None] | None = None,
     design: LoopDesign | None = None,
-    measurement: MeasurementModel | None = None,
 ) -> Results:
     """Simulate ``scenario``.
 
@@ -438,14 +417,13 @@ def simulate_scenario(
     the observer of Sec. IV.  Unspecified settings come from ``scenario.simulation``.
 
     ``design``: a :class:`LoopDesign` from :func:`design_loop` to reuse (its plant's grid is
-    used).  ``measurement``: a :class:`~thermobeam.design.observer.MeasurementModel` (sampling,
-    noise) that feeds the observer instead of the ideal continuous measurements
-    (output feedback only).
+    used).  Sampled, noisy or delayed measurements, a held command and an actuator limit are
+    the implemented loops of :mod:`thermobeam.robustness.implemented`.
 
     The time integrator is ``method`` (default: the scenario's, ``'radau'``); where it cannot
     do what the run needs, another is used with a :class:`~thermobeam.numerics.simulate
-    .MethodSwitchWarning` (held samples: ``'expm-zoh'``; an input signal on a dense operator:
-    ``'expm'``), and the results record both (``summary.time_method``,
+    .MethodSwitchWarning` (an input signal on a dense operator: ``'expm'``), and the results
+    record both (``summary.time_method``,
     ``summary.time_method_requested``).
 
     Memory: the open loop on the upwind grid stays sparse (``plant.operator``, propagated by
@@ -477,8 +455,6 @@ def simulate_scenario(
         ``progress(k, K)`` after each of the K output steps.
     design
         A :class:`LoopDesign` of this loop to reuse.
-    measurement
-        Output feedback only: the sampled, noisy measurement that feeds the observer.
 
     Returns
     -------
@@ -496,11 +472,6 @@ def simulate_scenario(
     scenario.require_slender_plant()
     if loop != Loop.OPEN and U is not None:
         raise ParameterError("U", "an input signal is only for the open loop")
-    if measurement is not None and loop != Loop.OUTPUT_FEEDBACK:
-        raise ParameterError("measurement", "feeds the observer: only for loop='output-feedback'")
-    if measurement is not None and not isinstance(measurement, MeasurementModel):
-        raise ParameterError("measurement", "must have a 'period' and be callable as "
-                             "measurement(t, y_ideal) -> y")
     sim = replace(
         scenario.simulation,
         **{k: v for k, v in {"t_final": t_final, "dt_out": dt_out, "nx": nx,
@@ -515,7 +486,7 @@ def simulate_scenario(
                                                and discretisation != grid.kind.value):
             raise ParameterError("nx", "differs from the grid of the given design")
         sim = replace(sim, nx=grid.N, discretisation=grid.kind.value)
-    used = _time_method(sim.method, measurement)  # before the design: refusals cost nothing
+    used = sim.method
     if design is None and loop != Loop.OPEN:
         sy = scenario.system
         states = layout_size(sim.nx, sy.n, sy.m) * (1 if loop == Loop.STATE_FEEDBACK else 2)
@@ -533,16 +504,13 @@ def simulate_scenario(
     d = scenario.design
     warned = tuple(str(w) for w in grid_warnings(
         plant.grid.kind.value, plant.grid.N, loop, d.kernel_nx, d.observer_nx))
-    record = None if measurement is None else MeasurementRecord(
-        model=type(measurement).__name__, period=float(measurement.period),
-        noise_std=tuple(np.ravel(getattr(measurement, "noise_std", 0.0)).tolist()))
 
     def results(traj: Trajectory, error: str | None = None) -> Results:
         traj, extra_data = plant_trajectory(scenario, design, traj)
         now = time.perf_counter()
         return Results(scenario=scenario, design=design, trajectory=traj,
                        simulation_time_s=now - sim_start, total_time_s=now - start,
-                       measurement=record, grid_warnings=warned, extra_data=extra_data,
+                       grid_warnings=warned, extra_data=extra_data,
                        error=error)
 
     def name_of(i: int) -> str:
@@ -552,21 +520,14 @@ def simulate_scenario(
 
     sim_start = time.perf_counter()
     try:
-        if measurement is not None:
-            traj = _propagate_measured(design, S0, sim, measurement, name_of, progress)
-            traj = replace(traj, method_requested=sim.method)
-        else:
-            reuse = used in ("expm", "radau") and (U is None or (sparse and used == "radau"))
-            P = design.propagator(sim.dt_out, used) if reuse else None
-            traj = propagate(design.operator, design.B, S0, sim.t_final, sim.dt_out, U=U,
-                             method=used, name_of=name_of, progress=progress, propagator=P)
+        reuse = used in ("expm", "radau") and (U is None or (sparse and used == "radau"))
+        P = design.propagator(sim.dt_out, used) if reuse else None
+        traj = propagate(design.operator, design.B, S0, sim.t_final, sim.dt_out, U=U,
+                         method=used, name_of=name_of, progress=progress, propagator=P)
     except SimulationBlowUp as exc:
         # Keep what was computed: the caller (e.g. the CLI) saves it before reporting.
         if exc.partial is not None:
-            partial = exc.partial
-            if measurement is not None:
-                partial = replace(partial, method_requested=sim.method)
-            exc.results = results(partial, error=str(exc))
+            exc.results = results(exc.partial, error=str(exc))
         raise
     return results(traj)
 
@@ -636,26 +597,6 @@ def plant_trajectory(scenario: Scenario, design: LoopDesign, traj: Trajectory,
     elif law is not None and U is None:
         U = S @ law.F[0]
     return replace(traj, S=S, U=traj.U if U is None else U), extra_data
-
-
-def _propagate_measured(design: LoopDesign, S0, sim, measurement, name_of, progress):
-    """Plant + observer with the observer fed by ``measurement`` (sampled, held).
-
-    In error coordinates: e' = A_o e + B_y (y_k - C_y S), so the operator gains -B_y C_y in
-    its lower-left block and y_k enters through G = [0; B_y]."""
-    plant, dyn, size = design.plant, design.observer_dynamics, design.size
-    if callable(getattr(measurement, "reset", None)):
-        measurement.reset()  # a reused model repeats its noise sequence
-    C_y = measurement_map(plant)
-    A = design.operator.copy()
-    A[size:, :size] -= dyn.B_y @ C_y
-    G = np.vstack([np.zeros((size, C_y.shape[0])), dyn.B_y])
-
-    def measure(t, x):
-        return measurement(t, C_y @ x[:size])
-
-    return propagate_sampled(A, G, measure, S0, sim.t_final, sim.dt_out,
-                             float(measurement.period), name_of=name_of, progress=progress)
 
 
 def _observer(scenario: Scenario, plant: SemiDiscretePlant

@@ -12,10 +12,10 @@ A :class:`SimulationRequest` says which loop to run and how it is implemented;
   ``input_delay`` and ``measurement_delay`` (the design's defaults otherwise);
 * ``FULL_PLANT``: any other loop of a full-blade scenario (``[model] kind = "timoshenko"``):
   :func:`thermobeam.robustness.implemented.simulate_full_plant`, ideal or implemented;
-* ``IMPLEMENTED``: a slender-model loop with a control period, delays or an input limit:
+* ``IMPLEMENTED``: a slender-model loop with a control period, sampled or noisy
+  measurements, delays or an input limit:
   :func:`thermobeam.robustness.implemented.simulate_implemented`;
-* ``IDEAL``: the slender model's ideal loop, its measurements sampled and noisy if asked:
-  :func:`thermobeam.runs.run.simulate_scenario`.
+* ``IDEAL``: the slender model's ideal loop: :func:`thermobeam.runs.run.simulate_scenario`.
 
 Every run but the digital one writes ``results.nc``, ``summary.json`` (with the diagnostic of
 whether a delay-robust design can exist) and, if asked, the figures.  A blow-up writes the part
@@ -34,7 +34,6 @@ from pathlib import Path
 from typing import Any
 
 from thermobeam._core.loop import CLOSED_LOOPS, Loop
-from thermobeam.design.observer import SampledMeasurement
 from thermobeam.digital.robust import RobustSettings
 from thermobeam.digital.run import digital_settings, run_digital
 from thermobeam.errors import ParameterError, SimulationBlowUp, renamed_parameters
@@ -53,9 +52,10 @@ from thermobeam.runs.results import Results
 from thermobeam.runs.run import simulate_scenario
 from thermobeam.runs.scenario import Scenario
 
-#: The request's fields that implement a designed law (a digital controller, delays, a limit).
-IMPLEMENTATION_FIELDS = ("control_period", "input_delay", "measurement_delay", "u_max",
-                         "u_max_torque")
+#: The request's fields that implement a designed law (a digital controller, sampled or noisy
+#: measurements, delays, a limit).
+IMPLEMENTATION_FIELDS = ("control_period", "sample_period", "noise_std", "input_delay",
+                         "measurement_delay", "u_max", "u_max_torque")
 
 
 class Engine(StrEnum):
@@ -77,9 +77,10 @@ class SimulationRequest:
         ``"open"`` (U = 0), ``"state-feedback"`` (Sec. III) or ``"output-feedback"``
         (Sec. V).
     sample_period
-        Output feedback of the ideal loop: the measurements xi(0), C X, u(0) sampled with this
-        period (zero-order hold); None measures continuously, or samples at the output
-        cadence when ``noise_std`` is given.
+        Output feedback: the measurements xi(0), C X, u(0) sampled with this period and held
+        (zero-order hold; with ``control_period``, equal to it); None measures continuously,
+        or samples at the output cadence (or the control period) when ``noise_std`` is
+        given.
     noise_std
         Gaussian noise on those samples: one value, or three (xi(0), C X, u(0)).
     seed
@@ -116,7 +117,6 @@ class CheckedRequest:
 
     request: SimulationRequest
     engine: Engine
-    measurement: SampledMeasurement | None = None
     implementation: Implementation | None = None
     u_max: float | None = None
     digital: RobustSettings | None = None
@@ -137,31 +137,6 @@ def _namer(names: Mapping[str, str] | None) -> Callable[[str], str]:
     return lambda field: (names or {}).get(field, field)
 
 
-def _measurement(request: SimulationRequest, dt_out: float, nm: Callable[[str], str]
-                 ) -> SampledMeasurement | None:
-    """The sampled, noisy measurement of the request (the period defaults to the output
-    cadence ``dt_out``), or None."""
-    if request.sample_period is None and request.noise_std is None:
-        return None
-    if request.loop != Loop.OUTPUT_FEEDBACK:
-        raise ParameterError(f"{nm('sample_period')}/{nm('noise_std')}",
-                             f"feed the observer: only with {nm('loop')} output-feedback")
-    noise = request.noise_std
-    with renamed_parameters({"measurement.period": nm("sample_period"),
-                             "measurement.noise_std": nm("noise_std")}):
-        measurement = SampledMeasurement(
-            period=request.sample_period if request.sample_period is not None else dt_out,
-            noise_std=tuple(noise) if isinstance(noise, list | tuple) else (noise or 0.0),
-            seed=request.seed)
-    # The sampled propagator steps at the shorter of the two; checked here, before the design.
-    short, long = sorted((measurement.period, dt_out))
-    ratio = long / short
-    if abs(ratio - round(ratio)) > 1e-9 * ratio:
-        raise ParameterError(nm("sample_period"), f"and {nm('dt_out')} = {dt_out:g} must be "
-                             "whole multiples of one another", measurement.period)
-    return measurement
-
-
 def _implementation(scenario: Scenario, request: SimulationRequest, nm: Callable[[str], str]
                     ) -> tuple[Implementation, float | None] | None:
     """``(Implementation, u_max)`` of the request, or None for the ideal loop; every
@@ -169,31 +144,28 @@ def _implementation(scenario: Scenario, request: SimulationRequest, nm: Callable
     given = [f for f in IMPLEMENTATION_FIELDS if getattr(request, f) is not None]
     if not given:
         return None
+    measured = [f for f in ("sample_period", "noise_std") if f in given]
+    if measured and request.loop != Loop.OUTPUT_FEEDBACK:
+        raise ParameterError("/".join(nm(f) for f in measured), "feed the observer: only "
+                             f"with {nm('loop')} output-feedback")
     if request.loop not in CLOSED_LOOPS:
         raise ParameterError(nm(given[0]), f"implements a designed law: only with {nm('loop')} "
                              "state-feedback or output-feedback")
-    if request.sample_period is not None or request.noise_std is not None:
-        # The measurements of an implemented controller are sampled at its clock.
-        name = nm("sample_period" if request.sample_period is not None else "noise_std")
-        if request.loop != Loop.OUTPUT_FEEDBACK:
-            raise ParameterError(name, f"feeds the observer: only with {nm('loop')} "
-                                 "output-feedback")
-        if request.control_period is None:
-            raise ParameterError(name, f"with {nm(given[0])}: the measurements are sampled at "
-                                 f"the controller's clock, {nm('control_period')}")
-        if request.sample_period is not None and request.sample_period != request.control_period:
-            raise ParameterError(nm("sample_period"), "a digital controller has one clock: must "
-                                 f"equal {nm('control_period')} = {request.control_period:g}",
-                                 request.sample_period)
+    if request.sample_period is not None and request.control_period is not None \
+            and request.sample_period != request.control_period:
+        raise ParameterError(nm("sample_period"), "a digital controller has one clock: must "
+                             f"equal {nm('control_period')} = {request.control_period:g}",
+                             request.sample_period)
     if request.measurement_delay is not None and request.loop != Loop.OUTPUT_FEEDBACK:
         raise ParameterError(nm("measurement_delay"), "delays the measurements of the "
                              f"observer: only with {nm('loop')} output-feedback (state feedback "
                              f"uses the true state; its delay is {nm('input_delay')})")
     delay = next((f for f in ("input_delay", "measurement_delay") if f in given), None)
-    if delay is not None and request.control_period is not None:
-        raise ParameterError(nm(delay), f"together with {nm('control_period')} (a delay "
-                             "together with sampling) is not modelled: give one perturbation "
-                             "at a time")
+    clock = next((f for f in ("control_period", "sample_period", "noise_std") if f in given),
+                 None)  # noise alone is on samples at the output cadence
+    if delay is not None and clock is not None:
+        raise ParameterError(nm(delay), f"together with {nm(clock)} (a delay together with "
+                             "sampling) is not modelled: give one perturbation at a time")
     if request.u_max is not None and request.u_max_torque is not None:
         raise ParameterError(nm("u_max_torque"), f"and {nm('u_max')} are the same limit: give "
                              "one")
@@ -207,13 +179,21 @@ def _implementation(scenario: Scenario, request: SimulationRequest, nm: Callable
             raise ParameterError(nm("u_max_torque"), "needs the blade's scaling (J*, omega0*): "
                                  f"give {nm('u_max')} in the input unit of the system")
         u_max = request.u_max_torque / unit
+    # Measurements sampled without a controller's clock: at sample_period, or at the output
+    # cadence when only noise is asked for (the noise is drawn once per sample).
+    period = None
+    if measured and request.control_period is None:
+        period = (request.sample_period if request.sample_period is not None
+                  else scenario.simulation.dt_out)
     names = {f: nm(f) for f in given}
     if u_max is not None:
         names["u_max"] = nm(limit)
-    names.update(noise_std=nm("noise_std"), noise_seed=nm("seed"))
+    names.update(noise_std=nm("noise_std"), noise_seed=nm("seed"),
+                 measurement_period=nm("sample_period"))
     noise = request.noise_std
     with renamed_parameters(names):
         impl = loop_implementation(request.loop, control_period=request.control_period,
+                                   measurement_period=period,
                                    input_delay=request.input_delay or 0.0,
                                    measurement_delay=request.measurement_delay or 0.0,
                                    noise_std=tuple(noise) if isinstance(noise, list | tuple)
@@ -239,8 +219,7 @@ def check_request(scenario: Scenario, request: SimulationRequest, *,
     Returns
     -------
     CheckedRequest
-        The engine, and the measurement, implementation, input limit or digital settings it
-        runs with.
+        The engine, and the implementation, input limit or digital settings it runs with.
     """
     nm = _namer(names)
     scenario.check_model(request.loop)
@@ -260,20 +239,13 @@ def check_request(scenario: Scenario, request: SimulationRequest, *,
                                         measurement_delay=request.measurement_delay)
         return CheckedRequest(request, Engine.DIGITAL, digital=settings)
     if model.kind == "timoshenko":
-        for field in ("sample_period", "noise_std"):
-            if getattr(request, field) is not None:
-                raise ParameterError(nm(field), "sampled, noisy measurements are modelled "
-                                     'on the slender plant; on the full plant ([model] kind = '
-                                     '"timoshenko") the measurements are sampled with '
-                                     f"{nm('control_period')}, without noise")
         impl, u_max = _implementation(scenario, request, nm) or (None, None)
         return CheckedRequest(request, Engine.FULL_PLANT, implementation=impl, u_max=u_max)
     implementation = _implementation(scenario, request, nm)
     if implementation is not None:
         impl, u_max = implementation
         return CheckedRequest(request, Engine.IMPLEMENTED, implementation=impl, u_max=u_max)
-    return CheckedRequest(request, Engine.IDEAL,
-                          measurement=_measurement(request, scenario.simulation.dt_out, nm))
+    return CheckedRequest(request, Engine.IDEAL)
 
 
 def write_run(results: Results, out: str | Path, *, figures: bool = True,
@@ -365,8 +337,7 @@ def simulate_run(scenario: Scenario, request: SimulationRequest | CheckedRequest
     compute = {
         Engine.FULL_PLANT: lambda: simulate_full_plant(scenario, loop, impl, u_max=u_max),
         Engine.IMPLEMENTED: lambda: simulate_implemented(scenario, loop, impl, u_max=u_max),
-        Engine.IDEAL: lambda: simulate_scenario(scenario, loop=loop, progress=progress,
-                                                measurement=checked.measurement),
+        Engine.IDEAL: lambda: simulate_scenario(scenario, loop=loop, progress=progress),
     }[checked.engine]
     try:
         results = compute()

@@ -91,7 +91,7 @@ def main() -> None:
             lines.append(f"| {h:g} | " + " | ".join(f"{e:.2e}" for e in errs) + " |")
         lines.append("")
     lines.append("thermobeam's default `method='radau'` uses `radau_propagator`; `method='expm'` "
-                 "(needed with an input signal or a sampled measurement) uses the balanced "
+                 "(needed with an input signal) uses the balanced "
                  "exponential.")
     OUT.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -307,6 +307,18 @@ def test_nothing_in_a_spec_is_executed(tmp_path):
     assert not witness.exists()
 
 
+def test_a_simulation_horizon_off_the_output_grid_is_refused_naming_run_t_final():
+    """Truth: the documented contract (run.t_final a whole number of dt_out, for the ideal
+    and the sampled loop alike, refused before any work)."""
+    for run in ('', 'sample_period = 0.05\n'):
+        spec = parse_spec(BASE + f'[run]\nkind = "simulate"\nloop = "output-feedback"\n{run}'
+                          '[[axis]]\nkey = "run.t_final"\nvalues = [1.0, 1.03]\n')
+        built = build_cases(spec)
+        assert sorted(built.refused) == [1], run
+        assert "parameter 'run.t_final'" in built.refused[1][0]
+        assert "whole number" in built.refused[1][0]
+
+
 # --- runs -------------------------------------------------------------------------------------
 
 def test_failing_cases_are_recorded_and_the_others_finish(tmp_path, scheduler):
@@ -394,7 +406,8 @@ values = [0, 1]
 
 def test_cases_that_share_a_design_do_not_redesign(tmp_path, scheduler):
     # One design for 6 cases that differ in their measurement only (sampling, noise seed).
-    spec = spec_of(SIMULATE + """
+    # run.t_final shorter than the base's: the horizon of every case and of its series.
+    spec = spec_of(SIMULATE.replace("series = 9", "series = 9\nt_final = 1.5") + """
 [[axis]]
 key = "measurement.seed"
 values = [0, 1, 2]
@@ -410,12 +423,14 @@ values = [0.05, 0.1]
     # designed anything itself.
     assert set(ds.design_source.values) <= {"cache", "shared"}
     assert ds.design_parts_computed.values.sum() == 0
-    times = np.linspace(0.0, 2.0, 9)
-    design = design_loop(scenario_with(), "output-feedback")
+    times = np.linspace(0.0, 1.5, 9)
+    short = scenario_with(simulation={"t_final": 1.5})
+    design = design_loop(short, "output-feedback")
     for i in range(6):
         seed, period = int(ds["measurement.seed"][i]), float(ds["run.sample_period"][i])
-        direct = simulate_implemented(scenario_with(), "output-feedback", Implementation(
+        direct = simulate_implemented(short, "output-feedback", Implementation(
             measurement_period=period, noise_std=0.001, noise_seed=seed), design=design)
+        assert direct.metrics.t_final == 1.5
         assert float(ds.X_final[i]) == same(direct.metrics.X_final)
         assert float(ds["observer.error_ratio"][i]) == same(direct.metrics.observer.error_ratio)
         X = direct.dataset["X"].values

@@ -184,7 +184,7 @@ def test_measurement_options_need_output_feedback(tmp_path, capsys):
     rc = main(["simulate", "--preset", "paper", "--loop", "open", "--t-final", "0.1", "--nx",
                "16", "--noise-std", "0.1", "--out", str(tmp_path / "x"), "--quiet"])
     assert rc == 2
-    assert ("parameter '--noise-std': feed the observer: only with --loop output-feedback"
+    assert ("parameter '--noise-std': feeds the observer: only with --loop output-feedback"
             in capsys.readouterr().err)
 
 

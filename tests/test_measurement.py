@@ -63,7 +63,7 @@ def reference_sampled(t_final, dt_out, period, std, seed):
 
 
 @pytest.mark.parametrize(("ratio", "std"), [(1.0, 0.0), (2.0, 0.05), (0.25, 0.05),
-                                            (3.0, 0.0)])
+                                            (3.0, 0.0), (0.5, (0.05, 0.0, 0.02))])
 def test_sampled_noisy_measurements_match_piecewise_solve_ivp(ratio, std):
     """Truth: piecewise solve_ivp of plant and observer with the held, noisy sample
     (independent of simulate_loop's exponential block steps and of its error coordinates).
@@ -72,6 +72,7 @@ def test_sampled_noisy_measurements_match_piecewise_solve_ivp(ratio, std):
     t_final, dt_out, seed = 2.0, 0.1, 7
     period = ratio * dt_out
     impl = Implementation(measurement_period=period, noise_std=std, noise_seed=seed)
+    std = np.asarray(std)  # one per signal xi(0), C X, u(0): the rows of C4, in order
     tr = simulate_loop(tiny_loop(), impl, np.r_[S4, E4], t_final,
                        step=min(period, dt_out), outputs=round(t_final / dt_out))
     t_ref, z_ref = reference_sampled(t_final, dt_out, period, std, seed)
@@ -84,19 +85,21 @@ def test_sampled_noisy_measurements_match_piecewise_solve_ivp(ratio, std):
     assert np.abs(cont.z - z_ref).max() > 1e-4
 
 
-@pytest.mark.parametrize("kwargs", [dict(measurement_period=0.0),
-                                    dict(measurement_period=-0.1),
-                                    dict(measurement_period=np.inf),
-                                    dict(measurement_period=0.1, noise_std=-0.01),
-                                    dict(measurement_period=0.1, noise_std=(0.1, -0.1, 0.0)),
-                                    dict(measurement_period=0.1, noise_std=np.nan),
-                                    dict(measurement_period=0.1, noise_std=(0.1, 0.2)),
-                                    dict(noise_std=0.1)])
-def test_bad_sampled_measurements_are_refused(kwargs):
+@pytest.mark.parametrize(("kwargs", "name"), [
+    (dict(measurement_period=0.0), "measurement_period"),
+    (dict(measurement_period=-0.1), "measurement_period"),
+    (dict(measurement_period=np.inf), "measurement_period"),
+    (dict(measurement_period=0.1, noise_std=-0.01), "noise_std"),
+    (dict(measurement_period=0.1, noise_std=(0.1, -0.1, 0.0)), "noise_std"),
+    (dict(measurement_period=0.1, noise_std=np.nan), "noise_std"),
+    (dict(measurement_period=0.1, noise_std=(0.1, 0.2)), "noise_std"),
+    (dict(noise_std=0.1), "noise_std")])
+def test_bad_sampled_measurements_are_refused(kwargs, name):
     """Truth: the documented constraints (period finite > 0; noise std finite >= 0, one value
     or one per measured signal, and only on sampled measurements)."""
-    with pytest.raises(ParameterError, match=r"measurement_period|noise_std"):
+    with pytest.raises(ParameterError) as info:
         Implementation(**kwargs)
+    assert info.value.parameter == name
 
 
 # --- the generic plant's output-feedback loop ---------------------------------------------------
@@ -210,3 +213,9 @@ def test_sampled_measurements_are_only_for_output_feedback_and_fit_the_cadence(g
     with pytest.raises(ParameterError, match=r"'design'.*state-feedback"):
         simulate_implemented(sc, "state-feedback", Implementation(control_period=0.02),
                              design=design)
+    with pytest.raises(ParameterError, match=r"'design'.*nx = 24.*nx = 16"):
+        simulate_implemented(sc.with_overrides({"simulation": {"nx": 16}}), "output-feedback",
+                             Implementation(measurement_period=0.02), design=design)
+    with pytest.raises(ParameterError, match=r"'design'.*other \[design\] settings"):
+        simulate_implemented(sc.with_overrides({"design": {"c1bar": 7.0}}), "output-feedback",
+                             Implementation(measurement_period=0.02), design=design)

@@ -3,7 +3,8 @@
 Truths: the command line's own run directory (``thermobeam simulate`` with the same settings,
 compared variable by variable, bit for bit); the engines each scenario and request must pick
 (docs/usage.md: the full plant for ``[model] kind = "timoshenko"``, the implemented loop for a
-control period or a delay, the ideal loop otherwise); and errors that name the request's field
+control period, sampled or noisy measurements or a delay, the ideal loop otherwise; the
+documented default sampling period of noise alone); and errors that name the request's field
 from Python and the flag from the command line.
 """
 
@@ -61,8 +62,17 @@ def test_a_run_from_python_is_the_command_lines_run(tmp_path, small, request_, f
 def test_each_scenario_and_request_picks_its_engine(small):
     full = small.with_overrides({"model": {"kind": "timoshenko"}})
     assert check_request(small, SimulationRequest()).engine is Engine.IDEAL
-    assert check_request(small, SimulationRequest(loop="output-feedback", noise_std=1e-3)
-                         ).engine is Engine.IMPLEMENTED
+    noisy = check_request(small, SimulationRequest(loop="output-feedback", noise_std=1e-3))
+    assert noisy.engine is Engine.IMPLEMENTED
+    # noise alone is on samples at the output cadence, or at the controller's clock
+    assert noisy.implementation.measurement_period == small.simulation.dt_out
+    assert noisy.implementation.control_period is None
+    clocked = check_request(small, SimulationRequest(loop="output-feedback", noise_std=1e-3,
+                                                     control_period=0.05)).implementation
+    assert clocked.measurement_period == clocked.control_period == 0.05
+    # no noise and no sampling: the ideal loop (as an Implementation reads zero noise)
+    assert check_request(small, SimulationRequest(loop="output-feedback", noise_std=0.0)
+                         ).engine is Engine.IDEAL
     assert check_request(small, SimulationRequest(loop="state-feedback", input_delay=0.01)
                          ).engine is Engine.IMPLEMENTED
     assert check_request(full, SimulationRequest(loop="state-feedback")
@@ -84,6 +94,7 @@ def test_each_scenario_and_request_picks_its_engine(small):
     (SimulationRequest(loop="state-feedback", u_max=1.0), "u_max"),
     # no common step with dt_out fine enough for the exact propagator
     (SimulationRequest(loop="output-feedback", sample_period=0.03 * 2**0.5), "sample_period"),
+    (SimulationRequest(loop="output-feedback", sample_period=0.0), "sample_period"),
 ])
 def test_errors_name_the_requests_field_from_python_and_the_flag_from_the_cli(
         tmp_path, small, request_, field):

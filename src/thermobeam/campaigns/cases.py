@@ -10,9 +10,11 @@ outcome record:
   :func:`thermobeam.runs.run.design_loop`, its :class:`~thermobeam.runs.run.LoopSpectrum` (the
   rightmost eigenvalue of the d-off loop, the design rates, ...);
 * ``"simulate"`` (:class:`SimulateOutcome`): :func:`thermobeam.runs.run.simulate_scenario` on the
-  designed loop, every scalar of :class:`~thermobeam.runs.metrics.RunMetrics` (``X_peak``,
-  ``observer.error_final``, ``physical.energy_final``, ...), the loop's spectrum, the time
-  integrator used and, with ``run.series = N``, X(t) and U(t) at N equally spaced times;
+  designed loop (with ``run.sample_period`` or ``run.noise_std``,
+  :func:`thermobeam.robustness.implemented.simulate_implemented`), every scalar of
+  :class:`~thermobeam.runs.metrics.RunMetrics` (``X_peak``, ``observer.error_final``,
+  ``physical.energy_final``, ...), the loop's spectrum, the time integrator used and, with
+  ``run.series = N``, X(t) and U(t) at N equally spaced times;
 * ``"rate"`` (:class:`RateOutcome`) and ``"margins"`` (:class:`MarginsOutcome`): the designed
   loop as a :class:`~thermobeam.robustness.loops.LinearLoop` on the case's plant (``run.model``: the
   slender plant, possibly in error by ``[mismatch]``, or the full Timoshenko blade of
@@ -285,7 +287,9 @@ class RunSettings(_MismatchSettings):
         ------
         ParameterError
             Naming ``run.sample_period`` when the period and the output cadence have no
-            common exact step (:func:`thermobeam.robustness.implemented.check_implemented`).
+            common exact step fine enough, or the period exceeds the horizon; naming
+            ``run.t_final`` when the horizon is not a whole number of output steps
+            (:func:`thermobeam.robustness.implemented.check_implemented`).
         """
         if not self.measured:
             return None
@@ -300,9 +304,11 @@ class RunSettings(_MismatchSettings):
         return impl
 
     def _horizon_scenario(self, scenario: Scenario) -> Scenario:
-        """``scenario`` simulated to :meth:`horizon`."""
-        return replace(scenario, simulation=replace(scenario.simulation,
-                                                    t_final=self.horizon(scenario)))
+        """``scenario`` simulated to :meth:`horizon` (itself when ``run.t_final`` is not
+        given)."""
+        if self.t_final is None:
+            return scenario
+        return replace(scenario, simulation=replace(scenario.simulation, t_final=self.t_final))
 
     def horizon(self, scenario: Scenario) -> float:
         """The final time of a simulation of ``scenario`` with these settings.
@@ -713,7 +719,14 @@ def _spectrum(case: Case, design: LoopDesign) -> SpectrumOutcome:
 
 
 def _check_simulate(scenario: Scenario, settings: RunSettings) -> None:
-    """A simulation's sampled measurements must fit the scenario's output cadence."""
+    """A simulation's horizon must be a whole number of output steps, and its sampled
+    measurements must fit the output cadence."""
+    if settings.t_final is not None:
+        dt = scenario.simulation.dt_out
+        steps = settings.t_final / dt
+        if abs(steps - round(steps)) > 1e-9 * steps:
+            raise ParameterError("run.t_final", f"must be a whole number of [base.simulation] "
+                                 f"dt_out = {dt:g}", settings.t_final)
     settings.implementation(scenario)
 
 

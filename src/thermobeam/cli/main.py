@@ -36,13 +36,15 @@ from thermobeam.cli import (
     kernels,
     params,
     reproduce,
+    schedule,
     simulate,
     spectrum,
 )
 from thermobeam.cli._common import Parser
 
 #: The subcommands, in the order of ``thermobeam --help``.
-COMMANDS = (params, simulate, envelope, spectrum, kernels, reproduce, atlas, campaign, gym_eval)
+COMMANDS = (params, simulate, envelope, spectrum, kernels, schedule, reproduce, atlas, campaign,
+            gym_eval)
 
 
 def build_parser() -> argparse.ArgumentParser:

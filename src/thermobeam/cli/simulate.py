@@ -112,7 +112,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--sample-period", dest="sample_period", type=number_type(positive=True),
                    help="output feedback: sample the measurements xi(0), C X, u(0) with this "
-                        "period (zero-order hold) instead of measuring continuously")
+                        "period (zero-order hold) instead of measuring continuously (with "
+                        "--control-period: equal to it)")
     p.add_argument("--noise-std", dest="noise_std", type=number_type(nonnegative=True), nargs="+",
                    help="output feedback: Gaussian noise on the samples (one value, or three: "
                         "xi(0), C X, u(0)); the period defaults to --dt-out, or with "

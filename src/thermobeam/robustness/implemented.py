@@ -3,9 +3,10 @@ measurements, delays, an actuator limit (``thermobeam simulate --control-period 
 --sample-period / --noise-std / --input-delay / --measurement-delay / --u-max``).
 
 :func:`simulate_implemented` designs the loop as :func:`thermobeam.runs.run.simulate_scenario`
-does, then runs it through :func:`thermobeam.robustness.loops.simulate_loop` (exact exponential
-steps; the held command and samples updated every period; delays by the method of steps, the delayed
-signal interpolated linearly in its stored history; ``|U| <= u_max`` by clipping the held command,
+does (or reuses a given design of it), then runs it through
+:func:`thermobeam.robustness.loops.simulate_loop` (exact exponential steps; the held command
+and samples updated every period; delays by the method of steps, the delayed signal
+interpolated linearly in its stored history; ``|U| <= u_max`` by clipping the held command,
 which the observer sees) from the scenario's initial data, d included.  The loop state
 ``z = [S; e]`` (``e = S_hat - S``, output feedback) becomes the usual
 :class:`~thermobeam.runs.results.Results`: the plant's fields, the observer's estimates and errors
@@ -132,8 +133,8 @@ def loop_implementation(loop: str, *, control_period: float | None = None,
     """
     return Implementation(
         control_period=control_period,
-        measurement_period=(measurement_period or control_period) if loop == Loop.OUTPUT_FEEDBACK
-        else measurement_period,
+        measurement_period=(control_period if measurement_period is None else measurement_period)
+        if loop == Loop.OUTPUT_FEEDBACK else measurement_period,
         input_delay=input_delay, measurement_delay=measurement_delay, noise_std=noise_std,
         noise_seed=noise_seed)
 
@@ -307,9 +308,12 @@ def simulate_implemented(scenario: Scenario, loop: str, impl: Implementation, *,
         if design.loop != loop:
             raise ParameterError("design", f"is for loop '{design.loop}', not '{loop}'")
         if (grid.N, grid.kind.value) != (sim.nx, sim.discretisation):
-            raise ParameterError("design", f"is on the {grid.kind.value} grid of {grid.N} "
-                                 f"points, the scenario's is {sim.discretisation} with "
+            raise ParameterError("design", f"is on the {grid.kind.value} grid with nx = "
+                                 f"{grid.N}, the scenario's is {sim.discretisation} with nx = "
                                  f"{sim.nx}")
+        if design.parameters != scenario.design:
+            raise ParameterError("design", "was made with other [design] settings than the "
+                                 "scenario's")
     used = _time_method(sim.method, impl)
     sy = scenario.system
     states = layout_size(sim.nx, sy.n, sy.m) * (1 if loop == Loop.STATE_FEEDBACK else 2)
@@ -500,7 +504,8 @@ def simulate_full_plant(scenario: Scenario, loop: str, impl: Implementation | No
     """The ``loop`` of ``scenario`` (designed on the slender model, as an ideal run's, or the
     given ``design`` of that loop) simulated on the full Timoshenko plant of its ``[model]``
     (:func:`full_model`, :func:`full_loop`) under ``impl`` (default: the ideal loop; held
-    command, delays and ``u_max`` as :func:`simulate_implemented`), by exact exponential steps
+    command, sampled and noisy measurements, delays and ``u_max`` as
+    :func:`simulate_implemented`), by exact exponential steps
     (:func:`~thermobeam.robustness.loops.simulate_loop`).
 
     Initial data: the full state with the physical fields of the scenario's slender initial

@@ -33,6 +33,8 @@ from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from thermobeam._core.loop import CLOSED_LOOPS, Loop
 from thermobeam.digital.robust import RobustSettings
 from thermobeam.digital.run import digital_settings, run_digital
@@ -146,7 +148,8 @@ def _implementation(scenario: Scenario, request: SimulationRequest, nm: Callable
         return None
     measured = [f for f in ("sample_period", "noise_std") if f in given]
     if measured and request.loop != Loop.OUTPUT_FEEDBACK:
-        raise ParameterError("/".join(nm(f) for f in measured), "feed the observer: only "
+        raise ParameterError("/".join(nm(f) for f in measured),
+                             f"{'feed' if len(measured) > 1 else 'feeds'} the observer: only "
                              f"with {nm('loop')} output-feedback")
     if request.loop not in CLOSED_LOOPS:
         raise ParameterError(nm(given[0]), f"implements a designed law: only with {nm('loop')} "
@@ -181,8 +184,11 @@ def _implementation(scenario: Scenario, request: SimulationRequest, nm: Callable
         u_max = request.u_max_torque / unit
     # Measurements sampled without a controller's clock: at sample_period, or at the output
     # cadence when only noise is asked for (the noise is drawn once per sample).
+    noisy = request.noise_std is not None and bool(np.any(np.asarray(request.noise_std)))
+    if request.sample_period is None and not noisy and given == ["noise_std"]:
+        return None  # no noise and no sampling: the ideal loop, as Implementation reads it
     period = None
-    if measured and request.control_period is None:
+    if (request.sample_period is not None or noisy) and request.control_period is None:
         period = (request.sample_period if request.sample_period is not None
                   else scenario.simulation.dt_out)
     names = {f: nm(f) for f in given}

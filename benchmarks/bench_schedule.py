@@ -1,0 +1,56 @@
+"""Gain scheduling against its targets: one evaluation of the law <= 1 ms on one core at
+<= 1e-6 relative error on held-out points, beside the direct design it replaces.
+
+    OPENBLAS_NUM_THREADS=1 python benchmarks/bench_schedule.py            # Q1, 13 and 17 nodes
+    OPENBLAS_NUM_THREADS=1 python benchmarks/bench_schedule.py --key scenario.k1 --nodes 9
+
+The paper's blade (nx 160, kernels on 96), state feedback; the schedule over one operating
+parameter (default the tip anti-stiffness Q1 in [0.5, 1.5]); 6 held-out points (seed 0).
+Printed per node count: the build (designs at the nodes), the largest relative error of the
+scheduled F, the largest change of the loop's rightmost eigenvalue, the median time of one
+evaluation (thermobeam.studies.schedule.evaluation_time, one BLAS thread) and of one direct
+design, each against its target.  Timings vary by 2-5x when other jobs share the machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import thermobeam as tb
+from thermobeam.design.schedule import ScheduleAxis
+from thermobeam.studies.schedule import (
+    TARGET_ERROR,
+    TARGET_EVALUATION_S,
+    build_schedule,
+    check_schedule,
+    held_out_points,
+)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--key", default="scenario.Q1")
+    ap.add_argument("--low", type=float, default=0.5)
+    ap.add_argument("--high", type=float, default=1.5)
+    ap.add_argument("--nodes", type=int, nargs="+", default=[13, 17])
+    ap.add_argument("--held-out", type=int, default=6)
+    args = ap.parse_args(argv)
+    scenario = tb.load_preset("paper")
+    print(f"paper blade, state feedback, {args.key} in [{args.low:g}, {args.high:g}], "
+          f"{args.held_out} held-out points")
+    print(f"{'nodes':>5} {'build [s]':>9} {'F error':>9} {'(target)':>9} "
+          f"{'|d rightmost|':>13} {'eval [us]':>9} {'(target)':>9} {'design [s]':>10} "
+          f"{'speed-up':>9}")
+    for n in args.nodes:
+        axes = (ScheduleAxis(args.key, args.low, args.high, n),)
+        table = build_schedule(scenario, "state-feedback", axes)
+        r = check_schedule(table, held_out_points(axes, args.held_out, seed=0))
+        dev = max(abs(p.rightmost_scheduled - p.rightmost_direct) for p in r.points)
+        print(f"{n:5d} {table.build_seconds:9.1f} {r.max_error:9.1e} {TARGET_ERROR:9.0e} "
+              f"{dev:13.1e} {r.evaluation_seconds * 1e6:9.1f} "
+              f"{TARGET_EVALUATION_S * 1e6:9.0f} {r.design_seconds:10.2f} "
+              f"{r.design_seconds / r.evaluation_seconds:9.0f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -449,9 +449,9 @@ def test_a_change_of_c1bar_reuses_the_kernels(tmp_path, scheduler):
     summary = run_campaign(spec, tmp_path / "store", scheduler=scheduler, progress=False)
     ds = opened(tmp_path / "store")
     assert summary.done == 6 and summary.designs == 0  # six designs, one case each
-    # The controller kernels do not depend on c1bar: solved at most once per worker (2),
-    # not once per case (6).
-    assert 1 <= ds.design_parts_computed.values.sum() <= 2
+    # The controller kernels and their integrals on the grid do not depend on c1bar: computed
+    # at most once per worker (2 workers, 2 parts), not once per case (6).
+    assert 2 <= ds.design_parts_computed.values.sum() <= 4
     for i, c1bar in enumerate(values):
         direct = design_loop(scenario_with(design={"c1bar": c1bar, "K_poles": poles}),
                              "state-feedback")

@@ -155,7 +155,10 @@ def test_closed_loop_estimate_matches_the_traced_design():
     design_loop(sc, "state-feedback", cache=cache)
 
     def design():
-        d = design_loop(sc, "state-feedback", cache=cache)
+        # only the kernels reused: the law's quadrature tensors (the kernels' integrals, a
+        # design part of their own) are computed here, as in a first design
+        kernels = {k: v for k, v in cache.items() if k[0] == "kernels"}
+        d = design_loop(sc, "state-feedback", cache=kernels)
         d.rightmost_eigenvalue  # noqa: B018 - part of what the estimate covers
         return d.propagator(0.01, "radau")
 

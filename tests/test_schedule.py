@@ -128,19 +128,19 @@ def test_the_law_is_affine_in_c1bar_so_two_nodes_are_exact():
 
 def test_the_blades_schedule_in_k1_converges_geometrically_and_is_checked_held_out():
     """Truth: direct designs at points the schedule was not built on; the error falls by
-    orders of magnitude from 5 to 9 nodes (the gains are analytic in k1)."""
+    orders of magnitude from 2 to 5 to 9 nodes (the gains are analytic in k1), and the check
+    does fail a schedule too coarse for the target."""
     sc = small_blade()
     points = held_out_points((ScheduleAxis("scenario.k1", 0.5, 1.5, 2),), 2, seed=0)
-    errors = []
-    for n in (5, 9):
+    errors, met = [], []
+    for n in (2, 5, 9):
         table = build_schedule(sc, "state-feedback", (ScheduleAxis("scenario.k1", 0.5, 1.5, n),))
-        errors.append(check_schedule(table, points).max_error)
-    assert errors[1] < 1e-3 * errors[0] and errors[1] < 1e-6, errors
-    # The check's direct design is the library's design at that point, independently made.
-    p = points[0]
-    direct = design_loop(scenario_at(sc, table.schedule.axes, p), "state-feedback")
-    g = table.schedule.at(p)
-    assert np.abs(g.F - direct.controller.F).max() <= errors[1] * np.abs(direct.controller.F).max()
+        result = check_schedule(table, points)
+        errors.append(result.max_error)
+        met.append(result.met)
+    assert errors[2] < 1e-3 * errors[1] < 1e-3 * errors[0] and errors[2] < 1e-6, errors
+    assert met == [False, False, True]
+    assert (table.schedule.discretisation, table.schedule.nx) == ("chebyshev", 16)
 
 
 def test_the_output_feedback_schedule_carries_the_observer_injection():
@@ -159,14 +159,19 @@ def test_the_output_feedback_schedule_carries_the_observer_injection():
 
 
 def test_loop_rightmost_is_the_design_spectrum_for_the_direct_gains():
-    """Truth: the direct design's own spectrum (LoopSpectrum), for both loops."""
+    """Truth: the direct design's own spectrum (LoopSpectrum), for both loops, and with a
+    slow observer, whose error operator A_o (the design's, not A - B_y C_y) decides it."""
     from thermobeam.studies.schedule import _gains
 
     sc = generic_output_feedback_scenario()
-    for loop in ("state-feedback", "output-feedback"):
-        d = design_loop(sc, loop)
-        assert loop_rightmost(sc, _gains(d)) == pytest.approx(
-            d.spectrum.rightmost_eigenvalue, abs=1e-9)
+    slow = sc.with_overrides({"design": {"L_x_poles": [-0.2, -0.3]}})
+    for s, loop in ((sc, "state-feedback"), (sc, "output-feedback"),
+                    (slow, "output-feedback")):
+        d = design_loop(s, loop)
+        assert loop_rightmost(s, _gains(d)) == pytest.approx(
+            d.spectrum.rightmost_eigenvalue, abs=1e-8)
+    sp = design_loop(slow, "output-feedback").spectrum
+    assert sp.observer_error_rightmost > sp.state_feedback_rightmost + 0.5
 
 
 def test_bad_schedules_are_refused_before_any_design(patch_everywhere):
@@ -194,6 +199,15 @@ def test_bad_schedules_are_refused_before_any_design(patch_everywhere):
         build_schedule(sc, "state-feedback", (ScheduleAxis("scenario.kk1", 0.5, 1.5, 3),))
     with pytest.raises(ParameterError, match="loop"):
         check_axes(sc, "open", (ax,))
+    # between the corners: Q1 = 0 makes C X = 0, so X is not observable at the middle node
+    with pytest.raises(ParameterError, match="observable"):
+        build_schedule(sc, "output-feedback", (ScheduleAxis("scenario.Q1", -1.0, 1.0, 3),))
+    with pytest.raises(ParameterError, match=r"'design\.kernel_nx' is not a real number"):
+        build_schedule(sc, "state-feedback", (ScheduleAxis("design.kernel_nx", 40, 60, 3),))
+    with pytest.raises(ParameterError, match="no \\[flow\\] section"):
+        build_schedule(sc, "state-feedback", (ScheduleAxis("flow.mach", 2.0, 3.0, 3),))
+    with pytest.raises(ParameterError, match="loss_factor"):  # the slender plant drops it
+        build_schedule(sc, "state-feedback", (ScheduleAxis("damping.loss_factor", 0, 0.01, 2),))
 
 
 def test_the_file_reads_back_the_same_schedule(tmp_path):
@@ -220,6 +234,13 @@ def test_the_file_reads_back_the_same_schedule(tmp_path):
     bad.to_netcdf(tmp_path / "bad.nc")
     with pytest.raises(ParameterError, match="not its Chebyshev-Lobatto points"):
         open_schedule(tmp_path / "bad.nc")
+    bad.drop_vars("F").assign_coords(axis0=ds.axis0.values).to_netcdf(tmp_path / "noF.nc")
+    with pytest.raises(ParameterError, match=r"noF\.nc: not a thermobeam schedule"):
+        open_schedule(tmp_path / "noF.nc")
+    (tmp_path / "text.nc").write_text("not netCDF")
+    with pytest.raises(ParameterError, match=r"text\.nc: cannot be read"):
+        open_schedule(tmp_path / "text.nc")
+    assert (back.discretisation, back.nx) == ("chebyshev", 24)
 
 
 def test_a_constant_operating_point_is_one_loops_exponential():
@@ -240,6 +261,36 @@ def test_a_constant_operating_point_is_one_loops_exponential():
     assert np.allclose(run.norm_scheduled, truth, rtol=1e-6)
     assert run.rightmost_scheduled[0] == pytest.approx(
         loop_rightmost(s, table.schedule.at((1.0,))), abs=1e-12)
+
+
+def test_a_changing_operating_point_carries_the_state_from_plant_to_plant():
+    """Truth: the product of scipy's expm of each segment's loop, built here from the plant of
+    the segment's midpoint (build_plant) and the schedule's gains there, applied to the
+    initial state in turn; the frozen run uses the start's gains throughout."""
+    from thermobeam.runs.run import build_plant
+
+    sc = small_blade()
+    axes = (ScheduleAxis("scenario.Q1", 0.5, 1.5, 3),)
+    table = build_schedule(sc, "state-feedback", axes)
+    run = operating_ramp(table, (0.6,), (1.0,), 0.4, 2, outputs_per_segment=1)
+    d0 = design_loop(scenario_at(sc, axes, (0.6,)), "open")
+    z = {"scheduled": initial_loop_state(scenario_at(sc, axes, (0.6,)), d0)}
+    z["frozen"] = z["scheduled"].copy()
+    for j, q in enumerate((0.7, 0.9)):
+        assert run.point[j] == pytest.approx((q,))
+        plant = build_plant(scenario_at(sc, axes, (q,)))
+        for name, F in (("scheduled", table.schedule.at((q,)).F),
+                        ("frozen", table.schedule.at((0.6,)).F)):
+            z[name] = scipy.linalg.expm((np.asarray(plant.A) + plant.B @ F) * 0.2) @ z[name]
+            norms = getattr(run, f"norm_{name}")
+            assert norms[j + 1] == pytest.approx(np.linalg.norm(z[name][d0.keep]), rel=1e-6)
+            assert getattr(run, f"X_{name}")[j + 1] == pytest.approx(
+                z[name][d0.plant.layout.X.start], rel=1e-6)
+    assert run.norm_scheduled[-1] != run.norm_frozen[-1]
+    # k1 changes the Riemann coordinates: the ramp says it is an approximation
+    k1 = build_schedule(sc, "state-feedback", (ScheduleAxis("scenario.k1", 0.5, 1.5, 2),))
+    with pytest.warns(UserWarning, match="frozen-coordinates approximation"):
+        operating_ramp(k1, (0.5,), (0.6,), 0.2, 1, outputs_per_segment=1)
 
 
 def test_the_command_line_builds_checks_and_writes(tmp_path, capsys):

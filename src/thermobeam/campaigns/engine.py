@@ -20,8 +20,9 @@ cases already done are not recomputed; failed, interrupted, killed and damaged o
 
 Cases with the same loop design (the same system, grid and design parameters) form a group:
 its design is computed once (one Dask task) and handed to the group's cases, and each worker
-keeps the designs and design parts (controller kernels, observers) it has by content key, so a
-change of c1bar reuses the kernels.  Cases are submitted grouped by design.
+keeps the designs and design parts (controller kernels and their integrals on the grid,
+observers) it has by content key, so a change of c1bar reuses the kernels.  Cases are
+submitted grouped by design.
 """
 
 from __future__ import annotations
@@ -1279,8 +1280,9 @@ BOOKKEEPING = {
     "worker": ("str", "host:pid of the worker process that computed the case", ""),
     "design_source": ("str", "where the case's loop design came from: cache (the worker's), "
                       "shared (its group's, computed once) or computed (by the case)", ""),
-    "design_parts_computed": ("int32", "design parts (controller kernels, observer) the case "
-                              "computed itself; -1: not computed", ""),
+    "design_parts_computed": ("int32", "design parts (controller kernels, their integrals on "
+                              "the grid, observer) the case computed itself; -1: not "
+                              "computed", ""),
 }
 #: Variables that depend on where and when a case ran, not on its inputs (the checksum covers
 #: the bookkeeping too).

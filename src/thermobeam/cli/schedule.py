@@ -82,6 +82,9 @@ def run(args) -> int:
           f"{result.target_evaluation_seconds * 1e3:g} ms); a direct design: "
           f"{result.design_seconds:.2f} s")
     print("wrote " + ", ".join(str(f) for f in files))
+    if not result.met:
+        print(f"thermobeam: warning: the schedule's error {result.max_error:.2e} exceeds "
+              f"{result.target:.0e}: use more --nodes or a smaller box", file=sys.stderr)
     return 0
 
 
@@ -95,8 +98,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
                    choices=["state-feedback", "output-feedback"])
     p.add_argument("--axis", action="append", nargs=3, metavar=("KEY", "LOW", "HIGH"),
                    help="an operating parameter and its range, e.g. --axis scenario.Q1 0.5 1.5 "
-                        "(a key of [blade], [scenario], [damping], [flow] or [design]); "
-                        "repeat for a box")
+                        "(a real-valued key of [blade], [scenario], [damping], [flow] or "
+                        "[design] that the scenario has); repeat for a box")
     p.add_argument("--nodes", type=count_type(2), nargs="+", default=[9],
                    help="Chebyshev-Lobatto nodes per axis (one count for all, or one per "
                         "--axis; default 9)")

@@ -192,11 +192,20 @@ def transformation_rows(plant: SemiDiscretePlant, kernels) -> np.ndarray:
     numpy.ndarray
         T, shape (number of nodes, size of S): row i gives beta at node ``grid.x[i]``.
     """
-    g = _plant(plant).grid
-    x = g.x
-    Vk = g.volterra_lower(kernels.k)
-    Vl = g.volterra_lower(kernels.l)
-    Vp = g.split_integral(kernels.p)
+    return _rows(_plant(plant), kernels, _kernel_integrals(plant, kernels))
+
+
+def _kernel_integrals(plant: SemiDiscretePlant, kernels) -> tuple[np.ndarray, ...]:
+    """The matrices of ``v -> int_0^x k v``, ``int_0^x l v`` (``grid.volterra_lower``) and
+    ``int_0^1 p v`` (``grid.split_integral``) on the plant's grid."""
+    g = plant.grid
+    return g.volterra_lower(kernels.k), g.volterra_lower(kernels.l), g.split_integral(kernels.p)
+
+
+def _rows(plant: SemiDiscretePlant, kernels, integrals: tuple[np.ndarray, ...]) -> np.ndarray:
+    """:func:`transformation_rows` from the kernels' integral matrices."""
+    Vk, Vl, Vp = integrals
+    x = plant.grid.x
     gam = np.asarray(kernels.gamma(x)).reshape(x.size, -1)
     ups = np.asarray(kernels.Upsilon(x)).reshape(x.size, -1)
     return (plant.E_xi + gam @ plant.E_X - Vk @ plant.E_xi - Vl @ plant.E_eta - Vp @ plant.E_u
@@ -251,8 +260,31 @@ def _check_kernels(plant: SemiDiscretePlant, kernels: Any, K: np.ndarray) -> Non
                              f"({np.ravel(Kk).tolist()})", K.tolist())
 
 
+def kernel_integrals(plant: SemiDiscretePlant, kernels) -> tuple[np.ndarray, ...]:
+    """The kernels' integral matrices on the plant's grid, read-only: ``v -> int_0^x k v``,
+    ``int_0^x l v`` (``grid.volterra_lower``) and ``int_0^1 p v`` (``grid.split_integral``),
+    (N + 1, N + 1) each.  They depend on the kernels and the grid only (not on c1bar, nor on
+    the rest of the plant), so a design cache may keep them
+    (:func:`thermobeam.runs.run.design_loop`).
+
+    Parameters
+    ----------
+    plant : SemiDiscretePlant
+        The plant (its grid).
+    kernels
+        The controller kernels (callables k, l, p).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(Vk, Vl, Vp)``.
+    """
+    return readonly(_kernel_integrals(_plant(plant), kernels))
+
+
 def direct_state_feedback(plant: SemiDiscretePlant, kernels, K: np.ndarray, c1bar: float,
-                          route: str = "pde") -> StateFeedback:
+                          route: str = "pde", *, integrals: tuple[np.ndarray, ...] | None = None
+                          ) -> StateFeedback:
     """U = F S from (U-dir) on ``plant`` (module docstring; ``route`` 'pde' or
     'exact-boundary').
 
@@ -273,6 +305,9 @@ def direct_state_feedback(plant: SemiDiscretePlant, kernels, K: np.ndarray, c1ba
         The target system's damping c1bar > 0 (eq:beta1).
     route : str, default "pde"
         ``"pde"`` or ``"exact-boundary"`` (module docstring).
+    integrals : tuple of numpy.ndarray, optional
+        :func:`kernel_integrals` of these kernels on this plant's grid, to reuse; None:
+        computed here.
 
     Returns
     -------
@@ -284,7 +319,13 @@ def direct_state_feedback(plant: SemiDiscretePlant, kernels, K: np.ndarray, c1ba
     c1bar = real("c1bar", c1bar, positive=True)
     one_of("route", route, ROUTES)
     _check_kernels(plant, kernels, K)
-    T = transformation_rows(plant, kernels)
+    if integrals is None:  # every row for T, the last for (U-dir)
+        integrals = _kernel_integrals(plant, kernels)
+    elif len(integrals) != 3 or any(np.shape(V) != (plant.grid.n_nodes,) * 2
+                                    for V in integrals):
+        raise ParameterError("integrals", "must be kernel_integrals(plant, kernels) of this "
+                             "plant's grid")
+    T = _rows(plant, kernels, integrals)
     Fb = T[-1]
     g = plant.grid
     if route == "exact-boundary":
@@ -295,9 +336,7 @@ def direct_state_feedback(plant: SemiDiscretePlant, kernels, K: np.ndarray, c1ba
     else:
         if sy.q0 == 0:
             raise ParameterError("q0", "must be non-zero: U reaches beta(1) only through q0 z")
-        wk = g.volterra_lower(kernels.k)[-1]
-        wl = g.volterra_lower(kernels.l)[-1]
-        wp = g.split_integral(kernels.p)[-1]
+        wk, wl, wp = (V[-1] for V in integrals)
         one = np.array([1.0])
         gam1 = np.asarray(kernels.gamma(one)).reshape(-1)
         ups1 = np.asarray(kernels.Upsilon(one)).reshape(-1)

@@ -9,7 +9,9 @@ scenario key, e.g. ``scenario.Q1`` or ``blade.E``: :class:`ScheduleAxis`), with
 directly (kernels, law, observer); :class:`GainSchedule` holds the gains there and evaluates
 them at a point ``theta`` of the box as the tensor-product polynomial interpolant,
 ``G(theta) = sum_j l_j1(theta_1) ... l_jd(theta_d) G_j``, with the Lagrange basis ``l`` of each
-axis in barycentric form (:class:`scipy.interpolate.BarycentricInterpolator`).  For gains
+axis in barycentric form (:class:`scipy.interpolate.BarycentricInterpolator`, given the
+closed-form weights of the Chebyshev–Lobatto points, ``(-1)^j``, halved at both ends: Berrut
+and Trefethen, SIAM Review 46 (2004), so that no weight depends on a random ordering).  For gains
 analytic in the parameters the error falls geometrically with the nodes (Trefethen,
 *Approximation Theory and Approximation Practice*, ch. 8); it is measured on points the table
 was not built on (:func:`thermobeam.studies.schedule.check_schedule`), never assumed.
@@ -71,10 +73,16 @@ class ScheduleAxis:
         high = check.real(f"{self.key} high", self.high)
         if not low < high:
             raise ParameterError(f"{self.key} high", f"must exceed low = {low:g}", high)
+        if not np.isfinite(high - low):
+            raise ParameterError(f"{self.key} high", "the range's width must be finite", high)
         object.__setattr__(self, "low", low)
         object.__setattr__(self, "high", high)
         object.__setattr__(self, "nodes", check.integer(f"{self.key} nodes", self.nodes,
                                                         minimum=MIN_NODES, maximum=MAX_NODES))
+        if not np.all(np.diff(self.points()) > 0):
+            raise ParameterError(f"{self.key} high", f"the range [{low:g}, {high:g}] is too "
+                                 f"narrow for {self.nodes} distinct nodes at this magnitude",
+                                 high)
 
     @property
     def section(self) -> str:
@@ -91,6 +99,12 @@ class ScheduleAxis:
         x = self.low + (self.high - self.low) * chebyshev_lobatto(self.nodes - 1)
         x[-1] = self.high  # exact, whatever the rounding of low + (high - low)
         return x
+
+    def weights(self) -> np.ndarray:
+        """The barycentric weights of :meth:`points`: ``(-1)^j``, halved at both ends."""
+        w = (-1.0) ** np.arange(self.nodes)
+        w[[0, -1]] *= 0.5
+        return w
 
 
 @dataclass(frozen=True)
@@ -119,12 +133,17 @@ class GainSchedule:
         The ODE gain at the nodes, shape ``(*nodes, 1, n)``.
     B_y : numpy.ndarray, optional
         The observer's injection at the nodes, shape ``(*nodes, size, 3)`` (output feedback).
+    discretisation, nx : str and int, optional
+        The plant grid the gains act on (``"chebyshev"`` or ``"upwind"``, its intervals), for
+        a user to check against the plant; None: not recorded.
     """
 
     axes: tuple[ScheduleAxis, ...]
     F: np.ndarray
     K: np.ndarray
     B_y: np.ndarray | None = None
+    discretisation: str | None = None
+    nx: int | None = None
     _basis: tuple[BarycentricInterpolator, ...] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -135,20 +154,27 @@ class GainSchedule:
         if len(set(keys)) != len(keys):
             raise ParameterError("axes", f"name a key twice: {keys}")
         shape = tuple(a.nodes for a in axes)
-        for name in ("F", "K", "B_y"):
+        F = np.asarray(self.F, dtype=float)
+        size = F.shape[-1] if F.ndim == len(shape) + 2 else None
+        blocks = {"F": (1, size), "K": (1, None), "B_y": (size, 3)}
+        for name, (rows, cols) in blocks.items():
             v = getattr(self, name)
             if v is None and name == "B_y":
                 continue
             v = np.asarray(v, dtype=float)
-            if v.shape[:len(shape)] != shape or v.ndim != len(shape) + 2 \
-                    or not np.all(np.isfinite(v)):
-                raise ParameterError(name, f"must be finite, of shape (*{shape}, rows, cols), "
-                                     f"has {v.shape}")
+            ok = (v.ndim == len(shape) + 2 and v.shape[:len(shape)] == shape
+                  and v.shape[-2] == (rows or v.shape[-2])
+                  and v.shape[-1] == (cols or v.shape[-1]))
+            want = f"(*{shape}, {rows or 'rows'}, {cols or 'cols'})"
+            if not ok:
+                raise ParameterError(name, f"must have shape {want}, has {v.shape}")
+            if not np.all(np.isfinite(v)):
+                raise ParameterError(name, "must be finite at every node")
             object.__setattr__(self, name, readonly(v))
         object.__setattr__(self, "axes", axes)
         # The Lagrange basis of each axis: the interpolant of the identity's columns.
         object.__setattr__(self, "_basis", tuple(
-            BarycentricInterpolator(a.points(), np.eye(a.nodes)) for a in axes))
+            BarycentricInterpolator(a.points(), np.eye(a.nodes), wi=a.weights()) for a in axes))
 
     @property
     def loop(self) -> str:

@@ -27,6 +27,7 @@ from thermobeam.design.control import (
     c1bar_sufficient_bound,
     design_K,
     direct_state_feedback,
+    kernel_integrals,
 )
 from thermobeam.design.kernels import solve_controller_kernels
 from thermobeam.design.kernels.observer import ObserverDesign, design_observer
@@ -328,9 +329,10 @@ def design_loop(scenario: Scenario, loop: str, plant: SemiDiscretePlant | None =
         The plant to design on (default: :func:`build_plant` of the scenario).
     cache
         A dict shared between designs (the design study) in which the controller kernels
-        (keyed by K and the kernel grid) and the observer (keyed by its parameters and the
-        plant) are kept, so that a change of c1bar reuses the kernels and a change of an
-        observer gain reuses the controller.
+        (keyed by K and the kernel grid), their integral matrices on the plant's grid and the
+        observer (keyed by its parameters and the plant) are kept, so that a change of c1bar
+        reuses the kernels and their integrals and a change of an observer gain reuses the
+        controller.
 
     Returns
     -------
@@ -360,7 +362,12 @@ def design_loop(scenario: Scenario, loop: str, plant: SemiDiscretePlant | None =
     if kkey not in cache:
         cache[kkey] = solve_controller_kernels(plant.system, K, nx=d.kernel_nx,
                                                method=d.kernel_method)
-    law = direct_state_feedback(plant, cache[kkey], K, d.c1bar, route=d.law_route)
+    # The kernels' integrals on this grid: shared by designs that differ in c1bar only.
+    ikey = ("integrals", kkey, plant.grid.kind.value, plant.grid.N)
+    if ikey not in cache:
+        cache[ikey] = kernel_integrals(plant, cache[kkey])
+    law = direct_state_feedback(plant, cache[kkey], K, d.c1bar, route=d.law_route,
+                                integrals=cache[ikey])
     block = rightmost_eigenvalue(law.A_cl[np.ix_(keep, keep)])
     if loop == Loop.STATE_FEEDBACK:
         spectrum = LoopSpectrum(block, block, controller_design_rate=law.design_rate)

@@ -17,11 +17,13 @@ summary); :func:`open_schedule` reads the table back.
 :func:`operating_ramp` runs the loop through a changing operating point: the plant's
 parameters follow a path through the box, held over each of ``segments`` equal intervals
 (the plant at the interval's midpoint), with the scheduled gains of each interval's point, or
-with the gains frozen at the path's start.  Exact for a piecewise-constant operating point
-whose parameters leave the state's coordinates unchanged (the blade's Q1 enters only the
-ODE's A and C; k1, k2, Q2 and the moduli also change the Riemann variables, so carrying the
-state across a change of them is the frozen-coordinates approximation of a slowly varying
-plant).
+with the gains frozen at the path's start.  Exact for the semi-discrete plant with a
+piecewise-constant operating point whose parameters leave the state's coordinates and the
+time unit unchanged (:data:`COORDINATE_FREE`: the blade's Q1 enters only the ODE's A and C,
+and C only the eliminated boundary value eta(0) = xi(0) + C X).  Other keys (k1, k2, Q2 and
+the moduli change the Riemann variables; the moduli, the density and the length also change
+the time unit 1/omega0) make carrying the state across a change the frozen-coordinates
+approximation of a slowly varying plant; :func:`operating_ramp` warns.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from __future__ import annotations
 import itertools
 import json
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,7 +44,7 @@ from thermobeam._core import validation as check
 from thermobeam._core.loop import CLOSED_LOOPS, Loop
 from thermobeam.design.observer import measurement_map
 from thermobeam.design.schedule import GainSchedule, ScheduleAxis, ScheduledGains
-from thermobeam.errors import ParameterError
+from thermobeam.errors import ParameterError, ThermobeamError
 from thermobeam.io.output import RunDirectory, atomic_write_netcdf, atomic_write_text
 from thermobeam.io.records import Record
 from thermobeam.numerics.simulate import COMMON_OPTIONS, expm_propagator
@@ -57,6 +60,24 @@ MAX_DESIGNS = 5000
 TARGET_ERROR = 1e-6
 #: The time one evaluation is asked to take on one core (s).
 TARGET_EVALUATION_S = 1e-3
+#: Keys whose change leaves the blade's state coordinates and time unit as they are (the
+#: ``design`` section changes no plant at all).
+COORDINATE_FREE = ("scenario.Q1",)
+
+
+def _base_value(scenario: Scenario, axis: ScheduleAxis) -> object:
+    """The scenario's own value of the axis's key (None where the section has no such key:
+    the scenario's loader names it)."""
+    blade = scenario.blade
+    owner = {"design": scenario.design, "flow": scenario.flow,
+             "blade": None if blade is None else blade.params,
+             "scenario": None if blade is None else blade.scenario,
+             "damping": None if blade is None else blade.damping}[axis.section]
+    if owner is None:
+        what = "a [flow] table" if axis.section == "flow" else "a blade (a preset)"
+        raise ParameterError("axis", f"'{axis.key}': the scenario has no [{axis.section}] "
+                             f"section to vary: it needs {what}", axis.key)
+    return getattr(owner, axis.name, None)
 
 
 def scenario_at(scenario: Scenario, axes: Sequence[ScheduleAxis], point: Sequence[float]
@@ -118,11 +139,19 @@ def check_axes(scenario: Scenario, loop: str, axes: Sequence[ScheduleAxis]) -> t
     designs = int(np.prod([a.nodes for a in axes]))
     if designs > MAX_DESIGNS:
         raise ParameterError("nodes", f"make {designs} designs, at most {MAX_DESIGNS}")
-    for corner in itertools.product(*((a.low, a.high) for a in axes)):
-        sc = scenario_at(scenario, axes, corner)
-        if sc.model.kind != "slender":
-            raise ParameterError("[model] kind", "a schedule is of the slender design",
-                                 sc.model.kind)
+    for a in axes:
+        value = _base_value(scenario, a)
+        if value is not None and not isinstance(value, float):
+            raise ParameterError("axis", f"'{a.key}' is not a real number in this scenario "
+                                 f"(it is {value!r}): a schedule interpolates over real "
+                                 "parameters", a.key)
+    if scenario.model.kind != "slender":
+        raise ParameterError("[model] kind", "a schedule is of the slender design",
+                             scenario.model.kind)
+    # Every node, not only the corners: a design's assumptions need not hold between them.
+    for point in itertools.product(*(a.points() for a in axes)):
+        sc = scenario_at(scenario, axes, point)
+        sc.check_model(loop)
         sc.check_design(loop)
     return axes
 
@@ -182,7 +211,12 @@ def build_schedule(scenario: Scenario, loop: str, axes: Sequence[ScheduleAxis], 
     gains, rightmost, seconds, grid = [], [], [], None
     for k, point in enumerate(points):
         t0 = time.perf_counter()
-        design = design_loop(scenario_at(scenario, axes, point), loop)
+        try:
+            design = design_loop(scenario_at(scenario, axes, point), loop)
+        except ThermobeamError as exc:
+            where = ", ".join(f"{a.key} = {v:.6g}" for a, v in zip(axes, point, strict=True))
+            raise ParameterError("axis", f"the design at the node {where} failed: "
+                                 f"{exc}") from exc
         seconds.append(time.perf_counter() - t0)
         g = design.plant.grid
         if grid is None:
@@ -198,7 +232,7 @@ def build_schedule(scenario: Scenario, loop: str, axes: Sequence[ScheduleAxis], 
         v = np.stack([getattr(gi, name) for gi in gains])
         return v.reshape(*shape, *v.shape[1:])
 
-    schedule = GainSchedule(axes, stack("F"), stack("K"), stack("B_y"))
+    schedule = GainSchedule(axes, stack("F"), stack("K"), stack("B_y"), *grid)
     return ScheduleTable(schedule, scenario, np.reshape(rightmost, shape),
                          np.reshape(seconds, shape), time.perf_counter() - start, *grid)
 
@@ -405,7 +439,7 @@ def schedule_summary(table: ScheduleTable, result: ScheduleCheck | None) -> dict
     }
 
 
-def schedule_dataset(table: ScheduleTable) -> Any:
+def schedule_dataset(table: ScheduleTable, result: ScheduleCheck | None = None) -> Any:
     """The table as an xarray Dataset (``schedule.nc``): ``F``, ``K``, ``B_y`` (output
     feedback), ``rightmost_eigenvalue`` and ``design_time_s`` over the node dimensions
     ``axis0``, ``axis1``, ... (their coordinates the nodes, their ``key`` attribute the
@@ -415,6 +449,8 @@ def schedule_dataset(table: ScheduleTable) -> Any:
     ----------
     table : ScheduleTable
         The schedule.
+    result : ScheduleCheck, optional
+        Its check, kept as the attribute ``check_json`` (with ``met`` and ``max_error``).
 
     Returns
     -------
@@ -448,7 +484,8 @@ def schedule_dataset(table: ScheduleTable) -> Any:
         "parameters, interpolated in between (thermobeam.design.schedule)"))
     ds.attrs.update(provenance.configuration_attributes(table.scenario))
     ds.attrs.update({"loop": table.loop, "axes_json": _axes_json(s.axes),
-                     "discretisation": table.grid_kind, "nx": table.nx})
+                     "discretisation": table.grid_kind, "nx": table.nx,
+                     "check_json": json.dumps(None if result is None else result.to_dict())})
     return ds
 
 
@@ -475,7 +512,7 @@ def write_schedule(table: ScheduleTable, result: ScheduleCheck | None, out: str 
     list of pathlib.Path
         The files, at their final place.
     """
-    ds = schedule_dataset(table)
+    ds = schedule_dataset(table, result)
     ds.attrs.update(provenance.creation_attributes("thermobeam schedule"))
     with RunDirectory(out, overwrite=overwrite, key=key) as run:
         files = [atomic_write_netcdf(ds, run.path / "schedule.nc"),
@@ -485,8 +522,9 @@ def write_schedule(table: ScheduleTable, result: ScheduleCheck | None, out: str 
 
 
 def open_schedule(path: str | Path) -> GainSchedule:
-    """The :class:`~thermobeam.design.schedule.GainSchedule` of a ``schedule.nc``; its nodes
-    must be those its axes define.
+    """The :class:`~thermobeam.design.schedule.GainSchedule` of a ``schedule.nc``: its nodes
+    must be those its axes define (to 1e-13 of each axis's width; the axes' own nodes are
+    used), its gains those of its loop.  Anything else is a ParameterError naming the file.
 
     Parameters
     ----------
@@ -499,18 +537,33 @@ def open_schedule(path: str | Path) -> GainSchedule:
     """
     import xarray as xr
 
-    with xr.open_dataset(path) as ds:
+    try:
+        ds = xr.open_dataset(path)
+    except (OSError, ValueError) as exc:
+        raise ParameterError("schedule", f"{path}: cannot be read as netCDF ({exc})") from None
+    with ds:
         try:
             axes = tuple(ScheduleAxis(**a) for a in json.loads(ds.attrs["axes_json"]))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ParameterError("schedule", f"{path}: not a thermobeam schedule (axes_json: "
-                                 f"{exc})") from None
-        for i, a in enumerate(axes):
-            if not np.array_equal(ds[f"axis{i}"].values, a.points()):
-                raise ParameterError("schedule", f"{path}: the nodes of axis {a.key} are not "
-                                     "its Chebyshev-Lobatto points")
-        return GainSchedule(axes, ds["F"].values, ds["K"].values,
-                            ds["B_y"].values if "B_y" in ds else None)
+            loop = ds.attrs["loop"]
+            nodes = [ds[f"axis{i}"].values for i in range(len(axes))]
+            F, K = ds["F"].values, ds["K"].values
+            B_y = ds["B_y"].values if "B_y" in ds else None
+            grid = (str(ds.attrs["discretisation"]), int(ds.attrs["nx"]))
+        except (KeyError, TypeError, ValueError, ParameterError) as exc:
+            raise ParameterError("schedule", f"{path}: not a thermobeam schedule "
+                                 f"({type(exc).__name__}: {exc})") from None
+    for a, x in zip(axes, nodes, strict=True):
+        if x.shape != (a.nodes,) or not np.allclose(x, a.points(), rtol=0,
+                                                    atol=1e-13 * (a.high - a.low)):
+            raise ParameterError("schedule", f"{path}: the nodes of axis {a.key} are not its "
+                                 "Chebyshev-Lobatto points")
+    if loop not in CLOSED_LOOPS or (loop == Loop.OUTPUT_FEEDBACK) != (B_y is not None):
+        raise ParameterError("schedule", f"{path}: its loop '{loop}' and its gains disagree "
+                             "(an observer's injection B_y is output feedback's)")
+    try:
+        return GainSchedule(axes, F, K, B_y, *grid)
+    except ParameterError as exc:
+        raise ParameterError("schedule", f"{path}: {exc}") from None
 
 
 # --- a changing operating point -----------------------------------------------------------
@@ -567,6 +620,13 @@ def operating_ramp(table: ScheduleTable, start: Sequence[float], end: Sequence[f
         raise ParameterError("table", "operating_ramp runs a state-feedback schedule")
     schedule = table.schedule
     a, b = schedule.point(start), schedule.point(end)
+    moving = [ax.key for ax, u, v in zip(schedule.axes, a, b, strict=True) if u != v]
+    approximate = [k for k in moving if k not in COORDINATE_FREE and not k.startswith("design.")]
+    if approximate:
+        warnings.warn(f"operating_ramp: a change of {approximate} also changes the state's "
+                      "coordinates or the time unit; carrying the state across it is the "
+                      "frozen-coordinates approximation (module docstring)", UserWarning,
+                      stacklevel=2)
     t_final = check.real("t_final", t_final, positive=True)
     segments = check.integer("segments", segments, minimum=1, maximum=1000)
     per = check.integer("outputs_per_segment", outputs_per_segment, minimum=1, maximum=100)
@@ -617,7 +677,8 @@ def operating_ramp(table: ScheduleTable, start: Sequence[float], end: Sequence[f
                    blown["frozen"])
 
 
-__all__ = ["MAX_DESIGNS", "SECTIONS", "TARGET_ERROR", "TARGET_EVALUATION_S", "HeldOutPoint",
+__all__ = ["COORDINATE_FREE", "MAX_DESIGNS", "SECTIONS", "TARGET_ERROR", "TARGET_EVALUATION_S",
+           "HeldOutPoint",
            "RampRun", "ScheduleCheck", "ScheduleTable", "build_schedule", "check_axes",
            "check_schedule", "evaluation_time", "held_out_points", "loop_rightmost",
            "open_schedule", "operating_ramp", "scenario_at", "schedule_dataset",

@@ -96,6 +96,7 @@ def _kernels_not_hurwitz():
 
 
 SIM = "simulate --preset paper --nx 16 --t-final 1 --dt-out 0.5 --no-figures --quiet"
+SIM_CONFIG = SIM.replace("--preset paper ", "")  # the scenario from --config
 
 #: A campaign whose one case is refused before any work: it runs without a cluster.
 REFUSED_SPEC = ('[base]\npreset = "paper"\n[run]\nkind = "spectrum"\nloop = "open"\n'
@@ -193,9 +194,10 @@ CASES: list[Case] = [
     cli(f"{SIM} --out DIR/o --sample-period 0.5", "--sample-period"),
     cli(f"{SIM} --out DIR/o --loop output-feedback --seed -1", "--seed"),
     cli(f"{SIM} --out DIR/o --preset papr", "papr"),
-    cli(f"{SIM} --out DIR/o --config DIR/missing.toml", "missing.toml"),
-    cli(f"{SIM} --out DIR/o --config DIR", "is a directory"),
-    cli(f"{SIM} --out DIR/o --config DIR/binary.toml", "binary.toml"),
+    cli(f"{SIM_CONFIG} --out DIR/o --config DIR/missing.toml", "missing.toml"),
+    cli(f"{SIM_CONFIG} --out DIR/o --config DIR", "is a directory"),
+    cli(f"{SIM_CONFIG} --out DIR/o --config DIR/binary.toml", "binary.toml"),
+    cli(f"{SIM} --out DIR/o --config DIR/binary.toml", "not both"),
     cli(f"{SIM} --out DIR/file.txt", "--out"),
     cli(f"{SIM} --out DIR/file.txt/below", "--out"),
     cli(f"{SIM} --out DIR/full", "--out"),

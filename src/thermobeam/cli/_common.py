@@ -9,7 +9,7 @@ import sys
 from typing import TYPE_CHECKING, NoReturn
 
 from thermobeam._core.validation import count_type, number_type
-from thermobeam.errors import renamed_parameters
+from thermobeam.errors import ParameterError, renamed_parameters
 
 if TYPE_CHECKING:
     from thermobeam.runs.scenario import Scenario
@@ -34,7 +34,10 @@ def scenario_from_args(args, names: tuple[str, ...] = ()) -> Scenario:
     model flags the command has (``--model``, ``--mu``, ...) applied."""
     from thermobeam.runs.scenario import load_config, load_preset
 
-    scenario = load_config(args.config) if args.config else load_preset(args.preset)
+    if args.preset is not None and args.config:
+        raise ParameterError("--config", "give --preset or --config, not both (a config file "
+                             "names its own preset)")
+    scenario = load_config(args.config) if args.config else load_preset(args.preset or "paper")
     overrides = {n: getattr(args, n) for n in names if getattr(args, n, None) is not None}
     if overrides:
         with as_flags({f"[simulation] {n}": SIMULATION_FLAGS[n] for n in overrides}):
@@ -60,7 +63,7 @@ class Parser(argparse.ArgumentParser):
 
 
 def add_scenario_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--preset", default="paper", help="preset scenario (default: paper)")
+    p.add_argument("--preset", help="preset scenario (default: paper; not with --config)")
     p.add_argument("--config", help="TOML file: preset + overrides (see docs/usage.md)")
 
 

@@ -192,14 +192,7 @@ def transformation_rows(plant: SemiDiscretePlant, kernels) -> np.ndarray:
     numpy.ndarray
         T, shape (number of nodes, size of S): row i gives beta at node ``grid.x[i]``.
     """
-    return _rows(_plant(plant), kernels, _kernel_integrals(plant, kernels))
-
-
-def _kernel_integrals(plant: SemiDiscretePlant, kernels) -> tuple[np.ndarray, ...]:
-    """The matrices of ``v -> int_0^x k v``, ``int_0^x l v`` (``grid.volterra_lower``) and
-    ``int_0^1 p v`` (``grid.split_integral``) on the plant's grid."""
-    g = plant.grid
-    return g.volterra_lower(kernels.k), g.volterra_lower(kernels.l), g.split_integral(kernels.p)
+    return _rows(_plant(plant), kernels, kernel_integrals(plant, kernels))
 
 
 def _rows(plant: SemiDiscretePlant, kernels, integrals: tuple[np.ndarray, ...]) -> np.ndarray:
@@ -279,7 +272,9 @@ def kernel_integrals(plant: SemiDiscretePlant, kernels) -> tuple[np.ndarray, ...
     tuple of numpy.ndarray
         ``(Vk, Vl, Vp)``.
     """
-    return readonly(_kernel_integrals(_plant(plant), kernels))
+    g = _plant(plant).grid
+    return readonly((g.volterra_lower(kernels.k), g.volterra_lower(kernels.l),
+                     g.split_integral(kernels.p)))
 
 
 def direct_state_feedback(plant: SemiDiscretePlant, kernels, K: np.ndarray, c1bar: float,
@@ -320,7 +315,7 @@ def direct_state_feedback(plant: SemiDiscretePlant, kernels, K: np.ndarray, c1ba
     one_of("route", route, ROUTES)
     _check_kernels(plant, kernels, K)
     if integrals is None:  # every row for T, the last for (U-dir)
-        integrals = _kernel_integrals(plant, kernels)
+        integrals = kernel_integrals(plant, kernels)
     elif len(integrals) != 3 or any(np.shape(V) != (plant.grid.n_nodes,) * 2
                                     for V in integrals):
         raise ParameterError("integrals", "must be kernel_integrals(plant, kernels) of this "

@@ -246,10 +246,5 @@ class GainSchedule:
         return ScheduledGains(contract(self.F), contract(self.K),
                               None if self.B_y is None else contract(self.B_y))
 
-    def node_points(self) -> np.ndarray:
-        """Every node as a point, shape ``(prod(nodes), d)``, in C order of the node arrays."""
-        grids = np.meshgrid(*(a.points() for a in self.axes), indexing="ij")
-        return np.stack([g.ravel() for g in grids], axis=1)
-
 
 __all__ = ["MAX_NODES", "MIN_NODES", "GainSchedule", "ScheduleAxis", "ScheduledGains"]

@@ -106,9 +106,9 @@ def scenario_at(scenario: Scenario, axes: Sequence[ScheduleAxis], point: Sequenc
 def check_axes(scenario: Scenario, loop: str, axes: Sequence[ScheduleAxis]) -> tuple[
         ScheduleAxis, ...]:
     """Check a schedule before any work: the loop, the axes' keys (sections of
-    :data:`SECTIONS`, each key once), the number of designs (at most :data:`MAX_DESIGNS`),
-    and every corner of the box as a scenario whose design's assumptions hold (errors name
-    the key).
+    :data:`SECTIONS`, real-valued, each key once), the number of designs (at most
+    :data:`MAX_DESIGNS`), and every node of the box as a scenario whose model and design
+    assumptions hold (errors name the key).
 
     Parameters
     ----------
@@ -123,6 +123,12 @@ def check_axes(scenario: Scenario, loop: str, axes: Sequence[ScheduleAxis]) -> t
     -------
     tuple of ScheduleAxis
     """
+    return _checked(scenario, loop, axes)[0]
+
+
+def _checked(scenario: Scenario, loop: str, axes: Sequence[ScheduleAxis]
+             ) -> tuple[tuple[ScheduleAxis, ...], list[tuple[tuple[float, ...], Scenario]]]:
+    """:func:`check_axes`, and every node (C order of the node arrays) with its scenario."""
     check.one_of("loop", loop, CLOSED_LOOPS)
     axes = tuple(axes)
     if not axes:
@@ -149,11 +155,13 @@ def check_axes(scenario: Scenario, loop: str, axes: Sequence[ScheduleAxis]) -> t
         raise ParameterError("[model] kind", "a schedule is of the slender design",
                              scenario.model.kind)
     # Every node, not only the corners: a design's assumptions need not hold between them.
+    nodes = []
     for point in itertools.product(*(a.points() for a in axes)):
         sc = scenario_at(scenario, axes, point)
         sc.check_model(loop)
         sc.check_design(loop)
-    return axes
+        nodes.append((point, sc))
+    return axes, nodes
 
 
 @dataclass(frozen=True, eq=False)
@@ -204,15 +212,14 @@ def build_schedule(scenario: Scenario, loop: str, axes: Sequence[ScheduleAxis], 
     -------
     ScheduleTable
     """
-    axes = check_axes(scenario, loop, axes)
+    axes, nodes = _checked(scenario, loop, axes)
     shape = tuple(a.nodes for a in axes)
     start = time.perf_counter()
-    points = list(itertools.product(*(a.points() for a in axes)))
     gains, rightmost, seconds, grid = [], [], [], None
-    for k, point in enumerate(points):
+    for k, (point, sc) in enumerate(nodes):
         t0 = time.perf_counter()
         try:
-            design = design_loop(scenario_at(scenario, axes, point), loop)
+            design = design_loop(sc, loop)
         except ThermobeamError as exc:
             where = ", ".join(f"{a.key} = {v:.6g}" for a, v in zip(axes, point, strict=True))
             raise ParameterError("axis", f"the design at the node {where} failed: "
@@ -224,7 +231,7 @@ def build_schedule(scenario: Scenario, loop: str, axes: Sequence[ScheduleAxis], 
         gains.append(_gains(design))
         rightmost.append(design.spectrum.rightmost_eigenvalue)
         if progress is not None:
-            progress(k + 1, len(points))
+            progress(k + 1, len(nodes))
 
     def stack(name: str) -> np.ndarray | None:
         if getattr(gains[0], name) is None:
@@ -433,8 +440,8 @@ def schedule_summary(table: ScheduleTable, result: ScheduleCheck | None) -> dict
         "rightmost_eigenvalue_at_nodes": {"min": float(table.rightmost.min()),
                                           "max": float(table.rightmost.max())},
         "check": None if result is None else result.to_dict(),
-        "configuration_sha256": provenance.sha256(
-            provenance.canonical_json(provenance.scenario_configuration(table.scenario))),
+        "configuration_sha256":
+            provenance.configuration_attributes(table.scenario)["configuration_sha256"],
         "git_revision": provenance.git_revision(),
     }
 

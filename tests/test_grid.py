@@ -5,6 +5,7 @@ import pytest
 
 from thermobeam import ParameterError, make_grid
 from thermobeam.errors import ResourceError
+from thermobeam.numerics import grid as grid_module
 
 
 def f(x):
@@ -114,3 +115,20 @@ def test_chebyshev_lobatto_nodes_are_numpys_chebyshev_points_of_the_second_kind(
         assert x[0] == 0.0 and x[-1] == 1.0 and np.all(np.diff(x) > 0)
         assert np.allclose(x, 0.5 * (chebpts2(N + 1) + 1.0), rtol=0, atol=1e-15)
         assert np.array_equal(make_grid("chebyshev", N).x, x)
+
+
+def test_mapped_rules_are_shared_between_grids_up_to_their_size_limit(monkeypatch):
+    # A new plant (another operating point) builds a new grid: its rules are the first grid's
+    # own arrays, and the integral matrices are the same as with rules built from its nodes.
+    f = lambda x, y: np.cos(x - 2 * y)
+    a, b = make_grid("chebyshev", 24), make_grid("chebyshev", 24)
+    Va, Vb = a.volterra_lower(f), b.volterra_lower(f)
+    assert a._rules[(0.0, 25, True)] is b._rules[(0.0, 25, True)]
+    monkeypatch.setattr(grid_module, "SHARED_RULE_BYTES", 0)  # every rule its grid's own
+    c = make_grid("chebyshev", 24)
+    Vc = c.volterra_lower(f)
+    assert c._rules[(0.0, 25, True)] is not a._rules[(0.0, 25, True)]
+    np.testing.assert_array_equal(Va, Vb)
+    np.testing.assert_array_equal(Va, Vc)
+    # and both are the integral: int_0^x cos(x - 2y) dy = (sin(x) + sin(x)) / 2 = sin(x)
+    np.testing.assert_allclose(Va @ np.ones(25), np.sin(a.x), atol=1e-13)

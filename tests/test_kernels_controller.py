@@ -119,6 +119,20 @@ def test_point_source_kernel_against_fourier_series():
         assert abs(jump - mu2 / Dh) < 1e-3 * mu2 / Dh
 
 
+def test_heat_tables_of_one_diffusivity_do_not_leak_into_another():
+    # The Filon tables are shared by every diffusivity Dh (they depend on the grid only), the
+    # march tables are not: solves at Dh = 0.8, then 0.5, then 0.8 again on one nx each match
+    # their own closed form (the point-source series, docs/theory/controller_kernels.md §7).
+    from thermobeam.examples.plants import mu2_only_K, mu2_only_plant
+
+    mu2, xs, ys = 0.7, np.array([6, 24, 40]) / 40.0, np.arange(41) / 40.0
+    for Dh in (0.8, 0.5, 0.8):
+        ck = solve_controller_kernels(mu2_only_plant(mu2, Dh), mu2_only_K(), nx=40)
+        p_ref, f_ref = point_source_series(mu2, Dh, xs, ys)
+        assert np.abs(ck.p(xs[:, None], ys[None, :]) - p_ref).max() < 1e-9
+        assert np.abs(ck.p_y0(xs) - f_ref).max() < 1e-8
+
+
 def test_step_source_kernel_against_fourier_series():
     # truth: closed-form sine modes for the source H = -f23 on y < x (k = l = 0)
     ck = solved("f23", 48)

@@ -20,7 +20,7 @@ import thermobeam as tb
 from thermobeam._core import resources as R
 from thermobeam.errors import ParameterError, ResourceError
 from thermobeam.model.blade import Blade
-from thermobeam.numerics.grid import make_grid
+from thermobeam.numerics.grid import _shared_mapped_points, make_grid
 from thermobeam.numerics.simulate import expm_propagator, propagate, radau_propagator
 from thermobeam.plant.physics import Reconstruction
 from thermobeam.plant.semidiscrete import SemiDiscretePlant
@@ -156,8 +156,10 @@ def test_closed_loop_estimate_matches_the_traced_design():
 
     def design():
         # only the kernels reused: the law's quadrature tensors (the kernels' integrals, a
-        # design part of their own) are computed here, as in a first design
+        # design part of their own, and the grid's mapped rules) are computed here, as in a
+        # first design
         kernels = {k: v for k, v in cache.items() if k[0] == "kernels"}
+        _shared_mapped_points.cache_clear()  # the grid's rules too, shared between grids
         d = design_loop(sc, "state-feedback", cache=kernels)
         d.rightmost_eigenvalue  # noqa: B018 - part of what the estimate covers
         return d.propagator(0.01, "radau")

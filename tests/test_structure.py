@@ -357,6 +357,7 @@ def test_cached_tables_and_operators_are_read_only():
         "end_correction": singular.end_correction(),
         "interval_rules": resolvent._interval_rules(30, 5),
         "heat tables": heat._heat_tables(30, 1.0, 0.5, 5, 60, 240),
+        "Filon tables": heat._filon_tables(30, 1.0, 5, 60),
     }
     bad = {name: w for name, obj in cached.items() if (w := _writable(obj))}
     assert not bad, f"cached objects with writable arrays: {bad}"

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import Enum
+from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
@@ -219,26 +220,14 @@ class Grid:
         nq = nq or self.N + 1
         key = (end, nq, graded)
         if key not in self._rules:
-            self._rules[key] = readonly(self._mapped_points(end, nq, graded))
+            if self.kind is GridKind.CHEBYSHEV and 8 * self.n_nodes**2 * nq <= SHARED_RULE_BYTES:
+                self._rules[key] = _shared_mapped_points(self.N, end, nq, graded)
+            else:
+                self._rules[key] = readonly(_mapped_points(self.x, end, nq, graded))
         Y, W, P = self._rules[key]
         X = np.broadcast_to(self.x[:, None], Y.shape)
         F = np.asarray(f(X, Y), dtype=float) * W  # (N+1, nq)
         return np.einsum("iq,iqj->ij", F, P)
-
-    def _mapped_points(self, end: float, nq: int, graded: bool):
-        g, wg = np.polynomial.legendre.leggauss(nq)
-        if graded:
-            t, wt = (g + 1.0) / 2.0, wg / 2.0
-            xb = self.x[:, None]
-            Y = xb * (1.0 - t[None, :] ** 2)
-            W = xb * 2.0 * t[None, :] * wt[None, :]
-        else:
-            a = np.where(end == 0.0, 0.0, self.x)[:, None]
-            b = np.where(end == 0.0, self.x, 1.0)[:, None]
-            Y = a + (b - a) * (g[None, :] + 1.0) / 2.0  # (N+1, nq)
-            W = (b - a) / 2.0 * wg[None, :]
-        P = _barycentric_matrix(self.x, Y.ravel()).reshape(self.n_nodes, nq, self.n_nodes)
-        return Y, W, P
 
     def integral(self, v: np.ndarray) -> np.ndarray:
         """``int_0^1 v dx`` along the last axis.
@@ -402,6 +391,35 @@ def _cross_approximation(kernels, x: np.ndarray, tol: float, max_rank: int):
     if not err <= 1e3 * tol:
         return None
     return SeparableKernels(tuple(Um[k * n:(k + 1) * n] for k in range(K)), Vm, err)
+
+
+#: Mapped rules (points, weights and interpolation tensor, 8 (N+1)^2 nq bytes) up to this size
+#: are shared by every Chebyshev grid with the same N, so that a plant at a new operating point
+#: reuses them; larger ones live with their grid only (at most 4 shared: a few hundred MiB).
+SHARED_RULE_BYTES = 48 * 2**20
+
+
+@lru_cache(maxsize=4)
+def _shared_mapped_points(N: int, end: float, nq: int, graded: bool):
+    return readonly(_mapped_points(chebyshev_lobatto(N), end, nq, graded))
+
+
+def _mapped_points(x: np.ndarray, end: float, nq: int, graded: bool):
+    """Gauss–Legendre points Y and weights W of each row's interval, and the tensor P that
+    interpolates nodal values (nodes x) at Y."""
+    g, wg = np.polynomial.legendre.leggauss(nq)
+    if graded:
+        t, wt = (g + 1.0) / 2.0, wg / 2.0
+        xb = x[:, None]
+        Y = xb * (1.0 - t[None, :] ** 2)
+        W = xb * 2.0 * t[None, :] * wt[None, :]
+    else:
+        a = np.where(end == 0.0, 0.0, x)[:, None]
+        b = np.where(end == 0.0, x, 1.0)[:, None]
+        Y = a + (b - a) * (g[None, :] + 1.0) / 2.0  # (N+1, nq)
+        W = (b - a) / 2.0 * wg[None, :]
+    P = _barycentric_matrix(x, Y.ravel()).reshape(x.size, nq, x.size)
+    return Y, W, P
 
 
 def _barycentric_matrix(nodes: np.ndarray, xq: np.ndarray) -> np.ndarray:

@@ -209,8 +209,17 @@ def _trig_tail(theta: np.ndarray, k: int, n_max: int) -> np.ndarray:
 
 
 @lru_cache(maxsize=16)
+def _filon_tables(N: int, X: float, p: int, Nm: int) -> dict:
+    # the Filon weights and row integrals depend on the grid, not on Dh: a new operating point
+    # (another eps2 or kappa0) reuses them
+    return readonly(HeatKernelSolver._build_filon_tables(N, X, p, Nm))
+
+
+@lru_cache(maxsize=16)
 def _heat_tables(N: int, X: float, Dh: float, p: int, Nm: int, Nmd: int) -> dict:
-    return readonly(HeatKernelSolver._build_tables(N, X, Dh, p, Nm, Nmd))
+    tables = dict(_filon_tables(N, X, p, Nm))
+    tables.update(HeatKernelSolver._build_march_tables(N, X, Dh, p, Nm, Nmd))
+    return readonly(tables)
 
 
 @dataclass
@@ -255,24 +264,34 @@ class HeatKernelSolver:
 
     # ------------------------------------------------------------------ tables
     @classmethod
-    def _build_tables(cls, N, X, Dh, p, Nm, Nmd) -> dict:
+    def _table_builder(cls, N, X, p, Nm, Dh=None, Nmd=None) -> HeatKernelSolver:
         self = cls.__new__(cls)
         self.N, self.X, self.Dh, self.p, self.Nm, self.Nmd = N, X, Dh, p, Nm, Nmd
         self.h = X / N
         self.x = np.linspace(0.0, X, N + 1)
         self.P = round(2.0 * N / X)
         self._coef = _local_basis_coefficients(p)
-        self._setup_march()
+        return self
+
+    @classmethod
+    def _build_filon_tables(cls, N, X, p, Nm) -> dict:
+        self = cls._table_builder(N, X, p, Nm)
         self._setup_filon()
+        # corner-exact row integrals of H against (1 - y) and g1(y) = int (1-s) G0(s, y) ds
+        self._rows = VolterraOperator(N, p, [], [lambda y: 1.0 - y, _g1], X=X)
+        keep = ("theta", "W", "L0", "ncorr", "Cl", "Cr", "ncorr_r", "short_rows", "E", "_rows")
+        return {k: getattr(self, k) for k in keep if hasattr(self, k)}
+
+    @classmethod
+    def _build_march_tables(cls, N, X, Dh, p, Nm, Nmd) -> dict:
+        self = cls._table_builder(N, X, p, Nm, Dh, Nmd)
+        self._setup_march()
         n = np.arange(1, Nmd + 1)
         lam = Dh * (n * np.pi) ** 2
         self._delta_Ewc = self._ei_weights((lam + 1j * n * np.pi) * self.h)
-        # corner-exact row integrals of H against (1 - y) and g1(y) = int (1-s) G0(s, y) ds
-        self._rows = VolterraOperator(N, p, [], [lambda y: 1.0 - y, _g1], X=X)
         keep = ("lam", "omega", "Ew", "Ewc", "_dback", "rho", "_low", "_step_i", "_step_st",
-                "_step_t", "theta", "W", "L0", "ncorr", "Cl", "Cr", "ncorr_r",
-                "short_rows", "E", "_delta_Ewc", "_rows")
-        return {k: getattr(self, k) for k in keep if hasattr(self, k)}
+                "_step_t", "_delta_Ewc")
+        return {k: getattr(self, k) for k in keep}
 
     # ------------------------------------------------------------------ x-march
     def _step_stencils(self):

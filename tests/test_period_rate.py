@@ -246,3 +246,46 @@ def test_blade_output_feedback_rate_is_first_order_down_to_1e_8():
     for h in (1e-7, 1e-8):
         drift = lp.rate(Implementation(control_period=h)) - lam_re
         assert drift == pytest.approx(slope * h, rel=1e-3), h
+
+
+def _generator_by_full_expm(lp: LinearLoop, impl: Implementation) -> np.ndarray:
+    """W_h = (Phi_h - I) / h as the top-right block of scipy's expm of the whole augmented
+    matrix [[M, M + G W], [0, 0]] h, balanced as the library balances it (on the d-off
+    states)."""
+    s = lp.system(impl)
+    n, h = s.M.shape[0], impl.period
+    _, (t, _) = scipy.linalg.matrix_balance(s.M, permute=False, separate=True)
+    aug = np.zeros((2 * n, 2 * n))
+    aug[:n, :n] = s.M * (h / t[:, None]) * t[None, :]
+    aug[:n, n:] = (s.M + s.G @ s.W) * (h / t[:, None]) * t[None, :]
+    W = scipy.linalg.expm(aug)[:n, n:] / h
+    return W[np.ix_(s.keep, s.keep)]
+
+
+def test_the_blockwise_exponential_is_scipys_expm_of_the_augmented_matrix(generic):
+    """The library forms the exponential by blocks (thermobeam.numerics.exponential) and a
+    doubled period by one more squaring of the last one ([[E, F], [0, I]]^2 = [[E^2, E F + F],
+    [0, I]]): against scipy's expm of the whole augmented matrix, in a
+    search's order (a scan doubling from PERIOD_FROM, then periods that are not doublings),
+    on the generic plant's loops and on the blade's output feedback at nx = 24 (heat rows
+    ~1e9), W_h agrees to 1e-12 of its largest entry (the two differ by rounding, amplified
+    at the longest periods, where the loop grows fastest), and the rate with the rate of the
+    reference's eigenvalues (log|1 + h mu| / h, largest) to 1e-10."""
+    from thermobeam.robustness.margins import period_implementation
+    from thermobeam.runs.run import build_plant, design_loop
+    from thermobeam.runs.scenario import load_preset
+
+    sc = load_preset("paper")
+    blade = LinearLoop.from_design(design_loop(sc, "output-feedback", build_plant(sc, nx=24)))
+    loops = {**generic, "blade output feedback nx 24": (blade, "both")}
+    periods = [PERIOD_FROM * 2.0**k for k in range(12)] + [3.3e-6, 1.1e-3, 2.2e-3, 0.05]
+    for name, (lp, which) in loops.items():
+        for h in periods:
+            impl = period_implementation(which, h)
+            W, _ = lp._sampled_generator(impl)
+            ref = _generator_by_full_expm(lp, impl)
+            err = np.abs(W - ref).max() / np.abs(ref).max()
+            assert err < 1e-12, (name, h, err)  # measured: at most 2.5e-13 (h = 0.05)
+            mu = np.linalg.eigvals(ref) * h  # |1 + mu|^2 - 1 of the largest, then log
+            rate = float(0.5 * np.log1p(np.max(2 * mu.real + np.abs(mu) ** 2)) / h)
+            assert lp.rate(impl) == pytest.approx(rate, rel=1e-10, abs=1e-10), (name, h)

@@ -55,6 +55,7 @@ import scipy.linalg
 from thermobeam._core.validation import integer, one_of, real
 from thermobeam.design.observer import MEASUREMENTS, measurement_map
 from thermobeam.errors import ParameterError, SimulationBlowUp
+from thermobeam.numerics.exponential import block_exponential, square
 from thermobeam.numerics.grid import make_grid
 from thermobeam.numerics.spectra import refine_eigenvalue, rightmost_eigenvalues
 from thermobeam.runs.metrics import fitted_rate
@@ -397,9 +398,7 @@ class LinearLoop:
         """
         # One system per structure: the period enters only the one-period map, so a search
         # over periods does not keep a copy of M per period.
-        unit = {k: 1.0 for k in ("control_period", "measurement_period")
-                if getattr(impl, k) is not None}
-        key = ("system", replace(impl, **unit, **_NOISELESS))
+        key = ("system", _structure(impl))
         if key not in self._cache:
             self._cache[key] = _assemble(self, impl)
         return self._cache[key]
@@ -470,12 +469,23 @@ class LinearLoop:
         if not impl.sampled:
             raise ParameterError("impl", "needs a control_period or a measurement_period")
         s = self.system(impl)
-        n, h = s.M.shape[0], impl.period
-        _, (t, _) = scipy.linalg.matrix_balance(s.M, permute=False, separate=True)
-        aug = np.zeros((2 * n, 2 * n))
-        aug[:n, :n] = s.M * (h / t[:, None]) * t[None, :]
-        aug[:n, n:] = (s.M + s.G @ s.W) * (h / t[:, None]) * t[None, :]
-        W = scipy.linalg.expm(aug)[:n, n:] / h
+        h = impl.period
+        structure = _structure(impl)
+        if ("balance", structure) not in self._cache:  # the same for every period
+            _, (t, _) = scipy.linalg.matrix_balance(s.M, permute=False, separate=True)
+            self._cache[("balance", structure)] = t
+        t = self._cache[("balance", structure)]
+        # exp(X) = [[E, F], [0, I]] by blocks (thermobeam.numerics.exponential: a quarter of
+        # the work of a 2n x 2n expm).  A search's scan doubles the period, and
+        # exp(2 h X) = exp(h X)^2: one more squaring of the last one.
+        last = self._cache.get(("exponential", structure))
+        if last is not None and h == 2.0 * last[0]:
+            E, F = square(last[1], last[2])
+        else:
+            E, F = block_exponential(s.M * (h / t[:, None]) * t[None, :],
+                                     (s.M + s.G @ s.W) * (h / t[:, None]) * t[None, :])
+        self._cache[("exponential", structure)] = (h, E, F)
+        W = F / h
         return W[np.ix_(s.keep, s.keep)], t[s.keep]
 
     def rate(self, impl: Implementation = Implementation()) -> float:
@@ -519,6 +529,14 @@ class LinearLoop:
             r = float(rightmost_eigenvalues(M, 1, dense_limit=M.shape[0]).eigenvalues[0].real)
         self._cache[key] = r
         return r
+
+
+def _structure(impl: Implementation) -> Implementation:
+    """``impl`` without what only the one-period map sees (the periods' values, as 1) and
+    without the noise: the key of the loop's system."""
+    unit = {k: 1.0 for k in ("control_period", "measurement_period")
+            if getattr(impl, k) is not None}
+    return replace(impl, **unit, **_NOISELESS)
 
 
 def _log_abs_1p(w: complex) -> float:

@@ -430,12 +430,12 @@ def _barycentric_matrix(nodes: np.ndarray, xq: np.ndarray) -> np.ndarray:
     lam *= (-1.0) ** np.arange(N + 1)
     xq = np.atleast_1d(xq).ravel()
     diff = xq[:, None] - nodes[None, :]
-    exact = np.isclose(diff, 0.0, atol=1e-15, rtol=0.0)
+    exact = np.abs(diff) <= 1e-15
     with np.errstate(divide="ignore", invalid="ignore"):
         M = lam[None, :] / diff
+        M /= M.sum(axis=1, keepdims=True)  # in place, every row: the exact ones are reset
     rows_exact = exact.any(axis=1)
-    M[rows_exact] = exact[rows_exact].astype(float)
-    M[~rows_exact] /= M[~rows_exact].sum(axis=1, keepdims=True)
+    M[rows_exact] = exact[rows_exact]
     return M
 
 

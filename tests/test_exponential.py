@@ -9,12 +9,15 @@ exp(2 X) = exp(X)^2 of the exact exponential.
 from __future__ import annotations
 
 import math
+from fractions import Fraction
 
 import numpy as np
 import pytest
 import scipy.linalg
 
+from thermobeam.errors import ParameterError
 from thermobeam.numerics.exponential import (
+    PADE,
     THETA,
     block_exponential,
     pade_degree_and_scaling,
@@ -90,12 +93,33 @@ def test_one_more_squaring_doubles_the_argument():
     assert np.abs(F2 - F_ref).max() <= 1e-13 * np.abs(F_ref).max()
 
 
+#: Higham (2005), Table 2.3, written here from the paper (not read from the module).
+HIGHAM_THETA = {3: 1.495585217958292e-2, 5: 2.539398330063230e-1, 7: 9.504178996162932e-1,
+                9: 2.097847961257068e0, 13: 5.371920351148152e0}
+
+
 def test_the_degree_and_scaling_follow_highams_thresholds():
     eye = np.eye(2)
+    assert THETA == HIGHAM_THETA
     assert pade_degree_and_scaling(0 * eye, 0 * eye) == (3, 0)
-    for m in (3, 5, 7, 9):
-        assert pade_degree_and_scaling(THETA[m] * eye, 0 * eye) == (m, 0)
-        assert pade_degree_and_scaling(0 * eye, THETA[m] * eye) == (m, 0)  # ||X||_1 sees B
-    assert pade_degree_and_scaling(THETA[13] * eye, 0 * eye) == (13, 0)
-    assert pade_degree_and_scaling(1.01 * THETA[13] * eye, 0 * eye) == (13, 1)
-    assert pade_degree_and_scaling(2**20 * THETA[13] * eye, 0 * eye) == (13, 20)
+    for lower, m in zip((3, 5, 7, 9), (5, 7, 9, 13), strict=True):
+        t = HIGHAM_THETA[lower]
+        assert pade_degree_and_scaling(t * eye, 0 * eye) == (lower, 0)
+        assert pade_degree_and_scaling(0 * eye, t * eye) == (lower, 0)  # ||X||_1 sees B
+        assert pade_degree_and_scaling(1.001 * t * eye, 0 * eye) == (m, 0)
+    t13 = HIGHAM_THETA[13]
+    assert pade_degree_and_scaling(t13 * eye, 0 * eye) == (13, 0)
+    assert pade_degree_and_scaling(1.01 * t13 * eye, 0 * eye) == (13, 1)
+    assert pade_degree_and_scaling(2**20 * t13 * eye, 0 * eye) == (13, 20)
+    with pytest.raises(ParameterError, match="finite"):
+        pade_degree_and_scaling(np.full((2, 2), np.nan), 0 * eye)
+
+
+@pytest.mark.parametrize("m", [3, 5, 7, 9, 13])
+def test_the_pade_coefficients_are_the_closed_form(m):
+    # b_j proportional to (2m - j)! m! / ((2m)! j! (m - j)!) (Higham 2005, (2.8)), b_m = 1:
+    # exact rationals against the module's floats (all integers below 2^53)
+    c = [Fraction(math.factorial(2 * m - j) * math.factorial(m),
+                  math.factorial(2 * m) * math.factorial(j) * math.factorial(m - j))
+         for j in range(m + 1)]
+    assert [Fraction(v) for v in PADE[m]] == [cj / c[m] for cj in c]

@@ -1,5 +1,7 @@
 """Grid operators against closed-form derivatives and integrals of analytic functions."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -132,3 +134,8 @@ def test_mapped_rules_are_shared_between_grids_up_to_their_size_limit(monkeypatc
     np.testing.assert_array_equal(Va, Vc)
     # and both are the integral: int_0^x cos(x - 2y) dy = (sin(x) + sin(x)) / 2 = sin(x)
     np.testing.assert_allclose(Va @ np.ones(25), np.sin(a.x), atol=1e-13)
+    # a grid with other nodes (built by hand) never takes the shared rules of its N
+    monkeypatch.setattr(grid_module, "SHARED_RULE_BYTES", 48 * 2**20)
+    odd = dataclasses.replace(a, x=np.sqrt(a.x))
+    odd.volterra_lower(f)
+    assert odd._rules[(0.0, 25, True)] is not a._rules[(0.0, 25, True)]

@@ -262,15 +262,19 @@ def _generator_by_full_expm(lp: LinearLoop, impl: Implementation) -> np.ndarray:
     return W[np.ix_(s.keep, s.keep)]
 
 
-def test_the_blockwise_exponential_is_scipys_expm_of_the_augmented_matrix(generic):
-    """The library forms the exponential by blocks (thermobeam.numerics.exponential) and a
-    doubled period by one more squaring of the last one ([[E, F], [0, I]]^2 = [[E^2, E F + F],
-    [0, I]]): against scipy's expm of the whole augmented matrix, in a
-    search's order (a scan doubling from PERIOD_FROM, then periods that are not doublings),
-    on the generic plant's loops and on the blade's output feedback at nx = 24 (heat rows
-    ~1e9), W_h agrees to 1e-12 of its largest entry (the two differ by rounding, amplified
-    at the longest periods, where the loop grows fastest), and the rate with the rate of the
-    reference's eigenvalues (log|1 + h mu| / h, largest) to 1e-10."""
+def test_the_blockwise_exponential_is_scipys_expm_of_the_augmented_matrix(generic, monkeypatch):
+    """The library forms the exponential by blocks (thermobeam.numerics.exponential) and, in a
+    search's scan, a doubled period by one more squaring of the last exponential when that one
+    was scaled (degree 13, s >= 1).  Run as a search runs (``rate`` alone: a scan doubling from
+    PERIOD_FROM, then periods that are not doublings), on the generic plant's loops and on the
+    blade's output feedback at nx = 24 (heat rows ~1e9; its first periods use degrees 3 to 9):
+    the kept exponential is bit for bit a new one at that period (so the scan's shortcut adds
+    no error and no dependence on what was asked before), ``W_h`` agrees with scipy's expm of
+    the whole augmented matrix to 1e-12 of its largest entry (the two differ by rounding,
+    amplified at the longest periods, where the loop grows fastest), and the rate with the rate
+    of the reference's eigenvalues (log|1 + h mu| / h, largest) to 1e-10."""
+    import thermobeam.robustness.loops as loops_module
+    from thermobeam.numerics.exponential import block_exponential, square
     from thermobeam.robustness.margins import period_implementation
     from thermobeam.runs.run import build_plant, design_loop
     from thermobeam.runs.scenario import load_preset
@@ -278,14 +282,25 @@ def test_the_blockwise_exponential_is_scipys_expm_of_the_augmented_matrix(generi
     sc = load_preset("paper")
     blade = LinearLoop.from_design(design_loop(sc, "output-feedback", build_plant(sc, nx=24)))
     loops = {**generic, "blade output feedback nx 24": (blade, "both")}
-    periods = [PERIOD_FROM * 2.0**k for k in range(12)] + [3.3e-6, 1.1e-3, 2.2e-3, 0.05]
+    periods = [PERIOD_FROM * 2.0**k for k in range(22)] + [3.3e-6, 1.1e-3, 2.2e-3, 0.05]
+    squarings = []
+    monkeypatch.setattr(loops_module, "square", lambda E, F: squarings.append(1) or square(E, F))
     for name, (lp, which) in loops.items():
         for h in periods:
             impl = period_implementation(which, h)
-            W, _ = lp._sampled_generator(impl)
+            rate = lp.rate(impl)
+            _, h_kept, _, E, F = lp._cache["exponential"]
+            assert h_kept == h
+            s = lp.system(impl)
+            _, (t, _) = scipy.linalg.matrix_balance(s.M, permute=False, separate=True)
+            E1, F1 = block_exponential(s.M * (h / t[:, None]) * t[None, :],
+                                       (s.M + s.G @ s.W) * (h / t[:, None]) * t[None, :])
+            assert np.array_equal(E, E1) and np.array_equal(F, F1), (name, h)
             ref = _generator_by_full_expm(lp, impl)
+            W = (F / h)[np.ix_(s.keep, s.keep)]
             err = np.abs(W - ref).max() / np.abs(ref).max()
             assert err < 1e-12, (name, h, err)  # measured: at most 2.5e-13 (h = 0.05)
             mu = np.linalg.eigvals(ref) * h  # |1 + mu|^2 - 1 of the largest, then log
-            rate = float(0.5 * np.log1p(np.max(2 * mu.real + np.abs(mu) ** 2)) / h)
-            assert lp.rate(impl) == pytest.approx(rate, rel=1e-10, abs=1e-10), (name, h)
+            expected = float(0.5 * np.log1p(np.max(2 * mu.real + np.abs(mu) ** 2)) / h)
+            assert rate == pytest.approx(expected, rel=1e-10, abs=1e-10), (name, h)
+    assert len(squarings) >= 10  # the scans took the shortcut

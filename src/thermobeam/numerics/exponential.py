@@ -27,6 +27,8 @@ import math
 import numpy as np
 import scipy.linalg
 
+from thermobeam.errors import ParameterError
+
 #: The largest 1-norm at which the degree-m Pade approximant of exp is accurate to unit
 #: roundoff in exact arithmetic, m = 3, 5, 7, 9, 13 (Higham 2005, Table 2.3).
 THETA = {3: 1.495585217958292e-2, 5: 2.539398330063230e-1, 7: 9.504178996162932e-1,
@@ -60,6 +62,8 @@ def pade_degree_and_scaling(A: np.ndarray, B: np.ndarray) -> tuple[int, int]:
         ``(m, s)``.
     """
     norm = max(float(np.abs(A).sum(axis=0).max()), float(np.abs(B).sum(axis=0).max()))
+    if not math.isfinite(norm):
+        raise ParameterError("A, B", "must be finite (the blocks of the exponential)")
     for m in (3, 5, 7, 9):
         if norm <= THETA[m]:
             return m, 0

@@ -220,7 +220,8 @@ class Grid:
         nq = nq or self.N + 1
         key = (end, nq, graded)
         if key not in self._rules:
-            if self.kind is GridKind.CHEBYSHEV and 8 * self.n_nodes**2 * nq <= SHARED_RULE_BYTES:
+            if (self.kind is GridKind.CHEBYSHEV and 8 * self.n_nodes**2 * nq <= SHARED_RULE_BYTES
+                    and np.array_equal(self.x, chebyshev_lobatto(self.N))):
                 self._rules[key] = _shared_mapped_points(self.N, end, nq, graded)
             else:
                 self._rules[key] = readonly(_mapped_points(self.x, end, nq, graded))
@@ -395,7 +396,7 @@ def _cross_approximation(kernels, x: np.ndarray, tol: float, max_rank: int):
 
 #: Mapped rules (points, weights and interpolation tensor, 8 (N+1)^2 nq bytes) up to this size
 #: are shared by every Chebyshev grid with the same N, so that a plant at a new operating point
-#: reuses them; larger ones live with their grid only (at most 4 shared: a few hundred MiB).
+#: reuses them; larger ones live with their grid only (at most 4 shared: under 200 MiB).
 SHARED_RULE_BYTES = 48 * 2**20
 
 

@@ -55,7 +55,7 @@ import scipy.linalg
 from thermobeam._core.validation import integer, one_of, real
 from thermobeam.design.observer import MEASUREMENTS, measurement_map
 from thermobeam.errors import ParameterError, SimulationBlowUp
-from thermobeam.numerics.exponential import block_exponential, square
+from thermobeam.numerics.exponential import block_exponential, pade_degree_and_scaling, square
 from thermobeam.numerics.grid import make_grid
 from thermobeam.numerics.spectra import refine_eigenvalue, rightmost_eigenvalues
 from thermobeam.runs.metrics import fitted_rate
@@ -476,15 +476,21 @@ class LinearLoop:
             self._cache[("balance", structure)] = t
         t = self._cache[("balance", structure)]
         # exp(X) = [[E, F], [0, I]] by blocks (thermobeam.numerics.exponential: a quarter of
-        # the work of a 2n x 2n expm).  A search's scan doubles the period, and
-        # exp(2 h X) = exp(h X)^2: one more squaring of the last one.
-        last = self._cache.get(("exponential", structure))
-        if last is not None and h == 2.0 * last[0]:
-            E, F = square(last[1], last[2])
+        # the work of a 2n x 2n expm).  A search's scan doubles the period: once X is scaled
+        # (degree 13, s >= 1), 2 X scales to the same X / 2^s with one more squaring, so
+        # exp(2 h X) is the last exponential squared once, bit for bit what a new one gives.
+        # (Unscaled, a new one may use another approximant: squaring would add error.)
+        A = s.M * (h / t[:, None]) * t[None, :]
+        B = (s.M + s.G @ s.W) * (h / t[:, None]) * t[None, :]
+        _, scaling = pade_degree_and_scaling(A, B)
+        last = self._cache.get("exponential")  # one: a search keeps one structure
+        if last is not None and last[0] == structure and h == last[1]:
+            E, F = last[3], last[4]
+        elif last is not None and last[0] == structure and h == 2.0 * last[1] and last[2] >= 1:
+            E, F = square(last[3], last[4])
         else:
-            E, F = block_exponential(s.M * (h / t[:, None]) * t[None, :],
-                                     (s.M + s.G @ s.W) * (h / t[:, None]) * t[None, :])
-        self._cache[("exponential", structure)] = (h, E, F)
+            E, F = block_exponential(A, B)
+        self._cache["exponential"] = (structure, h, scaling, E, F)
         W = F / h
         return W[np.ix_(s.keep, s.keep)], t[s.keep]
 

@@ -290,9 +290,7 @@ def panels(path: Path, rows: list[dict], suptitle: str, ncols: int | None = None
     """
     ncols = ncols or len(rows)
     nrows = int(np.ceil(len(rows) / ncols))
-    # tight_layout: one pass of text extents (constrained layout takes two; the figures of
-    # reproduce are half line panels)
-    fig = _figure(figsize=(5.6 * ncols, 3.8 * nrows), layout="tight")
+    fig = _figure(figsize=(5.6 * ncols, 3.8 * nrows), layout="constrained")
     axes = fig.subplots(nrows, ncols, squeeze=False)
     for ax, row in zip(axes.ravel(), rows, strict=False):  # spare axes hidden below
         for label, (t, y) in row["series"].items():

@@ -5,13 +5,13 @@
     OPENBLAS_NUM_THREADS=1 python benchmarks/bench_design.py --compare before.json
 
 The paper's blade at its default resolution (Chebyshev nx 160, controller kernels on 96,
-observer kernels on 24; the kernels self-converged to about 2e-8, docs/kernels.md). One design
-of each loop is made first (per-grid tables, imports); then ``--points`` designs, each at a new
-operating point (Young's modulus E raised by 1 %, 2 %, ...: every coefficient of the system
-changes, so no kernel, law or observer can be reused), are timed with ``design_loop`` without
-a cache.  Printed per loop: the fastest and the median design, against the target, and one
-more design under cProfile split into its parts (controller kernels, their integrals and the
-law, the observer's kernels and gains, the spectra, the rest; cProfile adds about 10 %).
+observer kernels on 24; their accuracy: docs/kernels.md). One design of each loop is made first
+(per-grid tables, imports); then ``--points`` designs, each at a new operating point (Young's
+modulus E raised by 1 %, 2 %, ...: the system's coefficients change, the diffusivity among
+them, so no kernel, law or observer can be reused), are timed with ``design_loop`` without a
+cache.  Printed per loop: the fastest and the median design, against the target, and one more
+design under cProfile split into its parts (controller kernels, their integrals and the law,
+the observer's kernels and gains, the spectra, the rest; cProfile adds its own overhead).
 ``--compare`` prints the figures of an earlier ``--save`` (another commit) beside these.
 Timings vary by 2-5x when other jobs share the machine.
 """

@@ -44,7 +44,9 @@ def surface(path: Path, t: np.ndarray, x: np.ndarray, Z: np.ndarray, title: str,
             zlabel: str) -> Path:
     """A 3-D surface of ``Z(t, x)`` saved to ``path``.
 
-    Drawn on at most about 160 times; a field growing by many decades is drawn as asinh(Z).
+    Drawn on at most 50 x 50 samples (one face per pair of neighbours: matplotlib's own
+    striding leaves ragged faces at the edges, whose unused vertices it keeps uninitialised
+    and projects); a field growing by many decades is drawn as asinh(Z).
 
     Parameters
     ----------
@@ -66,9 +68,9 @@ def surface(path: Path, t: np.ndarray, x: np.ndarray, Z: np.ndarray, title: str,
     Path
         ``path``.
     """
-    idx = _subsample(t)
-    T, Xg = np.meshgrid(t[idx], x, indexing="ij")
-    Zs = Z[idx]
+    idx, ix = _subsample(t, 50), _subsample(x, 50)
+    T, Xg = np.meshgrid(t[idx], x[ix], indexing="ij")
+    Zs = Z[np.ix_(idx, ix)]
     peak = np.abs(Zs).max()
     early = np.abs(Zs[: max(2, len(idx) // 10)]).max()
     # A field growing by many decades (the open loop) would show only its last instants:
@@ -79,7 +81,8 @@ def surface(path: Path, t: np.ndarray, x: np.ndarray, Z: np.ndarray, title: str,
         zlabel = f"asinh({zlabel})"
     fig = _figure(figsize=(7, 5))
     ax = fig.add_subplot(projection="3d")
-    ax.plot_surface(Xg, T, Zs, cmap="viridis", linewidth=0, antialiased=True)
+    ax.plot_surface(Xg, T, Zs, cmap="viridis", linewidth=0, antialiased=True,
+                    rcount=len(idx), ccount=len(ix))
     ax.set_xlabel("x")
     ax.set_ylabel("t")
     ax.set_zlabel(zlabel)
@@ -179,7 +182,8 @@ def plot_results(results, out_dir: str | Path) -> list[Path]:
 
 def kernel_surfaces(out_dir: str | Path, x: np.ndarray,
                     kernels: dict[str, np.ndarray]) -> list[Path]:
-    """Surfaces of kernels on (x, y) (NaN where a kernel is not defined).
+    """Surfaces of kernels on (x, y) (NaN where a kernel is not defined), drawn on at most
+    50 x 50 nodes, one face per pair of neighbours (as :func:`surface`).
 
     Parameters
     ----------
@@ -197,11 +201,13 @@ def kernel_surfaces(out_dir: str | Path, x: np.ndarray,
     """
     out = Path(out_dir)
     written = []
-    X, Y = np.meshgrid(x, x, indexing="ij")
+    ix = _subsample(x, 50)
+    X, Y = np.meshgrid(x[ix], x[ix], indexing="ij")
     for name, Z in kernels.items():
         fig = _figure(figsize=(6.5, 5))
         ax = fig.add_subplot(projection="3d")
-        ax.plot_surface(X, Y, np.ma.masked_invalid(Z), cmap="viridis", linewidth=0)
+        ax.plot_surface(X, Y, np.ma.masked_invalid(Z[np.ix_(ix, ix)]), cmap="viridis",
+                        linewidth=0, rcount=len(ix), ccount=len(ix))
         ax.set_xlabel("x")
         ax.set_ylabel("y")
         ax.set_zlabel(name)

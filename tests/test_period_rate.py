@@ -28,6 +28,7 @@ Independent truths:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from decimal import Decimal, localcontext
 
@@ -281,7 +282,10 @@ def test_the_blockwise_exponential_is_scipys_expm_of_the_augmented_matrix(generi
 
     sc = load_preset("paper")
     blade = LinearLoop.from_design(design_loop(sc, "output-feedback", build_plant(sc, nx=24)))
-    loops = {**generic, "blade output feedback nx 24": (blade, "both")}
+    # fresh copies (their own caches): other tests of the module ask the fixture's loops
+    # for rates, which would skip this test's evaluations
+    loops = {name: (dataclasses.replace(lp), which) for name, (lp, which) in generic.items()}
+    loops["blade output feedback nx 24"] = (blade, "both")
     periods = [PERIOD_FROM * 2.0**k for k in range(22)] + [3.3e-6, 1.1e-3, 2.2e-3, 0.05]
     squarings = []
     monkeypatch.setattr(loops_module, "square", lambda E, F: squarings.append(1) or square(E, F))

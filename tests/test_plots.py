@@ -34,6 +34,7 @@ def test_kernel_surfaces_draw_every_sample_they_keep(tmp_path, surface_calls):
     k = np.where(Y <= X, np.sin(X - Y), np.nan)
     files = plots.kernel_surfaces(tmp_path, x, {"k": k, "p": np.cos(X * Y)})
     assert [f.name for f in files] == ["kernel_k.png", "kernel_p.png"]
+    assert len(surface_calls) == 2
     for shape, rcount, ccount in surface_calls:
         assert shape[0] <= 51 and shape[1] <= 51
         assert (rcount, ccount) == shape

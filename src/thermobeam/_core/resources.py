@@ -238,8 +238,9 @@ def state_feedback_law_bytes(N: int, kind: str = "upwind") -> float:
     about 205 (N+1)^2 float64 on upwind (the kernels k, l, p evaluated on the square and
     their quadrature matrices, the transformation rows T and the dense field maps); on
     Chebyshev also the three mapped Gauss–Legendre rules of grid.volterra_lower /
-    split_integral, whose interpolation tensors are (N+1) x nq x (N+1) each, about
-    3 (N+1)^3 with the temporaries of the last one's construction."""
+    split_integral, whose interpolation tensors are (N+1) x nq x (N+1) each, with the
+    temporaries of their construction: a first design's traced peak grows like 3 (N+1)^3
+    (tests/test_resources.py)."""
     n1 = float(N + 1)
     return _F8 * (230.0 * n1 * n1 + (3.0 * n1**3 if kind == "chebyshev" else 0.0))
 

@@ -44,7 +44,7 @@ def surface(path: Path, t: np.ndarray, x: np.ndarray, Z: np.ndarray, title: str,
             zlabel: str) -> Path:
     """A 3-D surface of ``Z(t, x)`` saved to ``path``.
 
-    Drawn on at most 50 x 50 samples (one face per pair of neighbours: matplotlib's own
+    Drawn on at most 51 x 51 samples (one face per pair of neighbours: matplotlib's own
     striding leaves ragged faces at the edges, whose unused vertices it keeps uninitialised
     and projects); a field growing by many decades is drawn as asinh(Z).
 
@@ -183,7 +183,7 @@ def plot_results(results, out_dir: str | Path) -> list[Path]:
 def kernel_surfaces(out_dir: str | Path, x: np.ndarray,
                     kernels: dict[str, np.ndarray]) -> list[Path]:
     """Surfaces of kernels on (x, y) (NaN where a kernel is not defined), drawn on at most
-    50 x 50 nodes, one face per pair of neighbours (as :func:`surface`).
+    51 x 51 nodes, one face per pair of neighbours (as :func:`surface`).
 
     Parameters
     ----------

@@ -477,7 +477,7 @@ class LinearLoop:
         t = self._cache[("balance", structure)]
         # exp(X) = [[E, F], [0, I]] by blocks (thermobeam.numerics.exponential: a quarter of
         # the work of a 2n x 2n expm).  A search's scan doubles the period: once X is scaled
-        # (degree 13, s >= 1), 2 X scales to the same X / 2^s with one more squaring, so
+        # (degree 13, s >= 1) and 2 X takes s + 1, 2 X scales to the same X / 2^s, so
         # exp(2 h X) is the last exponential squared once, bit for bit what a new one gives.
         # (Unscaled, a new one may use another approximant: squaring would add error.)
         A = s.M * (h / t[:, None]) * t[None, :]
@@ -486,7 +486,8 @@ class LinearLoop:
         last = self._cache.get("exponential")  # one: a search keeps one structure
         if last is not None and last[0] == structure and h == last[1]:
             E, F = last[3], last[4]
-        elif last is not None and last[0] == structure and h == 2.0 * last[1] and last[2] >= 1:
+        elif (last is not None and last[0] == structure and h == 2.0 * last[1]
+              and last[2] >= 1 and scaling == last[2] + 1):
             E, F = square(last[3], last[4])
         else:
             E, F = block_exponential(A, B)

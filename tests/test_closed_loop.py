@@ -13,7 +13,7 @@ from mms import generic_test_plant
 from thermobeam import SemiDiscretePlant, load_preset, make_grid, propagate
 from thermobeam.design.control import design_K, direct_state_feedback
 from thermobeam.design.kernels import solve_controller_kernels
-from thermobeam.runs.run import simulate_scenario
+from thermobeam.runs.run import rightmost_eigenvalue, simulate_scenario
 
 PAPER = load_preset("paper")
 
@@ -42,7 +42,11 @@ def test_blade_default_design_meets_the_design_rate(blade_design):
                                     PAPER.design.c1bar)
         lam = closed_loop_spectrum(law)
         assert np.all(lam.real < 0)
-        rights[N] = lam[0].real
+        # eigvals alone is off by up to ~1e-2 here (the eigenvalue's condition number is
+        # ~4e10: kernels that differ by 2e-13 moved it from -1.0018 to -1.0003 at nx 160, from
+        # -1.0030 to -1.0134 at 192); the refined value is what a design reports
+        keep = np.r_[0 : law.plant.layout.d.start]
+        rights[N] = rightmost_eigenvalue(law.A_cl[np.ix_(keep, keep)])
         assert rights[N] == pytest.approx(law.design_rate, rel=0.05)
     assert law.design_rate == pytest.approx(-1.0)
     # Converged in nx: the finer grid moves the rightmost eigenvalue by < 1 %.

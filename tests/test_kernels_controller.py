@@ -171,6 +171,38 @@ def test_bad_gain_and_non_convergence_raise():
     assert "grid" in msg and "nx=48" in msg and "2 iterations" in msg
 
 
+# ------------------------------------------------------------------ sweep orders
+@pytest.mark.parametrize("name", ["generic", "blade"])
+def test_gauss_seidel_and_jacobi_sweeps_reach_one_fixed_point(name):
+    # truth: the Jacobi order (every kernel from the last iterate) solves the same discrete
+    # equations by another iteration; a Gauss-Seidel sweep that used a wrong kernel would
+    # converge elsewhere (or not at all)
+    gs, jac = solved(name, 48), solved(name, 48, sweep_order="jacobi")
+    assert gs.info["sweep_order"] == "gauss-seidel" and jac.info["sweep_order"] == "jacobi"
+    assert gs.info["jacobi_from"] == (None,) * 4  # no level fell back
+    for a, b in ((gs.k_grid, jac.k_grid), (gs.l_grid, jac.l_grid),
+                 (gs.gamma_grid, jac.gamma_grid), (gs.p_grid, jac.p_grid),
+                 (gs.Upsilon_grid, jac.Upsilon_grid)):
+        assert np.abs(a - b).max() <= 1e-10 * np.abs(b).max()
+    assert gs.iterations < jac.iterations
+
+
+def test_a_diverging_gauss_seidel_level_goes_on_in_jacobi_order():
+    # the blade on 26 intervals has no corner refinement: there Gauss-Seidel sweeps diverge
+    # (measured: the change grows to ~1.8 by sweep 60) while Jacobi sweeps converge; truth: the
+    # Jacobi-order solve from zero
+    with pytest.warns(UserWarning, match="no corner refinement"):
+        s, K = blade_plant()
+        ck = solve_controller_kernels(s, K, nx=26)
+        jac = solve_controller_kernels(s, K, nx=26, sweep_order="jacobi")
+    assert ck.info["jacobi_from"][0] is not None and ck.info["corner_levels"] == 0
+    assert jac.info["jacobi_from"] == (None,)
+    for a, b in ((ck.k_grid, jac.k_grid), (ck.gamma_grid, jac.gamma_grid)):
+        assert np.abs(a - b).max() <= 1e-9 * np.abs(b).max()
+    with pytest.raises(ParameterError, match="sweep_order"):
+        solve_controller_kernels(s, K, nx=48, sweep_order="red-black")
+
+
 # ------------------------------------------------------------------ blade
 @pytest.mark.slow
 def test_blade_kernels_magnitudes_and_convergence():
@@ -190,3 +222,6 @@ def test_blade_kernels_magnitudes_and_convergence():
     assert rel.max() < 3e-5  # measured 1.5e-5 (48 vs 96) and 2e-8 (96 vs 128), docs/kernels.md
     r = definition_residual(solved("blade", 96))
     assert np.abs(r["residual"]).max() < 1e-5 * np.abs(r["beta"]).max()
+    # the Gauss-Seidel order of the sweeps (l from the new k): 14 sweeps on the outer level
+    # measured, where taking every kernel from the last iterate needed 27
+    assert solved("blade", 96).iterations <= 16

@@ -180,8 +180,11 @@ def test_rate_tends_to_the_continuous_rate_at_first_order(generic):
     """On the generic plant's loops: rate(h) - rate(0) = s h (1 + c h + ...)
     from h = 1e-4 down to 1e-8, with s from perturbation theory.  The relative second-order
     term c h is below 6e-2 at h = 1e-4 (output feedback; 10 times less per decade), so the
-    observed orders lie within 0.05 of 1 and approach it, and s h matches to 1e-3 from
-    h = 1e-6 on."""
+    observed orders lie within 0.05 of 1 and approach it down to h = 1e-7, and s h matches to
+    1e-3 from h = 1e-6 on.  At h = 1e-8 the difference of the two rates is s h ~ 1e-7 and
+    its rounding (~1e-5 of it) can exceed the second-order term (~1e-7 of it on the state
+    feedback): there the order's distance from 1 is asserted below a tenth of the decade
+    before's plus 1e-5."""
     from thermobeam.robustness.margins import period_implementation
 
     hs = np.geomspace(1e-4, 1e-8, 5)
@@ -192,7 +195,9 @@ def test_rate_tends_to_the_continuous_rate_at_first_order(generic):
         err = np.array([lp.rate(period_implementation(which, h)) - r0 for h in hs])
         orders = np.log10(err[:-1] / err[1:])
         assert np.all(np.abs(orders - 1.0) < 0.05), (name, orders)
-        assert np.all(np.diff(np.abs(orders - 1.0)) < 0), (name, orders)
+        assert np.all(np.diff(np.abs(orders[:-1] - 1.0)) < 0), (name, orders)
+        # the second-order term a tenth of the decade before's, plus the rounding floor
+        assert abs(orders[-1] - 1.0) < abs(orders[-2] - 1.0) / 10 + 1e-5, (name, orders)
         np.testing.assert_allclose(err[2:] / hs[2:], slope, rtol=1e-3, err_msg=name)
 
 

@@ -30,7 +30,9 @@ see docs/theory/controller_kernels.md §4).  Sign convention: U enters (gsz) wit
 
 Method ``"grid"`` (:func:`solve_grid`, through
 :func:`thermobeam.design.kernels.solve_controller_kernels`): uniform grid x_i = y_i = i/nx on [0,
-1]^2, fixed point (successive approximations, Appendix D) of the whole loop (k, l, gamma, p):
+1]^2, fixed point (successive approximations, Appendix D, in Gauss-Seidel order: each sweep takes
+gamma and p from the last iterate, then k, then l from the new k) of the whole loop
+(k, l, gamma, p):
 
 1. integrals on D by the composite degree-p rule (:mod:`.quadrature`, order p + 1), with the
    end corrections of :mod:`.singular` where integrands have half-integer power expansions;
@@ -452,8 +454,16 @@ def _convolve(W: np.ndarray, f: np.ndarray, E: np.ndarray) -> np.ndarray:
     return np.einsum("is,sa,isab->ib", W, f, E)
 
 
-def _sweep(S: _Setup, k, l, K, variant, F: _Frozen | None = None):
-    """One successive-approximation sweep: (k, l) -> (k, l, gamma) and the loop data."""
+def _sweep(S: _Setup, k, l, K, variant, F: _Frozen | None = None, Vk=None,
+           gauss_seidel: bool = True):
+    """One sweep of the successive approximations: (k, l) -> gamma and the loop data, then k
+    from them, then l, from the new k (Gauss-Seidel order) or from the old one (Jacobi order).
+
+    Both orders have the same fixed point; Gauss-Seidel resolves the k-l coupling of (K1),
+    (K2) within the sweep.  ``Vk`` is ``S.opk.volterra(k)`` when the caller has it (the last
+    Gauss-Seidel sweep's ``Vk_new``); returned: ``k_new, l_new, gamma, loop, Vk_new``
+    (``Vk_new`` None in Jacobi order).
+    """
     s, N, r, c, h = S.system, S.N, S.r, S.coef, S.h
     n = s.n
     if F is not None:
@@ -461,13 +471,13 @@ def _sweep(S: _Setup, k, l, K, variant, F: _Frozen | None = None):
         l = l.copy()
         k[: F.istar + 1] = F.k
         l[: F.istar + 1] = F.l
-    V22k, V21k, V23k = S.opk.volterra(k)
+    Vk = S.opk.volterra(k) if Vk is None else Vk
+    V22k, V23k = Vk[0], Vk[2]
     V12l, V11l, V13l = S.opl.volterra(l)
     rk = S.opk.rows(k)  # columns: g2 | D2 (n) | G2 (m)
     rl = S.opl.rows(l)  # columns: g1 | D1 (n) | G1 (m)
     low = S.Y2 <= S.X2
     Rk = np.where(low, -c["f22"] + V22k + r * V12l + r * c["c1"][None, :] * l, 0.0)
-    Rl = np.where(low, -c["f21"] + V21k + r * V11l + c["c2"][None, :] * k, 0.0)
     H = np.where(low, r * l * c["mu1"][None, :] + k * c["mu2"][None, :] - c["f23"] + V23k
                  + r * V13l, 0.0)
     restart = None if F is None else (F.istar, F.a_star, F.M)
@@ -489,24 +499,33 @@ def _sweep(S: _Setup, k, l, K, variant, F: _Frozen | None = None):
             + _convolve(F.Wrest, f, S.E)
         gamma[: i0 + 1] = F.gamma
     k0 = r * l0 - s.eps2 * (gamma @ s.B)[:, 0] + rk[:, 0] + r * rl[:, 0] - c["g2"]
+    if F is None:
+        k_new = integrate_diagonals(Rk, k0, S.p, h)
+    else:
+        kf = np.zeros_like(k)
+        kf[: F.istar + 1] = F.k
+        k_new = integrate_diagonals_from(Rk, k0, S.p, h, F.istar, kf)
+        k_new[: F.istar + 1] = F.k
+    k_new = np.where(low, k_new, 0.0)
+    if gauss_seidel:
+        Vk_new = S.opk.volterra(k_new)
+        k_l, V21k = k_new, Vk_new[1]
+    else:
+        Vk_new = None
+        k_l, V21k = k, Vk[1]
+    Rl = np.where(low, -c["f21"] + V21k + r * V11l + c["c2"][None, :] * k_l, 0.0)
     l_new = np.zeros_like(l)
     ii, jj = np.nonzero(np.tril(np.ones_like(l, dtype=bool), -1))
     foot = S.x0[ii, jj] * h
     l_int = h * (S.Lop @ Rl.ravel()).reshape(N + 1, N + 1)
     l_new[ii, jj] = -s.c2(foot) / (1.0 + r) + l_int[ii, jj]
     l_new[np.arange(N + 1), np.arange(N + 1)] = -c["c2"] / (1.0 + r)
-    if F is None:
-        k_new = integrate_diagonals(Rk, k0, S.p, h)
-    else:
+    if F is not None:
         l_new[F.rest_i, F.rest_j] = (F.l_start
                                      + h * (F.Lrest @ Rl.ravel())[F.rest_i * (N + 1) + F.rest_j])
         l_new[: F.istar + 1] = F.l
-        kf = np.zeros_like(k)
-        kf[: F.istar + 1] = F.k
-        k_new = integrate_diagonals_from(Rk, k0, S.p, h, F.istar, kf)
-        k_new[: F.istar + 1] = F.k
-    k_new = np.where(low, k_new, 0.0)
-    return k_new, l_new, gamma, {"H": H, "M": M, "Q": Q, "rk": rk, "rl": rl, "heat": hc}
+    loop = {"H": H, "M": M, "Q": Q, "rk": rk, "rl": rl, "heat": hc}
+    return k_new, l_new, gamma, loop, Vk_new
 
 
 def _upsilon(S: _Setup, loop: dict, variant: str, F: _Frozen | None = None) -> np.ndarray:
@@ -537,7 +556,17 @@ class _Level:
     iterations: int
     change: float
     F: _Frozen | None
+    jacobi_from: int | None  # the sweep after which Gauss-Seidel order fell back to Jacobi's
 
+
+#: A Gauss-Seidel level whose change grows beyond this factor times its smallest one so far goes on
+#: in Jacobi order (on coarse grids without corner refinement, Gauss-Seidel can diverge where
+#: Jacobi converges; both orders have the same fixed point).
+GS_DIVERGENCE = 2.0
+#: Sweeps from the zero start that this test leaves alone (their change may grow first).
+GS_TRANSIENT = 4
+#: Orders of the sweeps of the fixed point (:func:`_sweep`).
+SWEEP_ORDERS = ("gauss-seidel", "jacobi")
 
 #: Smallest frozen region (in nodes of the coarser level) of the corner refinement: the rows
 #: x_i > x_istar must be long enough for the singular end rules of :mod:`.quadrature`.
@@ -605,14 +634,14 @@ def _make_frozen(child: _Level, S: _Setup, istar: int) -> _Frozen:
 
 def _solve_level(system: MixedSystem, K: np.ndarray, N: int, X: float, *, p: int, tol: float,
                  max_iter: int, n_modes, n_modes_delta, variant: str, levels: int,
-                 anderson: int = 0) -> _Level:
+                 anderson: int = 0, sweep_order: str = "gauss-seidel") -> _Level:
     S = build_setup(system, N, p, X, n_modes, n_modes_delta)
     F = None
     istar = _istar_for(N) if levels > 0 else None
     if istar is not None:
         child = _solve_level(system, K, N, istar * X / N, p=p, tol=tol, max_iter=max_iter,
                              n_modes=n_modes, n_modes_delta=n_modes_delta, variant=variant,
-                             levels=levels - 1, anderson=anderson)
+                             levels=levels - 1, anderson=anderson, sweep_order=sweep_order)
         F = _make_frozen(child, S, istar)
     k = np.zeros((N + 1, N + 1))
     l = np.zeros((N + 1, N + 1))
@@ -624,11 +653,17 @@ def _solve_level(system: MixedSystem, K: np.ndarray, N: int, X: float, *, p: int
     shape_k = k.shape
     hist_u, hist_f = [], []
     u = np.concatenate([k.ravel(), l.ravel()])
-    for it in range(1, max_iter + 1):  # noqa: B007 (the sweep count, used below)
-        k_new, l_new, g_new, loop = _sweep(S, k, l, K, variant, F)
+    Vk = None
+    gauss_seidel = sweep_order == "gauss-seidel"
+    best, jacobi_from = np.inf, None
+    for it in range(1, max_iter + 1):
+        k_new, l_new, g_new, loop, Vk_new = _sweep(S, k, l, K, variant, F, Vk, gauss_seidel)
         scale = max(np.abs(k_new).max(), np.abs(l_new).max(), np.abs(g_new).max())
         diff = max(np.abs(k_new - k).max(), np.abs(l_new - l).max(), np.abs(g_new - gamma).max())
         change = diff / scale if scale > 0 else diff
+        best = min(best, change)
+        if gauss_seidel and it > GS_TRANSIENT and change > GS_DIVERGENCE * best:
+            gauss_seidel, jacobi_from, Vk_new = False, it, None
         Tu = np.concatenate([k_new.ravel(), l_new.ravel()])
         gamma = g_new
         if change <= tol:
@@ -651,12 +686,14 @@ def _solve_level(system: MixedSystem, K: np.ndarray, N: int, X: float, *, p: int
             u = Tu
         k = u[: k.size].reshape(shape_k)
         l = u[k.size:].reshape(shape_k)
+        # the Volterra products of the new k serve the next sweep unless mixing moved it
+        Vk = None if anderson else Vk_new
     if not change <= tol:
         raise KernelConvergenceError("grid", N, it, float(change), tol)
     # loop data at the fixed point (the last sweep's belong to the previous iterate)
-    _, _, _, loop = _sweep(S, k, l, K, variant, F)
+    _, _, _, loop, _ = _sweep(S, k, l, K, variant, F)
     Ups = _upsilon(S, loop, variant, F)
-    return _Level(S, k, l, gamma, Ups, loop, it, float(change), F)
+    return _Level(S, k, l, gamma, Ups, loop, it, float(change), F, jacobi_from)
 
 
 def _heat_outputs(level: _Level, ys: np.ndarray | None = None,
@@ -680,7 +717,8 @@ def _heat_outputs(level: _Level, ys: np.ndarray | None = None,
 
 def _grid_options(nx: int, order: int, tol: Any = 1e-12, max_iter: Any = 400,
                   n_modes: Any = None, n_modes_delta: Any = None, corner_levels: Any = 3,
-                  anderson: Any = 0, _variant: str = "corrected") -> dict:
+                  anderson: Any = 0, sweep_order: Any = "gauss-seidel",
+                  _variant: str = "corrected") -> dict:
     """The grid method's options, checked (defaults in
     :func:`thermobeam.design.kernels.solve_controller_kernels`)."""
     return {
@@ -693,12 +731,14 @@ def _grid_options(nx: int, order: int, tol: Any = 1e-12, max_iter: Any = 400,
             "n_modes_delta", n_modes_delta, minimum=1),
         "corner_levels": integer("corner_levels", corner_levels, minimum=0),
         "anderson": integer("anderson", anderson, minimum=0),
+        "sweep_order": one_of("sweep_order", sweep_order, SWEEP_ORDERS),
         "_variant": one_of("_variant", _variant, VARIANTS)}
 
 
 def _solve_grid(system: MixedSystem, K: np.ndarray, nx: int, *, order: int, tol: float,
                 max_iter: int, n_modes: int | None, n_modes_delta: int | None,
-                corner_levels: int, anderson: int, _variant: str) -> ControllerKernels:
+                corner_levels: int, anderson: int, sweep_order: str,
+                _variant: str) -> ControllerKernels:
     corner = float(np.abs(system.p2).max()) * abs(float(system.mu2(np.array([0.0]))[0]))
     if corner_levels > 0 and corner > 0 and _istar_for(nx) is None:
         # The heat loop's corner singularity (p2 mu2(0) != 0) needs the nested refinement.
@@ -708,19 +748,22 @@ def _solve_grid(system: MixedSystem, K: np.ndarray, nx: int, *, order: int, tol:
             "accuracy is then limited (docs/kernels.md)", UserWarning, stacklevel=4)
     lev = _solve_level(system, K, nx, 1.0, p=order, tol=tol, max_iter=max_iter, n_modes=n_modes,
                        n_modes_delta=n_modes_delta, variant=_variant, levels=corner_levels,
-                       anderson=anderson)
+                       anderson=anderson, sweep_order=sweep_order)
     field, flux = _heat_outputs(lev)
     S = lev.S
-    depth, F = 0, lev.F
-    while F is not None:
-        depth, F = depth + 1, F.child.F
+    chain = [lev]  # this level, then the finer corner levels
+    while chain[-1].F is not None:
+        chain.append(chain[-1].F.child)
     return ControllerKernels(
         system=system, K=K, nx=S.N, method="grid", order=order, x=S.x, k_grid=lev.k,
         l_grid=lev.l, gamma_grid=lev.gamma, p_grid=field, Upsilon_grid=lev.Ups, p_y0_grid=flux,
         M_grid=lev.loop["M"], iterations=lev.iterations, change=lev.change, tol=tol,
         variant=_variant,
         info={"H": lev.loop["H"], "Q": lev.loop["Q"], "n_modes": S.heat.Nm,
-              "n_modes_delta": S.heat.Nmd, "corner_levels": depth,
+              "n_modes_delta": S.heat.Nmd, "corner_levels": len(chain) - 1,
+              "sweep_order": sweep_order,
+              # per level, outermost first: the sweep after which Gauss-Seidel fell back
+              "jacobi_from": tuple(level.jacobi_from for level in chain),
               "system_fingerprint": system.fingerprint()})
 
 

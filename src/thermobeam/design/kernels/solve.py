@@ -21,7 +21,7 @@ from thermobeam.model.system import MixedSystem
 METHODS = ("grid", "power-series")
 #: Options of each method (anything else is refused by name).
 OPTIONS = {"grid": ("order", "tol", "max_iter", "n_modes", "n_modes_delta", "corner_levels",
-                    "anderson", "_variant"),
+                    "anderson", "sweep_order", "_variant"),
            "power-series": ("degree", "bc_weight", "order")}
 
 
@@ -52,7 +52,11 @@ def solve_controller_kernels(system: MixedSystem, K, nx: int = 96, method: str =
         sup-change of (k, l, gamma) between sweeps), ``max_iter`` (400), ``n_modes`` (sine
         modes of the H source, 2 nx, at most 15 nx), ``n_modes_delta`` (modes of the point
         source, 8 nx), ``corner_levels`` (3), ``anderson`` (0: depth of Anderson mixing of the
-        sweeps).  power-series: ``degree`` (10), ``bc_weight`` (30), ``order``; see
+        sweeps), ``sweep_order`` (``"gauss-seidel"``: l from the new k within a sweep, and a
+        level whose change, after its first four sweeps, grows beyond twice its smallest goes
+        on in ``"jacobi"`` order, every kernel from the last iterate; ``info["jacobi_from"]``
+        says where, per level).
+        power-series: ``degree`` (10), ``bc_weight`` (30), ``order``; see
         :func:`thermobeam.design.kernels.power_series.solve_power_series`.  Any other option is
         refused by name.
 

@@ -125,6 +125,13 @@ def integrate_diagonals(R: np.ndarray, k0: np.ndarray, p: int, h: float) -> np.n
     numpy.ndarray
         k on D, shape (N+1, N+1), zero above the diagonal.
     """
+    return _integrate_diagonals(R, k0, p, h)[0]
+
+
+def _integrate_diagonals(R: np.ndarray, k0: np.ndarray, p: int, h: float
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`integrate_diagonals`, and the cumulative integrals ``C[d, m]`` along diagonal d
+    (nodes (d + m, m)) that it added to k0."""
     N = R.shape[0] - 1
     flat, mask, lengths, tg, S = diagonal_plan(N, p)
     Rf = R.ravel()
@@ -136,7 +143,7 @@ def integrate_diagonals(R: np.ndarray, k0: np.ndarray, p: int, h: float) -> np.n
     out = out.reshape(N + 1, N + 1)
     if S is not None:
         out[tg[:, 0], tg[:, 1]] = k0[tg[:, 2]] + (S @ Rf) * h
-    return out
+    return out, C
 
 
 def _foot(N: int, r: float, i: np.ndarray, j: np.ndarray) -> np.ndarray:
@@ -305,10 +312,7 @@ def integrate_diagonals_from(R: np.ndarray, k0: np.ndarray, p: int, h: float, is
         k on D, shape (N+1, N+1), zero above the diagonal.
     """
     N = R.shape[0] - 1
-    out = integrate_diagonals(R, k0, p, h)
-    flat, mask, lengths, _, _ = diagonal_plan(N, p)
-    Rd = np.where(mask, R.ravel()[flat], 0.0)
-    C = row_cumulative(Rd, lengths, p) * h
+    out, C = _integrate_diagonals(R, k0, p, h)
     d = np.arange(istar)
     mb = istar - d  # frozen node on column istar
     m = np.arange(N + 1)[None, :]

@@ -279,7 +279,12 @@ class HeatKernelSolver:
         self._setup_filon()
         # corner-exact row integrals of H against (1 - y) and g1(y) = int (1-s) G0(s, y) ds
         self._rows = VolterraOperator(N, p, [], [lambda y: 1.0 - y, _g1], X=X)
-        keep = ("theta", "W", "L0", "ncorr", "Cl", "Cr", "ncorr_r", "short_rows", "E", "_rows")
+        # per sweep: the oscillation e^{i n pi x} of the modes, and the split of a row at y = x
+        self._eix = np.exp(1j * np.multiply.outer(self.x, np.arange(1, Nm + 1) * np.pi))
+        Xg, Yg = np.meshgrid(self.x, self.x, indexing="ij")
+        self._lower, self._y_minus_x = Yg <= Xg, Yg - Xg
+        keep = ("theta", "W", "L0", "ncorr", "Cl", "Cr", "ncorr_r", "short_rows", "E", "_rows",
+                "_eix", "_lower", "_y_minus_x")
         return {k: getattr(self, k) for k in keep if hasattr(self, k)}
 
     @classmethod
@@ -289,16 +294,18 @@ class HeatKernelSolver:
         n = np.arange(1, Nmd + 1)
         lam = Dh * (n * np.pi) ** 2
         self._delta_Ewc = self._ei_weights((lam + 1j * n * np.pi) * self.h)
-        keep = ("lam", "omega", "Ew", "Ewc", "_dback", "rho", "_low", "_step_i", "_step_st",
+        keep = ("lam", "omega", "_Ew_steps", "_Ewc_steps", "_dback", "rho", "_low", "_step_st",
                 "_step_t", "_delta_Ewc")
         return {k: getattr(self, k) for k in keep}
 
     # ------------------------------------------------------------------ x-march
     def _step_stencils(self):
+        """Steps i = 1..N: the first node of each step's stencil, and its interval's position
+        in it."""
         N, p = self.N, self.p
         i = np.arange(1, N + 1)
         st = np.clip(i - 1 - centre(p), 0, N - p)
-        return i, st, (i - 1) - st
+        return st, (i - 1) - st
 
     def _ei_weights(self, z: np.ndarray) -> np.ndarray:
         """``Ew[t, s, n] = h int_0^1 exp(-z_n (1-u)) l_s(t+u) du`` (interval at position t)."""
@@ -309,29 +316,36 @@ class HeatKernelSolver:
         n = np.arange(1, self.Nm + 1)
         self.lam = self.Dh * (n * np.pi) ** 2
         self.omega = n * np.pi
-        self.Ew = self._ei_weights(self.lam * self.h)
-        self.Ewc = self._ei_weights((self.lam + 1j * self.omega) * self.h)
+        # the weights of each step's interval position, gathered once
+        self._step_st, self._step_t = self._step_stencils()
+        self._Ew_steps = self._steps(self._ei_weights(self.lam * self.h))
+        self._Ewc_steps = self._steps(self._ei_weights((self.lam + 1j * self.omega) * self.h))
 
         nodes = self.N - np.arange(self.p + 1, dtype=float)  # backward stencil i, i-1, ..., i-p
         self._dback = lagrange_derivative_weights(nodes, np.float64(self.N))
         self.rho = np.exp(-self.lam * self.h)
         self._low = np.nonzero(self.lam * self.h <= 40.0)[0]
-        self._step_i, self._step_st, self._step_t = self._step_stencils()
 
-    def _increments(self, b: np.ndarray, Ew: np.ndarray) -> np.ndarray:
+    def _steps(self, Ew: np.ndarray) -> tuple[np.ndarray, ...]:
+        """``out[s][i - 1] = Ew[t_i, s]``: the weights of step i's position t_i in its stencil,
+        one contiguous array (N, modes) per stencil node s."""
+        return tuple(Ew[self._step_t, s, :] for s in range(self.p + 1))
+
+    def _increments(self, b: np.ndarray, Ew_steps: np.ndarray) -> np.ndarray:
         """``c[i] = int_{x_{i-1}}^{x_i} e^{-lambda (x_i - s)} b(s) ds``, b interpolated from
-        nodes."""
-        i, st, t = self._step_i, self._step_st, self._step_t
-        c = np.zeros((self.N + 1, Ew.shape[2]), dtype=np.result_type(b, Ew))
+        nodes (``Ew_steps``: :meth:`_steps` of the weights :meth:`_ei_weights`)."""
+        st = self._step_st
+        c = np.zeros((self.N + 1, Ew_steps[0].shape[1]), dtype=np.result_type(b, Ew_steps[0]))
         for s in range(self.p + 1):
-            c[i] += Ew[t, s, :] * b[st + s]
+            c[1:] += Ew_steps[s] * b[st + s]
         return c
 
-    def _increments_oscillating(self, A: np.ndarray, Ewc: np.ndarray, omega: np.ndarray
+    def _increments_oscillating(self, A: np.ndarray, Ewc: np.ndarray, eix: np.ndarray
                                 ) -> np.ndarray:
-        """Increments of the source ``Im(e^{i omega s} A(s))``, the exponential carried exactly."""
+        """Increments of the source ``Im(e^{i omega s} A(s))``, the exponential carried exactly
+        (``eix = e^{i omega x_i}`` on the nodes)."""
         c = self._increments(A, Ewc)
-        return (np.exp(1j * np.multiply.outer(self.x, omega)) * c).imag
+        return (eix * c).imag
 
     def _recursion(self, c: np.ndarray, rho: np.ndarray, low: np.ndarray) -> np.ndarray:
         """a[i] = rho a[i-1] + c[i], a[0] = c[0], for every mode (column).
@@ -468,10 +482,10 @@ class HeatKernelSolver:
         lam = Dh * (n * np.pi) ** 2
         om = n * np.pi
         x = self.x
-        Ewc = self._delta_Ewc  # (t, s, n)
+        Ewc = self._steps(self._delta_Ewc)  # [s] (step, n)
         # source -2 mu2(s) sin(n pi s) = Im(e^{i n pi s} (-2 mu2(s)))
         c = self._increments_oscillating(-2.0 * np.broadcast_to(self.mu2[:, None], (N + 1, 1)),
-                                         Ewc, om)
+                                         Ewc, np.exp(1j * np.multiply.outer(x, om)))
         rho = np.exp(-lam * self.h)
         low = np.nonzero(lam * self.h <= 40.0)[0]
         a = self._recursion(c, rho, low)
@@ -564,20 +578,19 @@ class HeatKernelSolver:
         if p <= N:
             ii = np.arange(p, N + 1)
             J1[ii] = (H[ii[:, None], ii[:, None] - np.arange(p + 1)] @ self._dback) / self.h
-        X, Y = np.meshgrid(x, x, indexing="ij")
-        Ht = np.where(Y <= X, H - J0[:, None] - J1[:, None] * (Y - X), 0.0)
+        Ht = np.where(self._lower, H - J0[:, None] - J1[:, None] * self._y_minus_x, 0.0)
         om = self.omega
         bt = self.sine_coefficients(Ht)
         smooth = np.outer(J0 - x * J1, 2.0 / om)  # (2/w)(J0 - x J1)
         A = np.outer(J1, 2.0 / om**2) - 1j * np.outer(J0, 2.0 / om)
-        c = self._increments(bt + smooth, self.Ew) \
-            + self._increments_oscillating(A, self.Ewc, om)
+        c = self._increments(bt + smooth, self._Ew_steps) \
+            + self._increments_oscillating(A, self._Ewc_steps, self._eix)
         if restart is not None:
             istar, a_star, _ = restart
             c[:istar] = 0.0
             c[istar] = a_star
         a = self._recursion(c, self.rho, self._low)
-        b = bt + smooth + (np.exp(1j * np.outer(x, om)) * A).imag
+        b = bt + smooth + (self._eix * A).imag
         rem = a - b / self.lam
         rows = self._rows.rows(H)  # int_0^x H (1-y) dy, int_0^x H g1(y) dy
         M = rows[:, 1] / Dh + rem @ (1.0 / om) + self.M_delta

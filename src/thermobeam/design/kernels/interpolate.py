@@ -16,6 +16,9 @@ so values at arbitrary points keep its accuracy:
 
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
+
 import numpy as np
 
 from thermobeam.design.kernels.singular import K_FIT, muntz_fit_weights
@@ -28,6 +31,10 @@ from thermobeam.design.kernels.stencils import (
 from thermobeam.errors import ParameterError
 
 _TOL = 1e-12
+#: Bytes of the interpolation plans kept (:func:`_triangle_plan`): a design evaluates k and l
+#: at the same quadrature points, and the next design on the same grids at the same points again.
+PLAN_CACHE_BYTES = 64 * 2**20
+_PLANS: OrderedDict = OrderedDict()
 
 
 def _as_points(*arrays):
@@ -89,29 +96,60 @@ class TriangleInterpolant:
         xf = np.clip(xf, 0.0, 1.0)
         yf = np.clip(yf, 0.0, xf)
         N = self.N
-        I, J, W = lattice_weights(N, self.p, xf * N, yf * N, dx=dx, dy=dy)
+        I, J, W, near = _triangle_plan(N, self.p, xf, yf, dx, dy,
+                                       self.singular_diagonal and dx == 0 and dy == 0)
         out = np.sum(W * self.values[I, J], axis=1) * float(N) ** (dx + dy)
-        if self.singular_diagonal and dx == 0 and dy == 0:
-            near = ((xf - yf) * N < 4.0) & (xf * N >= K_FIT)
-            if np.any(near):
-                out[near] = self._near_diagonal(xf[near] * N, yf[near] * N)
+        if near is not None:
+            where, rows, cols, w, wf, on = near
+            vals = np.sum(w * self.values[rows, cols], axis=-1)  # (npts, K_FIT)
+            fit = np.sum(wf * vals, axis=1)
+            fit[on] = vals[on, 0]  # on the diagonal itself: the diagonal's own interpolant
+            out[where] = fit
         return out.reshape(shape)
 
-    def _near_diagonal(self, X: np.ndarray, Y: np.ndarray) -> np.ndarray:
-        """Kernels behave like (x - y)^{3/2}, ... next to the diagonal
-        (docs/theory/controller_kernels.md §6): along the diagonals d = 0..K_FIT-1 (smooth
-        direction) interpolate to the abscissa X, then fit across them in the mixed-power span
-        (:func:`.singular.muntz_fit_weights`)."""
-        N, p = self.N, self.p
-        d = np.arange(K_FIT)
-        m = X[:, None] - d[None, :]  # position along diagonal d (nodes (d + m, m), m <= N - d)
-        idx, w, _ = uniform_interp_stencil(m, 0, N - d[None, :], p)
-        vals = np.sum(w * self.values[d[None, :, None] + idx, idx], axis=-1)  # (npts, K_FIT)
-        wf = muntz_fit_weights(X - Y)
-        out = np.sum(wf * vals, axis=1)
-        on = (X - Y) < 1e-12  # on the diagonal itself: the diagonal's own interpolant
-        out[on] = vals[on, 0]
-        return out
+
+def _near_diagonal_plan(N: int, p: int, X: np.ndarray, Y: np.ndarray):
+    """Kernels behave like (x - y)^{3/2}, ... next to the diagonal
+    (docs/theory/controller_kernels.md §6): along the diagonals d = 0..K_FIT-1 (smooth
+    direction) interpolate to the abscissa X, then fit across them in the mixed-power span
+    (:func:`.singular.muntz_fit_weights`).  Returns the nodes (rows, cols) and weights w of
+    the first step, the fit's weights wf, and the points on the diagonal itself."""
+    d = np.arange(K_FIT)
+    m = X[:, None] - d[None, :]  # position along diagonal d (nodes (d + m, m), m <= N - d)
+    idx, w, _ = uniform_interp_stencil(m, 0, N - d[None, :], p)
+    return d[None, :, None] + idx, idx, w, muntz_fit_weights(X - Y), (X - Y) < 1e-12
+
+
+def _triangle_plan(N: int, p: int, xf: np.ndarray, yf: np.ndarray, dx: int, dy: int,
+                   singular: bool):
+    """Node indices and weights of :class:`TriangleInterpolant` at the points (xf, yf) of D:
+    ``(I, J, W, near)``, ``near`` None or (the points next to the diagonal, their nodes and
+    weights, :func:`_near_diagonal_plan`).  They depend on the grid and the points only, so the
+    last few are kept (at most :data:`PLAN_CACHE_BYTES`), keyed by the points' bytes."""
+    digest = hashlib.blake2b(digest_size=16)
+    digest.update(xf.tobytes())
+    digest.update(yf.tobytes())
+    key = (N, p, dx, dy, singular, xf.size, digest.digest())
+    plan = _PLANS.get(key)
+    if plan is not None:
+        _PLANS.move_to_end(key)
+        return plan
+    I, J, W = lattice_weights(N, p, xf * N, yf * N, dx=dx, dy=dy)
+    near = None
+    if singular:
+        where = np.nonzero(((xf - yf) * N < 4.0) & (xf * N >= K_FIT))[0]
+        if where.size:
+            near = (where, *_near_diagonal_plan(N, p, xf[where] * N, yf[where] * N))
+    plan = (I, J, W, near)
+    for a in (I, J, W, *(near or ())):
+        a.setflags(write=False)
+    size = sum(a.nbytes for a in (I, J, W, *(near or ())))
+    if size <= PLAN_CACHE_BYTES:
+        _PLANS[key] = plan
+        while sum(a.nbytes for v in _PLANS.values() for a in (*v[:3], *(v[3] or ()))) \
+                > PLAN_CACHE_BYTES:
+            _PLANS.popitem(last=False)
+    return plan
 
 
 class SplitSquareInterpolant:

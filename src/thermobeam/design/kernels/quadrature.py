@@ -79,9 +79,10 @@ def row_cumulative(values: np.ndarray, lengths: np.ndarray, p: int) -> np.ndarra
     """
     lengths = np.ascontiguousarray(lengths, dtype=np.int64)
     IDX, WT = _cumulative_plan(lengths.tobytes(), p)
+    G = values[np.arange(IDX.shape[0])[:, None, None], IDX]  # one gather of every stencil
     I = np.zeros(IDX.shape[:2])
     for s in range(p + 1):
-        I += WT[:, :, s] * np.take_along_axis(values, IDX[:, :, s], axis=1)
+        I += WT[:, :, s] * G[:, :, s]
     C = np.zeros(values.shape)
     C[:, 1:IDX.shape[1] + 1] = np.cumsum(I, axis=1)
     C[np.arange(values.shape[1])[None, :] > lengths[:, None]] = 0.0
@@ -243,13 +244,14 @@ class VolterraOperator:
         self._gR, self._gC, self._gM, self._gW = _short_interval_gather(N, p)
         self.F = np.concatenate(Fs, axis=1) if Fs else np.zeros((N + 1, 0))
         self.FC = np.concatenate([F * C for F in Fs], axis=1) if Fs else np.zeros((N + 1, 0))
-        self._Fs = Fs
+        # the coefficients at the short-interval rules' nodes, gathered once
+        self._gF = [F[self._gM, self._gC[:, None]] for F in Fs]
         self._upper = np.triu(np.ones((N + 1, N + 1), dtype=bool), 1)
         # f functions for the row integrals
         cols = [np.asarray(f(x), dtype=float).reshape(N + 1, -1) for f in f_list]
         self.f = np.concatenate(cols, axis=1) if cols else np.zeros((N + 1, 0))
         # shared through the heat solver's table cache: nothing writes into them
-        readonly((self.F, self.FC, self._Fs, self._upper, self.f))
+        readonly((self.F, self.FC, self._gF, self._upper, self.f))
 
     def volterra(self, g: np.ndarray) -> list[np.ndarray]:
         """``int_{y_j}^{x_i} F(z, y_j) g(x_i, z) dz`` on D for every F of ``F_list``.
@@ -271,8 +273,8 @@ class VolterraOperator:
         out = [A[:, k * (N + 1):(k + 1) * (N + 1)] for k in range(self.nF)]
         R, Cc, Mi, Wt = self._gR, self._gC, self._gM, self._gW
         gw = Wt * g[R[:, None], Mi]
-        for V, F in zip(out, self._Fs, strict=True):
-            V[R, Cc] = h * np.sum(gw * F[Mi, Cc[:, None]], axis=1)
+        for V, gF in zip(out, self._gF, strict=True):
+            V[R, Cc] = h * np.sum(gw * gF, axis=1)
             V[self._upper] = 0.0
             V[np.arange(N + 1), np.arange(N + 1)] = 0.0
         return out

@@ -423,6 +423,11 @@ def _mapped_points(x: np.ndarray, end: float, nq: int, graded: bool):
     return Y, W, P
 
 
+#: Points per block of :func:`_barycentric_matrix`: its temporaries stay small and are reused,
+#: so a first call (whose time is mostly first touches of fresh memory) touches the result only.
+BARYCENTRIC_BLOCK = 2048
+
+
 def _barycentric_matrix(nodes: np.ndarray, xq: np.ndarray) -> np.ndarray:
     """Interpolation matrix from Chebyshev–Lobatto values at ``nodes`` to points ``xq``."""
     N = nodes.size - 1
@@ -430,13 +435,16 @@ def _barycentric_matrix(nodes: np.ndarray, xq: np.ndarray) -> np.ndarray:
     lam[0] = lam[-1] = 0.5
     lam *= (-1.0) ** np.arange(N + 1)
     xq = np.atleast_1d(xq).ravel()
-    diff = xq[:, None] - nodes[None, :]
-    exact = np.abs(diff) <= 1e-15
-    with np.errstate(divide="ignore", invalid="ignore"):
-        M = lam[None, :] / diff
-        M /= M.sum(axis=1, keepdims=True)  # in place, every row: the exact ones are reset
-    rows_exact = exact.any(axis=1)
-    M[rows_exact] = exact[rows_exact]
+    M = np.empty((xq.size, N + 1))
+    for a in range(0, xq.size, BARYCENTRIC_BLOCK):
+        diff = np.subtract.outer(xq[a:a + BARYCENTRIC_BLOCK], nodes)
+        block = M[a:a + BARYCENTRIC_BLOCK]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            np.divide(lam[None, :], diff, out=block)
+            block /= block.sum(axis=1, keepdims=True)  # every row: the exact ones are reset
+        exact = np.abs(diff) <= 1e-15
+        rows_exact = exact.any(axis=1)
+        block[rows_exact] = exact[rows_exact]
     return M
 
 

@@ -175,8 +175,9 @@ def test_bad_gain_and_non_convergence_raise():
 @pytest.mark.parametrize("name", ["generic", "blade"])
 def test_gauss_seidel_and_jacobi_sweeps_reach_one_fixed_point(name):
     # truth: the Jacobi order (every kernel from the last iterate) solves the same discrete
-    # equations by another iteration; a Gauss-Seidel sweep that used a wrong kernel would
-    # converge elsewhere (or not at all)
+    # equations by another iteration; a Gauss-Seidel sweep that formed a term wrongly would
+    # converge elsewhere or not at all (one that only took the old k somewhere would not: the
+    # sweep counts below catch that)
     gs, jac = solved(name, 48), solved(name, 48, sweep_order="jacobi")
     assert gs.info["sweep_order"] == "gauss-seidel" and jac.info["sweep_order"] == "jacobi"
     assert gs.info["jacobi_from"] == (None,) * 4  # no level fell back
@@ -189,7 +190,7 @@ def test_gauss_seidel_and_jacobi_sweeps_reach_one_fixed_point(name):
 
 def test_a_diverging_gauss_seidel_level_goes_on_in_jacobi_order():
     # the blade on 26 intervals has no corner refinement: there Gauss-Seidel sweeps diverge
-    # (measured: the change grows to ~1.8 by sweep 60) while Jacobi sweeps converge; truth: the
+    # (measured: the change grows to ~1.6 by sweep 60) while Jacobi sweeps converge; truth: the
     # Jacobi-order solve from zero
     with pytest.warns(UserWarning, match="no corner refinement"):
         s, K = blade_plant()

@@ -48,6 +48,12 @@ def test_total_degree_p_is_reproduced_and_a_kept_plan_changes_nothing(fresh_plan
     x2, y2 = _points(rng, 2000)
     np.testing.assert_allclose(f(x2, y2), _poly(x2, y2), rtol=0, atol=1e-12)
     assert len(fresh_plans) == 2
+    # another grid at the same points has its own plan
+    g2 = np.linspace(0.0, 1.0, N // 2 + 1)
+    X2, Y2 = np.meshgrid(g2, g2, indexing="ij")
+    coarse = TriangleInterpolant(np.where(Y2 <= X2, _poly(X2, Y2), np.nan), P)
+    np.testing.assert_allclose(coarse(x, y), _poly(x, y), rtol=0, atol=1e-12)
+    assert len(fresh_plans) == 3
     # a derivative has its own plan: d/dx of the polynomial
     dpx = -2.0 + 3.0 * y - 3.0 * x**2 + 1.4 * x * y**3
     np.testing.assert_allclose(f(x, y, dx=1), dpx, rtol=0, atol=1e-9)

@@ -181,10 +181,10 @@ def test_rate_tends_to_the_continuous_rate_at_first_order(generic):
     from h = 1e-4 down to 1e-8, with s from perturbation theory.  The relative second-order
     term c h is below 6e-2 at h = 1e-4 (output feedback; 10 times less per decade), so the
     observed orders lie within 0.05 of 1 and approach it down to h = 1e-7, and s h matches to
-    1e-3 from h = 1e-6 on.  At h = 1e-8 the difference of the two rates is s h ~ 1e-7 and
-    its rounding (~1e-5 of it) can exceed the second-order term (~1e-7 of it on the state
-    feedback): there the order's distance from 1 is asserted below a tenth of the decade
-    before's plus 1e-5."""
+    1e-3 from h = 1e-6 on.  At h = 1e-8 the difference of the two rates is s h, 7e-9 on the
+    state feedback, and its rounding (~1e-5 of it) exceeds the second-order term (~2e-7 of
+    it): there the order's distance from 1 is asserted below a tenth of the decade before's
+    plus 1e-5."""
     from thermobeam.robustness.margins import period_implementation
 
     hs = np.geomspace(1e-4, 1e-8, 5)

@@ -664,6 +664,8 @@ def _solve_level(system: MixedSystem, K: np.ndarray, N: int, X: float, *, p: int
         best = min(best, change)
         if gauss_seidel and it > GS_TRANSIENT and change > GS_DIVERGENCE * best:
             gauss_seidel, jacobi_from, Vk_new = False, it, None
+            hist_u.clear()  # the mixing's history belongs to the other map
+            hist_f.clear()
         Tu = np.concatenate([k_new.ravel(), l_new.ravel()])
         gamma = g_new
         if change <= tol:
@@ -690,8 +692,10 @@ def _solve_level(system: MixedSystem, K: np.ndarray, N: int, X: float, *, p: int
         Vk = None if anderson else Vk_new
     if not change <= tol:
         raise KernelConvergenceError("grid", N, it, float(change), tol)
-    # loop data at the fixed point (the last sweep's belong to the previous iterate)
-    _, _, _, loop, _ = _sweep(S, k, l, K, variant, F)
+    # loop data at the fixed point (the last sweep's belong to the previous iterate; its k, l
+    # are not needed, so no Gauss-Seidel product of a new k)
+    _, _, _, loop, _ = _sweep(S, k, l, K, variant, F, None if anderson else Vk_new,
+                              gauss_seidel=False)
     Ups = _upsilon(S, loop, variant, F)
     return _Level(S, k, l, gamma, Ups, loop, it, float(change), F, jacobi_from)
 

@@ -260,6 +260,9 @@ class HeatKernelSolver:
         # everything that depends on (N, X, Dh, p, modes) only is built once and shared
         tab = _heat_tables(self.N, self.X, self.Dh, self.p, self.Nm, self.Nmd)
         self.__dict__.update(tab)
+        # the weights of each step's interval position, gathered once per solver (N times the
+        # size of the shared tables, so not kept with them)
+        self._Ew_steps, self._Ewc_steps = self._steps(self.Ew), self._steps(self.Ewc)
         self._solve_delta()
 
     # ------------------------------------------------------------------ tables
@@ -294,8 +297,8 @@ class HeatKernelSolver:
         n = np.arange(1, Nmd + 1)
         lam = Dh * (n * np.pi) ** 2
         self._delta_Ewc = self._ei_weights((lam + 1j * n * np.pi) * self.h)
-        keep = ("lam", "omega", "_Ew_steps", "_Ewc_steps", "_dback", "rho", "_low", "_step_st",
-                "_step_t", "_delta_Ewc")
+        keep = ("lam", "omega", "Ew", "Ewc", "_dback", "rho", "_low", "_step_st", "_step_t",
+                "_delta_Ewc")
         return {k: getattr(self, k) for k in keep}
 
     # ------------------------------------------------------------------ x-march
@@ -316,10 +319,9 @@ class HeatKernelSolver:
         n = np.arange(1, self.Nm + 1)
         self.lam = self.Dh * (n * np.pi) ** 2
         self.omega = n * np.pi
-        # the weights of each step's interval position, gathered once
         self._step_st, self._step_t = self._step_stencils()
-        self._Ew_steps = self._steps(self._ei_weights(self.lam * self.h))
-        self._Ewc_steps = self._steps(self._ei_weights((self.lam + 1j * self.omega) * self.h))
+        self.Ew = self._ei_weights(self.lam * self.h)
+        self.Ewc = self._ei_weights((self.lam + 1j * self.omega) * self.h)
 
         nodes = self.N - np.arange(self.p + 1, dtype=float)  # backward stencil i, i-1, ..., i-p
         self._dback = lagrange_derivative_weights(nodes, np.float64(self.N))

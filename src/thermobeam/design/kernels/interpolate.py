@@ -17,6 +17,7 @@ so values at arbitrary points keep its accuracy:
 from __future__ import annotations
 
 import hashlib
+import threading
 from collections import OrderedDict
 
 import numpy as np
@@ -35,6 +36,7 @@ _TOL = 1e-12
 #: at the same quadrature points, and the next design on the same grids at the same points again.
 PLAN_CACHE_BYTES = 64 * 2**20
 _PLANS: OrderedDict = OrderedDict()
+_PLANS_LOCK = threading.Lock()  # a campaign's worker may run tasks on several threads
 
 
 def _as_points(*arrays):
@@ -130,10 +132,11 @@ def _triangle_plan(N: int, p: int, xf: np.ndarray, yf: np.ndarray, dx: int, dy: 
     digest.update(xf.tobytes())
     digest.update(yf.tobytes())
     key = (N, p, dx, dy, singular, xf.size, digest.digest())
-    plan = _PLANS.get(key)
-    if plan is not None:
-        _PLANS.move_to_end(key)
-        return plan
+    with _PLANS_LOCK:
+        plan = _PLANS.get(key)
+        if plan is not None:
+            _PLANS.move_to_end(key)
+            return plan
     I, J, W = lattice_weights(N, p, xf * N, yf * N, dx=dx, dy=dy)
     near = None
     if singular:
@@ -145,10 +148,11 @@ def _triangle_plan(N: int, p: int, xf: np.ndarray, yf: np.ndarray, dx: int, dy: 
         a.setflags(write=False)
     size = sum(a.nbytes for a in (I, J, W, *(near or ())))
     if size <= PLAN_CACHE_BYTES:
-        _PLANS[key] = plan
-        while sum(a.nbytes for v in _PLANS.values() for a in (*v[:3], *(v[3] or ()))) \
-                > PLAN_CACHE_BYTES:
-            _PLANS.popitem(last=False)
+        with _PLANS_LOCK:
+            _PLANS[key] = plan
+            while sum(a.nbytes for v in _PLANS.values() for a in (*v[:3], *(v[3] or ()))) \
+                    > PLAN_CACHE_BYTES:
+                _PLANS.popitem(last=False)
     return plan
 
 

@@ -191,6 +191,14 @@ _BERNOULLI = {
 }
 
 
+@lru_cache(maxsize=32)
+def _node_trig_tails(N: int, X: float, n_max: int) -> dict:
+    """:func:`_trig_tail` at theta = pi x_i on the grid x_i = i X/N, divided by pi^k, for
+    k = 2..6: they depend on the grid only, so every diffusivity shares them."""
+    th = np.pi * np.linspace(0.0, X, N + 1)
+    return readonly({k: _trig_tail(th, k, n_max) / np.pi**k for k in range(2, 7)})
+
+
 def _trig_tail(theta: np.ndarray, k: int, n_max: int) -> np.ndarray:
     """``sum_{n > n_max} cos(n theta)/n^k`` (k even) or ``sin(n theta)/n^k`` (k odd).
 
@@ -501,9 +509,7 @@ class HeatKernelSolver:
         # plus the leading mu2' term; powers of 1/n summed by Hurwitz zeta.
         D = Dh
         m2 = 2.0 * mu2
-        th = np.pi * x
-        Tc = {k: _trig_tail(th, k, self.Nmd) / np.pi**k for k in (2, 4, 6)}
-        Ts = {k: _trig_tail(th, k, self.Nmd) / np.pi**k for k in (3, 5)}
+        Tc = Ts = _node_trig_tails(N, self.X, self.Nmd)  # cosine tails at even k, sine at odd
         # moment terms rem/w
         tail_M = m2 * (Tc[4] / D**2 - Tc[6] / D**4 + Ts[5] / D**3)
         # flux terms rem*w

@@ -277,8 +277,8 @@ class ControllerKernels:
 #: Polynomial degrees p of the grid method's stencils, and the default.
 ORDERS = (3, 5, 7)
 DEFAULT_ORDER = 5
-#: Largest kernel grid: the cost grows like nx^3 (about 1 s at 96 on one core), so 1024 is
-#: already hours.
+#: Largest kernel grid: the cost grows like nx^2 to nx^3 (docs/kernels.md), so 1024 is already
+#: minutes.
 NX_MAX = 1024
 
 

@@ -1,5 +1,5 @@
 """Wall time of ``thermobeam atlas`` on the paper's blade, against its targets (the default
-atlas within 15 minutes on 2 cores, ``--quick`` within 2), and of its two costliest kernels.
+atlas and ``--quick`` each within 2 minutes on 2 cores), and of its two costliest kernels.
 
 Usage::
 
@@ -24,7 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
-TARGETS_S = {"quick": 120.0, "default": 900.0}
+TARGETS_S = {"quick": 120.0, "default": 120.0}
 
 
 def _atlas(run: str, workers: int) -> None:

@@ -4,23 +4,33 @@ simulation and output, with the design study timed separately.
 Usage::
 
     python benchmarks/bench_reproduce.py [--repeats 3] [--study] [--out DIR]
+                                         [--cold 2] [--save F] [--compare F]
 
-Target (issue 4): the whole reproduce without the study (kernels, observer design, the four
-simulations, the figures, the netCDF files and the report) in at most 10 s on 2 cores.  The
-figures printed are the best of ``--repeats`` runs in one process, so the one-off cost of
-importing numpy / scipy / python-control / xarray / matplotlib (printed separately, measured in
-a fresh interpreter) is not in them.  Multi-threaded BLAS on a loaded machine makes the numbers
-noisy; ``OPENBLAS_NUM_THREADS=2`` pins the thread count to the target's two cores.
+Targets: the whole reproduce without the study (kernels, observer design, the four
+simulations, the figures, the netCDF files and the report) in at most 10 s on 2 cores, in
+one process; and ``thermobeam reproduce --no-study`` cold from the shell in at most 2 s beyond
+the interpreter's imports.  The in-process figures are the best of ``--repeats`` runs in one
+process, so the one-off cost of importing numpy / scipy / python-control / xarray / matplotlib
+(printed separately, measured in a fresh interpreter) is not in them.  ``--cold N`` also runs
+the command N times in fresh interpreters and prints the fastest wall time less those imports.
+``--save`` writes the figures to a JSON file; ``--compare`` prints an earlier one's (another
+commit's) beside them.  Multi-threaded BLAS on a loaded machine makes the numbers noisy;
+``OPENBLAS_NUM_THREADS=2`` pins the thread count to the target's two cores.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
+
+TARGET_IN_PROCESS_S = 10.0
+TARGET_COLD_BEYOND_IMPORTS_S = 2.0
 
 
 def import_time() -> float:
@@ -36,14 +46,26 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--study", action="store_true", help="also time the design study once")
     ap.add_argument("--out", help="keep the output here (default: a temporary directory)")
+    ap.add_argument("--cold", type=int, default=0, metavar="N",
+                    help="also run the command N times cold from the shell")
+    ap.add_argument("--save", type=Path, help="write the figures to this JSON file")
+    ap.add_argument("--compare", type=Path, help="an earlier --save, printed beside")
     args = ap.parse_args()
+    before = json.loads(args.compare.read_text()) if args.compare else {}
+
+    def line(label: str, key: str, value: float, target: float) -> None:
+        was = f", before {before[key]:.2f} s" if key in before else ""
+        print(f"{label}: {value:.2f} s{was}; target <= {target:g} s: "
+              f"{'met' if value <= target else 'MISSED'}")
 
     from thermobeam.runs.scenario import load_preset
     from thermobeam.studies.reproduce import ReproduceSettings, reproduce
 
     print(f"# bench_reproduce: {os.cpu_count()} CPUs, OPENBLAS_NUM_THREADS="
           f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
-    print(f"imports (fresh interpreter): {import_time():.2f} s")
+    imports = import_time()
+    print(f"imports (fresh interpreter): {imports:.2f} s")
+    figures = {"imports_s": imports}
     sc = load_preset("paper")
     best = None
     for k in range(args.repeats):
@@ -57,8 +79,25 @@ def main() -> int:
         if best is None or wall < best[0]:
             best = (wall, tm)
     wall, tm = best
-    print(f"best: {wall:.2f} s (design {tm.design_s:.2f}, simulation {tm.simulation_s:.2f}, "
-          f"output {tm.output_s:.2f}); target <= 10 s: {'met' if wall <= 10 else 'MISSED'}")
+    print(f"best in one process: design {tm.design_s:.2f}, simulation {tm.simulation_s:.2f}, "
+          f"output {tm.output_s:.2f} s")
+    line("best in one process", "in_process_s", wall, TARGET_IN_PROCESS_S)
+    figures["in_process_s"] = wall
+    if args.cold:
+        walls = []
+        for k in range(args.cold):
+            with tempfile.TemporaryDirectory() as tmp:
+                t0 = time.perf_counter()
+                subprocess.run([sys.executable, "-m", "thermobeam", "reproduce", "--no-study",
+                                "--out", str(Path(tmp) / "run")], check=True,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                walls.append(time.perf_counter() - t0)
+            print(f"cold run {k + 1}: {walls[-1]:.2f} s")
+        figures["cold_s"] = min(walls)
+        print(f"cold from the shell, fastest: {min(walls):.2f} s")
+        line("cold, beyond the imports", "cold_beyond_imports_s", min(walls) - imports,
+             TARGET_COLD_BEYOND_IMPORTS_S)
+        figures["cold_beyond_imports_s"] = min(walls) - imports
     if args.study:
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
@@ -66,6 +105,8 @@ def main() -> int:
             total = time.perf_counter() - t0
         print(f"with the design study ({len(rep.summary.study.rows)} cases): {total:.2f} s, "
               f"of which the study {rep.summary.timing.study_s:.2f} s")
+    if args.save:
+        args.save.write_text(json.dumps(figures, indent=2) + "\n")
     return 0
 
 

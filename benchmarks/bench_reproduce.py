@@ -51,6 +51,8 @@ def main() -> int:
     ap.add_argument("--save", type=Path, help="write the figures to this JSON file")
     ap.add_argument("--compare", type=Path, help="an earlier --save, printed beside")
     args = ap.parse_args()
+    if args.repeats < 1 or args.cold < 0:
+        ap.error("--repeats must be >= 1 and --cold >= 0")
     before = json.loads(args.compare.read_text()) if args.compare else {}
 
     def line(label: str, key: str, value: float, target: float) -> None:

@@ -39,11 +39,15 @@ def main(argv=None) -> int:
     wall = time.perf_counter() - t0
     usage = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = usage.ru_utime + usage.ru_stime
-    text = out.stdout + out.stderr
-    last = text.splitlines()[-1] if text else ""
-    counts = {kind: int(n) for n, kind in re.findall(r"(\d+) (passed|failed|skipped|error)", last)}
-    slowest = [ln for ln in text.splitlines()
-               if re.match(r"\s*\d+\.\d+s (call|setup|teardown)", ln)]
+    lines = out.stdout.splitlines()
+    # pytest's summary: the last line of its own output that counts the tests
+    summary = next((ln for ln in reversed(lines)
+                    if re.search(r"\d+ (passed|failed|error)", ln) and " in " in ln), "")
+    if not summary:
+        print("warning: no test summary in pytest's output", file=sys.stderr)
+    counts = {kind: int(n)
+              for n, kind in re.findall(r"(\d+) (passed|failed|skipped|errors?)", summary)}
+    slowest = [ln for ln in lines if re.match(r"\s*\d+\.\d+s (call|setup|teardown)", ln)]
     figures = {"wall_s": wall, "cpu_s": cpu, **counts}
     print(f"exit status {out.returncode}; tests: "
           + ", ".join(f"{n} {k}" for k, n in counts.items()))

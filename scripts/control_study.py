@@ -18,32 +18,31 @@ from thermobeam.design.kernels import solve_controller_kernels
 from thermobeam.numerics.spectra import refine_eigenvalue
 
 OUT = Path(__file__).resolve().parents[1] / "docs" / "control_study.md"
-#: A refined pair's residual at most this is converged (the converged ones reach ~1e-21).
-RESIDUAL_FLOOR = 1e-18
 
 
-def spectrum(law) -> tuple[complex, list[complex], float]:
+def spectrum(law) -> tuple[complex | None, list[complex | None]]:
     """The rightmost eigenvalue and the three rightmost with |Im| < 40 (the resolved modes):
-    eigvals estimates, each refined by 20 steps of inverse iteration (eigvals alone is off in
-    the second or third digit on these non-normal loops; two steps did not converge for every
-    mode), and the largest residual of the refined pairs."""
+    eigvals estimates, each refined by inverse iteration until its Rayleigh quotient stalls
+    (:func:`thermobeam.numerics.spectra.refine_eigenvalue`); None where it does not."""
     p = law.plant
     keep = np.r_[0 : p.layout.d.start]
     A = law.A_cl[np.ix_(keep, keep)]
     lam = np.linalg.eigvals(A)
     lam = lam[np.argsort(-lam.real)]
     low = lam[np.abs(lam.imag) < 40]
-    residuals = []
 
-    def refined(z: complex) -> complex:
-        r = refine_eigenvalue(A, complex(z.real, abs(z.imag)), iterations=20)
-        residuals.append(r.residual)
+    def refined(z: complex) -> complex | None:
+        r = refine_eigenvalue(A, complex(z.real, abs(z.imag)))
+        if not r.converged:
+            return None
         return r.eigenvalue if z.imag >= 0 else np.conj(r.eigenvalue)
 
-    return refined(lam[0]), [refined(z) for z in low[:3]], max(residuals)
+    return refined(lam[0]), [refined(z) for z in low[:3]]
 
 
-def fmt(z: complex) -> str:
+def fmt(z: complex | None) -> str:
+    if z is None:
+        return "not determined"
     return f"{z.real:+.4f}{z.imag:+.2f}i" if abs(z.imag) > 1e-9 else f"{z.real:+.4f}"
 
 
@@ -55,13 +54,13 @@ def main(quick: bool = False) -> None:
         "Rightmost eigenvalue of the semi-discrete closed loop (d switched off) and the three",
         "rightmost eigenvalues with |Im| < 40 (the resolved modes), Chebyshev plant, controller",
         "kernels by the grid method at kernel nx = 200. Design rate = max(eig(A+BK), -c1bar).",
-        "Each eigenvalue is numpy's eigvals estimate refined by 20 steps of inverse iteration:",
-        "these loops are so non-normal (eigenvalue condition numbers ~1e10) that eigvals alone",
-        "is off in the second or third digit of the resolved modes. Residual: the largest",
-        "||A v - lambda v|| / (||A||_1 ||v||) of the row's refined pairs.", "",
-        "| K pole | c1bar | route | nx | rightmost | resolved modes | residual | design rate |",
-        "|---:|---:|---|---:|---|---|---:|---:|"]
-    unconverged = []  # rows whose refinement did not reach the residual floor
+        "Each eigenvalue is numpy's eigvals estimate refined by inverse iteration until its",
+        "Rayleigh quotient stalls (`thermobeam.numerics.spectra.refine_eigenvalue`): on these",
+        "non-normal loops eigvals alone misplaces them (the table at the end), and some of its",
+        "estimates are points of the pseudospectrum with no eigenvalue near them, where the",
+        "iteration drifts instead of converging: those are printed 'not determined'.", "",
+        "| K pole | c1bar | route | nx | rightmost | resolved modes | design rate |",
+        "|---:|---:|---|---:|---|---|---:|"]
     poles = (-1.0, -2.0)
     c1bars = (10.0,) if quick else (5.0, 10.0, 20.0)
     nxs = (96, 160) if quick else (64, 96, 128, 160, 192)
@@ -78,16 +77,28 @@ def main(quick: bool = False) -> None:
                     if route == "exact-boundary" and c1bar != 10.0:
                         continue  # its zero dynamics do not depend on c1bar
                     law = direct_state_feedback(plant, ker, K, c1bar, route=route)
-                    right, low, res = spectrum(law)
+                    right, low = spectrum(law)
                     lines.append(f"| {pole:g} | {c1bar:g} | {route} | {N} | {fmt(right)} | "
                                  + ", ".join(fmt(z) for z in low)
-                                 + f" | {res:.0e} | {law.design_rate:+.3f} |")
-                    if res > RESIDUAL_FLOOR:
-                        unconverged.append(f"K pole {pole:g}, c1bar {c1bar:g}, {route}, nx {N}")
-    tail = (": " + "; ".join(unconverged) + ". There the 20 steps did not reach it, and the "
-            "row's resolved modes are approximate.") if unconverged else "."
-    lines += ["", f"Refinement at its floor (residual <= {RESIDUAL_FLOOR:.0e}) in every row but "
-              f"{len(unconverged)}" + tail]
+                                 + f" | {law.design_rate:+.3f} |")
+    # the default design's kernel grid, and what eigvals alone gives
+    lines += ["", "The default design (K pole -1, c1bar = 10, route pde) with its kernel grid,",
+              "nx = 96, and with nx = 200 as above; eigvals alone beside the refined values:",
+              "", "| kernel nx | plant nx | rightmost | resolved modes | eigvals alone: rightmost "
+              "| resolved |", "|---:|---:|---|---|---|---|"]
+    K = design_K(sy, poles=[-1.0])
+    for kernel_nx in (96, 200):
+        ker = solve_controller_kernels(sy, K, nx=kernel_nx)
+        for N in nxs[-2:]:
+            law = direct_state_feedback(SemiDiscretePlant(sy, make_grid("chebyshev", N)), ker,
+                                        K, 10.0)
+            right, low = spectrum(law)
+            keep = np.r_[0 : law.plant.layout.d.start]
+            raw = np.linalg.eigvals(law.A_cl[np.ix_(keep, keep)])
+            raw = raw[np.argsort(-raw.real)]
+            raw_low = raw[np.abs(raw.imag) < 40]
+            lines.append(f"| {kernel_nx} | {N} | {fmt(right)} | " + ", ".join(fmt(z) for z in low)
+                         + f" | {fmt(raw[0])} | " + ", ".join(fmt(z) for z in raw_low[:3]) + " |")
     lines += [
         "", "Reading: the `exact-boundary` route makes the discrete beta(1) decay exactly, so its",
         "other closed-loop eigenvalues are the zeros of the discrete output beta(1); on the blade",

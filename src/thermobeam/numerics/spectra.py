@@ -16,8 +16,9 @@ Two methods (:func:`rightmost_eigenvalues`):
 
 ``dense+refined``
     ``np.linalg.eigvals`` (LAPACK geev) for a dense operator of at most ``dense_limit`` states,
-    each reported eigenvalue then refined by two steps of inverse iteration at it and the
-    Rayleigh quotient (:func:`refine_eigenvalue`).
+    each reported eigenvalue then refined by inverse iteration at it until its Rayleigh
+    quotient stalls (:func:`refine_eigenvalue`; two solves were not enough on the blade's
+    closed loops).
 ``shift-invert``
     For a sparse operator (:class:`~thermobeam.numerics.operator.SparseOperator`, scipy.sparse) or
     a larger dense one: ARPACK (``scipy.sparse.linalg.eigs``) on ``(A - sigma I)^-1`` (one
@@ -64,6 +65,12 @@ from thermobeam.numerics.operator import SparseOperator
 
 #: Largest dense operator handed to np.linalg.eigvals.
 DENSE_LIMIT = 1500
+#: Change of the Rayleigh quotient between two inverse-iteration solves that ends a
+#: refinement (relative, at least 1 in scale): above the rounding floor of the blade's
+#: non-normal closed loops, well below what a design or a margin reads.
+RQ_RTOL = 1e-8
+#: Most inverse-iteration solves of one refinement.
+MAX_REFINE = 30
 
 
 @dataclass(frozen=True)
@@ -87,11 +94,18 @@ class Spectrum:
 @dataclass(frozen=True)
 class RefinedEigenvalue:
     """An eigenpair after inverse iteration: the eigenvalue (Rayleigh quotient, or the given
-    value when not updated), its unit right vector and the residual of the pair."""
+    value when not updated), its unit right vector, the residual of the pair, the number of
+    solves, and whether the Rayleigh quotient stalled (``converged``; True when not updated).
+
+    On these operators the residual alone certifies little (it is relative to ||A||_1, which
+    the heat rows make ~1e12): a point of the pseudospectrum far from every eigenvalue can
+    have a residual of 1e-21.  Convergence of the Rayleigh quotient is the test."""
 
     eigenvalue: complex
     vector: np.ndarray
     residual: float
+    steps: int = 0
+    converged: bool = True
 
 
 def _operator(A, keep) -> np.ndarray | SparseOperator:
@@ -146,13 +160,19 @@ class _Solver:
 
 
 def refine_eigenvalue(A, lam0: complex, v0: np.ndarray | None = None, *, iterations: int = 2,
-                      update: bool = True) -> RefinedEigenvalue:
+                      update: bool = True, rtol: float = RQ_RTOL,
+                      max_iterations: int = MAX_REFINE) -> RefinedEigenvalue:
     """Inverse iteration at ``lam0``, then the Rayleigh quotient and the pair's residual.
 
-    Inverse iteration at ``lam0`` (``iterations`` solves with one LU of ``A - lam0 I``) from
-    ``v0`` (default: a fixed pseudo-random vector), then the Rayleigh quotient
-    ``v^H A v / v^H v`` as the refined eigenvalue (``update=False`` keeps ``lam0``) and the
-    residual ``||A v - lambda v|| / (||A||_1 ||v||)`` of the returned pair.
+    Inverse iteration at ``lam0`` (solves with one LU of ``A - lam0 I``) from ``v0`` (default:
+    a fixed pseudo-random vector): at least ``iterations`` solves, then on until the Rayleigh
+    quotient ``v^H A v / v^H v`` of two successive solves agrees to ``rtol`` (relative, at
+    least 1 in scale) or ``max_iterations`` solves are done (``converged`` False then).  The
+    last Rayleigh quotient is the refined eigenvalue (``update=False`` keeps ``lam0``, after
+    exactly ``iterations`` solves); the residual ``||A v - lambda v|| / (||A||_1 ||v||)`` is the
+    returned pair's.  A shift ``d`` from the eigenvalue with the next eigenvalue ``D`` away
+    contracts the vector's error by ``d / D`` per solve, so two solves from a poor estimate
+    (eigvals' on the blade's closed loops) can leave the third digit wrong.
 
     ``A``: a dense ndarray, a scipy.sparse matrix or a SparseOperator.  A ``lam0`` that is an
     eigenvalue to machine precision makes the shifted matrix numerically singular; the solve
@@ -167,9 +187,13 @@ def refine_eigenvalue(A, lam0: complex, v0: np.ndarray | None = None, *, iterati
     v0 : numpy.ndarray, optional
         The start vector, finite, of ``A``'s size; default a fixed pseudo-random vector.
     iterations : int
-        Number of inverse-iteration solves, >= 1.
+        The fewest inverse-iteration solves, >= 1.
     update : bool
         Whether to return the Rayleigh quotient (True) or ``lam0`` itself (False).
+    rtol : float
+        The change of the Rayleigh quotient between two solves that ends the iteration, > 0.
+    max_iterations : int
+        The most solves, >= ``iterations``.
 
     Returns
     -------
@@ -183,6 +207,8 @@ def refine_eigenvalue(A, lam0: complex, v0: np.ndarray | None = None, *, iterati
     """
     op = _operator(A, None)
     iterations = integer("iterations", iterations, minimum=1)
+    max_iterations = integer("max_iterations", max_iterations, minimum=iterations)
+    rtol = real("rtol", rtol, positive=True)
     lam0 = complex(lam0)
     if not np.isfinite(lam0):
         raise ParameterError("lam0", "must be finite", lam0)
@@ -201,15 +227,30 @@ def refine_eigenvalue(A, lam0: complex, v0: np.ndarray | None = None, *, iterati
         v = v.astype(complex)
     elif np.iscomplexobj(v):  # a real eigenvalue's vector is real up to a phase
         v = v.real if np.linalg.norm(v.real) >= np.linalg.norm(v.imag) else v.imag
-    for _ in range(iterations):
+    steps, converged, previous = 0, not update, None
+    while True:
         v = solver.solve(v)
         v = v / np.linalg.norm(v)
-    Av = op @ v
-    lam = complex(np.vdot(v, Av) / np.vdot(v, v)) if update else lam0
+        steps += 1
+        Av = op @ v
+        if not update:
+            if steps >= iterations:
+                break
+            continue
+        lam = complex(np.vdot(v, Av) / np.vdot(v, v))
+        if steps >= iterations and previous is not None \
+                and abs(lam - previous) <= rtol * max(1.0, abs(lam)):
+            converged = True
+            break
+        if steps >= max_iterations:
+            break
+        previous = lam
+    if not update:
+        lam = lam0
     if not solver.complex:
         lam = complex(lam.real, 0.0) if lam0.imag == 0.0 else lam
     res = float(np.linalg.norm(Av - lam * v) / (_norm1(op) * np.linalg.norm(v)))
-    return RefinedEigenvalue(lam, v, res)
+    return RefinedEigenvalue(lam, v, res, steps, converged)
 
 
 def _ordered(lam: np.ndarray) -> np.ndarray:

@@ -662,16 +662,17 @@ def _solve_level(system: MixedSystem, K: np.ndarray, N: int, X: float, *, p: int
         diff = max(np.abs(k_new - k).max(), np.abs(l_new - l).max(), np.abs(g_new - gamma).max())
         change = diff / scale if scale > 0 else diff
         best = min(best, change)
-        if gauss_seidel and it > GS_TRANSIENT and change > GS_DIVERGENCE * best:
+        switched = gauss_seidel and it > GS_TRANSIENT and change > GS_DIVERGENCE * best
+        if switched:
             gauss_seidel, jacobi_from, Vk_new = False, it, None
-            hist_u.clear()  # the mixing's history belongs to the other map
+            hist_u.clear()  # the mixing's history (this sweep's too) belongs to the other map
             hist_f.clear()
         Tu = np.concatenate([k_new.ravel(), l_new.ravel()])
         gamma = g_new
         if change <= tol:
             k, l = k_new, l_new
             break
-        if anderson:
+        if anderson and not switched:
             hist_u.append(u)
             hist_f.append(Tu - u)
             if len(hist_u) > anderson + 1:

@@ -268,8 +268,8 @@ class HeatKernelSolver:
         # everything that depends on (N, X, Dh, p, modes) only is built once and shared
         tab = _heat_tables(self.N, self.X, self.Dh, self.p, self.Nm, self.Nmd)
         self.__dict__.update(tab)
-        # the weights of each step's interval position, gathered once per solver (N times the
-        # size of the shared tables, so not kept with them)
+        # the weights of each step's interval position, gathered once per solver (about
+        # N / (p + 1) times the size of the weights themselves, so not kept with the tables)
         self._Ew_steps, self._Ewc_steps = self._steps(self.Ew), self._steps(self.Ewc)
         self._solve_delta()
 

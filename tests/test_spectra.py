@@ -64,6 +64,24 @@ def test_refine_eigenvalue_improves_a_perturbed_value():
     assert kept.eigenvalue == -1.001 and kept.residual > 1e-5  # the backward error of -1.001
 
 
+def test_refinement_goes_on_until_the_rayleigh_quotient_stalls():
+    # truth: the eigenvalue -1 of a triangular matrix; at -1.1 a solve contracts the vector's
+    # error by |(-1) - (-1.1)| / |(-1.5) - (-1.1)| = 1/4, so two solves leave the quotient off
+    # by a few per cent and the iteration must go on
+    A = np.diag([-1.0, -1.5, -7.0]) + np.triu(np.ones((3, 3)), 1)
+    two = refine_eigenvalue(A, -1.1, iterations=2, max_iterations=2)
+    assert abs(two.eigenvalue + 1.0) > 1e-2 and not two.converged and two.steps == 2
+    r = refine_eigenvalue(A, -1.1)
+    assert r.converged and 2 < r.steps < 30 and abs(r.eigenvalue + 1.0) < 1e-8
+    # a defective eigenvalue (a 12 x 12 Jordan block at 0): inverse iteration creeps towards
+    # it and the quotient does not stall within the limit; truth: the only eigenvalue is 0
+    J = np.eye(12, k=1)
+    drift = refine_eigenvalue(J, 0.3)
+    assert not drift.converged and drift.steps == 30 and abs(drift.eigenvalue) > 1e-2
+    with pytest.raises(ParameterError, match="max_iterations"):
+        refine_eigenvalue(A, -1.1, iterations=3, max_iterations=2)
+
+
 @pytest.mark.parametrize("nx, documented", [(100, 7.22471), (200, 7.22562)])
 def test_blade_upwind_open_loop_shift_invert_against_dense(nx, documented):
     plant = SemiDiscretePlant(Blade().mixed_system(), make_grid("upwind", nx))

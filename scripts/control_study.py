@@ -31,19 +31,27 @@ def spectrum(law) -> tuple[complex | None, list[complex | None]]:
     lam = lam[np.argsort(-lam.real)]
     low = lam[np.abs(lam.imag) < 40]
 
-    def refined(z: complex) -> complex | None:
+    def refined(z: complex) -> tuple[complex, float] | None:
         r = refine_eigenvalue(A, complex(z.real, abs(z.imag)))
         if not r.converged:
             return None
-        return r.eigenvalue if z.imag >= 0 else np.conj(r.eigenvalue)
+        # the same refinement from a new factorisation at the result: how far it moves is
+        # what rounding leaves of the value on these loops
+        again = refine_eigenvalue(A, r.eigenvalue)
+        value = r.eigenvalue if z.imag >= 0 else np.conj(r.eigenvalue)
+        return value, abs(again.eigenvalue - r.eigenvalue) if again.converged else np.inf
 
     return refined(lam[0]), [refined(z) for z in low[:3]]
 
 
-def fmt(z: complex | None) -> str:
+def fmt(z) -> str:
+    """A value; a refined one ``(value, spread)`` with its spread where that exceeds the last
+    printed digit; None: "not determined"."""
     if z is None:
         return "not determined"
-    return f"{z.real:+.4f}{z.imag:+.2f}i" if abs(z.imag) > 1e-9 else f"{z.real:+.4f}"
+    z, spread = z if isinstance(z, tuple) else (z, 0.0)
+    text = f"{z.real:+.4f}{z.imag:+.2f}i" if abs(z.imag) > 1e-9 else f"{z.real:+.4f}"
+    return text + (f" (+-{spread:.0e})" if spread > 5e-5 else "")
 
 
 def main(quick: bool = False) -> None:
@@ -56,9 +64,11 @@ def main(quick: bool = False) -> None:
         "kernels by the grid method at kernel nx = 200. Design rate = max(eig(A+BK), -c1bar).",
         "Each eigenvalue is numpy's eigvals estimate refined by inverse iteration until its",
         "Rayleigh quotient stalls (`thermobeam.numerics.spectra.refine_eigenvalue`): on these",
-        "non-normal loops eigvals alone misplaces them (the table at the end), and some of its",
-        "estimates are points of the pseudospectrum with no eigenvalue near them, where the",
-        "iteration drifts instead of converging: those are printed 'not determined'.", "",
+        "non-normal loops eigvals alone misplaces them (the table at the end). Where the",
+        "iteration does not stall (an estimate with no eigenvalue near it, or one it only creeps",
+        "towards) the entry reads 'not determined'. A stalled value is refined once more from a",
+        "new factorisation at itself; where the two differ by more than the last printed digit,",
+        "their difference follows the value (+-): what rounding leaves of it.", "",
         "| K pole | c1bar | route | nx | rightmost | resolved modes | design rate |",
         "|---:|---:|---|---:|---|---|---:|"]
     poles = (-1.0, -2.0)

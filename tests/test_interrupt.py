@@ -188,3 +188,39 @@ def test_an_internal_error_is_one_line_and_a_traceback_file(tmp_path, capsys, pa
     assert "Traceback" in text and "a bug deep inside" in text and "broken" in text
     path.unlink()
     assert not (tmp_path / "run").exists()
+
+
+GC_SIGNAL_SCRIPT = """
+import gc, os, signal, sys, time
+from thermobeam.io.output import interrupt_handling
+from thermobeam.errors import Interrupted
+fired = []
+def callback(phase, info):  # a garbage-collector callback that is running when SIGTERM comes
+    if phase == "start" and not fired:
+        fired.append(1)
+        os.kill(os.getpid(), signal.SIGTERM)
+        t = time.monotonic()
+        while time.monotonic() - t < 0.05:
+            pass
+gc.callbacks.append(callback)
+try:
+    with interrupt_handling(grace=5.0):
+        gc.collect()
+        time.sleep(2.0)
+        print("not interrupted")
+except Interrupted as exc:
+    print("interrupted", exc.signum)
+    sys.exit(3)
+"""
+
+
+def test_a_signal_inside_a_garbage_collector_callback_still_interrupts(tmp_path):
+    # Python swallows an exception raised in a gc callback (distributed registers one in the
+    # driver's scheduler): it printed "Exception ignored" with a traceback, and the process ran
+    # on until the watchdog stopped it.  Truth: the signal's Interrupted reaches the block.
+    script = tmp_path / "gc_signal.py"
+    script.write_text(GC_SIGNAL_SCRIPT)
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 3 and out.stdout.split() == ["interrupted", str(int(signal.SIGTERM))]
+    assert "Exception ignored" not in out.stderr and "Traceback" not in out.stderr

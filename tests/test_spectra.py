@@ -78,8 +78,16 @@ def test_refinement_goes_on_until_the_rayleigh_quotient_stalls():
     J = np.eye(12, k=1)
     drift = refine_eigenvalue(J, 0.3)
     assert not drift.converged and drift.steps == 30 and abs(drift.eigenvalue) > 1e-2
+    # a real shift at the real part of a complex pair stalls there, far from any eigenvalue
+    # (truth: -1 +- 5i and -9); the pair's residual says so
+    P = np.zeros((3, 3))
+    P[:2, :2] = [[-1.0, 5.0], [-5.0, -1.0]]
+    P[2, 2] = -9.0
+    assert not refine_eigenvalue(P, -1.0).converged
+    assert refine_eigenvalue(P, -1.0 + 5j).eigenvalue == pytest.approx(-1.0 + 5j, abs=1e-12)
     with pytest.raises(ParameterError, match="max_iterations"):
         refine_eigenvalue(A, -1.1, iterations=3, max_iterations=2)
+    assert refine_eigenvalue(A, -1.1, iterations=40).steps == 40  # at least the solves asked
 
 
 @pytest.mark.parametrize("nx, documented", [(100, 7.22471), (200, 7.22562)])

@@ -139,6 +139,8 @@ def interrupt_handling(grace: float = GRACE_S) -> Iterator[list[str]]:
     reader, writer = socket.socketpair()
     writer.setblocking(False)
     old_fd = signal.set_wakeup_fd(writer.fileno(), warn_on_full_buffer=False)
+    old_hook = sys.unraisablehook
+    sys.unraisablehook = _resend_lost_interrupt(old_hook)
     stop = threading.Event()
     watchdog = threading.Thread(target=_watch, args=(reader, stop, grace), daemon=True,
                                 name="thermobeam-watchdog")
@@ -147,6 +149,7 @@ def interrupt_handling(grace: float = GRACE_S) -> Iterator[list[str]]:
         yield _state.journal
     finally:
         stop.set()
+        sys.unraisablehook = old_hook
         signal.set_wakeup_fd(old_fd)
         for s, handler in previous.items():
             signal.signal(s, handler)
@@ -156,6 +159,29 @@ def interrupt_handling(grace: float = GRACE_S) -> Iterator[list[str]]:
         reader.close()
         writer.close()
         _state.__init__()
+
+
+#: Delay before a signal whose Interrupted Python could not raise is sent again.
+RESEND_S = 0.01
+
+
+def _resend_lost_interrupt(previous: Callable[[Any], None]) -> Callable[[Any], None]:
+    """An unraisable hook: an :class:`Interrupted` raised where Python cannot pass an exception
+    on (a garbage-collector callback, such as distributed's, or a finaliser: it would print
+    "Exception ignored" with a traceback and carry on) is not reported; its signal is sent
+    again once that code has returned.  Everything else goes to ``previous``."""
+
+    def hook(unraisable: Any) -> None:
+        exc = unraisable.exc_value
+        if isinstance(exc, Interrupted) and _state.signum == exc.signum:
+            _state.signum = None  # so that the signal sent again is handled
+            resend = threading.Timer(RESEND_S, os.kill, (os.getpid(), exc.signum))
+            resend.daemon = True
+            resend.start()
+            return
+        previous(unraisable)
+
+    return hook
 
 
 def _watch(reader: socket.socket, stop: threading.Event, grace: float) -> None:

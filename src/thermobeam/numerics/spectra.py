@@ -71,6 +71,9 @@ DENSE_LIMIT = 1500
 RQ_RTOL = 1e-8
 #: Most inverse-iteration solves of one refinement.
 MAX_REFINE = 30
+#: Largest ||A v - lambda v|| (v a unit vector), relative to max(1, |lambda|), of a converged
+#: refinement.
+PAIR_RTOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -161,13 +164,14 @@ class _Solver:
 
 def refine_eigenvalue(A, lam0: complex, v0: np.ndarray | None = None, *, iterations: int = 2,
                       update: bool = True, rtol: float = RQ_RTOL,
-                      max_iterations: int = MAX_REFINE) -> RefinedEigenvalue:
+                      max_iterations: int | None = None) -> RefinedEigenvalue:
     """Inverse iteration at ``lam0``, then the Rayleigh quotient and the pair's residual.
 
     Inverse iteration at ``lam0`` (solves with one LU of ``A - lam0 I``) from ``v0`` (default:
     a fixed pseudo-random vector): at least ``iterations`` solves, then on until the Rayleigh
     quotient ``v^H A v / v^H v`` of two successive solves agrees to ``rtol`` (relative, at
-    least 1 in scale) or ``max_iterations`` solves are done (``converged`` False then).  The
+    least 1 in scale), with ``||A v - lambda v|| <= PAIR_RTOL max(1, |lambda|)`` for the unit
+    vector, or ``max_iterations`` solves are done (``converged`` False then).  The
     last Rayleigh quotient is the refined eigenvalue (``update=False`` keeps ``lam0``, after
     exactly ``iterations`` solves); the residual ``||A v - lambda v|| / (||A||_1 ||v||)`` is the
     returned pair's.  A shift ``d`` from the eigenvalue with the next eigenvalue ``D`` away
@@ -192,8 +196,9 @@ def refine_eigenvalue(A, lam0: complex, v0: np.ndarray | None = None, *, iterati
         Whether to return the Rayleigh quotient (True) or ``lam0`` itself (False).
     rtol : float
         The change of the Rayleigh quotient between two solves that ends the iteration, > 0.
-    max_iterations : int
-        The most solves, >= ``iterations``.
+    max_iterations : int, optional
+        The most solves, >= ``iterations``; default the larger of :data:`MAX_REFINE` and
+        ``iterations``.
 
     Returns
     -------
@@ -207,7 +212,8 @@ def refine_eigenvalue(A, lam0: complex, v0: np.ndarray | None = None, *, iterati
     """
     op = _operator(A, None)
     iterations = integer("iterations", iterations, minimum=1)
-    max_iterations = integer("max_iterations", max_iterations, minimum=iterations)
+    max_iterations = integer("max_iterations", max(MAX_REFINE, iterations)
+                             if max_iterations is None else max_iterations, minimum=iterations)
     rtol = real("rtol", rtol, positive=True)
     lam0 = complex(lam0)
     if not np.isfinite(lam0):
@@ -238,8 +244,11 @@ def refine_eigenvalue(A, lam0: complex, v0: np.ndarray | None = None, *, iterati
                 break
             continue
         lam = complex(np.vdot(v, Av) / np.vdot(v, v))
+        # stalled, and a pair of its own scale (a real shift next to a complex pair can stall
+        # at the pair's real part with a residual of the pair's size)
         if steps >= iterations and previous is not None \
-                and abs(lam - previous) <= rtol * max(1.0, abs(lam)):
+                and abs(lam - previous) <= rtol * max(1.0, abs(lam)) \
+                and np.linalg.norm(Av - lam * v) <= PAIR_RTOL * max(1.0, abs(lam)):
             converged = True
             break
         if steps >= max_iterations:
@@ -314,7 +323,9 @@ def rightmost_eigenvalues(A, count: int, *, keep=None, dense_limit: int = DENSE_
 
 def _dense(op: np.ndarray, count: int) -> Spectrum:
     """eigvals, then each of the rightmost ``count`` estimates refined by inverse iteration
-    (eigvals alone is off by ~5e-4 on the blade's Chebyshev closed loops; module docstring)."""
+    (eigvals alone is off in the third digit on the blade's Chebyshev closed loops; module
+    docstring); an estimate whose refinement does not stall is kept as eigvals gave it and
+    listed in ``info["unrefined"]``."""
     require_memory(f"the dense eigenvalues of a {op.shape[0]} x {op.shape[0]} operator",
                    8.0 * 4 * op.shape[0] ** 2)
     lam = np.linalg.eigvals(op)
@@ -322,15 +333,22 @@ def _dense(op: np.ndarray, count: int) -> Spectrum:
     out = np.empty(count, dtype=complex)
     res = np.empty(count)
     done: dict[complex, RefinedEigenvalue] = {}
+    unconverged = []
     for i, value in enumerate(lam):
         key = complex(value.real, abs(value.imag))  # a conjugate pair is refined once
         if key not in done:
             done[key] = refine_eigenvalue(op, key)
-        refined = done[key].eigenvalue
-        out[i] = refined if value.imag >= 0 else np.conj(refined)
-        res[i] = done[key].residual
+        if done[key].converged:
+            refined = done[key].eigenvalue
+            out[i] = refined if value.imag >= 0 else np.conj(refined)
+            res[i] = done[key].residual
+        else:  # a quotient that did not stall may have drifted anywhere: eigvals' estimate
+            out[i] = value
+            res[i] = refine_eigenvalue(op, value, iterations=1, update=False).residual
+            unconverged.append(complex(value))
     order = _ordered(out)
-    return Spectrum(out[order], res[order], "dense+refined")
+    return Spectrum(out[order], res[order], "dense+refined",
+                    info={"unrefined": tuple(unconverged)})
 
 
 def _nearest(op, sigma: complex, nev: int) -> tuple[np.ndarray, np.ndarray, complex]:

@@ -502,9 +502,9 @@ class LinearLoop:
 
         The sampled rate is ``log|1 + h mu| / h`` for the eigenvalue mu of ``W_h`` (balanced,
         :meth:`_sampled_generator`) that maximises ``|1 + h mu|``, refined by inverse iteration
-        on ``W_h`` (kept if its residual is below 1e-8), with ``log|1 + h mu|`` formed from
-        ``2 Re mu + h |mu|^2`` (:func:`_log_abs_1p`).  Neither ``Phi_h`` nor ``1 + h mu`` is
-        formed: their rounding alone would cost eps / h in the rate.
+        on ``W_h`` (kept if it converged and its residual is below 1e-8), with ``log|1 + h mu|``
+        formed from ``2 Re mu + h |mu|^2`` (:func:`_log_abs_1p`).  Neither ``Phi_h`` nor
+        ``1 + h mu`` is formed: their rounding alone would cost eps / h in the rate.
 
         Parameters
         ----------
@@ -530,7 +530,8 @@ class LinearLoop:
             # (which would tie every mu within eps / h in real part).
             mu0 = mu[np.argmax(2.0 * mu.real + h * np.abs(mu) ** 2)]
             ref = refine_eigenvalue(W, mu0)
-            r = _log_abs_1p(h * (ref.eigenvalue if ref.residual < 1e-8 else mu0)) / h
+            r = _log_abs_1p(h * (ref.eigenvalue if ref.converged and ref.residual < 1e-8
+                                 else mu0)) / h
         else:
             M = self.generator(impl)
             r = float(rightmost_eigenvalues(M, 1, dense_limit=M.shape[0]).eigenvalues[0].real)

@@ -238,11 +238,11 @@ def refine_eigenvalue(A, lam0: complex, v0: np.ndarray | None = None, *, iterati
         v = solver.solve(v)
         v = v / np.linalg.norm(v)
         steps += 1
-        Av = op @ v
         if not update:
             if steps >= iterations:
                 break
             continue
+        Av = op @ v
         lam = complex(np.vdot(v, Av) / np.vdot(v, v))
         # stalled, and a pair of its own scale (a real shift next to a complex pair can stall
         # at the pair's real part with a residual of the pair's size)
@@ -255,7 +255,7 @@ def refine_eigenvalue(A, lam0: complex, v0: np.ndarray | None = None, *, iterati
             break
         previous = lam
     if not update:
-        lam = lam0
+        lam, Av = lam0, op @ v
     if not solver.complex:
         lam = complex(lam.real, 0.0) if lam0.imag == 0.0 else lam
     res = float(np.linalg.norm(Av - lam * v) / (_norm1(op) * np.linalg.norm(v)))

@@ -12,7 +12,14 @@ import numpy as np
 import pytest
 
 from thermobeam import MixedSystem, ParameterError, SemiDiscretePlant, make_grid
-from thermobeam.design.control import c1bar_sufficient_bound, design_K, direct_state_feedback
+from thermobeam.design.control import (
+    LAW_ROWS,
+    c1bar_sufficient_bound,
+    design_K,
+    direct_state_feedback,
+    kernel_integrals,
+    transformation_rows,
+)
 
 E1, E2, A, B = 0.8, 1.25, 1.5, 0.7
 
@@ -56,6 +63,26 @@ def test_beta_at_one_decays_exactly_at_c1bar():
     tr = propagate(sf.A_cl, plant.B, S0, 2.0, 0.1)
     b1 = tr.S @ sf.T[-1]
     assert b1 * np.exp(3.0 * tr.t) == pytest.approx(np.full(tr.t.size, b1[0]), rel=1e-9)
+
+
+@pytest.mark.parametrize("kind", ["chebyshev", "upwind"])
+def test_the_law_from_its_last_rows_equals_the_law_from_every_row(kind):
+    # The law reads only beta(1): from kernel_integrals' LAW_ROWS it is the law from the whole
+    # matrices (to rounding: other matrix-product shapes), and T, formed when read, is
+    # transformation_rows, whose last row is the F_beta of the law's beta(1)
+    plant, ker, K = plant_and_kernels(kind=kind, N=32)
+    full = kernel_integrals(plant, ker)
+    last = kernel_integrals(plant, ker, rows=LAW_ROWS)
+    assert all(np.array_equal(a[-1:], b) for a, b in zip(full, last, strict=True))
+    a = direct_state_feedback(plant, ker, K, c1bar=3.0, integrals=full)
+    b = direct_state_feedback(plant, ker, K, c1bar=3.0, integrals=last)
+    c = direct_state_feedback(plant, ker, K, c1bar=3.0)
+    scale = np.abs(a.F).max()
+    assert np.abs(a.F - b.F).max() <= 1e-14 * scale and np.array_equal(b.F, c.F)
+    T = transformation_rows(plant, ker)
+    assert c._T is None and np.array_equal(c.T, T) and c.T is c.T and not c.T.flags.writeable
+    with pytest.raises(ParameterError, match="LAW_ROWS"):
+        direct_state_feedback(plant, ker, K, c1bar=3.0, integrals=tuple(V[:2] for V in full))
 
 
 def test_design_errors():

@@ -91,6 +91,22 @@ def test_triangle_and_kinked_rules(kind, N, tol):
     assert abs(S @ np.ones(N + 1) - g.x * (1 - g.x) / 2).max() < tol
 
 
+@pytest.mark.parametrize("kind, N, tol", [("chebyshev", 24, 1e-13), ("upwind", 400, 2e-6)])
+def test_triangle_and_kinked_rules_on_some_rows(kind, N, tol):
+    # The same closed forms as above on three rows only, and those rows of the whole matrices
+    # (the rows' own rules: the same points and weights, so the same numbers)
+    g = make_grid(kind, N)
+    rows = [0, N // 3, -1]
+    f = lambda x, y: np.where(y <= x, np.cos(x - y), np.nan)
+    V = g.volterra_lower(f, rows=rows)
+    assert V.shape == (3, N + 1) and np.array_equal(V, g.volterra_lower(f)[rows])
+    assert abs(V @ g.x - (1 - np.cos(g.x[rows]))).max() < tol
+    G0 = lambda x, y: np.where(y <= x, y * (1 - x), x * (1 - y))
+    S = g.split_integral(G0, rows=rows)
+    assert S.shape == (3, N + 1) and np.array_equal(S, g.split_integral(G0)[rows])
+    assert abs(S @ np.ones(N + 1) - g.x[rows] * (1 - g.x[rows]) / 2).max() < tol
+
+
 def test_large_upwind_grid_is_sparse_and_its_dense_matrices_are_guarded(monkeypatch):
     # nx = 20000: three-diagonal CSR differences (O(N)); the dense Q or a kernel matrix on the
     # square (3.2 GB each) is refused before allocation under a 100 MiB limit.
@@ -103,6 +119,9 @@ def test_large_upwind_grid_is_sparse_and_its_dense_matrices_are_guarded(monkeypa
         g.Q  # noqa: B018
     with pytest.raises(ResourceError, match="volterra_lower"):
         g.volterra_lower(lambda x, y: x + y)
+    # a few rows are no square matrix: not refused (the last row: int_0^1 (1 + y) dy = 3/2)
+    last = g.volterra_lower(lambda x, y: x + y, rows=[-1])
+    assert last.shape == (1, 20001) and last.sum() == pytest.approx(1.5, rel=1e-8)
 
 
 def test_chebyshev_lobatto_nodes_are_numpys_chebyshev_points_of_the_second_kind():

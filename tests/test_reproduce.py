@@ -15,6 +15,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+import scipy.sparse.linalg
 import xarray as xr
 
 from references import BLADE_LAMBDA
@@ -121,7 +122,15 @@ def test_quick_reproduce_spectrum_is_the_operators(quick_run):
                                abs=1e-7)
     assert ol == pytest.approx(BLADE_LAMBDA, abs=1e-3)
     des = design_loop(sc, "state-feedback", plant=plant)
-    sf = np.linalg.eigvals(des.operator[np.ix_(keep, keep)]).real.max()
+    # The loop's rightmost (a high-frequency pair) is ill-conditioned: eigvals' estimate moves
+    # by ~1e-6 under a permutation of the states, so it is refined by a second method,
+    # shift-invert Arnoldi at the estimate
+    A = des.operator[np.ix_(keep, keep)]
+    lam = np.linalg.eigvals(A)
+    estimate = lam[np.argmax(lam.real)]
+    sf = float(scipy.sparse.linalg.eigs(A.astype(complex), k=1, sigma=estimate,
+                                        return_eigenvectors=False)[0].real)
+    assert sf == pytest.approx(estimate.real, abs=1e-5)
     of = spectra["output-feedback"]
     assert spectra["state-feedback"]["rightmost_eigenvalue"] == pytest.approx(sf, abs=1e-8)
     assert of["state_feedback_rightmost"] == pytest.approx(sf, abs=1e-8)

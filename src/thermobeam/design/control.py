@@ -195,29 +195,44 @@ def transformation_rows(plant: SemiDiscretePlant, kernels) -> np.ndarray:
     return _rows(_plant(plant), kernels, kernel_integrals(plant, kernels))
 
 
-def _rows(plant: SemiDiscretePlant, kernels, integrals: tuple[np.ndarray, ...]) -> np.ndarray:
-    """:func:`transformation_rows` from the kernels' integral matrices."""
+def _rows(plant: SemiDiscretePlant, kernels, integrals: tuple[np.ndarray, ...],
+          rows=None) -> np.ndarray:
+    """:func:`transformation_rows` from the kernels' integral matrices: every row, or the
+    node indices ``rows`` (``integrals`` then of those rows, :func:`kernel_integrals`)."""
     Vk, Vl, Vp = integrals
-    x = plant.grid.x
+    sel = slice(None) if rows is None else np.asarray(rows)
+    x = plant.grid.x[sel]
     gam = np.asarray(kernels.gamma(x)).reshape(x.size, -1)
     ups = np.asarray(kernels.Upsilon(x)).reshape(x.size, -1)
-    return (plant.E_xi + gam @ plant.E_X - Vk @ plant.E_xi - Vl @ plant.E_eta - Vp @ plant.E_u
-            + ups @ plant.E_d)
+    return (plant.E_xi[sel] + gam @ plant.E_X - Vk @ plant.E_xi - Vl @ plant.E_eta
+            - Vp @ plant.E_u + ups @ plant.E_d)
+
+
+#: The rows of the kernels' integrals that the law (U-dir) reads: beta(1), the last node.
+LAW_ROWS = (-1,)
 
 
 @dataclass
 class StateFeedback:
-    """U = F S on ``plant``; ``T`` maps S to beta at the nodes (``T[-1]`` = beta(1))."""
+    """U = F S on ``plant``; ``T`` maps S to beta at the nodes (``T[-1]`` = beta(1)), formed
+    when first read (the law itself needs only its last row)."""
 
     plant: SemiDiscretePlant
     kernels: Any
     K: np.ndarray
     c1bar: float
-    T: np.ndarray
     F: np.ndarray
 
     def __post_init__(self) -> None:
-        readonly((self.T, self.F))  # a law is shared (design caches, runs, the observer loop)
+        readonly(self.F)  # a law is shared (design caches, runs, the observer loop)
+        self._T: np.ndarray | None = None
+
+    @property
+    def T(self) -> np.ndarray:
+        """beta at every node as a map of S (:func:`transformation_rows`), read-only."""
+        if self._T is None:
+            self._T = readonly(transformation_rows(self.plant, self.kernels))
+        return self._T
 
     @property
     def A_cl(self) -> np.ndarray:
@@ -253,12 +268,13 @@ def _check_kernels(plant: SemiDiscretePlant, kernels: Any, K: np.ndarray) -> Non
                              f"({np.ravel(Kk).tolist()})", K.tolist())
 
 
-def kernel_integrals(plant: SemiDiscretePlant, kernels) -> tuple[np.ndarray, ...]:
+def kernel_integrals(plant: SemiDiscretePlant, kernels, rows=None
+                     ) -> tuple[np.ndarray, ...]:
     """The kernels' integral matrices on the plant's grid, read-only: ``v -> int_0^x k v``,
     ``int_0^x l v`` (``grid.volterra_lower``) and ``int_0^1 p v`` (``grid.split_integral``),
-    (N + 1, N + 1) each.  They depend on the kernels and the grid only (not on c1bar, nor on
-    the rest of the plant), so a design cache may keep them
-    (:func:`thermobeam.runs.run.design_loop`).
+    (N + 1, N + 1) each, or only their rows ``rows`` (:data:`LAW_ROWS`: what the law
+    reads).  They depend on the kernels and the grid only (not on c1bar, nor on the rest of the
+    plant), so a design cache may keep them (:func:`thermobeam.runs.run.design_loop`).
 
     Parameters
     ----------
@@ -266,6 +282,8 @@ def kernel_integrals(plant: SemiDiscretePlant, kernels) -> tuple[np.ndarray, ...
         The plant (its grid).
     kernels
         The controller kernels (callables k, l, p).
+    rows : sequence of int, optional
+        Only these rows (node indices x_i), (len(rows), N + 1) each; None: every row.
 
     Returns
     -------
@@ -273,8 +291,8 @@ def kernel_integrals(plant: SemiDiscretePlant, kernels) -> tuple[np.ndarray, ...
         ``(Vk, Vl, Vp)``.
     """
     g = _plant(plant).grid
-    return readonly((g.volterra_lower(kernels.k), g.volterra_lower(kernels.l),
-                     g.split_integral(kernels.p)))
+    return readonly((g.volterra_lower(kernels.k, rows=rows), g.volterra_lower(kernels.l, rows=rows),
+                     g.split_integral(kernels.p, rows=rows)))
 
 
 def direct_state_feedback(plant: SemiDiscretePlant, kernels, K: np.ndarray, c1bar: float,
@@ -301,8 +319,8 @@ def direct_state_feedback(plant: SemiDiscretePlant, kernels, K: np.ndarray, c1ba
     route : str, default "pde"
         ``"pde"`` or ``"exact-boundary"`` (module docstring).
     integrals : tuple of numpy.ndarray, optional
-        :func:`kernel_integrals` of these kernels on this plant's grid, to reuse; None:
-        computed here.
+        :func:`kernel_integrals` of these kernels on this plant's grid, to reuse: every row,
+        or their :data:`LAW_ROWS`; None: their :data:`LAW_ROWS` computed here.
 
     Returns
     -------
@@ -314,14 +332,14 @@ def direct_state_feedback(plant: SemiDiscretePlant, kernels, K: np.ndarray, c1ba
     c1bar = real("c1bar", c1bar, positive=True)
     one_of("route", route, ROUTES)
     _check_kernels(plant, kernels, K)
-    if integrals is None:  # every row for T, the last for (U-dir)
-        integrals = kernel_integrals(plant, kernels)
-    elif len(integrals) != 3 or any(np.shape(V) != (plant.grid.n_nodes,) * 2
+    n = plant.grid.n_nodes
+    if integrals is None:  # the last rows, for (U-dir); T is formed when read
+        integrals = kernel_integrals(plant, kernels, rows=LAW_ROWS)
+    elif len(integrals) != 3 or any(np.shape(V) not in ((n, n), (len(LAW_ROWS), n))
                                     for V in integrals):
         raise ParameterError("integrals", "must be kernel_integrals(plant, kernels) of this "
-                             "plant's grid")
-    T = _rows(plant, kernels, integrals)
-    Fb = T[-1]
+                             "plant's grid, every row or its LAW_ROWS")
+    Fb = _rows(plant, kernels, tuple(V[-1:] for V in integrals), rows=LAW_ROWS)[-1]
     g = plant.grid
     if route == "exact-boundary":
         gain = float(Fb @ plant.B[:, 0])
@@ -342,7 +360,7 @@ def direct_state_feedback(plant: SemiDiscretePlant, kernels, K: np.ndarray, c1ba
                + sy.kappa0 * (wp[1:-1] @ (g.D2 @ plant.E_u)[1:-1])
                - ups1 @ sy.Ad @ plant.E_d)
         F = q0U / sy.q0
-    return StateFeedback(plant, kernels, K, c1bar, T, F[None, :])
+    return StateFeedback(plant, kernels, K, c1bar, F[None, :])
 
 
 def design_state_feedback(plant: SemiDiscretePlant, *, K: Any = None, K_poles=None,

@@ -154,7 +154,7 @@ class Grid:
         F = np.broadcast_to(np.asarray(f(X, Y), dtype=float), X.shape)
         return self.Q * F
 
-    def volterra_lower(self, f, nq: int | None = None) -> np.ndarray:
+    def volterra_lower(self, f, nq: int | None = None, rows=None) -> np.ndarray:
         """Matrix of ``v -> int_0^{x_i} f(x_i, y) v(y) dy`` using f only on 0 <= y <= x.
 
         For kernels that live on the triangle (the backstepping kernels k, l): upwind uses the
@@ -169,20 +169,21 @@ class Grid:
             The kernel ``f(x, y)``, vectorised; evaluated on 0 <= y <= x only.
         nq : int, optional
             Number of Gauss–Legendre points per row (Chebyshev only); default N + 1.
+        rows : array_like of int, optional
+            Only these rows i (indices of the nodes x_i); None: every row.
 
         Returns
         -------
         numpy.ndarray
-            The (N+1, N+1) matrix acting on nodal values.
+            The (N+1, N+1) matrix acting on nodal values (its ``rows`` if given).
         """
         if self.kind is GridKind.UPWIND:
-            self._require_square("grid.volterra_lower")
-            X, Y = np.meshgrid(self.x, self.x, indexing="ij")
+            X, Y = self._node_pairs("grid.volterra_lower", rows)
             F = np.where(Y <= X, np.asarray(f(X, np.minimum(Y, X)), dtype=float), 0.0)
-            return self.Q * F
-        return self._mapped_rule(f, 0.0, nq, graded=True)
+            return (self.Q if rows is None else self._trapezoid_rows(rows)) * F
+        return self._mapped_rule(f, 0.0, nq, graded=True, rows=rows)
 
-    def split_integral(self, f, nq: int | None = None) -> np.ndarray:
+    def split_integral(self, f, nq: int | None = None, rows=None) -> np.ndarray:
         """Matrix of ``v -> int_0^1 f(x_i, y) v(y) dy`` for f with a kink on y = x.
 
         The integral is split at y = x_i so that each part sees a smooth integrand (the heat
@@ -196,24 +197,52 @@ class Grid:
         nq : int, optional
             Number of Gauss–Legendre points on each part of each row (Chebyshev only);
             default N + 1.
+        rows : array_like of int, optional
+            Only these rows i (indices of the nodes x_i); None: every row.
 
         Returns
         -------
         numpy.ndarray
-            The (N+1, N+1) matrix acting on nodal values.
+            The (N+1, N+1) matrix acting on nodal values (its ``rows`` if given).
         """
         if self.kind is GridKind.UPWIND:
-            self._require_square("grid.split_integral")
-            X, Y = np.meshgrid(self.x, self.x, indexing="ij")
+            X, Y = self._node_pairs("grid.split_integral", rows)
             return np.asarray(f(X, Y), dtype=float) * self.w[None, :]
-        return self._mapped_rule(f, 0.0, nq) + self._mapped_rule(f, 1.0, nq)
+        return (self._mapped_rule(f, 0.0, nq, rows=rows)
+                + self._mapped_rule(f, 1.0, nq, rows=rows))
 
     def _require_square(self, what: str) -> None:
         n = self.n_nodes
         require_memory(f"{what} ({n} x {n} kernel matrix)", grid_volterra_bytes(self.N))
 
-    def _mapped_rule(self, f, end: float, nq: int | None, graded: bool = False) -> np.ndarray:
-        """Rows i: Gauss–Legendre on [0, x_i] (end = 0) or [x_i, 1] (end = 1), interpolated.
+    @staticmethod
+    def _rows(a: np.ndarray, rows) -> np.ndarray:
+        return a if rows is None else a[np.asarray(rows)]
+
+    def _node_pairs(self, what: str, rows) -> tuple[np.ndarray, np.ndarray]:
+        """(x_i, x_j) for the rows i (all: memory-guarded) and every node j."""
+        if rows is None:
+            self._require_square(what)
+            return np.meshgrid(self.x, self.x, indexing="ij")
+        xi = self.x[np.asarray(rows)]
+        return np.meshgrid(xi, self.x, indexing="ij")
+
+    def _trapezoid_rows(self, rows) -> np.ndarray:
+        """The rows ``rows`` of the upwind grid's :attr:`Q` (the cumulative trapezoid), built
+        without the square matrix."""
+        i = np.arange(self.n_nodes)[np.asarray(rows)]
+        j = np.arange(self.n_nodes)[None, :]
+        h = self.h
+        Q = np.where(j < i[:, None], h, 0.0)
+        Q[:, 0] = h / 2
+        Q[j == i[:, None]] = h / 2
+        Q[i == 0, 0] = 0.0
+        return Q
+
+    def _mapped_rule(self, f, end: float, nq: int | None, graded: bool = False,
+                     rows=None) -> np.ndarray:
+        """Rows i (all, or ``rows``): Gauss–Legendre on [0, x_i] (end = 0) or [x_i, 1]
+        (end = 1), interpolated.
 
         ``graded`` (end = 0 only): y = x_i (1 - t^2), t in [0, 1], dy = 2 x_i t dt.
         """
@@ -225,9 +254,9 @@ class Grid:
                 self._rules[key] = _shared_mapped_points(self.N, end, nq, graded)
             else:
                 self._rules[key] = readonly(_mapped_points(self.x, end, nq, graded))
-        Y, W, P = self._rules[key]
-        X = np.broadcast_to(self.x[:, None], Y.shape)
-        F = np.asarray(f(X, Y), dtype=float) * W  # (N+1, nq)
+        Y, W, P = (self._rows(a, rows) for a in self._rules[key])
+        X = np.broadcast_to(self._rows(self.x, rows)[:, None], Y.shape)
+        F = np.asarray(f(X, Y), dtype=float) * W  # (rows, nq)
         return np.einsum("iq,iqj->ij", F, P)
 
     def integral(self, v: np.ndarray) -> np.ndarray:

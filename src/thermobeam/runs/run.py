@@ -23,6 +23,7 @@ import numpy as np
 from thermobeam._core.loop import LOOPS, Loop
 from thermobeam._core.resources import closed_loop_bytes, layout_size, require_memory
 from thermobeam.design.control import (
+    LAW_ROWS,
     StateFeedback,
     c1bar_sufficient_bound,
     design_K,
@@ -365,7 +366,7 @@ def design_loop(scenario: Scenario, loop: str, plant: SemiDiscretePlant | None =
     # The kernels' integrals on this grid: shared by designs that differ in c1bar only.
     ikey = ("integrals", kkey, plant.grid.kind.value, plant.grid.N)
     if ikey not in cache:
-        cache[ikey] = kernel_integrals(plant, cache[kkey])
+        cache[ikey] = kernel_integrals(plant, cache[kkey], rows=LAW_ROWS)
     law = direct_state_feedback(plant, cache[kkey], K, d.c1bar, route=d.law_route,
                                 integrals=cache[ikey])
     block = rightmost_eigenvalue(law.A_cl[np.ix_(keep, keep)])

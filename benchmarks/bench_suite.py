@@ -48,6 +48,7 @@ def main(argv=None) -> int:
     counts = {kind: int(n)
               for n, kind in re.findall(r"(\d+) (passed|failed|skipped|errors?)", summary)}
     slowest = [ln for ln in lines if re.match(r"\s*\d+\.\d+s (call|setup|teardown)", ln)]
+    failures = [ln for ln in lines if ln.startswith(("FAILED ", "ERROR "))]
     figures = {"wall_s": wall, "cpu_s": cpu, **counts}
     print(f"exit status {out.returncode}; tests: "
           + ", ".join(f"{n} {k}" for k, n in counts.items()))
@@ -55,6 +56,10 @@ def main(argv=None) -> int:
         was = f"  (before {before[key]:.0f} s)" if key in before else ""
         print(f"{label:22s} {figures[key]:7.1f} s{was}")
     print(f"target: wall <= {TARGET_S:.0f} s: {'met' if wall <= TARGET_S else 'NOT met'}")
+    for ln in failures:
+        print("  " + ln)
+    if out.returncode and not failures:
+        print(out.stdout[-3000:] + out.stderr[-3000:])
     print("slowest:")
     for ln in slowest:
         print("  " + ln.strip())

@@ -141,12 +141,29 @@ def test_signals_are_deferred_to_the_end_of_a_critical_section(signum):
 
 
 def test_a_critical_section_defers_ctrl_c_in_library_use():
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
-    with pytest.raises(KeyboardInterrupt), critical_section():
-        os.kill(os.getpid(), signal.SIGINT)
-        time.sleep(0.05)
-        finished = True
-    assert finished and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    # Python's own handler, as in an interactive session (a suite started in the background
+    # inherits SIGINT ignored, which a critical section leaves as it is)
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt), critical_section():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+            finished = True
+        assert finished and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, inherited)
+
+
+def test_a_critical_section_leaves_an_ignored_ctrl_c_ignored():
+    inherited = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with critical_section():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN  # and nothing raised
+    finally:
+        signal.signal(signal.SIGINT, inherited)
 
 
 def test_prepare_output_refuses_bad_targets_and_creates_nothing(tmp_path):

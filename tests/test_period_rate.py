@@ -135,6 +135,23 @@ def test_observer_loop_with_both_signals_held_is_the_closed_form_to_1e_12():
     assert abs(old_rate(M, G, W, h) / observer_truth(h) - 1.0) > 1e-10
 
 
+@pytest.mark.parametrize("L", [L_, 1.5])
+def test_observer_loop_with_the_command_held_alone_is_the_closed_form(L):
+    # Measurements continuous: e' = (a - L) e on its own, and the map is
+    # [[e^{a h} - (b k / a)(e^{a h} - 1), *], [0, e^{(a - L) h}]], so the rate is the larger of
+    # the scalar hold's closed form and a - L (L = 3: the hold's; L = 1.5: a - L = -0.5)
+    lp = scalar_loop(L=L)
+    for h in PERIODS:
+        impl = Implementation(control_period=h)
+        assert lp._autonomous_error(impl) is not None
+        truth = max(scalar_truth(h), A_ - L)
+        assert lp.rate(impl) == pytest.approx(truth, rel=1e-12, abs=1e-14), h
+    # with the measurements sampled the error reads the held samples: no shortcut
+    for impl in (Implementation(control_period=0.1, measurement_period=0.1),
+                 Implementation(measurement_period=0.1)):
+        assert lp._autonomous_error(impl) is None
+
+
 def test_double_integrator_complex_pair_is_the_closed_form_to_1e_12():
     k1, k2 = 1.0, 0.2
     lp = double_integrator(k1, k2)
@@ -174,6 +191,17 @@ def first_order_slope(lp: LinearLoop, impl: Implementation) -> tuple[float, floa
     x, y, mu = X[:, i], Y[:, i], lam[i]
     c = mu * (y.conj() @ M @ x) / (2 * (y.conj() @ x))
     return float(mu.real), float((c - mu * mu / 2).real)
+
+
+def test_a_held_command_alone_rates_the_output_feedback_by_its_blocks(generic):
+    # The generic plant's observer loop with only its command held: the rate from the two
+    # blocks equals log(rho) / h of the whole one-period map (eigvals of the full map)
+    lp, _ = generic["output feedback, both held"]
+    for h in (1e-2, 1e-1):
+        impl = Implementation(control_period=h)
+        assert lp._autonomous_error(impl) is not None
+        rho = np.abs(np.linalg.eigvals(lp.one_period_map(impl))).max()
+        assert lp.rate(impl) == pytest.approx(np.log(rho) / h, rel=1e-9), h
 
 
 def test_rate_tends_to_the_continuous_rate_at_first_order(generic):

@@ -449,7 +449,34 @@ class LinearLoop:
         W, scale = self._sampled_generator(impl)
         return np.eye(W.shape[0]) + impl.period * (scale[:, None] * W / scale[None, :])
 
-    def _sampled_generator(self, impl: Implementation) -> tuple[np.ndarray, np.ndarray]:
+    def _autonomous_error(self, impl: Implementation) -> tuple[np.ndarray, float] | None:
+        """Where the observer error e evolves on its own under ``impl``: the other states of
+        ``z`` and the rate of e (the refined rightmost real part of its block of ``M``, d-off
+        states); None where it does not.
+
+        e is autonomous when no other state enters its rows of ``M`` and no held signal its
+        rows of ``G`` (checked on the assembled system, entry by entry: the command held
+        alone, the measurements continuous, on the design plant).  The one-period map is
+        then block triangular, ``Phi_h = [[Phi_11, *], [0, e^{M_ee h}]]``: its spectrum is
+        that of ``Phi_11``, the sampled loop without e, and ``e^{h eig(M_ee)}``.
+        """
+        key = ("autonomous error", _structure(impl))
+        if key not in self._cache:
+            s = self.system(impl)
+            e = np.zeros(s.M.shape[0], dtype=bool)
+            e[s.blocks["e"]] = True
+            split = None
+            if e.any() and not np.any(s.M[np.ix_(e, ~e)]) and not np.any(s.G[e]):
+                kept = np.zeros_like(e)
+                kept[s.keep] = True
+                Mee = s.M[np.ix_(e & kept, e & kept)]
+                r = rightmost_eigenvalues(Mee, 1, dense_limit=Mee.shape[0]).eigenvalues[0].real
+                split = (np.nonzero(~e)[0], float(r))
+            self._cache[key] = split
+        return self._cache[key]
+
+    def _sampled_generator(self, impl: Implementation, part: np.ndarray | None = None
+                           ) -> tuple[np.ndarray, np.ndarray]:
         """``W_h = (Phi_h - I) / h = phi1(h M) (M + G W)`` on the d-off states, with
         ``phi1(z) = (e^z - 1) / z``, computed without forming ``Phi_h - I``; returned balanced,
         as ``(T^-1 W_h T, t)`` with ``T = diag(t)``.
@@ -465,14 +492,20 @@ class LinearLoop:
         exosystem d is autonomous: its rows of ``M`` read only d and ``G`` does not reach it,
         so the d-off block of ``W_h`` is the sampled loop's on ``d = 0``).  ``M + G W`` is the
         loop with the held signals read continuously, the limit of ``W_h`` as h -> 0.
+        ``part`` (the states of :meth:`_autonomous_error`): the same for the loop on those
+        states of ``z`` alone.
         """
         if not impl.sampled:
             raise ParameterError("impl", "needs a control_period or a measurement_period")
         s = self.system(impl)
         h = impl.period
-        structure = _structure(impl)
+        structure = (_structure(impl), part is not None)  # a loop has at most one part
+        M, G, Wz, keep = s.M, s.G, s.W, s.keep
+        if part is not None:
+            M, G, Wz = M[np.ix_(part, part)], G[part], Wz[:, part]
+            keep = np.nonzero(np.isin(part, keep))[0]
         if ("balance", structure) not in self._cache:  # the same for every period
-            _, (t, _) = scipy.linalg.matrix_balance(s.M, permute=False, separate=True)
+            _, (t, _) = scipy.linalg.matrix_balance(M, permute=False, separate=True)
             self._cache[("balance", structure)] = t
         t = self._cache[("balance", structure)]
         # exp(X) = [[E, F], [0, I]] by blocks (thermobeam.numerics.exponential: a quarter of
@@ -480,8 +513,8 @@ class LinearLoop:
         # (degree 13, s >= 1) and 2 X takes s + 1, 2 X scales to the same X / 2^s, so
         # exp(2 h X) is the last exponential squared once, bit for bit what a new one gives.
         # (Unscaled, a new one may use another approximant: squaring would add error.)
-        A = s.M * (h / t[:, None]) * t[None, :]
-        B = (s.M + s.G @ s.W) * (h / t[:, None]) * t[None, :]
+        A = M * (h / t[:, None]) * t[None, :]
+        B = (M + G @ Wz) * (h / t[:, None]) * t[None, :]
         _, scaling = pade_degree_and_scaling(A, B)
         last = self._cache.get("exponential")  # one: a search keeps one structure
         if last is not None and last[0] == structure and h == last[1]:
@@ -493,7 +526,7 @@ class LinearLoop:
             E, F = block_exponential(A, B)
         self._cache["exponential"] = (structure, h, scaling, E, F)
         W = F / h
-        return W[np.ix_(s.keep, s.keep)], t[s.keep]
+        return W[np.ix_(keep, keep)], t[keep]
 
     def rate(self, impl: Implementation = Implementation()) -> float:
         """Exponential rate of the loop (1/time; negative: decaying): the refined rightmost real
@@ -504,7 +537,10 @@ class LinearLoop:
         :meth:`_sampled_generator`) that maximises ``|1 + h mu|``, refined by inverse iteration
         on ``W_h`` (kept if it converged and its residual is below 1e-8), with ``log|1 + h mu|``
         formed from ``2 Re mu + h |mu|^2`` (:func:`_log_abs_1p`).  Neither ``Phi_h`` nor
-        ``1 + h mu`` is formed: their rounding alone would cost eps / h in the rate.
+        ``1 + h mu`` is formed: their rounding alone would cost eps / h in the rate.  Where the
+        observer error evolves on its own (:meth:`_autonomous_error`: the command held alone),
+        the map is block triangular and the rate is the larger of the sampled loop's without
+        e and e's own.
 
         Parameters
         ----------
@@ -524,7 +560,8 @@ class LinearLoop:
 
         if impl.sampled:
             h = impl.period
-            W, _ = self._sampled_generator(impl)
+            split = self._autonomous_error(impl)
+            W, _ = self._sampled_generator(impl, None if split is None else split[0])
             mu = np.linalg.eigvals(W)
             # (|1 + h mu|^2 - 1) / h, increasing in |1 + h mu|, without the rounding of 1 + h mu
             # (which would tie every mu within eps / h in real part).
@@ -532,6 +569,8 @@ class LinearLoop:
             ref = refine_eigenvalue(W, mu0)
             r = _log_abs_1p(h * (ref.eigenvalue if ref.converged and ref.residual < 1e-8
                                  else mu0)) / h
+            if split is not None:
+                r = max(r, split[1])
         else:
             M = self.generator(impl)
             r = float(rightmost_eigenvalues(M, 1, dense_limit=M.shape[0]).eigenvalues[0].real)

@@ -9,10 +9,11 @@ Per run (``run_atlas`` into a fresh directory, the cluster's start-up included):
 time, the target, the longest task (loop and grid) and the sum of the tasks' times over the
 wall time (the parallelism reached), and the peak resident memory of this process and of its
 largest child (a Dask worker).  ``--parts``: on the nx = 160 loops, the time of one delay
-margin from the loop transfer (``delay_margin_nyquist``, Schur form included) for the state
-and the output feedback, and of the state feedback's delay cross-check (two simulations to
-t = 30, ``cross_check``).  Timings depend on the machine and its load (the load average is
-printed); nothing is asserted.
+margin from the loop transfer (``delay_margin_nyquist``, Schur form included) and of the
+search of h* with the command held alone (``max_period``, rtol 0.02; the output feedback's
+``max_control_only_period``) for the state and the output feedback, and of the state
+feedback's delay cross-check (two simulations to t = 30, ``cross_check``).  Timings depend
+on the machine and its load (the load average is printed); nothing is asserted.
 """
 
 from __future__ import annotations
@@ -46,21 +47,26 @@ def _atlas(run: str, workers: int) -> None:
 
 
 def _parts() -> None:
+    from thermobeam.robustness.atlas_task import _initial, atlas_loop
     from thermobeam.robustness.margins import (
         cross_check,
         delay_implementation,
         delay_margin_nyquist,
+        max_period,
     )
     from thermobeam.runs.scenario import load_preset
-    from thermobeam.studies.atlas import _initial, _loop
 
     sc = load_preset("paper")
     for name in ("state-feedback", "output-feedback"):
-        lp, _ = _loop(sc, name, 160, {})
+        lp, _ = atlas_loop(sc, name, 160)
         t0 = time.perf_counter()
         m = delay_margin_nyquist(lp, "input", points=1500)
         print(f"delay_margin_nyquist {name} nx 160 ({lp.generator().shape[0]} states): "
               f"{time.perf_counter() - t0:.1f} s (tau* {m.value:.4g})")
+        t0 = time.perf_counter()
+        h = max_period(lp, "control", rtol=0.02)
+        print(f"max_period (command held) {name} nx 160: {time.perf_counter() - t0:.1f} s "
+              f"({len(h.rates)} periods tried, h* {h.value:.4g})")
         if name == "state-feedback":
             t0 = time.perf_counter()
             c = cross_check(lp, lambda tau: delay_implementation("input", tau, 24), m.value,

@@ -65,24 +65,60 @@ def test_beta_at_one_decays_exactly_at_c1bar():
     assert b1 * np.exp(3.0 * tr.t) == pytest.approx(np.full(tr.t.size, b1[0]), rel=1e-9)
 
 
-@pytest.mark.parametrize("kind", ["chebyshev", "upwind"])
-def test_the_law_from_its_last_rows_equals_the_law_from_every_row(kind):
+@pytest.fixture(scope="module")
+def generic_kernels():
+    """The generic plant (every coupling non-zero: l, p, Upsilon too) with its solved kernels."""
+    from thermobeam.design.kernels import solve_controller_kernels
+    from thermobeam.examples.plants import generic_output_feedback_scenario
+
+    sy = generic_output_feedback_scenario().system
+    K = design_K(sy, poles=[-1.0, -2.0][: sy.n])
+    return sy, solve_controller_kernels(sy, K, nx=48), K
+
+
+@pytest.mark.parametrize("route", ["pde", "exact-boundary"])
+@pytest.mark.parametrize("kind, N", [("chebyshev", 20), ("upwind", 120)])
+def test_the_law_from_its_last_rows_equals_the_law_from_every_row(generic_kernels, kind, N,
+                                                                   route):
     # The law reads only beta(1): from kernel_integrals' LAW_ROWS it is the law from the whole
-    # matrices (to rounding: other matrix-product shapes), and T, formed when read, is
-    # transformation_rows, whose last row is the F_beta of the law's beta(1)
-    plant, ker, K = plant_and_kernels(kind=kind, N=32)
+    # matrices, and T, formed when read, is transformation_rows.  To rounding, amplified by the
+    # kernels' interpolation stencils: the kernels at a batch of points round by its layout
+    # (numpy's sums by their memory alignment), 3e-13 relative in the last row on Chebyshev
+    # N = 20 (bit for bit on N = 24 and on the upwind grid)
+    sy, ker, K = generic_kernels
+    plant = SemiDiscretePlant(sy, make_grid(kind, N))
     full = kernel_integrals(plant, ker)
     last = kernel_integrals(plant, ker, rows=LAW_ROWS)
-    assert all(np.array_equal(a[-1:], b) for a, b in zip(full, last, strict=True))
-    a = direct_state_feedback(plant, ker, K, c1bar=3.0, integrals=full)
-    b = direct_state_feedback(plant, ker, K, c1bar=3.0, integrals=last)
-    c = direct_state_feedback(plant, ker, K, c1bar=3.0)
-    scale = np.abs(a.F).max()
-    assert np.abs(a.F - b.F).max() <= 1e-14 * scale and np.array_equal(b.F, c.F)
+    assert full.rows is None and last.rows == LAW_ROWS
+    for a, b in ((full.Vk, last.Vk), (full.Vl, last.Vl), (full.Vp, last.Vp)):
+        scale = np.abs(b).max()
+        assert scale > 0 and np.abs(a[-1:] - b).max() <= 1e-11 * scale
+    a = direct_state_feedback(plant, ker, K, c1bar=3.0, route=route, integrals=full)
+    b = direct_state_feedback(plant, ker, K, c1bar=3.0, route=route, integrals=last)
+    c = direct_state_feedback(plant, ker, K, c1bar=3.0, route=route)
+    assert np.abs(a.F - b.F).max() <= 1e-11 * np.abs(a.F).max() and np.array_equal(b.F, c.F)
     T = transformation_rows(plant, ker)
     assert c._T is None and np.array_equal(c.T, T) and c.T is c.T and not c.T.flags.writeable
-    with pytest.raises(ParameterError, match="LAW_ROWS"):
-        direct_state_feedback(plant, ker, K, c1bar=3.0, integrals=tuple(V[:2] for V in full))
+
+
+def test_the_law_refuses_integrals_of_other_rows(generic_kernels):
+    sy, ker, K = generic_kernels
+    plant = SemiDiscretePlant(sy, make_grid("chebyshev", 20))
+    for bad in (kernel_integrals(plant, ker, rows=[3]), kernel_integrals(plant, ker, rows=[0, -1]),
+                tuple(kernel_integrals(plant, ker).Vk for _ in range(3))):
+        with pytest.raises(ParameterError, match="LAW_ROWS"):
+            direct_state_feedback(plant, ker, K, c1bar=3.0, integrals=bad)
+
+
+def test_a_law_whose_transformation_would_not_fit_is_refused_before_any_work(monkeypatch):
+    # T (read by the results) needs the integrals on every row; on a large upwind grid they
+    # do not fit a 100 MiB limit: refused at the design, not after a simulation
+    from thermobeam.errors import ResourceError
+
+    plant, ker, K = plant_and_kernels(kind="upwind", N=20000)
+    monkeypatch.setenv("THERMOBEAM_MEMORY_LIMIT", "100M")
+    with pytest.raises(ResourceError, match="transformation T"):
+        direct_state_feedback(plant, ker, K, c1bar=3.0)
 
 
 def test_design_errors():

@@ -152,6 +152,32 @@ def test_observer_loop_with_the_command_held_alone_is_the_closed_form(L):
         assert lp._autonomous_error(impl) is None
 
 
+def test_no_block_shortcut_where_the_error_is_driven():
+    # Each of the two conditions on its own: (i) a predictor hold of sampled measurements
+    # feeds its held innovation into e' while e's rows of M read nothing else (with the rule
+    # on M alone the rate would be +1.0 instead of about -1.0); (ii) a plant other than the
+    # design's puts (A - A_p) S into e' while no held signal enters e (with the rule on G alone
+    # 0.553 instead of 1.446).  Both must take the whole map, equal to its closed form.
+    pred = scalar_loop(L=L_).with_options(measurement_hold="predictor")
+    impl = Implementation(measurement_period=0.1)
+    s = pred.system(impl)
+    e = np.zeros(s.M.shape[0], dtype=bool)
+    e[s.blocks["e"]] = True
+    assert not np.any(s.M[np.ix_(e, ~e)]) and np.any(s.G[e])
+    assert pred._autonomous_error(impl) is None
+    other = scalar_loop(L=L_).with_plant(np.array([[2.5]]), ONE)
+    impl = Implementation(control_period=0.1)
+    s = other.system(impl)
+    assert np.any(s.M[np.ix_(e, ~e)]) and not np.any(s.G[e])
+    assert other._autonomous_error(impl) is None
+    # the whole map of (ii) from its equations: x' = 2.5 x + U, e' = (a - L) e + (a - 2.5) x,
+    # U = -k (x + e)(t_k) held
+    M = np.array([[2.5, 0.0], [A_ - 2.5, A_ - L_]])
+    G = np.array([[1.0], [0.0]])
+    W = np.array([[-K_, -K_]])
+    assert other.rate(impl) == pytest.approx(old_rate(M, G, W, 0.1), rel=1e-9)
+
+
 def test_double_integrator_complex_pair_is_the_closed_form_to_1e_12():
     k1, k2 = 1.0, 0.2
     lp = double_integrator(k1, k2)

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from thermobeam._core.readonly import readonly
+from thermobeam._core.resources import grid_volterra_bytes, require_memory
 from thermobeam._core.validation import instance, integer, one_of, real, real_array
 from thermobeam.design.kernels import solve_controller_kernels
 from thermobeam.design.kernels.controller import DEFAULT_ORDER, NX_MAX, nx_minimum
@@ -195,12 +196,10 @@ def transformation_rows(plant: SemiDiscretePlant, kernels) -> np.ndarray:
     return _rows(_plant(plant), kernels, kernel_integrals(plant, kernels))
 
 
-def _rows(plant: SemiDiscretePlant, kernels, integrals: tuple[np.ndarray, ...],
-          rows=None) -> np.ndarray:
-    """:func:`transformation_rows` from the kernels' integral matrices: every row, or the
-    node indices ``rows`` (``integrals`` then of those rows, :func:`kernel_integrals`)."""
-    Vk, Vl, Vp = integrals
-    sel = slice(None) if rows is None else np.asarray(rows)
+def _rows(plant: SemiDiscretePlant, kernels, integrals: KernelIntegrals) -> np.ndarray:
+    """:func:`transformation_rows` from the kernels' integral matrices, at their rows."""
+    Vk, Vl, Vp = integrals.Vk, integrals.Vl, integrals.Vp
+    sel = slice(None) if integrals.rows is None else np.asarray(integrals.rows, dtype=int)
     x = plant.grid.x[sel]
     gam = np.asarray(kernels.gamma(x)).reshape(x.size, -1)
     ups = np.asarray(kernels.Upsilon(x)).reshape(x.size, -1)
@@ -210,6 +209,18 @@ def _rows(plant: SemiDiscretePlant, kernels, integrals: tuple[np.ndarray, ...],
 
 #: The rows of the kernels' integrals that the law (U-dir) reads: beta(1), the last node.
 LAW_ROWS = (-1,)
+
+
+@dataclass(frozen=True)
+class KernelIntegrals:
+    """The kernels' integral matrices on a plant's grid (:func:`kernel_integrals`), read-only:
+    ``Vk`` of ``v -> int_0^x k v``, ``Vl`` of ``int_0^x l v``, ``Vp`` of ``int_0^1 p v``, at
+    the node indices ``rows`` (None: every row)."""
+
+    rows: tuple[int, ...] | None
+    Vk: np.ndarray
+    Vl: np.ndarray
+    Vp: np.ndarray
 
 
 @dataclass
@@ -229,7 +240,8 @@ class StateFeedback:
 
     @property
     def T(self) -> np.ndarray:
-        """beta at every node as a map of S (:func:`transformation_rows`), read-only."""
+        """beta at every node as a map of S (:func:`transformation_rows`, the kernels'
+        integrals on every row, formed on the first read and kept), read-only."""
         if self._T is None:
             self._T = readonly(transformation_rows(self.plant, self.kernels))
         return self._T
@@ -268,8 +280,7 @@ def _check_kernels(plant: SemiDiscretePlant, kernels: Any, K: np.ndarray) -> Non
                              f"({np.ravel(Kk).tolist()})", K.tolist())
 
 
-def kernel_integrals(plant: SemiDiscretePlant, kernels, rows=None
-                     ) -> tuple[np.ndarray, ...]:
+def kernel_integrals(plant: SemiDiscretePlant, kernels, rows=None) -> KernelIntegrals:
     """The kernels' integral matrices on the plant's grid, read-only: ``v -> int_0^x k v``,
     ``int_0^x l v`` (``grid.volterra_lower``) and ``int_0^1 p v`` (``grid.split_integral``),
     (N + 1, N + 1) each, or only their rows ``rows`` (:data:`LAW_ROWS`: what the law
@@ -287,12 +298,15 @@ def kernel_integrals(plant: SemiDiscretePlant, kernels, rows=None
 
     Returns
     -------
-    tuple of numpy.ndarray
-        ``(Vk, Vl, Vp)``.
+    KernelIntegrals
+        ``Vk``, ``Vl``, ``Vp`` and their ``rows``.
     """
     g = _plant(plant).grid
-    return readonly((g.volterra_lower(kernels.k, rows=rows), g.volterra_lower(kernels.l, rows=rows),
-                     g.split_integral(kernels.p, rows=rows)))
+    if rows is not None:
+        rows = tuple(int(i) for i in np.asarray(rows, dtype=int).ravel())
+    return KernelIntegrals(rows, *readonly((g.volterra_lower(kernels.k, rows=rows),
+                                            g.volterra_lower(kernels.l, rows=rows),
+                                            g.split_integral(kernels.p, rows=rows))))
 
 
 def direct_state_feedback(plant: SemiDiscretePlant, kernels, K: np.ndarray, c1bar: float,
@@ -318,7 +332,7 @@ def direct_state_feedback(plant: SemiDiscretePlant, kernels, K: np.ndarray, c1ba
         The target system's damping c1bar > 0 (eq:beta1).
     route : str, default "pde"
         ``"pde"`` or ``"exact-boundary"`` (module docstring).
-    integrals : tuple of numpy.ndarray, optional
+    integrals : KernelIntegrals, optional
         :func:`kernel_integrals` of these kernels on this plant's grid, to reuse: every row,
         or their :data:`LAW_ROWS`; None: their :data:`LAW_ROWS` computed here.
 
@@ -332,15 +346,21 @@ def direct_state_feedback(plant: SemiDiscretePlant, kernels, K: np.ndarray, c1ba
     c1bar = real("c1bar", c1bar, positive=True)
     one_of("route", route, ROUTES)
     _check_kernels(plant, kernels, K)
-    n = plant.grid.n_nodes
-    if integrals is None:  # the last rows, for (U-dir); T is formed when read
+    g = plant.grid
+    n = g.n_nodes
+    # T, formed when read, needs the integrals on every row: refused now, before any work,
+    # where they would not fit (the upwind grid's square matrices)
+    require_memory(f"the transformation T ({n} x {n} kernel matrices)",
+                   grid_volterra_bytes(g.N))
+    if integrals is None:  # the last rows, for (U-dir)
         integrals = kernel_integrals(plant, kernels, rows=LAW_ROWS)
-    elif len(integrals) != 3 or any(np.shape(V) not in ((n, n), (len(LAW_ROWS), n))
-                                    for V in integrals):
+    elif (not isinstance(integrals, KernelIntegrals) or integrals.rows not in (None, LAW_ROWS)
+          or any(np.shape(V) != (n if integrals.rows is None else len(LAW_ROWS), n)
+                 for V in (integrals.Vk, integrals.Vl, integrals.Vp))):
         raise ParameterError("integrals", "must be kernel_integrals(plant, kernels) of this "
                              "plant's grid, every row or its LAW_ROWS")
-    Fb = _rows(plant, kernels, tuple(V[-1:] for V in integrals), rows=LAW_ROWS)[-1]
-    g = plant.grid
+    last = KernelIntegrals(LAW_ROWS, integrals.Vk[-1:], integrals.Vl[-1:], integrals.Vp[-1:])
+    Fb = _rows(plant, kernels, last)[-1]
     if route == "exact-boundary":
         gain = float(Fb @ plant.B[:, 0])
         if abs(gain) < 1e-12 * max(1.0, np.abs(Fb).max()):
@@ -349,7 +369,7 @@ def direct_state_feedback(plant: SemiDiscretePlant, kernels, K: np.ndarray, c1ba
     else:
         if sy.q0 == 0:
             raise ParameterError("q0", "must be non-zero: U reaches beta(1) only through q0 z")
-        wk, wl, wp = (V[-1] for V in integrals)
+        wk, wl, wp = (V[-1] for V in (last.Vk, last.Vl, last.Vp))
         one = np.array([1.0])
         gam1 = np.asarray(kernels.gamma(one)).reshape(-1)
         ups1 = np.asarray(kernels.Upsilon(one)).reshape(-1)

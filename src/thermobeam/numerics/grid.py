@@ -217,20 +217,21 @@ class Grid:
 
     @staticmethod
     def _rows(a: np.ndarray, rows) -> np.ndarray:
-        return a if rows is None else a[np.asarray(rows)]
+        """``a`` (first axis: the nodes) at the node indices ``rows``; None: all of it."""
+        return a if rows is None else a[np.asarray(rows, dtype=int)]
 
     def _node_pairs(self, what: str, rows) -> tuple[np.ndarray, np.ndarray]:
         """(x_i, x_j) for the rows i (all: memory-guarded) and every node j."""
         if rows is None:
             self._require_square(what)
             return np.meshgrid(self.x, self.x, indexing="ij")
-        xi = self.x[np.asarray(rows)]
+        xi = self.x[np.asarray(rows, dtype=int)]
         return np.meshgrid(xi, self.x, indexing="ij")
 
     def _trapezoid_rows(self, rows) -> np.ndarray:
         """The rows ``rows`` of the upwind grid's :attr:`Q` (the cumulative trapezoid), built
         without the square matrix."""
-        i = np.arange(self.n_nodes)[np.asarray(rows)]
+        i = np.arange(self.n_nodes)[np.asarray(rows, dtype=int)]
         j = np.arange(self.n_nodes)[None, :]
         h = self.h
         Q = np.where(j < i[:, None], h, 0.0)

@@ -451,8 +451,9 @@ class LinearLoop:
 
     def _autonomous_error(self, impl: Implementation) -> tuple[np.ndarray, float] | None:
         """Where the observer error e evolves on its own under ``impl``: the other states of
-        ``z`` and the rate of e (the refined rightmost real part of its block of ``M``, d-off
-        states); None where it does not.
+        ``z`` and the rate of e (the refined rightmost real part of its block of ``M``, on
+        e's kept states: all of them, the estimate's error of d included); None where it does
+        not.
 
         e is autonomous when no other state enters its rows of ``M`` and no held signal its
         rows of ``G`` (checked on the assembled system, entry by entry: the command held

@@ -421,12 +421,12 @@ def test_a_driver_killed_inside_a_write_resumes_to_the_uninterrupted_store(
 
 # --- signals with Dask ------------------------------------------------------------------------
 
-def _stopped(argv, signum, cwd, ready, after: float = 0.0):
-    """Start ``thermobeam argv``, wait for ``ready(stderr line)``, wait ``after`` s more, send
-    ``signum``; (exit status, seconds from the signal to the exit, all of stderr after the
-    signal, workers' lines included)."""
+def _stopped(argv, signum, cwd, ready, after: float = 0.0, pause: str = "campaign-batch"):
+    """Start ``thermobeam argv`` (its test hook ``pause``: a line there, 0.01 s), wait for
+    ``ready(stderr line)``, wait ``after`` s more, send ``signum``; (exit status, seconds from
+    the signal to the exit, all of stderr after the signal, workers' lines included)."""
     env = {**os.environ, **WORKER_ENV, "PYTHONUNBUFFERED": "1",
-           "THERMOBEAM_TEST_PAUSE_AT": "campaign-batch:0.01"}
+           "THERMOBEAM_TEST_PAUSE_AT": f"{pause}:0.01"}
     proc = subprocess.Popen([sys.executable, "-m", "thermobeam", *argv], cwd=cwd, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
@@ -474,10 +474,12 @@ def test_a_campaign_on_its_local_cluster_stops_within_2_s_saying_what_it_kept(tm
 
 
 def test_an_atlas_on_its_local_cluster_stops_within_2_s_without_tracebacks(tmp_path):
-    # signalled while its two workers compute the quick atlas's tasks
+    # signalled while its two workers compute the quick atlas's tasks: 2 s after the first
+    # are submitted (each takes longer)
     status, seconds, err = _stopped(
         ["atlas", "--quick", "--out", "atlas", "--workers", "2"], signal.SIGTERM, tmp_path,
-        None, after=12.0)
+        lambda line: "thermobeam: test pause at campaign-running" in line,  # after the bar
+        after=2.0, pause="campaign-running")
     print(f"atlas SIGTERM: {seconds:.2f} s from the signal to the exit")
     assert status == 143 and seconds < 5.0
     lines = [ln for ln in err.splitlines()  # without its progress lines and bar

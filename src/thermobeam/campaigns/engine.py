@@ -1822,6 +1822,7 @@ def _execute(client: Any, todo: Sequence[Case] | _LazyTodo, store: CampaignStore
     last_write = time.monotonic()
     try:
         submit()
+        pause_point("campaign-running")  # test hook: the first cases are on the workers
         while inflight or rows:
             # Block for results only when nothing waits to be written; else poll, so that
             # finished cases reach the store within WRITE_INTERVAL_S.

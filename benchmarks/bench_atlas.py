@@ -4,6 +4,7 @@ atlas and ``--quick`` each within 2 minutes on 2 cores), and of its two costlies
 Usage::
 
     python benchmarks/bench_atlas.py [--runs quick default] [--workers 2] [--parts]
+    python benchmarks/bench_atlas.py --parts --runs     # the parts alone
 
 Per run (``run_atlas`` into a fresh directory, the cluster's start-up included): the wall
 time, the target, the longest task (loop and grid) and the sum of the tasks' times over the
@@ -78,7 +79,8 @@ def _parts() -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", nargs="+", choices=tuple(TARGETS_S), default=["quick"])
+    ap.add_argument("--runs", nargs="*", choices=tuple(TARGETS_S), default=["quick"],
+                    help="the atlases to run (none: only --parts)")
     ap.add_argument("--workers", type=int, nargs="+", default=[2])
     ap.add_argument("--parts", action="store_true")
     args = ap.parse_args()

@@ -5,6 +5,7 @@ Usage::
 
     python benchmarks/bench_atlas.py [--runs quick default] [--workers 2] [--parts]
     python benchmarks/bench_atlas.py --parts --runs     # the parts alone
+    python benchmarks/bench_atlas.py ... --save now.json [--compare before.json]
 
 Per run (``run_atlas`` into a fresh directory, the cluster's start-up included): the wall
 time, the target, the longest task (loop and grid) and the sum of the tasks' times over the
@@ -14,7 +15,9 @@ margin from the loop transfer (``delay_margin_nyquist``, Schur form included) an
 search of h* with the command held alone (``max_period``, rtol 0.02; the output feedback's
 ``max_control_only_period``) for the state and the output feedback, and of the state
 feedback's delay cross-check (two simulations to t = 30, ``cross_check``).  Timings depend
-on the machine and its load (the load average is printed); nothing is asserted.
+on the machine and its load (the load average is printed); nothing is asserted.  ``--save``
+writes the figures to a JSON file, ``--compare`` prints an earlier one's (another commit's)
+beside them.
 """
 
 from __future__ import annotations
@@ -26,10 +29,12 @@ import tempfile
 import time
 from pathlib import Path
 
+from _figures import add_arguments, beside, earlier, save
+
 TARGETS_S = {"quick": 120.0, "default": 120.0}
 
 
-def _atlas(run: str, workers: int) -> None:
+def _atlas(run: str, workers: int, figures: dict, before: dict) -> None:
     from thermobeam.runs.scenario import load_preset
     from thermobeam.studies.atlas import AtlasSettings, run_atlas
 
@@ -42,12 +47,15 @@ def _atlas(run: str, workers: int) -> None:
              for nx, s in zip(atlas["grids"], e["task_seconds"], strict=True)}
     (name, nx), longest = max(tasks.items(), key=lambda kv: kv[1])
     target = TARGETS_S[run]
-    print(f"atlas {run:7s} workers {workers}: {wall:7.1f} s (target {target:.0f} s: "
-          f"{'met' if wall <= target else 'NOT met'}); {len(tasks)} tasks, longest {name} "
-          f"nx {nx} {longest:.1f} s; parallelism {sum(tasks.values()) / wall:.2f}")
+    key = f"atlas {run} workers {workers}"
+    figures[f"{key} wall_s"], figures[f"{key} tasks_s"] = wall, sum(tasks.values())
+    print(f"atlas {run:7s} workers {workers}: {wall:7.1f} s{beside(before, key + ' wall_s', '.1f')}"
+          f" (target {target:.0f} s: {'met' if wall <= target else 'NOT met'}); {len(tasks)} "
+          f"tasks, {sum(tasks.values()):.0f} s in all{beside(before, key + ' tasks_s', '.0f')}, "
+          f"longest {name} nx {nx} {longest:.1f} s; parallelism {sum(tasks.values()) / wall:.2f}")
 
 
-def _parts() -> None:
+def _parts(figures: dict, before: dict) -> None:
     from thermobeam.robustness.atlas_task import _initial, atlas_loop
     from thermobeam.robustness.margins import (
         cross_check,
@@ -62,19 +70,24 @@ def _parts() -> None:
         lp, _ = atlas_loop(sc, name, 160)
         t0 = time.perf_counter()
         m = delay_margin_nyquist(lp, "input", points=1500)
-        print(f"delay_margin_nyquist {name} nx 160 ({lp.generator().shape[0]} states): "
-              f"{time.perf_counter() - t0:.1f} s (tau* {m.value:.4g})")
+        key = f"delay_margin_nyquist {name} nx 160"
+        figures[key] = time.perf_counter() - t0
+        print(f"{key} ({lp.generator().shape[0]} states): {figures[key]:.1f} s"
+              f"{beside(before, key, '.1f')} (tau* {m.value:.4g})")
         t0 = time.perf_counter()
         h = max_period(lp, "control", rtol=0.02)
-        print(f"max_period (command held) {name} nx 160: {time.perf_counter() - t0:.1f} s "
-              f"({len(h.rates)} periods tried, h* {h.value:.4g})")
+        key = f"max_period (command held) {name} nx 160"
+        figures[key] = time.perf_counter() - t0
+        print(f"{key}: {figures[key]:.1f} s{beside(before, key, '.1f')} ({len(h.rates)} periods "
+              f"tried, h* {h.value:.4g})")
         if name == "state-feedback":
             t0 = time.perf_counter()
             c = cross_check(lp, lambda tau: delay_implementation("input", tau, 24), m.value,
                             _initial(lp), 30.0)
-            print(f"cross_check input delay {name} nx 160 (two simulations to t = 30): "
-                  f"{time.perf_counter() - t0:.1f} s (rates {c.below_rate:.3f}, "
-                  f"{c.above_rate:.3f})")
+            key = f"cross_check input delay {name} nx 160"
+            figures[key] = time.perf_counter() - t0
+            print(f"{key} (two simulations to t = 30): {figures[key]:.1f} s"
+                  f"{beside(before, key, '.1f')} (rates {c.below_rate:.3f}, {c.above_rate:.3f})")
 
 
 def main() -> None:
@@ -83,16 +96,19 @@ def main() -> None:
                     help="the atlases to run (none: only --parts)")
     ap.add_argument("--workers", type=int, nargs="+", default=[2])
     ap.add_argument("--parts", action="store_true")
+    add_arguments(ap)
     args = ap.parse_args()
+    before, figures = earlier(args), {}
     print(f"load average at start: {os.getloadavg()[0]:.2f} ({os.cpu_count()} CPUs)")
     if args.parts:
-        _parts()
+        _parts(figures, before)
     for run in args.runs:
         for w in args.workers:
-            _atlas(run, w)
+            _atlas(run, w, figures, before)
     me = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     print(f"peak resident memory: this process {me:.0f} MB, largest child {kids:.0f} MB")
+    save(args, figures)
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/bench_campaign.py [--quick] [--workers 1 2]
+    python benchmarks/bench_campaign.py [--quick] [--workers 1 2] [--save F] [--compare F]
 
 Two campaigns on the paper's blade (preset ``paper``), each run once per worker count on a
 fresh local cluster (``run_campaign(..., workers=N)``, one thread and one BLAS thread per
@@ -21,12 +21,14 @@ Figures per run: the wall time of ``run_campaign`` (cluster start-up and the wor
 imports included), the cases' own span (first ``started_at`` to last ``finished_at`` in the
 store, which leaves out the start-up), the mean wall and CPU times of a case on its worker
 (equal CPU times for 1 and 2 workers with a longer wall time mean the workers waited for a
-core: the machine had fewer free cores than workers), the parallelism actually reached (the
-sum of the cases' wall times over the span: about the number of workers when the driver keeps
-them busy), and two rates, cases per minute over the wall time and over the span; the
-speed-up is the ratio of the span rates of N and 1 workers (of the first worker count
-given).  Timings depend on the machine and its load (the load average is printed); nothing
-is asserted.
+core: the machine had fewer free cores than workers), the parallelism actually reached (the sum
+of the cases' wall times over the span: about the number of workers when the driver keeps them
+busy), and two rates, cases per minute over the wall time and over the span; the speed-up is
+the ratio of the span rates of N and 1 workers (of the first worker count given).  The spectrum
+campaign on 2 workers is printed against its target (1000 cases per minute over the wall time;
+not with ``--quick``, whose 40 cases are mostly start-up); ``--compare`` prints an earlier
+``--save``'s (another commit's) rates on a line below each.  Timings depend on the machine and
+its load (the load average is printed); nothing is asserted.
 
 ``--build N`` times instead what happens before any case runs, for specs of N cases (default
 1,000,000, the most a campaign takes) on a general two-state system (nx 12), ``simulate`` cases
@@ -56,6 +58,7 @@ from pathlib import Path
 
 import numpy as np
 import xarray as xr
+from _figures import add_arguments, earlier, save
 
 from thermobeam.campaigns import engine as campaign
 from thermobeam.campaigns.engine import _layout, build_cases, parse_spec, run_campaign
@@ -89,6 +92,10 @@ loop = "output-feedback"
 key = "initial.X0"
 scale = {factors}
 """
+
+
+#: Spectrum cases per minute (over the wall time) on 2 workers.
+TARGET_SPECTRUM_PER_MIN = 1000.0
 
 
 def campaigns(quick: bool) -> list[tuple[str, str]]:
@@ -223,7 +230,9 @@ def main() -> None:
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--build", type=int, nargs="?", const=1_000_000, metavar="N",
                         help="time building the cases of a spec of N cases instead")
+    add_arguments(parser)
     args = parser.parse_args()
+    before, figures = earlier(args), {}
     if args.build:
         build(args.build)
         return
@@ -245,7 +254,19 @@ def main() -> None:
                       f"{r['span']:7.1f} {r['case']:6.2f} {r['cpu']:6.2f} {r['parallel']:8.2f} "
                       f"{r['rate_wall']:9.1f} {r['rate_span']:9.1f} "
                       f"{r['rate_span'] / base:7.2f}x{note}", flush=True)
+                key = f"{label} workers {workers}"
+                figures[key] = r
+                b = before.get(key)
+                if b:
+                    print(f"{'  before':44s} {workers:7d} {b['cases']:5d} {b['wall']:7.1f} "
+                          f"{b['span']:7.1f} {b['case']:6.2f} {b['cpu']:6.2f} "
+                          f"{b['parallel']:8.2f} {b['rate_wall']:9.1f} {b['rate_span']:9.1f}")
+                if k == 0 and workers == 2 and not args.quick:  # --quick: start-up dominates
+                    met = r["rate_wall"] >= TARGET_SPECTRUM_PER_MIN
+                    print(f"  target >= {TARGET_SPECTRUM_PER_MIN:.0f} spectrum cases per minute "
+                          f"on 2 workers: {'met' if met else 'NOT met'}")
     print(f"# load average {os.getloadavg()[0]:.1f} at the end")
+    save(args, figures)
 
 
 if __name__ == "__main__":

@@ -20,12 +20,11 @@ from __future__ import annotations
 
 import argparse
 import cProfile
-import json
 import pstats
 import time
-from pathlib import Path
 
 import numpy as np
+from _figures import add_arguments, earlier, save
 
 import thermobeam as tb
 from thermobeam.runs.run import design_loop
@@ -76,10 +75,9 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--loops", nargs="+", default=list(LOOPS), choices=LOOPS)
     ap.add_argument("--points", type=int, default=6)
-    ap.add_argument("--save", type=Path, help="write the figures to this JSON file")
-    ap.add_argument("--compare", type=Path, help="an earlier --save, printed beside")
+    add_arguments(ap)
     args = ap.parse_args(argv)
-    before = json.loads(args.compare.read_text()) if args.compare else {}
+    before = earlier(args)
     figures = {}
     for loop in args.loops:
         f = figures[loop] = measure(loop, args.points)
@@ -94,8 +92,7 @@ def main(argv=None) -> None:
         for part, s in f["parts_s"].items():
             print(f"  {part:36s} {s:9.3f}" + (f" {b['parts_s'][part]:10.3f}" if b else ""))
         print(f"{'target met':38s} {'yes' if f['fastest_s'] <= TARGET_S else 'no':>9}")
-    if args.save:
-        args.save.write_text(json.dumps(figures, indent=2) + "\n")
+    save(args, figures)
 
 
 if __name__ == "__main__":

@@ -21,13 +21,14 @@ commit's) beside them.  Multi-threaded BLAS on a loaded machine makes the number
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from _figures import add_arguments, earlier, save
 
 TARGET_IN_PROCESS_S = 10.0
 TARGET_COLD_BEYOND_IMPORTS_S = 2.0
@@ -48,12 +49,11 @@ def main() -> int:
     ap.add_argument("--out", help="keep the output here (default: a temporary directory)")
     ap.add_argument("--cold", type=int, default=0, metavar="N",
                     help="also run the command N times cold from the shell")
-    ap.add_argument("--save", type=Path, help="write the figures to this JSON file")
-    ap.add_argument("--compare", type=Path, help="an earlier --save, printed beside")
+    add_arguments(ap)
     args = ap.parse_args()
     if args.repeats < 1 or args.cold < 0:
         ap.error("--repeats must be >= 1 and --cold >= 0")
-    before = json.loads(args.compare.read_text()) if args.compare else {}
+    before = earlier(args)
 
     def line(label: str, key: str, value: float, target: float) -> None:
         was = f", before {before[key]:.2f} s" if key in before else ""
@@ -107,8 +107,7 @@ def main() -> int:
             total = time.perf_counter() - t0
         print(f"with the design study ({len(rep.summary.study.rows)} cases): {total:.2f} s, "
               f"of which the study {rep.summary.timing.study_s:.2f} s")
-    if args.save:
-        args.save.write_text(json.dumps(figures, indent=2) + "\n")
+    save(args, figures)
     return 0
 
 

@@ -15,7 +15,6 @@ figures (2-5x when other jobs run).
 from __future__ import annotations
 
 import argparse
-import json
 import re
 import resource
 import subprocess
@@ -23,16 +22,17 @@ import sys
 import time
 from pathlib import Path
 
+from _figures import add_arguments, earlier, save
+
 TARGET_S = 120.0
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--save", type=Path, help="write the figures to this JSON file")
-    ap.add_argument("--compare", type=Path, help="an earlier --save, printed beside")
+    add_arguments(ap)
     args = ap.parse_args(argv)
-    before = json.loads(args.compare.read_text()) if args.compare else {}
+    before = earlier(args)
     t0 = time.perf_counter()
     out = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                           "--durations=15"], cwd=ROOT, capture_output=True, text=True)
@@ -63,8 +63,7 @@ def main(argv=None) -> int:
     print("slowest:")
     for ln in slowest:
         print("  " + ln.strip())
-    if args.save:
-        args.save.write_text(json.dumps(figures, indent=2) + "\n")
+    save(args, figures)
     return out.returncode
 
 

@@ -100,6 +100,58 @@ def test_output_feedback_delay_margins_by_two_methods_agree():
         delay_margin_nyquist(lp, "measurement").value, rel=1e-9)
 
 
+@pytest.mark.parametrize("moved, status", [(1e-4, "found"), (0.05, "unresolved"),
+                                           (None, "unresolved")])
+def test_a_nyquist_margin_whose_crossings_move_with_rounding_is_unresolved(monkeypatch, moved,
+                                                                         status):
+    # The scalar observer loop's orderings round alike; here the scans of the second and
+    # third Schur forms find every crossing's tau larger by moved / 2 and moved (None: no
+    # crossing at all): a spread of 1e-4 is resolved (the value is the own order's), 5 % or a
+    # missing crossing is not
+    import thermobeam.robustness.margins as margins
+
+    lp = scalar_loop(L=3.0)
+    own = delay_margin_nyquist(lp, "input", orderings=1)
+    scan = margins._nyquist_scan
+    forms = [lp.schur(order)[0] for order in range(3)]
+
+    def moved_scan(T, *args):
+        order = next(i for i, f in enumerate(forms) if f is T)
+        if order and moved is None:
+            return []
+        return [(w, t * (1.0 + (moved or 0.0) * order / 2)) for w, t in scan(T, *args)]
+
+    monkeypatch.setattr(margins, "_nyquist_scan", moved_scan)
+    m = delay_margin_nyquist(lp, "input")
+    assert own.status == "found" and m.status == status
+    if status == "found":
+        assert (m.value, m.frequency, m.crossings) == (own.value, own.frequency, own.crossings)
+        assert m.lower == own.value and m.upper == pytest.approx(own.value * (1 + 1e-4))
+    else:
+        assert m.value is None and m.to_json() == {"unresolved": [m.lower, m.upper]}
+        assert m.crossings == own.crossings and not grid_agreement((1, 2), m, m).converged
+        if moved:
+            assert m.upper == pytest.approx(own.value * 1.05)
+
+
+def test_the_blades_output_feedback_delay_margin_moves_with_rounding():
+    # nx 72 (its smallest stable grid here): the loop transfer's crossings lie where its gain
+    # is far above 1, and three factorisations of one loop (its states permuted) give margins
+    # 4 % apart, so no value is reported; the state feedback's agree to 4e-4 (measured)
+    import thermobeam as tb
+    from thermobeam.robustness.atlas_task import atlas_loop
+
+    sc = tb.load_preset("paper")
+    of, _ = atlas_loop(sc, "output-feedback", 72)
+    m = delay_margin_nyquist(of, "input", points=1500)
+    assert m.status == "unresolved" and (m.upper - m.lower) / m.lower > 0.01
+    one = delay_margin_nyquist(of, "input", points=1500, orderings=1)
+    assert one.status == "found" and m.lower <= one.value <= m.upper
+    sf, _ = atlas_loop(sc, "state-feedback", 72)
+    m = delay_margin_nyquist(sf, "input", points=1500)
+    assert m.status == "found" and (m.upper - m.lower) / m.lower < 1e-3
+
+
 def test_delay_line_converges_spectrally_in_its_nodes():
     lp = scalar_loop()
     exact_rate_at = 0.5  # below tau*: compare the rates on three delay grids

@@ -421,14 +421,31 @@ class LinearLoop:
         s = self.system(impl)
         return s.M[np.ix_(s.keep, s.keep)]
 
-    def schur(self) -> tuple[np.ndarray, np.ndarray]:
+    def schur(self, order: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """The complex Schur form ``(T, Z)``, ``M = Z T Z^H``, of the ideal loop's generator
-        on its d-off states (computed once per loop: the delay margins of every channel
-        evaluate their loop transfer from it)."""
-        if "schur" not in self._cache:
-            self._cache["schur"] = scipy.linalg.schur(
-                self.generator().astype(complex), output="complex")
-        return self._cache["schur"]
+        on its d-off states (computed once per loop and order: the delay margins of every
+        channel evaluate their loop transfer from it).
+
+        Parameters
+        ----------
+        order : int, default 0
+            0: the factorisation of ``M`` itself; k >= 1: of ``M`` with its states in the
+            permutation of seed k, ``Z``'s rows put back in the states' order (the same
+            ``M = Z T Z^H``, rounded differently).
+        """
+        order = integer("order", order, minimum=0)
+        key = ("schur", order)
+        if key not in self._cache:
+            M = self.generator().astype(complex)
+            if order == 0:
+                self._cache[key] = scipy.linalg.schur(M, output="complex")
+            else:
+                p = np.random.default_rng(order).permutation(M.shape[0])
+                T, Zp = scipy.linalg.schur(M[np.ix_(p, p)], output="complex")
+                Z = np.empty_like(Zp)
+                Z[p] = Zp  # M[p][:, p] = Zp T Zp^H, so M = Z T Z^H
+                self._cache[key] = (T, Z)
+        return self._cache[key]
 
     def one_period_map(self, impl: Implementation) -> np.ndarray:
         """The sampled-data loop over one period h on the d-off states:

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from thermobeam._core.validation import one_of, real
+from thermobeam._core.validation import integer, one_of, real
 from thermobeam.errors import ParameterError
 from thermobeam.io.records import Record
 from thermobeam.robustness.loops import Implementation, LinearLoop, _command_row, simulate_loop
@@ -56,7 +56,10 @@ class MarginStatus(StrEnum):
     ``STABLE_THROUGHOUT``: no crossing up to ``lower``, the end of the search (the margin
     exceeds it); ``UNSTABLE_AT_START``: unstable already at the first value tried, ``upper``
     (the margin is below it); ``UNSTABLE_NOMINAL``: the ideal loop itself is not stable;
-    ``NO_CROSSING``: the loop transfer has no crossing in the band scanned (Nyquist).
+    ``NO_CROSSING``: the loop transfer has no crossing in the band scanned (Nyquist);
+    ``UNRESOLVED``: the loop transfer's crossings move with rounding (Nyquist: the margins of
+    independently rounded factorisations of the loop differ by more than
+    :data:`NYQUIST_RESOLUTION`; ``lower`` and ``upper`` are the smallest and largest of them).
     """
 
     FOUND = "found"
@@ -64,6 +67,7 @@ class MarginStatus(StrEnum):
     UNSTABLE_AT_START = "unstable-at-start"
     UNSTABLE_NOMINAL = "unstable-nominal"
     NO_CROSSING = "no-crossing"
+    UNRESOLVED = "unresolved"
 
 
 class MarginMethod(StrEnum):
@@ -94,9 +98,10 @@ class Margin(Record):
     status : MarginStatus
         How the search ended.
     lower : float or None
-        The largest value found stable (None if none, and for Nyquist).
+        The largest value found stable (None if none); Nyquist: the smallest margin of the
+        independently rounded factorisations (:func:`delay_margin_nyquist`).
     upper : float or None
-        The smallest value found unstable (None if none, and for Nyquist).
+        The smallest value found unstable (None if none); Nyquist: the largest of them.
     method : MarginMethod
         How it was found.
     rates : tuple of (float, float)
@@ -131,10 +136,13 @@ class Margin(Record):
 
     def to_json(self) -> float | dict[str, Any]:
         """The margin in ``atlas.json``: its value, or the bound it is known by
-        (``{"above": lower}``, ``{"below": upper}``, ``{"unstable": True}``, or
-        ``{"above": "no crossing found"}`` for a Nyquist scan without a crossing)."""
+        (``{"above": lower}``, ``{"below": upper}``, ``{"unstable": True}``,
+        ``{"above": "no crossing found"}`` for a Nyquist scan without a crossing, or
+        ``{"unresolved": [lower, upper]}`` for crossings that move with rounding)."""
         if self.found:
             return self.value
+        if self.status == MarginStatus.UNRESOLVED:
+            return {"unresolved": [self.lower, self.upper]}
         if self.status == MarginStatus.STABLE_THROUGHOUT:
             return {"above": self.lower}
         if self.status == MarginStatus.UNSTABLE_AT_START:
@@ -581,10 +589,19 @@ def _channel(loop: LinearLoop, channel: str, measurements: tuple[int, ...] | Non
     return b[keep], k[:, keep]
 
 
+#: Factorisations of the loop whose margins :func:`delay_margin_nyquist` compares: its states in
+#: their own order and in this many - 1 seeded permutations (each rounds differently).
+NYQUIST_ORDERINGS = 3
+#: The largest relative spread ``(max - min) / min`` of those margins for a resolved margin.
+NYQUIST_RESOLUTION = 0.01
+#: The relative width in w to which :func:`delay_margin_nyquist` refines each crossing.
+NYQUIST_WTOL = 1e-9
+
+
 def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
                          measurements: tuple[int, ...] | None = None,
                          w_min: float = 1e-3, w_max: float = 1e9, points: int = 4000,
-                         ) -> Margin:
+                         orderings: int = NYQUIST_ORDERINGS) -> Margin:
     """tau* of ``channel`` by scanning ``G(i w)`` on a log grid (``points``) densified around
     every pole's frequency, and refining each crossing by bisection.  ``G`` is evaluated
     from the complex Schur form of the ideal loop (one O(n^3) factorisation, then a
@@ -602,6 +619,14 @@ def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
     crossing ``(w, tau)`` found (each refined to a relative width 1e-9 in w; two crossings
     closer than the scan's spacing are missed) and the band ``w_range``.
 
+    Resolution: where the crossings' phase is tiny (a loop gain far above 1 at the crossing)
+    the rounding of ``G`` moves them.  The scan is repeated on ``orderings - 1`` more Schur
+    forms of the same loop, its states in seeded permutations (:meth:`LinearLoop.schur`),
+    which round differently; ``lower`` and ``upper`` are the smallest and largest margins of
+    all of them.  If ``(upper - lower) / lower`` exceeds :data:`NYQUIST_RESOLUTION`, or some
+    but not all scans find a crossing, the status is ``UNRESOLVED`` (no value); else the
+    value, frequency and crossings are those of the states' own order.
+
     Parameters
     ----------
     loop : LinearLoop
@@ -614,6 +639,8 @@ def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
         The band of frequencies scanned (1/time).
     points : int
         Points of the log grid over the band, before the points added around the poles.
+    orderings : int, default NYQUIST_ORDERINGS
+        The factorisations compared (>= 1; 1: the states' own order alone, no check).
 
     Returns
     -------
@@ -621,10 +648,34 @@ def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
         Named ``"input_delay"`` or ``"measurement_delay"``.
     """
     channel = one_of("channel", channel, CHANNELS)
+    orderings = integer("orderings", orderings, minimum=1)
     if not loop.rate() < 0:
         raise ParameterError("loop", "the ideal loop is not stable: no delay margin")
     b, k = _channel(loop, channel, measurements)
-    T, Z = loop.schur()
+    # the other orders only compare their smallest tau: crossings refined to 1e-6 in w
+    scans = [_nyquist_scan(*loop.schur(order), b, k, w_min, w_max, points,
+                           NYQUIST_WTOL if order == 0 else 1e-6)
+             for order in range(orderings)]
+    name = f"{channel}_delay"
+    found = [c for c in scans if c]
+    if not found:
+        return Margin(name, None, MarginStatus.NO_CROSSING, None, None, MarginMethod.NYQUIST,
+                      w_range=(w_min, w_max))
+    taus = [min(t for _, t in c) for c in found]
+    lo, hi = min(taus), max(taus)
+    if len(found) < len(scans) or (hi - lo) / lo > NYQUIST_RESOLUTION:
+        return Margin(name, None, MarginStatus.UNRESOLVED, lo, hi, MarginMethod.NYQUIST,
+                      crossings=tuple(scans[0]), w_range=(w_min, w_max))
+    w, t = min(scans[0], key=lambda c: c[1])
+    return Margin(name, t, MarginStatus.FOUND, lo, hi, MarginMethod.NYQUIST, frequency=w,
+                  crossings=tuple(scans[0]), w_range=(w_min, w_max))
+
+
+def _nyquist_scan(T: np.ndarray, Z: np.ndarray, b: np.ndarray, k: np.ndarray, w_min: float,
+                  w_max: float, points: int, wtol: float) -> list[tuple[float, float]]:
+    """Every crossing ``(w, tau)`` of the loop transfer ``k (i w - M)^-1 b`` in
+    ``[w_min, w_max]``, ``M = Z T Z^H``, refined to a relative width ``wtol`` in w
+    (:func:`delay_margin_nyquist`)."""
     Zb, kZ = Z.conj().T @ b, k @ Z
     # i w I - T, its diagonal rewritten per frequency: no n x n matrix made per evaluation.
     shifted, lam = -T, np.diag(T).copy()
@@ -661,7 +712,7 @@ def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
                 if counts[j] != counts[j + 1]]
     crossings = []
     for lo, hi, c_lo in brackets:
-        while hi / lo > 1 + 1e-9:
+        while hi / lo > 1 + wtol:
             mid = np.sqrt(lo * hi)
             if inside(mid) == c_lo:
                 lo = mid
@@ -669,12 +720,7 @@ def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
                 hi = mid
         w = float(np.sqrt(lo * hi))
         crossings.extend((w, t) for t in taus(w))
-    if not crossings:
-        return Margin(f"{channel}_delay", None, MarginStatus.NO_CROSSING, None, None,
-                      MarginMethod.NYQUIST, w_range=(w_min, w_max))
-    w, t = min(crossings, key=lambda c: c[1])
-    return Margin(f"{channel}_delay", t, MarginStatus.FOUND, None, None, MarginMethod.NYQUIST,
-                  frequency=w, crossings=tuple(crossings), w_range=(w_min, w_max))
+    return crossings
 
 
 @dataclass(frozen=True)

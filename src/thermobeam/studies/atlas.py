@@ -387,7 +387,7 @@ def _fmt(v: Any) -> str:
         return "—"
     if isinstance(v, dict):
         if "unresolved" in v:  # crossings that move with rounding: the range of their margins
-            return f"unresolved ({v['unresolved'][0]:.3g}-{v['unresolved'][1]:.3g})"
+            return f"unresolved ({v['unresolved'][0]:.3g} to {v['unresolved'][1]:.3g})"
         if "below" in v:
             return f"< {v['below']:.3g}"
         if "above" in v:

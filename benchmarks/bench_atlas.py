@@ -73,7 +73,7 @@ def _parts(figures: dict, before: dict) -> None:
         key = f"delay_margin_nyquist {name} nx 160"
         figures[key] = time.perf_counter() - t0
         print(f"{key} ({lp.generator().shape[0]} states): {figures[key]:.1f} s"
-              f"{beside(before, key, '.1f')} (tau* {m.value:.4g})")
+              f"{beside(before, key, '.1f')} (tau* {m.to_json()})")
         t0 = time.perf_counter()
         h = max_period(lp, "control", rtol=0.02)
         key = f"max_period (command held) {name} nx 160"

@@ -43,6 +43,16 @@ def fmt(v):
     return "—" if v is None else f"{v:.3g}"
 
 
+def fmt_delay(m) -> str:
+    """A delay margin from the loop transfer: its value, or the computed tau of an
+    unresolved one (a crossing that rounding moves, docs/robustness.md)."""
+    if m is None:
+        return "—"
+    if m.status == "unresolved":
+        return f"unresolved (computed {fmt(m.upper)})"
+    return fmt(m.value)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--nx", type=int, default=120)
@@ -61,7 +71,7 @@ def main() -> None:
     print("| measurement delayed alone | tau* | w* |\n|---|---|---|")
     for i, name in enumerate(MEASUREMENTS):
         r = delay_margin_nyquist(of, "measurement", measurements=(i,), points=1500)
-        print(f"| {name} | {fmt(r.value)} | {fmt(r.frequency)} |")
+        print(f"| {name} | {fmt_delay(r)} | {fmt(r.frequency)} |")
     r = delay_margin_nyquist(of, "input", points=1500)
     w = r.frequency
     n = of.size
@@ -71,7 +81,7 @@ def main() -> None:
     Fk, Bk = F[:, keep], B[keep]
     g_state = (Fk @ np.linalg.solve(1j * w * Ik - (A + B @ F)[np.ix_(keep, keep)], Bk))[0, 0]
     g_obs = (F @ np.linalg.solve(1j * w * np.eye(n) - A_o, B))[0, 0]
-    print(f"\noutput feedback, input delay: tau* = {fmt(r.value)} at w* = {fmt(w)}; at w*: "
+    print(f"\noutput feedback, input delay: tau* = {fmt_delay(r)} at w* = {fmt(w)}; at w*: "
           f"|F (iw - A - BF)^-1 B| = {abs(g_state):.3g} (through the state), "
           f"|F (iw - A_o)^-1 B| = {abs(g_obs):.3g} (through the observer error)\n")
     print("| implementation of the output feedback | tau* input | h* measurements | h* both |"
@@ -82,10 +92,10 @@ def main() -> None:
                         ("both", {"observer_input": "applied",
                                   "measurement_hold": "predictor"})):
         lo = of.with_options(**opts)
-        t_u = delay_margin_nyquist(lo, points=1500).value
+        t_u = delay_margin_nyquist(lo, points=1500)
         h_y = max_period(lo, "measurement", rtol=0.02)
         h_b = max_period(lo, "both", rtol=0.02)
-        print(f"| {label} | {fmt(t_u)} | {fmt(h_y.value or h_y.upper)}"
+        print(f"| {label} | {fmt_delay(t_u)} | {fmt(h_y.value or h_y.upper)}"
               f"{'' if h_y.status == 'found' else ' (' + h_y.status + ')'} | "
               f"{fmt(h_b.value or h_b.upper)}"
               f"{'' if h_b.status == 'found' else ' (' + h_b.status + ')'} |", flush=True)
@@ -99,12 +109,12 @@ def main() -> None:
         sf_v = LinearLoop.from_design(state_feedback_design(d), filter_bandwidth=bw)
         r_sf, r_of = sf_v.rate(), of_v.rate()
         h = max_period(sf_v, "control", rtol=0.02).value if r_sf < 0 else None
-        t_sf = delay_margin_nyquist(sf_v, points=1500).value if r_sf < 0 else None
-        t_of = delay_margin_nyquist(of_v, points=1500).value if r_of < 0 else None
-        t_y = (delay_margin_nyquist(of_v, "measurement", points=1500).value
+        t_sf = delay_margin_nyquist(sf_v, points=1500) if r_sf < 0 else None
+        t_of = delay_margin_nyquist(of_v, points=1500) if r_of < 0 else None
+        t_y = (delay_margin_nyquist(of_v, "measurement", points=1500)
                if r_of < 0 else None)
-        print(f"| {label} | {r_sf:.4g} | {fmt(h)} | {fmt(t_sf)} | {r_of:.4g} | {fmt(t_of)} | "
-              f"{fmt(t_y)} |", flush=True)
+        print(f"| {label} | {r_sf:.4g} | {fmt(h)} | {fmt_delay(t_sf)} | {r_of:.4g} | "
+              f"{fmt_delay(t_of)} | {fmt_delay(t_y)} |", flush=True)
     print(f"\n({time.perf_counter() - t0:.0f} s)")
 
 

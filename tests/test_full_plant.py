@@ -69,8 +69,8 @@ def test_a_change_of_plant_coordinates_changes_no_trajectory_or_margin():
         assert np.allclose(b.z[:, 3:], a.z[:, 3:], rtol=1e-9, atol=1e-12)  # the error e
         assert np.allclose(b.z[:, :3] @ tp.plant.projection.T, a.z[:, :3], atol=1e-11)
     for ch in ("input", "measurement"):
-        assert delay_margin_nyquist(tp, ch).value == pytest.approx(
-            delay_margin_nyquist(lp, ch).value, rel=1e-8)
+        a, b = delay_margin_nyquist(lp, ch), delay_margin_nyquist(tp, ch)
+        assert a.found and b.found and b.value == pytest.approx(a.value, rel=1e-8)
 
 
 def test_a_plant_fed_by_the_estimate_error_has_the_hand_assembled_loop_matrix():

@@ -12,12 +12,16 @@ line; the one-period map), from the loop transfer (Nyquist) and checked by simul
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from thermobeam.errors import ParameterError
 from thermobeam.robustness.loops import Implementation, LinearLoop, simulate_loop
 from thermobeam.robustness.margins import (
+    NYQUIST_RESOLUTION,
+    Margin,
     cross_check,
     delay_implementation,
     delay_margin,
@@ -100,56 +104,57 @@ def test_output_feedback_delay_margins_by_two_methods_agree():
         delay_margin_nyquist(lp, "measurement").value, rel=1e-9)
 
 
-@pytest.mark.parametrize("moved, status", [(1e-4, "found"), (0.05, "unresolved"),
-                                           (None, "unresolved")])
-def test_a_nyquist_margin_whose_crossings_move_with_rounding_is_unresolved(monkeypatch, moved,
+@pytest.mark.parametrize("moved, status", [(1e-6, "found"), (0.5, "unresolved")])
+def test_a_nyquist_margin_whose_crossing_moves_with_rounding_is_unresolved(monkeypatch, moved,
                                                                          status):
-    # The scalar observer loop's orderings round alike; here the scans of the second and
-    # third Schur forms find every crossing's tau larger by moved / 2 and moved (None: no
-    # crossing at all): a spread of 1e-4 is resolved (the value is the own order's), 5 % or a
-    # missing crossing is not
+    # The scalar observer loop's factorisations round alike; here the loop gain at the
+    # smallest crossing, as the second and third Schur forms give it, is off by 1 + moved:
+    # the rounding measure is then 2 moved / ((1 + moved) |1/mu|) (its definition), resolved
+    # for 1e-6, not for 0.5, and the value is the own factorisation's either way
     import thermobeam.robustness.margins as margins
+    from thermobeam.studies.atlas import _fmt
 
     lp = scalar_loop(L=3.0)
     own = delay_margin_nyquist(lp, "input", orderings=1)
-    scan = margins._nyquist_scan
-    forms = [lp.schur(order)[0] for order in range(3)]
+    gains = margins._loop_gains
+    first = lp.schur(0)[0]
 
-    def moved_scan(T, *args):
-        order = next(i for i, f in enumerate(forms) if f is T)
-        if order and moved is None:
-            return []
-        return [(w, t * (1.0 + (moved or 0.0) * order / 2)) for w, t in scan(T, *args)]
+    def moved_gains(T, *args):
+        return gains(T, *args) * (1.0 if T is first else 1.0 + moved)
 
-    monkeypatch.setattr(margins, "_nyquist_scan", moved_scan)
+    monkeypatch.setattr(margins, "_loop_gains", moved_gains)
     m = delay_margin_nyquist(lp, "input")
-    assert own.status == "found" and m.status == status
+    mu = gains(*lp.schur(0), *margins._channel(lp, "input"), own.frequency)
+    u = abs(1.0 / mu[np.argmin(np.abs(np.abs(1.0 + 1.0 / mu) - 1.0))])
+    assert own.status == "found" and own.resolution is None and m.status == status
+    assert m.resolution == pytest.approx(2.0 * moved / ((1.0 + moved) * u), rel=1e-6)
+    assert m.crossings == own.crossings and m.frequency == own.frequency
     if status == "found":
-        assert (m.value, m.frequency, m.crossings) == (own.value, own.frequency, own.crossings)
-        assert m.lower == own.value and m.upper == pytest.approx(own.value * (1 + 1e-4))
+        assert (m.value, m.lower, m.upper) == (own.value, None, None)
     else:
-        assert m.value is None and m.to_json() == {"unresolved": [m.lower, m.upper]}
-        assert m.crossings == own.crossings and not grid_agreement((1, 2), m, m).converged
-        if moved:
-            assert m.upper == pytest.approx(own.value * 1.05)
+        assert m.value is None and (m.lower, m.upper) == (None, own.value)
+        assert m.to_json() == {"unresolved": own.value} and not grid_agreement(
+            (1, 2), m, m).converged
+        assert _fmt(m.to_json()) == f"unresolved (computed {own.value:.3g})"
+    assert Margin.from_dict(dataclasses.asdict(m)) == m
 
 
 def test_the_blades_output_feedback_delay_margin_moves_with_rounding():
-    # nx 72 (its smallest stable grid here): the loop transfer's crossings lie where its gain
-    # is far above 1, and three factorisations of one loop (its states permuted) give margins
-    # 4 % apart, so no value is reported; the state feedback's agree to 4e-4 (measured)
+    # nx 72 (its smallest stable grid here): the loop transfer's smallest crossing lies where
+    # its gain is ~1e5, and the rounding there (three factorisations of one loop, its states
+    # permuted) exceeds the crossing's scale, so no value is reported; the state feedback's
+    # crossing is resolved (its measure 0.018 here, measured)
     import thermobeam as tb
     from thermobeam.robustness.atlas_task import atlas_loop
 
     sc = tb.load_preset("paper")
     of, _ = atlas_loop(sc, "output-feedback", 72)
     m = delay_margin_nyquist(of, "input", points=1500)
-    assert m.status == "unresolved" and (m.upper - m.lower) / m.lower > 0.01
     one = delay_margin_nyquist(of, "input", points=1500, orderings=1)
-    assert one.status == "found" and m.lower <= one.value <= m.upper
+    assert m.status == "unresolved" and m.resolution > 1.0 and m.upper == one.value
     sf, _ = atlas_loop(sc, "state-feedback", 72)
     m = delay_margin_nyquist(sf, "input", points=1500)
-    assert m.status == "found" and (m.upper - m.lower) / m.lower < 1e-3
+    assert m.status == "found" and m.resolution < NYQUIST_RESOLUTION
 
 
 def test_delay_line_converges_spectrally_in_its_nodes():

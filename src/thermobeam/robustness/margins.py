@@ -57,9 +57,9 @@ class MarginStatus(StrEnum):
     exceeds it); ``UNSTABLE_AT_START``: unstable already at the first value tried, ``upper``
     (the margin is below it); ``UNSTABLE_NOMINAL``: the ideal loop itself is not stable;
     ``NO_CROSSING``: the loop transfer has no crossing in the band scanned (Nyquist);
-    ``UNRESOLVED``: the loop transfer's crossings move with rounding (Nyquist: the margins of
-    independently rounded factorisations of the loop differ by more than
-    :data:`NYQUIST_RESOLUTION`; ``lower`` and ``upper`` are the smallest and largest of them).
+    ``UNRESOLVED``: the rounding of the loop transfer exceeds :data:`NYQUIST_RESOLUTION` of
+    the scale of its smallest crossing (Nyquist, :func:`delay_margin_nyquist`; ``upper`` is
+    that crossing's tau as computed, which the rounding moves).
     """
 
     FOUND = "found"
@@ -98,10 +98,10 @@ class Margin(Record):
     status : MarginStatus
         How the search ended.
     lower : float or None
-        The largest value found stable (None if none); Nyquist: the smallest margin of the
-        independently rounded factorisations (:func:`delay_margin_nyquist`).
+        The largest value found stable (None if none, and for Nyquist).
     upper : float or None
-        The smallest value found unstable (None if none); Nyquist: the largest of them.
+        The smallest value found unstable (None if none, and for Nyquist; an unresolved
+        Nyquist margin: the smallest crossing's tau as computed).
     method : MarginMethod
         How it was found.
     rates : tuple of (float, float)
@@ -112,6 +112,10 @@ class Margin(Record):
         Nyquist: every ``(w, tau)`` found.
     w_range : tuple of (float, float) or None
         Nyquist: the band of frequencies scanned.
+    resolution : float or None
+        Nyquist: the rounding of the loop transfer at the smallest crossing relative to that
+        crossing's scale (:func:`delay_margin_nyquist`; at most :data:`NYQUIST_RESOLUTION`
+        for a found margin).
     """
 
     parameter: str
@@ -124,6 +128,7 @@ class Margin(Record):
     frequency: float | None = None
     crossings: tuple[tuple[float, float], ...] = ()
     w_range: tuple[float, float] | None = None
+    resolution: float | None = None
 
     #: The margin's variables in a store: ``<name>``, ``<name>_status``, ``_lower``, ``_upper``.
     STORED = (("", "value", float), ("_status", "status", str), ("_lower", "lower", float),
@@ -138,11 +143,11 @@ class Margin(Record):
         """The margin in ``atlas.json``: its value, or the bound it is known by
         (``{"above": lower}``, ``{"below": upper}``, ``{"unstable": True}``,
         ``{"above": "no crossing found"}`` for a Nyquist scan without a crossing, or
-        ``{"unresolved": [lower, upper]}`` for crossings that move with rounding)."""
+        ``{"unresolved": upper}``, the computed tau of a crossing that rounding moves)."""
         if self.found:
             return self.value
         if self.status == MarginStatus.UNRESOLVED:
-            return {"unresolved": [self.lower, self.upper]}
+            return {"unresolved": self.upper}
         if self.status == MarginStatus.STABLE_THROUGHOUT:
             return {"above": self.lower}
         if self.status == MarginStatus.UNSTABLE_AT_START:
@@ -163,7 +168,8 @@ class Margin(Record):
         pairs = {name: tuple(tuple(x) for x in d[name]) for name in ("rates", "crossings")}
         return cls(d["parameter"], d["value"], MarginStatus(d["status"]), d["lower"],
                    d["upper"], MarginMethod(d["method"]), frequency=d["frequency"],
-                   w_range=None if d["w_range"] is None else tuple(d["w_range"]), **pairs)
+                   w_range=None if d["w_range"] is None else tuple(d["w_range"]),
+                   resolution=d.get("resolution"), **pairs)
 
     @staticmethod
     def stored(margin: Margin | None) -> dict[str, float | str]:
@@ -589,13 +595,12 @@ def _channel(loop: LinearLoop, channel: str, measurements: tuple[int, ...] | Non
     return b[keep], k[:, keep]
 
 
-#: Factorisations of the loop whose margins :func:`delay_margin_nyquist` compares: its states in
-#: their own order and in this many - 1 seeded permutations (each rounds differently).
+#: Factorisations of the loop with which :func:`delay_margin_nyquist` evaluates its smallest
+#: crossing: its states in their own order and in this many - 1 seeded permutations (each
+#: rounds differently).
 NYQUIST_ORDERINGS = 3
-#: The largest relative spread ``(max - min) / min`` of those margins for a resolved margin.
-NYQUIST_RESOLUTION = 0.01
-#: The relative width in w to which :func:`delay_margin_nyquist` refines each crossing.
-NYQUIST_WTOL = 1e-9
+#: The largest rounding of a resolved crossing, relative to its scale (delay_margin_nyquist).
+NYQUIST_RESOLUTION = 0.05
 
 
 def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
@@ -619,13 +624,16 @@ def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
     crossing ``(w, tau)`` found (each refined to a relative width 1e-9 in w; two crossings
     closer than the scan's spacing are missed) and the band ``w_range``.
 
-    Resolution: where the crossings' phase is tiny (a loop gain far above 1 at the crossing)
-    the rounding of ``G`` moves them.  The scan is repeated on ``orderings - 1`` more Schur
-    forms of the same loop, its states in seeded permutations (:meth:`LinearLoop.schur`),
-    which round differently; ``lower`` and ``upper`` are the smallest and largest margins of
-    all of them.  If ``(upper - lower) / lower`` exceeds :data:`NYQUIST_RESOLUTION`, or some
-    but not all scans find a crossing, the status is ``UNRESOLVED`` (no value); else the
-    value, frequency and crossings are those of the states' own order.
+    Resolution: a crossing is a zero of ``f(w) = |1 + 1/mu|^2 - 1 = 2 Re(1/mu) + |1/mu|^2``,
+    whose terms are of size ``|1/mu|^2``; where the loop gain ``|mu|`` is far above 1 (a tiny
+    phase ``w tau``) a small error in ``1/mu`` moves the zero, or makes or removes one.  At the
+    smallest crossing, ``mu`` is evaluated again from ``orderings - 1`` more Schur forms of the
+    same loop, its states in seeded permutations (:meth:`LinearLoop.schur`, rounded
+    differently), and ``resolution = 2 max |1/mu_k - 1/mu| / |1/mu|^2`` estimates the rounding
+    of ``f`` relative to its terms.  Above :data:`NYQUIST_RESOLUTION` the status is
+    ``UNRESOLVED``: no value, ``upper`` the crossing's tau as computed.  Only the smallest
+    crossing is examined: a crossing the scan missed, or one whose rounding could bring it
+    below, is not seen.
 
     Parameters
     ----------
@@ -640,7 +648,8 @@ def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
     points : int
         Points of the log grid over the band, before the points added around the poles.
     orderings : int, default NYQUIST_ORDERINGS
-        The factorisations compared (>= 1; 1: the states' own order alone, no check).
+        The factorisations that evaluate the smallest crossing (>= 1; 1: the states' own
+        order alone, no resolution checked: ``resolution`` None).
 
     Returns
     -------
@@ -652,29 +661,39 @@ def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
     if not loop.rate() < 0:
         raise ParameterError("loop", "the ideal loop is not stable: no delay margin")
     b, k = _channel(loop, channel, measurements)
-    # the other orders only compare their smallest tau: crossings refined to 1e-6 in w
-    scans = [_nyquist_scan(*loop.schur(order), b, k, w_min, w_max, points,
-                           NYQUIST_WTOL if order == 0 else 1e-6)
-             for order in range(orderings)]
+    crossings = _nyquist_scan(*loop.schur(), b, k, w_min, w_max, points)
     name = f"{channel}_delay"
-    found = [c for c in scans if c]
-    if not found:
+    if not crossings:
         return Margin(name, None, MarginStatus.NO_CROSSING, None, None, MarginMethod.NYQUIST,
                       w_range=(w_min, w_max))
-    taus = [min(t for _, t in c) for c in found]
-    lo, hi = min(taus), max(taus)
-    if len(found) < len(scans) or (hi - lo) / lo > NYQUIST_RESOLUTION:
-        return Margin(name, None, MarginStatus.UNRESOLVED, lo, hi, MarginMethod.NYQUIST,
-                      crossings=tuple(scans[0]), w_range=(w_min, w_max))
-    w, t = min(scans[0], key=lambda c: c[1])
-    return Margin(name, t, MarginStatus.FOUND, lo, hi, MarginMethod.NYQUIST, frequency=w,
-                  crossings=tuple(scans[0]), w_range=(w_min, w_max))
+    w, t = min(crossings, key=lambda c: c[1])
+    resolution = None
+    if orderings > 1:
+        mu = [_loop_gains(*loop.schur(order), b, k, w) for order in range(orderings)]
+        # the eigenvalue of the crossing, and the same one in each other factorisation
+        u = 1.0 / mu[0][int(np.argmin(np.abs(np.abs(1.0 + 1.0 / mu[0]) - 1.0)))]
+        moved = max(abs(1.0 / m[int(np.argmin(np.abs(m - 1.0 / u)))] - u) for m in mu[1:])
+        resolution = float(2.0 * moved / abs(u) ** 2)
+        if not resolution <= NYQUIST_RESOLUTION:
+            return Margin(name, None, MarginStatus.UNRESOLVED, None, t, MarginMethod.NYQUIST,
+                          frequency=w, crossings=tuple(crossings), w_range=(w_min, w_max),
+                          resolution=resolution)
+    return Margin(name, t, MarginStatus.FOUND, None, None, MarginMethod.NYQUIST, frequency=w,
+                  crossings=tuple(crossings), w_range=(w_min, w_max), resolution=resolution)
+
+
+def _loop_gains(T: np.ndarray, Z: np.ndarray, b: np.ndarray, k: np.ndarray, w: float
+                ) -> np.ndarray:
+    """The eigenvalues of the loop transfer ``k (i w - M)^-1 b``, ``M = Z T Z^H``."""
+    X = scipy.linalg.solve_triangular(1j * w * np.eye(T.shape[0]) - T, Z.conj().T @ b,
+                                      check_finite=False)
+    return np.linalg.eigvals((k @ Z) @ X)
 
 
 def _nyquist_scan(T: np.ndarray, Z: np.ndarray, b: np.ndarray, k: np.ndarray, w_min: float,
-                  w_max: float, points: int, wtol: float) -> list[tuple[float, float]]:
+                  w_max: float, points: int) -> list[tuple[float, float]]:
     """Every crossing ``(w, tau)`` of the loop transfer ``k (i w - M)^-1 b`` in
-    ``[w_min, w_max]``, ``M = Z T Z^H``, refined to a relative width ``wtol`` in w
+    ``[w_min, w_max]``, ``M = Z T Z^H``, each refined to a relative width 1e-9 in w
     (:func:`delay_margin_nyquist`)."""
     Zb, kZ = Z.conj().T @ b, k @ Z
     # i w I - T, its diagonal rewritten per frequency: no n x n matrix made per evaluation.
@@ -712,7 +731,7 @@ def _nyquist_scan(T: np.ndarray, Z: np.ndarray, b: np.ndarray, k: np.ndarray, w_
                 if counts[j] != counts[j + 1]]
     crossings = []
     for lo, hi, c_lo in brackets:
-        while hi / lo > 1 + wtol:
+        while hi / lo > 1 + 1e-9:
             mid = np.sqrt(lo * hi)
             if inside(mid) == c_lo:
                 lo = mid

@@ -386,8 +386,8 @@ def _fmt(v: Any) -> str:
     if v is None:
         return "—"
     if isinstance(v, dict):
-        if "unresolved" in v:  # crossings that move with rounding: the range of their margins
-            return f"unresolved ({v['unresolved'][0]:.3g} to {v['unresolved'][1]:.3g})"
+        if "unresolved" in v:  # a crossing that rounding moves: its tau as computed
+            return f"unresolved (computed {v['unresolved']:.3g})"
         if "below" in v:
             return f"< {v['below']:.3g}"
         if "above" in v:

@@ -19,7 +19,8 @@ results.  An interrupted atlas keeps the tasks it finished; the same command res
 
 The atlas's ``workers`` / ``scheduler`` say where the tasks ran and ``wall_time_s`` how long.
 A margin known only by a bound is written as the bound (``{"below": ...}``, ``{"above":
-...}``; :meth:`~thermobeam.robustness.margins.Margin.to_json`).
+...}``), a delay margin whose crossing moves with rounding as ``{"unresolved": tau}``, its
+computed tau (:meth:`~thermobeam.robustness.margins.Margin.to_json`).
 """
 
 from __future__ import annotations

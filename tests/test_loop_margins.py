@@ -79,6 +79,10 @@ def test_an_unstable_loop_has_every_margin_unstable_nominal():
     (Margin("p", None, MarginStatus.NO_CROSSING, None, None, MarginMethod.NYQUIST),
      {"above": "no crossing found"},
      {"": np.nan, "_status": "no-crossing", "_lower": np.nan, "_upper": np.nan}),
+    (Margin("p", None, MarginStatus.UNRESOLVED, None, 3.6e-7, MarginMethod.NYQUIST,
+            frequency=6.1, crossings=((6.1, 3.6e-7),), resolution=9e5),
+     {"unresolved": 3.6e-7},
+     {"": np.nan, "_status": "unresolved", "_lower": np.nan, "_upper": 3.6e-7}),
     (None, None,
      {"": np.nan, "_status": "not computed", "_lower": np.nan, "_upper": np.nan}),
 ])

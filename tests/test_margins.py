@@ -104,30 +104,39 @@ def test_output_feedback_delay_margins_by_two_methods_agree():
         delay_margin_nyquist(lp, "measurement").value, rel=1e-9)
 
 
-@pytest.mark.parametrize("moved, status", [(1e-6, "found"), (0.5, "unresolved")])
+@pytest.mark.parametrize("moved, status", [(1e-3, "found"), (0.5, "unresolved"),
+                                           (None, "unresolved")])
 def test_a_nyquist_margin_whose_crossing_moves_with_rounding_is_unresolved(monkeypatch, moved,
                                                                          status):
-    # The scalar observer loop's factorisations round alike; here the loop gain at the
-    # smallest crossing, as the second and third Schur forms give it, is off by 1 + moved:
-    # the rounding measure is then 2 moved / ((1 + moved) |1/mu|) (its definition), resolved
-    # for 1e-6, not for 0.5, and the value is the own factorisation's either way
+    # The scalar observer loop's factorisations round alike; here the other factorisations
+    # find the smallest crossing's tau larger by 1 + moved (None: no crossing in its bracket),
+    # so its resolution is moved (its definition): resolved for 1e-3, not for 0.5 or none;
+    # the value is the own factorisation's either way
     import thermobeam.robustness.margins as margins
     from thermobeam.studies.atlas import _fmt
 
     lp = scalar_loop(L=3.0)
     own = delay_margin_nyquist(lp, "input", orderings=1)
-    gains = margins._loop_gains
-    first = lp.schur(0)[0]
+    made, init = [], margins._LoopTransfer.__init__
+    tau, inside = margins._LoopTransfer.tau, margins._LoopTransfer.inside
 
-    def moved_gains(T, *args):
-        return gains(T, *args) * (1.0 if T is first else 1.0 + moved)
+    def tracked(self, *args):
+        init(self, *args)
+        made.append(self)
 
-    monkeypatch.setattr(margins, "_loop_gains", moved_gains)
+    def moved_tau(self, w):
+        return tau(self, w) * (1.0 if self is made[0] or moved is None else 1.0 + moved)
+
+    def no_crossing(self, w):
+        return inside(self, w) if self is made[0] or moved is not None else 0
+
+    monkeypatch.setattr(margins._LoopTransfer, "__init__", tracked)
+    monkeypatch.setattr(margins._LoopTransfer, "tau", moved_tau)
+    monkeypatch.setattr(margins._LoopTransfer, "inside", no_crossing)
     m = delay_margin_nyquist(lp, "input")
-    mu = gains(*lp.schur(0), *margins._channel(lp, "input"), own.frequency)
-    u = abs(1.0 / mu[np.argmin(np.abs(np.abs(1.0 + 1.0 / mu) - 1.0))])
     assert own.status == "found" and own.resolution is None and m.status == status
-    assert m.resolution == pytest.approx(2.0 * moved / ((1.0 + moved) * u), rel=1e-6)
+    assert len(made) == (2 if moved is None else margins.NYQUIST_ORDERINGS)  # none: stops
+    assert m.resolution == (np.inf if moved is None else pytest.approx(moved, rel=1e-9))
     assert m.crossings == own.crossings and m.frequency == own.frequency
     if status == "found":
         assert (m.value, m.lower, m.upper) == (own.value, None, None)
@@ -141,9 +150,8 @@ def test_a_nyquist_margin_whose_crossing_moves_with_rounding_is_unresolved(monke
 
 def test_the_blades_output_feedback_delay_margin_moves_with_rounding():
     # nx 72 (its smallest stable grid here): the loop transfer's smallest crossing lies where
-    # its gain is ~1e5, and the rounding there (three factorisations of one loop, its states
-    # permuted) exceeds the crossing's scale, so no value is reported; the state feedback's
-    # crossing is resolved (its measure 0.018 here, measured)
+    # its gain is ~1e5, and its tau moves by 15 % over other factorisations of the loop (its
+    # states permuted), so no value is reported; the state feedback's moves by 2 % (measured)
     import thermobeam as tb
     from thermobeam.robustness.atlas_task import atlas_loop
 
@@ -151,7 +159,8 @@ def test_the_blades_output_feedback_delay_margin_moves_with_rounding():
     of, _ = atlas_loop(sc, "output-feedback", 72)
     m = delay_margin_nyquist(of, "input", points=1500)
     one = delay_margin_nyquist(of, "input", points=1500, orderings=1)
-    assert m.status == "unresolved" and m.resolution > 1.0 and m.upper == one.value
+    assert m.status == "unresolved" and m.resolution > NYQUIST_RESOLUTION
+    assert m.upper == one.value
     sf, _ = atlas_loop(sc, "state-feedback", 72)
     m = delay_margin_nyquist(sf, "input", points=1500)
     assert m.status == "found" and m.resolution < NYQUIST_RESOLUTION

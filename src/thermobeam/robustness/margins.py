@@ -57,9 +57,9 @@ class MarginStatus(StrEnum):
     exceeds it); ``UNSTABLE_AT_START``: unstable already at the first value tried, ``upper``
     (the margin is below it); ``UNSTABLE_NOMINAL``: the ideal loop itself is not stable;
     ``NO_CROSSING``: the loop transfer has no crossing in the band scanned (Nyquist);
-    ``UNRESOLVED``: the rounding of the loop transfer exceeds :data:`NYQUIST_RESOLUTION` of
-    the scale of its smallest crossing (Nyquist, :func:`delay_margin_nyquist`; ``upper`` is
-    that crossing's tau as computed, which the rounding moves).
+    ``UNRESOLVED``: the smallest crossing's tau moves by more than :data:`NYQUIST_RESOLUTION`
+    with the rounding of the loop transfer (Nyquist, :func:`delay_margin_nyquist`; ``upper`` is
+    that tau as computed).
     """
 
     FOUND = "found"
@@ -113,9 +113,9 @@ class Margin(Record):
     w_range : tuple of (float, float) or None
         Nyquist: the band of frequencies scanned.
     resolution : float or None
-        Nyquist: the rounding of the loop transfer at the smallest crossing relative to that
-        crossing's scale (:func:`delay_margin_nyquist`; at most :data:`NYQUIST_RESOLUTION`
-        for a found margin).
+        Nyquist: the largest relative change of the smallest crossing's tau over other
+        factorisations of the loop (:func:`delay_margin_nyquist`; at most
+        :data:`NYQUIST_RESOLUTION` for a found margin; None: not checked).
     """
 
     parameter: str
@@ -598,8 +598,8 @@ def _channel(loop: LinearLoop, channel: str, measurements: tuple[int, ...] | Non
 #: Factorisations of the loop with which :func:`delay_margin_nyquist` evaluates its smallest
 #: crossing: its states in their own order and in this many - 1 seeded permutations (each
 #: rounds differently).
-NYQUIST_ORDERINGS = 3
-#: The largest rounding of a resolved crossing, relative to its scale (delay_margin_nyquist).
+NYQUIST_ORDERINGS = 6
+#: The largest relative change of a resolved crossing's tau over those factorisations.
 NYQUIST_RESOLUTION = 0.05
 
 
@@ -624,16 +624,15 @@ def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
     crossing ``(w, tau)`` found (each refined to a relative width 1e-9 in w; two crossings
     closer than the scan's spacing are missed) and the band ``w_range``.
 
-    Resolution: a crossing is a zero of ``f(w) = |1 + 1/mu|^2 - 1 = 2 Re(1/mu) + |1/mu|^2``,
-    whose terms are of size ``|1/mu|^2``; where the loop gain ``|mu|`` is far above 1 (a tiny
-    phase ``w tau``) a small error in ``1/mu`` moves the zero, or makes or removes one.  At the
-    smallest crossing, ``mu`` is evaluated again from ``orderings - 1`` more Schur forms of the
-    same loop, its states in seeded permutations (:meth:`LinearLoop.schur`, rounded
-    differently), and ``resolution = 2 max |1/mu_k - 1/mu| / |1/mu|^2`` estimates the rounding
-    of ``f`` relative to its terms.  Above :data:`NYQUIST_RESOLUTION` the status is
-    ``UNRESOLVED``: no value, ``upper`` the crossing's tau as computed.  Only the smallest
-    crossing is examined: a crossing the scan missed, or one whose rounding could bring it
-    below, is not seen.
+    Resolution: where the loop gain ``|mu|`` is far above 1 at a crossing (a tiny phase
+    ``w tau``), the rounding of ``G`` moves the crossing, or makes or removes one.  The
+    smallest crossing is found again in its bracket of the scan from ``orderings - 1`` more
+    Schur forms of the same loop, its states in seeded permutations
+    (:meth:`LinearLoop.schur`: the same matrix, rounded differently); ``resolution`` is the
+    largest relative change of its tau (infinite where a factorisation has no crossing in the
+    bracket).  Above :data:`NYQUIST_RESOLUTION` the status is ``UNRESOLVED``: no value,
+    ``upper`` the crossing's tau as computed.  Only the smallest crossing is examined: a
+    crossing the scan missed, or one that rounding could bring below it, is not seen.
 
     Parameters
     ----------
@@ -661,85 +660,93 @@ def delay_margin_nyquist(loop: LinearLoop, channel: str = "input", *,
     if not loop.rate() < 0:
         raise ParameterError("loop", "the ideal loop is not stable: no delay margin")
     b, k = _channel(loop, channel, measurements)
-    crossings = _nyquist_scan(*loop.schur(), b, k, w_min, w_max, points)
+    found = _LoopTransfer(*loop.schur(), b, k).scan(w_min, w_max, points)
+    crossings = tuple((w, t) for w, t, _ in found)
     name = f"{channel}_delay"
     if not crossings:
         return Margin(name, None, MarginStatus.NO_CROSSING, None, None, MarginMethod.NYQUIST,
                       w_range=(w_min, w_max))
-    w, t = min(crossings, key=lambda c: c[1])
+    w, t, (lo, hi) = min(found, key=lambda c: c[1])
     resolution = None
     if orderings > 1:
-        mu = [_loop_gains(*loop.schur(order), b, k, w) for order in range(orderings)]
-        # the eigenvalue of the crossing, and the same one in each other factorisation
-        u = 1.0 / mu[0][int(np.argmin(np.abs(np.abs(1.0 + 1.0 / mu[0]) - 1.0)))]
-        moved = max(abs(1.0 / m[int(np.argmin(np.abs(m - 1.0 / u)))] - u) for m in mu[1:])
-        resolution = float(2.0 * moved / abs(u) ** 2)
+        resolution = 0.0
+        for order in range(1, orderings):
+            other = _LoopTransfer(*loop.schur(order), b, k)
+            c_lo = other.inside(lo)
+            if other.inside(hi) == c_lo:  # no crossing there in this factorisation
+                resolution = np.inf
+                break
+            resolution = max(resolution, abs(other.tau(other.refine(lo, hi, c_lo)) - t) / t)
+        resolution = float(resolution)
         if not resolution <= NYQUIST_RESOLUTION:
             return Margin(name, None, MarginStatus.UNRESOLVED, None, t, MarginMethod.NYQUIST,
-                          frequency=w, crossings=tuple(crossings), w_range=(w_min, w_max),
+                          frequency=w, crossings=crossings, w_range=(w_min, w_max),
                           resolution=resolution)
     return Margin(name, t, MarginStatus.FOUND, None, None, MarginMethod.NYQUIST, frequency=w,
-                  crossings=tuple(crossings), w_range=(w_min, w_max), resolution=resolution)
+                  crossings=crossings, w_range=(w_min, w_max), resolution=resolution)
 
 
-def _loop_gains(T: np.ndarray, Z: np.ndarray, b: np.ndarray, k: np.ndarray, w: float
-                ) -> np.ndarray:
-    """The eigenvalues of the loop transfer ``k (i w - M)^-1 b``, ``M = Z T Z^H``."""
-    X = scipy.linalg.solve_triangular(1j * w * np.eye(T.shape[0]) - T, Z.conj().T @ b,
-                                      check_finite=False)
-    return np.linalg.eigvals((k @ Z) @ X)
+class _LoopTransfer:
+    """The loop transfer ``G(i w) = k (i w - M)^-1 b`` from a Schur form ``M = Z T Z^H``, and
+    its crossings ``|1 + 1/mu| = 1`` (:func:`delay_margin_nyquist`)."""
 
+    def __init__(self, T: np.ndarray, Z: np.ndarray, b: np.ndarray, k: np.ndarray):
+        self.Zb, self.kZ = Z.conj().T @ b, k @ Z
+        # i w I - T, its diagonal rewritten per frequency: no n x n matrix made per evaluation.
+        self.shifted, self.lam = -T, np.diag(T).copy()
+        self.diagonal = np.diag_indices(T.shape[0])
 
-def _nyquist_scan(T: np.ndarray, Z: np.ndarray, b: np.ndarray, k: np.ndarray, w_min: float,
-                  w_max: float, points: int) -> list[tuple[float, float]]:
-    """Every crossing ``(w, tau)`` of the loop transfer ``k (i w - M)^-1 b`` in
-    ``[w_min, w_max]``, ``M = Z T Z^H``, each refined to a relative width 1e-9 in w
-    (:func:`delay_margin_nyquist`)."""
-    Zb, kZ = Z.conj().T @ b, k @ Z
-    # i w I - T, its diagonal rewritten per frequency: no n x n matrix made per evaluation.
-    shifted, lam = -T, np.diag(T).copy()
-    diagonal = np.diag_indices(T.shape[0])
+    def gains(self, w: float) -> np.ndarray:
+        """The eigenvalues mu of G(i w)."""
+        self.shifted[self.diagonal] = 1j * w - self.lam
+        X = scipy.linalg.solve_triangular(self.shifted, self.Zb, check_finite=False)
+        return np.linalg.eigvals(self.kZ @ X)
 
-    def G(w: float) -> np.ndarray:
-        shifted[diagonal] = 1j * w - lam
-        X = scipy.linalg.solve_triangular(shifted, Zb, check_finite=False)
-        return kZ @ X
+    def inside(self, w: float) -> int:
+        """How many eigenvalues mu of G(i w) have |1 + 1/mu| < 1 (mu = 0: none)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return int(np.sum(np.abs(1.0 + 1.0 / self.gains(w)) < 1.0))
 
-    def inside(w: float) -> int:
-        """How many eigenvalues mu of G(i w) have |1 + 1/mu| < 1."""
-        mu = np.linalg.eigvals(G(w))
-        with np.errstate(divide="ignore"):
-            return int(np.sum(np.abs(1.0 + 1.0 / mu) < 1.0))
-
-    def taus(w: float) -> list[float]:
-        mu = np.linalg.eigvals(G(w))
-        with np.errstate(divide="ignore"):
-            z = 1.0 + 1.0 / mu
-        j = int(np.argmin(np.abs(np.abs(z) - 1.0)))
+    def tau(self, w: float) -> float:
+        """The delay of the crossing at w: the phase of the ``1 + 1/mu`` nearest the unit
+        circle, over w."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = 1.0 + 1.0 / self.gains(w)
+        d = np.abs(np.abs(z) - 1.0)
+        j = int(np.argmin(np.where(np.isfinite(d), d, np.inf)))
         phase = -np.angle(z[j])  # e^{-i w tau} = z
         phase = phase if phase > 0 else phase + 2 * np.pi
-        return [float(phase / w)]
+        return float(phase / w)
 
-    # Crossings sit near lightly damped poles, narrower than any log grid: add points at
-    # each pole's frequency and a few of its half-widths on either side.
-    poles = lam[(lam.imag >= 0) & (np.abs(lam.real) < np.abs(lam.imag))]  # one of each pair
-    near = [abs(l.imag) + f * abs(l.real) for l in poles for f in (-2, -0.5, 0, 0.5, 2)]
-    ws = np.unique(np.r_[np.geomspace(w_min, w_max, points), near])
-    ws = ws[(ws >= w_min) & (ws <= w_max)]
-    counts = [inside(w) for w in ws]
-    brackets = [(ws[j], ws[j + 1], counts[j]) for j in range(ws.size - 1)
-                if counts[j] != counts[j + 1]]
-    crossings = []
-    for lo, hi, c_lo in brackets:
+    def refine(self, lo: float, hi: float, c_lo: int) -> float:
+        """The crossing in [lo, hi] (``inside(lo) = c_lo != inside(hi)``), bisected to a
+        relative width 1e-9 in w."""
         while hi / lo > 1 + 1e-9:
             mid = np.sqrt(lo * hi)
-            if inside(mid) == c_lo:
+            if self.inside(mid) == c_lo:
                 lo = mid
             else:
                 hi = mid
-        w = float(np.sqrt(lo * hi))
-        crossings.extend((w, t) for t in taus(w))
-    return crossings
+        return float(np.sqrt(lo * hi))
+
+    def scan(self, w_min: float, w_max: float, points: int
+             ) -> list[tuple[float, float, tuple[float, float]]]:
+        """Every crossing in ``[w_min, w_max]``: ``(w, tau, (lo, hi))``, (lo, hi) the scan's
+        bracket of it."""
+        lam = self.lam
+        # Crossings sit near lightly damped poles, narrower than any log grid: add points at
+        # each pole's frequency and a few of its half-widths on either side.
+        poles = lam[(lam.imag >= 0) & (np.abs(lam.real) < np.abs(lam.imag))]  # one per pair
+        near = [abs(p.imag) + f * abs(p.real) for p in poles for f in (-2, -0.5, 0, 0.5, 2)]
+        ws = np.unique(np.r_[np.geomspace(w_min, w_max, points), near])
+        ws = ws[(ws >= w_min) & (ws <= w_max)]
+        counts = [self.inside(w) for w in ws]
+        found = []
+        for j in range(ws.size - 1):
+            if counts[j] != counts[j + 1]:
+                w = self.refine(ws[j], ws[j + 1], counts[j])
+                found.append((w, self.tau(w), (float(ws[j]), float(ws[j + 1]))))
+        return found
 
 
 @dataclass(frozen=True)

@@ -148,6 +148,22 @@ def test_a_nyquist_margin_whose_crossing_moves_with_rounding_is_unresolved(monke
     assert Margin.from_dict(dataclasses.asdict(m)) == m
 
 
+def test_every_ordering_of_the_schur_form_factorises_the_same_generator():
+    # M = Z T Z^H with T upper triangular and Z unitary, for the states' own order and for
+    # permuted ones (a wrong restore of Z's rows breaks the identity)
+    from thermobeam.examples.plants import generic_output_feedback_scenario
+    from thermobeam.robustness.atlas_task import atlas_loop
+
+    lp, _ = atlas_loop(generic_output_feedback_scenario(), "output-feedback", 12)
+    M = lp.generator()
+    for order in range(3):
+        T, Z = lp.schur(order)
+        assert np.allclose(np.tril(T, -1), 0.0, atol=0.0)
+        assert np.abs(Z.conj().T @ Z - np.eye(M.shape[0])).max() < 1e-12
+        assert np.abs(Z @ T @ Z.conj().T - M).max() <= 1e-12 * np.abs(M).max()
+    assert not np.array_equal(lp.schur(1)[0], lp.schur(0)[0])  # another rounding
+
+
 def test_the_blades_output_feedback_delay_margin_moves_with_rounding():
     # nx 72 (its smallest stable grid here): the loop transfer's smallest crossing lies where
     # its gain is ~1e5, and its tau moves by 15 % over other factorisations of the loop (its

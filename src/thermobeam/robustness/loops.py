@@ -432,6 +432,11 @@ class LinearLoop:
             0: the factorisation of ``M`` itself; k >= 1: of ``M`` with its states in the
             permutation of seed k, ``Z``'s rows put back in the states' order (the same
             ``M = Z T Z^H``, rounded differently).
+
+        Returns
+        -------
+        (numpy.ndarray, numpy.ndarray)
+            ``T`` upper triangular and ``Z`` unitary, complex, with ``M = Z T Z^H``.
         """
         order = integer("order", order, minimum=0)
         key = ("schur", order)

@@ -66,28 +66,31 @@ def _parts(figures: dict, before: dict) -> None:
     from thermobeam.runs.scenario import load_preset
 
     sc = load_preset("paper")
+
+    def timed(key: str, run, what):
+        """``run()`` timed into ``figures[key]``, printed with ``what(result)``."""
+        t0 = time.perf_counter()
+        out = run()
+        figures[key] = time.perf_counter() - t0
+        print(f"{key}: {figures[key]:.1f} s{beside(before, key, '.1f')} ({what(out)})")
+        return out
+
     for name in ("state-feedback", "output-feedback"):
         lp, _ = atlas_loop(sc, name, 160)
-        t0 = time.perf_counter()
-        m = delay_margin_nyquist(lp, "input", points=1500)
-        key = f"delay_margin_nyquist {name} nx 160"
-        figures[key] = time.perf_counter() - t0
-        print(f"{key} ({lp.generator().shape[0]} states): {figures[key]:.1f} s"
-              f"{beside(before, key, '.1f')} (tau* {m.to_json()})")
-        t0 = time.perf_counter()
-        h = max_period(lp, "control", rtol=0.02)
-        key = f"max_period (command held) {name} nx 160"
-        figures[key] = time.perf_counter() - t0
-        print(f"{key}: {figures[key]:.1f} s{beside(before, key, '.1f')} ({len(h.rates)} periods "
-              f"tried, h* {h.value:.4g})")
+        states = lp.generator().shape[0]
+        m = timed(f"delay_margin_nyquist {name} nx 160",
+                  lambda lp=lp: delay_margin_nyquist(lp, "input", points=1500),
+                  lambda m, n=states: f"{n} states, tau* {m.to_json()}")
+        timed(f"max_period (command held) {name} nx 160",
+              lambda lp=lp: max_period(lp, "control", rtol=0.02),
+              lambda h: f"{len(h.rates)} periods tried, h* {h.value:.4g}")
         if name == "state-feedback":
-            t0 = time.perf_counter()
-            c = cross_check(lp, lambda tau: delay_implementation("input", tau, 24), m.value,
-                            _initial(lp), 30.0)
-            key = f"cross_check input delay {name} nx 160"
-            figures[key] = time.perf_counter() - t0
-            print(f"{key} (two simulations to t = 30): {figures[key]:.1f} s"
-                  f"{beside(before, key, '.1f')} (rates {c.below_rate:.3f}, {c.above_rate:.3f})")
+            timed(f"cross_check input delay {name} nx 160",
+                  lambda lp=lp, m=m: cross_check(
+                      lp, lambda tau: delay_implementation("input", tau, 24), m.value,
+                      _initial(lp), 30.0),
+                  lambda c: f"two simulations to t = 30, rates {c.below_rate:.3f}, "
+                            f"{c.above_rate:.3f}")
 
 
 def main() -> None:

@@ -36,7 +36,6 @@ from typing import Any
 import numpy as np
 
 from thermobeam._core.readonly import readonly
-from thermobeam._core.resources import grid_volterra_bytes, require_memory
 from thermobeam._core.validation import instance, integer, one_of, real, real_array
 from thermobeam.design.kernels import solve_controller_kernels
 from thermobeam.design.kernels.controller import DEFAULT_ORDER, NX_MAX, nx_minimum
@@ -350,8 +349,7 @@ def direct_state_feedback(plant: SemiDiscretePlant, kernels, K: np.ndarray, c1ba
     n = g.n_nodes
     # T, formed when read, needs the integrals on every row: refused now, before any work,
     # where they would not fit (the upwind grid's square matrices)
-    require_memory(f"the transformation T ({n} x {n} kernel matrices)",
-                   grid_volterra_bytes(g.N))
+    g.require_square("the transformation T")
     if integrals is None:  # the last rows, for (U-dir)
         integrals = kernel_integrals(plant, kernels, rows=LAW_ROWS)
     elif (not isinstance(integrals, KernelIntegrals) or integrals.rows not in (None, LAW_ROWS)

@@ -124,12 +124,7 @@ class Grid:
             n = self.n_nodes
             require_memory(f"the dense Volterra matrix of the upwind grid ({n} x {n})",
                            2.0 * 8 * n * n)
-            h = self.h
-            Q = np.tril(np.full((n, n), h))
-            Q[:, 0] = h / 2
-            Q[np.arange(n), np.arange(n)] = h / 2
-            Q[0, 0] = 0.0
-            self._rules["Q"] = readonly(Q)
+            self._rules["Q"] = readonly(self._trapezoid_rows(np.arange(n)))
         return self._rules["Q"]
 
     def volterra(self, f) -> np.ndarray:
@@ -149,7 +144,7 @@ class Grid:
         numpy.ndarray
             The (N+1, N+1) matrix ``Q * f(x_i, y_j)`` (memory-guarded).
         """
-        self._require_square("grid.volterra")
+        self.require_square("grid.volterra")
         X, Y = np.meshgrid(self.x, self.x, indexing="ij")
         F = np.broadcast_to(np.asarray(f(X, Y), dtype=float), X.shape)
         return self.Q * F
@@ -211,7 +206,15 @@ class Grid:
         return (self._mapped_rule(f, 0.0, nq, rows=rows)
                 + self._mapped_rule(f, 1.0, nq, rows=rows))
 
-    def _require_square(self, what: str) -> None:
+    def require_square(self, what: str) -> None:
+        """Refuse (ResourceError, naming ``what``) a kernel matrix on the square of this grid's
+        nodes that would not fit in the available memory.
+
+        Parameters
+        ----------
+        what : str
+            What needs the matrix, for the error.
+        """
         n = self.n_nodes
         require_memory(f"{what} ({n} x {n} kernel matrix)", grid_volterra_bytes(self.N))
 
@@ -223,14 +226,14 @@ class Grid:
     def _node_pairs(self, what: str, rows) -> tuple[np.ndarray, np.ndarray]:
         """(x_i, x_j) for the rows i (all: memory-guarded) and every node j."""
         if rows is None:
-            self._require_square(what)
+            self.require_square(what)
             return np.meshgrid(self.x, self.x, indexing="ij")
         xi = self.x[np.asarray(rows, dtype=int)]
         return np.meshgrid(xi, self.x, indexing="ij")
 
     def _trapezoid_rows(self, rows) -> np.ndarray:
         """The rows ``rows`` of the upwind grid's :attr:`Q` (the cumulative trapezoid), built
-        without the square matrix."""
+        without the square matrix (all rows: Q itself)."""
         i = np.arange(self.n_nodes)[np.asarray(rows, dtype=int)]
         j = np.arange(self.n_nodes)[None, :]
         h = self.h

@@ -101,6 +101,15 @@ def test_the_law_from_its_last_rows_equals_the_law_from_every_row(generic_kernel
     assert c._T is None and np.array_equal(c.T, T) and c.T is c.T and not c.T.flags.writeable
 
 
+def test_integrals_of_rows_that_are_not_nodes_are_refused_naming_rows(generic_kernels):
+    sy, ker, _ = generic_kernels
+    plant = SemiDiscretePlant(sy, make_grid("chebyshev", 20))
+    for bad in ([21], [-22], [], [0.5]):
+        with pytest.raises(ParameterError, match="rows") as info:
+            kernel_integrals(plant, ker, rows=bad)
+        assert info.value.parameter == "rows"
+
+
 def test_the_law_refuses_integrals_of_other_rows(generic_kernels):
     sy, ker, K = generic_kernels
     plant = SemiDiscretePlant(sy, make_grid("chebyshev", 20))

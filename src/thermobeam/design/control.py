@@ -302,7 +302,13 @@ def kernel_integrals(plant: SemiDiscretePlant, kernels, rows=None) -> KernelInte
     """
     g = _plant(plant).grid
     if rows is not None:
-        rows = tuple(int(i) for i in np.asarray(rows, dtype=int).ravel())
+        idx = np.asarray(rows).ravel()
+        n = g.n_nodes
+        if (idx.size == 0 or not np.issubdtype(idx.dtype, np.integer)
+                or np.any((idx < -n) | (idx >= n))):
+            raise ParameterError("rows", f"must be node indices of the plant's grid, in "
+                                 f"[-{n}, {n})", rows)
+        rows = tuple(int(i) for i in idx)
     return KernelIntegrals(rows, *readonly((g.volterra_lower(kernels.k, rows=rows),
                                             g.volterra_lower(kernels.l, rows=rows),
                                             g.split_integral(kernels.p, rows=rows))))

@@ -247,9 +247,11 @@ class _Compiler:
         except SyntaxError as exc:
             reason = "" if exc.msg == "invalid syntax" else f" ({exc.msg})"
             raise self.refuse(f"invalid syntax{reason}") from None
-        except (RecursionError, MemoryError, SystemError, ValueError):
-            # Parser limits (nesting, memory) and odd input (e.g. lone surrogates).
-            raise self.refuse("the parser cannot read it (too deeply nested?)") from None
+        except (RecursionError, MemoryError, SystemError, ValueError) as exc:
+            # Parser limits (nesting, memory) and odd input (e.g. lone surrogates); the class
+            # of the parser's error is named, so that an unexpected one can be told apart.
+            raise self.refuse(f"the parser cannot read it ({type(exc).__name__}; too deeply "
+                              "nested?)") from None
         self.check_size(tree.body)
         return self.compile(tree.body)
 

@@ -21,12 +21,19 @@ import pytest
 from thermobeam.campaigns.store import store_counts
 from thermobeam.errors import ParameterError
 from thermobeam.examples.plants import generic_output_feedback_scenario
-from thermobeam.robustness.atlas_task import GridResult
+from thermobeam.robustness.atlas_task import (
+    SHARED_MARGINS,
+    AtlasTaskSettings,
+    GridResult,
+    grid_task,
+)
+from thermobeam.robustness.loop_margins import LoopMargins
 from thermobeam.robustness.loops import LinearLoop
 from thermobeam.robustness.margins import period_implementation
 from thermobeam.runs.run import build_plant, design_loop, state_feedback_design
 from thermobeam.studies.atlas import AtlasSettings, run_atlas
 
+AP = "output-feedback-applied-predictor"
 KEYS = ("max_control_period", "input_delay_margin", "mismatch_margins", "saturation_amplitude",
         "nominal_rightmost_eigenvalue")
 
@@ -104,6 +111,12 @@ def test_store_holds_the_margins_of_the_json(atlas):
                 assert ds[key].values[i] == v and ds[f"{key}_status"].values[i] == "found"
             else:
                 assert np.isnan(ds[key].values[i])
+        # a loop's case does not hold the margins it shares: atlas.json takes them from the
+        # case of the loop it shares them with
+        shared = e.get("shared_from") is not None
+        assert shared == (name == AP)
+        if name != "state-feedback":  # the loops with an observer
+            assert (ds["measurement_delay_margin_status"].values[i] == "not computed") == shared
         # the stored result reads back as the record it was written from, exactly
         text = str(ds["result_json"].values[i])
         assert GridResult.from_json(text).to_json() == text
@@ -193,6 +206,26 @@ def test_one_pair_of_simulations_checks_both_input_delay_margins(atlas):
     assert c["below"] == pytest.approx(0.8 * min(pair)) and c["above"] == pytest.approx(
         1.25 * max(pair))
     assert c["passed"] and c["below_rate"] < 0 <= c["above_rate"]
+
+
+def test_the_margins_a_loop_shares_are_those_its_own_task_computes(atlas):
+    # Truth: the applied-predictor loop's task run on its own, every margin its own search,
+    # against its entry, whose shared parts came from the output feedback's task.
+    sc, _, a = atlas
+    e = a["loops"][AP]
+    assert e["shared_from"] == {"loop": "output-feedback", "margins": [
+        *SHARED_MARGINS, "mismatch_margins", "monte_carlo"]}
+    own = json.loads(GridResult.from_json(grid_task(
+        sc, AP, 24, True, AtlasTaskSettings(mismatch=("c0",), t_check=40.0)).to_json()
+        ).to_json())  # its JSON, as the store keeps it
+    fine = own["margins"]
+    for key, m in LoopMargins.from_dict(fine).single():
+        assert e[key] == m.to_json(), key
+    (mm,) = LoopMargins.from_dict(fine).mismatch_margins
+    assert e["mismatch_margins"]["c0"] == [mm.negative.to_json(), mm.positive.to_json()]
+    assert e["monte_carlo"] == own["monte_carlo"]
+    assert e["cross_checks"] == own["cross_checks"]
+    assert fine["measurement_delay_margin"] is not None and own["monte_carlo"] is not None
 
 
 def test_every_simulated_cross_check_of_the_fixture_passes(atlas):

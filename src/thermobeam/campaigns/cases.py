@@ -93,6 +93,15 @@ def _mismatch_fields():
         "nominal)"))) for name in (*BLADE_PARAMETERS, *GENERAL_COEFFICIENTS)]
 
 
+def _names(key: str, value: Any, allowed: tuple[str, ...], what: str) -> tuple[str, ...]:
+    """``value``, a list of names each one of ``allowed``, as a tuple (errors name ``key``)."""
+    if isinstance(value, str) or not isinstance(value, (list, tuple)):
+        raise ParameterError(key, f"must be a list of {what}", value)
+    for name in value:
+        check.one_of(key, name, allowed)
+    return tuple(value)
+
+
 #: The mismatch settings, a base of :class:`RunSettings` (one field per parameter).
 _MismatchSettings = make_dataclass("_MismatchSettings", _mismatch_fields(), frozen=True)
 
@@ -169,6 +178,11 @@ class RunSettings(_MismatchSettings):
         "atlas.mc_samples", "atlas: the Monte Carlo's samples"))
     atlas_mc_seed: int = field(default=0, metadata=_key(
         "atlas.mc_seed", "atlas: the Monte Carlo's seed"))
+    atlas_shared: tuple[str, ...] = field(default=(), metadata=_key(
+        "atlas.shared", "atlas: the loops whose task leaves what they have in common with the "
+        "loop they share margins with (thermobeam.robustness.atlas_task.SHARED_MARGINS, the "
+        "mismatch margins, the Monte Carlo) to that loop's task (thermobeam atlas fills them "
+        "in)"))
 
     def __post_init__(self) -> None:
         k = {f.name: f.metadata["key"] for f in fields(self)}
@@ -214,14 +228,13 @@ class RunSettings(_MismatchSettings):
         for name in ("atlas_checks", "atlas_quick"):
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(k[name], "must be true or false", getattr(self, name))
-        known = (*BLADE_PARAMETERS, *GENERAL_COEFFICIENTS)
-        mismatch = self.atlas_mismatch
-        if isinstance(mismatch, str) or not isinstance(mismatch, (list, tuple)):
-            raise ParameterError(k["atlas_mismatch"], "must be a list of parameter names",
-                                 mismatch)
-        for name in mismatch:
-            check.one_of(k["atlas_mismatch"], name, known)
-        object.__setattr__(self, "atlas_mismatch", tuple(mismatch))  # TOML arrays: lists
+        # TOML arrays arrive as lists
+        object.__setattr__(self, "atlas_mismatch", _names(
+            k["atlas_mismatch"], self.atlas_mismatch, (*BLADE_PARAMETERS, *GENERAL_COEFFICIENTS),
+            "parameter names"))
+        object.__setattr__(self, "atlas_shared", _names(
+            k["atlas_shared"], self.atlas_shared,
+            tuple(n for n, v in DESIGNS.items() if v.shares_with is not None), "loop names"))
         check.real(k["atlas_t_check"], self.atlas_t_check, positive=True)
         spread = check.real(k["atlas_mc_spread"], self.atlas_mc_spread, positive=True)
         if not spread < 1:
@@ -851,7 +864,8 @@ def _atlas(case: Case, design: LoopDesign) -> AtlasOutcome:
     nx = s.atlas_nx or case.scenario.simulation.nx
     res = grid_task(case.scenario, s.atlas_loop, nx, s.atlas_checks, AtlasTaskSettings(
         mismatch=s.atlas_mismatch, t_check=s.atlas_t_check, quick=s.atlas_quick,
-        monte_carlo=(s.atlas_mc_spread, s.atlas_mc_samples, s.atlas_mc_seed)))
+        monte_carlo=(s.atlas_mc_spread, s.atlas_mc_samples, s.atlas_mc_seed),
+        shared=s.atlas_loop in s.atlas_shared))
     m = res.margins
     return AtlasOutcome(m.nominal_rightmost_eigenvalue, m.max_control_period,
                         m.max_measurement_period, m.max_control_only_period,
@@ -917,7 +931,8 @@ register_kind(CaseKind(
 register_kind(CaseKind(
     "atlas", _atlas, AtlasOutcome,
     frozenset({"atlas_loop", "atlas_nx", "atlas_checks", "atlas_mismatch", "atlas_t_check",
-               "atlas_quick", "atlas_mc_spread", "atlas_mc_samples", "atlas_mc_seed"}),
+               "atlas_quick", "atlas_mc_spread", "atlas_mc_samples", "atlas_mc_seed",
+               "atlas_shared"}),
     "one task of the robustness atlas: every margin of one loop on one grid and, with "
     "atlas.checks, its simulation checks (thermobeam.robustness.atlas_task; run.loop = "
     "'open'); thermobeam atlas runs its tasks as these cases", _check_atlas))

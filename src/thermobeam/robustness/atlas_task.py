@@ -20,13 +20,14 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from thermobeam._core.loop import Loop
 from thermobeam.design.observer import measurement_map
+from thermobeam.errors import ParameterError, ThermobeamError
 from thermobeam.plant.semidiscrete import SemiDiscretePlant
 from thermobeam.plant.timoshenko import TimoshenkoModel
 from thermobeam.robustness.baselines import kalman_observer, lqr_feedback
@@ -54,13 +55,16 @@ from thermobeam.runs.scenario import Scenario
 @dataclass(frozen=True)
 class Variant:
     """A loop of the atlas: the base loop, design overrides, and how it is implemented
-    (:class:`~thermobeam.robustness.loops.LinearLoop` options)."""
+    (:class:`~thermobeam.robustness.loops.LinearLoop` options).  ``shares_with``: the loop of
+    :data:`DESIGNS` that differs from this one only in ``observer_input`` and
+    ``measurement_hold``, whose task may supply the margins of :data:`SHARED_MARGINS`."""
 
     base: str
     overrides: dict[str, Any] = field(default_factory=dict)
     filter_bandwidth: float | None = None
     observer_input: str = "command"
     measurement_hold: str = "zero-order"
+    shares_with: str | None = None
 
 
 #: The paper's loops and the robustified ones.
@@ -68,12 +72,21 @@ DESIGNS: dict[str, Variant] = {
     "state-feedback": Variant("state-feedback"),
     "output-feedback": Variant("output-feedback"),
     "output-feedback-applied-predictor": Variant("output-feedback", observer_input="applied",
-                                                 measurement_hold="predictor"),
+                                                 measurement_hold="predictor",
+                                                 shares_with="output-feedback"),
     "output-feedback-filtered": Variant("output-feedback", filter_bandwidth=100.0),
     "state-feedback-c1bar-2": Variant("state-feedback", {"c1bar": 2.0}),
     "lqr": Variant("lqr"),
     "lqg": Variant("lqg"),
 }
+#: The margins that a loop with ``shares_with`` and that loop have in common: each is searched
+#: on an implementation with no input delay and no sampled measurement, where the observer's
+#: input (the applied input or the command) is the command and its measurement hold (a
+#: predictor or zero order) holds nothing, so that the two loops are one system, on the
+#: mismatched and the full plant too.  The mismatch margins, the Monte Carlo and these
+#: margins' simulation checks are in common for the same reason.
+SHARED_MARGINS = ("max_control_only_period", "measurement_delay_margin", "slenderness_margin",
+                  "slenderness_margin_damped")
 #: The baselines' tuning: the backstepping design's rates (law 1, observer error 2).
 BASELINE_RATES = (1.0, 2.0)
 #: The parameters whose errors the atlas searches (the blade's), and those of a quick atlas.
@@ -95,12 +108,17 @@ class AtlasTaskSettings:
         A quick atlas: no saturation amplitude.
     monte_carlo : (float, int, int)
         The joint mismatch: spread (uniform in +-spread), samples, seed.
+    shared : bool
+        Leave what the loop has in common with the loop it ``shares_with``
+        (:data:`SHARED_MARGINS`, the mismatch margins, the Monte Carlo) to that loop's task
+        (:func:`with_shared` completes the result from it).
     """
 
     mismatch: tuple[str, ...] = MISMATCH
     t_check: float = 30.0
     quick: bool = False
     monte_carlo: tuple[float, int, int] = (0.01, 20, 0)
+    shared: bool = False
 
 
 def atlas_loop(scenario: Scenario, name: str, nx: int, cache: dict | None = None
@@ -180,7 +198,9 @@ class GridResult:
     """What one task found: its loop ``name``, grid ``nx`` and whether it ran the ``checks``;
     the loop's ``rate``; its ``margins`` (all ``UNSTABLE_NOMINAL`` when the ideal loop is
     unstable); ``saturation`` / ``cross_checks`` / ``monte_carlo`` (the checks task only;
-    None otherwise); its ``log`` lines and the ``seconds`` it took."""
+    None otherwise); its ``log`` lines and the ``seconds`` it took; ``shared_from``: the loop
+    whose task supplied what the two loops have in common (:func:`with_shared`; None: all
+    computed by this task)."""
 
     name: str
     nx: int
@@ -192,6 +212,7 @@ class GridResult:
     monte_carlo: dict[str, Any] | None = None
     log: tuple[str, ...] = ()
     seconds: float = 0.0
+    shared_from: str | None = None
 
     def to_json(self) -> str:
         """The result as JSON text that :meth:`from_json` reads back exactly (non-finite
@@ -235,13 +256,17 @@ def grid_task(scenario: Scenario, name: str, nx: int, checks: bool,
     checks : bool
         Whether this is the grid whose margins are cross-checked by simulation.
     settings : AtlasTaskSettings
-        The mismatched parameters, the checks' horizon, quick or not, the Monte Carlo.
+        The mismatched parameters, the checks' horizon, quick or not, the Monte Carlo, and
+        whether what the loop shares with another is left to that loop's task.
 
     Returns
     -------
     GridResult
         What the task found, with its log lines (each with the task's clock).
     """
+    shared = settings.shared
+    if shared and DESIGNS[name].shares_with is None:
+        raise ParameterError("atlas.shared", f"loop {name!r} shares no margins with another")
     start = time.perf_counter()
     lines: list[str] = []
 
@@ -251,7 +276,10 @@ def grid_task(scenario: Scenario, name: str, nx: int, checks: bool,
     lp, plant = atlas_loop(scenario, name, nx)
     r = lp.rate()
     note(f"rate {r:.5f}")
-    margins = compute_margins(lp, MarginSettings(mismatch=settings.mismatch),
+    own = not shared
+    margins = compute_margins(lp, MarginSettings(mismatch=settings.mismatch if own else (),
+                                                 control_only=own, slenderness=own,
+                                                 measurement_delay=own),
                               scenario=scenario, plant=plant, log=note)
     sat = cc = mc = None
     if checks:
@@ -261,10 +289,60 @@ def grid_task(scenario: Scenario, name: str, nx: int, checks: bool,
         stable = r < 0
         cc = (_cross_checks(lp, margins, settings.t_check, note,
                             full_plant=(scenario, plant)) if stable else {})
-        if stable and settings.mismatch:
+        if stable and settings.mismatch and own:
             mc = _monte_carlo(scenario, lp, plant, settings, note)
     return GridResult(name, nx, checks, r, margins, sat, cc, mc,
                       tuple(lines), time.perf_counter() - start)
+
+
+#: Largest relative difference of the two loops' nominal rates that :func:`with_shared`
+#: accepts (the same generator: equal but for the rounding of another machine's BLAS).
+SHARED_RATE_RTOL = 1e-9
+
+
+def with_shared(result: GridResult, base: GridResult) -> GridResult:
+    """``result``, of a task run with ``shared``, completed by ``base``, the task of the loop
+    it ``shares_with`` on the same grid: :data:`SHARED_MARGINS`, the mismatch margins, the
+    Monte Carlo and these margins' simulation checks are taken from ``base``.
+
+    Parameters
+    ----------
+    result : GridResult
+        The task of the loop with ``shares_with`` (:func:`grid_task` with ``shared``).
+    base : GridResult
+        The task of the loop it shares with, on the same grid, with the same checks.
+
+    Returns
+    -------
+    GridResult
+        The result as if its task had computed everything, ``shared_from`` naming ``base``'s
+        loop; its ``seconds`` and ``log`` are its own task's.
+
+    Raises
+    ------
+    ThermobeamError
+        If the two loops' nominal rates differ by more than :data:`SHARED_RATE_RTOL`: they
+        are then not the same system, and the shared margins would not be this loop's.
+    """
+    if DESIGNS[result.name].shares_with != base.name or (result.nx, result.checks) != (
+            base.nx, base.checks):
+        raise ValueError(f"{base.name} nx={base.nx} is not the task that {result.name} "
+                         f"nx={result.nx} shares with")
+    if not abs(result.rate - base.rate) <= SHARED_RATE_RTOL * abs(base.rate):
+        raise ThermobeamError(f"atlas: {result.name} and {base.name} on nx = {result.nx} have "
+                              f"the nominal rates {result.rate!r} and {base.rate!r}: not the "
+                              "same ideal loop, so their margins cannot be shared")
+    m, b = result.margins, base.margins
+    margins = replace(m, **{k: getattr(b, k) for k in SHARED_MARGINS},
+                      mismatch_margins=b.mismatch_margins)
+    checks = None
+    if result.cross_checks is not None:
+        # in the order of the margins, as a task that computed them all writes them
+        source = {k: base.cross_checks if k in SHARED_MARGINS else result.cross_checks
+                  for k, _ in margins.single()}
+        checks = {k: d[k] for k, d in source.items() if k in d}
+    return replace(result, margins=margins, cross_checks=checks,
+                   monte_carlo=base.monte_carlo, shared_from=base.name)
 
 
 def _initial_state(scenario: Scenario, plant: Any) -> np.ndarray:

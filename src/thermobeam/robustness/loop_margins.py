@@ -74,6 +74,8 @@ class MarginSettings:
         parameters or a general system's coefficients, :mod:`thermobeam.robustness.mismatch`).
     slenderness : bool
         For a blade: the slenderness margins on the full Timoshenko plant.
+    measurement_delay : bool
+        Output feedback: also the measurement delay margin (``measurement_delay_margin``).
     """
 
     period_rtol: float = 0.02
@@ -82,6 +84,7 @@ class MarginSettings:
     spectrum_delay: bool = True
     mismatch: tuple[str, ...] = ()
     slenderness: bool = True
+    measurement_delay: bool = True
 
 
 @dataclass(frozen=True)
@@ -203,7 +206,8 @@ def compute_margins(loop: LinearLoop, settings: MarginSettings = MarginSettings(
              "max_control_only_period": obs and settings.control_only,
              "input_delay_margin": True,
              "input_delay_margin_spectrum": not obs and settings.spectrum_delay,
-             "measurement_delay_margin": obs, "slenderness_margin": blade,
+             "measurement_delay_margin": obs and settings.measurement_delay,
+             "slenderness_margin": blade,
              "slenderness_margin_damped": blade}
     for key, value, needed in (("scenario", scenario, bool(settings.mismatch) or blade),
                                ("plant", plant, bool(settings.mismatch) or blade)):

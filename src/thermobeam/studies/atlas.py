@@ -48,7 +48,14 @@ from thermobeam.errors import ParameterError, ThermobeamError
 from thermobeam.io.output import atomic_savefig, atomic_write_text, prepare_output
 from thermobeam.io.records import jsonable
 from thermobeam.reports.plots import _figure
-from thermobeam.robustness.atlas_task import DESIGNS, MISMATCH, MISMATCH_QUICK, GridResult
+from thermobeam.robustness.atlas_task import (
+    DESIGNS,
+    MISMATCH,
+    MISMATCH_QUICK,
+    SHARED_MARGINS,
+    GridResult,
+    with_shared,
+)
 from thermobeam.robustness.diagnostic import Diagnostic, diagnose
 from thermobeam.robustness.loop_margins import SLENDERNESS, LoopMargins
 from thermobeam.robustness.margins import SEARCH_FROM, GridAgreement, grid_agreement
@@ -99,11 +106,13 @@ def atlas_spec(scenario: Scenario, settings: AtlasSettings = AtlasSettings()) ->
     """
     grids = sorted(settings.nx, reverse=True)
     spread, samples, seed = settings.monte_carlo
+    # a loop leaves what it shares with another to that loop's task where both are computed
+    shared = [n for n in settings.designs if DESIGNS[n].shares_with in settings.designs]
     doc = {"name": f"atlas-{scenario.name}", "base": scenario_configuration(scenario),
            "run": {"kind": "atlas", "loop": "open"},
            "atlas": {"mismatch": list(settings.mismatch), "t_check": settings.t_check,
                      "quick": settings.quick, "mc_spread": spread, "mc_samples": samples,
-                     "mc_seed": seed},
+                     "mc_seed": seed, "shared": shared},
            "axis": [{"key": "atlas.nx", "values": grids},
                     {"key": "atlas.checks", "values": [nx == grids[0] for nx in grids],
                      "zip": True},
@@ -199,6 +208,9 @@ class AtlasEntry:
         if self.fine.monte_carlo is not None:
             e["monte_carlo"] = self.fine.monte_carlo
         e["task_seconds"] = [g.seconds for g in self.grids]
+        if self.fine.shared_from is not None:
+            e["shared_from"] = {"loop": self.fine.shared_from,
+                                "margins": [*SHARED_MARGINS, "mismatch_margins", "monte_carlo"]}
         return jsonable(e)
 
 
@@ -305,6 +317,9 @@ def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings =
         for line in r.log:
             log(f"{r.name} nx={r.nx}: {line}")
     by_task = {(r.name, r.nx): r for r in results}
+    by_task = {key: r if DESIGNS[r.name].shares_with not in settings.designs
+               else with_shared(r, by_task[(DESIGNS[r.name].shares_with, r.nx)])
+               for key, r in by_task.items()}
     entries = [AtlasEntry(name, tuple(by_task[(name, nx)] for nx in sorted(settings.nx)))
                for name in settings.designs]
     atlas: dict[str, Any] = {"scenario": scenario.name, "grids": sorted(settings.nx),
@@ -313,7 +328,12 @@ def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings =
                              "notes": [f"{e.name}: no saturation_amplitude: "
                                        f"{e.saturation_skipped(settings.quick)}."
                                        for e in entries
-                                       if e.saturation_skipped(settings.quick) is not None]}
+                                       if e.saturation_skipped(settings.quick) is not None]
+                             + [f"{e.name}: {', '.join(SHARED_MARGINS)}, the mismatch margins, "
+                                "the Monte Carlo and these margins' checks are those of "
+                                f"{e.fine.shared_from}, computed once: without an input delay "
+                                "or a sampled measurement the two loops are one system."
+                                for e in entries if e.fine.shared_from is not None]}
     diagnostics = _diagnostics(scenario)
     atlas["diagnostic"] = {plant: d.to_dict() for plant, d in diagnostics.items()}
     atlas["blade_mu"] = None if scenario.blade is None else scenario.blade.mu_phys

@@ -13,7 +13,11 @@ cache.  Printed per loop: the fastest and the median design, against the target,
 design under cProfile split into its parts (controller kernels, their integrals and the law,
 the observer's kernels and gains, the spectra, the rest; cProfile adds its own overhead).
 ``--compare`` prints the figures of an earlier ``--save`` (another commit) beside these.
-Timings vary by 2-5x when other jobs share the machine.
+Also printed, as a floor of the spectrum check that any design of this resolution pays: the
+dense eigenvalues (LAPACK, ``numpy.linalg.eigvals``) of the closed loop's d-off block and of
+the observer's error dynamics, fastest of 5, with this machine's BLAS rate (a 1000 x 1000
+product) to compare phases of the machine.  Timings vary by 2-5x when other jobs share the
+machine.
 """
 
 from __future__ import annotations
@@ -71,6 +75,26 @@ def measure(loop: str, points: int) -> dict:
             "profiled_s": total, "parts_s": _parts(pstats.Stats(prof), total)}
 
 
+def _fastest(f, repeats: int = 5) -> float:
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        f()
+        times.append(time.perf_counter() - t)
+    return min(times)
+
+
+def floors() -> dict:
+    """The dense eigenvalue problems of the spectrum check, and the BLAS rate."""
+    d = design_loop(tb.load_preset("paper"), "output-feedback")
+    keep = np.r_[0: d.plant.layout.d.start]
+    A_cl, A_o = d.controller.A_cl[np.ix_(keep, keep)], d.observer_dynamics.A_o
+    Z = np.random.default_rng(0).standard_normal((1000, 1000))
+    return {"eigvals_A_cl_s": _fastest(lambda: np.linalg.eigvals(A_cl)), "n_A_cl": len(A_cl),
+            "eigvals_A_o_s": _fastest(lambda: np.linalg.eigvals(A_o)), "n_A_o": len(A_o),
+            "blas_gflops": 2e9 / _fastest(lambda: Z @ Z, 3) / 1e9}
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--loops", nargs="+", default=list(LOOPS), choices=LOOPS)
@@ -92,6 +116,14 @@ def main(argv=None) -> None:
         for part, s in f["parts_s"].items():
             print(f"  {part:36s} {s:9.3f}" + (f" {b['parts_s'][part]:10.3f}" if b else ""))
         print(f"{'target met':38s} {'yes' if f['fastest_s'] <= TARGET_S else 'no':>9}")
+    f = figures["floors"] = floors()
+    b = before.get("floors")
+    print(f"\nthe spectrum check's floor (dense eigenvalues, fastest of 5; BLAS "
+          f"{f['blas_gflops']:.0f} GFlop/s" + (f", before {b['blas_gflops']:.0f}" if b else "")
+          + ")")
+    for key, n in (("eigvals_A_cl_s", "n_A_cl"), ("eigvals_A_o_s", "n_A_o")):
+        print(f"  {key[8:-2]:36s} {f[key]:9.3f}" + (f" {b[key]:10.3f}" if b else "")
+              + f"  (order {f[n]})")
     save(args, figures)
 
 

@@ -116,7 +116,11 @@ def test_store_holds_the_margins_of_the_json(atlas):
         shared = e.get("shared_from") is not None
         assert shared == (name == AP)
         if name != "state-feedback":  # the loops with an observer
-            assert (ds["measurement_delay_margin_status"].values[i] == "not computed") == shared
+            for key in ("max_control_only_period", "measurement_delay_margin"):
+                assert (ds[f"{key}_status"].values[i] == "not computed") == shared, key
+        stored = GridResult.from_json(str(ds["result_json"].values[i]))
+        assert stored.shared_from == ("output-feedback" if shared else None)
+        assert (stored.monte_carlo is None and not stored.margins.mismatch_margins) == shared
         # the stored result reads back as the record it was written from, exactly
         text = str(ds["result_json"].values[i])
         assert GridResult.from_json(text).to_json() == text
@@ -213,8 +217,8 @@ def test_the_margins_a_loop_shares_are_those_its_own_task_computes(atlas):
     # against its entry, whose shared parts came from the output feedback's task.
     sc, _, a = atlas
     e = a["loops"][AP]
-    assert e["shared_from"] == {"loop": "output-feedback", "margins": [
-        *SHARED_MARGINS, "mismatch_margins", "monte_carlo"]}
+    assert e["shared_from"] == {"loop": "output-feedback", "keys": [
+        *SHARED_MARGINS, "mismatch_margins", "monte_carlo"], "cross_checks": [*SHARED_MARGINS]}
     own = json.loads(GridResult.from_json(grid_task(
         sc, AP, 24, True, AtlasTaskSettings(mismatch=("c0",), t_check=40.0)).to_json()
         ).to_json())  # its JSON, as the store keeps it

@@ -11,7 +11,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from thermobeam.errors import ParameterError, ThermobeamError
+from thermobeam.errors import ParameterError
 from thermobeam.plant.timoshenko import TimoshenkoModel
 from thermobeam.robustness.atlas_task import (
     DESIGNS,
@@ -20,6 +20,7 @@ from thermobeam.robustness.atlas_task import (
     GridResult,
     atlas_loop,
     grid_task,
+    shared_loops,
     with_shared,
 )
 from thermobeam.robustness.full_plant import full_plant_loop, model_at
@@ -36,8 +37,8 @@ AP = "output-feedback-applied-predictor"
 def loops():
     sc = load_preset("paper")
     cache: dict = {}
-    (ap, plant), (of, _) = (atlas_loop(sc, name, 24, cache) for name in (AP, DESIGNS[AP]
-                                                                          .shares_with))
+    (ap, plant), (of, _) = (atlas_loop(sc, name, 24, cache)
+                            for name in (AP, DESIGNS[AP].shares_with))
     return sc, plant, ap, of
 
 
@@ -94,18 +95,20 @@ def _margin(parameter: str, value: float) -> Margin:
     return Margin(parameter, value, MarginStatus.FOUND, value, value * 1.01)
 
 
-def _result(name: str, rate: float, seed: float) -> GridResult:
+def _result(name: str, rate: float, seed: float, shared_from: str | None = None
+            ) -> GridResult:
     names = ("max_control_period", "max_measurement_period", "max_control_only_period",
              "input_delay_margin", "measurement_delay_margin", "slenderness_margin",
              "slenderness_margin_damped")
     margins = LoopMargins(rate, **{n: _margin(n, seed + i) for i, n in enumerate(names)})
     checks = {n: {"passed": True, "seed": seed} for n in names}
     return GridResult(name, 24, True, rate, margins, cross_checks=checks,
-                      monte_carlo={"seed": seed})
+                      monte_carlo={"seed": seed}, shared_from=shared_from)
 
 
 def test_with_shared_takes_exactly_the_shared_parts_from_the_base_task():
-    own, base = _result(AP, -1.0, 10.0), _result("output-feedback", -1.0, 20.0)
+    own = _result(AP, -1.0, 10.0, "output-feedback")
+    base = _result("output-feedback", -1.0, 20.0)
     merged = with_shared(own, base)
     assert merged.shared_from == "output-feedback" and merged.monte_carlo == {"seed": 20.0}
     for name, m in merged.margins.single():
@@ -117,14 +120,20 @@ def test_with_shared_takes_exactly_the_shared_parts_from_the_base_task():
     assert GridResult.from_json(merged.to_json()) == merged
 
 
-def test_with_shared_refuses_loops_that_are_not_one_system():
-    own = _result(AP, -1.0, 10.0)
-    with pytest.raises(ThermobeamError, match="not the same ideal loop"):
-        with_shared(own, _result("output-feedback", -1.001, 20.0))
-    with pytest.raises(ValueError, match="is not the task"):
-        with_shared(own, _result("state-feedback", -1.0, 20.0))
-    with pytest.raises(ValueError, match="is not the task"):
-        with_shared(own, dataclasses.replace(_result("output-feedback", -1.0, 20.0), nx=32))
+def test_with_shared_refuses_a_task_that_is_not_the_one_left_to():
+    own, base = _result(AP, -1.0, 10.0, "output-feedback"), _result("output-feedback", -1.0, 20)
+    for result, other in ((own, _result("state-feedback", -1.0, 20.0)),
+                          (own, dataclasses.replace(base, nx=32)),
+                          (own, dataclasses.replace(base, checks=False)),
+                          (_result(AP, -1.0, 10.0), base)):  # computed everything itself
+        with pytest.raises(ValueError, match="is not the task"):
+            with_shared(result, other)
+
+
+def test_the_loops_that_share_are_those_whose_other_loop_is_in_the_atlas():
+    assert shared_loops(tuple(DESIGNS)) == (AP,)
+    assert shared_loops((AP, "state-feedback")) == ()
+    assert shared_loops(("output-feedback", "lqg")) == ()
 
 
 def test_a_loop_that_shares_nothing_cannot_be_run_shared():

@@ -27,7 +27,7 @@ import numpy as np
 
 from thermobeam._core.loop import Loop
 from thermobeam.design.observer import measurement_map
-from thermobeam.errors import ParameterError, ThermobeamError
+from thermobeam.errors import ParameterError
 from thermobeam.plant.semidiscrete import SemiDiscretePlant
 from thermobeam.plant.timoshenko import TimoshenkoModel
 from thermobeam.robustness.baselines import kalman_observer, lqr_feedback
@@ -199,8 +199,9 @@ class GridResult:
     the loop's ``rate``; its ``margins`` (all ``UNSTABLE_NOMINAL`` when the ideal loop is
     unstable); ``saturation`` / ``cross_checks`` / ``monte_carlo`` (the checks task only;
     None otherwise); its ``log`` lines and the ``seconds`` it took; ``shared_from``: the loop
-    whose task supplied what the two loops have in common (:func:`with_shared`; None: all
-    computed by this task)."""
+    whose task computes what the two loops have in common (:data:`SHARED_MARGINS`, the
+    mismatch margins, the Monte Carlo), which this task left out and :func:`with_shared`
+    fills in (None: this task computed everything)."""
 
     name: str
     nx: int
@@ -292,18 +293,28 @@ def grid_task(scenario: Scenario, name: str, nx: int, checks: bool,
         if stable and settings.mismatch and own:
             mc = _monte_carlo(scenario, lp, plant, settings, note)
     return GridResult(name, nx, checks, r, margins, sat, cc, mc,
-                      tuple(lines), time.perf_counter() - start)
+                      tuple(lines), time.perf_counter() - start,
+                      DESIGNS[name].shares_with if shared else None)
 
 
-#: Largest relative difference of the two loops' nominal rates that :func:`with_shared`
-#: accepts (the same generator: equal but for the rounding of another machine's BLAS).
-SHARED_RATE_RTOL = 1e-9
+def shared_loops(designs: tuple[str, ...]) -> tuple[str, ...]:
+    """The loops of ``designs`` whose tasks leave what they share to the task of the loop they
+    ``shares_with``: those whose loop is among ``designs`` too.
+
+    Parameters
+    ----------
+    designs : tuple of str
+        Keys of :data:`DESIGNS`, the loops of one atlas.
+    """
+    return tuple(n for n in designs if DESIGNS[n].shares_with in designs)
 
 
 def with_shared(result: GridResult, base: GridResult) -> GridResult:
     """``result``, of a task run with ``shared``, completed by ``base``, the task of the loop
     it ``shares_with`` on the same grid: :data:`SHARED_MARGINS`, the mismatch margins, the
-    Monte Carlo and these margins' simulation checks are taken from ``base``.
+    Monte Carlo and these margins' simulation checks are taken from ``base``.  That the two
+    loops are one system there is a property of the implementations (:data:`SHARED_MARGINS`),
+    checked by tests on the assembled matrices, not at run time.
 
     Parameters
     ----------
@@ -315,23 +326,18 @@ def with_shared(result: GridResult, base: GridResult) -> GridResult:
     Returns
     -------
     GridResult
-        The result as if its task had computed everything, ``shared_from`` naming ``base``'s
-        loop; its ``seconds`` and ``log`` are its own task's.
+        The result as if its task had computed everything (``shared_from`` still names
+        ``base``'s loop); its ``seconds`` and ``log`` are its own task's.
 
     Raises
     ------
-    ThermobeamError
-        If the two loops' nominal rates differ by more than :data:`SHARED_RATE_RTOL`: they
-        are then not the same system, and the shared margins would not be this loop's.
+    ValueError
+        If ``result`` did not leave its shared parts to ``base``'s loop, or ``base`` is of
+        another grid or checks.
     """
-    if DESIGNS[result.name].shares_with != base.name or (result.nx, result.checks) != (
-            base.nx, base.checks):
+    if result.shared_from != base.name or (result.nx, result.checks) != (base.nx, base.checks):
         raise ValueError(f"{base.name} nx={base.nx} is not the task that {result.name} "
-                         f"nx={result.nx} shares with")
-    if not abs(result.rate - base.rate) <= SHARED_RATE_RTOL * abs(base.rate):
-        raise ThermobeamError(f"atlas: {result.name} and {base.name} on nx = {result.nx} have "
-                              f"the nominal rates {result.rate!r} and {base.rate!r}: not the "
-                              "same ideal loop, so their margins cannot be shared")
+                         f"nx={result.nx} left its shared margins to")
     m, b = result.margins, base.margins
     margins = replace(m, **{k: getattr(b, k) for k in SHARED_MARGINS},
                       mismatch_margins=b.mismatch_margins)
@@ -341,8 +347,7 @@ def with_shared(result: GridResult, base: GridResult) -> GridResult:
         source = {k: base.cross_checks if k in SHARED_MARGINS else result.cross_checks
                   for k, _ in margins.single()}
         checks = {k: d[k] for k, d in source.items() if k in d}
-    return replace(result, margins=margins, cross_checks=checks,
-                   monte_carlo=base.monte_carlo, shared_from=base.name)
+    return replace(result, margins=margins, cross_checks=checks, monte_carlo=base.monte_carlo)
 
 
 def _initial_state(scenario: Scenario, plant: Any) -> np.ndarray:
@@ -472,5 +477,6 @@ def _cross_checks(lp: LinearLoop, fine: LoopMargins, t_final: float,
     return out
 
 
-__all__ = ["BASELINE_RATES", "DESIGNS", "MISMATCH", "MISMATCH_QUICK", "AtlasTaskSettings",
-           "GridResult", "Variant", "atlas_loop", "grid_task"]
+__all__ = ["BASELINE_RATES", "DESIGNS", "MISMATCH", "MISMATCH_QUICK", "SHARED_MARGINS",
+           "AtlasTaskSettings", "GridResult", "Variant", "atlas_loop", "grid_task",
+           "shared_loops", "with_shared"]

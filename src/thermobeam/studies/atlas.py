@@ -16,6 +16,10 @@ results.  An interrupted atlas keeps the tasks it finished; the same command res
                                    limit, also in N m, and the simulations, or why it was not
                                    computed)
 ``task_seconds``                   the time of its task on each grid
+``shared_from``                    a loop that is the same system as another where some
+                                   margins are searched (the applied-predictor loop and the
+                                   output feedback): that loop, the keys and the cross-checks
+                                   its task supplied (docs/robustness.md §3)
 
 The atlas's ``workers`` / ``scheduler`` say where the tasks ran and ``wall_time_s`` how long.
 A margin known only by a bound is written as the bound (``{"below": ...}``, ``{"above":
@@ -54,6 +58,7 @@ from thermobeam.robustness.atlas_task import (
     MISMATCH_QUICK,
     SHARED_MARGINS,
     GridResult,
+    shared_loops,
     with_shared,
 )
 from thermobeam.robustness.diagnostic import Diagnostic, diagnose
@@ -103,16 +108,17 @@ def atlas_spec(scenario: Scenario, settings: AtlasSettings = AtlasSettings()) ->
     -------
     CampaignSpec
         The spec; its content identifies the atlas's store, so that the same atlas resumes.
+        Its ``atlas.shared`` lists the loops that leave what they share with another loop
+        of the atlas to that loop's task (:func:`~thermobeam.robustness.atlas_task.shared_loops`).
     """
     grids = sorted(settings.nx, reverse=True)
     spread, samples, seed = settings.monte_carlo
-    # a loop leaves what it shares with another to that loop's task where both are computed
-    shared = [n for n in settings.designs if DESIGNS[n].shares_with in settings.designs]
+    shared = list(shared_loops(settings.designs))
     doc = {"name": f"atlas-{scenario.name}", "base": scenario_configuration(scenario),
            "run": {"kind": "atlas", "loop": "open"},
            "atlas": {"mismatch": list(settings.mismatch), "t_check": settings.t_check,
                      "quick": settings.quick, "mc_spread": spread, "mc_samples": samples,
-                     "mc_seed": seed, "shared": shared},
+                     "mc_seed": seed, **({"shared": shared} if shared else {})},
            "axis": [{"key": "atlas.nx", "values": grids},
                     {"key": "atlas.checks", "values": [nx == grids[0] for nx in grids],
                      "zip": True},
@@ -210,7 +216,8 @@ class AtlasEntry:
         e["task_seconds"] = [g.seconds for g in self.grids]
         if self.fine.shared_from is not None:
             e["shared_from"] = {"loop": self.fine.shared_from,
-                                "margins": [*SHARED_MARGINS, "mismatch_margins", "monte_carlo"]}
+                                "keys": [*SHARED_MARGINS, "mismatch_margins", "monte_carlo"],
+                                "cross_checks": list(SHARED_MARGINS)}
         return jsonable(e)
 
 
@@ -317,8 +324,8 @@ def run_atlas(scenario: Scenario, out_dir: str | Path, settings: AtlasSettings =
         for line in r.log:
             log(f"{r.name} nx={r.nx}: {line}")
     by_task = {(r.name, r.nx): r for r in results}
-    by_task = {key: r if DESIGNS[r.name].shares_with not in settings.designs
-               else with_shared(r, by_task[(DESIGNS[r.name].shares_with, r.nx)])
+    by_task = {key: r if r.shared_from is None
+               else with_shared(r, by_task[(r.shared_from, r.nx)])
                for key, r in by_task.items()}
     entries = [AtlasEntry(name, tuple(by_task[(name, nx)] for nx in sorted(settings.nx)))
                for name in settings.designs]

@@ -109,6 +109,26 @@ def test_gains_test_plant_match_independent_solver(plant_sys):
     assert np.abs(kd.phi_nodes - k.phi_nodes).max() < 1e-12
 
 
+@pytest.mark.parametrize("which", ["test plant", "blade"])
+def test_the_map_applied_by_its_factors_is_the_formed_map(which, plant_sys):
+    # The successive approximations apply U -> G U + b by its factors; the direct solve forms
+    # G.  Truth: the formed G, whose blocks are the products the factors' sweep takes in
+    # another order, on random U (the kernels' agreement of the two methods is tested above).
+    from thermobeam.design.kernels.observer import _fixed_point_map, _TriangleGrid
+
+    sy = plant_sys if which == "test plant" else Blade().mixed_system()
+    T = _fixed_point_map(sy, sy.c0 + 2.0, _TriangleGrid(12, 20), "corrected")
+    G = T.dense()
+    P, m = T.P, T.b.size - 2 * T.P
+    assert G.shape == (2 * P + m,) * 2 and m == 13
+    assert np.array_equal(G[P:2 * P, 2 * P:], T.q0 * T.Eeta)  # M enters psi through (O4) only
+    assert not G[2 * P:, :P - m].any() and not G[2 * P:, P:].any()  # M reads phi(1, .) only
+    for seed in range(3):
+        U = np.random.default_rng(seed).standard_normal(T.b.size)
+        ref = G @ U + T.b
+        assert np.abs(T(U) - ref).max() <= 1e-13 * np.abs(ref).max()
+
+
 # --- closed forms ---------------------------------------------------------------------------------
 def _small_system(**kw):
     base = dict(eps1=0.8, eps2=1.25, kappa0=1.0, q0=1.1, q1=0.9, c0=0.6, cz=0.4, A=[[0.0]],

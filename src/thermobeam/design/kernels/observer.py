@@ -49,11 +49,12 @@ characteristics, collocated at every node:
 F_phi, F_psi are the right-hand sides of (O1), (O3); their Volterra integrals and the line
 integrals along the characteristics use Gauss–Legendre rules (``n_quad`` points) and the
 tensor-Chebyshev interpolant of the nodal values.  The discrete problem is the linear fixed
-point ``U = G U + b`` (U = all nodal values).  ``method="direct"`` (default) solves
-``(I - G) U = b`` by LU and iterative refinement (``iterations`` refinement sweeps, ``change`` the
-last relative correction); ``method="picard"`` iterates ``U <- G U + b`` (the successive
-approximations of the paper's Appendix D), which converges for this Volterra structure but
-slowly, with large transients, when the coefficients are large (the blade).  Either raises
+point ``U = G U + b`` (U = all nodal values).  ``method="picard"`` (default) iterates
+``U <- G U + b`` (the successive approximations of the paper's Appendix D) with G applied by
+its factors, never formed (:class:`_FixedPointMap`), which converges for this Volterra
+structure, with large transients when the coefficients are large; ``method="direct"`` forms G
+and solves ``(I - G) U = b`` by LU and iterative refinement (``iterations`` refinement sweeps,
+``change`` the last relative correction).  Either raises
 :class:`ObserverKernelConvergenceError` when ``change`` does not fall below ``tol``.  Both give
 the same discrete solution, which converges exponentially in ``nx`` for analytic data.
 """
@@ -283,10 +284,65 @@ def _check_system(system: Any) -> MixedSystem:
     return instance("system", system, MixedSystem, "a MixedSystem")
 
 
+@dataclass(frozen=True)
+class _FixedPointMap:
+    """``U -> G U + b`` of the collocated integral equations, U = [phi (P); psi (P); M (N+1)],
+    applied by its factors (``G`` is never formed for the successive approximations: forming
+    it costs four products of P x P matrices, applying the factors a few P x P matrix-vector
+    products per sweep)::
+
+        phi <- Cphi (A_pp phi + A_ps psi) + b_phi
+        psi <- Cpsi (A_sp phi + A_ss psi) + Eeta (q0 M - q1 phi(1, .)) + b_psi
+        M   <- W_M phi(1, .) + b_M
+
+    ``phi(1, .)`` is the last row of phi's nodal array (its last N + 1 entries)."""
+
+    Cphi: np.ndarray
+    Cpsi: np.ndarray
+    A_pp: np.ndarray
+    A_ps: np.ndarray
+    A_sp: np.ndarray
+    A_ss: np.ndarray
+    Eeta: np.ndarray
+    W_M: np.ndarray
+    q0: float
+    q1: float
+    b: np.ndarray
+
+    @property
+    def P(self) -> int:
+        return self.Cphi.shape[0]
+
+    def __call__(self, U: np.ndarray) -> np.ndarray:
+        P = self.P
+        phi, psi, M = U[:P], U[P:2 * P], U[2 * P:]
+        last = phi[P - M.size:]
+        return self.b + np.concatenate([
+            self.Cphi @ (self.A_pp @ phi + self.A_ps @ psi),
+            self.Cpsi @ (self.A_sp @ phi + self.A_ss @ psi) + self.Eeta @ (self.q0 * M
+                                                                         - self.q1 * last),
+            self.W_M @ last])
+
+    def dense(self) -> np.ndarray:
+        """G itself (the direct solve's ``I - G``)."""
+        P, m = self.P, self.b.size - 2 * self.P
+        G = np.zeros((self.b.size, self.b.size))
+        ip, is_, im = slice(0, P), slice(P, 2 * P), slice(2 * P, None)
+        G[ip, ip] = self.Cphi @ self.A_pp
+        G[ip, is_] = self.Cphi @ self.A_ps
+        G[is_, ip] = self.Cpsi @ self.A_sp
+        G[is_, P - m:P] -= self.q1 * self.Eeta
+        G[is_, is_] = self.Cpsi @ self.A_ss
+        G[is_, im] = self.q0 * self.Eeta
+        G[im, P - m:P] = self.W_M
+        return G
+
+
 def _fixed_point_map(system: MixedSystem, L_z: float, grid: _TriangleGrid, diagonal: str
-                     ) -> tuple[np.ndarray, np.ndarray]:
-    """G, b of the collocated integral equations: U = G U + b, U = [phi (P); psi (P); M (N+1)]."""
-    sy, N, P = system, grid.N, grid.P
+                     ) -> _FixedPointMap:
+    """The map ``U -> G U + b`` of the collocated integral equations, U = [phi (P); psi (P);
+    M (N+1)]."""
+    sy = system
     e1, e2 = sy.eps1, sy.eps2
     rp = e1 / e2
     X, Y = grid.X, grid.Y
@@ -309,8 +365,6 @@ def _fixed_point_map(system: MixedSystem, L_z: float, grid: _TriangleGrid, diago
     Cpsi = grid.operator(h * wq[None, :], X[:, None] + h * tau[None, :],
                          Y[:, None] + h * tau[None, :])
     Eeta = line.matrix(Y + 1.0 - X)  # (P, N+1) interpolation in s on the edge x = 1
-    Rphi = np.zeros((P, P))
-    Rphi[:, N * (N + 1):] = Eeta  # phi(1, s) is the row i = N of the nodal array
     # M: M' = -a M + eps2 cz q1 phi(1, .), M(1) = M1, a = eps2 (c0 + cz q0).
     s = line.t
     a = e2 * (sy.c0 + sy.cz * sy.q0)
@@ -318,23 +372,11 @@ def _fixed_point_map(system: MixedSystem, L_z: float, grid: _TriangleGrid, diago
     hs = (1.0 - s)[:, None]
     sig = s[:, None] + hs * tau[None, :]
     Wm = (hs * wq[None, :] * np.exp(a * (sig - s[:, None])))[:, :, None] * line.matrix(sig)
-    Mphi = np.zeros((N + 1, P))
-    Mphi[:, N * (N + 1):] = -e2 * sy.cz * sy.q1 * Wm.sum(axis=1)
-    # Assemble.
-    n = 2 * P + N + 1
-    G = np.zeros((n, n))
-    ip, is_, im = slice(0, P), slice(P, 2 * P), slice(2 * P, n)
-    G[ip, ip] = Cphi @ A_pp
-    G[ip, is_] = Cphi @ A_ps
-    G[is_, ip] = -sy.q1 * Rphi + Cpsi @ A_sp
-    G[is_, is_] = Cpsi @ A_ss
-    G[is_, im] = sy.q0 * Eeta
-    G[im, ip] = Mphi
-    b = np.zeros(n)
-    b[ip] = c_diag * sy.c1(x0) + Cphi @ sy.f12(X, Y)
-    b[is_] = Cpsi @ sy.f22(X, Y)
-    b[im] = np.exp(a * (1.0 - s)) * M1
-    return G, b
+    b = np.concatenate([c_diag * sy.c1(x0) + Cphi @ sy.f12(X, Y), Cpsi @ sy.f22(X, Y),
+                        np.exp(a * (1.0 - s)) * M1])
+    # phi(1, s) is the row i = N of the nodal array: the last N + 1 entries of phi
+    return _FixedPointMap(Cphi, Cpsi, A_pp, A_ps, A_sp, A_ss, Eeta,
+                          -e2 * sy.cz * sy.q1 * Wm.sum(axis=1), float(sy.q0), float(sy.q1), b)
 
 
 def solve_observer_kernels(system: MixedSystem, L_z: float, nx: int = 24, *,
@@ -400,7 +442,8 @@ def solve_observer_kernels(system: MixedSystem, L_z: float, nx: int = 24, *,
     11.6077
     """
     L_z = _check_L_z(_check_system(system), L_z)
-    # dense G: (2 (nx+1)^2)^2 doubles, 190 MB at nx = 48
+    # the map's six P x P factors, P = (nx+1)^2: 280 MB at nx = 48 (the direct solve's G
+    # adds 4 P^2 doubles)
     nx = integer("nx", nx, minimum=4, maximum=48)
     n_quad = nx + 8 if n_quad is None else integer("n_quad", n_quad, minimum=4, maximum=400)
     one_of("method", method, METHODS)
@@ -410,10 +453,11 @@ def solve_observer_kernels(system: MixedSystem, L_z: float, nx: int = 24, *,
         max_iter = integer("max_iter", max_iter, minimum=1,
                            maximum=1000 if method == "direct" else 10**6)
     grid = _TriangleGrid(nx, n_quad)
-    G, b = _fixed_point_map(system, L_z, grid, _diagonal)
-    n = b.size
+    T = _fixed_point_map(system, L_z, grid, _diagonal)
+    b, n = T.b, T.b.size
     if method == "direct":
         max_iter = 8 if max_iter is None else max_iter
+        G = T.dense()
         lu = scipy.linalg.lu_factor(np.eye(n) - G, check_finite=True)
         U = scipy.linalg.lu_solve(lu, b)
         it, change = 0, np.inf
@@ -430,7 +474,7 @@ def solve_observer_kernels(system: MixedSystem, L_z: float, nx: int = 24, *,
         it, change = 0, np.inf
         while it < max_iter:
             it += 1
-            Un = G @ U + b
+            Un = T(U)
             scale = np.abs(Un).max()
             if not np.isfinite(scale) or scale > 1e200:
                 change = np.inf

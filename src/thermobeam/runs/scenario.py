@@ -302,7 +302,7 @@ class DesignParameters:
         check.one_of("[design] kernel_method", self.kernel_method, ("grid", "power-series"))
         check.one_of("[design] law_route", self.law_route, ("pde", "exact-boundary"))
         check.real("[design] L_z_margin", self.L_z_margin, positive=True)  # (eq:Lz): L_z > c0
-        # The observer kernels are solved densely: (2 (nx+1)^2)^2 doubles, 190 MB at 48.
+        # The observer kernels' map is six (nx+1)^2 x (nx+1)^2 factors: 280 MB at 48.
         check.integer("[design] observer_nx", self.observer_nx, minimum=4, maximum=48)
 
 

@@ -284,18 +284,24 @@ def _check_system(system: Any) -> MixedSystem:
     return instance("system", system, MixedSystem, "a MixedSystem")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class _FixedPointMap:
-    """``U -> G U + b`` of the collocated integral equations, U = [phi (P); psi (P); M (N+1)],
-    applied by its factors (``G`` is never formed for the successive approximations: forming
-    it costs four products of P x P matrices, applying the factors a few P x P matrix-vector
-    products per sweep)::
+    """The map ``U -> G U + b`` of the collocated integral equations, applied by its factors.
+
+    U = [phi (P); psi (P); M (N+1)], P = (N+1)^2 nodes::
 
         phi <- Cphi (A_pp phi + A_ps psi) + b_phi
         psi <- Cpsi (A_sp phi + A_ss psi) + Eeta (q0 M - q1 phi(1, .)) + b_psi
         M   <- W_M phi(1, .) + b_M
 
-    ``phi(1, .)`` is the last row of phi's nodal array (its last N + 1 entries)."""
+    ``phi(1, .)`` is the last row of phi's nodal array (its last N + 1 entries).  The
+    characteristics' line rules ``Cphi``, ``Cpsi`` and the Volterra operators ``A_*`` are
+    (P, P), ``Eeta`` (P, N+1), ``W_M`` (N+1, N+1), ``b`` (2P + N + 1,).  A sweep by the
+    factors is six P x P matrix-vector products, about 1.5 times the work of ``G @ U``;
+    forming G (:meth:`dense`) costs four P x P matrix products, as much as some hundred
+    sweeps by the factors at nx = 24 (fewer at coarser grids): the successive approximations
+    of the blade and the test plant take 26-35 sweeps.
+    """
 
     Cphi: np.ndarray
     Cpsi: np.ndarray
@@ -311,12 +317,13 @@ class _FixedPointMap:
 
     @property
     def P(self) -> int:
+        """The number of nodes of phi (and of psi)."""
         return self.Cphi.shape[0]
 
     def __call__(self, U: np.ndarray) -> np.ndarray:
         P = self.P
         phi, psi, M = U[:P], U[P:2 * P], U[2 * P:]
-        last = phi[P - M.size:]
+        last = phi[P - self.W_M.shape[0]:]
         return self.b + np.concatenate([
             self.Cphi @ (self.A_pp @ phi + self.A_ps @ psi),
             self.Cpsi @ (self.A_sp @ phi + self.A_ss @ psi) + self.Eeta @ (self.q0 * M
@@ -324,7 +331,13 @@ class _FixedPointMap:
             self.W_M @ last])
 
     def dense(self) -> np.ndarray:
-        """G itself (the direct solve's ``I - G``)."""
+        """G itself, for the direct solve's ``I - G``.
+
+        Returns
+        -------
+        numpy.ndarray
+            G, shape (2P + N + 1, 2P + N + 1).
+        """
         P, m = self.P, self.b.size - 2 * self.P
         G = np.zeros((self.b.size, self.b.size))
         ip, is_, im = slice(0, P), slice(P, 2 * P), slice(2 * P, None)
@@ -374,7 +387,6 @@ def _fixed_point_map(system: MixedSystem, L_z: float, grid: _TriangleGrid, diago
     Wm = (hs * wq[None, :] * np.exp(a * (sig - s[:, None])))[:, :, None] * line.matrix(sig)
     b = np.concatenate([c_diag * sy.c1(x0) + Cphi @ sy.f12(X, Y), Cpsi @ sy.f22(X, Y),
                         np.exp(a * (1.0 - s)) * M1])
-    # phi(1, s) is the row i = N of the nodal array: the last N + 1 entries of phi
     return _FixedPointMap(Cphi, Cpsi, A_pp, A_ps, A_sp, A_ss, Eeta,
                           -e2 * sy.cz * sy.q1 * Wm.sum(axis=1), float(sy.q0), float(sy.q1), b)
 
@@ -458,6 +470,7 @@ def solve_observer_kernels(system: MixedSystem, L_z: float, nx: int = 24, *,
     if method == "direct":
         max_iter = 8 if max_iter is None else max_iter
         G = T.dense()
+        del T  # its factors: six P x P matrices, not needed beside G and its LU
         lu = scipy.linalg.lu_factor(np.eye(n) - G, check_finite=True)
         U = scipy.linalg.lu_solve(lu, b)
         it, change = 0, np.inf

@@ -4,6 +4,7 @@ pickling, and fuzzing (nothing but a finite array or a ParameterError ever comes
 import copy
 import dataclasses
 import pickle
+import warnings
 
 import numpy as np
 import pytest
@@ -321,3 +322,32 @@ def test_fuzz_token_soup(text):
 def test_fuzz_spaced_tokens(text):
     """Truth: the contract itself; spaces between tokens make valid expressions more likely."""
     _finite_array_or_parameter_error(text)
+
+
+@pytest.mark.parametrize("filter_", ["default", "error"])
+def test_a_number_followed_at_once_by_a_name_is_refused_under_any_warning_filter(filter_):
+    # Python's parser only warns about these (a SyntaxError where warnings are errors); they
+    # are refused before it runs, the same way under any filter.
+    with warnings.catch_warnings():
+        warnings.simplefilter(filter_)
+        for text in ("1if x else 2", "0x1for", "x + 1e5if x else 2", "y2.50and 1", "1or x"):
+            with pytest.raises(ParameterError, match="a number followed at once by a name"):
+                compile_expression(text, "k", ("x", "y"))
+        for text, value in (("1e5*x", 1e5), ("1.e-3 + x", 1.001), ("0x1f*x", 31.0),
+                            ("1_000*x", 1000.0), (".5*x", 0.5), ("2*x  # 1st mode", 2.0),
+                            ("1 if x else 2", 1.0)):
+            assert compile_expression(text, "k")(1.0) == value, text
+
+
+def test_compiling_leaves_the_warning_filters_alone(monkeypatch):
+    # The filters are process-wide: a thread of a Dask worker that compiles an expression
+    # while a case records its warnings on another would interleave with it.  Truth: the
+    # warnings machinery made to fail if used.
+    def used(*args, **kwargs):
+        raise AssertionError("the warnings module's state was touched")
+
+    for name in ("catch_warnings", "simplefilter", "filterwarnings", "resetwarnings"):
+        monkeypatch.setattr(warnings, name, used)
+    assert compile_expression("0.25*exp(-(x - y))", "f22", ("x", "y"))(1.0, 1.0) == 0.25
+    with pytest.raises(ParameterError, match="string"):
+        compile_expression("'\\d'", "k")

@@ -9,7 +9,8 @@ the construct.
 Grammar accepted (everything else is refused):
 
 - numbers: ``int`` and ``float`` literals (``2``, ``0.5``, ``1e-3``), finite in float64; not
-  ``True``/``False``, ``None``, ``...``, complex (``1j``), strings or bytes;
+  ``True``/``False``, ``None``, ``...``, complex (``1j``), strings or bytes, nor a number
+  followed at once by a name (``1if``, which Python deprecates);
 - names: the variables (``x`` by default, ``x, y`` for two-variable fields) and the constants
   of :data:`ALLOWED_CONSTANTS` (``pi``, ``e``);
 - calls ``f(a, b, ...)`` of a function of :data:`ALLOWED_FUNCTIONS` by its bare name, with
@@ -35,7 +36,8 @@ syntax-tree nodes and a nesting depth of :data:`MAX_DEPTH`.
 from __future__ import annotations
 
 import ast
-import warnings
+import re
+import tokenize
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -103,6 +105,11 @@ _CONSTRUCT_NAMES = {
     ast.Set: "a set display", ast.List: "a list display", ast.Tuple: "a tuple",
     ast.Await: "await", ast.Yield: "yield", ast.YieldFrom: "yield from",
 }
+#: Names and numeric literals as the tokenizer reads them, left to right: a name whole (its
+#: digits start no number), a number whole (Python's grammar, no backtracking into a shorter
+#: one) and, as ``name``, a name that follows it at once, as in ``1if`` or ``0x1for``.
+_NAME_OR_NUMBER = re.compile(r"(?>[^\W\d]\w*)|(?>" + tokenize.Number
+                             + r")(?P<name>[^\W\d]\w*)?")
 _LITERAL_NAMES = {bool: "a boolean literal", str: "a string literal", bytes: "a bytes literal",
                   complex: "a complex literal", type(None): "None", type(...): "the literal ..."}
 
@@ -238,12 +245,19 @@ class _Compiler:
             raise self.refuse(f"longer than {MAX_LENGTH} characters ({len(self.text)})")
         # Leading whitespace is harmless but an IndentationError for the parser.
         self.text = self.text.strip()
+        # What the parser would warn about is refused first, so that no warning filter (a
+        # process-wide state, which a thread of its own cannot change safely) is needed for
+        # one behaviour under any filter: escapes in string literals ('\d'), and a number
+        # followed at once by a name (1if: the parser's "invalid decimal literal").
+        if "'" in self.text or '"' in self.text:
+            raise self.refuse("a string, bytes or f-string literal is not allowed")
+        code = re.sub(r"#[^\n]*", "", self.text)  # no strings: a '#' starts a comment
+        for m in _NAME_OR_NUMBER.finditer(code):
+            if m.group("name") is not None:
+                raise self.refuse(f"a number followed at once by a name ({m.group(0)!r}): "
+                                  "put a space or an operator between them")
         try:
-            # The parser warns about odd literals ('\d', 1if); with warnings as errors that
-            # would turn into a SyntaxError, so ignore them for one behaviour under any filter.
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                tree = ast.parse(self.text, mode="eval")
+            tree = ast.parse(self.text, mode="eval")
         except SyntaxError as exc:
             reason = "" if exc.msg == "invalid syntax" else f" ({exc.msg})"
             raise self.refuse(f"invalid syntax{reason}") from None

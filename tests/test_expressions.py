@@ -330,7 +330,8 @@ def test_a_number_followed_at_once_by_a_name_is_refused_under_any_warning_filter
     # are refused before it runs, the same way under any filter.
     with warnings.catch_warnings():
         warnings.simplefilter(filter_)
-        for text in ("1if x else 2", "0x1for", "x + 1e5if x else 2", "y2.50and 1", "1or x"):
+        for text in ("1if x else 2", "0x1for", "x + 1e5if x else 2", "y2.50and 1", "1or x",
+                     "f'{1if x else 2}'"):
             with pytest.raises(ParameterError, match="a number followed at once by a name"):
                 compile_expression(text, "k", ("x", "y"))
         for text, value in (("1e5*x", 1e5), ("1.e-3 + x", 1.001), ("0x1f*x", 31.0),
@@ -349,5 +350,7 @@ def test_compiling_leaves_the_warning_filters_alone(monkeypatch):
     for name in ("catch_warnings", "simplefilter", "filterwarnings", "resetwarnings"):
         monkeypatch.setattr(warnings, name, used)
     assert compile_expression("0.25*exp(-(x - y))", "f22", ("x", "y"))(1.0, 1.0) == 0.25
-    with pytest.raises(ParameterError, match="string"):
+    with pytest.raises(ParameterError, match="backslash"):
         compile_expression("'\\d'", "k")
+    with pytest.raises(ParameterError, match="a string literal is not allowed"):
+        compile_expression("'a'", "k")

@@ -10,7 +10,7 @@ Grammar accepted (everything else is refused):
 
 - numbers: ``int`` and ``float`` literals (``2``, ``0.5``, ``1e-3``), finite in float64; not
   ``True``/``False``, ``None``, ``...``, complex (``1j``), strings or bytes, nor a number
-  followed at once by a name (``1if``, which Python deprecates);
+  followed at once by a name (``1if``, which Python deprecates) or a backslash;
 - names: the variables (``x`` by default, ``x, y`` for two-variable fields) and the constants
   of :data:`ALLOWED_CONSTANTS` (``pi``, ``e``);
 - calls ``f(a, b, ...)`` of a function of :data:`ALLOWED_FUNCTIONS` by its bare name, with
@@ -110,6 +110,9 @@ _CONSTRUCT_NAMES = {
 #: one) and, as ``name``, a name that follows it at once, as in ``1if`` or ``0x1for``.
 _NAME_OR_NUMBER = re.compile(r"(?>[^\W\d]\w*)|(?>" + tokenize.Number
                              + r")(?P<name>[^\W\d]\w*)?")
+#: A string literal without escapes (any backslash is refused before) or a comment: a '#'
+#: outside strings, to the end of its line.
+_STRING_OR_COMMENT = re.compile(r"'[^'\n]*'|\"[^\"\n]*\"|#[^\n]*")
 _LITERAL_NAMES = {bool: "a boolean literal", str: "a string literal", bytes: "a bytes literal",
                   complex: "a complex literal", type(None): "None", type(...): "the literal ..."}
 
@@ -249,9 +252,11 @@ class _Compiler:
         # process-wide state, which a thread of its own cannot change safely) is needed for
         # one behaviour under any filter: escapes in string literals ('\d'), and a number
         # followed at once by a name (1if: the parser's "invalid decimal literal").
-        if "'" in self.text or '"' in self.text:
-            raise self.refuse("a string, bytes or f-string literal is not allowed")
-        code = re.sub(r"#[^\n]*", "", self.text)  # no strings: a '#' starts a comment
+        if "\\" in self.text:
+            raise self.refuse("a backslash (an escape or a line continuation) is not allowed")
+        # The scan reads the text without its comments; strings (which the grammar refuses)
+        # are read too, as the parser reads an f-string's fields.
+        code = _STRING_OR_COMMENT.sub(lambda m: "" if m[0].startswith("#") else m[0], self.text)
         for m in _NAME_OR_NUMBER.finditer(code):
             if m.group("name") is not None:
                 raise self.refuse(f"a number followed at once by a name ({m.group(0)!r}): "

@@ -64,6 +64,23 @@ def test_refine_eigenvalue_improves_a_perturbed_value():
     assert kept.eigenvalue == -1.001 and kept.residual > 1e-5  # the backward error of -1.001
 
 
+def test_a_shift_at_an_exact_eigenvalue_is_moved_off_it_without_a_warning(monkeypatch):
+    # A - (-3) I of this triangular matrix has an exact zero pivot: the solve is shifted by
+    # 1e-12 relative and inverse iteration converges to -3 all the same.  Truth: the
+    # eigenvalue -3 (triangular), and the warnings machinery made to fail if used (its
+    # filters are process-wide, and a worker's threads share them).
+    import warnings
+
+    def used(*args, **kwargs):
+        raise AssertionError("the warnings module's state was touched")
+
+    for name in ("catch_warnings", "simplefilter", "filterwarnings"):
+        monkeypatch.setattr(warnings, name, used)
+    A = np.diag([-1.0, -3.0, -7.0]) + np.triu(np.ones((3, 3)), 1)
+    r = refine_eigenvalue(A, -3.0, iterations=3)
+    assert r.eigenvalue == pytest.approx(-3.0, abs=1e-10) and r.residual < 1e-10
+
+
 def test_refinement_goes_on_until_the_rayleigh_quotient_stalls():
     # truth: the eigenvalue -1 of a triangular matrix; at -1.1 a solve contracts the vector's
     # error by |(-1) - (-1.1)| / |(-1.5) - (-1.1)| = 1/4, so two solves leave the quotient off

@@ -49,7 +49,6 @@ from -1.001571 to -0.999450.
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -152,10 +151,14 @@ class _Solver:
             require_memory(f"the LU of a {n} x {n} shifted operator",
                            (16.0 if self.complex else 8.0) * 2 * n * n)
             M = op - shift * np.eye(n)
-            with warnings.catch_warnings():  # an exact zero pivot is reported below
-                warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)
-                lu, piv = scipy.linalg.lu_factor(M, check_finite=False)
-            if np.any(np.diag(lu) == 0):
+            # LAPACK's getrf itself, as lu_factor calls it: its exact zero pivot (info > 0) is
+            # reported here, without the warning lu_factor gives, which only a process-wide
+            # (and not thread-safe) warning filter could silence
+            (getrf,) = scipy.linalg.get_lapack_funcs(("getrf",), (M,))
+            lu, piv, info = getrf(M, overwrite_a=True)
+            if info < 0:
+                raise ValueError(f"getrf: illegal argument {-info}")
+            if info > 0 or np.any(np.diag(lu) == 0):
                 raise ParameterError("shift", f"A - {shift} I is singular", shift)
             self.solve = lambda v: scipy.linalg.lu_solve((lu, piv), v, check_finite=False)
         else:

@@ -156,9 +156,7 @@ class _Solver:
             # (and not thread-safe) warning filter could silence
             (getrf,) = scipy.linalg.get_lapack_funcs(("getrf",), (M,))
             lu, piv, info = getrf(M, overwrite_a=True)
-            if info < 0:
-                raise ValueError(f"getrf: illegal argument {-info}")
-            if info > 0 or np.any(np.diag(lu) == 0):
+            if info > 0:  # U[info - 1, info - 1] is exactly zero
                 raise ParameterError("shift", f"A - {shift} I is singular", shift)
             self.solve = lambda v: scipy.linalg.lu_solve((lu, piv), v, check_finite=False)
         else:

@@ -260,19 +260,25 @@ LAZY_THIRD_PARTY = {
     "control": "python-control, only to design (place, lqr, lqe)",
     "tqdm": "only to show a progress bar",
     "gymnasium": "an optional extra",
+    "scipy.integrate": "a quarter of a second of import that only the ivp method needs",
 }
 
 
 def _function_imports(path: Path):
-    """``(line, top-level module)`` of every import inside a function body of ``path``."""
+    """``(line, module)`` of every import inside a function body of ``path``: its top-level
+    package, or the module itself where :data:`LAZY_THIRD_PARTY` names it."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
+
+    def named(module: str) -> str:
+        return module if module in LAZY_THIRD_PARTY else module.split(".")[0]
+
     for fn in ast.walk(tree):
         if isinstance(fn, ast.FunctionDef | ast.AsyncFunctionDef):
             for node in ast.walk(fn):
                 if isinstance(node, ast.Import):
-                    yield from ((node.lineno, a.name.split(".")[0]) for a in node.names)
+                    yield from ((node.lineno, named(a.name)) for a in node.names)
                 elif isinstance(node, ast.ImportFrom):
-                    yield node.lineno, "thermobeam" if node.level else node.module.split(".")[0]
+                    yield node.lineno, "thermobeam" if node.level else named(node.module)
 
 
 def test_the_library_imports_at_module_level():
@@ -289,6 +295,22 @@ def test_the_library_imports_at_module_level():
             if top not in LAZY_THIRD_PARTY:
                 found.append(f"{rel}:{line} imports {top} inside a function")
     assert not found, "\n".join(found)
+
+
+def test_a_campaign_worker_imports_none_of_the_lazy_packages():
+    # Truth: the modules of a fresh interpreter.  A Dask worker imports the case module when it
+    # unpickles its first case; every package it would import for nothing costs each worker
+    # (and each command-line process) that much time before its first case.
+    import subprocess
+    import sys
+
+    lazy = sorted(LAZY_THIRD_PARTY) + ["pandas"]
+    code = ("import sys, thermobeam.campaigns.cases, thermobeam.robustness.diagnostic\n"
+            f"print(sorted(m for m in {lazy!r} if m in sys.modules))\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=False)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"
 
 
 # --- no process-wide side effects -----------------------------------------------------------------

@@ -67,7 +67,6 @@ from enum import StrEnum
 from typing import Any
 
 import numpy as np
-import scipy.integrate
 import scipy.linalg
 import scipy.sparse as sp
 
@@ -901,6 +900,8 @@ def _ivp_run(A, B, S0, t, input_at, forcing, rtol, atol, ivp_method, threshold, 
         return threshold - np.abs(x).max()
 
     too_large.terminal = True
+    import scipy.integrate  # only this method needs it (a third of this module's imports)
+
     sol = scipy.integrate.solve_ivp(f, (t[0], t[-1]), S0, method=ivp_method, t_eval=t,
                                     rtol=rtol, atol=atol, jac=jac, events=too_large)
     S = sol.y.T

@@ -274,16 +274,22 @@ def surfaces(path: Path, panels: list[tuple[np.ndarray, np.ndarray, np.ndarray, 
     return path
 
 
+#: Margins of :func:`panels` (inches): left of the first column (its tick labels and axis
+#: label), right, bottom (tick labels and x label), top (the figure's and the axes' titles),
+#: and the gaps between columns (the next column's y labels) and between rows.
+PANEL_LEFT_IN, PANEL_RIGHT_IN, PANEL_BOTTOM_IN, PANEL_TOP_IN = 0.9, 0.2, 0.6, 0.75
+PANEL_WGAP_IN, PANEL_HGAP_IN = 1.0, 1.0
+
+
 def panels(path: Path, rows: list[dict], suptitle: str, ncols: int | None = None) -> Path:
-    """Line-plot panels, one per row of ``rows`` (``log``: a semilog plot of |y|).
+    """:func:`panel_figure` saved to ``path`` (PNG, atomically).
 
     Parameters
     ----------
     path : Path
-        The image file written (PNG), atomically.
+        The image file written.
     rows : list of dict
-        One per panel: ``series`` (``{label: (t, y)}``) and ``ylabel`` required; ``title``,
-        ``log``, ``xlabel`` and ``hlines`` (levels drawn as dashed lines) optional.
+        The panels (:func:`panel_figure`).
     suptitle : str
         The figure's title.
     ncols : int, optional
@@ -294,10 +300,41 @@ def panels(path: Path, rows: list[dict], suptitle: str, ncols: int | None = None
     Path
         ``path``.
     """
+    atomic_savefig(panel_figure(rows, suptitle, ncols), path, dpi=100)
+    return path
+
+
+def panel_figure(rows: list[dict], suptitle: str, ncols: int | None = None):
+    """Line-plot panels, one per row of ``rows`` (``log``: a semilog plot of |y|), on fixed
+    margins (:data:`PANEL_LEFT_IN` and the others).
+
+    Parameters
+    ----------
+    rows : list of dict
+        One per panel: ``series`` (``{label: (t, y)}``) and ``ylabel`` required; ``title``,
+        ``log``, ``xlabel`` and ``hlines`` (levels drawn as dashed lines) optional.
+    suptitle : str
+        The figure's title.
+    ncols : int, optional
+        Panels per row of the figure; default all in one row.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure, on its own Agg canvas.
+    """
     ncols = ncols or len(rows)
     nrows = int(np.ceil(len(rows) / ncols))
-    fig = _figure(figsize=(5.6 * ncols, 3.8 * nrows), layout="constrained")
+    width, height = 5.6 * ncols, 3.8 * nrows
+    fig = _figure(figsize=(width, height))
     axes = fig.subplots(nrows, ncols, squeeze=False)
+    # Fixed margins in inches (tick labels, axis labels, titles): a layout engine measures
+    # every tick label's extent before the draw measures it again, twice the drawing time.
+    axes_w = (width - PANEL_LEFT_IN - PANEL_RIGHT_IN - (ncols - 1) * PANEL_WGAP_IN) / ncols
+    axes_h = (height - PANEL_TOP_IN - PANEL_BOTTOM_IN - (nrows - 1) * PANEL_HGAP_IN) / nrows
+    fig.subplots_adjust(left=PANEL_LEFT_IN / width, right=1 - PANEL_RIGHT_IN / width,
+                        bottom=PANEL_BOTTOM_IN / height, top=1 - PANEL_TOP_IN / height,
+                        wspace=PANEL_WGAP_IN / axes_w, hspace=PANEL_HGAP_IN / axes_h)
     for ax, row in zip(axes.ravel(), rows, strict=False):  # spare axes hidden below
         for label, (t, y) in row["series"].items():
             y = np.asarray(y, dtype=float)
@@ -319,8 +356,7 @@ def panels(path: Path, rows: list[dict], suptitle: str, ncols: int | None = None
     for ax in axes.ravel()[len(rows):]:
         ax.set_visible(False)
     fig.suptitle(suptitle)
-    atomic_savefig(fig, path, dpi=100)
-    return path
+    return fig
 
 
 def reproduce_figures(runs: dict, out_dir: str | Path, study_rows: list | None = None

@@ -44,9 +44,9 @@ from __future__ import annotations
 import itertools
 from dataclasses import dataclass, fields
 from enum import StrEnum
+from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
 
 from thermobeam._core import validation as check
 from thermobeam.errors import ParameterError
@@ -55,6 +55,9 @@ from thermobeam.plant.timoshenko import TimoshenkoModel, full_timoshenko_plant
 from thermobeam.robustness.implemented import full_model
 from thermobeam.runs.run import build_plant
 from thermobeam.runs.scenario import Scenario
+
+if TYPE_CHECKING:  # a campaign's workers import this module and need no xarray
+    import xarray as xr
 
 #: The theorem every verdict rests on (docs/real_blade.md §2).
 THEOREM = ("strong stability of the difference operator is necessary for robustness to small "

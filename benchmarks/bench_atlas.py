@@ -5,6 +5,7 @@ Usage::
 
     python benchmarks/bench_atlas.py [--runs quick default] [--workers 2] [--parts]
     python benchmarks/bench_atlas.py --parts --runs     # the parts alone
+    OPENBLAS_NUM_THREADS=1 python benchmarks/bench_atlas.py --floor --runs  # its dense floor
     python benchmarks/bench_atlas.py ... --save now.json [--compare before.json]
 
 Per run (``run_atlas`` into a fresh directory, the cluster's start-up included): the wall
@@ -14,7 +15,14 @@ largest child (a Dask worker).  ``--parts``: on the nx = 160 loops, the time of 
 margin from the loop transfer (``delay_margin_nyquist``, Schur form included) and of the
 search of h* with the command held alone (``max_period``, rtol 0.02; the output feedback's
 ``max_control_only_period``) for the state and the output feedback, and of the state
-feedback's delay cross-check (two simulations to t = 30, ``cross_check``).  Timings depend
+feedback's delay cross-check (two simulations to t = 30, ``cross_check``).  ``--floor``: the
+default atlas's tasks computed one after the other in this process, with every dense problem
+of order >= 200 that they hand to LAPACK (eigenvalues, Schur forms, exponentials, LU) and
+every blockwise exponential of the sampled loops (``numerics/exponential.py``: matrix
+products) timed, and told apart by its matrix's bytes: the sum over the distinct ones is what
+the atlas's searches cost at this machine's LAPACK and BLAS speed however the rest is done,
+printed against the target's 2 cores x 2 minutes (about 12 minutes with one BLAS thread; one
+process, so no Dask).  Timings depend
 on the machine and its load (the load average is printed); nothing is asserted.  ``--save``
 writes the figures to a JSON file, ``--compare`` prints an earlier one's (another commit's)
 beside them.
@@ -93,18 +101,79 @@ def _parts(figures: dict, before: dict) -> None:
                             f"{c.above_rate:.3f}")
 
 
+def _floor(figures: dict, before: dict) -> None:
+    import hashlib
+
+    import numpy as np
+    import scipy.linalg
+
+    import thermobeam.robustness.loops as loops
+    from thermobeam.robustness.atlas_task import DESIGNS, AtlasTaskSettings, grid_task, shared_loops
+    from thermobeam.runs.scenario import load_preset
+
+    seen: dict[str, float] = {}  # content hash -> seconds of its first solve
+    spent = {"all": 0.0}
+
+    def timed(owner, name):
+        f = getattr(owner, name)
+
+        def call(*args, **kwargs):
+            arrays = [a for a in args if isinstance(a, np.ndarray) and a.ndim == 2]
+            if not arrays or arrays[0].shape[0] < 200:
+                return f(*args, **kwargs)
+            h = hashlib.blake2b(name.encode(), digest_size=16)
+            for a in arrays:
+                h.update(np.ascontiguousarray(a).view(np.uint8))
+            h.update(repr([a for a in args if not isinstance(a, np.ndarray)]).encode())
+            t0 = time.perf_counter()
+            out = f(*args, **kwargs)
+            dt = time.perf_counter() - t0
+            spent["all"] += dt
+            seen.setdefault(h.hexdigest(), dt)
+            return out
+
+        setattr(owner, name, call)
+
+    for owner, names in ((np.linalg, ("eigvals", "eig")),
+                         (scipy.linalg, ("schur", "expm", "lu_factor")),
+                         (loops, ("block_exponential", "square"))):
+        for name in names:
+            timed(owner, name)
+    sc, designs = load_preset("paper"), tuple(DESIGNS)
+    shared, tasks = shared_loops(designs), 0.0
+    for nx, checks in ((160, True), (120, False)):
+        for name in designs:
+            t0 = time.perf_counter()
+            grid_task(sc, name, nx, checks, AtlasTaskSettings(shared=name in shared))
+            tasks += time.perf_counter() - t0
+            print(f"  {name} nx {nx}: {time.perf_counter() - t0:.1f} s")
+    distinct = sum(seen.values())
+    figures.update({"floor tasks_s": tasks, "floor dense_s": spent["all"],
+                    "floor distinct_s": distinct, "floor distinct_problems": len(seen)})
+    was = {key: beside(before, f"floor {key}_s", ".0f") for key in ("tasks", "dense", "distinct")}
+    print(f"the tasks, one after the other: {tasks:.0f} s{was['tasks']}; in dense problems "
+          f"{spent['all']:.0f} s{was['dense']}, of which distinct ({len(seen)}) "
+          f"{distinct:.0f} s{was['distinct']}")
+    print(f"floor on 2 cores: {distinct / 2:.0f} s (target {TARGETS_S['default']:.0f} s: "
+          f"{'below' if distinct / 2 <= TARGETS_S['default'] else 'ABOVE'} it)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", nargs="*", choices=tuple(TARGETS_S), default=["quick"],
                     help="the atlases to run (none: only --parts)")
     ap.add_argument("--workers", type=int, nargs="+", default=[2])
     ap.add_argument("--parts", action="store_true")
+    ap.add_argument("--floor", action="store_true",
+                    help="the default atlas's dense problems, timed in one process")
     add_arguments(ap)
     args = ap.parse_args()
     before, figures = earlier(args), {}
     print(f"load average at start: {os.getloadavg()[0]:.2f} ({os.cpu_count()} CPUs)")
     if args.parts:
         _parts(figures, before)
+    if args.floor:
+        _floor(figures, before)
     for run in args.runs:
         for w in args.workers:
             _atlas(run, w, figures, before)

@@ -12,7 +12,10 @@ one process; and ``thermobeam reproduce --no-study`` cold from the shell in at m
 the interpreter's imports.  The in-process figures are the best of ``--repeats`` runs in one
 process, so the one-off cost of importing numpy / scipy / python-control / xarray / matplotlib
 (printed separately, measured in a fresh interpreter) is not in them.  ``--cold N`` also runs
-the command N times in fresh interpreters and prints the fastest wall time less those imports.
+the command N times in fresh interpreters and prints the fastest wall time less those imports,
+and once more under ``python -X importtime`` for what that run itself imports (packages
+imported on first use too, such as dask.array, which xarray loads when it makes a variable;
+importtime's own overhead included, so that figure is a little high).
 ``--save`` writes the figures to a JSON file; ``--compare`` prints an earlier one's (another
 commit's) beside them.  Multi-threaded BLAS on a loaded machine makes the numbers noisy;
 ``OPENBLAS_NUM_THREADS=2`` pins the thread count to the target's two cores.
@@ -40,6 +43,21 @@ def import_time() -> float:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     return float(out.stdout.strip())
+
+
+def run_import_time(out: Path) -> float:
+    """Seconds the cold command spends importing: the sum of ``-X importtime``'s cumulative
+    times of the imports at its top level (each module's imports nested in it)."""
+    done = subprocess.run([sys.executable, "-X", "importtime", "-m", "thermobeam", "reproduce",
+                           "--no-study", "--out", str(out)], check=True,
+                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    total = 0
+    for ln in done.stderr.splitlines():
+        if ln.startswith("import time:") and "[us]" not in ln:
+            _, cumulative, name = ln.split(":", 1)[1].split("|")
+            if not name.startswith("  "):  # one space after the bar: a top-level import
+                total += int(cumulative)
+    return total / 1e6
 
 
 def main() -> int:
@@ -100,6 +118,13 @@ def main() -> int:
         line("cold, beyond the imports", "cold_beyond_imports_s", min(walls) - imports,
              TARGET_COLD_BEYOND_IMPORTS_S)
         figures["cold_beyond_imports_s"] = min(walls) - imports
+        with tempfile.TemporaryDirectory() as tmp:
+            own = run_import_time(Path(tmp) / "run")
+        print(f"what a cold run imports (python -X importtime, one more run): {own:.2f} s")
+        figures["run_imports_s"] = own
+        line("cold, beyond what the run imports", "cold_beyond_run_imports_s",
+             min(walls) - own, TARGET_COLD_BEYOND_IMPORTS_S)
+        figures["cold_beyond_run_imports_s"] = min(walls) - own
     if args.study:
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()

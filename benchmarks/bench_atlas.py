@@ -16,16 +16,17 @@ margin from the loop transfer (``delay_margin_nyquist``, Schur form included) an
 search of h* with the command held alone (``max_period``, rtol 0.02; the output feedback's
 ``max_control_only_period``) for the state and the output feedback, and of the state
 feedback's delay cross-check (two simulations to t = 30, ``cross_check``).  ``--floor``: the
-default atlas's tasks computed one after the other in this process, with every dense problem
-of order >= 200 that they hand to LAPACK (eigenvalues, Schur forms, exponentials, LU) and
-every blockwise exponential of the sampled loops (``numerics/exponential.py``: matrix
-products) timed, and told apart by its matrix's bytes: the sum over the distinct ones is what
-the atlas's searches cost at this machine's LAPACK and BLAS speed however the rest is done,
-printed against the target's 2 cores x 2 minutes (about 12 minutes with one BLAS thread; one
-process, so no Dask).  Timings depend
-on the machine and its load (the load average is printed); nothing is asserted.  ``--save``
-writes the figures to a JSON file, ``--compare`` prints an earlier one's (another commit's)
-beside them.
+default atlas's tasks computed one after the other in this process (no Dask), with the CPU
+time of every call on a matrix of order >= 200 of ``numpy.linalg.eigvals`` and ``eig``,
+``scipy.linalg.schur``, ``expm`` and ``lu_factor``, and of the sampled loops' blockwise
+exponentials (``block_exponential`` and ``square`` of ``numerics/exponential.py``: matrix
+products), a call inside another counted as its part, told apart by their inputs' bytes and
+options: the sum over the distinct ones is what these problems cost at this machine's LAPACK
+and BLAS speed, printed against the target's 2 cores x 2 minutes.  With one BLAS thread
+(``OPENBLAS_NUM_THREADS=1``) LAPACK runs in the calling thread, whose CPU time is measured.
+Timings depend on the machine and its load (the load average is printed); nothing is
+asserted.  ``--save`` writes the figures to a JSON file, ``--compare`` prints an earlier one's
+(another commit's) beside them.
 """
 
 from __future__ import annotations
@@ -111,49 +112,76 @@ def _floor(figures: dict, before: dict) -> None:
     from thermobeam.robustness.atlas_task import DESIGNS, AtlasTaskSettings, grid_task, shared_loops
     from thermobeam.runs.scenario import load_preset
 
-    seen: dict[str, float] = {}  # content hash -> seconds of its first solve
-    spent = {"all": 0.0}
+    seen: dict[str, tuple[float, str]] = {}  # content -> (seconds of its first solve, task)
+    state = {"all": 0.0, "inside": False, "task": "", "again in its task": 0,
+             "again in another": 0}
 
-    def timed(owner, name):
-        f = getattr(owner, name)
-
+    def timed(f, name):
         def call(*args, **kwargs):
             arrays = [a for a in args if isinstance(a, np.ndarray) and a.ndim == 2]
-            if not arrays or arrays[0].shape[0] < 200:
-                return f(*args, **kwargs)
+            if state["inside"] or not arrays or arrays[0].shape[0] < 200:
+                return f(*args, **kwargs)  # a call inside a timed one is its part
             h = hashlib.blake2b(name.encode(), digest_size=16)
             for a in arrays:
+                h.update(repr((a.shape, a.dtype.str)).encode())
                 h.update(np.ascontiguousarray(a).view(np.uint8))
             h.update(repr([a for a in args if not isinstance(a, np.ndarray)]).encode())
-            t0 = time.perf_counter()
-            out = f(*args, **kwargs)
-            dt = time.perf_counter() - t0
-            spent["all"] += dt
-            seen.setdefault(h.hexdigest(), dt)
+            h.update(repr(sorted((k, v) for k, v in kwargs.items()
+                                 if not callable(v) and not isinstance(v, np.ndarray))).encode())
+            state["inside"] = True
+            try:
+                t0 = time.thread_time()  # CPU: one BLAS thread, the calling one
+                out = f(*args, **kwargs)
+                dt = time.thread_time() - t0
+            finally:
+                state["inside"] = False
+            state["all"] += dt
+            key = h.hexdigest()
+            if key in seen:
+                state["again in its task" if seen[key][1] == state["task"]
+                      else "again in another"] += 1
+            else:
+                seen[key] = (dt, state["task"])
             return out
 
-        setattr(owner, name, call)
+        return call
 
-    for owner, names in ((np.linalg, ("eigvals", "eig")),
-                         (scipy.linalg, ("schur", "expm", "lu_factor")),
-                         (loops, ("block_exponential", "square"))):
-        for name in names:
-            timed(owner, name)
-    sc, designs = load_preset("paper"), tuple(DESIGNS)
-    shared, tasks = shared_loops(designs), 0.0
-    for nx, checks in ((160, True), (120, False)):
-        for name in designs:
-            t0 = time.perf_counter()
-            grid_task(sc, name, nx, checks, AtlasTaskSettings(shared=name in shared))
-            tasks += time.perf_counter() - t0
-            print(f"  {name} nx {nx}: {time.perf_counter() - t0:.1f} s")
-    distinct = sum(seen.values())
-    figures.update({"floor tasks_s": tasks, "floor dense_s": spent["all"],
-                    "floor distinct_s": distinct, "floor distinct_problems": len(seen)})
+    patched = [(owner, name, getattr(owner, name))
+               for owner, names in ((np.linalg, ("eigvals", "eig")),
+                                    (scipy.linalg, ("schur", "expm", "lu_factor")),
+                                    (loops, ("block_exponential", "square")))
+               for name in names]
+    try:
+        for owner, name, f in patched:
+            setattr(owner, name, timed(f, name))
+        sc, designs = load_preset("paper"), tuple(DESIGNS)
+        shared, tasks = shared_loops(designs), 0.0
+        for nx, checks in ((160, True), (120, False)):
+            for name in designs:
+                state["task"] = f"{name} nx {nx}"
+                t0 = time.thread_time()
+                grid_task(sc, name, nx, checks, AtlasTaskSettings(shared=name in shared))
+                tasks += time.thread_time() - t0
+                print(f"  {state['task']}: {time.thread_time() - t0:.1f} s of CPU")
+    finally:
+        for owner, name, f in patched:
+            setattr(owner, name, f)
+    distinct = sum(dt for dt, _ in seen.values())
+    Z = np.random.default_rng(0).standard_normal((1000, 1000))
+    best = np.inf
+    for _ in range(5):
+        t0 = time.perf_counter()
+        Z @ Z
+        best = min(best, time.perf_counter() - t0)
+    print(f"this machine's phase: a 1000 x 1000 product at {2.0 / best:.0f} GFlop/s")
+    figures.update({"floor blas_gflops": 2.0 / best, "floor tasks_s": tasks,
+                    "floor dense_s": state["all"], "floor distinct_s": distinct,
+                    "floor distinct_problems": len(seen)})
     was = {key: beside(before, f"floor {key}_s", ".0f") for key in ("tasks", "dense", "distinct")}
-    print(f"the tasks, one after the other: {tasks:.0f} s{was['tasks']}; in dense problems "
-          f"{spent['all']:.0f} s{was['dense']}, of which distinct ({len(seen)}) "
-          f"{distinct:.0f} s{was['distinct']}")
+    print(f"CPU of the tasks, one after the other: {tasks:.0f} s{was['tasks']}; in the dense "
+          f"problems {state['all']:.0f} s{was['dense']}, in the distinct ones ({len(seen)}) "
+          f"{distinct:.0f} s{was['distinct']}; repeated: {state['again in its task']} in the "
+          f"same task, {state['again in another']} from another task")
     print(f"floor on 2 cores: {distinct / 2:.0f} s (target {TARGETS_S['default']:.0f} s: "
           f"{'below' if distinct / 2 <= TARGETS_S['default'] else 'ABOVE'} it)")
 
@@ -161,7 +189,7 @@ def _floor(figures: dict, before: dict) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", nargs="*", choices=tuple(TARGETS_S), default=["quick"],
-                    help="the atlases to run (none: only --parts)")
+                    help="the atlases to run (none: only --parts or --floor)")
     ap.add_argument("--workers", type=int, nargs="+", default=[2])
     ap.add_argument("--parts", action="store_true")
     ap.add_argument("--floor", action="store_true",

@@ -64,28 +64,38 @@ def _overlap(a, b) -> bool:
     return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
 
 
-@pytest.mark.parametrize("n, ncols", [(1, None), (2, None), (3, None), (4, 2), (3, 2)])
-def test_panels_on_fixed_margins_fit_the_figure_and_do_not_overlap(n, ncols):
-    # the widest labels reproduce draws: log axes over 16+ decades (10^-16 ...), linear ones
-    # with an offset exponent (1e15) and negative 5-character ticks, two-line-free titles
-    t = np.linspace(0.0, 40.0, 2001)
-    kinds = [
-        {"series": {"a": (t, -1.4e14 * np.sin(t) * np.exp(-0.3 * t))}, "ylabel": "N m",
-         "title": "root moment u1* = E I Phi_x(1) / L"},
-        {"series": {"a": (t, 1e14 * np.exp(-t)), "b": (t, 1e20 * np.exp(-2 * t))},
-         "ylabel": "|X| (m)", "log": True, "title": "temperature change max_x |Delta T(x, t)|"},
-        {"series": {"a": (t, -0.35 * np.cos(t))}, "ylabel": "U_of (dimensionless)",
-         "title": "U_of = J U_g (input of (st3))", "hlines": (0.1,)},
-        {"series": {"a": (t, 1e-8 + np.exp(-t))}, "ylabel": "norm (dimensionless)",
-         "log": True, "title": "d = 0: every part of the state decays"},
-    ]
-    fig = plots.panel_figure(kinds[:n], "Fig. 7: output-feedback input and disk error "
-                             "(1 time unit = 0.338 ms)", ncols)
+#: Panels with the widest labels a run can give: linear axes over five decades (1e5, negative),
+#: of small values (1e-4) and of a large mean with a small variation (an offset), log axes
+#: over 16+ decades, titles as long as reproduce's, two series (a legend), a dashed level.
+T = np.linspace(0.0, 40.0, 2001)
+KINDS = [
+    {"series": {"a": (T, 2e5 * np.sin(T) * np.exp(-0.1 * T) - 0.2e5)}, "ylabel": "m",
+     "title": "tip displacement X(t)"},
+    {"series": {"a": (T, 1e14 * np.exp(-T)), "b": (T, 1e20 * np.exp(-2 * T))},
+     "ylabel": "|X| (m)", "log": True, "title": "temperature change max_x |Delta T(x, t)|"},
+    {"series": {"a": (T, -1.5e-4 * np.cos(T))}, "ylabel": "U_of (dimensionless)",
+     "title": "U_of = J U_g (input of (st3))", "hlines": (1e-4,)},
+    {"series": {"a": (T, 1234.5 + 1e-3 * np.sin(T))}, "ylabel": "rad/s",
+     "title": "disk angular-velocity error Delta omega*"},
+    {"series": {"a": (T, -3.5e5 * np.abs(np.sin(T)))}, "ylabel": "N m",
+     "title": "root moment u1* = E I Phi_x(1) / L"},
+    {"series": {"a": (T, 1e-8 + np.exp(-20 * T))}, "ylabel": "norm (dimensionless)",
+     "log": True, "title": "d = 0: every part of the state decays"},
+]
+LONG_TITLE = "Fig. 9: total energy of the physical model (1 time unit = 0.338 ms)"
+
+
+@pytest.mark.parametrize("rows, ncols", [
+    ([0], None), ([3], None), ([0, 1], None), ([2, 3, 4], None), ([0, 1, 2, 3], 2),
+    ([4, 5, 3], 2), ([1, 0, 5, 4, 2, 3], 3), ([3, 0, 1, 2, 4, 5], 1)])
+def test_panels_on_fixed_margins_fit_the_figure_and_do_not_overlap(rows, ncols):
+    fig = plots.panel_figure([KINDS[i] for i in rows], LONG_TITLE, ncols)
     axes, title, page = _extents(fig)
-    assert len(axes) == n
+    assert len(axes) == len(rows)
+    inside = [page.x0 <= b.x0 and b.x1 <= page.x1 and page.y0 <= b.y0 and b.y1 <= page.y1
+              for b in (*axes, title)]
+    assert all(inside), (inside, axes, title, page)
     for i, box in enumerate(axes):
-        assert page.x0 <= box.x0 and box.x1 <= page.x1, (i, box, page)
-        assert page.y0 <= box.y0 and box.y1 <= page.y1, (i, box, page)
         assert not _overlap(box, title), (i, box, title)
         for j, other in enumerate(axes[:i]):
             assert not _overlap(box, other), (i, j, box, other)

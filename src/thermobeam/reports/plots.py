@@ -14,12 +14,16 @@ peak printed in the title.  Every figure is written atomically (a complete PNG o
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from thermobeam.io.output import atomic_savefig
 from thermobeam.runs.metrics import state_norm
 from thermobeam.runs.study import OK
+
+if TYPE_CHECKING:  # matplotlib is imported only to draw
+    from matplotlib.figure import Figure
 
 
 def _figure(**kwargs):
@@ -274,11 +278,19 @@ def surfaces(path: Path, panels: list[tuple[np.ndarray, np.ndarray, np.ndarray, 
     return path
 
 
-#: Margins of :func:`panels` (inches): left of the first column (its tick labels and axis
-#: label), right, bottom (tick labels and x label), top (the figure's and the axes' titles),
-#: and the gaps between columns (the next column's y labels) and between rows.
+#: Margins of :func:`panel_figure` (inches): left of the first column (its tick labels and
+#: axis label), right, bottom (tick labels and x label), top (the figure's and the axes'
+#: titles), and the gaps between columns (the next column's y labels) and between rows.  They
+#: hold because a linear axis writes its ticks with at most four digits before the point and
+#: three zeros after it, moving a larger or smaller scale into the axis's offset text
+#: (:data:`PANEL_SCILIMITS`).
 PANEL_LEFT_IN, PANEL_RIGHT_IN, PANEL_BOTTOM_IN, PANEL_TOP_IN = 0.9, 0.2, 0.6, 0.75
 PANEL_WGAP_IN, PANEL_HGAP_IN = 1.0, 1.0
+#: ``scilimits`` of a linear y axis of :func:`panel_figure` (matplotlib's ScalarFormatter).
+PANEL_SCILIMITS = (-3, 4)
+#: The figure's title: its top below the figure's top edge, and its smallest margin to either
+#: side (inches); a longer title is drawn smaller.
+SUPTITLE_TOP_IN, SUPTITLE_SIDE_IN = 0.08, 0.1
 
 
 def panels(path: Path, rows: list[dict], suptitle: str, ncols: int | None = None) -> Path:
@@ -304,7 +316,7 @@ def panels(path: Path, rows: list[dict], suptitle: str, ncols: int | None = None
     return path
 
 
-def panel_figure(rows: list[dict], suptitle: str, ncols: int | None = None):
+def panel_figure(rows: list[dict], suptitle: str, ncols: int | None = None) -> Figure:
     """Line-plot panels, one per row of ``rows`` (``log``: a semilog plot of |y|), on fixed
     margins (:data:`PANEL_LEFT_IN` and the others).
 
@@ -328,8 +340,8 @@ def panel_figure(rows: list[dict], suptitle: str, ncols: int | None = None):
     width, height = 5.6 * ncols, 3.8 * nrows
     fig = _figure(figsize=(width, height))
     axes = fig.subplots(nrows, ncols, squeeze=False)
-    # Fixed margins in inches (tick labels, axis labels, titles): a layout engine measures
-    # every tick label's extent before the draw measures it again, twice the drawing time.
+    # Fixed margins in inches: a layout engine measures every tick label's extent before the
+    # draw measures it again.
     axes_w = (width - PANEL_LEFT_IN - PANEL_RIGHT_IN - (ncols - 1) * PANEL_WGAP_IN) / ncols
     axes_h = (height - PANEL_TOP_IN - PANEL_BOTTOM_IN - (nrows - 1) * PANEL_HGAP_IN) / nrows
     fig.subplots_adjust(left=PANEL_LEFT_IN / width, right=1 - PANEL_RIGHT_IN / width,
@@ -342,6 +354,8 @@ def panel_figure(rows: list[dict], suptitle: str, ncols: int | None = None):
                 ax.semilogy(t, np.maximum(np.abs(y), 1e-300), label=label)
             else:
                 ax.plot(t, y, label=label)
+        if not row.get("log"):
+            ax.ticklabel_format(axis="y", style="sci", scilimits=PANEL_SCILIMITS)
         if row.get("log"):
             lo = min(np.abs(np.asarray(y)).max() for _, y in row["series"].values())
             ax.set_ylim(bottom=max(ax.get_ylim()[0], lo * 1e-16))
@@ -355,7 +369,11 @@ def panel_figure(rows: list[dict], suptitle: str, ncols: int | None = None):
             ax.legend(fontsize=8)
     for ax in axes.ravel()[len(rows):]:
         ax.set_visible(False)
-    fig.suptitle(suptitle)
+    title = fig.suptitle(suptitle, y=1 - SUPTITLE_TOP_IN / height, va="top")
+    room = (width - 2 * SUPTITLE_SIDE_IN) * fig.dpi
+    drawn = title.get_window_extent(fig.canvas.get_renderer()).width
+    if drawn > room:
+        title.set_fontsize(title.get_fontsize() * room / drawn)
     return fig
 
 

@@ -900,7 +900,7 @@ def _ivp_run(A, B, S0, t, input_at, forcing, rtol, atol, ivp_method, threshold, 
         return threshold - np.abs(x).max()
 
     too_large.terminal = True
-    import scipy.integrate  # only this method needs it (a third of this module's imports)
+    import scipy.integrate  # only this method needs it: a worker spared its import time
 
     sol = scipy.integrate.solve_ivp(f, (t[0], t[-1]), S0, method=ivp_method, t_eval=t,
                                     rtol=rtol, atol=atol, jac=jac, events=too_large)

@@ -23,7 +23,8 @@ exponentials (``block_exponential`` and ``square`` of ``numerics/exponential.py`
 products), a call inside another counted as its part, told apart by their inputs' bytes and
 options: the sum over the distinct ones is what these problems cost at this machine's LAPACK
 and BLAS speed, printed against the target's 2 cores x 2 minutes.  With one BLAS thread
-(``OPENBLAS_NUM_THREADS=1``) LAPACK runs in the calling thread, whose CPU time is measured.
+(set for the floor by threadpoolctl) LAPACK runs in the calling thread, whose CPU time is
+measured.
 Timings depend on the machine and its load (the load average is printed); nothing is
 asserted.  ``--save`` writes the figures to a JSON file, ``--compare`` prints an earlier one's
 (another commit's) beside them.
@@ -104,6 +105,7 @@ def _parts(figures: dict, before: dict) -> None:
 
 def _floor(figures: dict, before: dict) -> None:
     import hashlib
+    from contextlib import ExitStack
 
     import numpy as np
     import scipy.linalg
@@ -112,6 +114,7 @@ def _floor(figures: dict, before: dict) -> None:
     from thermobeam.robustness.atlas_task import DESIGNS, AtlasTaskSettings, grid_task, shared_loops
     from thermobeam.runs.scenario import load_preset
 
+    stack = ExitStack()
     seen: dict[str, tuple[float, str]] = {}  # content -> (seconds of its first solve, task)
     state = {"all": 0.0, "inside": False, "task": "", "again in its task": 0,
              "again in another": 0}
@@ -126,8 +129,10 @@ def _floor(figures: dict, before: dict) -> None:
                 h.update(repr((a.shape, a.dtype.str)).encode())
                 h.update(np.ascontiguousarray(a).view(np.uint8))
             h.update(repr([a for a in args if not isinstance(a, np.ndarray)]).encode())
-            h.update(repr(sorted((k, v) for k, v in kwargs.items()
-                                 if not callable(v) and not isinstance(v, np.ndarray))).encode())
+            for k, v in sorted(kwargs.items()):
+                if callable(v):  # a sort key: its code and the values it closes over
+                    v = (v.__code__.co_code, [c.cell_contents for c in v.__closure__ or ()])
+                h.update(repr((k, v)).encode())
             state["inside"] = True
             try:
                 t0 = time.thread_time()  # CPU: one BLAS thread, the calling one
@@ -151,7 +156,17 @@ def _floor(figures: dict, before: dict) -> None:
                                     (scipy.linalg, ("schur", "expm", "lu_factor")),
                                     (loops, ("block_exponential", "square")))
                for name in names]
+    from threadpoolctl import threadpool_limits
+
     try:
+        # one BLAS thread, the calling one, so that its CPU time is the problems' whole cost
+        stack.enter_context(threadpool_limits(1))
+        Z = np.random.default_rng(0).standard_normal((1000, 1000))
+        best = np.inf
+        for _ in range(5):
+            t0 = time.perf_counter()
+            Z @ Z
+            best = min(best, time.perf_counter() - t0)
         for owner, name, f in patched:
             setattr(owner, name, timed(f, name))
         sc, designs = load_preset("paper"), tuple(DESIGNS)
@@ -164,24 +179,20 @@ def _floor(figures: dict, before: dict) -> None:
                 tasks += time.thread_time() - t0
                 print(f"  {state['task']}: {time.thread_time() - t0:.1f} s of CPU")
     finally:
+        stack.close()
         for owner, name, f in patched:
             setattr(owner, name, f)
     distinct = sum(dt for dt, _ in seen.values())
-    Z = np.random.default_rng(0).standard_normal((1000, 1000))
-    best = np.inf
-    for _ in range(5):
-        t0 = time.perf_counter()
-        Z @ Z
-        best = min(best, time.perf_counter() - t0)
-    print(f"this machine's phase: a 1000 x 1000 product at {2.0 / best:.0f} GFlop/s")
+    print(f"this machine's phase: a 1000 x 1000 product at {2.0 / best:.0f} GFlop/s on one "
+          "thread")
     figures.update({"floor blas_gflops": 2.0 / best, "floor tasks_s": tasks,
                     "floor dense_s": state["all"], "floor distinct_s": distinct,
                     "floor distinct_problems": len(seen)})
     was = {key: beside(before, f"floor {key}_s", ".0f") for key in ("tasks", "dense", "distinct")}
     print(f"CPU of the tasks, one after the other: {tasks:.0f} s{was['tasks']}; in the dense "
           f"problems {state['all']:.0f} s{was['dense']}, in the distinct ones ({len(seen)}) "
-          f"{distinct:.0f} s{was['distinct']}; repeated: {state['again in its task']} in the "
-          f"same task, {state['again in another']} from another task")
+          f"{distinct:.0f} s{was['distinct']}; repeated: {state['again in its task']} first "
+          f"seen in the same task, {state['again in another']} first seen in another task")
     print(f"floor on 2 cores: {distinct / 2:.0f} s (target {TARGETS_S['default']:.0f} s: "
           f"{'below' if distinct / 2 <= TARGETS_S['default'] else 'ABOVE'} it)")
 

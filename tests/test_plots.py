@@ -7,7 +7,7 @@ truth here is the contract that prevents it, read from the calls plot_surface re
 
 The line-plot panels are laid out on fixed margins (no layout engine); the truth for them is
 the renderer's own extents of what is drawn (tick labels, axis labels, titles), which must lie
-inside the figure without overlapping each other, for the widest labels reproduce draws.
+inside the figure without overlapping each other, for the widest labels a run can give.
 """
 
 from __future__ import annotations
@@ -64,7 +64,7 @@ def _overlap(a, b) -> bool:
     return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
 
 
-#: Panels with the widest labels a run can give: linear axes over five decades (1e5, negative),
+#: Panels with the widest labels a run can give: linear axes of order 1e5 (negative too),
 #: of small values (1e-4) and of a large mean with a small variation (an offset), log axes
 #: over 16+ decades, titles as long as reproduce's, two series (a legend), a dashed level.
 T = np.linspace(0.0, 40.0, 2001)

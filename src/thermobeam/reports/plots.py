@@ -281,9 +281,8 @@ def surfaces(path: Path, panels: list[tuple[np.ndarray, np.ndarray, np.ndarray, 
 #: Margins of :func:`panel_figure` (inches): left of the first column (its tick labels and
 #: axis label), right, bottom (tick labels and x label), top (the figure's and the axes'
 #: titles), and the gaps between columns (the next column's y labels) and between rows.  They
-#: hold because a linear axis writes its ticks with at most four digits before the point and
-#: three zeros after it, moving a larger or smaller scale into the axis's offset text
-#: (:data:`PANEL_SCILIMITS`).
+#: hold because a linear axis writes its ticks in full only when the largest is of magnitude
+#: 0.01 to 9999, otherwise with the power in the axis's offset text (:data:`PANEL_SCILIMITS`).
 PANEL_LEFT_IN, PANEL_RIGHT_IN, PANEL_BOTTOM_IN, PANEL_TOP_IN = 0.9, 0.2, 0.6, 0.75
 PANEL_WGAP_IN, PANEL_HGAP_IN = 1.0, 1.0
 #: ``scilimits`` of a linear y axis of :func:`panel_figure` (matplotlib's ScalarFormatter).
@@ -326,7 +325,7 @@ def panel_figure(rows: list[dict], suptitle: str, ncols: int | None = None) -> F
         One per panel: ``series`` (``{label: (t, y)}``) and ``ylabel`` required; ``title``,
         ``log``, ``xlabel`` and ``hlines`` (levels drawn as dashed lines) optional.
     suptitle : str
-        The figure's title.
+        The figure's title, one line (drawn smaller if too long for the figure).
     ncols : int, optional
         Panels per row of the figure; default all in one row.
 
@@ -354,11 +353,11 @@ def panel_figure(rows: list[dict], suptitle: str, ncols: int | None = None) -> F
                 ax.semilogy(t, np.maximum(np.abs(y), 1e-300), label=label)
             else:
                 ax.plot(t, y, label=label)
-        if not row.get("log"):
-            ax.ticklabel_format(axis="y", style="sci", scilimits=PANEL_SCILIMITS)
         if row.get("log"):
             lo = min(np.abs(np.asarray(y)).max() for _, y in row["series"].values())
             ax.set_ylim(bottom=max(ax.get_ylim()[0], lo * 1e-16))
+        else:
+            ax.ticklabel_format(axis="y", style="sci", scilimits=PANEL_SCILIMITS)
         for level in row.get("hlines", ()):
             ax.axhline(level, color="gray", lw=0.8, ls="--")
         ax.set_xlabel(row.get("xlabel", "t (dimensionless)"))

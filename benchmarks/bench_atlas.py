@@ -39,7 +39,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from _figures import add_arguments, beside, earlier, save
+from _figures import add_arguments, beside, blas_gflops, earlier, save
 
 TARGETS_S = {"quick": 120.0, "default": 120.0}
 
@@ -161,12 +161,7 @@ def _floor(figures: dict, before: dict) -> None:
     try:
         # one BLAS thread, the calling one, so that its CPU time is the problems' whole cost
         stack.enter_context(threadpool_limits(1))
-        Z = np.random.default_rng(0).standard_normal((1000, 1000))
-        best = np.inf
-        for _ in range(5):
-            t0 = time.perf_counter()
-            Z @ Z
-            best = min(best, time.perf_counter() - t0)
+        gflops = blas_gflops()
         for owner, name, f in patched:
             setattr(owner, name, timed(f, name))
         sc, designs = load_preset("paper"), tuple(DESIGNS)
@@ -183,9 +178,8 @@ def _floor(figures: dict, before: dict) -> None:
         for owner, name, f in patched:
             setattr(owner, name, f)
     distinct = sum(dt for dt, _ in seen.values())
-    print(f"this machine's phase: a 1000 x 1000 product at {2.0 / best:.0f} GFlop/s on one "
-          "thread")
-    figures.update({"floor blas_gflops": 2.0 / best, "floor tasks_s": tasks,
+    print(f"this machine's phase: a 1000 x 1000 product at {gflops:.0f} GFlop/s on one thread")
+    figures.update({"floor blas_gflops": gflops, "floor tasks_s": tasks,
                     "floor dense_s": state["all"], "floor distinct_s": distinct,
                     "floor distinct_problems": len(seen)})
     was = {key: beside(before, f"floor {key}_s", ".0f") for key in ("tasks", "dense", "distinct")}

@@ -28,7 +28,7 @@ import pstats
 import time
 
 import numpy as np
-from _figures import add_arguments, earlier, save
+from _figures import add_arguments, blas_gflops, earlier, fastest, save
 
 import thermobeam as tb
 from thermobeam.runs.run import design_loop
@@ -75,24 +75,14 @@ def measure(loop: str, points: int) -> dict:
             "profiled_s": total, "parts_s": _parts(pstats.Stats(prof), total)}
 
 
-def _fastest(f, repeats: int = 5) -> float:
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        f()
-        times.append(time.perf_counter() - t)
-    return min(times)
-
-
 def floors() -> dict:
     """The dense eigenvalue problems of the spectrum check, and the BLAS rate."""
     d = design_loop(tb.load_preset("paper"), "output-feedback")
     keep = np.r_[0: d.plant.layout.d.start]
     A_cl, A_o = d.controller.A_cl[np.ix_(keep, keep)], d.observer_dynamics.A_o
-    Z = np.random.default_rng(0).standard_normal((1000, 1000))
-    return {"eigvals_A_cl_s": _fastest(lambda: np.linalg.eigvals(A_cl)), "n_A_cl": len(A_cl),
-            "eigvals_A_o_s": _fastest(lambda: np.linalg.eigvals(A_o)), "n_A_o": len(A_o),
-            "blas_gflops": 2e9 / _fastest(lambda: Z @ Z, 3) / 1e9}
+    return {"eigvals_A_cl_s": fastest(lambda: np.linalg.eigvals(A_cl)), "n_A_cl": len(A_cl),
+            "eigvals_A_o_s": fastest(lambda: np.linalg.eigvals(A_o)), "n_A_o": len(A_o),
+            "blas_gflops": blas_gflops()}
 
 
 def main(argv=None) -> None:

@@ -297,10 +297,9 @@ class _FixedPointMap:
     ``phi(1, .)`` is the last row of phi's nodal array (its last N + 1 entries).  The
     characteristics' line rules ``Cphi``, ``Cpsi`` and the Volterra operators ``A_*`` are
     (P, P), ``Eeta`` (P, N+1), ``W_M`` (N+1, N+1), ``b`` (2P + N + 1,).  A sweep by the
-    factors is six P x P matrix-vector products, about 1.5 times the work of ``G @ U``;
-    forming G (:meth:`dense`) costs four P x P matrix products, as much as some hundred
-    sweeps by the factors at nx = 24 (fewer at coarser grids): the successive approximations
-    of the blade and the test plant take 26-35 sweeps.
+    factors is six P x P matrix-vector products (12 P^2 flops, 1.5 times those of ``G @ U``);
+    forming G (:meth:`dense`) costs four P x P matrix products (8 P^3 flops), the work of
+    order P sweeps, far more than the successive approximations take.
     """
 
     Cphi: np.ndarray
